@@ -1,0 +1,44 @@
+"""hopfield-id: online gray-box parameter estimation with Hopfield neural networks.
+
+Reference: M. Atencia, G. Joya, F. Sandoval, "Gray box identification with Hopfield
+neural networks", Revista Investigación Operacional (about 2004).
+"""
+
+from .errors import (
+    BoxWarning,
+    DataError,
+    ExpressionError,
+    HopfieldIDError,
+    ModelError,
+    NonlinearParameterError,
+    SettingError,
+)
+from .estimators import AbstractEstimator, EstimatorRun, Gradient, Hopfield
+from .model import GrayBoxModel, LinearRegression, RegressionSamples
+from .parameters import Parameter, ParameterBox
+from .simulate import SimulationResult, cosimulate, simulate_plant
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "AbstractEstimator",
+    "BoxWarning",
+    "DataError",
+    "EstimatorRun",
+    "ExpressionError",
+    "Gradient",
+    "GrayBoxModel",
+    "Hopfield",
+    "HopfieldIDError",
+    "LinearRegression",
+    "ModelError",
+    "NonlinearParameterError",
+    "Parameter",
+    "ParameterBox",
+    "RegressionSamples",
+    "SettingError",
+    "SimulationResult",
+    "__version__",
+    "cosimulate",
+    "simulate_plant",
+]

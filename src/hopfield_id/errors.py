@@ -1,0 +1,65 @@
+"""Exception and warning types raised by hopfield-id.
+
+Every error raised on bad input derives from :class:`HopfieldIDError` and from the
+built-in type a user would expect (``ValueError`` for bad values), so callers can catch
+either. Messages name the offending argument, what was expected and what was received.
+"""
+
+from __future__ import annotations
+
+
+class HopfieldIDError(Exception):
+    """Base class of every error raised deliberately by hopfield-id."""
+
+
+class ModelError(HopfieldIDError, ValueError):
+    """A model definition is inconsistent (undefined symbol, bad bounds, ...)."""
+
+
+class NonlinearParameterError(ModelError):
+    """A model is not affine in its parameters where an affine model is required."""
+
+
+class ExpressionError(ModelError):
+    """A model expression string could not be parsed safely.
+
+    Attributes
+    ----------
+    source : str or None
+        File (or other origin) the expression came from.
+    line, column : int or None
+        1-based position of the offending token within ``source``.
+    reason : str
+        What was wrong.
+    """
+
+    def __init__(
+        self,
+        reason: str,
+        *,
+        source: str | None = None,
+        line: int | None = None,
+        column: int | None = None,
+    ) -> None:
+        self.reason = reason
+        self.source = source
+        self.line = line
+        self.column = column
+        where = source or "<expression>"
+        if line is not None:
+            where += f":{line}"
+            if column is not None:
+                where += f":{column}"
+        super().__init__(f"{where}: {reason}")
+
+
+class DataError(HopfieldIDError, ValueError):
+    """Measured or simulated data are unusable (NaN, wrong shape, non-increasing time...)."""
+
+
+class SettingError(HopfieldIDError, ValueError):
+    """An estimator or experiment setting is out of its valid range."""
+
+
+class BoxWarning(UserWarning):
+    """A true parameter left the box the Hopfield network can represent."""

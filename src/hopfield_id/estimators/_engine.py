@@ -1,0 +1,105 @@
+"""One compiled loop for every regression estimator.
+
+Numba's on-disk cache cannot store functions that receive other jitted functions as
+arguments or closures over them, so the estimators are selected by an integer ``kind``
+inside a few module-level dispatch functions. The branch is perfectly predictable and
+costs nothing measurable; in exchange every loop below is compiled once and cached.
+
+To add an estimator: write its ``*_step`` and ``*_readout`` kernels, give it a new code
+below, and add one branch to :func:`step` and :func:`readout`.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from . import _kernels as K
+
+GRADIENT = 0
+HOPFIELD = 1
+
+UNKNOWN_KIND = -1
+
+_jit = numba.njit(cache=True, fastmath=False, nogil=True)
+
+
+@_jit
+def step(kind: int, hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: float) -> int:
+    """Advance state ``z`` of estimator ``kind`` by one sample held for ``h``."""
+    if kind == GRADIENT:
+        return K.gradient_step(hp, z, A, y, h)
+    if kind == HOPFIELD:
+        return K.hopfield_step(hp, z, A, y, h)
+    return UNKNOWN_KIND
+
+
+@_jit
+def readout(kind: int, hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None:
+    """Write the parameter estimate held in state ``z`` to ``theta``."""
+    if kind == GRADIENT:
+        K.gradient_readout(hp, z, theta)
+    elif kind == HOPFIELD:
+        K.hopfield_readout(hp, z, theta)
+
+
+@_jit
+def update_copy(
+    kind: int, hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: float
+) -> tuple[np.ndarray, int]:
+    """Per-sample API: a new state, leaving ``z`` untouched."""
+    out = z.copy()
+    status = step(kind, hp, out, A, y, h)
+    return out, status
+
+
+@_jit
+def run(
+    kind: int,
+    hp: np.ndarray,
+    z: np.ndarray,
+    As: np.ndarray,
+    ys: np.ndarray,
+    dts: np.ndarray,
+    thetas: np.ndarray,
+    errors: np.ndarray,
+) -> int:
+    """Replay a record; ``thetas[k]`` is the estimate available at sample ``k`` (before it
+    is used) and ``errors[k] = A_k thetas[k] - y_k`` its prediction error.
+
+    Returns -1 on success, else the index of the sample whose step failed.
+    """
+    N = As.shape[0]
+    m = As.shape[1]
+    n = As.shape[2]
+    theta = np.empty(n)
+    for k in range(N):
+        readout(kind, hp, z, theta)
+        for j in range(n):
+            thetas[k, j] = theta[j]
+        for i in range(m):
+            acc = -ys[k, i]
+            for j in range(n):
+                acc += As[k, i, j] * theta[j]
+            errors[k, i] = acc
+        if step(kind, hp, z, As[k], ys[k], dts[k]) != 0:
+            return k
+    return -1
+
+
+@numba.njit(cache=True, parallel=True, nogil=True)
+def run_batch(
+    kind: int,
+    hp: np.ndarray,
+    z: np.ndarray,
+    As: np.ndarray,
+    ys: np.ndarray,
+    dts: np.ndarray,
+    thetas: np.ndarray,
+    errors: np.ndarray,
+    failed_at: np.ndarray,
+) -> None:
+    """:func:`run` over a leading batch axis of every array, in parallel threads."""
+    B = z.shape[0]
+    for b in numba.prange(B):
+        failed_at[b] = run(kind, hp[b], z[b], As[b], ys[b], dts, thetas[b], errors[b])

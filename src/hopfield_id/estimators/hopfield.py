@@ -1,0 +1,129 @@
+"""The first-order Hopfield network estimator (paper Eq. 4-8)."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..errors import SettingError
+from ..parameters import ParameterBox
+from . import _engine
+from .base import AbstractEstimator, parameter_vector, positive_float
+
+__all__ = ["Hopfield"]
+
+
+class Hopfield(AbstractEstimator):
+    r"""Continuous Hopfield network whose Lyapunov function is the prediction error.
+
+    The box :math:`[\ell, u]` is mapped onto the hypercube, :math:`\theta = c + D s`, and
+
+    .. math::
+
+        \dot\mu = W s - I, \qquad s = \tanh(\mu/\beta), \\
+        W = -D A^\top A D, \qquad I = D A^\top (A c - y),
+
+    which is Eq. 8 of the paper for :math:`D = I`, :math:`c = \theta_n`. Then
+    :math:`\dot\mu = -D A^\top e` with :math:`e = A\theta - y`, and
+    :math:`V = -\tfrac12 s^\top W s + I^\top s = \tfrac12\|e\|^2 - \tfrac12\|Ac - y\|^2`.
+    In parameter space the network is a gradient law with a state-dependent gain that
+    vanishes at the bounds:
+    :math:`\dot\theta = -\beta^{-1} D^2\,\mathrm{diag}(1 - s_i^2)\,A^\top e`, so near the
+    centre it matches a gradient law of gain :math:`k` when
+    :math:`\beta = d^2/(2k)`. Estimates never leave the box.
+
+    Each held sample is integrated with ``substeps`` exponential Rosenbrock-Euler steps
+    (second order, exact on the linearisation, stable at any gain; see
+    :mod:`hopfield_id.estimators._kernels`).
+
+    Parameters
+    ----------
+    beta : float
+        Slope parameter :math:`\beta > 0` of :math:`\tanh(\mu/\beta)`.
+    lower, upper : array_like of shape (n,)
+        The box the true parameters are known to stay in (full values).
+    theta0 : array_like of shape (n,)
+        Default initial estimate, strictly inside the box (the paper starts at nominal).
+    substeps : int
+        Integration sub-steps per sample (>= 1).
+    label : str, optional
+        Name used in results.
+    """
+
+    kind: ClassVar[int] = _engine.HOPFIELD
+    label: ClassVar[str] = "hopfield"
+
+    def __init__(
+        self,
+        *,
+        beta: float,
+        lower: Any,
+        upper: Any,
+        theta0: Any,
+        substeps: int = 4,
+        label: str | None = None,
+    ) -> None:
+        self.box = ParameterBox(lower=lower, upper=upper)
+        n = self.box.size
+        self.n = n
+        self.beta = positive_float(beta, "beta")
+        if int(substeps) != substeps or substeps < 1:
+            raise SettingError(f"substeps must be an integer >= 1, got {substeps!r}")
+        self.substeps = int(substeps)
+        self.theta0 = parameter_vector(theta0, n, "theta0")
+        self._check_inside(self.theta0, "theta0")
+        if label is not None:
+            self.label = label  # type: ignore[misc]
+        self._hp = np.concatenate(
+            [[self.beta, float(self.substeps)], self.box.center, self.box.half_width]
+        )
+        self._freeze()
+
+    def _check_inside(self, theta: np.ndarray, name: str) -> None:
+        inside = self.box.contains(theta)
+        if not np.all(inside):
+            j = int(np.flatnonzero(~inside)[0])
+            raise SettingError(
+                f"{name}[{j}] = {theta[j]} is not strictly inside the box "
+                f"({self.box.lower[j]}, {self.box.upper[j]}); the network cannot represent it"
+            )
+
+    def init(self, theta0: Any = None) -> np.ndarray:
+        """State :math:`\\mu = \\beta\\,\\mathrm{artanh}(D^{-1}(\\theta_0 - c))`."""
+        theta = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
+        self._check_inside(theta, "theta0")
+        return self.beta * np.arctanh(self.box.to_unit(theta))
+
+    def weights(self, A: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Weight matrix :math:`W` and bias :math:`I` for the sample ``(A, y)``."""
+        A = np.atleast_2d(np.asarray(A, dtype=float))
+        y = np.atleast_1d(np.asarray(y, dtype=float))
+        AD = A * self.box.half_width
+        W = -AD.T @ AD
+        I = AD.T @ (A @ self.box.center - y)  # noqa: E741 - the paper's name for the bias
+        return W, I
+
+    def lyapunov(self, s: Any, A: Any, y: Any) -> float:
+        """:math:`V(s) = -\\tfrac12 s^\\top W s + I^\\top s` (Eq. 6 with q = 2)."""
+        W, I = self.weights(A, y)  # noqa: E741
+        s = np.asarray(s, dtype=float)
+        return float(-0.5 * s @ W @ s + I @ s)
+
+    def vector_field(self, mu: Any, A: Any, y: Any) -> np.ndarray:
+        """:math:`\\dot\\mu = W s - I` at state ``mu`` for the sample ``(A, y)``."""
+        W, I = self.weights(A, y)  # noqa: E741
+        s = np.tanh(np.asarray(mu, dtype=float) / self.beta)
+        return W @ s - I
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """Every setting, in full parameter values."""
+        return {
+            "method": "hopfield",
+            "beta": self.beta,
+            "lower": self.box.lower.tolist(),
+            "upper": self.box.upper.tolist(),
+            "theta0": self.theta0.tolist(),
+            "substeps": self.substeps,
+            "integration": "exponential Rosenbrock-Euler",
+        }
