@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ModelError
+from .errors import ModelError, SettingError
 
 __all__ = ["Parameter", "ParameterBox"]
 
@@ -75,17 +75,17 @@ class ParameterBox:
         lower = np.array(self.lower, dtype=float, copy=True).reshape(-1)
         upper = np.array(self.upper, dtype=float, copy=True).reshape(-1)
         if lower.shape != upper.shape:
-            raise ModelError(
+            raise SettingError(
                 f"lower and upper must have the same length, got {lower.size} and {upper.size}"
             )
         if lower.size == 0:
-            raise ModelError("a parameter box needs at least one parameter")
+            raise SettingError("a parameter box needs at least one parameter")
         if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
-            raise ModelError("lower and upper must be finite")
+            raise SettingError("lower and upper must be finite")
         bad = np.flatnonzero(~(lower < upper))
         if bad.size:
             i = int(bad[0])
-            raise ModelError(
+            raise SettingError(
                 f"lower must be < upper for every parameter; index {i} has "
                 f"lower={lower[i]}, upper={upper[i]}"
             )

@@ -129,7 +129,7 @@ def gradient_readout(hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None:
 
 
 # -- Hopfield network:  mu' = W s - I = -D A^T (A (c + D s) - y),  s = tanh(mu / beta) --
-# hp = [beta, substeps, c_1..c_n, d_1..d_n];  z = mu
+# hp = [beta, substeps, c_1..c_n, d_1..d_n, lower_1..lower_n, upper_1..upper_n];  z = mu
 
 
 @_jit
@@ -138,7 +138,9 @@ def hopfield_readout(hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None:
     n = theta.shape[0]
     beta = hp[0]
     for j in range(n):
-        theta[j] = hp[2 + j] + hp[2 + n + j] * math.tanh(z[j] / beta)
+        th = hp[2 + j] + hp[2 + n + j] * math.tanh(z[j] / beta)
+        # c + d*tanh can round one ulp past a bound when tanh saturates at +-1.
+        theta[j] = min(max(th, hp[2 + 2 * n + j]), hp[2 + 3 * n + j])
 
 
 @_jit

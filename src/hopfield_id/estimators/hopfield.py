@@ -76,7 +76,13 @@ class Hopfield(AbstractEstimator):
         if label is not None:
             self.label = label  # type: ignore[misc]
         self._hp = np.concatenate(
-            [[self.beta, float(self.substeps)], self.box.center, self.box.half_width]
+            [
+                [self.beta, float(self.substeps)],
+                self.box.center,
+                self.box.half_width,
+                self.box.lower,
+                self.box.upper,
+            ]
         )
         self._freeze()
 
