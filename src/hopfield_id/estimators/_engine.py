@@ -11,13 +11,27 @@ below, and add one branch to :func:`step` and :func:`readout`.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numba
 import numpy as np
 
+from .._numba_cache import invalidate_if_changed
 from . import _kernels as K
+from . import _kernels_filtered as KF
+from . import _kernels_ls as LS
+
+# The loops below inline kernels from other files; see _numba_cache.
+invalidate_if_changed(__file__, [str(p) for p in Path(__file__).parent.glob("_kernels*.py")])
 
 GRADIENT = 0
 HOPFIELD = 1
+RLS = 2
+KALMAN = 3
+NLMS = 4
+SLIDING_WINDOW = 5
+CONTINUOUS_LS = 6
+FILTERED_HOPFIELD = 7
 
 UNKNOWN_KIND = -1
 
@@ -31,6 +45,18 @@ def step(kind: int, hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray,
         return K.gradient_step(hp, z, A, y, h)
     if kind == HOPFIELD:
         return K.hopfield_step(hp, z, A, y, h)
+    if kind == RLS:
+        return LS.rls_step(hp, z, A, y, h)
+    if kind == KALMAN:
+        return LS.kalman_step(hp, z, A, y, h)
+    if kind == NLMS:
+        return LS.nlms_step(hp, z, A, y, h)
+    if kind == SLIDING_WINDOW:
+        return LS.window_step(hp, z, A, y, h)
+    if kind == CONTINUOUS_LS:
+        return LS.continuous_ls_step(hp, z, A, y, h)
+    if kind == FILTERED_HOPFIELD:
+        return KF.filtered_hopfield_step(hp, z, A, y, h)
     return UNKNOWN_KIND
 
 
@@ -41,6 +67,11 @@ def readout(kind: int, hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None
         K.gradient_readout(hp, z, theta)
     elif kind == HOPFIELD:
         K.hopfield_readout(hp, z, theta)
+    elif kind == FILTERED_HOPFIELD:
+        KF.filtered_hopfield_readout(hp, z, theta)
+    elif RLS <= kind <= CONTINUOUS_LS:
+        # These keep the estimate in the first n entries of the state.
+        LS.theta_readout(hp, z, theta)
 
 
 @_jit

@@ -1,0 +1,81 @@
+"""Validation of the settings shared by the least-squares estimators.
+
+Each check raises :class:`~hopfield_id.errors.SettingError` naming the option, what it
+must be and what was received.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..errors import SettingError
+from .base import parameter_vector
+
+__all__ = ["covariance_matrix", "estimate_size", "optional_bound"]
+
+
+def estimate_size(theta0: Any) -> tuple[int, np.ndarray]:
+    """Number of parameters and the validated default estimate."""
+    arr = np.asarray(theta0, dtype=float).reshape(-1)
+    if arr.size == 0:
+        raise SettingError("theta0 must hold at least one parameter")
+    return arr.size, parameter_vector(arr, arr.size, "theta0")
+
+
+def covariance_matrix(value: Any, n: int, name: str, *, definite: bool) -> np.ndarray:
+    """An ``n x n`` symmetric matrix from a scalar (times I), a diagonal or a matrix.
+
+    ``definite=True`` demands positive definite (an initial covariance), else positive
+    semi-definite (a process noise covariance).
+    """
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise SettingError(f"{name} must be numeric, got {value!r}") from exc
+    if arr.ndim == 0:
+        arr = float(arr) * np.eye(n)
+    elif arr.ndim == 1:
+        if arr.shape != (n,):
+            raise SettingError(f"{name} as a diagonal must have length {n}; got {arr.shape}")
+        arr = np.diag(arr)
+    if arr.shape != (n, n):
+        raise SettingError(
+            f"{name} must be a scalar, a length-{n} diagonal or an {n}x{n} matrix; "
+            f"got shape {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise SettingError(f"{name} must be finite, got {arr.tolist()}")
+    if not np.allclose(arr, arr.T, rtol=1e-12, atol=0.0):
+        raise SettingError(f"{name} must be symmetric; got {arr.tolist()}")
+    arr = 0.5 * (arr + arr.T)
+    eig = np.linalg.eigvalsh(arr)
+    kind = "positive definite" if definite else "positive semi-definite"
+    ok = eig.min() > 0 if definite else eig.min() >= -1e-14 * max(eig.max(), 1.0)
+    if not ok:
+        raise SettingError(
+            f"{name} must be {kind} (a covariance); its smallest eigenvalue is {eig.min():.6g}"
+        )
+    return np.ascontiguousarray(arr)
+
+
+def optional_bound(value: float | None, name: str) -> float:
+    """A positive bound, or None for no bound (stored as +inf)."""
+    if value is None:
+        return float("inf")
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise SettingError(f"{name} must be a number or None, got {value!r}") from exc
+    if not (np.isfinite(v) and v > 0):
+        raise SettingError(f"{name} must be finite and > 0 (or None for no bound), got {value!r}")
+    return v
+
+
+def matrix_setting(P: np.ndarray) -> float | list[float] | list[list[float]]:
+    """Compact JSON form of a covariance: scalar if c*I, diagonal if diagonal."""
+    d = np.diag(P)
+    if np.all(P == np.diag(d)):
+        return float(d[0]) if np.all(d == d[0]) else d.tolist()
+    return P.tolist()

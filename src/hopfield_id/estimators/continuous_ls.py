@@ -1,0 +1,191 @@
+"""Continuous-time least squares with forgetting (Slotine & Li, Applied Nonlinear Control,
+section 8.7): exponential forgetting and bounded-gain forgetting."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..errors import SettingError
+from . import _engine
+from ._settings import covariance_matrix, estimate_size, matrix_setting, optional_bound
+from .base import AbstractEstimator, parameter_vector, positive_float
+
+__all__ = ["BoundedGainLS", "ContinuousLS"]
+
+_EXPONENTIAL = 0.0
+_BOUNDED_GAIN = 1.0
+
+
+def _state(est: AbstractEstimator, theta0: Any, P0: np.ndarray, default: np.ndarray
+           ) -> np.ndarray:
+    th = parameter_vector(default if theta0 is None else theta0, est.n, "theta0")
+    return np.concatenate([th, P0.ravel()])
+
+
+class ContinuousLS(AbstractEstimator):
+    r"""Continuous-time least squares with exponential forgetting.
+
+    .. math::
+
+        \dot{\hat\theta} = P A^\top (y - A\hat\theta), \qquad
+        \frac{d}{dt}P^{-1} = -\lambda P^{-1} + A^\top A ,
+
+    the minimiser of :math:`\int_0^t e^{-\lambda(t-\tau)}\|y - A\theta\|^2 d\tau` (plus the
+    decaying prior). Integration is exact for a held sample: with
+    :math:`\varphi = (1 - e^{-\lambda h})/\lambda`,
+    :math:`P^{-1}(h) = e^{-\lambda h}P^{-1} + \varphi A^\top A` and
+    :math:`\hat\theta(h) = \hat\theta + \varphi P(h) A^\top(y - A\hat\theta)`, computed as
+    a rank-m update of P (no matrix inverse, stable for any step and rate). Results do not
+    depend on an integration step, only on the sample period ``dt`` actually used.
+
+    With no excitation :math:`P` grows as :math:`e^{\lambda t}`; ``covariance_bound`` caps
+    its trace as in :class:`~hopfield_id.estimators.RecursiveLeastSquares`, and P is reset
+    to ``initial_covariance`` if rounding ever makes it indefinite.
+    :class:`BoundedGainLS` bounds P by varying the forgetting rate instead.
+
+    Parameters
+    ----------
+    forgetting_rate : float
+        :math:`\lambda \ge 0` in 1/s (memory :math:`\approx 1/\lambda` seconds). Not a
+        forgetting factor: the discrete equivalent at period h is :math:`e^{-\lambda h}`.
+    initial_covariance : float, array_like (n,) or (n, n)
+        :math:`P_0`, symmetric positive definite.
+    covariance_bound : float or None
+        Upper bound on :math:`\mathrm{tr}\,P`, or None for none (required: with forgetting
+        and no excitation "none" overflows eventually).
+    theta0 : array_like (n,)
+    label : str, optional
+    """
+
+    kind: ClassVar[int] = _engine.CONTINUOUS_LS
+    label: ClassVar[str] = "cls"
+
+    def __init__(
+        self,
+        *,
+        forgetting_rate: float,
+        initial_covariance: Any,
+        covariance_bound: float | None,
+        theta0: Any,
+        label: str | None = None,
+    ) -> None:
+        n, th0 = estimate_size(theta0)
+        lam = positive_float(forgetting_rate, "forgetting_rate", allow_zero=True)
+        P0 = covariance_matrix(initial_covariance, n, "initial_covariance", definite=True)
+        bound = optional_bound(covariance_bound, "covariance_bound")
+        if bound <= np.trace(P0):
+            raise SettingError(
+                f"covariance_bound ({bound:.6g}) must exceed the trace of initial_covariance "
+                f"({np.trace(P0):.6g})"
+            )
+        self.n = n
+        self.forgetting_rate = lam
+        self.initial_covariance = P0
+        self.covariance_bound = None if covariance_bound is None else bound
+        self.theta0 = th0
+        if label is not None:
+            self.label = label  # type: ignore[misc]
+        self._hp = np.concatenate([[_EXPONENTIAL, lam, bound], P0.ravel()])
+        self._freeze()
+
+    def init(self, theta0: Any = None) -> np.ndarray:
+        """State ``[theta, P.ravel()]``."""
+        return _state(self, theta0, self.initial_covariance, self.theta0)
+
+    def covariance(self, state: np.ndarray) -> np.ndarray:
+        """The gain matrix P held in ``state``."""
+        n = self.n
+        return np.asarray(state, dtype=float)[n : n + n * n].reshape(n, n).copy()
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """Every setting."""
+        return {
+            "method": "cls",
+            "forgetting_rate": self.forgetting_rate,
+            "initial_covariance": matrix_setting(self.initial_covariance),
+            "covariance_bound": self.covariance_bound,
+            "theta0": self.theta0.tolist(),
+            "integration": "exact zero-order-hold solution",
+        }
+
+
+class BoundedGainLS(AbstractEstimator):
+    r"""Continuous-time least squares with bounded-gain forgetting (Slotine & Li eq. 8.84).
+
+    .. math::
+
+        \dot{\hat\theta} = P A^\top (y - A\hat\theta), \qquad
+        \frac{d}{dt}P^{-1} = -\lambda(t) P^{-1} + A^\top A, \qquad
+        \lambda(t) = \lambda_0\,(1 - \|P\|/k_0) ,
+
+    so the forgetting rate falls to zero as the gain approaches :math:`k_0`: P stays bounded
+    with or without excitation and no separate covariance bound is needed. Here
+    :math:`\|P\| = \mathrm{tr}\,P`, an upper bound of the spectral norm, so
+    :math:`\mathrm{tr}\,P \le k_0` holds (conservative). Per held sample :math:`\lambda` is
+    frozen at its start value, capped so the free growth :math:`e^{\lambda h}\mathrm{tr}P`
+    cannot cross :math:`k_0`, and the step is then exact as in :class:`ContinuousLS`.
+
+    Parameters
+    ----------
+    max_forgetting_rate : float
+        :math:`\lambda_0 > 0` in 1/s, the rate when P is small (strong excitation).
+    gain_bound : float
+        :math:`k_0`, must exceed :math:`\mathrm{tr}\,P_0`.
+    initial_covariance : float, array_like (n,) or (n, n)
+        :math:`P_0`, symmetric positive definite.
+    theta0 : array_like (n,)
+    label : str, optional
+    """
+
+    kind: ClassVar[int] = _engine.CONTINUOUS_LS
+    label: ClassVar[str] = "bgf"
+
+    def __init__(
+        self,
+        *,
+        max_forgetting_rate: float,
+        gain_bound: float,
+        initial_covariance: Any,
+        theta0: Any,
+        label: str | None = None,
+    ) -> None:
+        n, th0 = estimate_size(theta0)
+        lam0 = positive_float(max_forgetting_rate, "max_forgetting_rate")
+        k0 = positive_float(gain_bound, "gain_bound")
+        P0 = covariance_matrix(initial_covariance, n, "initial_covariance", definite=True)
+        if k0 <= np.trace(P0):
+            raise SettingError(
+                f"gain_bound ({k0:.6g}) must exceed the trace of initial_covariance "
+                f"({np.trace(P0):.6g})"
+            )
+        self.n = n
+        self.max_forgetting_rate = lam0
+        self.gain_bound = k0
+        self.initial_covariance = P0
+        self.theta0 = th0
+        if label is not None:
+            self.label = label  # type: ignore[misc]
+        self._hp = np.concatenate([[_BOUNDED_GAIN, lam0, k0], P0.ravel()])
+        self._freeze()
+
+    def init(self, theta0: Any = None) -> np.ndarray:
+        """State ``[theta, P.ravel()]``."""
+        return _state(self, theta0, self.initial_covariance, self.theta0)
+
+    def covariance(self, state: np.ndarray) -> np.ndarray:
+        """The gain matrix P held in ``state``."""
+        n = self.n
+        return np.asarray(state, dtype=float)[n : n + n * n].reshape(n, n).copy()
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """Every setting."""
+        return {
+            "method": "bgf",
+            "max_forgetting_rate": self.max_forgetting_rate,
+            "gain_bound": self.gain_bound,
+            "initial_covariance": matrix_setting(self.initial_covariance),
+            "theta0": self.theta0.tolist(),
+            "integration": "exact zero-order-hold solution, rate frozen per sample",
+        }

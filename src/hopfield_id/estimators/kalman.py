@@ -1,0 +1,100 @@
+"""Kalman filter for random-walk parameters (MATLAB ``recursiveLS``,
+``EstimationMethod='KalmanFilter'``)."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from . import _engine
+from ._settings import covariance_matrix, estimate_size, matrix_setting
+from .base import AbstractEstimator, parameter_vector, positive_float
+
+__all__ = ["KalmanFilter"]
+
+
+class KalmanFilter(AbstractEstimator):
+    r"""Kalman filter with the parameters as a random walk.
+
+    Model :math:`\theta_{k+1} = \theta_k + w_k`, :math:`y_k = A_k\theta_k + v_k` with
+    :math:`w \sim N(0, R_1)` (``process_noise``) and :math:`v \sim N(0, R_2 I)`
+    (``measurement_noise``). Per sample, with :math:`e = y - A\hat\theta`:
+
+    .. math::
+
+        K = P A^\top (R_2 I + A P A^\top)^{-1}, \qquad
+        \hat\theta \leftarrow \hat\theta + K e, \qquad
+        P \leftarrow P - K A P + R_1 .
+
+    The state holds the *a-priori* covariance (measurement update, then time update), so
+    row k of a run is the prediction :math:`\hat\theta_{k|k-1}`; this equals filterpy's
+    ``update(z)`` followed by ``predict()`` with ``F = I``, ``Q = R_1``. Outputs are
+    processed row by row (identical to the joint update because :math:`R_2 I` is
+    diagonal); P is kept exactly symmetric.
+
+    With no excitation P grows linearly by :math:`R_1` per sample: it stays finite, and
+    the gain it builds is what lets the filter track when excitation returns.
+
+    Discrete time: ``dt`` is ignored (scale ``process_noise`` with the sample period
+    yourself if you resample).
+
+    Parameters
+    ----------
+    process_noise : float, array_like (n,) or (n, n)
+        :math:`R_1`, symmetric positive semi-definite; the expected squared parameter
+        change per sample. 0 gives recursive least squares without forgetting.
+    measurement_noise : float
+        :math:`R_2 > 0`, variance of each output's noise.
+    initial_covariance : float, array_like (n,) or (n, n)
+        :math:`P_0`, symmetric positive definite.
+    theta0 : array_like (n,)
+        Default initial estimate.
+    label : str, optional
+    """
+
+    kind: ClassVar[int] = _engine.KALMAN
+    label: ClassVar[str] = "kf"
+
+    def __init__(
+        self,
+        *,
+        process_noise: Any,
+        measurement_noise: float,
+        initial_covariance: Any,
+        theta0: Any,
+        label: str | None = None,
+    ) -> None:
+        n, th0 = estimate_size(theta0)
+        R1 = covariance_matrix(process_noise, n, "process_noise", definite=False)
+        R2 = positive_float(measurement_noise, "measurement_noise")
+        P0 = covariance_matrix(initial_covariance, n, "initial_covariance", definite=True)
+        self.n = n
+        self.process_noise = R1
+        self.measurement_noise = R2
+        self.initial_covariance = P0
+        self.theta0 = th0
+        if label is not None:
+            self.label = label  # type: ignore[misc]
+        self._hp = np.concatenate([[R2], R1.ravel()])
+        self._freeze()
+
+    def init(self, theta0: Any = None) -> np.ndarray:
+        """State ``[theta, P.ravel()]`` with :math:`P = P_0`."""
+        th = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
+        return np.concatenate([th, self.initial_covariance.ravel()])
+
+    def covariance(self, state: np.ndarray) -> np.ndarray:
+        """The a-priori covariance P held in ``state``, shape (n, n)."""
+        n = self.n
+        return np.asarray(state, dtype=float)[n : n + n * n].reshape(n, n).copy()
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """Every setting."""
+        return {
+            "method": "kf",
+            "process_noise": matrix_setting(self.process_noise),
+            "measurement_noise": self.measurement_noise,
+            "initial_covariance": matrix_setting(self.initial_covariance),
+            "theta0": self.theta0.tolist(),
+        }

@@ -1,0 +1,126 @@
+"""Recursive least squares with exponential forgetting (MATLAB ``recursiveLS``,
+``EstimationMethod='ForgettingFactor'``)."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..errors import SettingError
+from . import _engine
+from ._settings import covariance_matrix, estimate_size, matrix_setting, optional_bound
+from .base import AbstractEstimator, parameter_vector
+
+__all__ = ["RecursiveLeastSquares"]
+
+
+class RecursiveLeastSquares(AbstractEstimator):
+    r"""Recursive least squares with exponential forgetting (Ljung).
+
+    For each sample, with prediction error :math:`e = y - A\hat\theta`:
+
+    .. math::
+
+        K = P A^\top (\lambda I + A P A^\top)^{-1}, \qquad
+        \hat\theta \leftarrow \hat\theta + K e, \qquad
+        P \leftarrow (P - K A P)/\lambda ,
+
+    which minimises :math:`\sum_k \lambda^{N-k}\|y_k - A_k\theta\|^2` plus the prior
+    :math:`\lambda^N (\theta - \theta_0)^\top P_0^{-1}(\theta - \theta_0)`. The memory is
+    about :math:`1/(1 - \lambda)` samples. Several outputs are processed row by row after
+    the forgetting (algebraically identical to the joint update above).
+
+    Safeguards, both documented because they change the pure recursion:
+
+    * P is updated as :math:`P - g g^\top/s` on the upper triangle and mirrored, so it is
+      exactly symmetric; if rounding ever makes a diagonal entry non-positive, P is reset
+      to ``initial_covariance`` (covariance reset).
+    * With no excitation P grows as :math:`\lambda^{-k}` (windup, then overflow). When
+      ``covariance_bound`` is set, P is scaled back to trace ``covariance_bound`` whenever
+      its trace exceeds it; this keeps the direction of P and caps the gain.
+
+    Discrete time: ``dt`` is ignored.
+
+    Parameters
+    ----------
+    forgetting_factor : float
+        :math:`\lambda \in (0, 1]`; 1 is ordinary (growing-memory) least squares, typical
+        values 0.98-0.999.
+    initial_covariance : float, array_like (n,) or (n, n)
+        :math:`P_0`, symmetric positive definite (a scalar means :math:`p_0 I`). Large values
+        (1e2-1e6) mean little trust in ``theta0``.
+    covariance_bound : float or None
+        Upper bound on :math:`\mathrm{tr}\,P` (must exceed :math:`\mathrm{tr}\,P_0`), or None
+        for no bound. Required, because with forgetting below 1 "no bound" eventually
+        overflows when excitation stops.
+    theta0 : array_like (n,)
+        Default initial estimate.
+    label : str, optional
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rls = RecursiveLeastSquares(forgetting_factor=1.0, initial_covariance=1e6,
+    ...                             covariance_bound=None, theta0=[0.0, 0.0])
+    >>> A = np.array([[[1.0, 0.0]], [[0.0, 1.0]], [[1.0, 1.0]]]); y = A @ [2.0, -1.0]
+    >>> np.round(rls.run(A, y, 1.0).final_state[:2], 5)
+    array([ 2., -1.])
+    """
+
+    kind: ClassVar[int] = _engine.RLS
+    label: ClassVar[str] = "rls"
+
+    def __init__(
+        self,
+        *,
+        forgetting_factor: float,
+        initial_covariance: Any,
+        covariance_bound: float | None,
+        theta0: Any,
+        label: str | None = None,
+    ) -> None:
+        n, th0 = estimate_size(theta0)
+        try:
+            lam = float(forgetting_factor)
+        except (TypeError, ValueError) as exc:
+            raise SettingError(f"forgetting_factor must be a number, got {forgetting_factor!r}"
+                               ) from exc
+        if not (0.0 < lam <= 1.0):
+            raise SettingError(f"forgetting_factor must be in (0, 1]; got {forgetting_factor!r}")
+        P0 = covariance_matrix(initial_covariance, n, "initial_covariance", definite=True)
+        bound = optional_bound(covariance_bound, "covariance_bound")
+        if bound <= np.trace(P0):
+            raise SettingError(
+                f"covariance_bound ({bound:.6g}) must exceed the trace of initial_covariance "
+                f"({np.trace(P0):.6g})"
+            )
+        self.n = n
+        self.forgetting_factor = lam
+        self.initial_covariance = P0
+        self.covariance_bound = None if covariance_bound is None else bound
+        self.theta0 = th0
+        if label is not None:
+            self.label = label  # type: ignore[misc]
+        self._hp = np.concatenate([[lam, bound], P0.ravel()])
+        self._freeze()
+
+    def init(self, theta0: Any = None) -> np.ndarray:
+        """State ``[theta, P.ravel()]`` with :math:`P = P_0`."""
+        th = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
+        return np.concatenate([th, self.initial_covariance.ravel()])
+
+    def covariance(self, state: np.ndarray) -> np.ndarray:
+        """The matrix P held in ``state``, shape (n, n)."""
+        n = self.n
+        return np.asarray(state, dtype=float)[n : n + n * n].reshape(n, n).copy()
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """Every setting."""
+        return {
+            "method": "rls",
+            "forgetting_factor": self.forgetting_factor,
+            "initial_covariance": matrix_setting(self.initial_covariance),
+            "covariance_bound": self.covariance_bound,
+            "theta0": self.theta0.tolist(),
+        }

@@ -1,0 +1,82 @@
+"""Finite-history (sliding-window) least squares (MATLAB ``recursiveLS``, ``History='Finite'``)."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..errors import SettingError
+from . import _engine
+from ._settings import estimate_size
+from .base import AbstractEstimator, parameter_vector
+
+__all__ = ["SlidingWindowLS"]
+
+
+class SlidingWindowLS(AbstractEstimator):
+    r"""Least squares over the last :math:`L` samples.
+
+    After sample k the estimate solves
+
+    .. math::
+
+        R_k\,\hat\theta = r_k, \qquad R_k = \sum_{i=k-L+1}^{k} A_i^\top A_i, \quad
+        r_k = \sum_{i=k-L+1}^{k} A_i^\top y_i ,
+
+    taken as the smallest change :math:`\hat\theta \leftarrow \hat\theta + R_k^+(r_k -
+    R_k\hat\theta)`: the exact window solution when :math:`R_k` is regular, and in an
+    unexcited window only the excited directions move (with no excitation at all the
+    estimate is held, so nothing winds up). Eigenvalues below ``1e-12`` times the
+    largest count as unexcited.
+
+    The state is a ring buffer of the last L contributions :math:`(A_i^\top A_i, A_i^\top
+    y_i)` (packed, so its size does not depend on the number of outputs) with running sums
+    :math:`R, r`; the sums are rebuilt from the buffer every L samples so add/subtract
+    rounding cannot accumulate. State size :math:`n + 3 + (L + 1)(n(n+1)/2 + n)`.
+
+    Discrete time: ``dt`` is ignored.
+
+    Parameters
+    ----------
+    window_length : int
+        :math:`L \ge n` samples.
+    theta0 : array_like (n,)
+        Estimate until the window determines it.
+    label : str, optional
+    """
+
+    kind: ClassVar[int] = _engine.SLIDING_WINDOW
+    label: ClassVar[str] = "sliding_window"
+
+    def __init__(self, *, window_length: int, theta0: Any, label: str | None = None) -> None:
+        n, th0 = estimate_size(theta0)
+        if isinstance(window_length, bool) or int(window_length) != window_length:
+            raise SettingError(f"window_length must be an integer, got {window_length!r}")
+        L = int(window_length)
+        if L < n:
+            raise SettingError(
+                f"window_length must be >= the number of parameters ({n}); a window of "
+                f"{L} samples can never determine them"
+            )
+        self.n = n
+        self.window_length = L
+        self.theta0 = th0
+        if label is not None:
+            self.label = label  # type: ignore[misc]
+        self._hp = np.array([float(L)])
+        self._freeze()
+
+    def init(self, theta0: Any = None) -> np.ndarray:
+        """State ``[theta, count, head, since_refresh, sums, ring buffer]``, buffer empty."""
+        th = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
+        w = self.n * (self.n + 1) // 2 + self.n
+        return np.concatenate([th, np.zeros(3 + w * (self.window_length + 1))])
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """Every setting."""
+        return {
+            "method": "sliding_window",
+            "window_length": self.window_length,
+            "theta0": self.theta0.tolist(),
+        }
