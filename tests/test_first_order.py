@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import pe_regression
 
+from conftest import pe_regression
 from hopfield_id import DataError, Gradient, Hopfield, SettingError
 from hopfield_id.experiments.manipulator import (
     ManipulatorConfig,
@@ -194,7 +194,7 @@ def test_bad_samples() -> None:
     y = np.ones((10, 1))
     A_bad = A.copy()
     A_bad[4, 0, 1] = np.inf
-    with pytest.raises(DataError, match="non-finite value.*sample 4"):
+    with pytest.raises(DataError, match=r"non-finite value.*sample 4"):
         est.run(A_bad, y, 1e-3)
     with pytest.raises(DataError, match=r"A must have shape \(N, m, 3\)"):
         est.run(np.ones((10, 1, 2)), y, 1e-3)

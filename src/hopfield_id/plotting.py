@@ -53,7 +53,7 @@ def plot_prediction_error_integral(
     change_times: Sequence[float] = (),
     title: str | None = None,
 ) -> Figure:
-    """Running integral :math:`\\int_0^t \\|e\\|_1\\,d\\tau` of each estimator's prediction error."""
+    """Running integral :math:`\\int_0^t \\|e\\|_1\\,d\\tau` of each prediction error."""
     fig = Figure(figsize=(8, 4.5), layout="constrained")
     ax = fig.add_subplot()
     dt = np.diff(result.t, prepend=result.t[0])

@@ -6,6 +6,7 @@ and returns the same shape.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -55,7 +56,7 @@ def schroeder_phases(powers: Sequence[float], phi1: float = 0.0) -> np.ndarray:
     N = p.size
     phases = np.empty(N)
     for n in range(1, N + 1):
-        phases[n - 1] = phi1 - 2.0 * np.pi * sum((n - l) * p[l - 1] for l in range(1, n))
+        phases[n - 1] = phi1 - 2.0 * np.pi * sum((n - j) * p[j - 1] for j in range(1, n))
     return phases
 
 
@@ -225,7 +226,7 @@ class PiecewiseConstant:
             raise SettingError(
                 f"values needs len(times) + 1 = {len(times) + 1} rows; got {len(values)}"
             )
-        if any(b <= a for a, b in zip(times, times[1:], strict=False)):
+        if any(b <= a for a, b in itertools.pairwise(times)):
             raise SettingError(f"times must be strictly increasing; got {times}")
         if len({len(v) for v in values}) != 1:
             raise SettingError("every row of values must have the same length")

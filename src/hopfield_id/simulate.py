@@ -8,6 +8,7 @@ same measurements, noise included.
 
 from __future__ import annotations
 
+import itertools
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -134,7 +135,7 @@ def simulate_plant(
     edges = [0.0, *[b for b in _breakpoints(theta, *input_fns) if 0 < b < t[-1]], t[-1]]
     states = np.empty((n_samples, ns))
     x = x0
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
+    for a, b in itertools.pairwise(edges):
         last = b == edges[-1]
         sel = (t >= a) & ((t <= b) if last else (t < b))
         sol = solve_ivp(

@@ -170,7 +170,6 @@ def run_experiment(
 ) -> SimulationResult:
     """Co-simulate the plant and the estimators."""
     model = manipulator_model(cfg)
-    before, _, _ = true_parameters(cfg)
     return cosimulate(
         model,
         estimators if estimators is not None else default_estimators(cfg),
