@@ -1,0 +1,129 @@
+r"""Extended Kalman filter on random-walk parameters, for nonlinear parameterisations.
+
+The parameters are the filter's state with random-walk dynamics and the measured
+derivatives are its measurements,
+
+.. math::
+
+    \theta_{k+1} = \theta_k + w_k,\quad w_k \sim \mathcal N(0, Q), \qquad
+    \dot x_k = f(x_k, u_k, \theta_k) + v_k,\quad v_k \sim \mathcal N(0, R),
+
+with :math:`Q` the ``process_noise`` covariance (per sample) and :math:`R` the
+``measurement_noise`` covariance. With :math:`H_k = \partial f/\partial\theta` at
+:math:`\hat\theta_k` (compiled once from the symbolic model) and
+:math:`e_k = f(x_k, u_k, \hat\theta_k) - \dot x_k`, one sample performs
+
+.. math::
+
+    S = H P H^\top + R, \quad K = P H^\top S^{-1}, \quad
+    \hat\theta \leftarrow \hat\theta - K e, \\
+    P \leftarrow (I - KH) P (I - KH)^\top + K R K^\top + Q ,
+
+the Joseph form, then symmetrised, so :math:`P` stays symmetric positive definite under
+rounding. For an affine model this is exactly the Kalman filter with random-walk
+parameters of REFERENCE §3. The filter is discrete: the hold time ``dt`` passed to
+``update``/``run`` is not used (``process_noise`` is per sample). Estimates are not
+bounded.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..errors import SettingError
+from ..highorder import _generated
+from ..highorder.base import AbstractSignalEstimator
+from ..model import GrayBoxModel
+from .base import parameter_vector
+
+__all__ = ["ExtendedKalmanFilter"]
+
+
+def _covariance(value: Any, size: int, name: str, *, strict: bool) -> np.ndarray:
+    """A symmetric PSD (``strict``: PD) matrix from a scalar, a diagonal or a matrix."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = float(arr) * np.eye(size)
+    elif arr.ndim == 1:
+        if arr.shape != (size,):
+            raise SettingError(f"{name} diagonal must have length {size}; got {arr.shape}")
+        arr = np.diag(arr)
+    if arr.shape != (size, size) or not np.all(np.isfinite(arr)):
+        raise SettingError(f"{name} must be a finite ({size}, {size}) matrix; got {arr.shape}")
+    if not np.allclose(arr, arr.T, rtol=1e-12, atol=0.0):
+        raise SettingError(f"{name} must be symmetric")
+    lam = np.linalg.eigvalsh(arr)
+    if (lam.min() <= 0) if strict else (lam.min() < 0):
+        kind = "positive definite" if strict else "positive semi-definite"
+        raise SettingError(f"{name} must be {kind}; its smallest eigenvalue is {lam.min():.3g}")
+    return 0.5 * (arr + arr.T)
+
+
+class ExtendedKalmanFilter(AbstractSignalEstimator):
+    """Extended Kalman filter on random-walk parameters (see the module docs).
+
+    Parameters
+    ----------
+    model : GrayBoxModel
+        Any model; :math:`\\partial f/\\partial\\theta` is derived symbolically.
+    process_noise : float, array_like (n,) or (n, n)
+        :math:`Q`, covariance of the parameter random walk per sample (PSD). A scalar
+        means :math:`qI`.
+    measurement_noise : float, array_like (m,) or (m, m)
+        :math:`R`, covariance of the measured derivatives (PD).
+    initial_covariance : float, array_like (n,) or (n, n)
+        :math:`P_0` (PD).
+    theta0 : array_like, optional
+        Default initial estimate (default nominal).
+    label : str, optional
+    """
+
+    def __init__(
+        self,
+        model: GrayBoxModel,
+        *,
+        process_noise: Any,
+        measurement_noise: Any,
+        initial_covariance: Any,
+        theta0: Any = None,
+        label: str | None = None,
+    ) -> None:
+        self.model = model
+        self.n = model.n_parameters
+        self.m = len(model.regressed)
+        self.process_noise = _covariance(process_noise, self.n, "process_noise", strict=False)
+        self.measurement_noise = _covariance(measurement_noise, self.m, "measurement_noise",
+                                             strict=True)
+        self.initial_covariance = _covariance(initial_covariance, self.n, "initial_covariance",
+                                              strict=True)
+        self.theta0 = parameter_vector(model.theta_nominal if theta0 is None else theta0,
+                                       self.n, "theta0")
+        self.label = label if label is not None else "ekf"
+        self._module = _generated.loop_module("ekf", _generated.model_functions(model))
+        self._expo = np.zeros((0, self.n), dtype=np.int64)
+        self._hp = np.concatenate([self.process_noise.ravel(), self.measurement_noise.ravel()])
+        self._freeze()
+
+    def init(self, theta0: Any = None, covariance: Any = None) -> np.ndarray:
+        """State ``[theta, P.ravel()]`` with :math:`P = P_0` unless ``covariance`` is given."""
+        theta = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
+        P = self.initial_covariance if covariance is None else _covariance(
+            covariance, self.n, "covariance", strict=True)
+        return np.concatenate([theta, P.ravel()])
+
+    def covariance(self, state: np.ndarray) -> np.ndarray:
+        """:math:`P` held in ``state``."""
+        return np.asarray(state, dtype=float)[self.n:].reshape(self.n, self.n).copy()
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """Every setting."""
+        return {
+            "method": "extended_kalman_filter",
+            "process_noise": self.process_noise.tolist(),
+            "measurement_noise": self.measurement_noise.tolist(),
+            "initial_covariance": self.initial_covariance.tolist(),
+            "theta0": self.theta0.tolist(),
+            "covariance_update": "Joseph form, symmetrised",
+        }
