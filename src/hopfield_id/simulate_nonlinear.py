@@ -1,0 +1,161 @@
+"""Co-simulation for estimators fed signal samples (models not affine in the parameters).
+
+As in :func:`hopfield_id.simulate.cosimulate` the plant is open loop, so the plant is
+integrated and sampled first (:func:`~hopfield_id.simulate.simulate_plant`), optional
+seeded white noise is added to the measured signals, and every estimator replays the
+same signal record with a zero-order hold.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from .errors import BoxWarning, SettingError
+from .estimators.base import EstimatorRun
+from .highorder.base import AbstractSignalEstimator
+from .highorder.estimator import HighOrderHopfield
+from .model import GrayBoxModel
+from .simulate import PlantRecord, Signal, simulate_plant
+
+__all__ = ["SignalSimulationResult", "cosimulate_signals", "predicted_derivatives"]
+
+
+def predicted_derivatives(
+    model: GrayBoxModel, signals: np.ndarray, theta: np.ndarray
+) -> np.ndarray:
+    """:math:`f(x_k, u_k, \\hat\\theta_k)` for the regressed states, shape (N, m)."""
+    sig = list(model.signals)
+    cols = [signals[:, sig.index(s)] for s in (*model.states, *model.inputs)]
+    Z = np.column_stack([*cols, theta])
+    f = model.rhs(Z)
+    return f[:, [model.states.index(s) for s in model.regressed]]
+
+
+@dataclass(frozen=True)
+class SignalSimulationResult:
+    """Outcome of :func:`cosimulate_signals`.
+
+    Attributes
+    ----------
+    plant : PlantRecord
+        Noise-free truth.
+    signals : ndarray (N, p)
+        Signals fed to the estimators (noise included), columns ``model.signals``.
+    estimates : dict of str to EstimatorRun
+    outputs : dict of str to ndarray (N, m)
+        Each estimator's predicted derivatives :math:`f(x_k, u_k, \\hat\\theta_k)`.
+    """
+
+    plant: PlantRecord
+    signals: np.ndarray
+    estimates: dict[str, EstimatorRun]
+    outputs: dict[str, np.ndarray]
+
+    @property
+    def t(self) -> np.ndarray:
+        """Sample times."""
+        return self.plant.t
+
+    @property
+    def theta_true(self) -> np.ndarray:
+        """True parameters at the samples."""
+        return self.plant.theta
+
+    def measured(self, name: str) -> np.ndarray:
+        """One measured signal by name."""
+        return self.signals[:, self.plant.model.signals.index(name)]
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """Wide table: ``t``, the signals, ``theta_true_<j>``, then per estimator
+        ``<name>_theta_<j>``, ``<name>_output`` and ``<name>_prediction_error`` (suffixed
+        ``_<i>`` when several equations are regressed)."""
+        model = self.plant.model
+        data: dict[str, np.ndarray] = {"t": self.t}
+        for i, s in enumerate(model.signals):
+            data[s] = self.signals[:, i]
+        for j in range(model.n_parameters):
+            data[f"theta_true_{j + 1}"] = self.theta_true[:, j]
+        for name, run in self.estimates.items():
+            for j in range(run.theta.shape[1]):
+                data[f"{name}_theta_{j + 1}"] = run.theta[:, j]
+            m = run.prediction_error.shape[1]
+            for i in range(m):
+                suffix = "" if m == 1 else f"_{i + 1}"
+                data[f"{name}_output{suffix}"] = self.outputs[name][:, i]
+                data[f"{name}_prediction_error{suffix}"] = run.prediction_error[:, i]
+        return pd.DataFrame(data)
+
+
+def cosimulate_signals(
+    model: GrayBoxModel,
+    estimators: Mapping[str, AbstractSignalEstimator],
+    *,
+    theta: Signal,
+    inputs: Mapping[str, Signal],
+    x0: Sequence[float],
+    t_end: float,
+    sample_period: float,
+    noise_std: Mapping[str, float] | None = None,
+    seed: int | None = None,
+    plant: PlantRecord | None = None,
+) -> SignalSimulationResult:
+    """Simulate the plant and run every signal-sample estimator on the same record.
+
+    Parameters
+    ----------
+    model : GrayBoxModel
+        Any model (parameters may enter nonlinearly).
+    estimators : mapping of str to AbstractSignalEstimator
+        Each starts from its own default initial state.
+    theta, inputs, x0, t_end, sample_period
+        See :func:`~hopfield_id.simulate.simulate_plant`.
+    noise_std : mapping of str to float, optional
+        Standard deviation of additive white Gaussian noise per measured signal.
+    seed : int, optional
+        Required with ``noise_std``.
+    plant : PlantRecord, optional
+        Reuse an already simulated plant (same settings) instead of integrating again.
+
+    Warns
+    -----
+    BoxWarning
+        When a true parameter leaves the box of a bounded estimator.
+    """
+    if plant is None:
+        plant = simulate_plant(model, theta=theta, inputs=inputs, x0=x0, t_end=t_end,
+                               sample_period=sample_period)
+    Z = plant.signals()
+    if noise_std:
+        if seed is None:
+            raise SettingError("seed is required when noise_std is given")
+        rng = np.random.default_rng(seed)
+        for name, std in noise_std.items():
+            if name not in model.signals:
+                raise SettingError(f"noise_std names {name!r}; signals are {model.signals}")
+            if not (np.isfinite(std) and std >= 0):
+                raise SettingError(f"noise_std[{name!r}] must be finite and >= 0; got {std}")
+            Z[:, model.signals.index(name)] += rng.normal(0.0, std, size=Z.shape[0])
+    for name, est in estimators.items():
+        if isinstance(est, HighOrderHopfield):
+            inside = est.box.contains(plant.theta)
+            if not np.all(inside):
+                k, j = np.argwhere(~inside)[0]
+                warnings.warn(
+                    f"true parameter {model.parameter_names[j]} = {plant.theta[k, j]:.6g} at "
+                    f"t = {plant.t[k]:.6g} leaves the box of estimator {name!r}",
+                    BoxWarning, stacklevel=2,
+                )
+    runs: dict[str, EstimatorRun] = {}
+    outputs: dict[str, np.ndarray] = {}
+    for name, est in estimators.items():
+        run = est.run(Z, sample_period)
+        runs[name] = run
+        outputs[name] = predicted_derivatives(model, Z, run.theta)
+    return SignalSimulationResult(plant=plant, signals=Z, estimates=runs, outputs=outputs)
+
+
