@@ -26,6 +26,9 @@ _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 # Relative eigenvalue threshold below which a direction counts as unexcited (sliding
 # window): ~1e4 * eps keeps the pseudo-inverse away from rounding noise.
 _RCOND = 1e-12
+# Pivot threshold of the Cholesky shortcut (squared-condition scale: 1e-8 relative pivot
+# ~ condition number 1e8 of R, where normal equations still give ~8 digits).
+_RCOND_CHOL = 1e-8
 
 
 @_jit
@@ -178,6 +181,47 @@ def _pack_index(n: int, r: int, j: int) -> int:
 
 
 @_jit
+def _cholesky_solve(R: np.ndarray, b: np.ndarray) -> bool:
+    """Solve ``R x = b`` in place of ``b`` by an unpivoted Cholesky factorisation.
+
+    Returns False (``b`` then undefined) when a pivot falls below ``_RCOND_CHOL`` times
+    the largest diagonal entry, i.e. R is singular or too ill-conditioned for this
+    shortcut; the caller then uses the eigen-decomposition.
+    """
+    n = b.shape[0]
+    dmax = 0.0
+    for j in range(n):
+        dmax = max(dmax, R[j, j])
+    if not dmax > 0.0:
+        return False
+    Lc = np.zeros((n, n))
+    for j in range(n):
+        acc = R[j, j]
+        for k in range(j):
+            acc -= Lc[j, k] * Lc[j, k]
+        if not acc > _RCOND_CHOL * dmax:
+            return False
+        d = math.sqrt(acc)
+        Lc[j, j] = d
+        for i in range(j + 1, n):
+            acc = R[i, j]
+            for k in range(j):
+                acc -= Lc[i, k] * Lc[j, k]
+            Lc[i, j] = acc / d
+    for i in range(n):
+        acc = b[i]
+        for k in range(i):
+            acc -= Lc[i, k] * b[k]
+        b[i] = acc / Lc[i, i]
+    for i in range(n - 1, -1, -1):
+        acc = b[i]
+        for k in range(i + 1, n):
+            acc -= Lc[k, i] * b[k]
+        b[i] = acc / Lc[i, i]
+    return True
+
+
+@_jit
 def window_step(hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: float) -> int:
     """Least squares over the last ``L`` samples through a ring buffer of their normal
     equations; the sums are rebuilt from the buffer every ``L`` samples so that add/remove
@@ -236,6 +280,12 @@ def window_step(hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: 
         for j in range(n):
             acc -= R[r, j] * z[j]
         res[r] = acc
+    if _cholesky_solve(R, res):
+        # Well-conditioned window (the usual case): theta += R^{-1}(r - R theta) without
+        # an eigen-decomposition.
+        for j in range(n):
+            z[j] += res[j]
+        return OK if _finite(z) else NONFINITE
     lam, Q = np.linalg.eigh(R)
     lmax = lam[n - 1]
     if not lmax > 0.0:
