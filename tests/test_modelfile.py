@@ -60,9 +60,14 @@ def test_manipulator_example() -> None:
     assert model.states == ("x", "xdot")
     assert model.inputs == ("u",)
     assert model.parameter_names == ("theta1", "theta2", "theta3")
-    np.testing.assert_allclose(model.theta_nominal, [-9.81, -2.0, 1.0])
-    np.testing.assert_allclose(model.box.lower, [-14.0, -5.0, 0.2])
-    np.testing.assert_allclose(model.box.upper, [-6.0, 1.0, 2.0])
+    # The file and the Section 5.1 experiment describe the same model.
+    from hopfield_id.experiments.manipulator import manipulator_model
+
+    reference = manipulator_model()
+    np.testing.assert_allclose(model.theta_nominal, reference.theta_nominal, rtol=1e-15)
+    np.testing.assert_allclose(model.box.lower, reference.box.lower)
+    np.testing.assert_allclose(model.box.upper, reference.box.upper)
+    assert model.equations == reference.equations
     x, xdot, u = sym("x"), sym("xdot"), sym("u")
     t1, t2, t3 = sym("theta1"), sym("theta2"), sym("theta3")
     assert model.equations["x"] == xdot

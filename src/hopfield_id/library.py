@@ -11,10 +11,18 @@ from .model import GrayBoxModel
 __all__ = ["BUILTIN_MODELS", "get_model", "resolve_model"]
 
 
-def _manipulator() -> GrayBoxModel:
-    from .experiments.manipulator import manipulator_model
+def _packaged(name: str) -> GrayBoxModel:
+    # Built-in models are model files shipped with the package, like users' own.
+    from importlib.resources import files
 
-    return manipulator_model()
+    from .modelfile import model_from_toml_text
+
+    resource = files("hopfield_id") / "models" / f"{name}.toml"
+    return model_from_toml_text(resource.read_text(), source=f"<built-in model {name}>")
+
+
+def _manipulator() -> GrayBoxModel:
+    return _packaged("manipulator")
 
 
 def _nonlip() -> GrayBoxModel:
