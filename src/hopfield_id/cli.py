@@ -12,6 +12,7 @@ from .errors import HopfieldIDError
 # Each entry is a module with ``add_parser(subparsers)`` and ``run(args) -> int``.
 COMMANDS: tuple[str, ...] = (
     "hopfield_id.commands.reproduce",
+    "hopfield_id.commands.compare",
 )
 
 
