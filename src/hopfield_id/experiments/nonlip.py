@@ -71,11 +71,11 @@ class NonlipConfig:
 class KineticConfig(NonlipConfig):
     """The three-parameter kinetic model of the study."""
 
-    theta_before: tuple[float, ...] = (2.0, 1.0, 0.5)
-    theta_after: tuple[float, ...] = (2.8, 1.8, 0.3)
+    theta_before: tuple[float, ...] = (2.0, 0.5, 0.5)
+    theta_after: tuple[float, ...] = (2.8, 0.9, 0.3)
     input_frequencies_hz: tuple[float, ...] = (0.05, 0.13, 0.31)
-    input_amplitude: float = 0.5
-    input_offset: float = 1.5
+    input_amplitude: float = 1.0
+    input_offset: float = 2.0
     x0: tuple[float, ...] = (1.0,)
     model: str = "kinetic"
 

@@ -1,0 +1,45 @@
+"""``reproduce nonlip``: files, columns, metrics schema; the study (slow)."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+
+from hopfield_id.experiments import nonlip
+
+
+def test_quick_reproduction_writes_everything(tmp_path):
+    metrics = nonlip.reproduce(tmp_path, quick=True, study=False)
+    for name in ("config.json", "timeseries.csv", "metrics.json", "report.md",
+                 "figure4_theta1.png", "figure5_theta2.png", "figure6_output.png"):
+        assert (tmp_path / name).exists(), name
+    cfg = json.loads((tmp_path / "config.json").read_text())
+    assert {"sample_period", "theta_nominal", "hopfield"} <= set(cfg)
+    assert {"beta", "lower", "upper", "taylor_order"} <= set(cfg["hopfield"])
+    df = pd.read_csv(tmp_path / "timeseries.csv")
+    expected = {"t", "x", "u", "xdot", "theta_true_1", "theta_true_2"}
+    for est in ("hopfield_order2", "hopfield_exact", "gradient"):
+        expected |= {f"{est}_theta_1", f"{est}_theta_2", f"{est}_output",
+                     f"{est}_prediction_error"}
+    assert expected <= set(df.columns)
+    doc = json.loads((tmp_path / "metrics.json").read_text())
+    assert doc["experiment"] == "nonlip"
+    m = doc["estimators"]["hopfield_order2"]
+    assert len(m["param_error_rms_before_change"]) == 2
+    assert len(m["param_error_rms_after_change"]) == 2
+    assert isinstance(m["prediction_error_rms"], float) and isinstance(m["output_rms"], float)
+    assert metrics["experiment"] == "nonlip"
+    report = (tmp_path / "report.md").read_text()
+    assert "theta2 finally converges" in report and "| holds |" in report
+
+
+@pytest.mark.slow
+def test_study_table(tmp_path):
+    metrics = nonlip.reproduce(tmp_path, quick=True, study=True)
+    rows = metrics["study"]
+    assert {r["model"] for r in rows} == {"nonlip", "kinetic"}
+    assert {r["variant"] for r in rows} >= {"r=1 fixed", "r=3 moving", "exact"}
+    assert len({r["beta"] for r in rows}) >= 4
+    assert "## Study" in (tmp_path / "report.md").read_text()
