@@ -189,6 +189,7 @@ def markdown_table(summary: dict[str, Any]) -> str:
     names = list(summary["estimators"])
     head = "| parameter | published IDIM-LS | " + " | ".join(
         f"{n} final | {n} rel. diff." for n in names) + " | target |"
+    # the offset is compared in newtons (its target is absolute), the others relatively
     sep = "|" + "---|" * (2 + 2 * len(names) + 1)
     lines = [head, sep]
     for p in EMPS_PARAMETERS:
@@ -197,7 +198,9 @@ def markdown_table(summary: dict[str, Any]) -> str:
         for n in names:
             e = summary["estimators"][n]
             mark = "" if e["meets_target"][p] else " ✗"
-            cells += [f"{e['final'][p]:.4f}", f"{100 * e['relative_difference'][p]:+.2f} %{mark}"]
+            diff = (f"{100 * e['relative_difference'][p]:+.2f} %" if kind == "relative"
+                    else f"{e['final'][p] - EMPS_PUBLISHED[p]:+.3f} N")
+            cells += [f"{e['final'][p]:.4f}", diff + mark]
         cells.append(f"{100 * tol:.0f} %" if kind == "relative" else f"{tol} N")
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
