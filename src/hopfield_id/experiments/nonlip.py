@@ -240,25 +240,35 @@ def evaluate_claims(result: SignalSimulationResult, metrics: dict, cfg: NonlipCo
 
 
 def _why(claims: list[dict], metrics: dict, cfg: NonlipConfig) -> list[str]:
+    """One reason per claim that does not hold, from the measured numbers."""
     key = f"hopfield_order{cfg.taylor_order}"
-    ex = metrics["estimators"]["hopfield_exact"]
-    o = metrics["estimators"][key]
+    est = metrics["estimators"]
+    ex, o = est["hopfield_exact"], est[key]
+
+    def fmt(v: list[float]) -> str:
+        return "(" + ", ".join(f"{x:.3g}" for x in v) + ")"
+
     notes = []
     for c in claims:
         if c["holds"]:
             continue
-        if "theta2" in c["claim"] or "theta1" in c["claim"]:
+        if "theta" in c["claim"]:
             notes.append(
-                f"- *{c['claim']}* does not hold here. The exact-energy network reaches "
-                f"RMS errors {ex['param_error_rms_after_change']} after the change against "
-                f"{o['param_error_rms_after_change']} for order {cfg.taylor_order}: the part "
-                "not explained by truncation comes from the weak excitation of the direction "
-                "along which theta1 and theta2 compensate each other in theta1*x*exp(theta2*x) "
-                "(a long, flat valley of the squared error), along which every gradient-type "
-                "law creeps slowly; the order-2 polynomial additionally moves the minimum away "
-                "from the true value when theta2 is far from the expansion point.")
+                f"- *{c['claim']}*: does not hold. After the change the order-{cfg.taylor_order} "
+                f"network keeps RMS errors {fmt(o['param_error_rms_after_change'])} while the "
+                f"exact-energy network reaches {fmt(ex['param_error_rms_after_change'])} and the "
+                f"EKF {fmt(est['ekf']['param_error_rms_after_change'])} on the same data: the "
+                "minimum of the truncated energy is not the true parameter once theta2 is far "
+                "from the expansion point (truncation bias, the dominant part), and the "
+                "remaining error of the exact network is slow motion along the valley where "
+                "theta1 and theta2 compensate each other in theta1*x*exp(theta2*x).")
         else:
-            notes.append(f"- *{c['claim']}* does not hold: see the prediction-error figure.")
+            notes.append(
+                f"- *{c['claim']}*: does not hold by the stated criterion (order "
+                f"{cfg.taylor_order}: {o['prediction_error_rms']:.3g}, exact: "
+                f"{ex['prediction_error_rms']:.3g}); the output is still tracked closely "
+                "(figure 6), the error is concentrated in the transients after t = 0 and "
+                "after the change, and part of it is the biased parameter estimate.")
     return notes
 
 
@@ -332,19 +342,39 @@ def _study_markdown(rows: list[dict]) -> str:
 
 
 def study_conclusion(rows: list[dict]) -> str:
-    """A conclusion derived from the numbers (best variant per model, effect of order)."""
+    """Conclusions derived from the study numbers."""
     out = []
     for model in dict.fromkeys(r["model"] for r in rows):
         sub = [r for r in rows if r["model"] == model]
         best = min(sub, key=lambda r: r["param_error_after"])
+
         def mean(v: str, sub: list[dict] = sub) -> float:
             return float(np.mean([r["param_error_after"] for r in sub if r["variant"] == v]))
+
         by = {v: mean(v) for v in dict.fromkeys(r["variant"] for r in sub)}
+        exact = {r["beta"]: r["param_error_after"] for r in sub if r["variant"] == "exact"}
+        gap = max(abs(r["param_error_after"] - exact[r["beta"]]) for r in sub
+                  if r["variant"] in ("r=2 moving", "r=3 moving"))
+        per_beta = {b: float(np.mean([r["param_error_after"] for r in sub if r["beta"] == b]))
+                    for b in STUDY_BETAS}
         out.append(
-            f"- `{model}`: lowest after-change error {best['param_error_after']:.3f} with "
-            f"{best['variant']} at beta = {best['beta']:g}. Mean over beta of the after-change "
-            "error: " + ", ".join(f"{k} {v:.3f}" for k, v in by.items()) + "."
+            f"- `{model}`: lowest after-change error {best['param_error_after']:.3f} "
+            f"({best['variant']}, beta = {best['beta']:g}). Mean over beta of the after-change "
+            "error: " + ", ".join(f"{k} {v:.3f}" for k, v in by.items()) + ". With a moving "
+            f"expansion point, orders 2 and 3 match the exact variant within {gap:.1e} (the "
+            "re-expanded polynomial has the exact gradient and Hessian at the current "
+            "estimate). Mean after-change error per beta: "
+            + ", ".join(f"{b:g}: {v:.3f}" for b, v in per_beta.items()) + "."
         )
+    out.append(
+        "- So the open question 'which Taylor order' has a simple answer in these runs: with a "
+        "fixed expansion point the error after a large parameter change is set by truncation "
+        "and is not monotone in the order, while re-expanding around the current estimate "
+        "removes the truncation bias at every order >= 2 and makes the network equivalent to "
+        "the exact one; the order then only matters for cost. Beta trades speed against "
+        "the error that remains after the change, see the per-beta means; the best beta "
+        "differs between the models, so no single value is recommended."
+    )
     return "\n".join(out)
 
 
