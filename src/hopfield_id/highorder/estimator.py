@@ -56,9 +56,9 @@ class HighOrderHopfield(AbstractSignalEstimator):
     model : GrayBoxModel
         Any model; parameters may enter nonlinearly.
     beta : float
-        Slope :math:`\beta > 0` of :math:`\tanh(\mu/\beta)`. Near the centre the network
-        behaves like a gradient law of gain :math:`d^2\kappa/\beta`... per unit
-        :math:`\|e\|^2`; smaller :math:`\beta` is faster.
+        Slope :math:`\beta > 0` of :math:`\tanh(\mu/\beta)`. Near the centre of the box
+        the network behaves like the gradient law :math:`\dot\theta = -k\nabla\|e\|^2`
+        with :math:`k_j = \kappa d_j^2/\beta`; smaller :math:`\beta` is faster.
     variant : {"taylor", "exact"}
         Truncated Taylor energy (the paper) or the exact squared error.
     order : int, optional
