@@ -1,0 +1,140 @@
+"""``hopfield-id estimate`` (issue 6 §3)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from hopfield_id.commands import estimate
+from hopfield_id.errors import DataError, SettingError
+
+ROOT = Path(__file__).resolve().parents[1]
+TRUE = {"theta1": -9.0, "theta2": -0.5, "theta3": 1.3}
+TS = 1e-3
+
+
+def write_csv(path: Path, N: int = 8000, *, drop: tuple[str, ...] = (), rename: dict | None = None,
+              nan_at: int | None = None) -> Path:
+    t = np.arange(N) * TS
+    x = np.sin(3 * t) + 0.5 * np.sin(7.3 * t + 1)
+    xd = 3 * np.cos(3 * t) + 3.65 * np.cos(7.3 * t + 1)
+    xdd = -9 * np.sin(3 * t) - 26.645 * np.sin(7.3 * t + 1)
+    u = (xdd - TRUE["theta1"] * np.sin(x) - TRUE["theta2"] * xd) / TRUE["theta3"]
+    frame = pd.DataFrame({"t": t, "x": x, "xdot": xd, "u": u, "xddot": xdd})
+    if nan_at is not None:
+        frame.loc[nan_at, "u"] = np.nan
+    frame = frame.drop(columns=list(drop)).rename(columns=rename or {})
+    frame.to_csv(path, index=False)
+    return path
+
+
+def call(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers(dest="command")
+    estimate.add_parser(sub)
+    return estimate.run(parser.parse_args(["estimate", *argv]))
+
+
+@pytest.mark.parametrize("method,opts,tol", [
+    ("hopfield", ["--beta", "2"], 0.05),
+    ("rls", ["--forgetting-factor", "1.0"], 0.05),
+    # a plain gradient law converges slowly on this 8 s record (the regressor rotates slowly)
+    ("gradient", ["--gain", "1"], 0.15),
+    ("kf", [], 0.05),
+])
+def test_methods_write_outputs_and_converge(method: str, opts: list[str], tol: float,
+                                            tmp_path: Path) -> None:
+    data = write_csv(tmp_path / "rec.csv")
+    out = tmp_path / "out"
+    assert call(["manipulator", str(data), "--method", method, *opts, "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["method"] == method and summary["samples"] == 8000
+    assert summary["prediction_error_rms"] >= 0
+    for name in ("estimates.png", "prediction.png", "residuals.png"):
+        assert (out / name).stat().st_size > 0
+    table = pd.read_csv(out / "estimates.csv")
+    assert list(table.columns[:4]) == ["t", "theta1", "theta2", "theta3"]
+    assert len(table) == 8000
+    final = summary["final"]
+    for p, v in TRUE.items():
+        assert final[p] == pytest.approx(v, rel=tol, abs=tol), (method, final)
+
+
+def test_model_file_map_and_derivative_free(tmp_path: Path) -> None:
+    data = write_csv(tmp_path / "rec.csv", drop=("xddot",), rename={"u": "torque"})
+    out = tmp_path / "out"
+    assert call([str(ROOT / "examples" / "manipulator.toml"), str(data), "--method", "rls",
+                 "--map", "u=torque", "--derivatives", "svf", "--cutoff", "60",
+                 "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["signals"]["derivatives"] == "svf"
+    for p, v in TRUE.items():
+        assert summary["final"][p] == pytest.approx(v, rel=0.02, abs=0.02)
+    # Butterworth and Savitzky-Golay derivatives on the same file
+    for how in ("butterworth", "savgol"):
+        assert call(["manipulator", str(data), "--method", "rls", "--map", "u=torque",
+                     "--derivatives", how, "--out", str(tmp_path / how)]) == 0
+        s = json.loads((tmp_path / how / "summary.json").read_text())
+        for p, v in TRUE.items():
+            assert s["final"][p] == pytest.approx(v, rel=0.02, abs=0.02), (how, s["final"])
+
+
+def test_bad_input(tmp_path: Path) -> None:
+    data = write_csv(tmp_path / "rec.csv", rename={"u": "torque"})
+    with pytest.raises(DataError, match="'u'.*torque|torque.*'u'"):
+        call(["manipulator", str(data), "--out", str(tmp_path / "o")])
+    with pytest.raises(SettingError, match="SIGNAL=COLUMN"):
+        call(["manipulator", str(data), "--map", "u", "--out", str(tmp_path / "o")])
+    nan = write_csv(tmp_path / "nan.csv", N=3000, nan_at=1500)
+    with pytest.raises(DataError, match="'u'"):
+        call(["manipulator", str(nan), "--out", str(tmp_path / "o")])
+    assert call(["manipulator", str(nan), "--nan-policy", "hold", "--method", "rls",
+                 "--out", str(tmp_path / "held")]) == 0
+    assert json.loads((tmp_path / "held" / "summary.json").read_text())["samples"] == 3000
+
+
+def test_cli_exit_code_and_message(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Through the real entry point when the command is registered in cli.COMMANDS."""
+    from hopfield_id import cli
+
+    if "hopfield_id.commands.estimate" not in cli.COMMANDS:
+        pytest.skip("estimate is not registered in cli.COMMANDS yet")
+    data = write_csv(tmp_path / "rec.csv", N=500, drop=("u",))
+    assert cli.main(["estimate", "manipulator", str(data), "--out", str(tmp_path / "o")]) == 2
+    assert "'u'" in capsys.readouterr().err
+
+
+def test_progress_bar_only_on_a_terminal(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    data = write_csv(tmp_path / "rec.csv", N=5000)
+    argv = ["manipulator", str(data), "--method", "rls", "--out", str(tmp_path / "o")]
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
+    assert call(argv) == 0
+    assert "estimating" not in capsys.readouterr().err
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    assert call(argv) == 0
+    assert "estimating" in capsys.readouterr().err
+    assert call([*argv, "--no-progress"]) == 0
+    assert "estimating" not in capsys.readouterr().err
+
+
+def test_chunked_replay_equals_one_run(tmp_path: Path) -> None:
+    from hopfield_id.estimators import Hopfield
+    from hopfield_id.library import get_model
+
+    model = get_model("manipulator")
+    est = Hopfield(beta=2.0, lower=model.box.lower, upper=model.box.upper,
+                   theta0=model.theta_nominal)
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(4500, 1, 3))
+    y = A @ np.array([-9.0, -0.5, 1.3])
+    theta, errors, state = estimate.replay(est, A, y, TS, progress=False)
+    whole = est.run(A, y, TS)
+    assert np.array_equal(theta, whole.theta) and np.array_equal(state, whole.final_state)
