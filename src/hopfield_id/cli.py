@@ -13,6 +13,7 @@ from .errors import HopfieldIDError
 COMMANDS: tuple[str, ...] = (
     "hopfield_id.commands.reproduce",
     "hopfield_id.commands.compare",
+    "hopfield_id.commands.weights",
 )
 
 
