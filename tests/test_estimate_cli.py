@@ -86,7 +86,7 @@ def test_model_file_map_and_derivative_free(tmp_path: Path) -> None:
 
 def test_bad_input(tmp_path: Path) -> None:
     data = write_csv(tmp_path / "rec.csv", rename={"u": "torque"})
-    with pytest.raises(DataError, match="'u'.*torque|torque.*'u'"):
+    with pytest.raises(DataError, match=r"'u'.*torque|torque.*'u'"):
         call(["manipulator", str(data), "--out", str(tmp_path / "o")])
     with pytest.raises(SettingError, match="SIGNAL=COLUMN"):
         call(["manipulator", str(data), "--map", "u", "--out", str(tmp_path / "o")])
@@ -135,6 +135,6 @@ def test_chunked_replay_equals_one_run(tmp_path: Path) -> None:
     rng = np.random.default_rng(3)
     A = rng.normal(size=(4500, 1, 3))
     y = A @ np.array([-9.0, -0.5, 1.3])
-    theta, errors, state = estimate.replay(est, A, y, TS, progress=False)
+    theta, _errors, state = estimate.replay(est, A, y, TS, progress=False)
     whole = est.run(A, y, TS)
     assert np.array_equal(theta, whole.theta) and np.array_equal(state, whole.final_state)

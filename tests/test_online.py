@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 import subprocess
 import sys
@@ -28,7 +29,8 @@ def stream(N: int = 1500) -> tuple[np.ndarray, list[dict[str, float]]]:
     xd = 3 * np.cos(3 * t) + 3.65 * np.cos(7.3 * t + 1)
     xdd = -9 * np.sin(3 * t) - 26.645 * np.sin(7.3 * t + 1)
     u = (xdd - TRUE[0] * np.sin(x) - TRUE[1] * xd) / TRUE[2]
-    rows = [{"x": a, "xdot": b, "u": c, "xddot": d} for a, b, c, d in zip(x, xd, u, xdd)]
+    rows = [{"x": a, "xdot": b, "u": c, "xddot": d}
+            for a, b, c, d in zip(x, xd, u, xdd, strict=True)]
     return t, rows
 
 
@@ -51,7 +53,7 @@ SETUPS = {
 def uninterrupted(est, svf) -> np.ndarray:
     online = OnlineEstimator(get_model("manipulator"), est, signal_filter=svf)
     t, rows = stream()
-    return np.array([online.update(tk, r) for tk, r in zip(t, rows)])
+    return np.array([online.update(tk, r) for tk, r in zip(t, rows, strict=False)])
 
 
 @pytest.mark.parametrize("setup", sorted(SETUPS))
@@ -64,7 +66,7 @@ def test_resume_at_random_cuts_is_bit_identical(setup: str, tmp_path: Path) -> N
     cuts = sorted(set(rng.integers(0, len(t), 6).tolist()) | {0, 1})
     online = OnlineEstimator(model, est, signal_filter=svf)
     got = []
-    for k, (tk, r) in enumerate(zip(t, rows)):
+    for k, (tk, r) in enumerate(zip(t, rows, strict=False)):
         if k in cuts:
             online.save(tmp_path / "ck.npz")
             online = OnlineEstimator.load(tmp_path / "ck.npz", model, est, signal_filter=svf)
@@ -79,7 +81,7 @@ def test_estimates_converge_with_and_without_filter() -> None:
         est, svf = SETUPS[setup]()
         t, rows = stream(6000)
         online = OnlineEstimator(get_model("manipulator"), est, signal_filter=svf)
-        for tk, r in zip(t, rows):
+        for tk, r in zip(t, rows, strict=False):
             theta = online.update(tk, r)
         assert np.allclose(theta, TRUE, rtol=0.03, atol=0.03), (setup, theta)
 
@@ -119,7 +121,7 @@ def test_resume_across_process_restart(tmp_path: Path) -> None:
         [str(Path(__file__).parents[1] / "src"), os.environ.get("PYTHONPATH", "")])}
     pieces = []
     bounds = [0, 417, 1500]
-    for i, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+    for i, (a, b) in enumerate(itertools.pairwise(bounds)):
         out = tmp_path / f"part{i}.npy"
         subprocess.run([sys.executable, str(tmp_path / "run.py"), str(a), str(b),
                         str(tmp_path / "ck.npz"), str(out)], check=True, env=env)
@@ -151,9 +153,9 @@ def test_bad_input_names_the_problem() -> None:
     t, rows = stream(3)
     online.update(t[0], rows[0])
     before = online.theta
-    with pytest.raises(DataError, match="missing channel.*'xddot'"):
+    with pytest.raises(DataError, match=r"missing channel.*'xddot'"):
         online.update(t[1], {"x": 0.0, "xdot": 0.0, "u": 0.0})
-    with pytest.raises(DataError, match="'u'.*not finite"):
+    with pytest.raises(DataError, match=r"'u'.*not finite"):
         online.update(t[1], {**rows[1], "u": float("nan")})
     with pytest.raises(DataError, match="strictly increasing"):
         online.update(t[0], rows[1])

@@ -332,7 +332,9 @@ class OnlineEstimator:
                 t_last = float(data["t_last"])
                 count = int(data["count"])
         except (OSError, KeyError, ValueError) as exc:
-            raise DataError(f"{os.fspath(path)}: not an online-estimator checkpoint ({exc})") from None
+            raise DataError(
+                f"{os.fspath(path)}: not an online-estimator checkpoint ({exc})"
+            ) from None
         if fmt != _FORMAT:
             raise DataError(f"{os.fspath(path)}: unknown checkpoint format {fmt!r}")
         if fingerprint != online.fingerprint():

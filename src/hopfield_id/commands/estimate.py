@@ -148,7 +148,9 @@ def _columns(path: Path, time: str) -> list[str]:
     elif suffix == ".mat":
         raw, _ = recordings._read_mat(path, None)
     else:
-        raise DataError(f"{path}: unsupported file type {path.suffix!r}; use .csv, .parquet or .mat")
+        raise DataError(
+            f"{path}: unsupported file type {path.suffix!r}; use .csv, .parquet or .mat"
+        )
     return [c for c in raw if c != time]
 
 

@@ -29,7 +29,13 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..emps import EMPS_PARAMETERS, EMPS_PUBLISHED, emps_regression, emps_validation_error, load_emps
+from ..emps import (
+    EMPS_PARAMETERS,
+    EMPS_PUBLISHED,
+    emps_regression,
+    emps_validation_error,
+    load_emps,
+)
 from ..estimators import Hopfield, RecursiveLeastSquares
 
 __all__ = ["BOX_LOWER", "BOX_UPPER", "EDGES", "estimators", "markdown_table", "plot_estimates",
@@ -106,7 +112,8 @@ def run_emps(*, diagnostics: bool = True) -> dict[str, Any]:
             "hyperparameters": ests[name].hyperparameters(),
         }
         summary["validation"][name] = {
-            "force_relative_error": emps_validation_error(pulses, [final[p] for p in EMPS_PARAMETERS])
+            "force_relative_error": emps_validation_error(
+                pulses, [final[p] for p in EMPS_PARAMETERS])
         }
     summary["validation"]["published_idim_ls"] = {
         "force_relative_error": emps_validation_error(pulses, reference)}
@@ -124,7 +131,7 @@ def _diagnostics(A: np.ndarray, y: np.ndarray, ts: float, duration: float) -> di
     """Evidence for what limits a constant-gain estimator on this record."""
     out: dict[str, Any] = {"excitation": excitation(A)}
     # 1. Least squares on consecutive 5 s windows: how much the "local truth" moves.
-    win = int(round(5.0 / ts))
+    win = round(5.0 / ts)
     windows = []
     for start in range(0, A.shape[0] - win + 1, win):
         th, *_ = np.linalg.lstsq(A[start:start + win], y[start:start + win], rcond=None)
@@ -148,7 +155,7 @@ def _diagnostics(A: np.ndarray, y: np.ndarray, ts: float, duration: float) -> di
         for start_name, th0 in starts:
             h = Hopfield(beta=beta, lower=BOX_LOWER, upper=BOX_UPPER, theta0=th0)
             run = h.run(A, y, ts)
-            last = run.theta[-int(round(5.0 / ts)):]
+            last = run.theta[-round(5.0 / ts):]
             final = _as_dict(h.theta(run.final_state))
             sweep.append({
                 "beta": beta, "start": start_name,
