@@ -169,3 +169,23 @@ def test_bad_input_names_the_problem() -> None:
     filtered.update(0.0, {"x": 0.0, "xdot": 0.0, "u": 0.0})
     with pytest.raises(DataError, match="sample period"):
         filtered.update(0.01, {"x": 0.0, "xdot": 0.0, "u": 0.0})
+
+
+def test_filter_warmup_holds_the_initial_estimate() -> None:
+    est, svf = SETUPS["hopfield-svf"]()
+    online = OnlineEstimator(get_model("manipulator"), est, signal_filter=svf)
+    assert online.warmup == 200  # ceil(5 * 2 / (50 rad/s * 1 ms))
+    t, rows = stream(205)
+    theta0 = est.theta(est.init())
+    thetas = [online.update(tk, r) for tk, r in zip(t, rows, strict=True)]
+    assert all(np.array_equal(th, theta0) for th in thetas[:201])
+    assert not np.array_equal(thetas[-1], theta0)
+
+
+def test_control_loop_example_in_the_docstring() -> None:
+    import doctest
+
+    import hopfield_id.online
+
+    result = doctest.testmod(hopfield_id.online, verbose=False)
+    assert result.attempted > 0 and result.failed == 0

@@ -13,7 +13,8 @@ An :class:`OnlineEstimator` couples a gray-box model, a regression estimator and
 
 Timing convention: the first sample only starts the clock (and the filter) and returns the
 initial estimate; sample :math:`k \\ge 1` is held over :math:`(t_{k-1}, t_k]` and advances
-the estimator by :math:`\\Delta t = t_k - t_{k-1}`.
+the estimator by :math:`\\Delta t = t_k - t_{k-1}` (with a filter, only after ``warmup``
+samples).
 
 Derivative-free path: with ``signal_filter`` (a
 :class:`~hopfield_id.derivatives.StateVariableFilter` of order >= 2), the derivatives of the
@@ -66,11 +67,49 @@ class OnlineEstimator:
         derivatives, must be measured.
     theta0 : array_like, optional
         Initial estimate (default: the estimator's own default).
+    warmup : int, optional
+        With a filter: number of first samples that only feed the filter, not the
+        estimator, because the filter starts at rest (filtered derivatives zero) and its output
+        is not a valid regression until the start-up transient has decayed. Default
+        ``ceil(5 * order / (cutoff * sample_period))`` (five time constants per pole);
+        0 without a filter.
 
     Attributes
     ----------
     required : tuple of str
         Measurement names :meth:`update` needs.
+
+    Examples
+    --------
+    Inside a control loop: a pendulum :math:`\\ddot x = \\theta_1\\sin x + \\theta_2\\dot x +
+    \\theta_3 u` under a PD controller, estimated from :math:`x, \\dot x, u` only (no
+    acceleration, thanks to the state-variable filter), checkpointed and resumed halfway:
+
+    >>> import numpy as np, tempfile, os
+    >>> from hopfield_id.library import get_model
+    >>> from hopfield_id.estimators import Hopfield
+    >>> model = get_model("manipulator")
+    >>> make = lambda: OnlineEstimator(
+    ...     model,
+    ...     Hopfield(beta=2.0, lower=model.box.lower, upper=model.box.upper,
+    ...              theta0=model.theta_nominal),
+    ...     signal_filter=StateVariableFilter(order=2, cutoff=50.0, sample_period=1e-3))
+    >>> online, true = make(), np.array([-9.0, -0.5, 1.3])
+    >>> x, v, ts = 0.0, 0.0, 1e-3
+    >>> path = os.path.join(tempfile.mkdtemp(), "estimator.npz")
+    >>> for k in range(20000):
+    ...     t = k * ts
+    ...     ref = np.sin(2 * t) + 0.5 * np.sin(5.1 * t)
+    ...     u = 40 * (ref - x) - 8 * v                        # the controller
+    ...     theta = online.update(t, {"x": x, "xdot": v, "u": u})
+    ...     if k == 10000:                                     # e.g. before a restart
+    ...         online.save(path)
+    ...         online = OnlineEstimator.load(path, model, online.estimator,
+    ...                                       signal_filter=online.signal_filter)
+    ...     a = true @ [np.sin(x), v, u]                       # the plant (Euler)
+    ...     x, v = x + ts * v, v + ts * a
+    >>> bool(np.allclose(theta, true, rtol=0.05, atol=0.05))
+    True
     """
 
     def __init__(
@@ -80,6 +119,7 @@ class OnlineEstimator:
         *,
         signal_filter: StateVariableFilter | None = None,
         theta0: Any = None,
+        warmup: int | None = None,
     ) -> None:
         if not isinstance(estimator, AbstractEstimator):
             raise SettingError(f"estimator must be an AbstractEstimator, got {estimator!r}")
@@ -122,6 +162,12 @@ class OnlineEstimator:
             self._state_cols = [signals.index(s) for s in model.regressed]
         self._index = {name: i for i, name in enumerate(signals)}
         self._theta0 = None if theta0 is None else np.asarray(theta0, dtype=float).copy()
+        if warmup is None:
+            warmup = 0 if signal_filter is None else math.ceil(
+                5 * signal_filter.order / (signal_filter.cutoff * signal_filter.sample_period))
+        if isinstance(warmup, bool) or int(warmup) != warmup or warmup < 0:
+            raise SettingError(f"warmup must be an integer >= 0, got {warmup!r}")
+        self.warmup = int(warmup)
         self.reset()
 
     # -- state --------------------------------------------------------------------------------
@@ -231,7 +277,7 @@ class OnlineEstimator:
         else:
             out = self.regression.samples(row[None, :])
             A, y = out.A[0], out.y[0]
-        if self._count:
+        if self._count > self.warmup:
             self._state = self.estimator.update(self._state, A, y, dt)
         if self.signal_filter is not None:
             self._filter_state = self._pending_filter
@@ -278,6 +324,7 @@ class OnlineEstimator:
                 self.signal_filter.sample_period.hex(),
             ],
             "theta0": None if self._theta0 is None else [float(v).hex() for v in self._theta0],
+            "warmup": self.warmup,
         }
         text = json.dumps(spec, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()
@@ -309,6 +356,7 @@ class OnlineEstimator:
         *,
         signal_filter: StateVariableFilter | None = None,
         theta0: Any = None,
+        warmup: int | None = None,
     ) -> OnlineEstimator:
         """Rebuild an online estimator from :meth:`save` output.
 
@@ -321,7 +369,7 @@ class OnlineEstimator:
             The file is not a checkpoint of this format, or was written for a different
             model, estimator or filter.
         """
-        online = cls(model, estimator, signal_filter=signal_filter, theta0=theta0)
+        online = cls(model, estimator, signal_filter=signal_filter, theta0=theta0, warmup=warmup)
         try:
             with np.load(os.fspath(path), allow_pickle=False) as data:
                 fmt = str(data["format"])
