@@ -22,8 +22,17 @@ from .errors import BoxWarning, DataError, SettingError
 from .estimators.base import AbstractEstimator, EstimatorRun
 from .estimators.hopfield import Hopfield
 from .model import GrayBoxModel
+from .parameters import ParameterBox
 
-__all__ = ["PlantRecord", "SimulationResult", "cosimulate", "noise_std_for_snr", "simulate_plant"]
+__all__ = [
+    "PlantRecord",
+    "SimulationResult",
+    "cosimulate",
+    "measured_signals",
+    "noise_std_for_snr",
+    "simulate_plant",
+    "warn_if_outside_boxes",
+]
 
 Signal = Callable[[Any], Any]
 
@@ -161,6 +170,41 @@ def noise_std_for_snr(signal: np.ndarray, snr_db: float) -> float:
     return float(np.sqrt(power / 10 ** (snr_db / 10)))
 
 
+def measured_signals(
+    plant: PlantRecord, noise_std: Mapping[str, float] | None, seed: int | None
+) -> np.ndarray:
+    """The plant's signals with seeded additive white Gaussian noise per named signal."""
+    model = plant.model
+    Z = plant.signals()
+    if noise_std:
+        if seed is None:
+            raise SettingError("seed is required when noise_std is given")
+        rng = np.random.default_rng(seed)
+        for name, std in noise_std.items():
+            if name not in model.signals:
+                raise SettingError(f"noise_std names {name!r}; signals are {model.signals}")
+            if not (np.isfinite(std) and std >= 0):
+                raise SettingError(f"noise_std[{name!r}] must be finite and >= 0; got {std}")
+            Z[:, model.signals.index(name)] += rng.normal(0.0, std, size=Z.shape[0])
+    return Z
+
+
+def warn_if_outside_boxes(plant: PlantRecord, boxes: Mapping[str, ParameterBox]) -> None:
+    """Warn (:class:`BoxWarning`) when a true parameter leaves an estimator's box."""
+    model = plant.model
+    for name, box in boxes.items():
+        inside = box.contains(plant.theta)
+        if not np.all(inside):
+            k, j = np.argwhere(~inside)[0]
+            warnings.warn(
+                f"true parameter {model.parameter_names[j]} = {plant.theta[k, j]:.6g} at "
+                f"t = {plant.t[k]:.6g} leaves the box of estimator {name!r} "
+                f"({box.lower[j]:.6g}, {box.upper[j]:.6g}); its estimate cannot follow",
+                BoxWarning,
+                stacklevel=3,
+            )
+
+
 @dataclass(frozen=True)
 class SimulationResult:
     """Outcome of :func:`cosimulate`.
@@ -250,30 +294,10 @@ def cosimulate(
     plant = simulate_plant(
         model, theta=theta, inputs=inputs, x0=x0, t_end=t_end, sample_period=sample_period
     )
-    Z = plant.signals()
-    if noise_std:
-        if seed is None:
-            raise SettingError("seed is required when noise_std is given")
-        rng = np.random.default_rng(seed)
-        for name, std in noise_std.items():
-            if name not in model.signals:
-                raise SettingError(f"noise_std names {name!r}; signals are {model.signals}")
-            if not (np.isfinite(std) and std >= 0):
-                raise SettingError(f"noise_std[{name!r}] must be finite and >= 0; got {std}")
-            Z[:, model.signals.index(name)] += rng.normal(0.0, std, size=Z.shape[0])
-    for name, est in estimators.items():
-        if isinstance(est, Hopfield):
-            inside = est.box.contains(plant.theta)
-            if not np.all(inside):
-                k, j = np.argwhere(~inside)[0]
-                warnings.warn(
-                    f"true parameter {model.parameter_names[j]} = {plant.theta[k, j]:.6g} at "
-                    f"t = {plant.t[k]:.6g} leaves the box of estimator {name!r} "
-                    f"({est.box.lower[j]:.6g}, {est.box.upper[j]:.6g}); its estimate "
-                    "cannot follow",
-                    BoxWarning,
-                    stacklevel=2,
-                )
+    Z = measured_signals(plant, noise_std, seed)
+    warn_if_outside_boxes(
+        plant, {n: e.box for n, e in estimators.items() if isinstance(e, Hopfield)}
+    )
     samples = regression.samples(Z)
     runs = {
         name: est.run(samples.A, samples.y, sample_period) for name, est in estimators.items()

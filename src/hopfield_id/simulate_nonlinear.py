@@ -8,19 +8,23 @@ same signal record with a zero-order hold.
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
-from .errors import BoxWarning, SettingError
 from .estimators.base import EstimatorRun
 from .highorder.base import AbstractSignalEstimator
 from .highorder.estimator import HighOrderHopfield
 from .model import GrayBoxModel
-from .simulate import PlantRecord, Signal, simulate_plant
+from .simulate import (
+    PlantRecord,
+    Signal,
+    measured_signals,
+    simulate_plant,
+    warn_if_outside_boxes,
+)
 
 __all__ = ["SignalSimulationResult", "cosimulate_signals", "predicted_derivatives"]
 
@@ -129,27 +133,10 @@ def cosimulate_signals(
     if plant is None:
         plant = simulate_plant(model, theta=theta, inputs=inputs, x0=x0, t_end=t_end,
                                sample_period=sample_period)
-    Z = plant.signals()
-    if noise_std:
-        if seed is None:
-            raise SettingError("seed is required when noise_std is given")
-        rng = np.random.default_rng(seed)
-        for name, std in noise_std.items():
-            if name not in model.signals:
-                raise SettingError(f"noise_std names {name!r}; signals are {model.signals}")
-            if not (np.isfinite(std) and std >= 0):
-                raise SettingError(f"noise_std[{name!r}] must be finite and >= 0; got {std}")
-            Z[:, model.signals.index(name)] += rng.normal(0.0, std, size=Z.shape[0])
-    for name, est in estimators.items():
-        if isinstance(est, HighOrderHopfield):
-            inside = est.box.contains(plant.theta)
-            if not np.all(inside):
-                k, j = np.argwhere(~inside)[0]
-                warnings.warn(
-                    f"true parameter {model.parameter_names[j]} = {plant.theta[k, j]:.6g} at "
-                    f"t = {plant.t[k]:.6g} leaves the box of estimator {name!r}",
-                    BoxWarning, stacklevel=2,
-                )
+    Z = measured_signals(plant, noise_std, seed)
+    warn_if_outside_boxes(
+        plant, {n: e.box for n, e in estimators.items() if isinstance(e, HighOrderHopfield)}
+    )
     runs: dict[str, EstimatorRun] = {}
     outputs: dict[str, np.ndarray] = {}
     for name, est in estimators.items():
