@@ -98,15 +98,44 @@ def test_bad_input(tmp_path: Path) -> None:
     assert json.loads((tmp_path / "held" / "summary.json").read_text())["samples"] == 3000
 
 
-def test_cli_exit_code_and_message(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """Through the real entry point when the command is registered in cli.COMMANDS."""
+def test_cli_exit_code_and_message(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """Through the real entry point (registered here if cli.COMMANDS does not list it yet)."""
     from hopfield_id import cli
 
-    if "hopfield_id.commands.estimate" not in cli.COMMANDS:
-        pytest.skip("estimate is not registered in cli.COMMANDS yet")
+    for name in ("hopfield_id.commands.estimate", "hopfield_id.commands.example"):
+        if name not in cli.COMMANDS:
+            monkeypatch.setattr(cli, "COMMANDS", (*cli.COMMANDS, name))
     data = write_csv(tmp_path / "rec.csv", N=500, drop=("u",))
     assert cli.main(["estimate", "manipulator", str(data), "--out", str(tmp_path / "o")]) == 2
     assert "'u'" in capsys.readouterr().err
+    good = write_csv(tmp_path / "good.csv", N=500)
+    assert cli.main(["estimate", "manipulator", str(good), "--method", "rls",
+                     "--out", str(tmp_path / "ok")]) == 0
+    with pytest.raises(SystemExit):
+        cli.main(["example", "--help"])
+
+
+def test_mat_and_parquet_files(tmp_path: Path) -> None:
+    import scipy.io
+
+    csv = write_csv(tmp_path / "rec.csv", N=4000)
+    frame = pd.read_csv(csv)
+    scipy.io.savemat(tmp_path / "rec.mat", {c: frame[c].to_numpy()[:, None] for c in frame})
+    paths = [tmp_path / "rec.mat"]
+    try:
+        import pyarrow  # noqa: F401
+
+        frame.to_parquet(tmp_path / "rec.parquet")
+        paths.append(tmp_path / "rec.parquet")
+    except ImportError:
+        pass
+    for path in paths:
+        out = tmp_path / path.suffix[1:]
+        assert call(["manipulator", str(path), "--method", "rls", "--out", str(out)]) == 0
+        final = json.loads((out / "summary.json").read_text())["final"]
+        for p, v in TRUE.items():
+            assert final[p] == pytest.approx(v, rel=0.02, abs=0.02)
 
 
 def test_progress_bar_only_on_a_terminal(tmp_path: Path, capsys: pytest.CaptureFixture[str],
