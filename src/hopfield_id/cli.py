@@ -14,6 +14,8 @@ COMMANDS: tuple[str, ...] = (
     "hopfield_id.commands.reproduce",
     "hopfield_id.commands.compare",
     "hopfield_id.commands.weights",
+    "hopfield_id.commands.estimate",
+    "hopfield_id.commands.example",
 )
 
 
