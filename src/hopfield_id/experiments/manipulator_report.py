@@ -183,7 +183,8 @@ def render(metrics: dict[str, Any], cfg: ManipulatorConfig, sensitivity: dict[st
           + ", ".join(f"{k} {_fmt(v)}" for k, v in cd["prediction_error_integral"].items())
           + "; of which after 15 s: "
           + ", ".join(f"{k} {_fmt(v)}" for k, v in cd["after_change"].items()) + ".", ""]
-    L += ["## Why claims fail or hold here", "", _explanations(claims, sensitivity, cfg), ""]
+    why = _explanations(claims, sensitivity, cfg, metrics)
+    L += ["## Why claims fail or hold here", "", why, ""]
     L += ["## Sensitivity to the one untuned setting (same measurements)", "",
           "| Hopfield β | RMS error 5-15 s | TV θ1 | max abs θ1 error after change |",
           "|---|---|---|---|"]
@@ -200,8 +201,17 @@ def render(metrics: dict[str, Any], cfg: ManipulatorConfig, sensitivity: dict[st
     return "\n".join(L) + "\n"
 
 
+def _centre_gains(cfg: ManipulatorConfig) -> list[float]:
+    d = 0.5 * (np.asarray(cfg.upper) - np.asarray(cfg.lower))
+    return (d**2 / (2.0 * cfg.beta)).tolist()
+
+
+def _rms_of(metrics: dict[str, Any], name: str) -> float:
+    return float(np.sqrt(np.mean(np.square(metrics["estimators"][name]["param_error_rms_5_15"]))))
+
+
 def _explanations(claims: dict[str, Any], sensitivity: dict[str, Any],
-                  cfg: ManipulatorConfig) -> str:
+                  cfg: ManipulatorConfig, metrics: dict[str, Any]) -> str:
     hop = sensitivity["hopfield"]
     grad = sensitivity["gradient"]
     best_beta = min(hop, key=lambda b: hop[b]["rms_5_15"])
@@ -215,9 +225,15 @@ def _explanations(claims: dict[str, Any], sensitivity: dict[str, Any],
         "completely and the estimate zig-zags as A(t) turns. Convergence is therefore not "
         "monotone in the gain: over 5-15 s the best gradient gain in the sweep is "
         f"k = {best_k} and the best β is {best_beta}.",
-        "- The network is a gradient law with gain D²(1 - s²)/β: its advantage at a given "
-        "β is that of a lower effective gain plus a gain that shrinks near the bounds. The "
-        "gain-matched rows show how it compares at the same centre-of-box gain.",
+        "- The network is a gradient law with gain D²(1 - s²)/β: per parameter, the box "
+        "sets a diagonal preconditioner D² (here centre gains "
+        + ", ".join(f"{g:.3g}" for g in _centre_gains(cfg))
+        + "), and the gain shrinks near the bounds. The gain-matched rows separate the two: "
+        "the gradient law with the network's mean centre gain has RMS error 5-15 s "
+        f"{_rms_of(metrics, 'gradient_matched_beta'):.3g} against the network's "
+        f"{_rms_of(metrics, 'hopfield'):.3g}, and the network with the centre gain of "
+        f"k = 100 has {_rms_of(metrics, 'hopfield_matched_k100'):.3g} against k = 100's "
+        f"{_rms_of(metrics, 'gradient_k100'):.3g}.",
     ]
     if not claims["c"]["holds"]:
         parts.append(
