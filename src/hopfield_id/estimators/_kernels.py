@@ -33,6 +33,10 @@ OK = 0
 NONFINITE = 1
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
+# Helpers of the hot m = 1 paths are inlined at Numba-IR level: every call of a compiled
+# function with array arguments costs an atomic reference-count increment and decrement
+# per array, which for n = 3 took a third of the step's time (perf, ``lock incq``).
+_jit_inline = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
 
 
 @_jit
@@ -83,20 +87,27 @@ def sample_is_finite(A: np.ndarray, y: np.ndarray) -> bool:
 @_jit
 def gradient_step(hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: float) -> int:
     """Exact zero-order-hold step of the gradient estimator (paper Eq. 3)."""
-    if not sample_is_finite(A, y):
-        return NONFINITE
     m, n = A.shape
     if m == 1:
-        # One output: G is a scalar; avoid every allocation on this hot path.
-        e0 = -y[0]
+        # One output: G is a scalar; no allocation, and the finiteness check rides along
+        # the pass that forms e0 and g (z is not touched before the check is complete).
+        y0 = y[0]
+        finite = math.isfinite(y0)
+        e0 = -y0
         g = 0.0
         for j in range(n):
-            e0 += A[0, j] * z[j]
-            g += A[0, j] * hp[j] * A[0, j]
+            a = A[0, j]
+            finite = finite and math.isfinite(a)
+            e0 += a * z[j]
+            g += a * hp[j] * a
+        if not finite:
+            return NONFINITE
         xi0 = phi_gain(2.0 * g, h) * e0
         for j in range(n):
             z[j] -= 2.0 * hp[j] * A[0, j] * xi0
         return OK
+    if not sample_is_finite(A, y):
+        return NONFINITE
     e = np.empty(m)
     for i in range(m):
         acc = -y[i]
@@ -128,8 +139,27 @@ def gradient_readout(hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None:
         theta[j] = z[j]
 
 
+@_jit
+def gradient_readout_step(
+    hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: float, theta: np.ndarray
+) -> int:
+    """:func:`gradient_readout` then :func:`gradient_step` (nothing to share)."""
+    gradient_readout(hp, z, theta)
+    return gradient_step(hp, z, A, y, h)
+
+
 # -- Hopfield network:  mu' = W s - I = -D A^T (A (c + D s) - y),  s = tanh(mu / beta) --
 # hp = [beta, substeps, c_1..c_n, d_1..d_n, lower_1..lower_n, upper_1..upper_n];  z = mu
+#
+# Indices into hp are written out (hp[2 + j], ...) instead of slicing c = hp[2:2 + n]:
+# a slice is an array view whose creation and reference counting cost as much as the
+# whole m = 1 arithmetic of a small model.
+
+
+@_jit_inline
+def _clamp_to_box(hp: np.ndarray, n: int, j: int, th: float) -> float:
+    # c + d*tanh can round one ulp past a bound when tanh saturates at +-1.
+    return min(max(th, hp[2 + 2 * n + j]), hp[2 + 3 * n + j])
 
 
 @_jit
@@ -139,37 +169,65 @@ def hopfield_readout(hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None:
     beta = hp[0]
     for j in range(n):
         th = hp[2 + j] + hp[2 + n + j] * math.tanh(z[j] / beta)
-        # c + d*tanh can round one ulp past a bound when tanh saturates at +-1.
-        theta[j] = min(max(th, hp[2 + 2 * n + j]), hp[2 + 3 * n + j])
+        theta[j] = _clamp_to_box(hp, n, j, th)
+
+
+@_jit_inline
+def _hopfield_m1_sums(
+    hp: np.ndarray, z: np.ndarray, A: np.ndarray, y0: float, theta: np.ndarray, write: bool
+) -> tuple[float, float, bool]:
+    """For one output at state ``z``: the prediction error ``e0 = a.(c + D s) - y0``, the
+    scalar Jacobian ``g = sum (a_j d_j)^2 (1 - s_j^2)`` (times beta), and whether ``a``
+    is finite. With ``write`` the read-out estimate goes to ``theta`` in the same pass, so
+    a replay evaluates each tanh once for both the read-out and the first sub-step."""
+    n = A.shape[1]
+    beta = hp[0]
+    finite = True
+    e0 = -y0
+    g = 0.0
+    for j in range(n):
+        s = math.tanh(z[j] / beta)
+        dj = hp[2 + n + j]
+        aj = A[0, j]
+        finite = finite and math.isfinite(aj)
+        th = hp[2 + j] + dj * s
+        if write:
+            theta[j] = _clamp_to_box(hp, n, j, th)
+        a = aj * dj
+        g += a * a * (1.0 - s * s)
+        e0 += aj * th
+    return e0, g, finite
+
+
+@_jit_inline
+def _hopfield_m1_advance(
+    hp: np.ndarray, z: np.ndarray, A: np.ndarray, y0: float, hs: float, e0: float, g: float
+) -> int:
+    """The sub-steps of one held sample (one output), given the first sub-step's sums."""
+    n = A.shape[1]
+    beta = hp[0]
+    nsub = int(hp[1])
+    for sub in range(nsub):
+        if sub > 0:
+            e0, g, _ = _hopfield_m1_sums(hp, z, A, y0, z, False)
+        xi0 = phi_gain(g / beta, hs) * e0
+        for j in range(n):
+            z[j] -= hp[2 + n + j] * A[0, j] * xi0
+    for j in range(n):
+        if not math.isfinite(z[j]):
+            return NONFINITE
+    return OK
 
 
 @_jit
-def hopfield_step(hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: float) -> int:
-    """Exponential Rosenbrock-Euler sub-steps of the first-order Hopfield network."""
-    if not sample_is_finite(A, y):
-        return NONFINITE
+def _hopfield_general(
+    hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: float
+) -> int:
+    """Any number of outputs: the m x m Jacobian is diagonalised each sub-step."""
     m, n = A.shape
     beta = hp[0]
     nsub = int(hp[1])
     hs = h / nsub
-    c = hp[2 : 2 + n]
-    d = hp[2 + n : 2 + 2 * n]
-    if m == 1:
-        for _ in range(nsub):
-            e0 = -y[0]
-            g = 0.0
-            for j in range(n):
-                s = math.tanh(z[j] / beta)
-                a = A[0, j] * d[j]
-                g += a * a * (1.0 - s * s)
-                e0 += A[0, j] * (c[j] + d[j] * s)
-            xi0 = phi_gain(g / beta, hs) * e0
-            for j in range(n):
-                z[j] -= d[j] * A[0, j] * xi0
-        for j in range(n):
-            if not math.isfinite(z[j]):
-                return NONFINITE
-        return OK
     e = np.empty(m)
     w = np.empty(n)
     G = np.empty((m, m))
@@ -178,9 +236,10 @@ def hopfield_step(hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h
         for i in range(m):
             e[i] = -y[i]
         for j in range(n):
+            dj = hp[2 + n + j]
             s = math.tanh(z[j] / beta)
-            w[j] = d[j] * d[j] * (1.0 - s * s) / beta
-            th = c[j] + d[j] * s
+            w[j] = dj * dj * (1.0 - s * s) / beta
+            th = hp[2 + j] + dj * s
             for i in range(m):
                 e[i] += A[i, j] * th
         for i in range(m):
@@ -195,8 +254,47 @@ def hopfield_step(hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h
             acc = 0.0
             for i in range(m):
                 acc += A[i, j] * xi[i]
-            z[j] -= d[j] * acc
+            z[j] -= hp[2 + n + j] * acc
     for j in range(n):
         if not math.isfinite(z[j]):
             return NONFINITE
     return OK
+
+
+@_jit
+def hopfield_step(hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: float) -> int:
+    """Exponential Rosenbrock-Euler sub-steps of the first-order Hopfield network."""
+    m = A.shape[0]
+    if m == 1:
+        y0 = y[0]
+        e0, g, finite = _hopfield_m1_sums(hp, z, A, y0, z, False)
+        if not (finite and math.isfinite(y0)):
+            return NONFINITE
+        return _hopfield_m1_advance(hp, z, A, y0, h / int(hp[1]), e0, g)
+    if not sample_is_finite(A, y):
+        return NONFINITE
+    return _hopfield_general(hp, z, A, y, h)
+
+
+@_jit
+def hopfield_readout_step(
+    hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: float, theta: np.ndarray
+) -> int:
+    """:func:`hopfield_readout` into ``theta``, then :func:`hopfield_step`.
+
+    Both start from ``tanh(z / beta)``; for one output it is evaluated once and shared,
+    which removes a third of the transcendental calls of a replay at the default four
+    sub-steps and half of them at one. Same floating-point operations in the same order as
+    the two calls, so the results are identical.
+    """
+    m = A.shape[0]
+    if m == 1:
+        y0 = y[0]
+        e0, g, finite = _hopfield_m1_sums(hp, z, A, y0, theta, True)
+        if not (finite and math.isfinite(y0)):
+            return NONFINITE
+        return _hopfield_m1_advance(hp, z, A, y0, h / int(hp[1]), e0, g)
+    hopfield_readout(hp, z, theta)
+    if not sample_is_finite(A, y):
+        return NONFINITE
+    return _hopfield_general(hp, z, A, y, h)

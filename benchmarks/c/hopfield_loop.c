@@ -1,0 +1,66 @@
+/* The Hopfield estimator's replay loop for one output (m = 1) in plain C.
+ *
+ * Same maths, same order of floating-point operations as
+ * hopfield_id.estimators._kernels.hopfield_step (m == 1 branch) driven by
+ * hopfield_id.estimators._engine.run: for every sample, read the estimate out,
+ * store it and its prediction error, then take `nsub` exponential
+ * Rosenbrock-Euler sub-steps of the network.  The benchmark compiles this file with
+ * `cc -O2` and calls `hopfield_run` through ctypes, so both sides are timed on the
+ * same arrays in the same process.
+ */
+#include <math.h>
+#include <stddef.h>
+
+static double phi_gain(double lam, double h)
+{
+    double x = h * lam;
+    if (x < 1e-8)
+        return h * (1.0 - 0.5 * x);
+    return -expm1(-x) / lam;
+}
+
+/* Returns -1 on success, else the index of the sample whose step went non-finite. */
+long hopfield_run(long N, long n, const double *hp, double *z, const double *A,
+                  const double *y, const double *dts, double *thetas, double *errors)
+{
+    const double beta = hp[0];
+    const long nsub = (long)hp[1];
+    const double *c = hp + 2;
+    const double *d = hp + 2 + n;
+    const double *lower = hp + 2 + 2 * n; /* hp = [beta, nsub, c, d, lower, upper] */
+    const double *upper = hp + 2 + 3 * n;
+    for (long k = 0; k < N; ++k) {
+        const double *a = A + k * n;
+        double *theta = thetas + k * n;
+        double acc = -y[k];
+        for (long j = 0; j < n; ++j) {
+            double th = c[j] + d[j] * tanh(z[j] / beta);
+            theta[j] = fmin(fmax(th, lower[j]), upper[j]);
+            acc += a[j] * theta[j];
+        }
+        errors[k] = acc;
+        int finite = isfinite(y[k]);
+        for (long j = 0; j < n; ++j)
+            finite &= isfinite(a[j]);
+        if (!finite)
+            return k;
+        const double hs = dts[k] / (double)nsub;
+        for (long s_ = 0; s_ < nsub; ++s_) {
+            double e0 = -y[k];
+            double g = 0.0;
+            for (long j = 0; j < n; ++j) {
+                double s = tanh(z[j] / beta);
+                double ad = a[j] * d[j];
+                g += ad * ad * (1.0 - s * s);
+                e0 += a[j] * (c[j] + d[j] * s);
+            }
+            double xi0 = phi_gain(g / beta, hs) * e0;
+            for (long j = 0; j < n; ++j)
+                z[j] -= d[j] * a[j] * xi0;
+        }
+        for (long j = 0; j < n; ++j)
+            if (!isfinite(z[j]))
+                return k;
+    }
+    return -1;
+}

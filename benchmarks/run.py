@@ -1,0 +1,423 @@
+"""Benchmark suite of issue 5 (B1-B6): ``python benchmarks/run.py [--quick]``.
+
+Everything is measured in this one process on the same data, each timing is the best of
+several repeats (the machine may be shared), and every comparison is a ratio of two
+timings taken here. The full run writes ``benchmarks/results/latest.json``; ``--quick``
+shrinks every size for a smoke run and writes ``benchmarks/results/quick.json`` instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent / "src"))
+
+import numpy_reference  # noqa: E402
+
+from hopfield_id.batch import run_batch  # noqa: E402
+from hopfield_id.cosim_compiled import cosimulate_compiled  # noqa: E402
+from hopfield_id.estimators import Gradient, Hopfield  # noqa: E402
+from hopfield_id.experiments import manipulator as M  # noqa: E402
+
+
+def best_of(fn: Callable[[], Any], repeats: int) -> float:
+    """Smallest wall time of ``repeats`` calls (the least disturbed by other load)."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import numba
+
+    return (f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
+            f"Python {platform.python_version()}, NumPy {np.__version__}, "
+            f"Numba {numba.__version__}")
+
+
+def manipulator_record(n_samples: int) -> tuple[np.ndarray, np.ndarray, M.ManipulatorConfig]:
+    """Regression samples of the Section 5.1 plant (compiled co-simulation, 1 ms)."""
+    cfg = M.ManipulatorConfig()
+    model = M.manipulator_model(cfg)
+    t_end = (n_samples - 1) * cfg.sample_period
+    sim = cosimulate_compiled(
+        model, {"g": Gradient(gain=10.0, theta0=cfg.theta_nominal)},
+        theta=M.theta_schedule(cfg), inputs={"u": M.input_signal(cfg)}, x0=cfg.x0,
+        t_end=t_end, sample_period=cfg.sample_period, substeps=1)
+    s = model.linear_regression().samples(sim.signals)
+    return s.A[:n_samples], s.y[:n_samples], cfg
+
+
+def hopfield_for(cfg: M.ManipulatorConfig, substeps: int) -> Hopfield:
+    return Hopfield(beta=cfg.beta, lower=cfg.lower, upper=cfg.upper, theta0=cfg.theta_nominal,
+                    substeps=substeps)
+
+
+# -- B1 ---------------------------------------------------------------------------------
+
+
+def compile_c(workdir: Path) -> ctypes.CDLL | None:
+    cc = shutil.which("cc")
+    if cc is None:
+        print("B1: no C compiler (cc) found; the C comparison is skipped")
+        return None
+    lib = workdir / "hopfield_loop.so"
+    src = HERE / "c" / "hopfield_loop.c"
+    subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(lib), str(src), "-lm"], check=True)
+    dll = ctypes.CDLL(str(lib))
+    dll.hopfield_run.restype = ctypes.c_long
+    P = ctypes.POINTER(ctypes.c_double)
+    dll.hopfield_run.argtypes = [ctypes.c_long, ctypes.c_long] + [P] * 7
+    return dll
+
+
+def b1(quick: bool, repeats: int, workdir: Path) -> dict[str, Any]:
+    N = 50_000 if quick else 1_000_000
+    A, y, cfg = manipulator_record(N)
+    n_np = 2_000 if quick else 20_000
+    dll = compile_c(workdir)
+    out: dict[str, Any] = {"samples": N}
+    for sub in (cfg.hopfield_substeps, 1):
+        est = hopfield_for(cfg, sub)
+        ref = est.run(A, y, cfg.sample_period)  # also compiles
+        ours = best_of(lambda est=est: est.run(A, y, cfg.sample_period), repeats) / N
+        t_np = best_of(lambda est=est: numpy_reference.hopfield_run(
+            est._hp, est.init(), A[:n_np], y[:n_np], cfg.sample_period), 2) / n_np
+        th_np, _ = numpy_reference.hopfield_run(est._hp, est.init(), A[:n_np], y[:n_np],
+                                                cfg.sample_period)
+        row: dict[str, Any] = {
+            "steps_per_s": 1.0 / ours,
+            "ratio_vs_numpy": t_np / ours,
+            "numpy_max_abs_diff": float(np.max(np.abs(th_np - ref.theta[:n_np]))),
+        }
+        if dll is not None:
+            dts = np.full(N, cfg.sample_period)
+            th, er = np.empty((N, 3)), np.empty(N)
+
+            def c_run(est: Hopfield = est, bufs: tuple = (dts, th, er)) -> None:
+                args = (est._hp, est.init(), A, y, *bufs)
+                ptr = ctypes.POINTER(ctypes.c_double)
+                dll.hopfield_run(N, 3, *(v.ctypes.data_as(ptr) for v in args))
+
+            t_c = best_of(c_run, repeats) / N
+            row["ratio_vs_c"] = ours / t_c
+            row["c_steps_per_s"] = 1.0 / t_c
+            row["c_max_abs_diff"] = float(np.max(np.abs(th - ref.theta)))
+        else:
+            row["ratio_vs_c"] = None
+        out[f"substeps_{sub}"] = row
+    default = out[f"substeps_{cfg.hopfield_substeps}"]
+    out.update({k: default[k] for k in ("steps_per_s", "ratio_vs_numpy", "ratio_vs_c")})
+    out["substeps"] = cfg.hopfield_substeps
+    return out
+
+
+# -- B2 ---------------------------------------------------------------------------------
+
+
+def _rls(n: int, theta0: np.ndarray):
+    from hopfield_id.estimators.rls import RecursiveLeastSquares as RLS
+
+    return RLS(forgetting_factor=0.999, initial_covariance=100.0, covariance_bound=None,
+               theta0=theta0)
+
+
+def _kalman(n: int, theta0: np.ndarray):
+    from hopfield_id.estimators.kalman import KalmanFilter
+
+    return KalmanFilter(process_noise=1e-6, measurement_noise=0.1, initial_covariance=100.0,
+                        theta0=theta0)
+
+
+def b2(quick: bool, repeats: int) -> dict[str, Any]:
+    K = 2_000 if quick else 20_000
+    A, y, cfg = manipulator_record(K)
+    a, yy = A[:, 0, :], y[:, 0]
+    dt = cfg.sample_period
+    out: dict[str, Any] = {"samples": K}
+
+    def per_sample(est: Any) -> float:
+        def go() -> None:
+            s = est.init()
+            for k in range(K):
+                s = est.update(s, a[k], yy[k], dt)
+        go()
+        return best_of(go, repeats) / K * 1e6
+
+    out["hopfield_us"] = per_sample(hopfield_for(cfg, cfg.hopfield_substeps))
+    out["hopfield_substeps_1_us"] = per_sample(hopfield_for(cfg, 1))
+    out["gradient_us"] = per_sample(Gradient(gain=10.0, theta0=cfg.theta_nominal))
+    out["rls_us"] = per_sample(_rls(3, cfg.theta_nominal))
+    try:
+        import padasip
+
+        def pada() -> None:
+            f = padasip.filters.FilterRLS(3, mu=0.999, w=cfg.theta_nominal.copy())
+            for k in range(K):
+                f.adapt(yy[k], a[k])
+        pada()
+        out["padasip_rls_us"] = best_of(pada, repeats) / K * 1e6
+    except ImportError:
+        out["padasip_rls_us"] = None
+        print("B2: padasip not installed; skipped")
+    try:
+        from filterpy.kalman import KalmanFilter as FKF
+
+        def fkf() -> None:
+            f = FKF(dim_x=3, dim_z=1)
+            f.x = cfg.theta_nominal.reshape(3, 1).copy()
+            f.F = np.eye(3)
+            f.P *= 100.0
+            f.Q = 1e-6 * np.eye(3)
+            f.R = np.array([[0.1]])
+            for k in range(K):
+                f.predict()
+                f.update(yy[k], H=a[k].reshape(1, 3))
+        fkf()
+        out["filterpy_kf_us"] = best_of(fkf, repeats) / K * 1e6
+    except ImportError:
+        out["filterpy_kf_us"] = None
+        print("B2: filterpy not installed; skipped")
+    if out["padasip_rls_us"]:
+        out["padasip_rls_over_hopfield"] = out["padasip_rls_us"] / out["hopfield_us"]
+    return out
+
+
+# -- B3 ---------------------------------------------------------------------------------
+
+
+def b3(quick: bool, repeats: int) -> dict[str, Any]:
+    B, N = (100, 3_000) if quick else (1_000, 30_000)
+    A1, y1, cfg = manipulator_record(N)
+    rng = np.random.default_rng(0)
+    # B noise realisations of the measured acceleration (y), one regressor record.
+    ys = y1[None] + 0.05 * rng.normal(size=(B, N, 1))
+    As = np.broadcast_to(A1, (B, N, 1, 3))
+    As = np.ascontiguousarray(As)
+    est = hopfield_for(cfg, cfg.hopfield_substeps)
+    run_batch(est, As[:2, :10], ys[:2, :10], cfg.sample_period, threads=1)
+    out: dict[str, Any] = {"trajectories": B, "samples": N, "substeps": est.substeps}
+    for threads in (1, 2):
+        t = best_of(lambda th=threads: run_batch(est, As, ys, cfg.sample_period, threads=th),
+                    repeats)
+        key = "traj_steps_per_s_1_thread" if threads == 1 else "traj_steps_per_s_2_threads"
+        out[key] = B * N / t
+    out["speedup_2_threads"] = out["traj_steps_per_s_2_threads"] / out["traj_steps_per_s_1_thread"]
+    return out
+
+
+# -- B4 ---------------------------------------------------------------------------------
+
+
+def _cost_per_step(est: Any, A: np.ndarray, y: np.ndarray, budget: float) -> float:
+    """Seconds per replayed sample, with as many samples as fit in ``budget`` seconds."""
+    est.run(A[:2], y[:2], 1e-3)
+    t = best_of(lambda: est.run(A[:2], y[:2], 1e-3), 1) / 2
+    k = int(min(A.shape[0], max(2, budget / max(t, 1e-9))))
+    return best_of(lambda: est.run(A[:k], y[:k], 1e-3), 2) / k
+
+
+def b4(quick: bool) -> dict[str, Any]:
+    ns = [3, 30, 300] if quick else [3, 30, 300, 1000]
+    budget = 0.05 if quick else 0.4
+    rng = np.random.default_rng(1)
+    out: dict[str, Any] = {"n": ns, "m1": {}, "m_n_over_3": {}}
+    for key, m_of in (("m1", lambda n: 1), ("m_n_over_3", lambda n: max(1, n // 3))):
+        table: dict[str, list[float]] = {"hopfield": [], "gradient": [], "rls": [], "kalman": []}
+        for n in ns:
+            m = m_of(n)
+            N = 2_000 if n <= 30 else 60
+            A = rng.normal(size=(N, m, n)) / np.sqrt(n)  # persistently exciting
+            y = A @ rng.uniform(-1, 1, size=n) + 0.01 * rng.normal(size=(N, m))
+            th0 = np.zeros(n)
+            ests = {
+                "hopfield": Hopfield(beta=1.0, lower=-2 * np.ones(n), upper=2 * np.ones(n),
+                                     theta0=th0),
+                "gradient": Gradient(gain=10.0, theta0=th0),
+                "rls": _rls(n, th0),
+                "kalman": _kalman(n, th0),
+            }
+            for name, est in ests.items():
+                table[name].append(_cost_per_step(est, A, y, budget))
+        out[key] = table
+        logn = np.log(ns)
+        out[f"{key}_loglog_slope"] = {
+            name: float(np.polyfit(logn, np.log(v), 1)[0]) for name, v in table.items()}
+    return out
+
+
+# -- B5 ---------------------------------------------------------------------------------
+
+
+def six_parameter_model():
+    import sympy
+
+    from hopfield_id.model import GrayBoxModel
+    from hopfield_id.parameters import Parameter
+
+    x, v, u = sympy.symbols("x v u", real=True)
+    th = sympy.symbols("a1:7", real=True)
+    params = [Parameter(f"a{i + 1}", nom, lo, up) for i, (nom, lo, up) in enumerate(
+        [(-1.0, -3.0, 0.5), (0.5, -1.0, 2.0), (-0.5, -2.0, 0.0), (0.3, -1.0, 1.0),
+         (1.0, 0.5, 2.0), (1.0, 0.2, 2.0)])]
+    return GrayBoxModel(
+        name="six", states=("x", "v"), inputs=("u",), parameters=params,
+        equations={"x": v, "v": th[0] * x * sympy.exp(th[1] * x) + th[2] * v
+                   + th[3] * sympy.sin(th[4] * x) + th[5] * u})
+
+
+def b5(quick: bool) -> dict[str, Any]:
+    from hopfield_id.experiments.nonlip_models import nonlip_model
+    from hopfield_id.highorder.estimator import HighOrderHopfield
+    from hopfield_id.signals import Multisine
+    from hopfield_id.simulate import simulate_plant
+
+    N = 500 if quick else 5_000
+    out: dict[str, Any] = {}
+    for model in (nonlip_model(), six_parameter_model()):
+        ns = len(model.states)
+        rec = simulate_plant(model, theta=lambda t, mm=model: np.broadcast_to(
+            mm.theta_nominal, (np.size(t), mm.n_parameters)) if np.ndim(t) else mm.theta_nominal,
+            inputs={"u": Multisine(frequencies=(0.3, 0.7, 1.1), amplitudes=0.5)},
+            x0=[0.1] * ns, t_end=(N - 1) * 1e-3, sample_period=1e-3)
+        Z = rec.signals()
+        row: dict[str, Any] = {}
+        for order in (1, 2, 3, "exact"):
+            key = str(order)
+            try:
+                if order == "exact":
+                    est = HighOrderHopfield(model, beta=1.0, variant="exact")
+                else:
+                    est = HighOrderHopfield(model, beta=1.0, variant="taylor", order=order)
+                est.run(Z[:5], 1e-3)
+                row[key] = best_of(lambda est=est, Z=Z: est.run(Z, 1e-3), 3) / N
+            except Exception as exc:
+                row[key] = None
+                row[f"{key}_error"] = f"{type(exc).__name__}: {exc}"[:200]
+        out[model.name] = row
+    return out
+
+
+# -- B6 ---------------------------------------------------------------------------------
+
+
+def b6(quick: bool, workdir: Path) -> dict[str, Any]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(HERE.parent / "src") + os.pathsep + env.get("PYTHONPATH", "")
+    env["NUMBA_CACHE_DIR"] = str(workdir / "numba_cache")
+    env["HOPFIELD_ID_CACHE_DIR"] = str(workdir / "hopfield_cache")
+    env["MPLBACKEND"] = "Agg"
+    cmd = [sys.executable, "-c", "import sys; from hopfield_id.cli import main; "
+           "sys.exit(main(sys.argv[1:]))", "reproduce", "manipulator",
+           "--out", str(workdir / "reproduce")]
+    if quick:
+        cmd.append("--quick")
+
+    def timed(argv: list[str]) -> float:
+        t0 = time.perf_counter()
+        subprocess.run(argv, env=env, check=True, stdout=subprocess.DEVNULL)
+        return time.perf_counter() - t0
+
+    imports = "import numpy, scipy, scipy.integrate, sympy, numba, matplotlib.pyplot, pandas"
+    import_s = min(timed([sys.executable, "-c", imports]) for _ in range(3))
+    cold = timed(cmd)
+    warm = min(timed(cmd) for _ in range(2))
+    return {"import_s": import_s, "cold_s": cold, "warm_s": warm,
+            "warm_over_import": warm / import_s, "quick_reproduce": quick}
+
+
+def print_table(res: dict[str, Any]) -> None:
+    def f(v: Any, spec: str = ".3g") -> str:
+        return "n/a" if v is None else format(v, spec)
+
+    r1 = res["B1"]
+    print("\n| bench | metric | value |\n|---|---|---|")
+    for sub in (r1["substeps"], 1):
+        row = r1[f"substeps_{sub}"]
+        print(f"| B1 | Hopfield run, substeps={sub}: steps/s | {f(row['steps_per_s'])} |")
+        print(f"| B1 | ... NumPy-loop time / ours | {f(row['ratio_vs_numpy'])} |")
+        print(f"| B1 | ... ours / C time | {f(row.get('ratio_vs_c'))} |")
+    r2 = res["B2"]
+    for k in ("hopfield_us", "hopfield_substeps_1_us", "gradient_us", "rls_us",
+              "padasip_rls_us", "filterpy_kf_us", "padasip_rls_over_hopfield"):
+        print(f"| B2 | {k} | {f(r2.get(k))} |")
+    r3 = res["B3"]
+    for k in ("traj_steps_per_s_1_thread", "traj_steps_per_s_2_threads", "speedup_2_threads"):
+        print(f"| B3 | {k} ({r3['trajectories']}x{r3['samples']}) | {f(r3[k])} |")
+    r4 = res["B4"]
+    for key in ("m1", "m_n_over_3"):
+        for name, v in r4[key].items():
+            vals = ", ".join(f(x) for x in v)
+            print(f"| B4 | {key} {name} s/step at n={r4['n']} | {vals} "
+                  f"(slope {r4[key + '_loglog_slope'][name]:.2f}) |")
+        i = len(r4["n"]) - 1
+        print(f"| B4 | {key} RLS/Hopfield, RLS/gradient at n={r4['n'][i]} | "
+              f"{f(r4[key]['rls'][i] / r4[key]['hopfield'][i])}, "
+              f"{f(r4[key]['rls'][i] / r4[key]['gradient'][i])} |")
+    for model, row in res["B5"].items():
+        vals = ", ".join(f"{k}: {f(v)}" for k, v in row.items() if not k.endswith("_error"))
+        print(f"| B5 | {model} s/step (order: ...) | {vals} |")
+    r6 = res["B6"]
+    for k in ("import_s", "cold_s", "warm_s", "warm_over_import"):
+        print(f"| B6 | {k} | {f(r6[k])} |")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true",
+                   help="small sizes; writes results/quick.json, not latest.json")
+    p.add_argument("--only", nargs="*", default=None, help="subset, e.g. --only B1 B2")
+    args = p.parse_args(argv)
+    repeats = 2 if args.quick else 5
+    wanted = set(args.only or ["B1", "B2", "B3", "B4", "B5", "B6"])
+    res: dict[str, Any] = {"machine": machine(), "quick": args.quick}
+    with tempfile.TemporaryDirectory(prefix="hopfield_bench_") as tmp:
+        work = Path(tmp)
+        steps = {"B1": lambda: b1(args.quick, repeats, work), "B2": lambda: b2(args.quick, repeats),
+                 "B3": lambda: b3(args.quick, max(2, repeats - 2)), "B4": lambda: b4(args.quick),
+                 "B5": lambda: b5(args.quick), "B6": lambda: b6(args.quick, work)}
+        for name, fn in steps.items():
+            if name in wanted:
+                t0 = time.perf_counter()
+                res[name] = fn()
+                print(f"{name} done in {time.perf_counter() - t0:.1f} s", flush=True)
+    if wanted == set(steps):
+        print_table(res)
+    out = HERE / "results" / ("quick.json" if args.quick else "latest.json")
+    if args.only:
+        out = out.with_name(out.stem + "_partial.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(res, indent=2) + "\n")
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
