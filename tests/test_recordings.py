@@ -127,10 +127,10 @@ def test_mat_matrix_variable_is_named_unless_skipped(tmp_path):
     assert load_recording(path, channels=["qm"]).names == ("qm",)
 
 
-def test_bundled_emps_needs_a_looser_sampling_tolerance():
+def test_bundled_emps_timestamp_jitter_is_accepted_by_default_but_not_when_strict():
     with pytest.raises(DataError, match=r"irregular sampling.*index 558.*relative 4\.01e-05"):
-        load_recording(data_path("DATA_EMPS.mat"))
-    rec = load_recording(data_path("DATA_EMPS.mat"), sampling_rtol=1e-4)
+        load_recording(data_path("DATA_EMPS.mat"), sampling_rtol=1e-6)
+    rec = load_recording(data_path("DATA_EMPS.mat"))
     assert rec.sample_period == pytest.approx(1e-3, rel=1e-12)
     assert set(rec.constants) == {"gtau", "kp", "kv"}
 

@@ -394,7 +394,7 @@ def load_recording(
     nan_policy: NanPolicy = "error",
     channels: Sequence[str] | None = None,
     resample: Resample | None = None,
-    sampling_rtol: float = 1e-6,
+    sampling_rtol: float = 1e-3,
 ) -> Recording:
     """Load a recording from a ``.csv``, ``.parquet`` or ``.mat`` file and validate it.
 
@@ -425,10 +425,11 @@ def load_recording(
         channel linearly with :func:`numpy.interp` onto :math:`t_0 + k\\,T_s`, with
         :math:`T_s` = ``sample_period`` or else the median step. Without it, irregular
         sampling is an error.
-    sampling_rtol : float, default 1e-6
+    sampling_rtol : float, default 1e-3
         Sampling is regular when :math:`\\max_k |\\Delta t_k - \\operatorname{median}\\Delta t|`
-        is at most ``sampling_rtol`` times the median step. Loosen it for files whose time
-        stamps were rounded when stored.
+        is at most ``sampling_rtol`` times the median step. The default accepts the
+        timestamp jitter of real loggers (EMPS: 4e-5 of the step) while catching dropped
+        or duplicated samples; tighten it to check a synthetic grid.
 
     Returns
     -------

@@ -68,6 +68,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="sample period in s (required if the file has no time column)")
     p.add_argument("--nan-policy", choices=("error", "drop", "hold"), default="error",
                    help="non-finite values: error (default), drop rows, or hold last value")
+    p.add_argument("--sampling-rtol", type=float, default=1e-3,
+                   help="largest deviation of a time step from the median step, relative "
+                        "(default 1e-3)")
     p.add_argument("--derivatives", choices=("butterworth", "savgol", "svf"), default=None,
                    help="how to get missing derivatives (default: svf when one is missing)")
     p.add_argument("--cutoff", type=float, default=None,
@@ -168,8 +171,12 @@ def _signals(args: argparse.Namespace, model: Any, channels: dict[str, str]) -> 
     method = args.derivatives
     if method is None and missing_derivs:
         method = "svf"
-    direct = [s for s in model.signals if not (method and s in derivs and s not in
-                                                (*model.states, *model.inputs))]
+    # A signal absent from the file may be a derivative (of a derivative...) of a measured
+    # state, e.g. qdot and qddot from q: the offline filters then differentiate the root.
+    chains = _derivative_chains(model, available, column) if method in (
+        "butterworth", "savgol") else {}
+    direct = [s for s in model.signals if s not in chains and not (
+        method and s in derivs and s not in (*model.states, *model.inputs))]
     absent = [s for s in direct if column[s] not in available]
     if absent:
         raise DataError(
@@ -180,7 +187,8 @@ def _signals(args: argparse.Namespace, model: Any, channels: dict[str, str]) -> 
         )
     mapping = {column[s]: s for s in direct}
     rec = load_recording(args.data, time=args.time, sample_period=args.sample_period,
-                         nan_policy=args.nan_policy, channels=list(mapping))
+                         nan_policy=args.nan_policy, channels=list(mapping),
+                         sampling_rtol=args.sampling_rtol)
     rec = rec.select(mapping)
     ts = rec.sample_period
     N = rec.n_samples
@@ -191,21 +199,31 @@ def _signals(args: argparse.Namespace, model: Any, channels: dict[str, str]) -> 
     reg = model.linear_regression()
     info: dict[str, Any] = {"derivatives": method or "measured", "sample_period": ts}
     if method in ("butterworth", "savgol"):
-        for d, s in derivs.items():
-            if d in (*model.states, *model.inputs):
-                continue
-            x = rec.channel(s)
+        # Every missing signal is the k-th derivative of a measured root; differentiate
+        # each root once to the highest order needed.
+        roots: dict[str, int] = {}
+        for root, order_needed in chains.values():
+            roots[root] = max(roots.get(root, 0), order_needed)
+        computed: dict[tuple[str, int], np.ndarray] = {}
+        for root, k in roots.items():
+            x = rec.channel(root)
             if method == "butterworth":
                 cutoff = args.cutoff if args.cutoff is not None else 0.1 / ts
                 order = args.filter_order or 4
-                _, dx = butterworth_derivatives(x, ts, cutoff=cutoff, order=order,
-                                                n_derivatives=1)
+                out = butterworth_derivatives(x, ts, cutoff=cutoff, order=order,
+                                              n_derivatives=k)
                 info.update(cutoff_hz=cutoff, order=order)
             else:
                 window = args.window or 21
-                _, dx = savgol_derivatives(x, ts, window=window, polyorder=3, n_derivatives=1)
-                info.update(window=window, polyorder=3)
-            Z[:, model.signals.index(d)] = dx
+                out = savgol_derivatives(x, ts, window=window, polyorder=max(3, k + 1),
+                                         n_derivatives=k)
+                info.update(window=window, polyorder=max(3, k + 1))
+            for j in range(1, k + 1):
+                computed[(root, j)] = out[j]
+        for name, (root, k) in chains.items():
+            Z[:, model.signals.index(name)] = computed[(root, k)]
+        info["differentiated"] = {name: {"of": root, "order": k}
+                                  for name, (root, k) in chains.items()}
         samples = reg.samples(Z)
         A, y = samples.A, samples.y
     elif method == "svf":
@@ -225,6 +243,24 @@ def _signals(args: argparse.Namespace, model: Any, channels: dict[str, str]) -> 
         samples = reg.samples(Z)
         A, y = samples.A, samples.y
     return {"time": np.array(rec.time), "A": A, "y": y, "ts": ts, "info": info}
+
+
+def _derivative_chains(model: Any, available: set[str], column: dict[str, str]
+                       ) -> dict[str, tuple[str, int]]:
+    """For each signal with no file column that is a repeated derivative of a measured
+    state, its root state and the derivative order (``qddot -> ("q", 2)``)."""
+    parent = {model.derivative_names[s]: s for s in model.states}
+    chains: dict[str, tuple[str, int]] = {}
+    for name in model.signals:
+        if column[name] in available or name not in parent:
+            continue
+        k, root = 0, name
+        while root in parent and column.get(root, root) not in available:
+            root = parent[root]
+            k += 1
+        if column.get(root, root) in available and k > 0:
+            chains[name] = (root, k)
+    return chains
 
 
 def filtered_regression(model: Any, reg: Any, svf: Any, Z: np.ndarray
