@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hopfield_id.comparison import ESTIMATORS, compare
+from hopfield_id.comparison import SIGNAL_ESTIMATORS, compare, estimators_for
 from hopfield_id.errors import SettingError
 from hopfield_id.scenarios import SCENARIOS, get_scenario
 
@@ -51,6 +51,90 @@ def test_compare_writes_every_output(tmp_path: Path) -> None:
     assert {"t", "theta1_true", "rls_theta2", "kf_prediction_error"} <= set(ts.columns)
 
 
+def test_compare_nonlip_command(tmp_path: Path) -> None:
+    # The non-LIP scenario through the command: signal estimators only, same outputs as
+    # the manipulator scenarios, and untuned it runs exactly reproduce nonlip's estimators.
+    from hopfield_id.commands import compare as cmd
+    from hopfield_id.experiments import nonlip as NL
+
+    assert cmd.run(_args(tmp_path, "nonlip", "--quick")) == 0
+    names = {p.name for p in tmp_path.iterdir()}
+    assert {"theta_theta1.png", "theta_theta2.png", "prediction_error.png", "metrics.csv",
+            "metrics.md", "timeseries.csv", "config.json"} <= names
+    metrics = pd.read_csv(tmp_path / "metrics.csv")
+    assert list(metrics["estimator"]) == list(SIGNAL_ESTIMATORS)
+    for col in ("rms_seg0_theta1", "rms_seg1_theta2", "settling_s_ev1", "overshoot_pct_ev1",
+                "iae_prediction", "saturation_fraction", "us_per_update"):
+        assert col in metrics.columns
+    assert np.all(np.isfinite(metrics["iae_prediction"]))
+    assert (metrics["saturation_fraction"][metrics["estimator"].str.startswith("hopfield")]
+            < 1).all()
+    cfg = json.loads((tmp_path / "config.json").read_text())
+    assert cfg["tuned"] is False
+    assert cfg["estimators"]["hopfield"]["settings"]["taylor_order"] == 2
+    assert cfg["estimators"]["hopfield"]["settings"]["expansion"] == "fixed"
+    assert cfg["estimators"]["hopfield_moving"]["settings"]["expansion"] == "moving"
+    assert cfg["estimators"]["hopfield_exact"]["settings"]["variant"] == "exact"
+    assert cfg["scenario"]["nonlip_config"]["change_time"] == 20.0
+    assert "f(x, u, θ̂) − ẋ" in (tmp_path / "metrics.md").read_text()
+
+    ts = pd.read_csv(tmp_path / "timeseries.csv")
+    ref = NL.run_experiment(NL.quick_config())
+    np.testing.assert_allclose(ts["t"], ref.t)
+    for ours, theirs in (("hopfield", "hopfield_order2"), ("hopfield_exact", "hopfield_exact"),
+                         ("gradient", "gradient"), ("ekf", "ekf")):
+        for j in (1, 2):
+            np.testing.assert_allclose(ts[f"{ours}_theta{j}"],
+                                       ref.estimates[theirs].theta[:, j - 1],
+                                       rtol=1e-9, atol=1e-9)
+        # Prediction error of a signal estimator: predicted minus measured derivative.
+        np.testing.assert_allclose(ts[f"{ours}_output"] - ts["xdot"],
+                                   ts[f"{ours}_prediction_error"], rtol=1e-6, atol=1e-8)
+        np.testing.assert_allclose(ts[f"{ours}_output"], ref.outputs[theirs][:, 0],
+                                   rtol=1e-9, atol=1e-9)
+
+
+def test_compare_nonlip_tune() -> None:
+    s = get_scenario("nonlip", quick=True)
+    result = compare(s, ["hopfield", "ekf"], tune=True, timing_repeats=0)
+    for name in ("hopfield", "ekf"):
+        t = result.tuning[name]
+        assert t["chosen"] in SIGNAL_ESTIMATORS[name].grid
+        assert t["tuning_seed"] == 1 and t["input_shift_s"] > 0
+        finite = [v for v in t["objective"] if v is not None]
+        assert t["objective"][t["grid"].index(t["chosen"])] == min(finite)
+        assert result.chosen[name] == t["chosen"]
+        assert result.estimators[name].hyperparameters() is not None
+
+
+def test_regression_estimators_on_nonlip_raise_listing_available() -> None:
+    s = get_scenario("nonlip", quick=True)
+    assert s.record(0).A is None and s.record(0).y is None
+    with pytest.raises(SettingError, match="not linear in its parameters") as info:
+        compare(s, ["hopfield", "rls", "kf"])
+    msg = str(info.value)
+    assert "rls, kf" in msg
+    for name in SIGNAL_ESTIMATORS:
+        assert name in msg
+    with pytest.raises(SettingError, match="unknown estimator"):
+        compare(s, ["magic"])
+    # And the other way round: the high-order variants are not offered on affine models.
+    with pytest.raises(SettingError, match="unknown estimator"):
+        compare(get_scenario("manipulator", quick=True), ["hopfield_exact"])
+
+
+def test_command_rejects_regression_estimator_on_nonlip(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from hopfield_id import cli
+
+    code = cli.main(["compare", "nonlip", "--quick", "--estimators", "hopfield,rls",
+                     "--out", str(tmp_path)])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "not linear in its parameters" in err and "hopfield_moving" in err
+    assert not (tmp_path / "metrics.csv").exists()
+
+
 def test_unknown_names_raise() -> None:
     with pytest.raises(SettingError, match="unknown scenario"):
         get_scenario("nope")
@@ -81,20 +165,47 @@ def test_windup_regressor_vanishes_and_noise_has_requested_snr() -> None:
     assert abs(snr - 10.0) < 0.3
 
 
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_every_estimator_finite_quick(name: str) -> None:
+    # Every estimator available on a scenario runs on its short version without a NaN.
+    s = get_scenario(name, quick=True)
+    result = compare(s, list(estimators_for(s)), timing_repeats=0)
+    assert set(result.runs) == set(estimators_for(s))
+    for n, run in result.runs.items():
+        assert np.all(np.isfinite(run.theta)), n
+        assert np.all(np.isfinite(run.prediction_error)), n
+
+
+# Estimators known not to converge to the truth in a noise-free scenario, with the reason
+# (docs/baselines.md): they are still required to stay finite and inside their box.
+BIASED = {
+    # Order-2 Taylor energy expanded once at the nominal point: after the change theta2 =
+    # 1.3 is 0.8 from the expansion point and the truncated energy's minimum is not the
+    # truth (docs/high-order.md); theta1, which enters linearly, is still recovered.
+    ("nonlip", "hopfield"): (1,),
+}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(SCENARIOS))
 def test_every_estimator_finite_and_recovers(name: str) -> None:
-    # Issue 4, section 4: in every scenario every estimator stays finite; noise free, each
-    # also ends within 10 % (of the box half width) of the truth. With noise in the
-    # regressor the estimates are biased (errors in variables, docs/baselines.md), so only
-    # finiteness is required there.
+    # Issue 4, section 4: in every scenario (nonlip included) every estimator available on
+    # it stays finite; noise free, each also ends within 10 % (of the box half width) of
+    # the truth, except the parameters listed in BIASED. With noise in the regressor the
+    # estimates are biased (errors in variables, docs/baselines.md), so only finiteness
+    # is required there.
     s = get_scenario(name)
-    names = [n for n, spec in ESTIMATORS.items() if spec.feeds == "regression"]
+    names = list(estimators_for(s))
     result = compare(s, names, timing_repeats=0)
     half = 0.5 * (s.upper - s.lower)
     for n, run in result.runs.items():
         assert np.all(np.isfinite(run.theta)), n
+        assert np.all(np.isfinite(run.prediction_error)), n
         if s.snr_db is not None:
             continue
         err = np.abs(run.theta[-1] - result.record.theta[-1]) / half
+        biased = BIASED.get((name, n), ())
+        if biased:
+            assert np.all((run.theta > s.lower) & (run.theta < s.upper)), n
+            err[list(biased)] = 0.0
         assert np.max(err) < 0.1, (n, err)

@@ -89,9 +89,13 @@ def prediction_error_figure(
     *,
     events: Sequence[float] = (),
     title: str = "a-priori prediction error",
+    ylabel: str = "|e| = |A θ̂ − y|",
     max_points: int = 4000,
 ) -> Path:
-    """Each estimator's prediction error :math:`|e|` (sum over outputs), log scale."""
+    """Each estimator's prediction error :math:`|e|` (sum over outputs), log scale.
+
+    ``ylabel`` names the error: :math:`A\\hat\\theta - y` for regression estimators,
+    :math:`f(x, u, \\hat\\theta) - \\dot x` for signal estimators."""
     fig = Figure(figsize=(8.0, 3.6), layout="constrained")
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
@@ -101,7 +105,7 @@ def prediction_error_figure(
         ax.semilogy(t[sl], np.maximum(mag[sl], 1e-12), lw=0.9, label=label)
     _events(ax, events)
     ax.set_xlabel("t [s]")
-    ax.set_ylabel("|e| = |A θ̂ − y|")
+    ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.legend(fontsize=7, ncol=4, loc="best")
     ax.grid(alpha=0.3, which="both")

@@ -4,6 +4,23 @@ Each estimator name maps to an :class:`EstimatorSpec`: a builder from a scenario
 value of its *main hyperparameter*, a default value and a small tuning grid. Every other
 setting is fixed here and reported in ``config.json``.
 
+Which names exist depends on the scenario's model (:func:`estimators_for`):
+
+* affine models (the manipulator scenarios): :data:`ESTIMATORS`, the regression
+  estimators fed :math:`(A_k, y_k)` plus ``ekf`` fed the signals;
+* models not linear in their parameters (``nonlip``): :data:`SIGNAL_ESTIMATORS`, all fed
+  the measured signals: ``hopfield`` (high-order network from the order-2 Taylor
+  expansion at the nominal point, as in the paper), ``hopfield_exact`` (exact squared
+  error, no truncation), ``hopfield_moving`` (order 2 re-expanded at the current
+  estimate every sample), ``gradient`` (the nonlinear gradient law) and ``ekf``. Their
+  fixed settings and defaults are those of ``hopfield-id reproduce nonlip``
+  (:class:`hopfield_id.experiments.nonlip.NonlipConfig`), so an untuned
+  ``compare nonlip`` runs exactly the reproduction's estimators.
+
+The prediction error of every estimator is a priori: :math:`A_k\\hat\\theta_k - y_k` for
+regression estimators, :math:`f(x_k, u_k, \\hat\\theta_k) - \\dot x_k` (predicted minus
+measured derivative) for signal estimators; on an affine model the two coincide.
+
 Tuning (``tune=True``) evaluates each grid value on a separate record of the same
 scenario (noise seed ``seed + 1``, input started a quarter period later, so the
 evaluation record is never seen) and keeps the value minimising
@@ -11,8 +28,10 @@ evaluation record is never seen) and keeps the value minimising
 .. math::  J = \\frac{1}{n}\\sum_j \\frac{\\mathrm{RMS}_t(\\hat\\theta_j - \\theta_j)}{d_j},
 
 the RMS parameter error over the whole record normalised by the box half width
-:math:`d_j`. Grids are small on purpose (6 values a factor ~3 apart): they choose the
-order of magnitude, which is what decides a comparison, not the last digit.
+:math:`d_j`. Grids are small on purpose (values a factor ~3 apart): they choose the
+order of magnitude, which is what decides a comparison, not the last digit. They are wide
+enough that the chosen value is interior on every built-in scenario unless the objective
+keeps improving towards a limit (documented in ``docs/baselines.md``).
 """
 
 from __future__ import annotations
@@ -41,13 +60,16 @@ from .estimators import (
 )
 from .scenarios import Scenario, ScenarioRecord
 
-__all__ = ["ESTIMATORS", "ComparisonResult", "EstimatorSpec", "compare", "score"]
+__all__ = ["ESTIMATORS", "SIGNAL_ESTIMATORS", "ComparisonResult", "EstimatorSpec", "compare",
+           "estimators_for", "score"]
 
 # Settings shared by the least-squares family, chosen for the manipulator's scale
 # (parameters of order 1-10, regressor of order 1-10): P0 = 10 I says "a few units of
 # uncertainty", and a trace bound of 1e4 caps windup three orders of magnitude above it.
 P0 = 10.0
 TRACE_BOUND = 1e4
+#: Grid of the forgetting rates of ``cls`` and ``bgf`` [1/s] (memories of 3 ms to 30 s).
+RATE_GRID = (0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0)
 
 
 @dataclass(frozen=True)
@@ -97,14 +119,15 @@ ESTIMATORS: dict[str, EstimatorSpec] = {
     spec.name: spec
     for spec in [
         EstimatorSpec(
-            "hopfield", "beta", 1.0, (0.1, 0.3, 1.0, 3.0, 10.0, 30.0),
+            "hopfield", "beta", 1.0, (0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0),
             lambda s, v: Hopfield(beta=v, lower=s.lower, upper=s.upper, theta0=s.theta0,
                                   substeps=4, label="hopfield")),
         EstimatorSpec(
-            "gradient", "gain", 10.0, (1.0, 3.0, 10.0, 30.0, 100.0),
+            "gradient", "gain", 10.0, (0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0),
             lambda s, v: Gradient(gain=v, theta0=s.theta0, label="gradient"), unit="1/s"),
         EstimatorSpec(
-            "rls", "forgetting_factor", 0.999, (0.98, 0.99, 0.995, 0.999, 0.9995, 0.9999),
+            "rls", "forgetting_factor", 0.999,
+            (0.98, 0.99, 0.995, 0.999, 0.9995, 0.9999, 0.99999),
             lambda s, v: RecursiveLeastSquares(
                 forgetting_factor=v, initial_covariance=P0, covariance_bound=TRACE_BOUND,
                 theta0=s.theta0, label="rls")),
@@ -114,24 +137,26 @@ ESTIMATORS: dict[str, EstimatorSpec] = {
                                       initial_covariance=P0, theta0=s.theta0, label="kf"),
             unit="per sample, x measurement_noise = 1"),
         EstimatorSpec(
-            "nlms", "adaptation_gain", 0.02, (0.002, 0.005, 0.02, 0.05, 0.2),
+            "nlms", "adaptation_gain", 0.02, (0.0005, 0.002, 0.005, 0.02, 0.05, 0.2, 0.5),
             lambda s, v: NormalizedGradient(adaptation_gain=v, normalization_bias=1e-3,
                                             theta0=s.theta0, label="nlms")),
         EstimatorSpec(
-            "sliding_window", "window_length", 1.0, (0.25, 0.5, 1.0, 2.0, 4.0), _window,
+            "sliding_window", "window_length", 1.0, (0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0),
+            _window,
             unit="s (converted to samples)"),
         EstimatorSpec(
-            "cls", "forgetting_rate", 1.0, (0.1, 0.3, 1.0, 3.0, 10.0, 30.0),
+            "cls", "forgetting_rate", 1.0, RATE_GRID,
             lambda s, v: ContinuousLS(forgetting_rate=v, initial_covariance=P0,
                                       covariance_bound=TRACE_BOUND, theta0=s.theta0,
                                       label="cls"), unit="1/s"),
         EstimatorSpec(
-            "bgf", "max_forgetting_rate", 1.0, (0.1, 0.3, 1.0, 3.0, 10.0, 30.0),
+            "bgf", "max_forgetting_rate", 1.0, RATE_GRID,
             lambda s, v: BoundedGainLS(max_forgetting_rate=v, gain_bound=100.0 * P0,
                                        initial_covariance=P0, theta0=s.theta0, label="bgf"),
             unit="1/s"),
         EstimatorSpec(
-            "filtered_hopfield", "beta", 0.03, (0.001, 0.003, 0.01, 0.03, 0.1, 0.3),
+            "filtered_hopfield", "beta", 0.03,
+            (1e-6, 1e-5, 1e-4, 1e-3, 0.01, 0.1, 1.0, 10.0),
             lambda s, v: FilteredHopfield(beta=v, forgetting_rate=1.0, normalization_bias=1.0,
                                           lower=s.lower, upper=s.upper, theta0=s.theta0,
                                           substeps=2, label="filtered_hopfield")),
@@ -141,9 +166,109 @@ ESTIMATORS: dict[str, EstimatorSpec] = {
 }
 
 
+def _nonlip_settings(s: Scenario) -> dict[str, Any]:
+    """Fixed settings of the signal estimators: those of ``reproduce nonlip``."""
+    from dataclasses import asdict
+
+    from .experiments.nonlip import NonlipConfig
+
+    return {**asdict(NonlipConfig()), **s.extra.get("nonlip_config", {})}
+
+
+def _highorder(label: str, variant: str,
+               expansion: str = "fixed") -> Callable[[Scenario, float], Any]:
+    """Builder of a high-order network; Taylor variants use the reproduction's order (2)
+    and expand at the nominal point (``fixed``) or at the current estimate (``moving``)."""
+    def build(s: Scenario, beta: float) -> Any:
+        from .highorder import HighOrderHopfield
+
+        c = _nonlip_settings(s)
+        order = None if variant == "exact" else int(c["taylor_order"])
+        return HighOrderHopfield(
+            s.model, beta=beta, variant=variant, order=order, expansion=expansion,
+            lyapunov_scale=c["lyapunov_scale"], lower=s.lower, upper=s.upper,
+            theta0=s.theta0, substeps=int(c["substeps"]), label=label)
+    return build
+
+
+def _nonlinear_gradient(s: Scenario, g: float) -> Any:
+    from .highorder import NonlinearGradient
+
+    c = _nonlip_settings(s)
+    d = 0.5 * (s.upper - s.lower)
+    return NonlinearGradient(s.model, gain=g * d**2, theta0=s.theta0,
+                             substeps=int(c["substeps"]), label="gradient")
+
+
+def _signal_ekf(s: Scenario, q: float) -> Any:
+    from .estimators.ekf import ExtendedKalmanFilter
+
+    c = _nonlip_settings(s)
+    return ExtendedKalmanFilter(s.model, process_noise=q,
+                                measurement_noise=c["ekf_measurement_noise"],
+                                initial_covariance=c["ekf_initial_covariance"],
+                                theta0=s.theta0, label="ekf")
+
+
+BETA_GRID_NONLIP = (0.01, 0.03, 0.1, 0.3, 1.0, 3.0)
+
+#: Estimators for models that are not affine in their parameters (all fed signals).
+#: ``gradient``'s main setting ``gain_scale`` g gives per-parameter gains k_j = g d_j^2
+#: (d_j the box half width), the network's own gain at the centre of the box for
+#: g = kappa / beta; the default g = 5 = 0.5 / 0.1 is the gain-matched gradient of
+#: ``reproduce nonlip``.
+SIGNAL_ESTIMATORS: dict[str, EstimatorSpec] = {
+    spec.name: spec
+    for spec in [
+        EstimatorSpec("hopfield", "beta", 0.1, BETA_GRID_NONLIP,
+                      _highorder("hopfield", "taylor"), feeds="signals"),
+        EstimatorSpec("hopfield_exact", "beta", 0.1, BETA_GRID_NONLIP,
+                      _highorder("hopfield_exact", "exact"), feeds="signals"),
+        EstimatorSpec("hopfield_moving", "beta", 0.1, BETA_GRID_NONLIP,
+                      _highorder("hopfield_moving", "taylor", "moving"), feeds="signals"),
+        EstimatorSpec("gradient", "gain_scale", 5.0, (0.3, 1.0, 3.0, 10.0, 30.0, 100.0),
+                      _nonlinear_gradient, feeds="signals",
+                      unit="1/s per squared box half width (gain_j = g d_j^2)"),
+        EstimatorSpec("ekf", "process_noise", 1e-6,
+                      (1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1),
+                      _signal_ekf, feeds="signals",
+                      unit="per sample, x measurement_noise = 1e-4"),
+    ]
+}
+
+
+def estimators_for(scenario: Scenario) -> dict[str, EstimatorSpec]:
+    """The estimator names available on ``scenario``: :data:`ESTIMATORS` for an affine
+    model, :data:`SIGNAL_ESTIMATORS` otherwise."""
+    return ESTIMATORS if scenario.model.is_affine else SIGNAL_ESTIMATORS
+
+
+def _check_names(scenario: Scenario, names: Sequence[str]) -> dict[str, EstimatorSpec]:
+    if not names:
+        raise SettingError("give at least one estimator")
+    available = estimators_for(scenario)
+    missing = [n for n in names if n not in available]
+    if not missing:
+        return available
+    if not scenario.model.is_affine:
+        regression = [n for n in missing if n in ESTIMATORS]
+        if regression:
+            raise SettingError(
+                f"scenario {scenario.name!r} is not linear in its parameters, so there is no "
+                f"regression y = A theta for {', '.join(regression)}; estimators available "
+                f"on {scenario.name!r}: {', '.join(available)}"
+            )
+    raise SettingError(
+        f"unknown estimator(s) {', '.join(missing)} for scenario {scenario.name!r}; "
+        f"choose from {', '.join(available)}"
+    )
+
+
 def _run(est: Any, spec: EstimatorSpec, rec: ScenarioRecord, dt: float) -> EstimatorRun:
     if spec.feeds == "signals":
         return est.run(rec.signals, dt)
+    if rec.A is None:
+        raise SettingError(f"{spec.name} needs regression samples; this record has none")
     return est.run(rec.A, rec.y, dt)
 
 
@@ -167,6 +292,8 @@ class ComparisonResult:
         The evaluation record.
     runs : dict of str to EstimatorRun
     estimators : dict of str to estimator
+    specs : dict of str to EstimatorSpec
+        The specification each estimator was built from (main setting, grid).
     chosen : dict of str to float
         Main hyperparameter of each estimator.
     tuning : dict of str to dict
@@ -180,6 +307,7 @@ class ComparisonResult:
     record: ScenarioRecord
     runs: dict[str, EstimatorRun]
     estimators: dict[str, Any]
+    specs: dict[str, EstimatorSpec]
     chosen: dict[str, float]
     tuning: dict[str, dict[str, Any]]
     us_per_update: dict[str, float]
@@ -211,7 +339,7 @@ def compare(
     ----------
     scenario : Scenario
     names : sequence of str
-        Keys of :data:`ESTIMATORS`.
+        Keys of :func:`estimators_for` ``(scenario)``.
     tune : bool
         Choose each main hyperparameter on a separate record first.
     seed : int
@@ -219,18 +347,7 @@ def compare(
     timing_repeats : int
         Timed replays per estimator (the best is reported, in µs per update).
     """
-    unknown = [n for n in names if n not in ESTIMATORS]
-    if unknown:
-        raise SettingError(f"unknown estimator(s) {unknown}; choose from {', '.join(ESTIMATORS)}")
-    if not names:
-        raise SettingError("give at least one estimator")
-    if not scenario.model.is_affine:
-        bad = [n for n in names if ESTIMATORS[n].feeds == "regression"]
-        if bad:
-            raise SettingError(
-                f"scenario {scenario.name!r} is not linear in its parameters; {bad} need a "
-                "linear regression (use signal estimators such as ekf)"
-            )
+    registry = _check_names(scenario, names)
     dt = scenario.sample_period
     chosen: dict[str, float] = {}
     tuning: dict[str, dict[str, Any]] = {}
@@ -238,7 +355,7 @@ def compare(
         period = _input_period(scenario)
         trec = scenario.record(seed + 1, input_shift=0.25 * period)
         for name in names:
-            spec = ESTIMATORS[name]
+            spec = registry[name]
             scores = []
             for v in spec.grid:
                 try:
@@ -253,18 +370,19 @@ def compare(
                             "chosen": spec.grid[k],
                             "tuning_seed": seed + 1, "input_shift_s": 0.25 * period}
     else:
-        chosen = {name: ESTIMATORS[name].default for name in names}
+        chosen = {name: registry[name].default for name in names}
     rec = scenario.record(seed)
     runs: dict[str, EstimatorRun] = {}
     ests: dict[str, Any] = {}
     cost: dict[str, float] = {}
     for name in names:
-        spec = ESTIMATORS[name]
+        spec = registry[name]
         est = spec.build(scenario, chosen[name])
         ests[name] = est
         runs[name], cost[name] = _time_run(est, spec, rec, dt, timing_repeats)
     rows = [score(name, runs[name], rec, scenario, cost[name]) for name in names]
-    return ComparisonResult(scenario, rec, runs, ests, chosen, tuning, cost, rows)
+    specs = {name: registry[name] for name in names}
+    return ComparisonResult(scenario, rec, runs, ests, specs, chosen, tuning, cost, rows)
 
 
 def _input_period(scenario: Scenario) -> float:

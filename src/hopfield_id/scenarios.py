@@ -1,7 +1,7 @@
 """Named scenarios for comparing estimators: a plant, its true parameters over time, an
 input, measurement noise and the events that split the record into segments.
 
-Every scenario is built on the single-link manipulator of the paper's Section 5.1
+All but ``nonlip`` are built on the single-link manipulator of the paper's Section 5.1
 (:mod:`hopfield_id.experiments.manipulator`, its :class:`ManipulatorConfig` holds the
 physical constants, the input and the box):
 
@@ -21,6 +21,14 @@ physical constants, the input and the box):
     the whole regressor (sin x, ẋ, u) decays to zero; the mass doubles at 25 s while
     nothing is excited, and the torque returns at 45 s. Tests covariance windup and
     recovery.
+``nonlip``
+    The paper's Section 5.2: Eq. 11, :math:`\\dot x = u + x\\theta_1 e^{\\theta_2 x}`, not
+    linear in :math:`\\theta_2`; both parameters change at 20 s. Truth, nominal values,
+    box, input and horizon are those of ``hopfield-id reproduce nonlip``
+    (:class:`hopfield_id.experiments.nonlip.NonlipConfig`, its ``quick_config`` with
+    ``quick``), noise free. The model has no linear regression: its records carry the
+    measured signals only (``A`` and ``y`` are None) and only signal-sample estimators
+    apply (:mod:`hopfield_id.comparison`).
 
 A record is produced by :meth:`Scenario.record` for a seed. The seed draws the noise;
 ``input_shift`` starts the input at another point of its period so that tuning
@@ -128,16 +136,17 @@ class ScenarioRecord:
         Measured signals (noise included), columns ``model.signals``.
     theta : ndarray (N, n)
         True parameters.
-    A, y : ndarray (N, m, n), (N, m)
-        Regression samples built from the measured signals.
+    A, y : ndarray (N, m, n), (N, m), or None
+        Regression samples built from the measured signals; None when the model is not
+        affine in its parameters (no regression exists, estimators read ``signals``).
     noise_std : dict of str to float
     """
 
     t: np.ndarray
     signals: np.ndarray
     theta: np.ndarray
-    A: np.ndarray
-    y: np.ndarray
+    A: np.ndarray | None
+    y: np.ndarray | None
     noise_std: dict[str, float]
 
 
@@ -192,6 +201,8 @@ class Scenario:
                 std = noise_std_for_snr(Z[:, j], self.snr_db)
                 noise[name] = std
                 Z[:, j] = Z[:, j] + rng.normal(0.0, std, size=Z.shape[0])
+        if not self.model.is_affine:
+            return ScenarioRecord(plant.t, Z, plant.theta, None, None, noise)
         samples = self.model.linear_regression().samples(Z)
         return ScenarioRecord(plant.t, Z, plant.theta, samples.A, samples.y, noise)
 
@@ -295,6 +306,27 @@ def _windup(quick: bool) -> Scenario:
     )
 
 
+def _nonlip(quick: bool) -> Scenario:
+    from .experiments import nonlip as NL
+
+    cfg = NL.quick_config() if quick else NL.NonlipConfig()
+    model = NL.nonlip_model()
+    base = NL.input_signal(cfg)
+    return Scenario(
+        name="nonlip",
+        description=(f"paper Section 5.2, Eq. 11 x' = u + x theta1 exp(theta2 x) (not linear "
+                     f"in theta2): theta {list(cfg.theta_before)} until {cfg.change_time:g} s, "
+                     f"then {list(cfg.theta_after)}; noise free"),
+        model=model, theta=NL.theta_schedule(cfg),
+        input_factory=lambda shift: {"u": Shifted(base, shift) if shift else base},
+        x0=tuple(cfg.x0), t_end=cfg.t_end, sample_period=cfg.sample_period,
+        events=(cfg.change_time,), event_labels=("both parameters change",),
+        theta0=model.theta_nominal, lower=model.box.lower.copy(),
+        upper=model.box.upper.copy(),
+        extra={"nonlip_config": _jsonable(asdict(cfg))},
+    )
+
+
 def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
 
@@ -305,6 +337,7 @@ SCENARIOS: dict[str, Callable[[bool], Scenario]] = {
     "manipulator-noise10": lambda quick: _manipulator("manipulator-noise10", quick, 10.0),
     "manipulator-drift": _drift,
     "windup": _windup,
+    "nonlip": _nonlip,
 }
 
 

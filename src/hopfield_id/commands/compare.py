@@ -11,13 +11,21 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..comparison import ESTIMATORS, ComparisonResult, compare
+from ..comparison import ESTIMATORS, SIGNAL_ESTIMATORS, ComparisonResult, compare
 from ..errors import SettingError
-from ..scenarios import SCENARIOS, get_scenario
+from ..scenarios import SCENARIOS, Scenario, get_scenario
 
 NAME = "compare"
+#: Default ``--estimators`` on scenarios whose model is affine in its parameters.
 DEFAULT_ESTIMATORS = ("hopfield", "gradient", "rls", "kf", "nlms", "sliding_window", "cls",
                       "bgf", "filtered_hopfield")
+#: Default on models not linear in their parameters (``nonlip``): every signal estimator.
+DEFAULT_SIGNAL_ESTIMATORS = tuple(SIGNAL_ESTIMATORS)
+
+
+def default_estimators(scenario: Scenario) -> tuple[str, ...]:
+    """Estimators run when ``--estimators`` is not given."""
+    return DEFAULT_ESTIMATORS if scenario.model.is_affine else DEFAULT_SIGNAL_ESTIMATORS
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -31,12 +39,16 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
             "(RMS error per segment, settling time into a ±5%% band, overshoot, "
             "prediction-error integral, saturation fraction, µs per update), "
             "timeseries.csv and config.json (every setting). Scenarios: "
-            + ", ".join(SCENARIOS) + ". Estimators: " + ", ".join(ESTIMATORS) + "."
+            + ", ".join(SCENARIOS) + ". Estimators on the manipulator scenarios: "
+            + ", ".join(ESTIMATORS) + "; on nonlip (not linear in its parameters, no "
+            "regression): " + ", ".join(SIGNAL_ESTIMATORS) + "."
         ),
     )
     p.add_argument("scenario", choices=list(SCENARIOS), help="which scenario")
-    p.add_argument("--estimators", default=",".join(DEFAULT_ESTIMATORS),
-                   help="comma-separated estimator names (default: %(default)s)")
+    p.add_argument("--estimators", default=None,
+                   help="comma-separated estimator names (default: "
+                        + ",".join(DEFAULT_ESTIMATORS) + "; on nonlip: "
+                        + ",".join(DEFAULT_SIGNAL_ESTIMATORS) + ")")
     p.add_argument("--tune", action="store_true",
                    help="choose each estimator's main hyperparameter from its grid on a "
                         "separate record (seed + 1, shifted input) before evaluating")
@@ -77,7 +89,7 @@ def metrics_markdown(result: ComparisonResult) -> str:
     lines.append("|" + "---|" * (len(df.columns) + 1))
     for _, row in df.iterrows():
         name = row["estimator"]
-        setting = f"{ESTIMATORS[name].main} = {result.chosen[name]:g}"
+        setting = f"{result.specs[name].main} = {result.chosen[name]:g}"
         lines.append(f"| {name} | {setting} | " + " | ".join(
             _fmt(row[c]) for c in df.columns if c != "estimator") + " |")
     lines += [
@@ -87,7 +99,9 @@ def metrics_markdown(result: ComparisonResult) -> str:
         "stays within ±5 % of its true value to the end of the segment (— = not settled).",
         "- `overshoot_pct_ev{i}`: largest excursion past the new true value in % of the "
         "distance still to go at the start of segment i (— = nothing had to move).",
-        "- `iae_prediction`: ∫ Σ|A θ̂ − y| dt of the a-priori prediction error.",
+        "- `iae_prediction`: ∫ Σ|e| dt of the a-priori prediction error "
+        + ("e = A θ̂ − y." if s.model.is_affine else
+           "e = f(x, u, θ̂) − ẋ (predicted minus measured derivative)."),
         "- `saturation_fraction`: share of samples with any estimate within 2 % (of the box "
         "width) of the scenario's box.",
         "- `final_abs_error_max`: largest |θ̂ − θ| at the last sample.",
@@ -100,7 +114,10 @@ def metrics_markdown(result: ComparisonResult) -> str:
 
 
 def timeseries_frame(result: ComparisonResult) -> pd.DataFrame:
-    """t, measured signals, truth and every estimator's estimates and errors."""
+    """t, measured signals, truth and every estimator's estimates and errors; signal
+    estimators also get ``<name>_output``, the predicted derivative f(x, u, θ̂)."""
+    from ..simulate_nonlinear import predicted_derivatives
+
     rec = result.record
     model = result.scenario.model
     data: dict[str, np.ndarray] = {"t": rec.t}
@@ -113,9 +130,13 @@ def timeseries_frame(result: ComparisonResult) -> pd.DataFrame:
         for j, p in enumerate(names):
             data[f"{est}_{p}"] = run.theta[:, j]
         m = run.prediction_error.shape[1]
+        out = (predicted_derivatives(model, rec.signals, run.theta)
+               if result.specs[est].feeds == "signals" else None)
         for i in range(m):
-            data[f"{est}_prediction_error" + ("" if m == 1 else f"_{i + 1}")] = (
-                run.prediction_error[:, i])
+            suffix = "" if m == 1 else f"_{i + 1}"
+            if out is not None:
+                data[f"{est}_output{suffix}"] = out[:, i]
+            data[f"{est}_prediction_error{suffix}"] = run.prediction_error[:, i]
     return pd.DataFrame(data)
 
 
@@ -135,10 +156,11 @@ def config_dict(result: ComparisonResult, *, seed: int, quick: bool) -> dict[str
         "estimators": {
             name: {
                 "class": type(est).__name__,
-                "main_hyperparameter": ESTIMATORS[name].main,
+                "main_hyperparameter": result.specs[name].main,
                 "main_value": result.chosen[name],
-                "main_unit": ESTIMATORS[name].unit,
-                "grid": list(ESTIMATORS[name].grid),
+                "main_unit": result.specs[name].unit,
+                "grid": list(result.specs[name].grid),
+                "feeds": result.specs[name].feeds,
                 "settings": est.hyperparameters(),
                 **({"tuning": result.tuning[name]} if name in result.tuning else {}),
             }
@@ -164,9 +186,10 @@ def write_outputs(result: ComparisonResult, out: Path, *, seed: int, quick: bool
     paths.append(cp.prediction_error_figure(
         out / "prediction_error.png", rec.t,
         {k: r.prediction_error for k, r in result.runs.items()}, events=s.events,
-        title=f"{s.name}: a-priori prediction error"))
+        title=f"{s.name}: a-priori prediction error",
+        ylabel="|e| = |A θ̂ − y|" if s.model.is_affine else "|e| = |f(x, u, θ̂) − ẋ|"))
     df = pd.DataFrame(result.metrics)
-    df.insert(1, "main_setting", [f"{ESTIMATORS[n].main}={result.chosen[n]:g}"
+    df.insert(1, "main_setting", [f"{result.specs[n].main}={result.chosen[n]:g}"
                                   for n in df["estimator"]])
     df.to_csv(out / "metrics.csv", index=False, float_format="%.6g")
     (out / "metrics.md").write_text(metrics_markdown(result))
@@ -190,7 +213,8 @@ def _json_default(obj: Any) -> Any:
 def run(args: argparse.Namespace) -> int:
     """Run the comparison and write its outputs."""
     scenario = get_scenario(args.scenario, quick=args.quick)
-    names = _names(args.estimators)
+    names = (list(default_estimators(scenario)) if args.estimators is None
+             else _names(args.estimators))
     result = compare(scenario, names, tune=args.tune, seed=args.seed)
     out = args.out if args.out is not None else Path("results") / "compare" / args.scenario
     write_outputs(result, out, seed=args.seed, quick=args.quick)
