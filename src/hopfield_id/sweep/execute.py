@@ -279,7 +279,7 @@ def _client(scheduler: Any, workers: int | None) -> tuple[Any, Any, int | None]:
         if n < 1:
             raise SettingError(f"--workers must be >= 1; got {workers}")
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+                               dashboard_address=":0")
         threads = max(1, (os.cpu_count() or 1) // n)
         return Client(cluster), cluster, threads
     if isinstance(scheduler, str) and scheduler.startswith("tcp://"):
