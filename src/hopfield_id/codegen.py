@@ -112,9 +112,43 @@ def _source(n_args: int, exprs: Sequence[sympy.Expr]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _load(source: str) -> ModuleType:
+def dependency_stamp(files: Sequence[str | os.PathLike[str]]) -> str:
+    """Digest of the Numba version and of the given source files.
+
+    Generated code that calls jitted functions of other modules gets their machine code
+    inlined into its own cache entry, and Numba only re-validates a cache entry against
+    the file that defines the function. A generated source that embeds this stamp changes
+    its name, and so its cache, whenever one of the files it depends on changes.
+    """
+    import numba
+
+    h = hashlib.sha256(numba.__version__.encode())
+    for f in sorted(str(Path(f)) for f in files):
+        h.update(Path(f).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def load_generated(
+    source: str,
+    *,
+    prefix: str = "hopfield_id_generated",
+    depends_on: Sequence[str | os.PathLike[str]] = (),
+) -> ModuleType:
+    """Write ``source`` to the cache directory (named by its hash) and import it.
+
+    Parameters
+    ----------
+    source : str
+        Python source whose jitted functions use ``cache=True``.
+    prefix : str
+        Start of the module name.
+    depends_on : sequence of path
+        Source files whose jitted code the module calls (see :func:`dependency_stamp`).
+    """
+    if depends_on:
+        source = f"# depends on {dependency_stamp(depends_on)}\n" + source
     digest = hashlib.sha256(source.encode()).hexdigest()[:24]
-    name = f"hopfield_id_generated_{digest}"
+    name = f"{prefix}_{digest}"
     if name in _MODULES:
         return _MODULES[name]
     path = cache_directory() / f"{name}.py"
@@ -184,7 +218,7 @@ def compile_expressions(
     if missing:
         names = ", ".join(sorted(str(s) for s in missing))
         raise ValueError(f"expressions use symbols that are not arguments: {names}")
-    module = _load(_source(len(args), _rename(args, exprs)))
+    module = load_generated(_source(len(args), _rename(args, exprs)))
     return CompiledExpressions(
         arguments=tuple(str(a) for a in args),
         expressions=tuple(exprs),

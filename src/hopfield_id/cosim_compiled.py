@@ -21,15 +21,16 @@ arguments; calling them by global name keeps the whole loop cacheable.
 
 from __future__ import annotations
 
-import hashlib
 import warnings
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from . import codegen
 from .errors import BoxWarning, DataError, SettingError
+from .estimators import _engine as _engine_module
 from .estimators.base import AbstractEstimator, EstimatorRun
 from .estimators.hopfield import Hopfield
 from .model import GrayBoxModel
@@ -163,9 +164,8 @@ def _loop_for(model: GrayBoxModel) -> Any:
     rhs_module = model.rhs.scalar.py_func.__module__
     reg_module = model.linear_regression().compiled.scalar.py_func.__module__
     source = _LOOP.format(rhs_module=rhs_module, reg_module=reg_module)
-    digest = hashlib.sha256(source.encode()).hexdigest()[:8]
-    source += f"# loop {digest}\n"
-    return codegen._load(source).loop
+    kernels = Path(_engine_module.__file__).parent.glob("_*.py")
+    return codegen.load_generated(source, depends_on=list(kernels)).loop
 
 
 def _signal_sources(model: GrayBoxModel) -> np.ndarray:
