@@ -22,9 +22,10 @@ def hopfield_run(hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray,
                  dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Replay ``(A (N, 1, n), y (N, 1))``; returns estimates (N, n) and errors (N, 1)."""
     N, _, n = A.shape
-    beta, nsub = hp[0], int(hp[1])
-    c, d, lo, up = hp[2:2 + n], hp[2 + n:2 + 2 * n], hp[2 + 2 * n:2 + 3 * n], hp[2 + 3 * n:]
-    hs = dt / nsub
+    beta, nmin = hp[0], int(hp[1])
+    c, d = hp[2:2 + n], hp[2 + n:2 + 2 * n]
+    lo, up = hp[2 + 2 * n:2 + 3 * n], hp[2 + 3 * n:2 + 4 * n]
+    tol, nmax = hp[2 + 4 * n], hp[3 + 4 * n]
     z = z.copy()
     thetas = np.empty((N, n))
     errors = np.empty((N, 1))
@@ -33,12 +34,19 @@ def hopfield_run(hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray,
         theta = np.clip(c + d * np.tanh(z / beta), lo, up)
         thetas[k] = theta
         errors[k, 0] = a @ theta - yk
-        for _ in range(nsub):
+        ad = a * d
+        nsub = nmin
+        for sub in range(nmax_int := int(nmax)):
+            if sub >= nsub:
+                break
             s = np.tanh(z / beta)
-            ad = a * d
             g = ad @ (ad * (1.0 - s * s))
             e0 = a @ (c + d * s) - yk
-            z -= ad * (_phi(g / beta, hs) * e0)
+            if sub == 0:
+                r = np.max(np.abs(ad)) * _phi(g / beta, dt / nmin) * abs(e0) / beta
+                if r > tol:
+                    nsub = int(min(np.ceil(nmin * r / tol), nmax_int))
+            z -= ad * (_phi(g / beta, dt / nsub) * e0)
     return thetas, errors
 
 

@@ -75,9 +75,15 @@ def manipulator_record(n_samples: int) -> tuple[np.ndarray, np.ndarray, M.Manipu
     return s.A[:n_samples], s.y[:n_samples], cfg
 
 
-def hopfield_for(cfg: M.ManipulatorConfig, substeps: int) -> Hopfield:
+# The two integrator settings measured: the estimator's default (one sub-step, refined
+# where a tanh argument would move by more than the step tolerance) and four fixed
+# sub-steps (the previous default).
+VARIANTS = {"default": {}, "fixed_4": {"substeps": 4, "step_tolerance": float("inf")}}
+
+
+def hopfield_for(cfg: M.ManipulatorConfig, variant: str = "default") -> Hopfield:
     return Hopfield(beta=cfg.beta, lower=cfg.lower, upper=cfg.upper, theta0=cfg.theta_nominal,
-                    substeps=substeps)
+                    **VARIANTS[variant])
 
 
 # -- B1 ---------------------------------------------------------------------------------
@@ -104,8 +110,8 @@ def b1(quick: bool, repeats: int, workdir: Path) -> dict[str, Any]:
     n_np = 2_000 if quick else 20_000
     dll = compile_c(workdir)
     out: dict[str, Any] = {"samples": N}
-    for sub in (cfg.hopfield_substeps, 1):
-        est = hopfield_for(cfg, sub)
+    for variant in VARIANTS:
+        est = hopfield_for(cfg, variant)
         ref = est.run(A, y, cfg.sample_period)  # also compiles
         ours = best_of(lambda est=est: est.run(A, y, cfg.sample_period), repeats) / N
         t_np = best_of(lambda est=est: numpy_reference.hopfield_run(
@@ -132,10 +138,9 @@ def b1(quick: bool, repeats: int, workdir: Path) -> dict[str, Any]:
             row["c_max_abs_diff"] = float(np.max(np.abs(th - ref.theta)))
         else:
             row["ratio_vs_c"] = None
-        out[f"substeps_{sub}"] = row
-    default = out[f"substeps_{cfg.hopfield_substeps}"]
+        out[variant] = row
+    default = out["default"]
     out.update({k: default[k] for k in ("steps_per_s", "ratio_vs_numpy", "ratio_vs_c")})
-    out["substeps"] = cfg.hopfield_substeps
     return out
 
 
@@ -171,8 +176,8 @@ def b2(quick: bool, repeats: int) -> dict[str, Any]:
         go()
         return best_of(go, repeats) / K * 1e6
 
-    out["hopfield_us"] = per_sample(hopfield_for(cfg, cfg.hopfield_substeps))
-    out["hopfield_substeps_1_us"] = per_sample(hopfield_for(cfg, 1))
+    out["hopfield_us"] = per_sample(hopfield_for(cfg))
+    out["hopfield_fixed_4_us"] = per_sample(hopfield_for(cfg, "fixed_4"))
     out["gradient_us"] = per_sample(Gradient(gain=10.0, theta0=cfg.theta_nominal))
     out["rls_us"] = per_sample(_rls(3, cfg.theta_nominal))
     try:
@@ -221,7 +226,7 @@ def b3(quick: bool, repeats: int) -> dict[str, Any]:
     ys = y1[None] + 0.05 * rng.normal(size=(B, N, 1))
     As = np.broadcast_to(A1, (B, N, 1, 3))
     As = np.ascontiguousarray(As)
-    est = hopfield_for(cfg, cfg.hopfield_substeps)
+    est = hopfield_for(cfg)
     run_batch(est, As[:2, :10], ys[:2, :10], cfg.sample_period, threads=1)
     out: dict[str, Any] = {"trajectories": B, "samples": N, "substeps": est.substeps}
     for threads in (1, 2):
@@ -359,13 +364,13 @@ def print_table(res: dict[str, Any]) -> None:
 
     r1 = res["B1"]
     print("\n| bench | metric | value |\n|---|---|---|")
-    for sub in (r1["substeps"], 1):
-        row = r1[f"substeps_{sub}"]
-        print(f"| B1 | Hopfield run, substeps={sub}: steps/s | {f(row['steps_per_s'])} |")
+    for variant in VARIANTS:
+        row = r1[variant]
+        print(f"| B1 | Hopfield run, {variant}: steps/s | {f(row['steps_per_s'])} |")
         print(f"| B1 | ... NumPy-loop time / ours | {f(row['ratio_vs_numpy'])} |")
         print(f"| B1 | ... ours / C time | {f(row.get('ratio_vs_c'))} |")
     r2 = res["B2"]
-    for k in ("hopfield_us", "hopfield_substeps_1_us", "gradient_us", "rls_us",
+    for k in ("hopfield_us", "hopfield_fixed_4_us", "gradient_us", "rls_us",
               "padasip_rls_us", "filterpy_kf_us", "padasip_rls_over_hopfield"):
         print(f"| B2 | {k} | {f(r2.get(k))} |")
     r3 = res["B3"]

@@ -51,14 +51,23 @@ def _hop_split(hp, n):
 
 def ref_hopfield(hp, z, A, y, h):
     n = z.size
-    beta, nsub, c, d = _hop_split(hp, n)
-    z = z.copy()
-    for _ in range(nsub):
+    beta, nmin, c, d = _hop_split(hp, n)
+    tol, nmax = hp[2 + 4 * n], int(hp[3 + 4 * n])
+
+    def increment(z, hs):
         s = np.tanh(z / beta)
         e = A @ (c + d * s) - y
         AD = A * d
         G = (AD * ((1.0 - s**2) / beta)) @ AD.T
-        z = z - d * (A.T @ _exp_solve(G, e, h / nsub))
+        return d * (A.T @ _exp_solve(G, e, hs))
+
+    # The sub-step count: the minimum, refined so that the first sub-step moves no tanh
+    # argument z_j / beta by more than tol (capped at nmax).
+    r = np.max(np.abs(increment(z, h / nmin))) / beta
+    nsub = nmin if r <= tol else int(min(np.ceil(nmin * r / tol), nmax))
+    z = z.copy()
+    for _ in range(nsub):
+        z = z - increment(z, h / nsub)
     return z
 
 
@@ -154,7 +163,9 @@ def setup_gradient(rng, n):
 
 def setup_hopfield(rng, n):
     c, d = rng.normal(size=n), rng.uniform(0.5, 3.0, size=n)
-    hp = np.concatenate([[rng.uniform(0.2, 2.0), rng.integers(1, 5)], c, d, c - d, c + d])
+    tol = rng.choice([0.02, 0.3, np.inf])
+    hp = np.concatenate([[rng.uniform(0.2, 2.0), rng.integers(1, 5)], c, d, c - d, c + d,
+                         [tol, 64.0]])
     return hp, rng.normal(size=n)
 
 

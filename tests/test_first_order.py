@@ -134,8 +134,10 @@ def test_hopfield_estimates_stay_in_box_even_when_truth_leaves_it() -> None:
     assert np.all(theta[:, 2] > lower[2] - 1e-12)
 
 
-def _trajectory(substeps: int, beta: float, samples, h: float) -> np.ndarray:
-    net = Hopfield(beta=beta, lower=LOWER, upper=UPPER, theta0=NOMINAL, substeps=substeps)
+def _trajectory(substeps: int, beta: float, samples, h: float,
+                tolerance: float = np.inf) -> np.ndarray:
+    net = Hopfield(beta=beta, lower=LOWER, upper=UPPER, theta0=NOMINAL, substeps=substeps,
+                   step_tolerance=tolerance)
     return net.run(samples.A, samples.y, h).theta
 
 
@@ -147,7 +149,7 @@ def test_step_halving_converges_at_second_order(beta: float, tol: float) -> None
     ref = _trajectory(64, beta, samples, cfg.sample_period)
     errs = [np.max(np.abs(_trajectory(s, beta, samples, cfg.sample_period) - ref))
             for s in (1, 2, 4, 8)]
-    # Halving the integration step from the default (4 -> 8 sub-steps) moves the
+    # Halving the integration step (fixed 4 -> 8 sub-steps) moves the
     # trajectory by less than tol in full parameter units (|theta| ~ 1..10); beta = 0.02
     # is a centre-of-box gain of about 1000, far stiffer than the paper's settings.
     assert np.max(np.abs(_trajectory(4, beta, samples, cfg.sample_period)
@@ -217,3 +219,20 @@ def test_estimators_are_frozen() -> None:
     est = Gradient(gain=1.0, theta0=NOMINAL)
     with pytest.raises(AttributeError, match="frozen"):
         est.gain = 3.0
+
+
+@pytest.mark.parametrize("beta", [0.005, 0.02, 0.1, 1.0, 5.0])
+def test_default_adaptive_substeps_match_a_fine_reference(beta: float) -> None:
+    # The default (1 sub-step, refined where a tanh argument would move by > 0.02) stays
+    # within 1e-4 of 256 uniform sub-steps at every beta, from very stiff to slow.
+    cfg = ManipulatorConfig(t_end=20.0)
+    result = run_experiment(cfg, {})
+    samples = manipulator_model(cfg).linear_regression().samples(result.signals)
+    ref = _trajectory(256, beta, samples, cfg.sample_period)
+    net = Hopfield(beta=beta, lower=LOWER, upper=UPPER, theta0=NOMINAL)
+    got = net.run(samples.A, samples.y, cfg.sample_period).theta
+    assert np.max(np.abs(got - ref)) < 1e-4
+    # Halving the tolerance converges too.
+    finer = Hopfield(beta=beta, lower=LOWER, upper=UPPER, theta0=NOMINAL, step_tolerance=0.01)
+    got2 = finer.run(samples.A, samples.y, cfg.sample_period).theta
+    assert np.max(np.abs(got2 - ref)) <= np.max(np.abs(got - ref)) + 1e-12

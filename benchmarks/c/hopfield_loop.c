@@ -3,8 +3,9 @@
  * Same maths, same order of floating-point operations as
  * hopfield_id.estimators._kernels.hopfield_step (m == 1 branch) driven by
  * hopfield_id.estimators._engine.run: for every sample, read the estimate out,
- * store it and its prediction error, then take `nsub` exponential
- * Rosenbrock-Euler sub-steps of the network.  The benchmark compiles this file with
+ * store it and its prediction error, then take exponential Rosenbrock-Euler
+ * sub-steps of the network: at least `substeps`, refined so that no sub-step moves a
+ * tanh argument mu_j / beta by more than `step_tolerance` (capped at `max_substeps`).  The benchmark compiles this file with
  * `cc -O2` and calls `hopfield_run` through ctypes, so both sides are timed on the
  * same arrays in the same process.
  */
@@ -24,11 +25,13 @@ long hopfield_run(long N, long n, const double *hp, double *z, const double *A,
                   const double *y, const double *dts, double *thetas, double *errors)
 {
     const double beta = hp[0];
-    const long nsub = (long)hp[1];
+    const long nmin = (long)hp[1];
     const double *c = hp + 2;
     const double *d = hp + 2 + n;
     const double *lower = hp + 2 + 2 * n; /* hp = [beta, nsub, c, d, lower, upper] */
     const double *upper = hp + 2 + 3 * n;
+    const double tol = hp[2 + 4 * n];  /* ..., step_tolerance, max_substeps] */
+    const double nmax = hp[3 + 4 * n];
     for (long k = 0; k < N; ++k) {
         const double *a = A + k * n;
         double *theta = thetas + k * n;
@@ -44,17 +47,42 @@ long hopfield_run(long N, long n, const double *hp, double *z, const double *A,
             finite &= isfinite(a[j]);
         if (!finite)
             return k;
-        const double hs = dts[k] / (double)nsub;
-        for (long s_ = 0; s_ < nsub; ++s_) {
-            double e0 = -y[k];
-            double g = 0.0;
-            for (long j = 0; j < n; ++j) {
-                double s = tanh(z[j] / beta);
-                double ad = a[j] * d[j];
-                g += ad * ad * (1.0 - s * s);
-                e0 += a[j] * (c[j] + d[j] * s);
+        /* First sub-step's sums at the current state; they also decide the count. */
+        double e0 = -y[k];
+        double g = 0.0;
+        double amax = 0.0;
+        for (long j = 0; j < n; ++j) {
+            double s = tanh(z[j] / beta);
+            double ad = a[j] * d[j];
+            g += ad * ad * (1.0 - s * s);
+            e0 += a[j] * (c[j] + d[j] * s);
+            amax = fmax(amax, fabs(ad));
+        }
+        long nsub = nmin;
+        double hs = dts[k] / (double)nmin;
+        double phi = phi_gain(g / beta, hs);
+        double r = amax * phi * fabs(e0) / beta;
+        if (r > tol) {
+            double want = ceil((double)nmin * r / tol);
+            nsub = (long)fmin(want, nmax);
+            if (nsub != nmin) {
+                hs = dts[k] / (double)nsub;
+                phi = phi_gain(g / beta, hs);
             }
-            double xi0 = phi_gain(g / beta, hs) * e0;
+        }
+        for (long s_ = 0; s_ < nsub; ++s_) {
+            if (s_ > 0) {
+                e0 = -y[k];
+                g = 0.0;
+                for (long j = 0; j < n; ++j) {
+                    double s = tanh(z[j] / beta);
+                    double ad = a[j] * d[j];
+                    g += ad * ad * (1.0 - s * s);
+                    e0 += a[j] * (c[j] + d[j] * s);
+                }
+                phi = phi_gain(g / beta, hs);
+            }
+            double xi0 = phi * e0;
             for (long j = 0; j < n; ++j)
                 z[j] -= d[j] * a[j] * xi0;
         }

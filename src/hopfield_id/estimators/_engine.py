@@ -75,16 +75,6 @@ def readout(kind: int, hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None
 
 
 @_jit
-def update_copy(
-    kind: int, hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: float
-) -> tuple[np.ndarray, int]:
-    """Per-sample API: a new state, leaving ``z`` untouched."""
-    out = z.copy()
-    status = step(kind, hp, out, A, y, h)
-    return out, status
-
-
-@_jit
 def run(
     kind: int,
     hp: np.ndarray,
@@ -103,6 +93,18 @@ def run(
     N = As.shape[0]
     m = As.shape[1]
     n = As.shape[2]
+    # The first-order laws with one output have fused replay kernels that read samples
+    # by index and record while stepping (no per-sample views or calls with arrays).
+    if m == 1 and kind == HOPFIELD:
+        for k in range(N):
+            if K.hopfield_m1_step_at(hp, z, As, ys, k, dts[k], thetas, errors, True) != 0:
+                return k
+        return -1
+    if m == 1 and kind == GRADIENT:
+        for k in range(N):
+            if K.gradient_m1_step_at(hp, z, As, ys, k, dts[k], thetas, errors) != 0:
+                return k
+        return -1
     theta = np.empty(n)
     for k in range(N):
         readout(kind, hp, z, theta)

@@ -139,27 +139,69 @@ def gradient_readout(hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None:
         theta[j] = z[j]
 
 
-@_jit
-def gradient_readout_step(
-    hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: float, theta: np.ndarray
+@_jit_inline
+def gradient_m1_step_at(
+    hp: np.ndarray,
+    z: np.ndarray,
+    As: np.ndarray,
+    ys: np.ndarray,
+    k: int,
+    h: float,
+    thetas: np.ndarray,
+    errors: np.ndarray,
 ) -> int:
-    """:func:`gradient_readout` then :func:`gradient_step` (nothing to share)."""
-    gradient_readout(hp, z, theta)
-    return gradient_step(hp, z, A, y, h)
+    """Replay form of :func:`gradient_step` for one output: records the estimate and its
+    prediction error at row ``k``, then steps, reading the sample by index."""
+    n = As.shape[2]
+    y0 = ys[k, 0]
+    finite = math.isfinite(y0)
+    e0 = -y0
+    g = 0.0
+    for j in range(n):
+        a = As[k, 0, j]
+        finite = finite and math.isfinite(a)
+        thetas[k, j] = z[j]
+        e0 += a * z[j]
+        g += a * hp[j] * a
+    errors[k, 0] = e0
+    if not finite:
+        return NONFINITE
+    xi0 = phi_gain(2.0 * g, h) * e0
+    for j in range(n):
+        z[j] -= 2.0 * hp[j] * As[k, 0, j] * xi0
+    return OK
 
 
 # -- Hopfield network:  mu' = W s - I = -D A^T (A (c + D s) - y),  s = tanh(mu / beta) --
-# hp = [beta, substeps, c_1..c_n, d_1..d_n, lower_1..lower_n, upper_1..upper_n];  z = mu
+# hp = [beta, substeps, c_1..c_n, d_1..d_n, lower_1..lower_n, upper_1..upper_n,
+#       step_tolerance, max_substeps];  z = mu
 #
 # Indices into hp are written out (hp[2 + j], ...) instead of slicing c = hp[2:2 + n]:
 # a slice is an array view whose creation and reference counting cost as much as the
 # whole m = 1 arithmetic of a small model.
+#
+# Sub-steps: at least ``substeps`` per sample; more where one sub-step would move some
+# tanh argument mu_j / beta by more than ``step_tolerance`` (the exponential step is exact
+# for the linearisation, so its error is set by how far tanh bends over the step). The
+# count is decided once per sample from the first sub-step's prediction, uniform within
+# the sample, and capped at ``max_substeps``.
 
 
 @_jit_inline
 def _clamp_to_box(hp: np.ndarray, n: int, j: int, th: float) -> float:
     # c + d*tanh can round one ulp past a bound when tanh saturates at +-1.
     return min(max(th, hp[2 + 2 * n + j]), hp[2 + 3 * n + j])
+
+
+@_jit_inline
+def _refined_substeps(hp: np.ndarray, n: int, r: float, nmin: int) -> int:
+    """Sub-step count giving a tanh-argument change of at most ``step_tolerance``, given
+    the change ``r`` predicted for one of ``nmin`` sub-steps."""
+    tol = hp[2 + 4 * n]
+    if r <= tol:
+        return nmin
+    want = math.ceil(nmin * r / tol)
+    return int(min(want, hp[3 + 4 * n]))
 
 
 @_jit
@@ -173,46 +215,69 @@ def hopfield_readout(hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None:
 
 
 @_jit_inline
-def _hopfield_m1_sums(
-    hp: np.ndarray, z: np.ndarray, A: np.ndarray, y0: float, theta: np.ndarray, write: bool
-) -> tuple[float, float, bool]:
-    """For one output at state ``z``: the prediction error ``e0 = a.(c + D s) - y0``, the
-    scalar Jacobian ``g = sum (a_j d_j)^2 (1 - s_j^2)`` (times beta), and whether ``a``
-    is finite. With ``write`` the read-out estimate goes to ``theta`` in the same pass, so
-    a replay evaluates each tanh once for both the read-out and the first sub-step."""
-    n = A.shape[1]
+def hopfield_m1_step_at(
+    hp: np.ndarray,
+    z: np.ndarray,
+    As: np.ndarray,
+    ys: np.ndarray,
+    k: int,
+    h: float,
+    thetas: np.ndarray,
+    errors: np.ndarray,
+    write: bool,
+) -> int:
+    """One held sample ``(As[k], ys[k])`` with one output, integrated in place on ``z``.
+
+    With ``write``, the estimate before the step goes to ``thetas[k]`` and its prediction
+    error to ``errors[k, 0]`` in the same pass that forms the first sub-step, so a replay
+    evaluates each tanh once for both. Samples are read by index, not through views.
+    """
+    n = As.shape[2]
     beta = hp[0]
-    finite = True
+    y0 = ys[k, 0]
+    finite = math.isfinite(y0)
     e0 = -y0
-    g = 0.0
+    ec = -y0
+    lam = 0.0
+    amax = 0.0
     for j in range(n):
         s = math.tanh(z[j] / beta)
         dj = hp[2 + n + j]
-        aj = A[0, j]
+        aj = As[k, 0, j]
         finite = finite and math.isfinite(aj)
         th = hp[2 + j] + dj * s
         if write:
-            theta[j] = _clamp_to_box(hp, n, j, th)
+            tc = _clamp_to_box(hp, n, j, th)
+            thetas[k, j] = tc
+            ec += aj * tc
         a = aj * dj
-        g += a * a * (1.0 - s * s)
+        lam += a * a * (1.0 - s * s)
         e0 += aj * th
-    return e0, g, finite
-
-
-@_jit_inline
-def _hopfield_m1_advance(
-    hp: np.ndarray, z: np.ndarray, A: np.ndarray, y0: float, hs: float, e0: float, g: float
-) -> int:
-    """The sub-steps of one held sample (one output), given the first sub-step's sums."""
-    n = A.shape[1]
-    beta = hp[0]
-    nsub = int(hp[1])
+        amax = max(amax, abs(a))
+    if write:
+        errors[k, 0] = ec
+    if not finite:
+        return NONFINITE
+    nmin = int(hp[1])
+    hs = h / nmin
+    phi = phi_gain(lam / beta, hs)
+    nsub = _refined_substeps(hp, n, amax * phi * abs(e0) / beta, nmin)
+    if nsub != nmin:
+        hs = h / nsub
+        phi = phi_gain(lam / beta, hs)
     for sub in range(nsub):
         if sub > 0:
-            e0, g, _ = _hopfield_m1_sums(hp, z, A, y0, z, False)
-        xi0 = phi_gain(g / beta, hs) * e0
+            e0 = -y0
+            lam = 0.0
+            for j in range(n):
+                s = math.tanh(z[j] / beta)
+                a = As[k, 0, j] * hp[2 + n + j]
+                lam += a * a * (1.0 - s * s)
+                e0 += As[k, 0, j] * (hp[2 + j] + hp[2 + n + j] * s)
+            phi = phi_gain(lam / beta, hs)
+        xi0 = phi * e0
         for j in range(n):
-            z[j] -= hp[2 + n + j] * A[0, j] * xi0
+            z[j] -= hp[2 + n + j] * As[k, 0, j] * xi0
     for j in range(n):
         if not math.isfinite(z[j]):
             return NONFINITE
@@ -226,13 +291,15 @@ def _hopfield_general(
     """Any number of outputs: the m x m Jacobian is diagonalised each sub-step."""
     m, n = A.shape
     beta = hp[0]
-    nsub = int(hp[1])
-    hs = h / nsub
+    nmin = int(hp[1])
     e = np.empty(m)
     w = np.empty(n)
     G = np.empty((m, m))
     xi = np.empty(m)
-    for _ in range(nsub):
+    nsub = nmin
+    hs = h / nmin
+    sub = 0
+    while sub < nsub:
         for i in range(m):
             e[i] = -y[i]
         for j in range(n):
@@ -250,11 +317,24 @@ def _hopfield_general(
                 G[i, r] = acc
                 G[r, i] = acc
         exponential_solve(G, e, hs, xi)
+        if sub == 0:
+            change = 0.0
+            for j in range(n):
+                acc = 0.0
+                for i in range(m):
+                    acc += A[i, j] * xi[i]
+                change = max(change, abs(hp[2 + n + j] * acc) / beta)
+            refined = _refined_substeps(hp, n, change, nmin)
+            if refined != nmin:
+                nsub = refined
+                hs = h / nsub
+                exponential_solve(G, e, hs, xi)
         for j in range(n):
             acc = 0.0
             for i in range(m):
                 acc += A[i, j] * xi[i]
             z[j] -= hp[2 + n + j] * acc
+        sub += 1
     for j in range(n):
         if not math.isfinite(z[j]):
             return NONFINITE
@@ -264,37 +344,17 @@ def _hopfield_general(
 @_jit
 def hopfield_step(hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: float) -> int:
     """Exponential Rosenbrock-Euler sub-steps of the first-order Hopfield network."""
-    m = A.shape[0]
+    m, n = A.shape
     if m == 1:
-        y0 = y[0]
-        e0, g, finite = _hopfield_m1_sums(hp, z, A, y0, z, False)
-        if not (finite and math.isfinite(y0)):
-            return NONFINITE
-        return _hopfield_m1_advance(hp, z, A, y0, h / int(hp[1]), e0, g)
-    if not sample_is_finite(A, y):
-        return NONFINITE
-    return _hopfield_general(hp, z, A, y, h)
-
-
-@_jit
-def hopfield_readout_step(
-    hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: float, theta: np.ndarray
-) -> int:
-    """:func:`hopfield_readout` into ``theta``, then :func:`hopfield_step`.
-
-    Both start from ``tanh(z / beta)``; for one output it is evaluated once and shared,
-    which removes a third of the transcendental calls of a replay at the default four
-    sub-steps and half of them at one. Same floating-point operations in the same order as
-    the two calls, so the results are identical.
-    """
-    m = A.shape[0]
-    if m == 1:
-        y0 = y[0]
-        e0, g, finite = _hopfield_m1_sums(hp, z, A, y0, theta, True)
-        if not (finite and math.isfinite(y0)):
-            return NONFINITE
-        return _hopfield_m1_advance(hp, z, A, y0, h / int(hp[1]), e0, g)
-    hopfield_readout(hp, z, theta)
+        # Copies, not reshapes: A may be a strided view (a broadcast batch). The replay
+        # loop in _engine calls the kernel on the record directly and never comes here.
+        As = np.empty((1, 1, n))
+        ys = np.empty((1, 1))
+        for j in range(n):
+            As[0, 0, j] = A[0, j]
+        ys[0, 0] = y[0]
+        # ys doubles as the (unused) output buffers: nothing is written when write is False.
+        return hopfield_m1_step_at(hp, z, As, ys, 0, h, ys, ys, False)
     if not sample_is_finite(A, y):
         return NONFINITE
     return _hopfield_general(hp, z, A, y, h)

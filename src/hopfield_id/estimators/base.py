@@ -22,6 +22,8 @@ from . import _engine
 
 __all__ = ["AbstractEstimator", "EstimatorRun", "check_samples", "sample_periods"]
 
+_F64 = np.dtype(np.float64)
+
 
 @dataclass(frozen=True)
 class EstimatorRun:
@@ -162,21 +164,27 @@ class AbstractEstimator(abc.ABC):
         dt : float
             Time the sample is held (the sample period), > 0.
         """
-        A = np.asarray(A, dtype=np.float64)
-        y = np.asarray(y, dtype=np.float64)
+        # The per-sample path is called in control loops: conversions are skipped when
+        # the inputs already are float64 arrays (each costs about 0.1 us).
+        if type(A) is not np.ndarray or A.dtype != _F64:
+            A = np.asarray(A, dtype=_F64)
         if A.ndim == 1:
-            A = A.reshape(1, -1)
-        if y.ndim == 0:
-            y = y.reshape(1)
-        if A.ndim != 2 or A.shape[1] != self.n or y.shape != (A.shape[0],):
+            A = A.reshape(1, A.shape[0])
+        if type(y) is not np.ndarray or y.dtype != _F64 or y.ndim != 1:
+            # np.float64 is a float subclass: the common scalar case takes the short path.
+            y = np.array((y,), dtype=_F64) if isinstance(y, float) else np.asarray(
+                y, dtype=_F64).reshape(-1)
+        if A.ndim != 2 or A.shape[1] != self.n or y.shape[0] != A.shape[0]:
             raise DataError(
                 f"update expects A of shape (m, {self.n}) and y of shape (m,); "
                 f"got A {A.shape} and y {y.shape}"
             )
         if not dt > 0:
             raise SettingError(f"dt must be > 0, got {dt!r}")
-        new, status = _engine.update_copy(self.kind, self._hp, state, A, y, float(dt))
-        if status != 0:
+        if type(state) is not np.ndarray or state.dtype != _F64:
+            state = np.asarray(state, dtype=_F64)
+        new = state.copy()
+        if _engine.step(self.kind, self._hp, new, A, y, float(dt)) != 0:
             raise DataError(
                 "update received a non-finite sample (NaN or inf in A or y) or the state "
                 "became non-finite; the state was left unchanged"

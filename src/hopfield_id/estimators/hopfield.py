@@ -33,9 +33,13 @@ class Hopfield(AbstractEstimator):
     centre it matches a gradient law of gain :math:`k` when
     :math:`\beta = d^2/(2k)`. Estimates never leave the box.
 
-    Each held sample is integrated with ``substeps`` exponential Rosenbrock-Euler steps
-    (second order, exact on the linearisation, stable at any gain; see
-    :mod:`hopfield_id.estimators._kernels`).
+    Each held sample is integrated with exponential Rosenbrock-Euler sub-steps (second
+    order, exact on the linearisation, stable at any gain; see
+    :mod:`hopfield_id.estimators._kernels`): at least ``substeps`` of them, and more where
+    one sub-step would move a tanh argument :math:`\mu_j/\beta` by more than
+    ``step_tolerance`` (so the error is controlled where tanh bends, at no cost where it
+    does not), at most ``max_substeps``. ``step_tolerance=inf`` gives exactly
+    ``substeps`` uniform sub-steps.
 
     Parameters
     ----------
@@ -46,7 +50,14 @@ class Hopfield(AbstractEstimator):
     theta0 : array_like of shape (n,)
         Default initial estimate, strictly inside the box (the paper starts at nominal).
     substeps : int
-        Integration sub-steps per sample (>= 1).
+        Minimum integration sub-steps per sample (>= 1).
+    step_tolerance : float
+        Largest change of :math:`\mu_j/\beta` in one sub-step before the sample is split
+        further (> 0; ``inf`` disables the refinement). The default 0.02 keeps the
+        trajectory within 5e-5 of a 256-sub-step reference on the Section 5.1 experiment
+        for every β from 0.005 to 5 with on average 1.001 sub-steps per sample.
+    max_substeps : int
+        Cap on the refined sub-step count (>= substeps).
     label : str, optional
         Name used in results.
     """
@@ -61,7 +72,9 @@ class Hopfield(AbstractEstimator):
         lower: Any,
         upper: Any,
         theta0: Any,
-        substeps: int = 4,
+        substeps: int = 1,
+        step_tolerance: float = 0.02,
+        max_substeps: int = 256,
         label: str | None = None,
     ) -> None:
         self.box = ParameterBox(lower=lower, upper=upper)
@@ -71,6 +84,16 @@ class Hopfield(AbstractEstimator):
         if int(substeps) != substeps or substeps < 1:
             raise SettingError(f"substeps must be an integer >= 1, got {substeps!r}")
         self.substeps = int(substeps)
+        tol = float(step_tolerance)
+        if not tol > 0 or np.isnan(tol):
+            raise SettingError(f"step_tolerance must be > 0 (inf disables it), got {tol!r}")
+        self.step_tolerance = tol
+        if int(max_substeps) != max_substeps or max_substeps < self.substeps:
+            raise SettingError(
+                f"max_substeps must be an integer >= substeps = {self.substeps}, "
+                f"got {max_substeps!r}"
+            )
+        self.max_substeps = int(max_substeps)
         self.theta0 = parameter_vector(theta0, n, "theta0")
         self._check_inside(self.theta0, "theta0")
         if label is not None:
@@ -82,6 +105,7 @@ class Hopfield(AbstractEstimator):
                 self.box.half_width,
                 self.box.lower,
                 self.box.upper,
+                [self.step_tolerance, float(self.max_substeps)],
             ]
         )
         self._freeze()
@@ -131,5 +155,7 @@ class Hopfield(AbstractEstimator):
             "upper": self.box.upper.tolist(),
             "theta0": self.theta0.tolist(),
             "substeps": self.substeps,
-            "integration": "exponential Rosenbrock-Euler",
+            "step_tolerance": self.step_tolerance,
+            "max_substeps": self.max_substeps,
+            "integration": "exponential Rosenbrock-Euler, adaptive sub-steps",
         }

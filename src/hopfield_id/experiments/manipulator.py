@@ -68,7 +68,8 @@ class ManipulatorConfig:
     lower: tuple[float, float, float] = (-14.0, -3.0, 0.0)
     upper: tuple[float, float, float] = (-5.0, 1.0, 2.0)
     beta: float = 1.0
-    hopfield_substeps: int = 4
+    hopfield_substeps: int = 1
+    hopfield_step_tolerance: float = 0.02
     gradient_gains: tuple[float, float] = (10.0, 100.0)
     noise_std: dict[str, float] = field(default_factory=dict)
     seed: int = 0
@@ -151,12 +152,14 @@ def default_estimators(cfg: ManipulatorConfig) -> dict[str, AbstractEstimator]:
     k10, k100 = cfg.gradient_gains
     return {
         "hopfield": Hopfield(beta=cfg.beta, lower=cfg.lower, upper=cfg.upper, theta0=thn,
-                             substeps=cfg.hopfield_substeps, label="hopfield"),
+                             substeps=cfg.hopfield_substeps,
+                             step_tolerance=cfg.hopfield_step_tolerance, label="hopfield"),
         "gradient_k10": Gradient(gain=k10, theta0=thn, label="gradient_k10"),
         "gradient_k100": Gradient(gain=k100, theta0=thn, label="gradient_k100"),
         "hopfield_matched_k100": Hopfield(
             beta=cfg.matched_beta(k100), lower=cfg.lower, upper=cfg.upper, theta0=thn,
-            substeps=cfg.hopfield_substeps, label="hopfield_matched_k100"),
+            substeps=cfg.hopfield_substeps, step_tolerance=cfg.hopfield_step_tolerance,
+            label="hopfield_matched_k100"),
         "gradient_matched_beta": Gradient(gain=cfg.matched_gain(), theta0=thn,
                                           label="gradient_matched_beta"),
     }
@@ -224,7 +227,8 @@ def config_dict(cfg: ManipulatorConfig, estimators: dict[str, AbstractEstimator]
             "physical_truth": physics,
             "input": input_signal(cfg).describe(),
             "hopfield": {"beta": cfg.beta, "lower": list(cfg.lower), "upper": list(cfg.upper),
-                         "substeps": cfg.hopfield_substeps},
+                         "substeps": cfg.hopfield_substeps,
+                         "step_tolerance": cfg.hopfield_step_tolerance},
             "estimators": {k: v.hyperparameters() for k, v in estimators.items()},
         }
     )

@@ -55,7 +55,8 @@ def beta_sensitivity(cfg: ManipulatorConfig, result: SimulationResult) -> dict[s
     thn = cfg.theta_nominal
     for beta in SENSITIVITY_BETAS:
         est = Hopfield(beta=beta, lower=cfg.lower, upper=cfg.upper, theta0=thn,
-                       substeps=cfg.hopfield_substeps)
+                       substeps=cfg.hopfield_substeps,
+                       step_tolerance=cfg.hopfield_step_tolerance)
         run = est.run(samples.A, samples.y, cfg.sample_period)
         err = run.theta - result.theta_true
         rows["hopfield"][beta] = {
