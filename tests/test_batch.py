@@ -86,3 +86,36 @@ def test_inputs_are_checked():
         run_batch(est, bad, y, 1e-3)
     with pytest.raises(SettingError, match="threads"):
         run_batch(est, A, y, 1e-3, threads=0)
+
+
+def test_thinned_record_equals_the_full_one_and_keeps_the_rms():
+    rng = np.random.default_rng(5)
+    N, n = 1000, 3
+    theta = np.array([1.0, -2.0, 0.5])
+    A = rng.normal(size=(N, 1, n))
+    y = A @ theta + 0.01 * rng.normal(size=(N, 1))
+    gains = [0.5, 1.0, 2.0, 4.0]
+    ests = [Hopfield(beta=b, lower=[-3, -3, -3], upper=[3, 3, 3], theta0=[0, 0, 0])
+            for b in gains]
+    full = run_batch(ests, A, y, 1e-2)
+    thin = run_batch(ests, A, y, 1e-2, record_every=7)
+    np.testing.assert_array_equal(thin.sample_index, np.arange(0, N, 7))
+    np.testing.assert_array_equal(thin.theta, full.theta[:, ::7])
+    np.testing.assert_array_equal(thin.prediction_error, full.prediction_error[:, ::7])
+    np.testing.assert_array_equal(thin.final_state, full.final_state)
+    np.testing.assert_allclose(thin.prediction_error_rms, full.prediction_error_rms,
+                               rtol=1e-12)
+    np.testing.assert_allclose(full.prediction_error_rms[:, 0],
+                               np.sqrt(np.mean(full.prediction_error[..., 0] ** 2, axis=1)),
+                               rtol=1e-12)
+    with pytest.raises(DataError, match="thinned"):
+        thin[0]
+    # The generic path (any other estimator kind) thins the same way.
+    from hopfield_id.estimators import RecursiveLeastSquares
+
+    rls = RecursiveLeastSquares(forgetting_factor=0.99, initial_covariance=100.0,
+                                covariance_bound=1e6, theta0=[0, 0, 0])
+    f = run_batch(rls, A, y, 1e-2, size=2)
+    t = run_batch(rls, A, y, 1e-2, size=2, record_every=10)
+    np.testing.assert_array_equal(t.theta, f.theta[:, ::10])
+    np.testing.assert_array_equal(t.final_state, f.final_state)

@@ -32,13 +32,19 @@ class BatchRun:
     ----------
     labels : tuple of str
         Label of the estimator of each trajectory.
-    theta : ndarray, shape (B, N, n)
-        Estimate available at each sample, before the sample is used.
-    prediction_error : ndarray, shape (B, N, m)
+    theta : ndarray, shape (B, R, n)
+        Estimate available at each recorded sample, before the sample is used
+        (``R = N`` unless ``record_every`` thinned the record; see :attr:`sample_index`).
+    prediction_error : ndarray, shape (B, R, m)
     final_state : ndarray, shape (B, state size)
     failed_at : ndarray of int, shape (B,)
         ``-1`` for a trajectory that completed, else the sample whose step failed (its
         estimates are valid up to that sample; later rows are undefined).
+    prediction_error_rms : ndarray, shape (B, m)
+        RMS over *every* sample of each output's prediction error (also when the record
+        was thinned).
+    sample_index : ndarray of int, shape (R,)
+        Which samples the rows of :attr:`theta` hold.
     """
 
     labels: tuple[str, ...]
@@ -46,6 +52,8 @@ class BatchRun:
     prediction_error: np.ndarray
     final_state: np.ndarray
     failed_at: np.ndarray
+    prediction_error_rms: np.ndarray
+    sample_index: np.ndarray
 
     @property
     def success(self) -> bool:
@@ -66,7 +74,12 @@ class BatchRun:
         return int(self.theta.shape[0])
 
     def __getitem__(self, b: int) -> EstimatorRun:
-        """Trajectory ``b`` as an :class:`EstimatorRun` (refused when it failed)."""
+        """Trajectory ``b`` as an :class:`EstimatorRun` (refused when it failed or when
+        the record was thinned)."""
+        if self.sample_index.size != self.theta.shape[1] or (
+            self.sample_index.size > 1 and self.sample_index[1] != 1
+        ):
+            raise DataError("a thinned batch (record_every > 1) has no per-sample runs")
         if self.failed_at[b] >= 0:
             raise DataError(f"trajectory {b} became non-finite at sample {self.failed_at[b]}")
         return EstimatorRun(self.labels[b], self.theta[b], self.prediction_error[b],
@@ -108,6 +121,7 @@ def run_batch(
     states: Any = None,
     size: int | None = None,
     threads: int | None = None,
+    record_every: int = 1,
 ) -> BatchRun:
     """Replay ``B`` trajectories in parallel.
 
@@ -126,6 +140,10 @@ def run_batch(
         Batch size when nothing else fixes it (one estimator, a shared record, no states).
     threads : int, optional
         Worker threads (default: Numba's current setting, normally every core).
+    record_every : int
+        Keep the estimate and prediction error of every ``record_every``-th sample only
+        (samples 0, k, 2k, ...). Large batches then do not hold B x N x n floats; the
+        RMS prediction error still covers every sample. The integration is the same.
 
     Returns
     -------
@@ -175,8 +193,13 @@ def run_batch(
         if z.shape != (B, expected):
             raise SettingError(f"states must have shape ({B}, {expected}); got {z.shape}")
     z = np.ascontiguousarray(z)
-    thetas = np.empty((B, N, n))
-    errors = np.empty((B, N, m))
+    if int(record_every) != record_every or record_every < 1:
+        raise SettingError(f"record_every must be an integer >= 1; got {record_every!r}")
+    every = int(record_every)
+    index = np.arange(0, N, every)
+    thetas = np.empty((B, index.size, n))
+    errors = np.empty((B, index.size, m))
+    sq = np.empty((B, m))
     failed = np.empty(B, dtype=np.int64)
     previous = numba.get_num_threads()
     if threads is not None:
@@ -186,7 +209,13 @@ def run_batch(
             )
         numba.set_num_threads(int(threads))
     try:
-        _engine.run_batch(first.kind, hp, z, As, ys, dts, thetas, errors, failed)
+        if every == 1:
+            _engine.run_batch(first.kind, hp, z, As, ys, dts, thetas, errors, failed)
+            sq = np.sum(errors**2, axis=1)
+        else:
+            _engine.run_batch_every(first.kind, hp, z, As, ys, dts, every, thetas, errors,
+                                    sq, failed)
     finally:
         numba.set_num_threads(previous)
-    return BatchRun(tuple(e.label for e in ests), thetas, errors, z, failed)
+    return BatchRun(tuple(e.label for e in ests), thetas, errors, z, failed,
+                    np.sqrt(sq / N), index)

@@ -97,12 +97,12 @@ def run(
     # by index and record while stepping (no per-sample views or calls with arrays).
     if m == 1 and kind == HOPFIELD:
         for k in range(N):
-            if K.hopfield_m1_step_at(hp, z, As, ys, k, dts[k], thetas, errors, True) != 0:
+            if K.hopfield_m1_step_at(hp, z, As, ys, k, dts[k], thetas, errors, k, True) != 0:
                 return k
         return -1
     if m == 1 and kind == GRADIENT:
         for k in range(N):
-            if K.gradient_m1_step_at(hp, z, As, ys, k, dts[k], thetas, errors) != 0:
+            if K.gradient_m1_step_at(hp, z, As, ys, k, dts[k], thetas, errors, k) != 0:
                 return k
         return -1
     theta = np.empty(n)
@@ -136,3 +136,76 @@ def run_batch(
     B = z.shape[0]
     for b in numba.prange(B):
         failed_at[b] = run(kind, hp[b], z[b], As[b], ys[b], dts, thetas[b], errors[b])
+
+
+@_jit
+def run_every(
+    kind: int,
+    hp: np.ndarray,
+    z: np.ndarray,
+    As: np.ndarray,
+    ys: np.ndarray,
+    dts: np.ndarray,
+    every: int,
+    thetas: np.ndarray,
+    errors: np.ndarray,
+    sq_errors: np.ndarray,
+) -> int:
+    """:func:`run` recording only every ``every``-th sample (row ``k // every`` holds
+    sample ``k``), plus the sum over *all* samples of the squared prediction error of
+    each output in ``sq_errors``. Long batches then need not hold their trajectories.
+
+    Returns -1 on success, else the index of the sample whose step failed.
+    """
+    N = As.shape[0]
+    m = As.shape[1]
+    n = As.shape[2]
+    theta = np.empty((1, n))
+    err = np.empty((1, m))
+    for i in range(m):
+        sq_errors[i] = 0.0
+    for k in range(N):
+        if m == 1 and kind == HOPFIELD:
+            status = K.hopfield_m1_step_at(hp, z, As, ys, k, dts[k], theta, err, 0, True)
+        elif m == 1 and kind == GRADIENT:
+            status = K.gradient_m1_step_at(hp, z, As, ys, k, dts[k], theta, err, 0)
+        else:
+            readout(kind, hp, z, theta[0])
+            for i in range(m):
+                acc = -ys[k, i]
+                for j in range(n):
+                    acc += As[k, i, j] * theta[0, j]
+                err[0, i] = acc
+            status = step(kind, hp, z, As[k], ys[k], dts[k])
+        for i in range(m):
+            sq_errors[i] += err[0, i] * err[0, i]
+        if k % every == 0:
+            r = k // every
+            for j in range(n):
+                thetas[r, j] = theta[0, j]
+            for i in range(m):
+                errors[r, i] = err[0, i]
+        if status != 0:
+            return k
+    return -1
+
+
+@numba.njit(cache=True, parallel=True, nogil=True)
+def run_batch_every(
+    kind: int,
+    hp: np.ndarray,
+    z: np.ndarray,
+    As: np.ndarray,
+    ys: np.ndarray,
+    dts: np.ndarray,
+    every: int,
+    thetas: np.ndarray,
+    errors: np.ndarray,
+    sq_errors: np.ndarray,
+    failed_at: np.ndarray,
+) -> None:
+    """:func:`run_every` over a leading batch axis, in parallel threads."""
+    B = z.shape[0]
+    for b in numba.prange(B):
+        failed_at[b] = run_every(kind, hp[b], z[b], As[b], ys[b], dts, every, thetas[b],
+                                 errors[b], sq_errors[b])

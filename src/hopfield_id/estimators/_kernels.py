@@ -149,9 +149,10 @@ def gradient_m1_step_at(
     h: float,
     thetas: np.ndarray,
     errors: np.ndarray,
+    row: int,
 ) -> int:
     """Replay form of :func:`gradient_step` for one output: records the estimate and its
-    prediction error at row ``k``, then steps, reading the sample by index."""
+    prediction error at ``row``, then steps, reading sample ``k`` by index."""
     n = As.shape[2]
     y0 = ys[k, 0]
     finite = math.isfinite(y0)
@@ -160,10 +161,10 @@ def gradient_m1_step_at(
     for j in range(n):
         a = As[k, 0, j]
         finite = finite and math.isfinite(a)
-        thetas[k, j] = z[j]
+        thetas[row, j] = z[j]
         e0 += a * z[j]
         g += a * hp[j] * a
-    errors[k, 0] = e0
+    errors[row, 0] = e0
     if not finite:
         return NONFINITE
     xi0 = phi_gain(2.0 * g, h) * e0
@@ -224,13 +225,15 @@ def hopfield_m1_step_at(
     h: float,
     thetas: np.ndarray,
     errors: np.ndarray,
+    row: int,
     write: bool,
 ) -> int:
     """One held sample ``(As[k], ys[k])`` with one output, integrated in place on ``z``.
 
-    With ``write``, the estimate before the step goes to ``thetas[k]`` and its prediction
-    error to ``errors[k, 0]`` in the same pass that forms the first sub-step, so a replay
-    evaluates each tanh once for both. Samples are read by index, not through views.
+    With ``write``, the estimate before the step goes to ``thetas[row]`` and its
+    prediction error to ``errors[row, 0]`` in the same pass that forms the first
+    sub-step, so a replay evaluates each tanh once for both. Samples are read by index,
+    not through views.
     """
     n = As.shape[2]
     beta = hp[0]
@@ -248,14 +251,14 @@ def hopfield_m1_step_at(
         th = hp[2 + j] + dj * s
         if write:
             tc = _clamp_to_box(hp, n, j, th)
-            thetas[k, j] = tc
+            thetas[row, j] = tc
             ec += aj * tc
         a = aj * dj
         lam += a * a * (1.0 - s * s)
         e0 += aj * th
         amax = max(amax, abs(a))
     if write:
-        errors[k, 0] = ec
+        errors[row, 0] = ec
     if not finite:
         return NONFINITE
     nmin = int(hp[1])
@@ -354,7 +357,7 @@ def hopfield_step(hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h
             As[0, 0, j] = A[0, j]
         ys[0, 0] = y[0]
         # ys doubles as the (unused) output buffers: nothing is written when write is False.
-        return hopfield_m1_step_at(hp, z, As, ys, 0, h, ys, ys, False)
+        return hopfield_m1_step_at(hp, z, As, ys, 0, h, ys, ys, 0, False)
     if not sample_is_finite(A, y):
         return NONFINITE
     return _hopfield_general(hp, z, A, y, h)
