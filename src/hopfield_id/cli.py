@@ -16,6 +16,7 @@ COMMANDS: tuple[str, ...] = (
     "hopfield_id.commands.weights",
     "hopfield_id.commands.estimate",
     "hopfield_id.commands.example",
+    "hopfield_id.commands.sweep",
 )
 
 
