@@ -315,3 +315,18 @@ def test_run_batch_equals_run_bit_for_bit(name: str):
         np.testing.assert_array_equal(th, thetas[b])
         np.testing.assert_array_equal(er, errors[b])
         np.testing.assert_array_equal(zs, zb[b])
+
+
+def test_fast_tanh_matches_libm_to_an_ulp():
+    import math
+
+    from hopfield_id.estimators._kernels import fast_tanh
+
+    rng = np.random.default_rng(3)
+    u = np.concatenate([rng.normal(scale=3.0, size=200_000), rng.uniform(-25, 25, 50_000),
+                        [0.0, -0.0, 1e-300, -1e-300, 19.999, 20.0, 20.001, -20.0, 354.0,
+                         710.0, -710.0, 1e308, -1e308]])
+    got = np.array([fast_tanh(x) for x in u])
+    ref = np.array([math.tanh(x) for x in u])
+    assert np.max(np.abs(got - ref)) <= 2.5e-16
+    assert np.all(np.abs(got) <= 1.0)

@@ -10,6 +10,7 @@ from .errors import (
     ExpressionError,
     HopfieldIDError,
     ModelError,
+    ModelFileError,
     NonlinearParameterError,
     SettingError,
 )
@@ -32,6 +33,7 @@ __all__ = [
     "HopfieldIDError",
     "LinearRegression",
     "ModelError",
+    "ModelFileError",
     "NonlinearParameterError",
     "Parameter",
     "ParameterBox",

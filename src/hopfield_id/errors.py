@@ -20,18 +20,10 @@ class NonlinearParameterError(ModelError):
     """A model is not affine in its parameters where an affine model is required."""
 
 
-class ExpressionError(ModelError):
-    """A model expression string could not be parsed safely.
+class _LocatedError(ModelError):
+    """A model error at a position in a text (file, line, column)."""
 
-    Attributes
-    ----------
-    source : str or None
-        File (or other origin) the expression came from.
-    line, column : int or None
-        1-based position of the offending token within ``source``.
-    reason : str
-        What was wrong.
-    """
+    _default_source = "<text>"
 
     def __init__(
         self,
@@ -45,12 +37,44 @@ class ExpressionError(ModelError):
         self.source = source
         self.line = line
         self.column = column
-        where = source or "<expression>"
+        where = source or self._default_source
         if line is not None:
             where += f":{line}"
             if column is not None:
                 where += f":{column}"
         super().__init__(f"{where}: {reason}")
+
+
+class ExpressionError(_LocatedError):
+    """A model expression string could not be parsed safely.
+
+    Attributes
+    ----------
+    source : str or None
+        File (or other origin) the expression came from.
+    line, column : int or None
+        1-based position of the offending token within ``source``.
+    reason : str
+        What was wrong.
+    """
+
+    _default_source = "<expression>"
+
+
+class ModelFileError(_LocatedError):
+    """A model file is not valid TOML or does not follow the model-file format.
+
+    Attributes
+    ----------
+    reason : str
+        What was wrong.
+    source : str or None
+        The file.
+    line, column : int or None
+        1-based position in the file, when known.
+    """
+
+    _default_source = "<model file>"
 
 
 class DataError(HopfieldIDError, ValueError):

@@ -64,7 +64,7 @@ from typing import Any
 
 import sympy
 
-from .errors import ExpressionError, ModelError
+from .errors import ExpressionError, ModelError, ModelFileError
 from .expressions import RESERVED_NAMES, parse_expression
 from .model import GrayBoxModel, default_derivative_name
 from .parameters import Parameter
@@ -94,39 +94,6 @@ _REQUIRED_TOP_KEYS = ("name", "states", "parameters", "equations")
 _PARAMETER_KEYS = ("nominal", "lower", "upper", "unit", "description")
 _REQUIRED_PARAMETER_KEYS = ("nominal", "lower", "upper")
 _ESTIMATION_KEYS = ("regressed",)
-
-
-class ModelFileError(ModelError):
-    """A model file is not valid TOML or does not follow the model-file format.
-
-    Attributes
-    ----------
-    reason : str
-        What was wrong.
-    source : str or None
-        The file.
-    line, column : int or None
-        1-based position in the file, when known.
-    """
-
-    def __init__(
-        self,
-        reason: str,
-        *,
-        source: str | None = None,
-        line: int | None = None,
-        column: int | None = None,
-    ) -> None:
-        self.reason = reason
-        self.source = source
-        self.line = line
-        self.column = column
-        where = source or "<model file>"
-        if line is not None:
-            where += f":{line}"
-            if column is not None:
-                where += f":{column}"
-        super().__init__(f"{where}: {reason}")
 
 
 @dataclass(frozen=True)

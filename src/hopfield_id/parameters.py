@@ -129,3 +129,19 @@ class ParameterBox:
         """Elementwise test ``lower < theta < upper``."""
         theta = np.asarray(theta, dtype=float)
         return (theta > self.lower) & (theta < self.upper)
+
+    def require_inside(self, theta: np.ndarray, name: str) -> None:
+        """Raise :class:`SettingError` naming ``name[j]`` unless ``theta`` is strictly inside."""
+        theta = np.asarray(theta, dtype=float)
+        inside = self.contains(theta)
+        if not np.all(inside):
+            j = int(np.flatnonzero(~inside)[0])
+            raise SettingError(
+                f"{name}[{j}] = {theta[j]} is not strictly inside the box "
+                f"({self.lower[j]}, {self.upper[j]}); a network on this box cannot represent it"
+            )
+
+    def network_state(self, theta: np.ndarray, beta: float) -> np.ndarray:
+        """Hopfield state :math:`\\mu = \\beta\\,\\mathrm{artanh}(D^{-1}(\\theta - c))` whose
+        read-out is ``theta`` (which must be strictly inside)."""
+        return beta * np.arctanh(self.to_unit(theta))

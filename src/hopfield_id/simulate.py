@@ -11,7 +11,7 @@ from __future__ import annotations
 import itertools
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -217,11 +217,15 @@ class SimulationResult:
         Measured signals fed to the estimators (with noise if any), columns
         ``model.signals``.
     estimates : dict of str to EstimatorRun
+    outputs : dict of str to ndarray (N, m)
+        Predicted derivatives :math:`f(x_k, u_k, \\hat\\theta_k)` of the regressed
+        states, for estimators of models that are not affine (empty otherwise).
     """
 
     plant: PlantRecord
     signals: np.ndarray
     estimates: dict[str, EstimatorRun]
+    outputs: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def t(self) -> np.ndarray:
@@ -239,8 +243,9 @@ class SimulationResult:
 
     def to_dataframe(self) -> pd.DataFrame:
         """Wide table: time, measured signals, true parameters, each estimator's
-        estimates (``<name>_theta_<j>``) and prediction error (``<name>_prediction_error``,
-        one column per output, suffixed ``_<i>`` when there are several)."""
+        estimates (``<name>_theta_<j>``), predicted output (``<name>_output``, when
+        known) and prediction error (``<name>_prediction_error``), one column per output,
+        suffixed ``_<i>`` when there are several."""
         model = self.plant.model
         data: dict[str, np.ndarray] = {"t": self.t}
         for i, s in enumerate(model.signals):
@@ -253,6 +258,8 @@ class SimulationResult:
             m = run.prediction_error.shape[1]
             for i in range(m):
                 suffix = "" if m == 1 else f"_{i + 1}"
+                if name in self.outputs:
+                    data[f"{name}_output{suffix}"] = self.outputs[name][:, i]
                 data[f"{name}_prediction_error{suffix}"] = run.prediction_error[:, i]
         return pd.DataFrame(data)
 

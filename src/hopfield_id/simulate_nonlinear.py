@@ -9,10 +9,8 @@ same signal record with a zero-order hold.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 
 from .estimators.base import EstimatorRun
 from .highorder.base import AbstractSignalEstimator
@@ -21,6 +19,7 @@ from .model import GrayBoxModel
 from .simulate import (
     PlantRecord,
     Signal,
+    SimulationResult,
     measured_signals,
     simulate_plant,
     warn_if_outside_boxes,
@@ -40,59 +39,8 @@ def predicted_derivatives(
     return f[:, [model.states.index(s) for s in model.regressed]]
 
 
-@dataclass(frozen=True)
-class SignalSimulationResult:
-    """Outcome of :func:`cosimulate_signals`.
-
-    Attributes
-    ----------
-    plant : PlantRecord
-        Noise-free truth.
-    signals : ndarray (N, p)
-        Signals fed to the estimators (noise included), columns ``model.signals``.
-    estimates : dict of str to EstimatorRun
-    outputs : dict of str to ndarray (N, m)
-        Each estimator's predicted derivatives :math:`f(x_k, u_k, \\hat\\theta_k)`.
-    """
-
-    plant: PlantRecord
-    signals: np.ndarray
-    estimates: dict[str, EstimatorRun]
-    outputs: dict[str, np.ndarray]
-
-    @property
-    def t(self) -> np.ndarray:
-        """Sample times."""
-        return self.plant.t
-
-    @property
-    def theta_true(self) -> np.ndarray:
-        """True parameters at the samples."""
-        return self.plant.theta
-
-    def measured(self, name: str) -> np.ndarray:
-        """One measured signal by name."""
-        return self.signals[:, self.plant.model.signals.index(name)]
-
-    def to_dataframe(self) -> pd.DataFrame:
-        """Wide table: ``t``, the signals, ``theta_true_<j>``, then per estimator
-        ``<name>_theta_<j>``, ``<name>_output`` and ``<name>_prediction_error`` (suffixed
-        ``_<i>`` when several equations are regressed)."""
-        model = self.plant.model
-        data: dict[str, np.ndarray] = {"t": self.t}
-        for i, s in enumerate(model.signals):
-            data[s] = self.signals[:, i]
-        for j in range(model.n_parameters):
-            data[f"theta_true_{j + 1}"] = self.theta_true[:, j]
-        for name, run in self.estimates.items():
-            for j in range(run.theta.shape[1]):
-                data[f"{name}_theta_{j + 1}"] = run.theta[:, j]
-            m = run.prediction_error.shape[1]
-            for i in range(m):
-                suffix = "" if m == 1 else f"_{i + 1}"
-                data[f"{name}_output{suffix}"] = self.outputs[name][:, i]
-                data[f"{name}_prediction_error{suffix}"] = run.prediction_error[:, i]
-        return pd.DataFrame(data)
+# The result is the same named object as for affine models, with predicted outputs.
+SignalSimulationResult = SimulationResult
 
 
 def cosimulate_signals(
@@ -143,6 +91,6 @@ def cosimulate_signals(
         run = est.run(Z, sample_period)
         runs[name] = run
         outputs[name] = predicted_derivatives(model, Z, run.theta)
-    return SignalSimulationResult(plant=plant, signals=Z, estimates=runs, outputs=outputs)
+    return SimulationResult(plant=plant, signals=Z, estimates=runs, outputs=outputs)
 
 

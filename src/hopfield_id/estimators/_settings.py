@@ -13,7 +13,13 @@ import numpy as np
 from ..errors import SettingError
 from .base import parameter_vector
 
-__all__ = ["covariance_matrix", "estimate_size", "optional_bound"]
+__all__ = [
+    "CovarianceInState",
+    "covariance_and_bound",
+    "covariance_matrix",
+    "estimate_size",
+    "optional_bound",
+]
 
 
 def estimate_size(theta0: Any) -> tuple[int, np.ndarray]:
@@ -79,3 +85,28 @@ def matrix_setting(P: np.ndarray) -> float | list[float] | list[list[float]]:
     if np.all(P == np.diag(d)):
         return float(d[0]) if np.all(d == d[0]) else d.tolist()
     return P.tolist()
+
+
+def covariance_and_bound(
+    initial_covariance: Any, covariance_bound: float | None, n: int
+) -> tuple[np.ndarray, float]:
+    """A positive-definite ``P0`` and a trace bound above its trace (inf for no bound)."""
+    P0 = covariance_matrix(initial_covariance, n, "initial_covariance", definite=True)
+    bound = optional_bound(covariance_bound, "covariance_bound")
+    if bound <= np.trace(P0):
+        raise SettingError(
+            f"covariance_bound ({bound:.6g}) must exceed the trace of initial_covariance "
+            f"({np.trace(P0):.6g})"
+        )
+    return P0, bound
+
+
+class CovarianceInState:
+    """For estimators whose state is ``[theta (n), P (n*n), ...]``."""
+
+    n: int
+
+    def covariance(self, state: np.ndarray) -> np.ndarray:
+        """The matrix P held in ``state``, shape (n, n)."""
+        n = self.n
+        return np.asarray(state, dtype=float)[n : n + n * n].reshape(n, n).copy()

@@ -117,7 +117,22 @@ def sample_periods(dt: float | Sequence[float] | np.ndarray, N: int) -> np.ndarr
     return np.ascontiguousarray(arr)
 
 
-class AbstractEstimator(abc.ABC):
+class FrozenSettings:
+    """Attributes can be set while ``__init__`` builds the object, never after
+    :meth:`_freeze`; the packed numeric settings become read-only too."""
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if getattr(self, "_frozen", False):
+            raise AttributeError(f"{type(self).__name__} is frozen; build a new estimator")
+        object.__setattr__(self, name, value)
+
+    def _freeze(self, *arrays: np.ndarray) -> None:
+        for arr in (self._hp, *arrays):  # type: ignore[attr-defined]
+            arr.flags.writeable = False
+        object.__setattr__(self, "_frozen", True)
+
+
+class AbstractEstimator(FrozenSettings, abc.ABC):
     """Frozen hyperparameters plus an explicit state vector.
 
     Subclasses set :attr:`kind` (the compiled step to use), build :attr:`_hp` (the packed
@@ -128,15 +143,6 @@ class AbstractEstimator(abc.ABC):
     label: ClassVar[str]
     n: int
     _hp: np.ndarray
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        if getattr(self, "_frozen", False):
-            raise AttributeError(f"{type(self).__name__} is frozen; build a new estimator")
-        object.__setattr__(self, name, value)
-
-    def _freeze(self) -> None:
-        self._hp.flags.writeable = False
-        object.__setattr__(self, "_frozen", True)
 
     @abc.abstractmethod
     def init(self, theta0: Any = None) -> np.ndarray:

@@ -9,7 +9,13 @@ import numpy as np
 
 from ..errors import SettingError
 from . import _engine
-from ._settings import covariance_matrix, estimate_size, matrix_setting, optional_bound
+from ._settings import (
+    CovarianceInState,
+    covariance_and_bound,
+    covariance_matrix,
+    estimate_size,
+    matrix_setting,
+)
 from .base import AbstractEstimator, parameter_vector, positive_float
 
 __all__ = ["BoundedGainLS", "ContinuousLS"]
@@ -24,7 +30,7 @@ def _state(est: AbstractEstimator, theta0: Any, P0: np.ndarray, default: np.ndar
     return np.concatenate([th, P0.ravel()])
 
 
-class ContinuousLS(AbstractEstimator):
+class ContinuousLS(CovarianceInState, AbstractEstimator):
     r"""Continuous-time least squares with exponential forgetting.
 
     .. math::
@@ -73,13 +79,7 @@ class ContinuousLS(AbstractEstimator):
     ) -> None:
         n, th0 = estimate_size(theta0)
         lam = positive_float(forgetting_rate, "forgetting_rate", allow_zero=True)
-        P0 = covariance_matrix(initial_covariance, n, "initial_covariance", definite=True)
-        bound = optional_bound(covariance_bound, "covariance_bound")
-        if bound <= np.trace(P0):
-            raise SettingError(
-                f"covariance_bound ({bound:.6g}) must exceed the trace of initial_covariance "
-                f"({np.trace(P0):.6g})"
-            )
+        P0, bound = covariance_and_bound(initial_covariance, covariance_bound, n)
         self.n = n
         self.forgetting_rate = lam
         self.initial_covariance = P0
@@ -94,11 +94,6 @@ class ContinuousLS(AbstractEstimator):
         """State ``[theta, P.ravel()]``."""
         return _state(self, theta0, self.initial_covariance, self.theta0)
 
-    def covariance(self, state: np.ndarray) -> np.ndarray:
-        """The gain matrix P held in ``state``."""
-        n = self.n
-        return np.asarray(state, dtype=float)[n : n + n * n].reshape(n, n).copy()
-
     def hyperparameters(self) -> dict[str, Any]:
         """Every setting."""
         return {
@@ -111,7 +106,7 @@ class ContinuousLS(AbstractEstimator):
         }
 
 
-class BoundedGainLS(AbstractEstimator):
+class BoundedGainLS(CovarianceInState, AbstractEstimator):
     r"""Continuous-time least squares with bounded-gain forgetting (Slotine & Li eq. 8.84).
 
     .. math::
@@ -173,11 +168,6 @@ class BoundedGainLS(AbstractEstimator):
     def init(self, theta0: Any = None) -> np.ndarray:
         """State ``[theta, P.ravel()]``."""
         return _state(self, theta0, self.initial_covariance, self.theta0)
-
-    def covariance(self, state: np.ndarray) -> np.ndarray:
-        """The gain matrix P held in ``state``."""
-        n = self.n
-        return np.asarray(state, dtype=float)[n : n + n * n].reshape(n, n).copy()
 
     def hyperparameters(self) -> dict[str, Any]:
         """Every setting."""

@@ -85,7 +85,7 @@ class FilteredHopfield(AbstractEstimator):
             raise SettingError(f"substeps must be an integer >= 1, got {substeps!r}")
         self.substeps = int(substeps)
         self.theta0 = parameter_vector(theta0, n, "theta0")
-        self._check_inside(self.theta0, "theta0")
+        self.box.require_inside(self.theta0, "theta0")
         if label is not None:
             self.label = label  # type: ignore[misc]
         self._hp = np.concatenate([
@@ -94,20 +94,11 @@ class FilteredHopfield(AbstractEstimator):
         ])
         self._freeze()
 
-    def _check_inside(self, theta: np.ndarray, name: str) -> None:
-        inside = self.box.contains(theta)
-        if not np.all(inside):
-            j = int(np.flatnonzero(~inside)[0])
-            raise SettingError(
-                f"{name}[{j}] = {theta[j]} is not strictly inside the box "
-                f"({self.box.lower[j]}, {self.box.upper[j]}); the network cannot represent it"
-            )
-
     def init(self, theta0: Any = None) -> np.ndarray:
         """State ``[mu, R.ravel(), r]`` with empty filters (:math:`R = 0`, :math:`r = 0`)."""
         theta = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
-        self._check_inside(theta, "theta0")
-        mu = self.beta * np.arctanh(self.box.to_unit(theta))
+        self.box.require_inside(theta, "theta0")
+        mu = self.box.network_state(theta, self.beta)
         return np.concatenate([mu, np.zeros(self.n * self.n + self.n)])
 
     def hyperparameters(self) -> dict[str, Any]:

@@ -95,7 +95,7 @@ class Hopfield(AbstractEstimator):
             )
         self.max_substeps = int(max_substeps)
         self.theta0 = parameter_vector(theta0, n, "theta0")
-        self._check_inside(self.theta0, "theta0")
+        self.box.require_inside(self.theta0, "theta0")
         if label is not None:
             self.label = label  # type: ignore[misc]
         self._hp = np.concatenate(
@@ -110,20 +110,11 @@ class Hopfield(AbstractEstimator):
         )
         self._freeze()
 
-    def _check_inside(self, theta: np.ndarray, name: str) -> None:
-        inside = self.box.contains(theta)
-        if not np.all(inside):
-            j = int(np.flatnonzero(~inside)[0])
-            raise SettingError(
-                f"{name}[{j}] = {theta[j]} is not strictly inside the box "
-                f"({self.box.lower[j]}, {self.box.upper[j]}); the network cannot represent it"
-            )
-
     def init(self, theta0: Any = None) -> np.ndarray:
         """State :math:`\\mu = \\beta\\,\\mathrm{artanh}(D^{-1}(\\theta_0 - c))`."""
         theta = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
-        self._check_inside(theta, "theta0")
-        return self.beta * np.arctanh(self.box.to_unit(theta))
+        self.box.require_inside(theta, "theta0")
+        return self.box.network_state(theta, self.beta)
 
     def weights(self, A: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
         """Weight matrix :math:`W` and bias :math:`I` for the sample ``(A, y)``."""

@@ -8,13 +8,18 @@ from typing import Any, ClassVar
 import numpy as np
 
 from . import _engine
-from ._settings import covariance_matrix, estimate_size, matrix_setting
+from ._settings import (
+    CovarianceInState,
+    covariance_matrix,
+    estimate_size,
+    matrix_setting,
+)
 from .base import AbstractEstimator, parameter_vector, positive_float
 
 __all__ = ["KalmanFilter"]
 
 
-class KalmanFilter(AbstractEstimator):
+class KalmanFilter(CovarianceInState, AbstractEstimator):
     r"""Kalman filter with the parameters as a random walk.
 
     Model :math:`\theta_{k+1} = \theta_k + w_k`, :math:`y_k = A_k\theta_k + v_k` with
@@ -83,11 +88,6 @@ class KalmanFilter(AbstractEstimator):
         """State ``[theta, P.ravel()]`` with :math:`P = P_0`."""
         th = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
         return np.concatenate([th, self.initial_covariance.ravel()])
-
-    def covariance(self, state: np.ndarray) -> np.ndarray:
-        """The a-priori covariance P held in ``state``, shape (n, n)."""
-        n = self.n
-        return np.asarray(state, dtype=float)[n : n + n * n].reshape(n, n).copy()
 
     def hyperparameters(self) -> dict[str, Any]:
         """Every setting."""

@@ -9,13 +9,18 @@ import numpy as np
 
 from ..errors import SettingError
 from . import _engine
-from ._settings import covariance_matrix, estimate_size, matrix_setting, optional_bound
+from ._settings import (
+    CovarianceInState,
+    covariance_and_bound,
+    estimate_size,
+    matrix_setting,
+)
 from .base import AbstractEstimator, parameter_vector
 
 __all__ = ["RecursiveLeastSquares"]
 
 
-class RecursiveLeastSquares(AbstractEstimator):
+class RecursiveLeastSquares(CovarianceInState, AbstractEstimator):
     r"""Recursive least squares with exponential forgetting (Ljung).
 
     For each sample, with prediction error :math:`e = y - A\hat\theta`:
@@ -88,13 +93,7 @@ class RecursiveLeastSquares(AbstractEstimator):
                                ) from exc
         if not (0.0 < lam <= 1.0):
             raise SettingError(f"forgetting_factor must be in (0, 1]; got {forgetting_factor!r}")
-        P0 = covariance_matrix(initial_covariance, n, "initial_covariance", definite=True)
-        bound = optional_bound(covariance_bound, "covariance_bound")
-        if bound <= np.trace(P0):
-            raise SettingError(
-                f"covariance_bound ({bound:.6g}) must exceed the trace of initial_covariance "
-                f"({np.trace(P0):.6g})"
-            )
+        P0, bound = covariance_and_bound(initial_covariance, covariance_bound, n)
         self.n = n
         self.forgetting_factor = lam
         self.initial_covariance = P0
@@ -109,11 +108,6 @@ class RecursiveLeastSquares(AbstractEstimator):
         """State ``[theta, P.ravel()]`` with :math:`P = P_0`."""
         th = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
         return np.concatenate([th, self.initial_covariance.ravel()])
-
-    def covariance(self, state: np.ndarray) -> np.ndarray:
-        """The matrix P held in ``state``, shape (n, n)."""
-        n = self.n
-        return np.asarray(state, dtype=float)[n : n + n * n].reshape(n, n).copy()
 
     def hyperparameters(self) -> dict[str, Any]:
         """Every setting."""

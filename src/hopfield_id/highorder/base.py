@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import DataError, SettingError
-from ..estimators.base import EstimatorRun, sample_periods
+from ..estimators.base import EstimatorRun, FrozenSettings, sample_periods
 from ..model import GrayBoxModel
 
 __all__ = ["AbstractSignalEstimator", "check_signals"]
@@ -47,7 +47,7 @@ def check_signals(model: GrayBoxModel, signals: Any) -> np.ndarray:
     return np.ascontiguousarray(Z)
 
 
-class AbstractSignalEstimator(abc.ABC):
+class AbstractSignalEstimator(FrozenSettings, abc.ABC):
     """Frozen hyperparameters plus an explicit state, stepped by one signal sample.
 
     Subclasses build :attr:`_module` (a generated loop module), :attr:`_hp` (packed
@@ -72,15 +72,8 @@ class AbstractSignalEstimator(abc.ABC):
     _hp: np.ndarray
     _expo: np.ndarray
 
-    def __setattr__(self, name: str, value: Any) -> None:
-        if getattr(self, "_frozen", False):
-            raise AttributeError(f"{type(self).__name__} is frozen; build a new estimator")
-        object.__setattr__(self, name, value)
-
-    def _freeze(self) -> None:
-        self._hp.flags.writeable = False
-        self._expo.flags.writeable = False
-        object.__setattr__(self, "_frozen", True)
+    def _freeze(self) -> None:  # type: ignore[override]
+        super()._freeze(self._expo)
 
     @property
     def signals(self) -> tuple[str, ...]:

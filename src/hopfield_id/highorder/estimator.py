@@ -127,7 +127,7 @@ class HighOrderHopfield(AbstractSignalEstimator):
             raise SettingError(f"lower/upper must have {self.n} entries, got {self.box.size}")
         self.theta0 = parameter_vector(model.theta_nominal if theta0 is None else theta0,
                                        self.n, "theta0")
-        self._check_inside(self.theta0, "theta0")
+        self.box.require_inside(self.theta0, "theta0")
         point = model.theta_nominal if expansion_point is None else expansion_point
         self.expansion_point = parameter_vector(point, self.n, "expansion_point")
         self.label = label if label is not None else (
@@ -155,20 +155,11 @@ class HighOrderHopfield(AbstractSignalEstimator):
         ])
         self._freeze()
 
-    def _check_inside(self, theta: np.ndarray, name: str) -> None:
-        inside = self.box.contains(theta)
-        if not np.all(inside):
-            j = int(np.flatnonzero(~inside)[0])
-            raise SettingError(
-                f"{name}[{j}] = {theta[j]} is not strictly inside the box "
-                f"({self.box.lower[j]}, {self.box.upper[j]}); the network cannot represent it"
-            )
-
     def init(self, theta0: Any = None) -> np.ndarray:
         """State :math:`\\mu = \\beta\\,\\mathrm{artanh}(D^{-1}(\\theta_0 - c))`."""
         theta = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
-        self._check_inside(theta, "theta0")
-        return self.beta * np.arctanh(self.box.to_unit(theta))
+        self.box.require_inside(theta, "theta0")
+        return self.box.network_state(theta, self.beta)
 
     # -- numeric views of the network, for tests and notebooks ---------------------------
     def weights(self, *, scaled: bool = False) -> NetworkWeights:
