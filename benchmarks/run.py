@@ -229,12 +229,18 @@ def b3(quick: bool, repeats: int) -> dict[str, Any]:
     est = hopfield_for(cfg)
     run_batch(est, As[:2, :10], ys[:2, :10], cfg.sample_period, threads=1)
     out: dict[str, Any] = {"trajectories": B, "samples": N, "substeps": est.substeps}
-    for threads in (1, 2):
-        t = best_of(lambda th=threads: run_batch(est, As, ys, cfg.sample_period, threads=th),
-                    repeats)
-        key = "traj_steps_per_s_1_thread" if threads == 1 else "traj_steps_per_s_2_threads"
-        out[key] = B * N / t
-    out["speedup_2_threads"] = out["traj_steps_per_s_2_threads"] / out["traj_steps_per_s_1_thread"]
+    # Two ways to keep the results: every estimate (B x N x n floats, 720 MB here, whose
+    # first-touch page faults serialise the threads) and only the final state with the
+    # RMS prediction error (record_every=N), which is what a sweep needs.
+    for mode, every in (("", 1), ("summary_", N)):
+        for threads in (1, 2):
+            t = best_of(lambda th=threads, ev=every: run_batch(
+                est, As, ys, cfg.sample_period, threads=th, record_every=ev), repeats)
+            key = (f"{mode}traj_steps_per_s_1_thread" if threads == 1
+                   else f"{mode}traj_steps_per_s_2_threads")
+            out[key] = B * N / t
+        out[f"{mode}speedup_2_threads"] = (out[f"{mode}traj_steps_per_s_2_threads"]
+                                           / out[f"{mode}traj_steps_per_s_1_thread"])
     return out
 
 
@@ -374,7 +380,9 @@ def print_table(res: dict[str, Any]) -> None:
               "padasip_rls_us", "filterpy_kf_us", "padasip_rls_over_hopfield"):
         print(f"| B2 | {k} | {f(r2.get(k))} |")
     r3 = res["B3"]
-    for k in ("traj_steps_per_s_1_thread", "traj_steps_per_s_2_threads", "speedup_2_threads"):
+    for k in ("traj_steps_per_s_1_thread", "traj_steps_per_s_2_threads", "speedup_2_threads",
+              "summary_traj_steps_per_s_1_thread", "summary_traj_steps_per_s_2_threads",
+              "summary_speedup_2_threads"):
         print(f"| B3 | {k} ({r3['trajectories']}x{r3['samples']}) | {f(r3[k])} |")
     r4 = res["B4"]
     for key in ("m1", "m_n_over_3"):

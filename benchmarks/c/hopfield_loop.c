@@ -20,6 +20,17 @@ static double phi_gain(double lam, double h)
     return -expm1(-x) / lam;
 }
 
+/* tanh through expm1, as in hopfield_id.estimators._kernels.fast_tanh. */
+static double fast_tanh(double u)
+{
+    if (u > 20.0)
+        return 1.0;
+    if (u < -20.0)
+        return -1.0;
+    double e = expm1(2.0 * u);
+    return e / (e + 2.0);
+}
+
 /* Returns -1 on success, else the index of the sample whose step went non-finite. */
 long hopfield_run(long N, long n, const double *hp, double *z, const double *A,
                   const double *y, const double *dts, double *thetas, double *errors)
@@ -37,7 +48,7 @@ long hopfield_run(long N, long n, const double *hp, double *z, const double *A,
         double *theta = thetas + k * n;
         double acc = -y[k];
         for (long j = 0; j < n; ++j) {
-            double th = c[j] + d[j] * tanh(z[j] / beta);
+            double th = c[j] + d[j] * fast_tanh(z[j] / beta);
             theta[j] = fmin(fmax(th, lower[j]), upper[j]);
             acc += a[j] * theta[j];
         }
@@ -52,7 +63,7 @@ long hopfield_run(long N, long n, const double *hp, double *z, const double *A,
         double g = 0.0;
         double amax = 0.0;
         for (long j = 0; j < n; ++j) {
-            double s = tanh(z[j] / beta);
+            double s = fast_tanh(z[j] / beta);
             double ad = a[j] * d[j];
             g += ad * ad * (1.0 - s * s);
             e0 += a[j] * (c[j] + d[j] * s);
@@ -75,7 +86,7 @@ long hopfield_run(long N, long n, const double *hp, double *z, const double *A,
                 e0 = -y[k];
                 g = 0.0;
                 for (long j = 0; j < n; ++j) {
-                    double s = tanh(z[j] / beta);
+                    double s = fast_tanh(z[j] / beta);
                     double ad = a[j] * d[j];
                     g += ad * ad * (1.0 - s * s);
                     e0 += a[j] * (c[j] + d[j] * s);

@@ -74,6 +74,37 @@ def readout(kind: int, hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None
         LS.theta_readout(hp, z, theta)
 
 
+@numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
+def _step_at(
+    kind: int,
+    hp: np.ndarray,
+    z: np.ndarray,
+    As: np.ndarray,
+    ys: np.ndarray,
+    k: int,
+    h: float,
+    thetas: np.ndarray,
+    errors: np.ndarray,
+    row: int,
+) -> int:
+    """Record the estimate before sample ``k`` and its prediction error at ``row``, then
+    step. The first-order laws with one output use their fused kernels, which read the
+    sample by index and record while stepping (no per-sample views or array calls)."""
+    m = As.shape[1]
+    if m == 1 and kind == HOPFIELD:
+        return K.hopfield_m1_step_at(hp, z, As, ys, k, h, thetas, errors, row, True)
+    if m == 1 and kind == GRADIENT:
+        return K.gradient_m1_step_at(hp, z, As, ys, k, h, thetas, errors, row)
+    n = As.shape[2]
+    readout(kind, hp, z, thetas[row])
+    for i in range(m):
+        acc = -ys[k, i]
+        for j in range(n):
+            acc += As[k, i, j] * thetas[row, j]
+        errors[row, i] = acc
+    return step(kind, hp, z, As[k], ys[k], h)
+
+
 @_jit
 def run(
     kind: int,
@@ -90,32 +121,8 @@ def run(
 
     Returns -1 on success, else the index of the sample whose step failed.
     """
-    N = As.shape[0]
-    m = As.shape[1]
-    n = As.shape[2]
-    # The first-order laws with one output have fused replay kernels that read samples
-    # by index and record while stepping (no per-sample views or calls with arrays).
-    if m == 1 and kind == HOPFIELD:
-        for k in range(N):
-            if K.hopfield_m1_step_at(hp, z, As, ys, k, dts[k], thetas, errors, k, True) != 0:
-                return k
-        return -1
-    if m == 1 and kind == GRADIENT:
-        for k in range(N):
-            if K.gradient_m1_step_at(hp, z, As, ys, k, dts[k], thetas, errors, k) != 0:
-                return k
-        return -1
-    theta = np.empty(n)
-    for k in range(N):
-        readout(kind, hp, z, theta)
-        for j in range(n):
-            thetas[k, j] = theta[j]
-        for i in range(m):
-            acc = -ys[k, i]
-            for j in range(n):
-                acc += As[k, i, j] * theta[j]
-            errors[k, i] = acc
-        if step(kind, hp, z, As[k], ys[k], dts[k]) != 0:
+    for k in range(As.shape[0]):
+        if _step_at(kind, hp, z, As, ys, k, dts[k], thetas, errors, k) != 0:
             return k
     return -1
 
@@ -165,18 +172,7 @@ def run_every(
     for i in range(m):
         sq_errors[i] = 0.0
     for k in range(N):
-        if m == 1 and kind == HOPFIELD:
-            status = K.hopfield_m1_step_at(hp, z, As, ys, k, dts[k], theta, err, 0, True)
-        elif m == 1 and kind == GRADIENT:
-            status = K.gradient_m1_step_at(hp, z, As, ys, k, dts[k], theta, err, 0)
-        else:
-            readout(kind, hp, z, theta[0])
-            for i in range(m):
-                acc = -ys[k, i]
-                for j in range(n):
-                    acc += As[k, i, j] * theta[0, j]
-                err[0, i] = acc
-            status = step(kind, hp, z, As[k], ys[k], dts[k])
+        status = _step_at(kind, hp, z, As, ys, k, dts[k], theta, err, 0)
         for i in range(m):
             sq_errors[i] += err[0, i] * err[0, i]
         if k % every == 0:

@@ -65,7 +65,16 @@ def _as_float_array(value: Any, name: str) -> np.ndarray:
         raise DataError(f"{name} must be numeric, got {type(value).__name__}") from exc
 
 
-def check_samples(A: Any, y: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _nonfinite_sample_error(label: str, k: int) -> DataError:
+    return DataError(
+        f"{label} holds a non-finite value (NaN or inf) at sample {k}; "
+        "drop or repair such samples before estimating"
+    )
+
+
+def check_samples(
+    A: Any, y: Any, n: int, *, check_finite: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
     """Validate a record of regression samples.
 
     Parameters
@@ -91,14 +100,11 @@ def check_samples(A: Any, y: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
         raise DataError(f"y must have shape {A.shape[:2]} to match A {A.shape}; got {y.shape}")
     if A.shape[0] == 0:
         raise DataError("the record is empty: A and y need at least one sample")
-    for arr, label in ((A, "A"), (y, "y")):
-        bad = ~np.isfinite(arr)
-        if bad.any():
-            k = int(np.argwhere(bad)[0][0])
-            raise DataError(
-                f"{label} holds a non-finite value (NaN or inf) at sample {k}; "
-                "drop or repair such samples before estimating"
-            )
+    if check_finite:
+        for arr, label in ((A, "A"), (y, "y")):
+            bad = ~np.isfinite(arr)
+            if bad.any():
+                raise _nonfinite_sample_error(label, int(np.argwhere(bad)[0][0]))
     return np.ascontiguousarray(A), np.ascontiguousarray(y)
 
 
@@ -220,7 +226,9 @@ class AbstractEstimator(FrozenSettings, abc.ABC):
         -------
         EstimatorRun
         """
-        A, y = check_samples(A, y, self.n)
+        # Every compiled step refuses a non-finite sample and reports where, so the
+        # record is not scanned twice; the message is made precise afterwards.
+        A, y = check_samples(A, y, self.n, check_finite=False)
         dts = sample_periods(dt, A.shape[0])
         z = (self.init() if state is None else np.array(state, dtype=float)).copy()
         N, m, n = A.shape
@@ -228,6 +236,9 @@ class AbstractEstimator(FrozenSettings, abc.ABC):
         errors = np.empty((N, m))
         failed = _engine.run(self.kind, self._hp, z, A, y, dts, thetas, errors)
         if failed >= 0:
+            for arr, label in ((A, "A"), (y, "y")):
+                if not np.all(np.isfinite(arr[failed])):
+                    raise _nonfinite_sample_error(label, failed)
             raise DataError(f"{self.label}: the state became non-finite at sample {failed}")
         return EstimatorRun(self.label, thetas, errors, z)
 
