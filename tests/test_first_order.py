@@ -236,3 +236,19 @@ def test_default_adaptive_substeps_match_a_fine_reference(beta: float) -> None:
     finer = Hopfield(beta=beta, lower=LOWER, upper=UPPER, theta0=NOMINAL, step_tolerance=0.01)
     got2 = finer.run(samples.A, samples.y, cfg.sample_period).theta
     assert np.max(np.abs(got2 - ref)) <= np.max(np.abs(got - ref)) + 1e-12
+
+
+def test_row_and_scalar_update_equals_matrix_update(rng: np.random.Generator) -> None:
+    # The per-sample fast path (one output as a row and a float) is the same step.
+    A, y = pe_regression(rng, 200, THETA, m=1, scale=3.0)
+    for est in (Gradient(gain=[1.0, 5.0, 20.0], theta0=NOMINAL),
+                Hopfield(beta=0.2, lower=LOWER, upper=UPPER, theta0=NOMINAL)):
+        z1 = z2 = est.init()
+        for k in range(200):
+            z1 = est.update(z1, A[k, 0], float(y[k, 0]), 1e-3)
+            z2 = est.update(z2, A[k], y[k], 1e-3)
+            np.testing.assert_array_equal(z1, z2)
+        with pytest.raises(DataError, match="non-finite sample"):
+            est.update(z1, A[0, 0], float("nan"), 1e-3)
+        with pytest.raises(SettingError, match="dt"):
+            est.update(z1, A[0, 0], 1.0, 0.0)

@@ -5,8 +5,8 @@
  * hopfield_id.estimators._engine.run: for every sample, read the estimate out,
  * store it and its prediction error, then take exponential Rosenbrock-Euler
  * sub-steps of the network: at least `substeps`, refined so that no sub-step moves a
- * tanh argument mu_j / beta by more than `step_tolerance` (capped at `max_substeps`).  The benchmark compiles this file with
- * `cc -O2` and calls `hopfield_run` through ctypes, so both sides are timed on the
+ * tanh argument mu_j / beta by more than `step_tolerance` (capped at `max_substeps`).
+ * The benchmark compiles this file with `cc -O2` and calls `hopfield_run` through ctypes, so both sides are timed on the
  * same arrays in the same process.
  */
 #include <math.h>
@@ -36,10 +36,11 @@ long hopfield_run(long N, long n, const double *hp, double *z, const double *A,
                   const double *y, const double *dts, double *thetas, double *errors)
 {
     const double beta = hp[0];
+    const double inv_beta = 1.0 / beta;
     const long nmin = (long)hp[1];
     const double *c = hp + 2;
     const double *d = hp + 2 + n;
-    const double *lower = hp + 2 + 2 * n; /* hp = [beta, nsub, c, d, lower, upper] */
+    const double *lower = hp + 2 + 2 * n; /* hp = [beta, nmin, c, d, lower, upper, tol, nmax] */
     const double *upper = hp + 2 + 3 * n;
     const double tol = hp[2 + 4 * n];  /* ..., step_tolerance, max_substeps] */
     const double nmax = hp[3 + 4 * n];
@@ -48,7 +49,7 @@ long hopfield_run(long N, long n, const double *hp, double *z, const double *A,
         double *theta = thetas + k * n;
         double acc = -y[k];
         for (long j = 0; j < n; ++j) {
-            double th = c[j] + d[j] * fast_tanh(z[j] / beta);
+            double th = c[j] + d[j] * fast_tanh(z[j] * inv_beta);
             theta[j] = fmin(fmax(th, lower[j]), upper[j]);
             acc += a[j] * theta[j];
         }
@@ -63,7 +64,7 @@ long hopfield_run(long N, long n, const double *hp, double *z, const double *A,
         double g = 0.0;
         double amax = 0.0;
         for (long j = 0; j < n; ++j) {
-            double s = fast_tanh(z[j] / beta);
+            double s = fast_tanh(z[j] * inv_beta);
             double ad = a[j] * d[j];
             g += ad * ad * (1.0 - s * s);
             e0 += a[j] * (c[j] + d[j] * s);
@@ -71,14 +72,14 @@ long hopfield_run(long N, long n, const double *hp, double *z, const double *A,
         }
         long nsub = nmin;
         double hs = dts[k] / (double)nmin;
-        double phi = phi_gain(g / beta, hs);
-        double r = amax * phi * fabs(e0) / beta;
+        double phi = phi_gain(g * inv_beta, hs);
+        double r = amax * phi * fabs(e0) * inv_beta;
         if (r > tol) {
             double want = ceil((double)nmin * r / tol);
             nsub = (long)fmin(want, nmax);
             if (nsub != nmin) {
                 hs = dts[k] / (double)nsub;
-                phi = phi_gain(g / beta, hs);
+                phi = phi_gain(g * inv_beta, hs);
             }
         }
         for (long s_ = 0; s_ < nsub; ++s_) {
@@ -86,12 +87,12 @@ long hopfield_run(long N, long n, const double *hp, double *z, const double *A,
                 e0 = -y[k];
                 g = 0.0;
                 for (long j = 0; j < n; ++j) {
-                    double s = fast_tanh(z[j] / beta);
+                    double s = fast_tanh(z[j] * inv_beta);
                     double ad = a[j] * d[j];
                     g += ad * ad * (1.0 - s * s);
                     e0 += a[j] * (c[j] + d[j] * s);
                 }
-                phi = phi_gain(g / beta, hs);
+                phi = phi_gain(g * inv_beta, hs);
             }
             double xi0 = phi * e0;
             for (long j = 0; j < n; ++j)

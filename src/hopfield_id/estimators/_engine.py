@@ -74,6 +74,21 @@ def readout(kind: int, hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None
         LS.theta_readout(hp, z, theta)
 
 
+@_jit
+def step_one_output(
+    kind: int, hp: np.ndarray, z: np.ndarray, a: np.ndarray, y0: float, h: float
+) -> int:
+    """:func:`step` for one output given as a regressor row ``a`` and a scalar ``y0``:
+    the per-sample API's common case, without building 2-D arrays in Python."""
+    n = a.shape[0]
+    A = np.empty((1, n))
+    y = np.empty(1)
+    for j in range(n):
+        A[0, j] = a[j]
+    y[0] = y0
+    return step(kind, hp, z, A, y, h)
+
+
 @numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
 def _step_at(
     kind: int,

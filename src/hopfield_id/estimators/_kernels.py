@@ -225,9 +225,10 @@ def _refined_substeps(hp: np.ndarray, n: int, r: float, nmin: int) -> int:
 def hopfield_readout(hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None:
     """:math:`\\theta = c + D\\tanh(\\mu/\\beta)`."""
     n = theta.shape[0]
-    beta = hp[0]
+    # Multiplying by 1/beta, as the replay kernel does, keeps the two read-outs identical.
+    inv_beta = 1.0 / hp[0]
     for j in range(n):
-        th = hp[2 + j] + hp[2 + n + j] * fast_tanh(z[j] / beta)
+        th = hp[2 + j] + hp[2 + n + j] * fast_tanh(z[j] * inv_beta)
         theta[j] = _clamp_to_box(hp, n, j, th)
 
 
@@ -253,6 +254,8 @@ def hopfield_m1_step_at(
     """
     n = As.shape[2]
     beta = hp[0]
+    # One division per sample instead of one per parameter and sub-step.
+    inv_beta = 1.0 / beta
     y0 = ys[k, 0]
     finite = math.isfinite(y0)
     e0 = -y0
@@ -260,7 +263,7 @@ def hopfield_m1_step_at(
     lam = 0.0
     amax = 0.0
     for j in range(n):
-        s = fast_tanh(z[j] / beta)
+        s = fast_tanh(z[j] * inv_beta)
         dj = hp[2 + n + j]
         aj = As[k, 0, j]
         finite = finite and math.isfinite(aj)
@@ -279,21 +282,21 @@ def hopfield_m1_step_at(
         return NONFINITE
     nmin = int(hp[1])
     hs = h / nmin
-    phi = phi_gain(lam / beta, hs)
-    nsub = _refined_substeps(hp, n, amax * phi * abs(e0) / beta, nmin)
+    phi = phi_gain(lam * inv_beta, hs)
+    nsub = _refined_substeps(hp, n, amax * phi * abs(e0) * inv_beta, nmin)
     if nsub != nmin:
         hs = h / nsub
-        phi = phi_gain(lam / beta, hs)
+        phi = phi_gain(lam * inv_beta, hs)
     for sub in range(nsub):
         if sub > 0:
             e0 = -y0
             lam = 0.0
             for j in range(n):
-                s = fast_tanh(z[j] / beta)
+                s = fast_tanh(z[j] * inv_beta)
                 a = As[k, 0, j] * hp[2 + n + j]
                 lam += a * a * (1.0 - s * s)
                 e0 += As[k, 0, j] * (hp[2 + j] + hp[2 + n + j] * s)
-            phi = phi_gain(lam / beta, hs)
+            phi = phi_gain(lam * inv_beta, hs)
         xi0 = phi * e0
         for j in range(n):
             z[j] -= hp[2 + n + j] * As[k, 0, j] * xi0

@@ -72,6 +72,13 @@ def _nonfinite_sample_error(label: str, k: int) -> DataError:
     )
 
 
+def _nonfinite_update_error() -> DataError:
+    return DataError(
+        "update received a non-finite sample (NaN or inf in A or y) or the state "
+        "became non-finite; the state was left unchanged"
+    )
+
+
 def check_samples(
     A: Any, y: Any, n: int, *, check_finite: bool = True
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -177,7 +184,24 @@ class AbstractEstimator(FrozenSettings, abc.ABC):
             Time the sample is held (the sample period), > 0.
         """
         # The per-sample path is called in control loops: conversions are skipped when
-        # the inputs already are float64 arrays (each costs about 0.1 us).
+        # the inputs already are float64 arrays (each costs about 0.1-0.3 us), and one
+        # output given as a row and a scalar goes to a compiled entry that needs no 2-D
+        # arrays built in Python.
+        if (
+            type(A) is np.ndarray
+            and A.dtype == _F64
+            and A.ndim == 1
+            and A.shape[0] == self.n
+            and isinstance(y, float)
+            and type(state) is np.ndarray
+            and state.dtype == _F64
+        ):
+            if not dt > 0:
+                raise SettingError(f"dt must be > 0, got {dt!r}")
+            new = state.copy()
+            if _engine.step_one_output(self.kind, self._hp, new, A, y, float(dt)) != 0:
+                raise _nonfinite_update_error()
+            return new
         if type(A) is not np.ndarray or A.dtype != _F64:
             A = np.asarray(A, dtype=_F64)
         if A.ndim == 1:
@@ -197,10 +221,7 @@ class AbstractEstimator(FrozenSettings, abc.ABC):
             state = np.asarray(state, dtype=_F64)
         new = state.copy()
         if _engine.step(self.kind, self._hp, new, A, y, float(dt)) != 0:
-            raise DataError(
-                "update received a non-finite sample (NaN or inf in A or y) or the state "
-                "became non-finite; the state was left unchanged"
-            )
+            raise _nonfinite_update_error()
         return new
 
     def run(
