@@ -169,6 +169,10 @@ def test_resume_after_interruption(tmp_path):
     assert r2.computed == 10 and not r2.missing
     pd.testing.assert_frame_equal(r2.table, full, check_exact=True)
     assert not list((out / "parts").iterdir())
+    # Rows computed by other code are never mixed in: resume refuses a changed stamp.
+    (out / "code.json").write_text('{"code_stamp": "0.0.0+other"}')
+    with pytest.raises(SettingError, match="other code"):
+        run_sweep(d, out, progress=False, resume=True)
 
 
 def test_failures_are_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):

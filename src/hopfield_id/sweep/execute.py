@@ -63,6 +63,33 @@ def _tables(out: Path) -> list[Path]:
     return main + [p for p in parts if p.suffix in (".parquet", ".csv")]
 
 
+def code_stamp() -> str:
+    """Version and digest of the code that computes a run (estimator kernels, engine,
+    high-order numerics, scenarios, metrics, the chunk computation). A resumed sweep must
+    not mix rows computed by different code: run ids hash only the settings."""
+    from .. import __version__
+    from ..codegen import dependency_stamp
+
+    root = Path(__file__).resolve().parents[1]
+    files = [*sorted((root / "estimators").glob("*.py")), root / "highorder" / "_numerics.py",
+             root / "scenarios.py", root / "comparison.py", root / "metrics.py",
+             root / "sweep" / "compute.py"]
+    return f"{__version__}+{dependency_stamp(files)}"
+
+
+def _check_code_stamp(out: Path, resume: bool) -> None:
+    path = out / "code.json"
+    now = code_stamp()
+    if resume and path.exists():
+        before = json.loads(path.read_text()).get("code_stamp")
+        if before != now:
+            raise SettingError(
+                f"{out} holds runs computed by other code (stamp {before}, now {now}); "
+                "resuming would mix their numbers with new ones; choose another --out"
+            )
+    path.write_text(json.dumps({"code_stamp": now}, indent=2))
+
+
 def completed_ids(out: Path) -> set[str]:
     """Run ids already recorded in ``out`` (table and part files)."""
     ids: set[str] = set()
@@ -215,6 +242,7 @@ def run_sweep(
     if done and not resume:
         raise SettingError(f"{out} already holds results of a sweep; pass resume=True "
                            "(--resume) to continue it, or choose another --out")
+    _check_code_stamp(out, resume)
     todo = [r for r in runs if r.run_id not in done]
     plan = chunks(todo, design.chunk_size)
     if limit is not None:
