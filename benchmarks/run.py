@@ -345,11 +345,11 @@ def b6(quick: bool, workdir: Path) -> dict[str, Any]:
     env["NUMBA_CACHE_DIR"] = str(workdir / "numba_cache")
     env["HOPFIELD_ID_CACHE_DIR"] = str(workdir / "hopfield_cache")
     env["MPLBACKEND"] = "Agg"
-    cmd = [sys.executable, "-c", "import sys; from hopfield_id.cli import main; "
-           "sys.exit(main(sys.argv[1:]))", "reproduce", "manipulator",
-           "--out", str(workdir / "reproduce")]
-    if quick:
-        cmd.append("--quick")
+    def command(*names: str) -> list[str]:
+        cmd = [sys.executable, "-c", "import sys; from hopfield_id.cli import main; "
+               "sys.exit(main(sys.argv[1:]))", "reproduce", *names,
+               "--out", str(workdir / "reproduce")]
+        return [*cmd, "--quick"] if quick else cmd
 
     def timed(argv: list[str]) -> float:
         t0 = time.perf_counter()
@@ -358,10 +358,13 @@ def b6(quick: bool, workdir: Path) -> dict[str, Any]:
 
     imports = "import numpy, scipy, scipy.integrate, sympy, numba, matplotlib.pyplot, pandas"
     import_s = min(timed([sys.executable, "-c", imports]) for _ in range(3))
-    cold = timed(cmd)
-    warm = min(timed(cmd) for _ in range(2))
+    # The main job: every paper experiment (`hopfield-id reproduce`), cold then warm.
+    cold = timed(command())
+    warm = min(timed(command()) for _ in range(2))
+    warm_manipulator = min(timed(command("manipulator")) for _ in range(2))
     return {"import_s": import_s, "cold_s": cold, "warm_s": warm,
-            "warm_over_import": warm / import_s, "quick_reproduce": quick}
+            "warm_over_import": warm / import_s, "warm_manipulator_s": warm_manipulator,
+            "experiments": "all", "quick_reproduce": quick}
 
 
 def print_table(res: dict[str, Any]) -> None:

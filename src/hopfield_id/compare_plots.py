@@ -76,7 +76,7 @@ def parameter_overlay(
     ax.set_xlabel("t [s]")
     ax.set_ylabel(name)
     ax.set_title(title or f"estimates of {name}")
-    ax.legend(fontsize=7, ncol=4, loc="best")
+    ax.legend(fontsize=7, ncol=1, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(alpha=0.3)
     fig.savefig(path, dpi=120)
     return path
@@ -107,7 +107,7 @@ def prediction_error_figure(
     ax.set_xlabel("t [s]")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
-    ax.legend(fontsize=7, ncol=4, loc="best")
+    ax.legend(fontsize=7, ncol=1, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(alpha=0.3, which="both")
     fig.savefig(path, dpi=120)
     return path

@@ -41,7 +41,7 @@ def plot_parameter_error(
     ax.set_xlabel("t [s]")
     ax.set_ylabel(f"estimation error of {pname}")
     ax.set_title(title or f"Estimation error of {pname}")
-    ax.legend()
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(alpha=0.3)
     return fig
 
@@ -65,7 +65,7 @@ def plot_prediction_error_integral(
     ax.set_xlabel("t [s]")
     ax.set_ylabel("integral of |prediction error|")
     ax.set_title(title or "Integral of prediction error")
-    ax.legend()
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(alpha=0.3)
     return fig
 
@@ -93,6 +93,6 @@ def plot_parameters(
             ax.axvline(tc, color="k", ls=":", lw=0.8)
         ax.set_ylabel(model.parameter_names[j])
         ax.grid(alpha=0.3)
-    axes[0].legend(ncol=3, fontsize=8)
+    axes[0].legend(ncol=1, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     axes[-1].set_xlabel("t [s]")
     return fig

@@ -14,6 +14,7 @@ import pandas as pd
 from ..comparison import ESTIMATORS, SIGNAL_ESTIMATORS, ComparisonResult, compare
 from ..errors import SettingError
 from ..scenarios import SCENARIOS, Scenario, get_scenario
+from ..tables import write_csv
 
 NAME = "compare"
 #: Default ``--estimators`` on scenarios whose model is affine in its parameters.
@@ -193,7 +194,7 @@ def write_outputs(result: ComparisonResult, out: Path, *, seed: int, quick: bool
                                   for n in df["estimator"]])
     df.to_csv(out / "metrics.csv", index=False, float_format="%.6g")
     (out / "metrics.md").write_text(metrics_markdown(result))
-    timeseries_frame(result).to_csv(out / "timeseries.csv", index=False, float_format="%.10g")
+    write_csv(timeseries_frame(result), out / "timeseries.csv")
     cfg = config_dict(result, seed=seed, quick=quick)
     (out / "config.json").write_text(json.dumps(cfg, indent=2, default=_json_default))
     paths += [out / n for n in ("metrics.csv", "metrics.md", "timeseries.csv", "config.json")]

@@ -324,7 +324,7 @@ def plot_estimates(t: np.ndarray, theta: np.ndarray, model: Any, method: str) ->
         ax.axhline(box.lower[j], color="gray", ls=":", lw=0.8, label="bounds")
         ax.axhline(box.upper[j], color="gray", ls=":", lw=0.8)
         ax.set_ylabel(model.parameter_names[j])
-    axes[0].legend(fontsize=8)
+    axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(f"{model.name}: {method} estimates")
     return fig
@@ -339,7 +339,7 @@ def plot_prediction(t: np.ndarray, y: np.ndarray, predicted: np.ndarray) -> Figu
         ax.plot(t, y[:, i], lw=1, label="measured")
         ax.plot(t, predicted[:, i], lw=1, ls="--", label="predicted")
         ax.set_ylabel(f"y_{i + 1}")
-    axes[0].legend(fontsize=8)
+    axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     axes[-1].set_xlabel("t [s]")
     return fig
 
@@ -353,7 +353,7 @@ def plot_residuals(t: np.ndarray, e: np.ndarray) -> Figure:
     ax.axhline(0.0, color="k", lw=0.5)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("prediction error")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 

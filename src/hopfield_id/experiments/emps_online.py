@@ -186,7 +186,7 @@ def plot_estimates(time: np.ndarray, runs: dict[str, Any]) -> Figure:
         ax.set_ylim(ref - span, ref + span)
         ax.set_title(p)
         ax.set_xlabel("t [s]")
-    axes[0].legend(fontsize=8)
+    axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.suptitle("EMPS: online estimates on DATA_EMPS (1 kHz)")
     return fig
 

@@ -29,6 +29,7 @@ from ..model import GrayBoxModel
 from ..parameters import Parameter
 from ..signals import Multisine, PiecewiseConstant
 from ..simulate import SimulationResult, cosimulate
+from ..tables import write_csv
 
 __all__ = [
     "ManipulatorConfig",
@@ -263,7 +264,7 @@ def reproduce(out_dir: Path, *, quick: bool = False, study: bool = False) -> dic
     (out_dir / "config.json").write_text(json.dumps(config_dict(cfg, estimators), indent=2))
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2))
     table = result.to_dataframe().rename(columns={"xddot": "y"})
-    table.to_csv(out_dir / "timeseries.csv", index=False, float_format="%.10g")
+    write_csv(table, out_dir / "timeseries.csv")
     report.write_figures(result, cfg, out_dir)
     sensitivity = report.beta_sensitivity(cfg, result)
     (out_dir / "report.md").write_text(report.render(metrics, cfg, sensitivity, quick=quick))

@@ -31,6 +31,7 @@ from ..model import GrayBoxModel
 from ..signals import Multisine, PiecewiseConstant
 from ..simulate import simulate_plant
 from ..simulate_nonlinear import SignalSimulationResult, cosimulate_signals
+from ..tables import write_csv
 from .nonlip_models import kinetic_model, nonlip_model
 
 __all__ = [
@@ -160,39 +161,36 @@ def quick_config() -> NonlipConfig:
 
 # -- figures and report -------------------------------------------------------------------
 def _figures(result: SignalSimulationResult, cfg: NonlipConfig, out_dir: Path) -> list[str]:
-    import matplotlib
+    # Figure objects, not pyplot: no global backend or figure registry is touched.
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    outside = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0)}
     t = result.t
     files = []
     for j, fig_no in ((0, 4), (1, 5)):
-        fig, ax = plt.subplots(figsize=(7, 3.5))
+        fig = Figure(figsize=(8, 3.5), layout="constrained")
+        ax = fig.add_subplot()
         ax.plot(t, result.theta_true[:, j], "k", lw=2, label="true")
         for name, run in result.estimates.items():
             ax.plot(t, run.theta[:, j], lw=1, label=name)
         ax.set_xlabel("t [s]")
         ax.set_ylabel(f"theta{j + 1}")
         ax.set_title(f"Figure {fig_no}: estimation of theta{j + 1}")
-        ax.legend(fontsize=8)
-        fig.tight_layout()
+        ax.legend(fontsize=8, **outside)
         name = f"figure{fig_no}_theta{j + 1}.png"
         fig.savefig(out_dir / name, dpi=120)
-        plt.close(fig)
         files.append(name)
     key = f"hopfield_order{cfg.taylor_order}"
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    fig = Figure(figsize=(8, 5), layout="constrained")
+    a1, a2 = fig.subplots(2, 1, sharex=True)
     a1.plot(t, result.measured("xdot"), "k", lw=2, label="actual xdot")
     a1.plot(t, result.outputs[key][:, 0], "r--", lw=1, label=f"predicted ({key})")
-    a1.legend(fontsize=8)
+    a1.legend(fontsize=8, **outside)
     a1.set_title("Figure 6: predicted and actual output")
     a2.plot(t, result.estimates[key].prediction_error[:, 0], "r", lw=1)
     a2.set_ylabel("prediction error")
     a2.set_xlabel("t [s]")
-    fig.tight_layout()
     fig.savefig(out_dir / "figure6_output.png", dpi=120)
-    plt.close(fig)
     files.append("figure6_output.png")
     return files
 
@@ -443,7 +441,7 @@ def reproduce(out_dir: Path, *, quick: bool = False, study: bool = False) -> dic
     claims = evaluate_claims(result, metrics, cfg)
     notes = _why(claims, metrics, cfg)
     rows = run_study(quick=quick) if study else None
-    result.to_dataframe().to_csv(out_dir / "timeseries.csv", index=False)
+    write_csv(result.to_dataframe(), out_dir / "timeseries.csv", significant=17)
     (out_dir / "config.json").write_text(json.dumps(config_dict(cfg, estimators), indent=2))
     full = {**metrics, "claims": claims}
     if rows is not None:
