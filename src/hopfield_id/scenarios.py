@@ -40,6 +40,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -49,7 +50,8 @@ from .model import GrayBoxModel
 from .simulate import noise_std_for_snr, simulate_plant
 
 __all__ = ["SCENARIOS", "Gated", "ParameterRamp", "Scenario", "ScenarioRecord",
-           "Shifted", "get_scenario"]
+           "Shifted", "get_scenario", "load_scenario_file", "scenario_from_model_text",
+           "schedule_from_spec", "signal_from_spec"]
 
 
 @dataclass(frozen=True)
@@ -351,3 +353,129 @@ def get_scenario(name: str, *, quick: bool = False) -> Scenario:
             f"unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}"
         ) from None
     return factory(quick)
+
+
+# -- scenarios from model files -----------------------------------------------------------
+
+
+def signal_from_spec(spec: Any, where: str) -> Any:
+    """An input signal from a table such as ``{type = "multisine", frequencies = [...]}``
+    (types: multisine, sine, constant, step, ramp; keys are the classes' fields)."""
+    from . import signals as S
+
+    types = {"multisine": S.Multisine, "sine": S.Sine, "constant": S.Constant,
+             "step": S.Step, "ramp": S.Ramp}
+    if not isinstance(spec, dict) or spec.get("type") not in types:
+        raise SettingError(f"{where} needs type = one of {sorted(types)}; got {spec!r}")
+    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in spec.items() if k != "type"}
+    try:
+        return types[spec["type"]](**kwargs)
+    except TypeError as exc:
+        raise SettingError(f"{where}: {exc}") from exc
+
+
+def schedule_from_spec(spec: Any) -> Any:
+    """True parameters over time from a table: ``constant`` (value), ``piecewise_constant``
+    (times, values) or ``ramp`` (start, end, before, after)."""
+    from .signals import PiecewiseConstant
+
+    kind = spec.get("type") if isinstance(spec, dict) else None
+    try:
+        if kind == "constant":
+            return PiecewiseConstant(times=(), values=(tuple(spec["value"]),))
+        if kind == "piecewise_constant":
+            return PiecewiseConstant(times=tuple(spec["times"]),
+                                     values=tuple(tuple(v) for v in spec["values"]))
+        if kind == "ramp":
+            return ParameterRamp(float(spec["start"]), float(spec["end"]),
+                                 tuple(spec["before"]), tuple(spec["after"]))
+    except (KeyError, TypeError) as exc:
+        raise SettingError(f"scenario.theta ({kind}): missing or bad entry {exc}") from exc
+    raise SettingError("scenario.theta needs type = constant (value = [...]), "
+                       "piecewise_constant (times, values) or ramp (start, end, before, "
+                       f"after); got {spec!r}")
+
+
+def scenario_from_model_text(
+    model_text: str,
+    *,
+    source: str,
+    inputs: Mapping[str, Any],
+    theta: Any,
+    x0: Any,
+    t_end: float,
+    sample_period: float,
+    events: Any = None,
+    event_labels: Any = None,
+    noisy_signals: Any = None,
+) -> Scenario:
+    """A :class:`Scenario` for a model file: its text, one input-signal table per input,
+    a parameter schedule table, the initial state, horizon and sample period. Events
+    default to the schedule's change times; noisy signals to every non-input signal."""
+    from .modelfile import model_from_toml_text
+
+    model = model_from_toml_text(model_text, source=source)
+    if not model.is_affine:
+        raise SettingError(f"{source}: the model is not linear in its parameters; "
+                           "file scenarios need a linear regression")
+    signals_in = {}
+    for name in model.inputs:
+        if name not in inputs:
+            raise SettingError(f"scenario.inputs has no signal for input {name!r}")
+        signals_in[name] = signal_from_spec(inputs[name], f"scenario.inputs.{name}")
+    schedule = schedule_from_spec(theta)
+    lower = np.array([p.lower for p in model.parameters], float)
+    upper = np.array([p.upper for p in model.parameters], float)
+    ev = tuple(float(e) for e in (events if events is not None
+                                  else getattr(schedule, "breakpoints", ())))
+    labels = tuple(event_labels if event_labels is not None
+                   else [f"event {i + 1}" for i in range(len(ev))])
+    if len(labels) != len(ev):
+        raise SettingError(f"scenario.event_labels needs {len(ev)} labels; got {labels}")
+    noisy = tuple(noisy_signals if noisy_signals is not None
+                  else [s for s in model.signals if s not in model.inputs])
+    return Scenario(
+        name=model.name, description=model.description or model.name, model=model,
+        theta=schedule, input_factory=lambda shift: signals_in, x0=tuple(x0),
+        t_end=float(t_end), sample_period=float(sample_period),
+        events=ev, event_labels=labels,
+        theta0=np.array([p.nominal for p in model.parameters], float),
+        lower=lower, upper=upper, noisy_signals=noisy,
+    )
+
+
+def load_scenario_file(path: str | Path) -> Scenario:
+    """A scenario from a TOML file whose ``[scenario]`` table names a model file
+    (``model = "model.toml"``, relative to this file) with ``inputs``, ``theta``, ``x0``,
+    ``t_end`` and ``sample_period`` (the format of a sweep's model-file scenario,
+    ``docs/sweeps.md``)."""
+    import tomllib
+
+    from .errors import ModelFileError
+
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise SettingError(f"cannot read scenario file {path}: {exc}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelFileError(f"invalid TOML: {exc}", source=str(path)) from exc
+    spec = doc.get("scenario")
+    if not isinstance(spec, dict) or "model" not in spec:
+        raise SettingError(f"{path}: needs a [scenario] table with model = \"MODEL.toml\"")
+    missing = [k for k in ("inputs", "theta", "x0", "t_end", "sample_period") if k not in spec]
+    if missing:
+        raise SettingError(f"{path}: [scenario] needs {', '.join(missing)}")
+    model_path = Path(spec["model"])
+    if not model_path.is_absolute():
+        model_path = path.parent / model_path
+    try:
+        text = model_path.read_text()
+    except OSError as exc:
+        raise SettingError(f"{path}: cannot read scenario.model {model_path}: {exc}") from exc
+    return scenario_from_model_text(
+        text, source=str(model_path), inputs=spec["inputs"], theta=spec["theta"],
+        x0=spec["x0"], t_end=spec["t_end"], sample_period=spec["sample_period"],
+        events=spec.get("events"), event_labels=spec.get("event_labels"),
+        noisy_signals=spec.get("noisy_signals"),
+    )

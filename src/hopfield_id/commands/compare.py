@@ -13,7 +13,7 @@ import pandas as pd
 
 from ..comparison import ESTIMATORS, SIGNAL_ESTIMATORS, ComparisonResult, compare
 from ..errors import SettingError
-from ..scenarios import SCENARIOS, Scenario, get_scenario
+from ..scenarios import SCENARIOS, Scenario, get_scenario, load_scenario_file
 from ..tables import write_csv
 
 NAME = "compare"
@@ -45,7 +45,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
             "regression): " + ", ".join(SIGNAL_ESTIMATORS) + "."
         ),
     )
-    p.add_argument("scenario", choices=list(SCENARIOS), help="which scenario")
+    p.add_argument("scenario", metavar="SCENARIO",
+                   help=f"a built-in scenario ({', '.join(SCENARIOS)}) or a scenario file "
+                        "(.toml with a [scenario] table naming a model file, its inputs and "
+                        "parameter schedule; see docs/sweeps.md)")
     p.add_argument("--estimators", default=None,
                    help="comma-separated estimator names (default: "
                         + ",".join(DEFAULT_ESTIMATORS) + "; on nonlip: "
@@ -213,11 +216,17 @@ def _json_default(obj: Any) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     """Run the comparison and write its outputs."""
-    scenario = get_scenario(args.scenario, quick=args.quick)
+    if str(args.scenario).endswith(".toml"):
+        if args.quick:
+            raise SettingError("--quick applies to built-in scenarios; a scenario file sets "
+                               "its own t_end and sample_period")
+        scenario = load_scenario_file(args.scenario)
+    else:
+        scenario = get_scenario(args.scenario, quick=args.quick)
     names = (list(default_estimators(scenario)) if args.estimators is None
              else _names(args.estimators))
     result = compare(scenario, names, tune=args.tune, seed=args.seed)
-    out = args.out if args.out is not None else Path("results") / "compare" / args.scenario
+    out = args.out if args.out is not None else Path("results") / "compare" / scenario.name
     write_outputs(result, out, seed=args.seed, quick=args.quick)
     print(f"compare {args.scenario}: wrote {out}/ (metrics.md, metrics.csv, timeseries.csv, "
           "config.json, figures)")

@@ -30,7 +30,7 @@ import numpy as np
 from .. import metrics as mx
 from ..errors import SettingError
 from ..estimators import _engine
-from ..scenarios import Scenario, ScenarioRecord, get_scenario
+from ..scenarios import Scenario, ScenarioRecord, get_scenario, scenario_from_model_text
 from ..simulate import PlantRecord, noise_std_for_snr, simulate_plant
 from .design import Run, run_id
 
@@ -57,41 +57,6 @@ class ChunkTask:
 # ---------------------------------------------------------------- scenarios and records
 
 
-def _signal(spec: Any, where: str) -> Any:
-    from .. import signals as S
-
-    types = {"multisine": S.Multisine, "sine": S.Sine, "constant": S.Constant,
-             "step": S.Step, "ramp": S.Ramp}
-    if not isinstance(spec, dict) or spec.get("type") not in types:
-        raise SettingError(f"{where} needs type = one of {sorted(types)}; got {spec!r}")
-    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in spec.items() if k != "type"}
-    try:
-        return types[spec["type"]](**kwargs)
-    except TypeError as exc:
-        raise SettingError(f"{where}: {exc}") from exc
-
-
-def _schedule(spec: Any, n: int) -> Any:
-    from ..scenarios import ParameterRamp
-    from ..signals import PiecewiseConstant
-
-    kind = spec.get("type") if isinstance(spec, dict) else None
-    try:
-        if kind == "constant":
-            return PiecewiseConstant(times=(), values=(tuple(spec["value"]),))
-        if kind == "piecewise_constant":
-            return PiecewiseConstant(times=tuple(spec["times"]),
-                                     values=tuple(tuple(v) for v in spec["values"]))
-        if kind == "ramp":
-            return ParameterRamp(float(spec["start"]), float(spec["end"]),
-                                 tuple(spec["before"]), tuple(spec["after"]))
-    except (KeyError, TypeError) as exc:
-        raise SettingError(f"scenario.theta ({kind}): missing or bad entry {exc}") from exc
-    raise SettingError("scenario.theta needs type = constant (value = [...]), "
-                       "piecewise_constant (times, values) or ramp (start, end, before, "
-                       f"after); got {spec!r}")
-
-
 def build_scenario(spec: dict[str, Any]) -> Scenario:
     """A :class:`~hopfield_id.scenarios.Scenario` from a sweep's scenario specification.
 
@@ -103,33 +68,11 @@ def build_scenario(spec: dict[str, Any]) -> Scenario:
         s = get_scenario(spec["builtin"], quick=bool(spec.get("quick", False)))
         over = {k: float(spec[k]) for k in ("t_end", "sample_period") if k in spec}
         return replace(s, **over) if over else s
-    from ..modelfile import model_from_toml_text
-
-    model = model_from_toml_text(spec["model_text"], source=spec["model"])
-    if not model.is_affine:
-        raise SettingError(f"{spec['model']}: the model is not linear in its parameters; "
-                           "sweeps need a linear regression")
-    inputs = {}
-    for name in model.inputs:
-        if name not in spec["inputs"]:
-            raise SettingError(f"scenario.inputs has no signal for input {name!r}")
-        inputs[name] = _signal(spec["inputs"][name], f"scenario.inputs.{name}")
-    theta = _schedule(spec["theta"], model.n_parameters)
-    lower = np.array([p.lower for p in model.parameters], float)
-    upper = np.array([p.upper for p in model.parameters], float)
-    events = tuple(float(e) for e in spec.get("events", getattr(theta, "breakpoints", ())))
-    labels = tuple(spec.get("event_labels", [f"event {i + 1}" for i in range(len(events))]))
-    if len(labels) != len(events):
-        raise SettingError(f"scenario.event_labels needs {len(events)} labels; got {labels}")
-    noisy = tuple(spec.get("noisy_signals",
-                           [s for s in model.signals if s not in model.inputs]))
-    return Scenario(
-        name=model.name, description=model.description or model.name, model=model,
-        theta=theta, input_factory=lambda shift: inputs, x0=tuple(spec["x0"]),
-        t_end=float(spec["t_end"]), sample_period=float(spec["sample_period"]),
-        events=events, event_labels=labels,
-        theta0=np.array([p.nominal for p in model.parameters], float),
-        lower=lower, upper=upper, noisy_signals=noisy,
+    return scenario_from_model_text(
+        spec["model_text"], source=spec["model"], inputs=spec["inputs"], theta=spec["theta"],
+        x0=spec["x0"], t_end=spec["t_end"], sample_period=spec["sample_period"],
+        events=spec.get("events"), event_labels=spec.get("event_labels"),
+        noisy_signals=spec.get("noisy_signals"),
     )
 
 
