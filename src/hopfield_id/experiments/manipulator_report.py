@@ -169,7 +169,8 @@ def render(metrics: dict[str, Any], cfg: ManipulatorConfig, sensitivity: dict[st
           f"gradient gains:** {yes[ca['holds']]}. Overall RMS parameter error over 5-15 s: "
           + ", ".join(f"{k} {_fmt(v)}" for k, v in ca["rms_5_15"].items())
           + ". Time after which every parameter stays within 5 % until the change: "
-          + ", ".join(f"{k} {_fmt(v)} s" for k, v in ct.items()) + ".", ""]
+          + ", ".join(f"{k} {_fmt(v)}" + ("" if v is None else " s") for k, v in ct.items())
+          + ".", ""]
     L += ["**(b) It oscillates less than k = 100** (total variation of θ̂1 from 5 s): "
           f"{yes[cb['holds']]}: "
           + ", ".join(f"{k} {_fmt(v)}" for k, v in cb["theta1_total_variation"].items()) + ".",
