@@ -281,3 +281,14 @@ def test_worker_killed_mid_sweep_loses_and_duplicates_nothing(tmp_path, cluster)
     pd.testing.assert_frame_equal(t, local, check_exact=True)
     client.wait_for_workers(2, timeout=60)
     assert victim not in client.run(os.getpid).values()
+
+
+def test_tcp_address_of_an_existing_scheduler(tmp_path, cluster):
+    # `--scheduler tcp://host:port` connects to a running scheduler (here the test
+    # cluster's, on loopback) and gives the local numbers.
+    c, _ = cluster
+    assert c.scheduler_address.startswith("tcp://127.0.0.1:")
+    d = design_from_dict(small_design())
+    local = run_sweep(d, tmp_path / "local", progress=False).table
+    remote = run_sweep(d, tmp_path / "tcp", scheduler=c.scheduler_address, progress=False).table
+    pd.testing.assert_frame_equal(local, remote, check_exact=True)
