@@ -78,10 +78,22 @@ class _VectorPrinter(NumPyPrinter):
         return f"numpy.heaviside({arg}, 0.5)"
 
 
+def _as_expr(e: object) -> sympy.Expr:
+    # Never sympify: on a string it would run Python. Model strings go through
+    # hopfield_id.expressions; here only SymPy objects and plain numbers are accepted.
+    if isinstance(e, sympy.Basic):
+        return e  # type: ignore[return-value]
+    if isinstance(e, (int, np.integer)) and not isinstance(e, bool):
+        return sympy.Integer(int(e))
+    if isinstance(e, (float, np.floating)):
+        return sympy.Float(float(e))
+    raise TypeError(f"expected a SymPy expression or a number, got {type(e).__name__}")
+
+
 def _rename(args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Expr]) -> list[sympy.Expr]:
     # User symbol names may clash with Python keywords or with ``math``/``numpy``.
     mapping = {s: sympy.Symbol(f"_z{k}", real=True) for k, s in enumerate(args)}
-    return [sympy.sympify(e).xreplace(mapping) for e in exprs]
+    return [_as_expr(e).xreplace(mapping) for e in exprs]
 
 
 def _source(n_args: int, exprs: Sequence[sympy.Expr]) -> str:
@@ -212,7 +224,7 @@ def compile_expressions(
     CompiledExpressions
     """
     args = list(arguments)
-    exprs = [sympy.sympify(e) for e in expressions]
+    exprs = [_as_expr(e) for e in expressions]
     free = set().union(*(e.free_symbols for e in exprs)) if exprs else set()
     missing = free - set(args)
     if missing:
