@@ -147,3 +147,16 @@ def test_bad_settings_raise():
     with pytest.raises(SettingError, match="inside the box"):
         HighOrderHopfield(model, beta=0.1, variant="exact", theta0=[1.0, 0.0])
     assert sympy.Symbol("x", real=True) in model.signal_symbols
+
+
+def test_small_matrix_exponential_matches_scipy():
+    import scipy.linalg
+
+    from hopfield_id.highorder._numerics import expm_small
+
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 3, 5, 7):
+        for scale in (1e-3, 0.3, 3.0, 30.0):
+            A = rng.normal(size=(n, n)) * scale
+            ref = scipy.linalg.expm(A)
+            assert np.max(np.abs(expm_small(A) - ref)) <= 1e-10 * max(1.0, np.max(np.abs(ref)))

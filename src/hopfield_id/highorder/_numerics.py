@@ -30,6 +30,53 @@ _PADE6 = (1.0, 0.5, 5.0 / 44.0, 1.0 / 66.0, 1.0 / 792.0, 1.0 / 15840.0, 1.0 / 66
 
 
 @_jit
+def _matmul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    # Plain loops: for the (n+1) x (n+1) matrices here a BLAS call costs more than the
+    # arithmetic (measured: 1.5 us per phi_1 step at n = 2 with @ and linalg.solve).
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += A[i, k] * B[k, j]
+            out[i, j] = acc
+
+
+@_jit
+def _solve_in_place(M: np.ndarray, R: np.ndarray) -> None:
+    """``R <- M^{-1} R`` by Gaussian elimination with partial pivoting (M is overwritten)."""
+    n = M.shape[0]
+    m = R.shape[1]
+    for col in range(n):
+        piv = col
+        best = abs(M[col, col])
+        for r in range(col + 1, n):
+            if abs(M[r, col]) > best:
+                best = abs(M[r, col])
+                piv = r
+        if piv != col:
+            for j in range(n):
+                M[col, j], M[piv, j] = M[piv, j], M[col, j]
+            for j in range(m):
+                R[col, j], R[piv, j] = R[piv, j], R[col, j]
+        inv = 1.0 / M[col, col]
+        for r in range(col + 1, n):
+            f = M[r, col] * inv
+            if f != 0.0:
+                for j in range(col, n):
+                    M[r, j] -= f * M[col, j]
+                for j in range(m):
+                    R[r, j] -= f * R[col, j]
+    for col in range(n - 1, -1, -1):
+        inv = 1.0 / M[col, col]
+        for j in range(m):
+            acc = R[col, j]
+            for k in range(col + 1, n):
+                acc -= M[col, k] * R[k, j]
+            R[col, j] = acc * inv
+
+
+@_jit
 def expm_small(A: np.ndarray) -> np.ndarray:
     """Matrix exponential of a small dense matrix (scaling and squaring, Padé [6/6])."""
     n = A.shape[0]
@@ -44,15 +91,29 @@ def expm_small(A: np.ndarray) -> np.ndarray:
         squarings = int(math.ceil(math.log2(norm / 0.5)))  # noqa: RUF046 - an int for numba
     scale = 2.0 ** (-squarings)
     X = A * scale
-    X2 = X @ X
-    X4 = X2 @ X2
-    X6 = X4 @ X2
-    ident = np.eye(n)
-    even = _PADE6[0] * ident + _PADE6[2] * X2 + _PADE6[4] * X4 + _PADE6[6] * X6
-    odd = X @ (_PADE6[1] * ident + _PADE6[3] * X2 + _PADE6[5] * X4)
-    E = np.ascontiguousarray(np.linalg.solve(even - odd, even + odd))
+    X2 = np.empty((n, n))
+    X4 = np.empty((n, n))
+    X6 = np.empty((n, n))
+    _matmul(X, X, X2)
+    _matmul(X2, X2, X4)
+    _matmul(X4, X2, X6)
+    even = np.empty((n, n))
+    inner = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            d = 1.0 if i == j else 0.0
+            even[i, j] = (_PADE6[0] * d + _PADE6[2] * X2[i, j] + _PADE6[4] * X4[i, j]
+                          + _PADE6[6] * X6[i, j])
+            inner[i, j] = _PADE6[1] * d + _PADE6[3] * X2[i, j] + _PADE6[5] * X4[i, j]
+    odd = np.empty((n, n))
+    _matmul(X, inner, odd)
+    den = even - odd
+    E = even + odd
+    _solve_in_place(den, E)
+    tmp = np.empty((n, n))
     for _ in range(squarings):
-        E = E @ E
+        _matmul(E, E, tmp)
+        E, tmp = tmp, E
     return E
 
 
