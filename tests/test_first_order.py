@@ -252,3 +252,25 @@ def test_row_and_scalar_update_equals_matrix_update(rng: np.random.Generator) ->
             est.update(z1, A[0, 0], float("nan"), 1e-3)
         with pytest.raises(SettingError, match="dt"):
             est.update(z1, A[0, 0], 1.0, 0.0)
+
+
+def test_state_of_the_wrong_length_is_refused() -> None:
+    # The compiled steps do not bounds-check: a short state must never reach them.
+    from hopfield_id.estimators import RecursiveLeastSquares, SlidingWindowLS
+
+    A = np.ones((10, 1, 3))
+    y = np.ones((10, 1))
+    for est in (Hopfield(beta=1.0, lower=LOWER, upper=UPPER, theta0=NOMINAL),
+                RecursiveLeastSquares(forgetting_factor=0.99, initial_covariance=10.0,
+                                      covariance_bound=1e4, theta0=NOMINAL),
+                SlidingWindowLS(window_length=5, theta0=NOMINAL)):
+        assert est.state_size == est.init().size
+        bad = np.zeros(est.state_size - 1)
+        with pytest.raises(DataError, match=f"1-D array of {est.state_size} floats"):
+            est.run(A, y, 1e-2, state=bad)
+        with pytest.raises(DataError, match="1-D array"):
+            est.update(bad, A[0, 0], 1.0, 1e-2)
+        with pytest.raises(DataError, match="1-D array"):
+            est.theta(np.zeros(est.state_size + 2))
+        with pytest.raises(SettingError, match="finite"):
+            est.update(est.init(), A[0, 0], 1.0, float("inf"))

@@ -10,6 +10,7 @@ streaming, replay and batches cannot drift apart.
 from __future__ import annotations
 
 import abc
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -142,7 +143,25 @@ class FrozenSettings:
     def _freeze(self, *arrays: np.ndarray) -> None:
         for arr in (self._hp, *arrays):  # type: ignore[attr-defined]
             arr.flags.writeable = False
+        # The compiled steps trust the state's length (no bounds checks): remember it.
+        size = int(np.asarray(self.init()).size)  # type: ignore[attr-defined]
+        object.__setattr__(self, "_state_size", size)
         object.__setattr__(self, "_frozen", True)
+
+    @property
+    def state_size(self) -> int:
+        """Length of this estimator's state vector (as made by ``init``)."""
+        return self._state_size  # type: ignore[attr-defined]
+
+    def _checked_state(self, state: Any) -> np.ndarray:
+        if type(state) is not np.ndarray or state.dtype != _F64:
+            state = np.asarray(state, dtype=_F64)
+        if state.shape != (self._state_size,):  # type: ignore[attr-defined]
+            raise DataError(
+                f"state must be a 1-D array of {self._state_size} floats, as made by "  # type: ignore[attr-defined]
+                f"init(); got shape {state.shape}"
+            )
+        return state
 
 
 class AbstractEstimator(FrozenSettings, abc.ABC):
@@ -168,7 +187,7 @@ class AbstractEstimator(FrozenSettings, abc.ABC):
     def theta(self, state: np.ndarray) -> np.ndarray:
         """Parameter estimate held in ``state``."""
         out = np.empty(self.n)
-        _engine.readout(self.kind, self._hp, np.asarray(state, dtype=float), out)
+        _engine.readout(self.kind, self._hp, self._checked_state(state), out)
         return out
 
     def update(self, state: np.ndarray, A: Any, y: Any, dt: float) -> np.ndarray:
@@ -195,9 +214,10 @@ class AbstractEstimator(FrozenSettings, abc.ABC):
             and isinstance(y, float)
             and type(state) is np.ndarray
             and state.dtype == _F64
+            and state.shape == (self._state_size,)  # type: ignore[attr-defined]
         ):
-            if not dt > 0:
-                raise SettingError(f"dt must be > 0, got {dt!r}")
+            if not 0.0 < dt < math.inf:
+                raise SettingError(f"dt must be finite and > 0, got {dt!r}")
             new = state.copy()
             if _engine.step_one_output(self.kind, self._hp, new, A, y, float(dt)) != 0:
                 raise _nonfinite_update_error()
@@ -215,11 +235,9 @@ class AbstractEstimator(FrozenSettings, abc.ABC):
                 f"update expects A of shape (m, {self.n}) and y of shape (m,); "
                 f"got A {A.shape} and y {y.shape}"
             )
-        if not dt > 0:
-            raise SettingError(f"dt must be > 0, got {dt!r}")
-        if type(state) is not np.ndarray or state.dtype != _F64:
-            state = np.asarray(state, dtype=_F64)
-        new = state.copy()
+        if not 0.0 < dt < math.inf:
+            raise SettingError(f"dt must be finite and > 0, got {dt!r}")
+        new = self._checked_state(state).copy()
         if _engine.step(self.kind, self._hp, new, A, y, float(dt)) != 0:
             raise _nonfinite_update_error()
         return new
@@ -251,7 +269,7 @@ class AbstractEstimator(FrozenSettings, abc.ABC):
         # record is not scanned twice; the message is made precise afterwards.
         A, y = check_samples(A, y, self.n, check_finite=False)
         dts = sample_periods(dt, A.shape[0])
-        z = (self.init() if state is None else np.array(state, dtype=float)).copy()
+        z = (self.init() if state is None else self._checked_state(state)).copy()
         N, m, n = A.shape
         thetas = np.empty((N, n))
         errors = np.empty((N, m))

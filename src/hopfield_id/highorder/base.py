@@ -91,7 +91,7 @@ class AbstractSignalEstimator(FrozenSettings, abc.ABC):
     def theta(self, state: np.ndarray) -> np.ndarray:
         """Parameter estimate held in ``state``."""
         out = np.empty(self.n)
-        self._module.readout(self._hp, np.asarray(state, dtype=float), out)
+        self._module.readout(self._hp, self._checked_state(state), out)
         return out
 
     def update(self, state: np.ndarray, z: Any, dt: float) -> np.ndarray:
@@ -115,7 +115,7 @@ class AbstractSignalEstimator(FrozenSettings, abc.ABC):
         if not (np.isfinite(dt) and dt > 0):
             raise SettingError(f"dt must be finite and > 0, got {dt!r}")
         new, status = self._module.update_copy(
-            self._hp, self._expo, np.asarray(state, dtype=np.float64), z, float(dt)
+            self._hp, self._expo, self._checked_state(state), z, float(dt)
         )
         if status != 0:
             raise DataError(
@@ -148,7 +148,7 @@ class AbstractSignalEstimator(FrozenSettings, abc.ABC):
         """
         Z = check_signals(self.model, signals)
         dts = sample_periods(dt, Z.shape[0])
-        z = (self.init() if state is None else np.array(state, dtype=float)).copy()
+        z = (self.init() if state is None else self._checked_state(state)).copy()
         N = Z.shape[0]
         thetas = np.empty((N, self.n))
         errors = np.empty((N, self.m))
