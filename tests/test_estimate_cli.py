@@ -69,7 +69,7 @@ def test_model_file_map_and_derivative_free(tmp_path: Path) -> None:
     data = write_csv(tmp_path / "rec.csv", drop=("xddot",), rename={"u": "torque"})
     out = tmp_path / "out"
     assert call([str(ROOT / "examples" / "manipulator.toml"), str(data), "--method", "rls",
-                 "--map", "u=torque", "--derivatives", "svf", "--cutoff", "60",
+                 "--map", "u=torque", "--derivatives", "svf", "--svf-cutoff", "60",
                  "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["signals"]["derivatives"] == "svf"
@@ -167,3 +167,30 @@ def test_chunked_replay_equals_one_run(tmp_path: Path) -> None:
     theta, _errors, state = estimate.replay(est, A, y, TS, progress=False)
     whole = est.run(A, y, TS)
     assert np.array_equal(theta, whole.theta) and np.array_equal(state, whole.final_state)
+
+
+def test_derivative_option_differentiates_even_when_the_column_exists(tmp_path: Path) -> None:
+    # With --derivatives the regressed derivative is computed from its state, never left
+    # at zero because a raw column of the same name exists (a review finding).
+    data = write_csv(tmp_path / "rec.csv")
+    for how in ("butterworth", "savgol"):
+        out = tmp_path / how
+        assert call(["manipulator", str(data), "--method", "rls", "--derivatives", how,
+                     "--out", str(out)]) == 0
+        s = json.loads((out / "summary.json").read_text())
+        assert s["signals"]["differentiated"] == {"xddot": {"of": "xdot", "order": 1}}
+        for p, v in TRUE.items():
+            assert s["final"][p] == pytest.approx(v, rel=0.02, abs=0.02), (how, s["final"])
+
+
+def test_default_svf_cutoff_keeps_the_filtered_regression_unbiased(tmp_path: Path) -> None:
+    # Noise-free data, no forgetting: the estimate is the least-squares solution of the
+    # filtered regression, whose bias is O((cutoff*Ts)^2); at the default 0.05 it stays
+    # below 0.1 % (at the former default, cutoff*Ts = 0.63, it was 3 %).
+    data = write_csv(tmp_path / "rec.csv", drop=("xddot",))
+    out = tmp_path / "svf"
+    assert call(["manipulator", str(data), "--method", "rls", "--derivatives", "svf",
+                 "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    for p, v in TRUE.items():
+        assert s["final"][p] == pytest.approx(v, rel=1e-3), s["final"]

@@ -74,10 +74,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--derivatives", choices=("butterworth", "savgol", "svf"), default=None,
                    help="how to get missing derivatives (default: svf when one is missing)")
     p.add_argument("--cutoff", type=float, default=None,
-                   help="derivative filter cut-off: Hz for butterworth (default: a tenth "
-                        "of the sampling rate), rad/s for svf (default: 2*pi times that)")
-    p.add_argument("--filter-order", type=int, default=None,
-                   help="butterworth order (default 4) or svf order (default 2)")
+                   help="Butterworth cut-off in Hz (default: a tenth of the sampling rate)")
+    p.add_argument("--butterworth-order", type=int, default=4,
+                   help="Butterworth filter order (default 4)")
+    p.add_argument("--svf-cutoff", type=float, default=None,
+                   help="state-variable-filter pole in rad/s (default 0.05/Ts: the filtered "
+                        "regression is exact up to O((cutoff*Ts)^2), 3 %% bias at "
+                        "cutoff*Ts = 0.63)")
+    p.add_argument("--svf-order", type=int, default=2,
+                   help="state-variable-filter order (default 2)")
     p.add_argument("--window", type=int, default=None,
                    help="Savitzky-Golay window in samples (odd; default 21)")
     p.add_argument("--out", type=Path, default=None,
@@ -173,8 +178,18 @@ def _signals(args: argparse.Namespace, model: Any, channels: dict[str, str]) -> 
         method = "svf"
     # A signal absent from the file may be a derivative (of a derivative...) of a measured
     # state, e.g. qdot and qddot from q: the offline filters then differentiate the root.
-    chains = _derivative_chains(model, available, column) if method in (
+    # With --derivatives the regressed derivatives are computed even when the file has a
+    # column for them (the user asked for filtered derivatives, not the raw column).
+    computed = {d for d in derivs if d not in (*model.states, *model.inputs)}
+    chains = _derivative_chains(model, available, column, computed) if method in (
         "butterworth", "savgol") else {}
+    if method in ("butterworth", "savgol"):
+        lost = sorted(computed - set(chains))
+        if lost:
+            raise DataError(
+                f"{args.data}: cannot compute {', '.join(lost)} with --derivatives {method}: "
+                "no state it is a derivative of has a column in the file"
+            )
     direct = [s for s in model.signals if s not in chains and not (
         method and s in derivs and s not in (*model.states, *model.inputs))]
     absent = [s for s in direct if column[s] not in available]
@@ -209,7 +224,7 @@ def _signals(args: argparse.Namespace, model: Any, channels: dict[str, str]) -> 
             x = rec.channel(root)
             if method == "butterworth":
                 cutoff = args.cutoff if args.cutoff is not None else 0.1 / ts
-                order = args.filter_order or 4
+                order = args.butterworth_order
                 out = butterworth_derivatives(x, ts, cutoff=cutoff, order=order,
                                               n_derivatives=k)
                 info.update(cutoff_hz=cutoff, order=order)
@@ -227,8 +242,10 @@ def _signals(args: argparse.Namespace, model: Any, channels: dict[str, str]) -> 
         samples = reg.samples(Z)
         A, y = samples.A, samples.y
     elif method == "svf":
-        cutoff = args.cutoff if args.cutoff is not None else 2 * np.pi * 0.1 / ts
-        order = args.filter_order or 2
+        # The filtered regression is exact up to O((cutoff*Ts)^2) (a 3 % bias on exact data
+        # at cutoff*Ts = 0.63, 0.13 % at 0.13): the default keeps cutoff*Ts at 0.05.
+        cutoff = args.svf_cutoff if args.svf_cutoff is not None else 0.05 / ts
+        order = args.svf_order
         svf = StateVariableFilter(order=order, cutoff=cutoff, sample_period=ts)
         info.update(cutoff_rad_s=cutoff, order=order)
         A, y = filtered_regression(model, reg, svf, Z)
@@ -245,20 +262,21 @@ def _signals(args: argparse.Namespace, model: Any, channels: dict[str, str]) -> 
     return {"time": np.array(rec.time), "A": A, "y": y, "ts": ts, "info": info}
 
 
-def _derivative_chains(model: Any, available: set[str], column: dict[str, str]
-                       ) -> dict[str, tuple[str, int]]:
-    """For each signal with no file column that is a repeated derivative of a measured
-    state, its root state and the derivative order (``qddot -> ("q", 2)``)."""
+def _derivative_chains(model: Any, available: set[str], column: dict[str, str],
+                       compute: set[str]) -> dict[str, tuple[str, int]]:
+    """For each signal to differentiate (no file column, or in ``compute``) that is a
+    repeated derivative of a measured state, its root state and the derivative order
+    (``qddot -> ("q", 2)``)."""
     parent = {model.derivative_names[s]: s for s in model.states}
     chains: dict[str, tuple[str, int]] = {}
     for name in model.signals:
-        if column[name] in available or name not in parent:
+        if (column[name] in available and name not in compute) or name not in parent:
             continue
-        k, root = 0, name
+        k, root = 1, parent[name]
         while root in parent and column.get(root, root) not in available:
             root = parent[root]
             k += 1
-        if column.get(root, root) in available and k > 0:
+        if column.get(root, root) in available:
             chains[name] = (root, k)
     return chains
 
