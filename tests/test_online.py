@@ -189,3 +189,25 @@ def test_control_loop_example_in_the_docstring() -> None:
 
     result = doctest.testmod(hopfield_id.online, verbose=False)
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_streaming_equals_batch_run_row_by_row():
+    # The online estimator holds sample k over [t_k, t_{k+1}] like run(): the estimate it
+    # returns at t_k is row k of the batch run, bit for bit, for any estimator.
+    from hopfield_id.estimators import RecursiveLeastSquares
+    from hopfield_id.experiments.manipulator import ManipulatorConfig, manipulator_model
+    from hopfield_id.experiments.manipulator import run_experiment as run_manip
+    from hopfield_id.online import OnlineEstimator
+
+    cfg = ManipulatorConfig(t_end=3.0)
+    model = manipulator_model(cfg)
+    res = run_manip(cfg, {})
+    Z = res.signals
+    samples = model.linear_regression().samples(Z)
+    rls = RecursiveLeastSquares(forgetting_factor=0.99, initial_covariance=100.0,
+                                covariance_bound=1e6, theta0=cfg.theta_nominal)
+    batch = rls.run(samples.A, samples.y, cfg.sample_period)
+    online = OnlineEstimator(model, rls)
+    for k in range(Z.shape[0]):
+        got = online.update(res.t[k], dict(zip(model.signals, Z[k], strict=True)))
+        np.testing.assert_array_equal(got, batch.theta[k])

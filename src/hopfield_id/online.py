@@ -11,10 +11,10 @@ An :class:`OnlineEstimator` couples a gray-box model, a regression estimator and
     ...
     online = OnlineEstimator.load("estimator.npz", model, estimator)   # after a restart
 
-Timing convention: the first sample only starts the clock (and the filter) and returns the
-initial estimate; sample :math:`k \\ge 1` is held over :math:`(t_{k-1}, t_k]` and advances
-the estimator by :math:`\\Delta t = t_k - t_{k-1}` (with a filter, only after ``warmup``
-samples).
+Timing convention, the same as :meth:`AbstractEstimator.run`: sample :math:`k` is held
+over :math:`[t_k, t_{k+1})`, so it is integrated when :math:`t_{k+1}` arrives, and the
+estimate returned at :math:`t_k` is the one available then (row :math:`k` of ``run``).
+With a filter, the first ``warmup`` samples only feed the filter.
 
 Derivative-free path: with ``signal_filter`` (a
 :class:`~hopfield_id.derivatives.StateVariableFilter` of order >= 2), the derivatives of the
@@ -47,7 +47,7 @@ from .model import GrayBoxModel
 
 __all__ = ["OnlineEstimator"]
 
-_FORMAT = "hopfield-id-online-v1"
+_FORMAT = "hopfield-id-online-v2"
 # Relative tolerance on dt against the filter's sample period (time stamps are often rounded).
 _DT_RTOL = 1e-3
 
@@ -177,6 +177,10 @@ class OnlineEstimator:
         self._filter_state: np.ndarray | None = None
         self._t_last = math.nan
         self._count = 0
+        # The last sample, waiting for the next time stamp: sample k is held over
+        # [t_k, t_{k+1}], as in AbstractEstimator.run, so it is integrated when t_{k+1}
+        # arrives and the estimate returned at t_k is the one available at t_k.
+        self._pending: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def theta(self) -> np.ndarray:
@@ -253,7 +257,9 @@ class OnlineEstimator:
         Returns
         -------
         numpy.ndarray, shape (n,)
-            The estimate after the sample. On the first sample: the initial estimate.
+            The estimate available at ``t``: every earlier sample integrated over its hold
+            interval :math:`[t_j, t_{j+1}]`, the same row as ``run`` gives for this
+            sample. The sample at ``t`` is integrated when the next time stamp arrives.
 
         Raises
         ------
@@ -277,8 +283,10 @@ class OnlineEstimator:
         else:
             out = self.regression.samples(row[None, :])
             A, y = out.A[0], out.y[0]
-        if self._count > self.warmup:
-            self._state = self.estimator.update(self._state, A, y, dt)
+        if self._pending is not None:
+            self._state = self.estimator.update(self._state, *self._pending, dt)
+        # With a filter, samples before the end of its start-up transient are not used.
+        self._pending = (A, y) if self._count >= self.warmup else None
         if self.signal_filter is not None:
             self._filter_state = self._pending_filter
         self._t_last = t
@@ -344,6 +352,9 @@ class OnlineEstimator:
                 filter_state=np.zeros((0, 0)) if fs is None else fs,
                 t_last=np.array(self._t_last),
                 count=np.array(self._count, dtype=np.int64),
+                has_pending=np.array(self._pending is not None),
+                pending_A=np.zeros((0, 0)) if self._pending is None else self._pending[0],
+                pending_y=np.zeros(0) if self._pending is None else self._pending[1],
             )
         os.replace(tmp, path)
 
@@ -379,6 +390,11 @@ class OnlineEstimator:
                 fs = np.array(data["filter_state"], dtype=float)
                 t_last = float(data["t_last"])
                 count = int(data["count"])
+                pending = (
+                    (np.array(data["pending_A"], dtype=float),
+                     np.array(data["pending_y"], dtype=float))
+                    if bool(data["has_pending"]) else None
+                )
         except (OSError, KeyError, ValueError) as exc:
             raise DataError(
                 f"{os.fspath(path)}: not an online-estimator checkpoint ({exc})"
@@ -396,4 +412,5 @@ class OnlineEstimator:
         online._filter_state = fs if has_fs else None
         online._t_last = t_last
         online._count = count
+        online._pending = pending
         return online
