@@ -119,3 +119,26 @@ def test_weights_command_json_schema(capsys):
     assert np.isclose(float(expr.subs(x, 1.0)), -2 * np.exp(1.0))
     assert command.run(parser.parse_args(["weights", "nonlip", "--order", "30"])) == 2
     assert "exact" in capsys.readouterr().err
+
+
+def test_weights_command_at_the_papers_expansion_point(capsys):
+    # `--expansion-point 0,0` gives the Eq. 12-13 setting: I1 = 2ux - 2x xdot,
+    # w11 = -2x^2, w12 = -(2ux^2 - 2x^2 xdot), w112 = -4x^3, w1122 = -4x^4 (REFERENCE.md).
+    import json
+
+    import sympy
+
+    from hopfield_id.cli import main
+
+    assert main(["weights", "nonlip", "--order", "2", "--expansion-point", "0,0",
+                 "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    x, u, xdot = sympy.symbols("x u xdot")
+    expect = {"theta1,theta1": -2 * x**2, "theta1,theta2": -(2 * u * x**2 - 2 * x**2 * xdot),
+              "theta1,theta1,theta2": -4 * x**3, "theta1,theta1,theta2,theta2": -4 * x**4}
+    assert set(doc["weights"]) == set(expect)
+    for key, value in expect.items():
+        assert sympy.simplify(sympy.sympify(doc["weights"][key]) - value) == 0
+    assert sympy.simplify(sympy.sympify(doc["bias"]["theta1"]) - (2 * u * x - 2 * x * xdot)) == 0
+    assert doc["expansion_point"] == {"theta1": 0.0, "theta2": 0.0}
+    assert main(["weights", "nonlip", "--order", "2", "--expansion-point", "0"]) == 2

@@ -37,7 +37,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Run several estimators on the same record of a scenario and write an overlay "
             "figure per parameter, a prediction-error figure, metrics.csv and metrics.md "
-            "(RMS error per segment, settling time into a ±5%% band, overshoot, "
+            "(RMS error per segment, settling time into a ±5 % band, overshoot, "
             "prediction-error integral, saturation fraction, µs per update), "
             "timeseries.csv and config.json (every setting). Scenarios: "
             + ", ".join(SCENARIOS) + ". Estimators on the manipulator scenarios: "

@@ -51,6 +51,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="Lyapunov scale: V = kappa*||e||^2 (default 1, as in the paper's Eq. 12)")
     p.add_argument("--scaled", action="store_true",
                    help="weights in the hypercube coordinates s (theta = c + D s) of the box")
+    p.add_argument("--expansion-point", default=None, metavar="V1,V2,...",
+                   help="Taylor expansion point theta_0, full parameter values in model order "
+                        "(default: the nominal values; 0,0 for nonlip reproduces the setting "
+                        "of the paper's Eq. 12-13)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--max-terms", type=int, default=DEFAULT_MAX_TERMS,
                    help=f"size guard on the number of weight terms (default {DEFAULT_MAX_TERMS})")
@@ -94,8 +98,22 @@ def run(args: argparse.Namespace) -> int:
             return 0
         if args.order is None:
             raise HopfieldIDError("--order R is required for --variant taylor")
+        point = None
+        if args.expansion_point is not None:
+            try:
+                point = [float(v) for v in args.expansion_point.split(",")]
+            except ValueError:
+                raise HopfieldIDError(
+                    f"--expansion-point must be {model.n_parameters} comma-separated numbers, "
+                    f"got {args.expansion_point!r}"
+                ) from None
+            if len(point) != model.n_parameters:
+                raise HopfieldIDError(
+                    f"--expansion-point needs {model.n_parameters} values "
+                    f"({', '.join(model.parameter_names)}), got {len(point)}"
+                )
         w = network_weights(model, order=args.order, kappa=kappa, scaled=args.scaled,
-                            max_terms=args.max_terms)
+                            expansion_point=point, max_terms=args.max_terms)
     except HopfieldIDError as exc:
         print(f"hopfield-id weights: error: {exc}", file=sys.stderr)
         return 2

@@ -25,7 +25,9 @@ class NormalizedGradient(AbstractEstimator):
     For one output the a-posteriori error is :math:`(1 - \gamma\|A\|^2/(b + \|A\|^2))` times
     the a-priori one, so the update is stable for :math:`0 < \gamma < 2`; the bias
     :math:`b > 0` keeps the step finite when the regressor vanishes (no excitation: no
-    change, no windup). Several outputs use the same step on the stacked sample.
+    change, no windup). Several outputs are applied one row after the other, each row with
+    the error after the previous rows (the sequential form, which for rows
+    :math:`a_i` with disjoint support equals the joint step on the stacked sample).
 
     Discrete time: ``dt`` is ignored. Unlike :class:`~hopfield_id.estimators.Gradient`
     (continuous time, ``gain`` in 1/s), ``adaptation_gain`` is dimensionless.
