@@ -250,16 +250,33 @@ def _why(claims: list[dict], metrics: dict, cfg: NonlipConfig) -> list[str]:
     for c in claims:
         if c["holds"]:
             continue
-        if "theta" in c["claim"]:
+        if "theta1" in c["claim"]:
             notes.append(
-                f"- *{c['claim']}*: does not hold. After the change the order-{cfg.taylor_order} "
-                f"network keeps RMS errors {fmt(o['param_error_rms_after_change'])} while the "
-                f"exact-energy network reaches {fmt(ex['param_error_rms_after_change'])} and the "
-                f"EKF {fmt(est['ekf']['param_error_rms_after_change'])} on the same data: the "
-                "minimum of the truncated energy is not the true parameter once theta2 is far "
-                "from the expansion point (truncation bias, the dominant part), and the "
-                "remaining error of the exact network is slow motion along the valley where "
-                "theta1 and theta2 compensate each other in theta1*x*exp(theta2*x).")
+                f"- *{c['claim']}*: does not hold. theta1 enters linearly, but the order-"
+                f"{cfg.taylor_order} network estimates both parameters from one truncated "
+                f"energy: after the change it keeps RMS errors "
+                f"{fmt(o['param_error_rms_after_change'])} while the exact-energy network "
+                f"reaches {fmt(ex['param_error_rms_after_change'])} and the EKF "
+                f"{fmt(est['ekf']['param_error_rms_after_change'])} on the same data. With "
+                "theta2 far from the expansion point the truncated model is wrong, and theta1 "
+                "absorbs the error of theta2 (they compensate each other in "
+                "theta1*x*exp(theta2*x)).")
+        elif "finally converges" in c["claim"]:
+            notes.append(
+                f"- *{c['claim']}*: does not hold. The minimum of the order-"
+                f"{cfg.taylor_order} energy is not the true parameter once theta2 has moved far "
+                "from the expansion point (truncation bias): the estimate settles near that "
+                f"minimum (final error {o['param_error_final'][1]:.3g}) instead of the truth. "
+                "The exact-energy network, with no truncation, "
+                + ("converges" if abs(ex["param_error_final"][1]) < 0.05 * abs(
+                    cfg.theta_after[1]) else "moves towards the truth but has not arrived")
+                + f" (final error {ex['param_error_final'][1]:.3g}), slowly, along the valley "
+                "where theta1 and theta2 compensate each other.")
+        elif "degrades" in c["claim"]:
+            notes.append(
+                f"- *{c['claim']}*: does not hold: the RMS error of theta2 after the change "
+                f"({o['param_error_rms_after_change'][1]:.3g}) is not larger than before "
+                f"({o['param_error_rms_before_change'][1]:.3g}).")
         else:
             notes.append(
                 f"- *{c['claim']}*: does not hold by the stated criterion (order "
