@@ -21,7 +21,6 @@ arguments; calling them by global name keeps the whole loop cacheable.
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -29,12 +28,13 @@ from typing import Any
 import numpy as np
 
 from . import codegen
-from .errors import BoxWarning, DataError, SettingError
+from .errors import DataError, SettingError
 from .estimators import _engine as _engine_module
 from .estimators.base import AbstractEstimator, EstimatorRun
+from .estimators.filtered_hopfield import FilteredHopfield
 from .estimators.hopfield import Hopfield
 from .model import GrayBoxModel
-from .simulate import PlantRecord, Signal, SimulationResult
+from .simulate import PlantRecord, Signal, SimulationResult, warn_if_outside_boxes
 
 __all__ = ["cosimulate_compiled"]
 
@@ -296,20 +296,12 @@ def cosimulate_compiled(
         if failed[e] >= 0:
             raise DataError(f"{names[e]}: the state became non-finite at sample {failed[e]}")
 
-    for name, est in estimators.items():
-        if isinstance(est, Hopfield):
-            inside = est.box.contains(th_samples)
-            if not np.all(inside):
-                k, j = np.argwhere(~inside)[0]
-                warnings.warn(
-                    f"true parameter {model.parameter_names[j]} = {th_samples[k, j]:.6g} at "
-                    f"t = {t[k]:.6g} leaves the box of estimator {name!r}; its estimate "
-                    "cannot follow",
-                    BoxWarning,
-                    stacklevel=2,
-                )
     u_samples = u_grid[:: 2 * substeps] if ni else np.empty((N, 0))
     plant = PlantRecord(model, t, states, derivs, np.ascontiguousarray(u_samples), th_samples)
+    warn_if_outside_boxes(
+        plant, {n: e.box for n, e in estimators.items()
+                if isinstance(e, (Hopfield, FilteredHopfield))}
+    )
     runs = {
         names[e]: EstimatorRun(ests[e].label, thetas[e], errors[e], zs[e, : z_len[e]].copy())
         for e in range(E)

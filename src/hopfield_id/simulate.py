@@ -20,6 +20,7 @@ from scipy.integrate import solve_ivp
 
 from .errors import BoxWarning, DataError, SettingError
 from .estimators.base import AbstractEstimator, EstimatorRun
+from .estimators.filtered_hopfield import FilteredHopfield
 from .estimators.hopfield import Hopfield
 from .model import GrayBoxModel
 from .parameters import ParameterBox
@@ -303,7 +304,8 @@ def cosimulate(
     )
     Z = measured_signals(plant, noise_std, seed)
     warn_if_outside_boxes(
-        plant, {n: e.box for n, e in estimators.items() if isinstance(e, Hopfield)}
+        plant, {n: e.box for n, e in estimators.items()
+                if isinstance(e, (Hopfield, FilteredHopfield))}
     )
     samples = regression.samples(Z)
     runs = {

@@ -51,12 +51,17 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="estimator (default hopfield)")
     p.add_argument("--beta", type=float, default=1.0,
                    help="Hopfield slope parameter beta (default 1.0)")
-    p.add_argument("--substeps", type=int, default=4, help="Hopfield sub-steps (default 4)")
+    p.add_argument("--substeps", type=int, default=1,
+                   help="Hopfield minimum sub-steps per sample (default 1; more are taken "
+                        "where a tanh argument would move by more than 0.02)")
     p.add_argument("--gain", type=float, default=1.0, help="gradient gain (default 1.0)")
     p.add_argument("--forgetting-factor", type=float, default=1.0,
                    help="RLS forgetting factor in (0, 1] (default 1.0)")
     p.add_argument("--initial-covariance", type=float, default=1e4,
                    help="RLS / Kalman initial covariance (times identity, default 1e4)")
+    p.add_argument("--covariance-bound", type=float, default=None,
+                   help="RLS bound on the trace of P against windup (default: none; give one "
+                        "for records with long unexcited stretches)")
     p.add_argument("--process-noise", type=float, default=1e-6,
                    help="Kalman random-walk process noise variance (default 1e-6)")
     p.add_argument("--measurement-noise", type=float, default=1.0,
@@ -135,7 +140,7 @@ def make_estimator(args: argparse.Namespace, model: Any) -> Any:
     if args.method == "rls":
         return RecursiveLeastSquares(forgetting_factor=args.forgetting_factor,
                                      initial_covariance=args.initial_covariance,
-                                     covariance_bound=None, theta0=theta0)
+                                     covariance_bound=args.covariance_bound, theta0=theta0)
     return KalmanFilter(process_noise=args.process_noise,
                         measurement_noise=args.measurement_noise,
                         initial_covariance=args.initial_covariance, theta0=theta0)

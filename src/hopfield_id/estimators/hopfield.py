@@ -81,7 +81,7 @@ class Hopfield(AbstractEstimator):
         n = self.box.size
         self.n = n
         self.beta = positive_float(beta, "beta")
-        if int(substeps) != substeps or substeps < 1:
+        if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
             raise SettingError(f"substeps must be an integer >= 1, got {substeps!r}")
         self.substeps = int(substeps)
         tol = float(step_tolerance)

@@ -14,6 +14,9 @@ from .base import AbstractEstimator, parameter_vector
 __all__ = ["SlidingWindowLS"]
 
 
+_MAX_STATE_FLOATS = 1e8
+
+
 class SlidingWindowLS(AbstractEstimator):
     r"""Least squares over the last :math:`L` samples.
 
@@ -58,6 +61,14 @@ class SlidingWindowLS(AbstractEstimator):
             raise SettingError(
                 f"window_length must be >= the number of parameters ({n}); a window of "
                 f"{L} samples can never determine them"
+            )
+        # The window lives in the state (n(n+1)/2 + n floats per sample): refuse sizes
+        # that could not be allocated rather than fail later with a MemoryError.
+        floats = (n * (n + 1) // 2 + n) * (L + 1)
+        if floats > _MAX_STATE_FLOATS:
+            raise SettingError(
+                f"window_length = {L} needs a state of {floats:.3g} floats (> "
+                f"{_MAX_STATE_FLOATS:.0e}); use a shorter window or RLS with forgetting"
             )
         self.n = n
         self.window_length = L
