@@ -141,7 +141,7 @@ ESTIMATORS: dict[str, EstimatorSpec] = {
             lambda s, v: NormalizedGradient(adaptation_gain=v, normalization_bias=1e-3,
                                             theta0=s.theta0, label="nlms")),
         EstimatorSpec(
-            "sliding_window", "window_length", 1.0, (0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0),
+            "sliding_window", "window_seconds", 1.0, (0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0),
             _window,
             unit="s (converted to samples)"),
         EstimatorSpec(
