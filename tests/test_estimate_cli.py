@@ -194,3 +194,17 @@ def test_default_svf_cutoff_keeps_the_filtered_regression_unbiased(tmp_path: Pat
     s = json.loads((out / "summary.json").read_text())
     for p, v in TRUE.items():
         assert s["final"][p] == pytest.approx(v, rel=1e-3), s["final"]
+
+
+def test_nan_policy_drop_with_resampling(tmp_path: Path) -> None:
+    nan = write_csv(tmp_path / "nan.csv", N=3000, nan_at=1500)
+    with pytest.raises(DataError, match="irregular sampling"):
+        call(["manipulator", str(nan), "--nan-policy", "drop", "--method", "rls",
+              "--out", str(tmp_path / "o")])
+    out = tmp_path / "dropped"
+    assert call(["manipulator", str(nan), "--nan-policy", "drop", "--resample", "linear",
+                 "--method", "rls", "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["samples"] == 3000  # the regular grid spans the whole record again
+    for p, v in TRUE.items():
+        assert s["final"][p] == pytest.approx(v, rel=0.02, abs=0.02)

@@ -73,6 +73,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="sample period in s (required if the file has no time column)")
     p.add_argument("--nan-policy", choices=("error", "drop", "hold"), default="error",
                    help="non-finite values: error (default), drop rows, or hold last value")
+    p.add_argument("--resample", choices=("linear",), default=None,
+                   help="interpolate onto a regular grid (needed after --nan-policy drop "
+                        "leaves gaps, or for irregular time stamps)")
     p.add_argument("--sampling-rtol", type=float, default=1e-3,
                    help="largest deviation of a time step from the median step, relative "
                         "(default 1e-3)")
@@ -208,7 +211,7 @@ def _signals(args: argparse.Namespace, model: Any, channels: dict[str, str]) -> 
     mapping = {column[s]: s for s in direct}
     rec = load_recording(args.data, time=args.time, sample_period=args.sample_period,
                          nan_policy=args.nan_policy, channels=list(mapping),
-                         sampling_rtol=args.sampling_rtol)
+                         sampling_rtol=args.sampling_rtol, resample=args.resample)
     rec = rec.select(mapping)
     ts = rec.sample_period
     N = rec.n_samples
