@@ -28,6 +28,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..errors import DataError, SettingError
+from ..tables import write_csv
 
 NAME = "estimate"
 METHODS = ("hopfield", "gradient", "rls", "kf")
@@ -401,11 +402,13 @@ def run(args: argparse.Namespace) -> int:
     names = model.parameter_names
     cols: dict[str, np.ndarray] = {"t": t}
     cols.update({p: theta[:, j] for j, p in enumerate(names)})
+    # With the state-variable filter the regression output is the filtered one.
+    label = "filtered_output" if data["info"].get("derivatives") == "svf" else "measured"
     for i in range(y.shape[1]):
-        cols[f"measured_{i + 1}"] = y[:, i]
+        cols[f"{label}_{i + 1}"] = y[:, i]
         cols[f"predicted_{i + 1}"] = predicted[:, i]
         cols[f"prediction_error_{i + 1}"] = errors[:, i]
-    pd.DataFrame(cols).to_csv(out / "estimates.csv", index=False)
+    write_csv(pd.DataFrame(cols), out / "estimates.csv")
     plot_estimates(t, theta, model, args.method).savefig(out / "estimates.png", dpi=100)
     plot_prediction(t, y, predicted).savefig(out / "prediction.png", dpi=100)
     plot_residuals(t, errors).savefig(out / "residuals.png", dpi=100)
@@ -413,7 +416,9 @@ def run(args: argparse.Namespace) -> int:
         "final": {p: float(v) for p, v in zip(names, final, strict=True)},
         "method": args.method,
         "samples": int(A.shape[0]),
-        "prediction_error_rms": float(np.sqrt(np.mean(errors ** 2))),
+        # The filter's start-up rows carry no information (zeroed): not in the RMS.
+        "prediction_error_rms": float(np.sqrt(np.mean(
+            errors[data["info"].get("warmup_samples", 0):] ** 2))),
         "model": model.name,
         "data": str(args.data),
         "hyperparameters": estimator.hyperparameters(),
