@@ -124,6 +124,17 @@ def evaluate_claims(metrics: dict[str, Any], cfg: ManipulatorConfig,
     }
 
 
+def _margin(conv: dict[str, float | None]) -> str:
+    """How decisive the convergence-time part of claim (a) is."""
+    hop, k10 = conv.get("hopfield"), conv.get("gradient_k10")
+    if hop is None or k10 is None or k10 <= 0:
+        return ""
+    pct = 100.0 * (k10 - hop) / k10
+    return (f" The network reaches the band {pct:.1f} % sooner than k = 10"
+            + (" — a thin margin, within what another input or β would change." if abs(pct) < 10
+               else "."))
+
+
 def _fmt(x: Any) -> str:
     if x is None:
         return "never"
@@ -170,7 +181,7 @@ def render(metrics: dict[str, Any], cfg: ManipulatorConfig, sensitivity: dict[st
           + ", ".join(f"{k} {_fmt(v)}" for k, v in ca["rms_5_15"].items())
           + ". Time after which every parameter stays within 5 % until the change: "
           + ", ".join(f"{k} {_fmt(v)}" + ("" if v is None else " s") for k, v in ct.items())
-          + ".", ""]
+          + "." + _margin(ct), ""]
     L += ["**(b) It oscillates less than k = 100** (total variation of θ̂1 from 5 s): "
           f"{yes[cb['holds']]}: "
           + ", ".join(f"{k} {_fmt(v)}" for k, v in cb["theta1_total_variation"].items()) + ".",
