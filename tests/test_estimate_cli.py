@@ -18,8 +18,14 @@ TRUE = {"theta1": -9.0, "theta2": -0.5, "theta3": 1.3}
 TS = 1e-3
 
 
-def write_csv(path: Path, N: int = 8000, *, drop: tuple[str, ...] = (), rename: dict | None = None,
-              nan_at: int | None = None) -> Path:
+def write_csv(
+    path: Path,
+    N: int = 8000,
+    *,
+    drop: tuple[str, ...] = (),
+    rename: dict | None = None,
+    nan_at: int | None = None,
+) -> Path:
     t = np.arange(N) * TS
     x = np.sin(3 * t) + 0.5 * np.sin(7.3 * t + 1)
     xd = 3 * np.cos(3 * t) + 3.65 * np.cos(7.3 * t + 1)
@@ -40,15 +46,19 @@ def call(argv: list[str]) -> int:
     return estimate.run(parser.parse_args(["estimate", *argv]))
 
 
-@pytest.mark.parametrize("method,opts,tol", [
-    ("hopfield", ["--beta", "2"], 0.05),
-    ("rls", ["--forgetting-factor", "1.0"], 0.05),
-    # a plain gradient law converges slowly on this 8 s record (the regressor rotates slowly)
-    ("gradient", ["--gain", "1"], 0.15),
-    ("kf", [], 0.05),
-])
-def test_methods_write_outputs_and_converge(method: str, opts: list[str], tol: float,
-                                            tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    "method,opts,tol",
+    [
+        ("hopfield", ["--beta", "2"], 0.05),
+        ("rls", ["--forgetting-factor", "1.0"], 0.05),
+        # a plain gradient law converges slowly on this 8 s record (the regressor rotates slowly)
+        ("gradient", ["--gain", "1"], 0.15),
+        ("kf", ["--process-noise", "1e-6", "--measurement-noise", "1.0"], 0.05),
+    ],
+)
+def test_methods_write_outputs_and_converge(
+    method: str, opts: list[str], tol: float, tmp_path: Path
+) -> None:
     data = write_csv(tmp_path / "rec.csv")
     out = tmp_path / "out"
     assert call(["manipulator", str(data), "--method", method, *opts, "--out", str(out)]) == 0
@@ -68,17 +78,52 @@ def test_methods_write_outputs_and_converge(method: str, opts: list[str], tol: f
 def test_model_file_map_and_derivative_free(tmp_path: Path) -> None:
     data = write_csv(tmp_path / "rec.csv", drop=("xddot",), rename={"u": "torque"})
     out = tmp_path / "out"
-    assert call([str(ROOT / "examples" / "manipulator.toml"), str(data), "--method", "rls",
-                 "--map", "u=torque", "--derivatives", "svf", "--svf-cutoff", "60",
-                 "--out", str(out)]) == 0
+    assert (
+        call(
+            [
+                str(ROOT / "examples" / "manipulator.toml"),
+                str(data),
+                "--method",
+                "rls",
+                "--forgetting-factor",
+                "1.0",
+                "--map",
+                "u=torque",
+                "--derivatives",
+                "svf",
+                "--svf-cutoff",
+                "60",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert summary["signals"]["derivatives"] == "svf"
     for p, v in TRUE.items():
         assert summary["final"][p] == pytest.approx(v, rel=0.02, abs=0.02)
     # Butterworth and Savitzky-Golay derivatives on the same file
     for how in ("butterworth", "savgol"):
-        assert call(["manipulator", str(data), "--method", "rls", "--map", "u=torque",
-                     "--derivatives", how, "--out", str(tmp_path / how)]) == 0
+        assert (
+            call(
+                [
+                    "manipulator",
+                    str(data),
+                    "--method",
+                    "rls",
+                    "--forgetting-factor",
+                    "1.0",
+                    "--map",
+                    "u=torque",
+                    "--derivatives",
+                    how,
+                    "--out",
+                    str(tmp_path / how),
+                ]
+            )
+            == 0
+        )
         s = json.loads((tmp_path / how / "summary.json").read_text())
         for p, v in TRUE.items():
             assert s["final"][p] == pytest.approx(v, rel=0.02, abs=0.02), (how, s["final"])
@@ -87,19 +132,57 @@ def test_model_file_map_and_derivative_free(tmp_path: Path) -> None:
 def test_bad_input(tmp_path: Path) -> None:
     data = write_csv(tmp_path / "rec.csv", rename={"u": "torque"})
     with pytest.raises(DataError, match=r"'u'.*torque|torque.*'u'"):
-        call(["manipulator", str(data), "--out", str(tmp_path / "o")])
+        call(
+            [
+                "manipulator",
+                str(data),
+                "--method",
+                "rls",
+                "--forgetting-factor",
+                "1.0",
+                "--out",
+                str(tmp_path / "o"),
+            ]
+        )
     with pytest.raises(SettingError, match="SIGNAL=COLUMN"):
         call(["manipulator", str(data), "--map", "u", "--out", str(tmp_path / "o")])
     nan = write_csv(tmp_path / "nan.csv", N=3000, nan_at=1500)
     with pytest.raises(DataError, match="'u'"):
-        call(["manipulator", str(nan), "--out", str(tmp_path / "o")])
-    assert call(["manipulator", str(nan), "--nan-policy", "hold", "--method", "rls",
-                 "--out", str(tmp_path / "held")]) == 0
+        call(
+            [
+                "manipulator",
+                str(nan),
+                "--method",
+                "rls",
+                "--forgetting-factor",
+                "1.0",
+                "--out",
+                str(tmp_path / "o"),
+            ]
+        )
+    assert (
+        call(
+            [
+                "manipulator",
+                str(nan),
+                "--nan-policy",
+                "hold",
+                "--method",
+                "rls",
+                "--forgetting-factor",
+                "1.0",
+                "--out",
+                str(tmp_path / "held"),
+            ]
+        )
+        == 0
+    )
     assert json.loads((tmp_path / "held" / "summary.json").read_text())["samples"] == 3000
 
 
-def test_cli_exit_code_and_message(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                   monkeypatch: pytest.MonkeyPatch) -> None:
+def test_cli_exit_code_and_message(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Through the real entry point (registered here if cli.COMMANDS does not list it yet)."""
     from hopfield_id import cli
 
@@ -107,11 +190,40 @@ def test_cli_exit_code_and_message(tmp_path: Path, capsys: pytest.CaptureFixture
         if name not in cli.COMMANDS:
             monkeypatch.setattr(cli, "COMMANDS", (*cli.COMMANDS, name))
     data = write_csv(tmp_path / "rec.csv", N=500, drop=("u",))
-    assert cli.main(["estimate", "manipulator", str(data), "--out", str(tmp_path / "o")]) == 2
+    assert (
+        cli.main(
+            [
+                "estimate",
+                "manipulator",
+                str(data),
+                "--method",
+                "rls",
+                "--forgetting-factor",
+                "1.0",
+                "--out",
+                str(tmp_path / "o"),
+            ]
+        )
+        == 2
+    )
     assert "'u'" in capsys.readouterr().err
     good = write_csv(tmp_path / "good.csv", N=500)
-    assert cli.main(["estimate", "manipulator", str(good), "--method", "rls",
-                     "--out", str(tmp_path / "ok")]) == 0
+    assert (
+        cli.main(
+            [
+                "estimate",
+                "manipulator",
+                str(good),
+                "--method",
+                "rls",
+                "--forgetting-factor",
+                "1.0",
+                "--out",
+                str(tmp_path / "ok"),
+            ]
+        )
+        == 0
+    )
     with pytest.raises(SystemExit):
         cli.main(["example", "--help"])
 
@@ -132,18 +244,42 @@ def test_mat_and_parquet_files(tmp_path: Path) -> None:
         pass
     for path in paths:
         out = tmp_path / path.suffix[1:]
-        assert call(["manipulator", str(path), "--method", "rls", "--out", str(out)]) == 0
+        assert (
+            call(
+                [
+                    "manipulator",
+                    str(path),
+                    "--method",
+                    "rls",
+                    "--forgetting-factor",
+                    "1.0",
+                    "--out",
+                    str(out),
+                ]
+            )
+            == 0
+        )
         final = json.loads((out / "summary.json").read_text())["final"]
         for p, v in TRUE.items():
             assert final[p] == pytest.approx(v, rel=0.02, abs=0.02)
 
 
-def test_progress_bar_only_on_a_terminal(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                         monkeypatch: pytest.MonkeyPatch) -> None:
+def test_progress_bar_only_on_a_terminal(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     import sys
 
     data = write_csv(tmp_path / "rec.csv", N=5000)
-    argv = ["manipulator", str(data), "--method", "rls", "--out", str(tmp_path / "o")]
+    argv = [
+        "manipulator",
+        str(data),
+        "--method",
+        "rls",
+        "--forgetting-factor",
+        "1.0",
+        "--out",
+        str(tmp_path / "o"),
+    ]
     monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
     assert call(argv) == 0
     assert "estimating" not in capsys.readouterr().err
@@ -159,8 +295,9 @@ def test_chunked_replay_equals_one_run(tmp_path: Path) -> None:
     from hopfield_id.library import get_model
 
     model = get_model("manipulator")
-    est = Hopfield(beta=2.0, lower=model.box.lower, upper=model.box.upper,
-                   theta0=model.theta_nominal)
+    est = Hopfield(
+        beta=2.0, lower=model.box.lower, upper=model.box.upper, theta0=model.theta_nominal
+    )
     rng = np.random.default_rng(3)
     A = rng.normal(size=(4500, 1, 3))
     y = A @ np.array([-9.0, -0.5, 1.3])
@@ -175,8 +312,23 @@ def test_derivative_option_differentiates_even_when_the_column_exists(tmp_path: 
     data = write_csv(tmp_path / "rec.csv")
     for how in ("butterworth", "savgol"):
         out = tmp_path / how
-        assert call(["manipulator", str(data), "--method", "rls", "--derivatives", how,
-                     "--out", str(out)]) == 0
+        assert (
+            call(
+                [
+                    "manipulator",
+                    str(data),
+                    "--method",
+                    "rls",
+                    "--forgetting-factor",
+                    "1.0",
+                    "--derivatives",
+                    how,
+                    "--out",
+                    str(out),
+                ]
+            )
+            == 0
+        )
         s = json.loads((out / "summary.json").read_text())
         assert s["signals"]["differentiated"] == {"xddot": {"of": "xdot", "order": 1}}
         for p, v in TRUE.items():
@@ -189,8 +341,23 @@ def test_default_svf_cutoff_keeps_the_filtered_regression_unbiased(tmp_path: Pat
     # below 0.1 % (at the former default, cutoff*Ts = 0.63, it was 3 %).
     data = write_csv(tmp_path / "rec.csv", drop=("xddot",))
     out = tmp_path / "svf"
-    assert call(["manipulator", str(data), "--method", "rls", "--derivatives", "svf",
-                 "--out", str(out)]) == 0
+    assert (
+        call(
+            [
+                "manipulator",
+                str(data),
+                "--method",
+                "rls",
+                "--forgetting-factor",
+                "1.0",
+                "--derivatives",
+                "svf",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     s = json.loads((out / "summary.json").read_text())
     for p, v in TRUE.items():
         assert s["final"][p] == pytest.approx(v, rel=1e-3), s["final"]
@@ -199,12 +366,53 @@ def test_default_svf_cutoff_keeps_the_filtered_regression_unbiased(tmp_path: Pat
 def test_nan_policy_drop_with_resampling(tmp_path: Path) -> None:
     nan = write_csv(tmp_path / "nan.csv", N=3000, nan_at=1500)
     with pytest.raises(DataError, match="irregular sampling"):
-        call(["manipulator", str(nan), "--nan-policy", "drop", "--method", "rls",
-              "--out", str(tmp_path / "o")])
+        call(
+            [
+                "manipulator",
+                str(nan),
+                "--nan-policy",
+                "drop",
+                "--method",
+                "rls",
+                "--forgetting-factor",
+                "1.0",
+                "--out",
+                str(tmp_path / "o"),
+            ]
+        )
     out = tmp_path / "dropped"
-    assert call(["manipulator", str(nan), "--nan-policy", "drop", "--resample", "linear",
-                 "--method", "rls", "--out", str(out)]) == 0
+    assert (
+        call(
+            [
+                "manipulator",
+                str(nan),
+                "--nan-policy",
+                "drop",
+                "--resample",
+                "linear",
+                "--method",
+                "rls",
+                "--forgetting-factor",
+                "1.0",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     s = json.loads((out / "summary.json").read_text())
     assert s["samples"] == 3000  # the regular grid spans the whole record again
     for p, v in TRUE.items():
         assert s["final"][p] == pytest.approx(v, rel=0.02, abs=0.02)
+
+
+def test_main_setting_of_the_method_is_required(tmp_path: Path) -> None:
+    data = write_csv(tmp_path / "rec.csv", N=500)
+    for argv, flag in (
+        (["--method", "hopfield"], "--beta"),
+        (["--method", "gradient"], "--gain"),
+        (["--method", "rls"], "--forgetting-factor"),
+        (["--method", "kf", "--process-noise", "1e-6"], "--measurement-noise"),
+    ):
+        with pytest.raises(SettingError, match=flag):
+            call(["manipulator", str(data), *argv, "--out", str(tmp_path / "o")])

@@ -16,9 +16,24 @@ PUBLISHED = {"M": 95.1089, "Fv": 203.5034, "Fc": 20.3935, "offset": -3.1648}
 
 def test_estimate_emps_ddm_file_with_rls(tmp_path: Path) -> None:
     out = tmp_path / "emps"
-    code = main(["estimate", str(ROOT / "examples" / "emps_ddm.toml"),
-                 str(data_path("DATA_EMPS.mat")), "--method", "rls", "--derivatives",
-                 "butterworth", "--cutoff", "100", "--out", str(out), "--no-progress"])
+    code = main(
+        [
+            "estimate",
+            str(ROOT / "examples" / "emps_ddm.toml"),
+            str(data_path("DATA_EMPS.mat")),
+            "--method",
+            "rls",
+            "--forgetting-factor",
+            "1.0",
+            "--derivatives",
+            "butterworth",
+            "--cutoff",
+            "100",
+            "--out",
+            str(out),
+            "--no-progress",
+        ]
+    )
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
     final = summary["final"]

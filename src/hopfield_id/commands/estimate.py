@@ -49,24 +49,28 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("model", metavar="MODEL", help="built-in model name or .toml model file")
     p.add_argument("data", metavar="DATA", type=Path, help=".csv, .parquet or .mat recording")
     p.add_argument("--method", choices=METHODS, default="hopfield",
-                   help="estimator (default hopfield)")
-    p.add_argument("--beta", type=float, default=1.0,
-                   help="Hopfield slope parameter beta (default 1.0)")
+                   help="estimator (default hopfield); its main setting has no default: "
+                        "hopfield needs --beta, gradient --gain, rls --forgetting-factor, "
+                        "kf --process-noise and --measurement-noise")
+    p.add_argument("--beta", type=float, default=None,
+                   help="Hopfield slope parameter beta (required with --method hopfield)")
     p.add_argument("--substeps", type=int, default=1,
                    help="Hopfield minimum sub-steps per sample (default 1; more are taken "
                         "where a tanh argument would move by more than 0.02)")
-    p.add_argument("--gain", type=float, default=1.0, help="gradient gain (default 1.0)")
-    p.add_argument("--forgetting-factor", type=float, default=1.0,
-                   help="RLS forgetting factor in (0, 1] (default 1.0)")
+    p.add_argument("--gain", type=float, default=None,
+                   help="gradient gain k (required with --method gradient)")
+    p.add_argument("--forgetting-factor", type=float, default=None,
+                   help="RLS forgetting factor in (0, 1], 1 = no forgetting (required with "
+                        "--method rls)")
     p.add_argument("--initial-covariance", type=float, default=1e4,
                    help="RLS / Kalman initial covariance (times identity, default 1e4)")
     p.add_argument("--covariance-bound", type=float, default=None,
                    help="RLS bound on the trace of P against windup (default: none; give one "
                         "for records with long unexcited stretches)")
-    p.add_argument("--process-noise", type=float, default=1e-6,
-                   help="Kalman random-walk process noise variance (default 1e-6)")
-    p.add_argument("--measurement-noise", type=float, default=1.0,
-                   help="Kalman measurement noise variance (default 1.0)")
+    p.add_argument("--process-noise", type=float, default=None,
+                   help="Kalman random-walk process noise variance (required with --method kf)")
+    p.add_argument("--measurement-noise", type=float, default=None,
+                   help="Kalman measurement noise variance (required with --method kf)")
     p.add_argument("--map", action="append", default=[], metavar="SIGNAL=COLUMN",
                    help="take model signal SIGNAL from file column COLUMN (repeatable)")
     p.add_argument("--time", default="t", help="time column (default t)")
@@ -135,6 +139,13 @@ def make_estimator(args: argparse.Namespace, model: Any) -> Any:
     """The estimator chosen by ``--method`` with its options."""
     from ..estimators import Gradient, Hopfield, KalmanFilter, RecursiveLeastSquares
 
+    required = {"hopfield": ("beta",), "gradient": ("gain",), "rls": ("forgetting_factor",),
+                "kf": ("process_noise", "measurement_noise")}[args.method]
+    missing = [f"--{name.replace('_', '-')}" for name in required
+               if getattr(args, name) is None]
+    if missing:
+        # Gains and noise levels decide the result; a silent default would mislead.
+        raise SettingError(f"--method {args.method} needs {' and '.join(missing)}")
     box, theta0 = model.box, model.theta_nominal
     if args.method == "hopfield":
         return Hopfield(beta=args.beta, lower=box.lower, upper=box.upper, theta0=theta0,
