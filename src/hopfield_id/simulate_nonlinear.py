@@ -25,7 +25,7 @@ from .simulate import (
     warn_if_outside_boxes,
 )
 
-__all__ = ["SignalSimulationResult", "cosimulate_signals", "predicted_derivatives"]
+__all__ = ["cosimulate_signals", "predicted_derivatives"]
 
 
 def predicted_derivatives(
@@ -37,10 +37,6 @@ def predicted_derivatives(
     Z = np.column_stack([*cols, theta])
     f = model.rhs(Z)
     return f[:, [model.states.index(s) for s in model.regressed]]
-
-
-# The result is the same named object as for affine models, with predicted outputs.
-SignalSimulationResult = SimulationResult
 
 
 def cosimulate_signals(
@@ -55,7 +51,7 @@ def cosimulate_signals(
     noise_std: Mapping[str, float] | None = None,
     seed: int | None = None,
     plant: PlantRecord | None = None,
-) -> SignalSimulationResult:
+) -> SimulationResult:
     """Simulate the plant and run every signal-sample estimator on the same record.
 
     Parameters

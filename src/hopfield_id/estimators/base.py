@@ -80,10 +80,11 @@ def _nonfinite_update_error() -> DataError:
     )
 
 
-def check_samples(
-    A: Any, y: Any, n: int, *, check_finite: bool = True
-) -> tuple[np.ndarray, np.ndarray]:
-    """Validate a record of regression samples.
+def check_samples(A: Any, y: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Validate the shapes of a record of regression samples.
+
+    Values are not scanned here: every compiled step refuses a non-finite sample and
+    reports its index (see :meth:`AbstractEstimator.run`).
 
     Parameters
     ----------
@@ -108,11 +109,6 @@ def check_samples(
         raise DataError(f"y must have shape {A.shape[:2]} to match A {A.shape}; got {y.shape}")
     if A.shape[0] == 0:
         raise DataError("the record is empty: A and y need at least one sample")
-    if check_finite:
-        for arr, label in ((A, "A"), (y, "y")):
-            bad = ~np.isfinite(arr)
-            if bad.any():
-                raise _nonfinite_sample_error(label, int(np.argwhere(bad)[0][0]))
     return np.ascontiguousarray(A), np.ascontiguousarray(y)
 
 
@@ -202,6 +198,8 @@ class AbstractEstimator(FrozenSettings, abc.ABC):
         dt : float
             Time the sample is held (the sample period), > 0.
         """
+        if not 0.0 < dt < math.inf:
+            raise SettingError(f"dt must be finite and > 0, got {dt!r}")
         # The per-sample path is called in control loops: conversions are skipped when
         # the inputs already are float64 arrays (each costs about 0.1-0.3 us), and one
         # output given as a row and a scalar goes to a compiled entry that needs no 2-D
@@ -216,8 +214,6 @@ class AbstractEstimator(FrozenSettings, abc.ABC):
             and state.dtype == _F64
             and state.shape == (self._state_size,)  # type: ignore[attr-defined]
         ):
-            if not 0.0 < dt < math.inf:
-                raise SettingError(f"dt must be finite and > 0, got {dt!r}")
             new = state.copy()
             if _engine.step_one_output(self.kind, self._hp, new, A, y, float(dt)) != 0:
                 raise _nonfinite_update_error()
@@ -235,8 +231,6 @@ class AbstractEstimator(FrozenSettings, abc.ABC):
                 f"update expects A of shape (m, {self.n}) and y of shape (m,); "
                 f"got A {A.shape} and y {y.shape}"
             )
-        if not 0.0 < dt < math.inf:
-            raise SettingError(f"dt must be finite and > 0, got {dt!r}")
         new = self._checked_state(state).copy()
         if _engine.step(self.kind, self._hp, new, A, y, float(dt)) != 0:
             raise _nonfinite_update_error()
@@ -265,9 +259,9 @@ class AbstractEstimator(FrozenSettings, abc.ABC):
         -------
         EstimatorRun
         """
-        # Every compiled step refuses a non-finite sample and reports where, so the
-        # record is not scanned twice; the message is made precise afterwards.
-        A, y = check_samples(A, y, self.n, check_finite=False)
+        # The compiled steps refuse a non-finite sample and report where; the message is
+        # made precise afterwards, so the record is not scanned twice.
+        A, y = check_samples(A, y, self.n)
         dts = sample_periods(dt, A.shape[0])
         z = (self.init() if state is None else self._checked_state(state)).copy()
         N, m, n = A.shape

@@ -29,8 +29,8 @@ from ..highorder import HighOrderHopfield, NonlinearGradient
 from ..highorder.base import AbstractSignalEstimator
 from ..model import GrayBoxModel
 from ..signals import Multisine, PiecewiseConstant
-from ..simulate import simulate_plant
-from ..simulate_nonlinear import SignalSimulationResult, cosimulate_signals
+from ..simulate import SimulationResult, simulate_plant
+from ..simulate_nonlinear import cosimulate_signals
 from ..tables import write_csv
 from .nonlip_models import kinetic_model, nonlip_model
 
@@ -116,7 +116,7 @@ def default_estimators(
 
 def run_experiment(
     cfg: NonlipConfig, estimators: dict[str, AbstractSignalEstimator] | None = None
-) -> SignalSimulationResult:
+) -> SimulationResult:
     """Simulate the plant and run the estimators on the same record."""
     model = _model(cfg)
     ests = default_estimators(cfg, model) if estimators is None else estimators
@@ -134,7 +134,7 @@ def _windows(t: np.ndarray, cfg: NonlipConfig) -> tuple[np.ndarray, np.ndarray]:
     return before, after
 
 
-def compute_metrics(result: SignalSimulationResult, cfg: NonlipConfig) -> dict[str, Any]:
+def compute_metrics(result: SimulationResult, cfg: NonlipConfig) -> dict[str, Any]:
     """The ``metrics.json`` document."""
     t = result.t
     before, after = _windows(t, cfg)
@@ -160,7 +160,7 @@ def quick_config() -> NonlipConfig:
 
 
 # -- figures and report -------------------------------------------------------------------
-def _figures(result: SignalSimulationResult, cfg: NonlipConfig, out_dir: Path) -> list[str]:
+def _figures(result: SimulationResult, cfg: NonlipConfig, out_dir: Path) -> list[str]:
     # Figure objects, not pyplot: no global backend or figure registry is touched.
     from matplotlib.figure import Figure
 
@@ -195,7 +195,7 @@ def _figures(result: SignalSimulationResult, cfg: NonlipConfig, out_dir: Path) -
     return files
 
 
-def evaluate_claims(result: SignalSimulationResult, metrics: dict, cfg: NonlipConfig) -> list[dict]:
+def evaluate_claims(result: SimulationResult, metrics: dict, cfg: NonlipConfig) -> list[dict]:
     """The claims of Section 5.2 with measured numbers and verdicts (criteria stated)."""
     key = f"hopfield_order{cfg.taylor_order}"
     m = metrics["estimators"][key]
