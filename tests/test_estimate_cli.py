@@ -13,6 +13,9 @@ import pytest
 from hopfield_id.commands import estimate
 from hopfield_id.errors import DataError, SettingError
 
+# RLS without forgetting: the estimator these checks use unless they test another.
+RLS = ["--method", "rls", "--forgetting-factor", "1.0"]
+
 ROOT = Path(__file__).resolve().parents[1]
 TRUE = {"theta1": -9.0, "theta2": -0.5, "theta3": 1.3}
 TS = 1e-3
@@ -83,10 +86,7 @@ def test_model_file_map_and_derivative_free(tmp_path: Path) -> None:
             [
                 str(ROOT / "examples" / "manipulator.toml"),
                 str(data),
-                "--method",
-                "rls",
-                "--forgetting-factor",
-                "1.0",
+                *RLS,
                 "--map",
                 "u=torque",
                 "--derivatives",
@@ -110,10 +110,7 @@ def test_model_file_map_and_derivative_free(tmp_path: Path) -> None:
                 [
                     "manipulator",
                     str(data),
-                    "--method",
-                    "rls",
-                    "--forgetting-factor",
-                    "1.0",
+                    *RLS,
                     "--map",
                     "u=torque",
                     "--derivatives",
@@ -132,48 +129,15 @@ def test_model_file_map_and_derivative_free(tmp_path: Path) -> None:
 def test_bad_input(tmp_path: Path) -> None:
     data = write_csv(tmp_path / "rec.csv", rename={"u": "torque"})
     with pytest.raises(DataError, match=r"'u'.*torque|torque.*'u'"):
-        call(
-            [
-                "manipulator",
-                str(data),
-                "--method",
-                "rls",
-                "--forgetting-factor",
-                "1.0",
-                "--out",
-                str(tmp_path / "o"),
-            ]
-        )
+        call(["manipulator", str(data), *RLS, "--out", str(tmp_path / "o")])
     with pytest.raises(SettingError, match="SIGNAL=COLUMN"):
         call(["manipulator", str(data), "--map", "u", "--out", str(tmp_path / "o")])
     nan = write_csv(tmp_path / "nan.csv", N=3000, nan_at=1500)
     with pytest.raises(DataError, match="'u'"):
-        call(
-            [
-                "manipulator",
-                str(nan),
-                "--method",
-                "rls",
-                "--forgetting-factor",
-                "1.0",
-                "--out",
-                str(tmp_path / "o"),
-            ]
-        )
+        call(["manipulator", str(nan), *RLS, "--out", str(tmp_path / "o")])
     assert (
         call(
-            [
-                "manipulator",
-                str(nan),
-                "--nan-policy",
-                "hold",
-                "--method",
-                "rls",
-                "--forgetting-factor",
-                "1.0",
-                "--out",
-                str(tmp_path / "held"),
-            ]
+            ["manipulator", str(nan), "--nan-policy", "hold", *RLS, "--out", str(tmp_path / "held")]
         )
         == 0
     )
@@ -190,39 +154,11 @@ def test_cli_exit_code_and_message(
         if name not in cli.COMMANDS:
             monkeypatch.setattr(cli, "COMMANDS", (*cli.COMMANDS, name))
     data = write_csv(tmp_path / "rec.csv", N=500, drop=("u",))
-    assert (
-        cli.main(
-            [
-                "estimate",
-                "manipulator",
-                str(data),
-                "--method",
-                "rls",
-                "--forgetting-factor",
-                "1.0",
-                "--out",
-                str(tmp_path / "o"),
-            ]
-        )
-        == 2
-    )
+    assert cli.main(["estimate", "manipulator", str(data), *RLS, "--out", str(tmp_path / "o")]) == 2
     assert "'u'" in capsys.readouterr().err
     good = write_csv(tmp_path / "good.csv", N=500)
     assert (
-        cli.main(
-            [
-                "estimate",
-                "manipulator",
-                str(good),
-                "--method",
-                "rls",
-                "--forgetting-factor",
-                "1.0",
-                "--out",
-                str(tmp_path / "ok"),
-            ]
-        )
-        == 0
+        cli.main(["estimate", "manipulator", str(good), *RLS, "--out", str(tmp_path / "ok")]) == 0
     )
     with pytest.raises(SystemExit):
         cli.main(["example", "--help"])
@@ -244,21 +180,7 @@ def test_mat_and_parquet_files(tmp_path: Path) -> None:
         pass
     for path in paths:
         out = tmp_path / path.suffix[1:]
-        assert (
-            call(
-                [
-                    "manipulator",
-                    str(path),
-                    "--method",
-                    "rls",
-                    "--forgetting-factor",
-                    "1.0",
-                    "--out",
-                    str(out),
-                ]
-            )
-            == 0
-        )
+        assert call(["manipulator", str(path), *RLS, "--out", str(out)]) == 0
         final = json.loads((out / "summary.json").read_text())["final"]
         for p, v in TRUE.items():
             assert final[p] == pytest.approx(v, rel=0.02, abs=0.02)
@@ -270,16 +192,7 @@ def test_progress_bar_only_on_a_terminal(
     import sys
 
     data = write_csv(tmp_path / "rec.csv", N=5000)
-    argv = [
-        "manipulator",
-        str(data),
-        "--method",
-        "rls",
-        "--forgetting-factor",
-        "1.0",
-        "--out",
-        str(tmp_path / "o"),
-    ]
+    argv = ["manipulator", str(data), *RLS, "--out", str(tmp_path / "o")]
     monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
     assert call(argv) == 0
     assert "estimating" not in capsys.readouterr().err
@@ -312,23 +225,7 @@ def test_derivative_option_differentiates_even_when_the_column_exists(tmp_path: 
     data = write_csv(tmp_path / "rec.csv")
     for how in ("butterworth", "savgol"):
         out = tmp_path / how
-        assert (
-            call(
-                [
-                    "manipulator",
-                    str(data),
-                    "--method",
-                    "rls",
-                    "--forgetting-factor",
-                    "1.0",
-                    "--derivatives",
-                    how,
-                    "--out",
-                    str(out),
-                ]
-            )
-            == 0
-        )
+        assert call(["manipulator", str(data), *RLS, "--derivatives", how, "--out", str(out)]) == 0
         s = json.loads((out / "summary.json").read_text())
         assert s["signals"]["differentiated"] == {"xddot": {"of": "xdot", "order": 1}}
         for p, v in TRUE.items():
@@ -341,23 +238,7 @@ def test_default_svf_cutoff_keeps_the_filtered_regression_unbiased(tmp_path: Pat
     # below 0.1 % (at the former default, cutoff*Ts = 0.63, it was 3 %).
     data = write_csv(tmp_path / "rec.csv", drop=("xddot",))
     out = tmp_path / "svf"
-    assert (
-        call(
-            [
-                "manipulator",
-                str(data),
-                "--method",
-                "rls",
-                "--forgetting-factor",
-                "1.0",
-                "--derivatives",
-                "svf",
-                "--out",
-                str(out),
-            ]
-        )
-        == 0
-    )
+    assert call(["manipulator", str(data), *RLS, "--derivatives", "svf", "--out", str(out)]) == 0
     s = json.loads((out / "summary.json").read_text())
     for p, v in TRUE.items():
         assert s["final"][p] == pytest.approx(v, rel=1e-3), s["final"]
@@ -366,20 +247,7 @@ def test_default_svf_cutoff_keeps_the_filtered_regression_unbiased(tmp_path: Pat
 def test_nan_policy_drop_with_resampling(tmp_path: Path) -> None:
     nan = write_csv(tmp_path / "nan.csv", N=3000, nan_at=1500)
     with pytest.raises(DataError, match="irregular sampling"):
-        call(
-            [
-                "manipulator",
-                str(nan),
-                "--nan-policy",
-                "drop",
-                "--method",
-                "rls",
-                "--forgetting-factor",
-                "1.0",
-                "--out",
-                str(tmp_path / "o"),
-            ]
-        )
+        call(["manipulator", str(nan), "--nan-policy", "drop", *RLS, "--out", str(tmp_path / "o")])
     out = tmp_path / "dropped"
     assert (
         call(
@@ -390,10 +258,7 @@ def test_nan_policy_drop_with_resampling(tmp_path: Path) -> None:
                 "drop",
                 "--resample",
                 "linear",
-                "--method",
-                "rls",
-                "--forgetting-factor",
-                "1.0",
+                *RLS,
                 "--out",
                 str(out),
             ]
