@@ -48,7 +48,7 @@ def _time_command(argv: list[str], src: Path, cache: Path, out: Path) -> float:
     })
     cmd = [sys.executable, "-c",
            "import sys; from hopfield_id.cli import main; sys.exit(main(sys.argv[1:]))",
-           *argv, "--out", str(out)]
+           *argv, "--out", str(out), "--overwrite"]
     t0 = time.perf_counter()
     subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
     return time.perf_counter() - t0

@@ -572,7 +572,7 @@ def b6(quick: bool, workdir: Path) -> dict[str, Any]:
     def command(*names: str) -> list[str]:
         cmd = [sys.executable, "-c", "import sys; from hopfield_id.cli import main; "
                "sys.exit(main(sys.argv[1:]))", "reproduce", *names,
-               "--out", str(workdir / "reproduce")]
+               "--out", str(workdir / "reproduce"), "--overwrite"]
         return [*cmd, "--quick"] if quick else cmd
 
     def timed(argv: list[str]) -> float:
