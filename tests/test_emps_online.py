@@ -27,12 +27,25 @@ def test_outputs_and_schema(summary: tuple[dict, Path]) -> None:
     s, out = summary
     for name in ("report.md", "estimates.csv", "estimates.png"):
         assert (out / name).stat().st_size > 0
-    assert set(s["estimators"]) == {"hopfield", "rls"}
-    for name in ("hopfield", "rls"):
+    assert set(s["estimators"]) == {"recommended", "hopfield", "rls"}
+    for name in ("recommended", "hopfield", "rls"):
         assert set(s["estimators"][name]["final"]) == set(EMPS_PARAMETERS)
         assert 0 < s["validation"][name]["force_relative_error"] < 1
     assert s["reference"] == {p: EMPS_PUBLISHED[p] for p in EMPS_PARAMETERS}
     assert "rel. diff." in (out / "report.md").read_text()
+
+
+def test_recommended_meets_the_targets_of_issue_13(summary: tuple[dict, Path]) -> None:
+    """``example emps`` lists the recommended estimator as ``recommended``: M and Fv within
+    2 %, Fc within 5 %, the offset within 0.5 N of the published values, and a validation
+    error within 0.5 points of IDIM-LS."""
+    s, _ = summary
+    rec = s["estimators"]["recommended"]
+    assert all(rec["meets_target"].values()), rec
+    assert rec["hyperparameters"]["memory"] is None
+    gap = (s["validation"]["recommended"]["force_relative_error"]
+           - s["validation"]["published_idim_ls"]["force_relative_error"])
+    assert gap < 0.005
 
 
 def test_rls_matches_batch_least_squares_and_published(summary: tuple[dict, Path]) -> None:

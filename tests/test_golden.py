@@ -6,7 +6,11 @@ before the modules moved) from ``reproduce all --quick``, ``compare manipulator|
 Every later change to the layout must leave them unchanged: each number is compared to
 a relative tolerance of 1e-12 (in practice they are bit-identical, see the closing note
 of issue 10). Settings chosen later as new defaults are pinned here explicitly, so these
-tests keep guarding the old computations.
+tests keep guarding the old computations. Entries added later, for estimators that did
+not exist then, are marked where they were added: the ``recommended`` entries of
+``emps_summary.json`` (issue 13; the numbers of branch ``recommended``, also in
+``benchmarks/results/emps_recommended.json``). Files are compared key by key over the
+golden keys, so an addition guards itself and leaves the old numbers as they were.
 """
 
 from __future__ import annotations
@@ -85,14 +89,19 @@ def test_compare_quick_table(tmp_path: Path, scenario: str) -> None:
         golden = [{**row, "estimator": RENAMED.get(row["estimator"], row["estimator"])}
                   for row in golden]
     # metrics.csv is written with 6 significant digits; the full-precision table is the
-    # library's, compared below.
-    assert list(now["estimator"]) == [row["estimator"] for row in golden]
+    # library's, compared below. Issue 13 added the recommended estimator to the default
+    # set of an affine model, in front: the golden rows are those of the others, which must
+    # be unchanged, in their order.
+    names = [row["estimator"] for row in golden]
+    added = ["recommended"] if scenario == "manipulator" else []
+    assert list(now["estimator"]) == [*added, *names]
     from hopfield_id.studies.comparison import compare, default_estimators
     from hopfield_id.studies.scenarios import get_scenario
 
     s = get_scenario(scenario, quick=True)
     result = compare(s, list(default_estimators(s)), timing_repeats=0)
-    rows = [{k: v for k, v in r.items() if k != "us_per_update"} for r in result.metrics]
+    rows = [{k: v for k, v in r.items() if k != "us_per_update"} for r in result.metrics
+            if r["estimator"] in names]
     _close(golden, json.loads(json.dumps(rows, default=float)), scenario)
 
 

@@ -104,7 +104,7 @@ def test_example_reports_progress_in_a_log(capsys: pytest.CaptureFixture[str],
     assert main(["example", "emps", "--quick", "--out", str(tmp_path)]) == 0
     err = capsys.readouterr().err
     lines = [x for x in err.splitlines() if x.startswith("example emps:")]
-    assert lines and lines[-1].startswith("example emps: 5/5 steps (100%)")
+    assert lines and lines[-1].startswith("example emps: 6/6 steps (100%)")
     assert "EMPS identifiability and uncertainty" in err
     assert main(["example", "emps", "--quick", "--no-progress", "--out", str(tmp_path),
                  "--overwrite"]) == 0

@@ -26,7 +26,7 @@ from matplotlib.figure import Figure
 
 from ..studies.comparison import ComparisonResult
 from .diagnostics import diagnostics_text
-from .tables import json_default, write_csv
+from .tables import json_default, strict_json, write_csv
 from .text_tables import markdown_table
 
 __all__ = ["MARKDOWN_WIDTH", "config_dict", "diagnostics_summary", "identifiability_text",
@@ -293,9 +293,10 @@ def write_outputs(result: ComparisonResult, out: Path, *, seed: int, quick: bool
     (out / "metrics.md").write_text(metrics_markdown(result))
     write_csv(timeseries_frame(result), out / "timeseries.csv")
     cfg = config_dict(result, seed=seed, quick=quick)
-    (out / "config.json").write_text(json.dumps(cfg, indent=2, default=json_default))
-    (out / "summary.json").write_text(json.dumps(diagnostics_summary(result), indent=2,
-                                                 default=json_default))
+    (out / "config.json").write_text(json.dumps(strict_json(cfg), indent=2,
+                                                default=json_default))
+    (out / "summary.json").write_text(json.dumps(strict_json(diagnostics_summary(result)),
+                                                 indent=2, default=json_default))
     paths += [out / n for n in ("metrics.csv", "metrics.md", "timeseries.csv", "config.json",
                                 "summary.json")]
     return paths

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-__all__ = ["json_default", "write_csv"]
+__all__ = ["json_default", "strict_json", "write_csv"]
 
 
 def write_csv(table: pd.DataFrame, path: str | Path, *, significant: int = 10) -> None:
@@ -45,3 +45,16 @@ def json_default(obj: Any) -> Any:
     if isinstance(obj, float) and not math.isfinite(obj):
         return str(obj)
     raise TypeError(f"not JSON-serialisable: {type(obj).__name__}")
+
+
+def strict_json(obj: Any) -> Any:
+    """``obj`` with every non-finite float written as a string (``"inf"``, ``"nan"``), the
+    convention of :func:`json_default`, which ``json.dumps`` never calls for a float: the
+    file is then strict JSON (e.g. ``memory = inf``, no forgetting, in a config)."""
+    if isinstance(obj, dict):
+        return {k: strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [strict_json(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return str(obj)
+    return obj

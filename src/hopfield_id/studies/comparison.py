@@ -54,9 +54,11 @@ from .scenarios import Scenario
 __all__ = ["DEFAULT_ESTIMATORS", "DEFAULT_SIGNAL_ESTIMATORS", "ComparisonResult", "compare",
            "default_estimators", "estimators_for", "objective", "score"]
 
-#: Estimators compared when none are named, on a model affine in its parameters.
-DEFAULT_ESTIMATORS = ("hopfield", "gradient", "rls", "kf", "nlms", "sliding_window", "cls",
-                      "bgf", "filtered_hopfield")
+#: Estimators compared when none are named, on a model affine in its parameters: the
+#: recommended estimator first, then the paper's network and the baselines
+#: (``projected_rls`` is available by name).
+DEFAULT_ESTIMATORS = ("recommended", "hopfield", "gradient", "rls", "kf", "nlms",
+                      "sliding_window", "cls", "bgf", "filtered_hopfield")
 #: The same on a model not linear in its parameters (``nonlip``): the signal family.
 DEFAULT_SIGNAL_ESTIMATORS = ("highorder_hopfield", "highorder_hopfield_exact",
                              "highorder_hopfield_moving", "nonlinear_gradient", "ekf")

@@ -12,13 +12,16 @@ are fed the 1 kHz samples one at a time, with ``edges`` samples dropped at both 
 Choices (documented in ``docs/emps.md``; none uses the published values):
 
 * Box: the bounds of the built-in ``emps`` model (M 50-150, Fv 50-400, Fc 0-50, offset -20..20).
-* Start: the centre of the box (uninformative), for both estimators.
+* Start: the centre of the box (uninformative), for every estimator.
 * Hopfield :math:`\\beta`: near the centre the network is a gradient law of gain
   :math:`D^2/\\beta`, whose slowest mode has rate :math:`\\lambda_{min}(D\\hat R D)/\\beta`,
   :math:`\\hat R = \\tfrac1N\\sum A_k^\\top A_k` (regressors only, not the force). We take
   :math:`\\beta = \\lambda_{min} T / 5` so that the slowest mode settles (five time constants)
   within the record of length :math:`T`.
 * RLS: no forgetting (the parameters are constant), :math:`P_0 = 10^4 I`.
+* Recommended (:class:`~hopfield_id.estimators.BoxLeastSquares`, issue 13): the same box
+  and start, the record's sample period, its default memory (none: least squares since
+  the last detected change); nothing else to choose.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from ..data.emps import EMPS_PARAMETERS, EMPS_PUBLISHED, load_emps
-from ..estimators import Hopfield, RecursiveLeastSquares
+from ..estimators import BoxLeastSquares, Hopfield, RecursiveLeastSquares
 from ..progress import tracking
 from .diagnostics import diagnose_regression
 from .emps_idim import emps_regression, emps_validation_error
@@ -49,6 +52,8 @@ IDENTIFIABILITY_WINDOW_S = 5.0
 #: The beta values of the diagnostics' sweep (each from three starts).
 BETA_SWEEP = (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0)
 _STARTS = 3
+#: How many estimators :func:`estimators` builds (progress steps).
+_ESTIMATORS = 3
 
 
 def excitation(A: np.ndarray) -> dict[str, Any]:
@@ -60,12 +65,14 @@ def excitation(A: np.ndarray) -> dict[str, Any]:
             "condition_number_A": float(np.linalg.cond(A))}
 
 
-def estimators(A: np.ndarray, duration: float) -> dict[str, Any]:
-    """The two online estimators, with the settings described in the module docstring."""
+def estimators(A: np.ndarray, duration: float, sample_period: float) -> dict[str, Any]:
+    """The three online estimators, with the settings described in the module docstring."""
     ev = excitation(A)["eigenvalues_DRD"]
     beta = ev[0] * duration / SETTLING_TIME_CONSTANTS
     theta0 = (BOX_LOWER + BOX_UPPER) / 2
     return {
+        "recommended": BoxLeastSquares(lower=BOX_LOWER, upper=BOX_UPPER, theta0=theta0,
+                                       sample_period=sample_period),
         "hopfield": Hopfield(beta=beta, lower=BOX_LOWER, upper=BOX_UPPER, theta0=theta0),
         "rls": RecursiveLeastSquares(forgetting_factor=1.0,
                                      initial_covariance=RLS_INITIAL_COVARIANCE,
@@ -87,7 +94,7 @@ def _meets(final: dict[str, float]) -> dict[str, bool]:
 
 
 def run_emps(*, diagnostics: bool = True, progress: Any = None) -> dict[str, Any]:
-    """Run both estimators over DATA_EMPS; validate on DATA_EMPS_PULSES.
+    """Run the estimators over DATA_EMPS; validate on DATA_EMPS_PULSES.
 
     Parameters
     ----------
@@ -106,7 +113,8 @@ def run_emps(*, diagnostics: bool = True, progress: Any = None) -> dict[str, Any
         ``identifiability`` (a :class:`~hopfield_id.studies.diagnostics.Diagnostics`) and
         ``summary`` (the JSON content).
     """
-    steps = 5 + (len(BETA_SWEEP) * _STARTS + 1 if diagnostics else 0)
+    # regression, one replay per estimator, validation, identifiability (+ diagnostics)
+    steps = 3 + _ESTIMATORS + (len(BETA_SWEEP) * _STARTS + 1 if diagnostics else 0)
     with tracking(progress, steps, "example emps") as bar:
         return _run_emps(diagnostics, bar)
 
@@ -119,7 +127,8 @@ def _run_emps(diagnostics: bool, bar: Any) -> dict[str, Any]:
     ts = rec.sample_period
     time = rec.time[EDGES[0]: rec.n_samples - EDGES[1]]
     duration = float(A.shape[0] * ts)
-    ests = estimators(A, duration)
+    ests = estimators(A, duration, ts)
+    assert len(ests) == _ESTIMATORS
     bar.update(1, "regression built")
     runs = {}
     for name, est in ests.items():
