@@ -80,9 +80,12 @@ nav:
   - Model files: model-files.md
   - Estimators:
       - estimators/index.md
+      - Choosing an estimator: choosing-an-estimator.md
+      - recommended: estimators/recommended.md
       - hopfield: estimators/hopfield.md
       - gradient: estimators/gradient.md
       - rls: estimators/rls.md
+      - projected_rls: estimators/projected_rls.md
       - kf: estimators/kf.md
       - nlms: estimators/nlms.md
       - sliding_window: estimators/sliding_window.md

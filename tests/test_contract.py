@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hopfield_id.cli import build_parser, main
@@ -53,3 +54,6 @@ def test_readme_python_quick_start_runs() -> None:
     # The quick start promises the estimate ends close to (5.0, 0.8, 0.9).
     assert abs(theta[0] - 5.0) < 1e-2 and abs(theta[1] - 0.8) < 1e-2
     assert abs(theta[2] - 0.9) < 1e-2
+    # ... and the recommended estimator, with nothing tuned, on the truth to 1e-6.
+    rec = namespace["result"].estimates["recommended"].theta[-1]
+    np.testing.assert_allclose(rec, (5.0, 0.8, 0.9), rtol=1e-6)
