@@ -13,7 +13,8 @@ from hopfield_id.cli import main
 from hopfield_id.paper import EXPERIMENTS, EXPLICIT_ONLY
 from hopfield_id.paper.adaptive import AdaptiveConfig, build_loops, cases
 
-CE = ("ce+hopfield", "ce+gradient_k10", "ce+gradient_k100", "ce+rls", "ce+kf")
+CE = ("ce+hopfield", "ce+gradient_k10", "ce+gradient_k100", "ce+rls", "ce+kf",
+      "ce+recommended")
 LOOPS = (*CE, "slotine_li", "fixed", "ce_truth")
 
 
@@ -74,6 +75,12 @@ def test_measured_claims(metrics: dict) -> None:
         # The gradient laws reach the digital loop's limit (within 2x the oracle's error).
         for k in ("ce+gradient_k10", "ce+gradient_k100"):
             assert m[k]["tracking_rms_final"] <= 2.0 * m["ce_truth"]["tracking_rms_final"]
+        # The recommended estimator (issue 13) ends at the oracle's error (measured: equal
+        # to 1e-6 relative in every case) and never leaves its box.
+        assert m["ce+recommended"]["tracking_rms_final"] <= 1.1 * m["ce_truth"][
+            "tracking_rms_final"]
+        assert m["ce+recommended"]["theta3_negative_samples"] == 0
+        assert "ce+recommended" in claims["ce_reaches_oracle"]["within"]
         # The oracle: the sampled loop's own error, 0.1-0.2 mrad at 2 ms.
         assert m["ce_truth"]["tracking_rms_after"] < 3e-4
     box = metrics["cases"]["box"]

@@ -380,7 +380,7 @@ def test_compare_runs_the_panda_scenario() -> None:
     assert np.isfinite(result.runs["rls"].theta).all()
     assert scenario.describe()["events"] == [5.0]
     with pytest.raises(SettingError, match=r"estimator\(s\) ekf for scenario 'panda'; "
-                                           "choose from hopfield"):
+                                           "choose from recommended, hopfield"):
         compare(scenario, ["ekf"], timing_repeats=0)
     # Built anyway, a signal-family estimator says why it cannot run on a robot.
     from hopfield_id.estimators.registry import ESTIMATORS

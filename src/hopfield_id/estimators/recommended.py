@@ -275,13 +275,14 @@ class BoxLeastSquares(AbstractEstimator):
 
 
 def outputs_of(model: Any) -> int:
-    """Outputs per regression sample of ``model``: the number of its regressed equations
-    (``model.regressed`` of a :class:`~hopfield_id.model.graybox.GrayBoxModel`), else
+    """Outputs per regression sample of ``model``: the number of its regression outputs
+    (``model.regression_outputs`` of a :class:`~hopfield_id.model.graybox.GrayBoxModel`,
+    one per regressed equation, or of a robot model, one per joint), else
     ``model.n_outputs``, else 1. Plain attributes only: estimators never inspect a
     model's equations."""
-    regressed = getattr(model, "regressed", None)
-    if regressed is not None:
-        return max(1, len(regressed))
+    outputs = getattr(model, "regression_outputs", None)
+    if outputs is not None:
+        return max(1, len(outputs))
     return int(getattr(model, "n_outputs", 1))
 
 

@@ -60,7 +60,7 @@ __all__ = [
 #: Registry name of the recommended bounded estimator (issue 13) once it exists: setting
 #: it adds the pair ``ce+<name>`` to every case, built by its registry entry with the
 #: comparison default, like the others. Nothing else needs to change.
-RECOMMENDED_ESTIMATOR: str | None = None
+RECOMMENDED_ESTIMATOR: str | None = "recommended"
 
 Estimator = AbstractEstimator | AbstractSignalEstimator
 
