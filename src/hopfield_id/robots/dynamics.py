@@ -273,12 +273,19 @@ class ComputedTorque:
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Torque at time ``t`` and state ``(q, qd)``."""
+        return self.torque(t, q, qd, self.theta_full)
+
+    def torque(self, t: float, q: np.ndarray, qd: np.ndarray,
+               theta_full: np.ndarray) -> np.ndarray:
+        """The torque with parameters ``theta_full`` (n_full,) instead of the fixed ones:
+        the per-sample path of a certainty-equivalence controller, whose parameters are an
+        estimate that changes every sample (e.g. ``model.full_from_base(theta_hat)``)."""
         q_d, qd_d, qdd_d = self.trajectory.evaluate(t)
         qdd_r = qdd_d + self.kd * (qd_d - qd) + self.kp * (q_d - q)
         Y = self.model.full_regressor(q, qd, qdd_r)
         if self._coulomb is not None:
             Y[np.arange(self.model.n_joints), self._coulomb] = np.sign(qd_d)
-        return Y @ self.theta_full
+        return Y @ theta_full
 
 
 @dataclass(frozen=True)

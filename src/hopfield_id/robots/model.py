@@ -960,6 +960,27 @@ class RobotModel:
             )
         return th @ self.base_map.T
 
+    def full_from_base(self, theta_base: Any) -> np.ndarray:
+        r"""A full vector that acts as the base vector ``theta_base``: :math:`\theta_b` on
+        the kept columns (:attr:`base_columns`), 0 elsewhere, shape (..., n) ->
+        (..., n_full).
+
+        Since :math:`K` is the identity on the kept columns, :math:`K\theta = \theta_b`
+        and :math:`Y(q, \dot q, \ddot q)\,\theta = Y_b(q, \dot q, \ddot q)\,\theta_b` for
+        every state: what a controller written on the full regressor (e.g.
+        :class:`~hopfield_id.robots.ComputedTorque`) needs to run on a base-parameter
+        estimate. It is not a physical parameter set (the dropped parameters are 0).
+        """
+        tb = np.asarray(theta_base, dtype=float)
+        if tb.shape[-1:] != (self.n_parameters,):
+            raise SettingError(
+                f"theta_base must end in an axis of {self.n_parameters} (base parameters), "
+                f"got shape {tb.shape}"
+            )
+        out = np.zeros((*tb.shape[:-1], self.n_full))
+        out[..., self.base_columns] = tb
+        return out
+
     # -- payload -----------------------------------------------------------------------------
     @property
     def payload_map(self) -> np.ndarray:

@@ -1,0 +1,710 @@
+r"""``hopfield-id example panda --closed-loop``: certainty-equivalence computed torque on the
+Franka Panda with a payload grasped mid-run, the controller using the *current* online
+estimate (issue 15, item 5). The outputs are :mod:`hopfield_id.report.robot_closed_loop`.
+
+**The loop.** At each sample :math:`t_k = kT_s` the digital controller reads the exact
+joint state :math:`(q_k, \dot q_k)` (as every controller of
+:func:`~hopfield_id.robots.simulate_robot` does) and
+
+1. forms the regression row of the *last* sample interval (below) and updates the
+   estimator's :class:`~hopfield_id.estimators._stream.Stream` with it;
+2. computes the torque with the estimate :math:`\hat\theta_k` it now holds,
+
+   .. math::
+
+       \tau_k = Y(q_k, \dot q_k, \ddot q_{r,k})\,\bar\theta_k, \qquad
+       \ddot q_{r,k} = \ddot q_d + K_d(\dot q_d - \dot q_k) + K_p(q_d - q_k),
+
+   through :meth:`ComputedTorque.torque <hopfield_id.robots.ComputedTorque.torque>` (the
+   Coulomb columns at the desired velocity), where :math:`\bar\theta_k` =
+   :meth:`RobotModel.full_from_base <hopfield_id.robots.RobotModel.full_from_base>`
+   :math:`(\hat\theta_k)` is the model's own embedding of the base estimate
+   (:math:`Y\bar\theta = Y_b\hat\theta`);
+3. :func:`~hopfield_id.robots.simulate_robot` holds :math:`\tau_k` over
+   :math:`[t_k, t_{k+1})` (zero-order hold) and integrates the true robot (RK4 with friction
+   events, the payload attached at :math:`t_c`). Nothing else is integrated here: the
+   controller is an object passed as simulate_robot's ``controller`` hook, owning the
+   estimator stream and logging what it saw.
+
+**Acceleration, honestly.** The controller never sees :math:`\ddot q`. Over the interval
+:math:`[t_{k-1}, t_k]` the torque :math:`\tau_{k-1}` was held exactly, so the equation of
+motion holds at every instant of it; the row at the interval's midpoint is
+
+.. math::
+
+    \tilde\tau_{k-1} \approx Y_b\Big(\tfrac{q_{k-1} + q_k}{2},\,
+    \tfrac{\dot q_{k-1} + \dot q_k}{2},\, \tfrac{\dot q_k - \dot q_{k-1}}{T_s}\Big)\,\theta ,
+
+a central difference of the measured velocities (second-order accurate:
+:math:`O(T_s^2)` residual, measured in ``summary["row_residual"]``), with
+:math:`\tilde\tau_{k-1}` the held torque plus the measurement noise of
+:class:`~hopfield_id.studies.robot_scenarios.PandaSetup` (1 % of each joint's RMS torque,
+seeded; the state is exact, as in the open-loop example). The row becomes available at
+:math:`t_k`: the estimate used for :math:`\tau_k` holds every interval up to
+:math:`t_k`, i.e. the data lag the torque by one sample (half a sample on average).
+A joint whose velocity is 0 at either end of the interval or changes sign within it
+(a reversal or stiction: Coulomb friction is not :math:`F_c\,\mathrm{sign}(\dot q)` over
+it) gets a zero row, as :func:`~hopfield_id.studies.robot_models.robot_record` zeroes stuck
+joints. Filtered offline derivatives (``butterworth``, ``savgol``) are zero-phase, i.e.
+non-causal, and cannot be used in a loop.
+
+**Estimators.** Those of ``example panda``
+(:func:`~hopfield_id.studies.robot_example.design_estimators`, every setting by its rule),
+designed from the open-loop estimation run of the same setup (the nominal computed-torque
+controller: an identification experiment before the loop is closed); the equations are
+scaled by that run's RMS torque per joint, as there. All start at
+:func:`~hopfield_id.studies.robot_scenarios.start_inside`.
+
+**Controllers compared** (:data:`CONTROLLERS`): ``fixed_nominal``, the URDF parameters,
+no payload (the lower bar, the controller of the open-loop example); ``fixed_true``, the
+true parameters, switched to the true ones with the payload at the grasp (the upper bar:
+its error is the zero-order hold's and the friction feed-forward's, no parameter error);
+``ce_rls`` and ``ce_hopfield``, certainty equivalence with RLS and with the Hopfield
+network.
+
+**Metrics** (:func:`loop_metrics`), per joint and overall (the RMS over all joints):
+tracking RMS of :math:`e = q - q_d` before :math:`[0, t_c)` and after
+:math:`[t_c, t_{end}]` the grasp and over the last :math:`T_w` seconds; peak
+:math:`|e|` after the grasp; control effort :math:`\mathrm{RMS}(\tau)`; payload mass from
+the estimate's change since the grasp
+(:func:`~hopfield_id.studies.robot_example.payload_mass_track`) and its relative error at
+the end; box-normalised parameter error at the end; the fraction of samples with an
+estimate outside the box; ``stable``: the run completed with finite signals and
+:math:`\max|e|` below :attr:`PandaClosedLoop.error_bound`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..errors import DataError, SettingError
+from ..progress import tracking
+from .robot_example import design_estimators, payload_mass_track
+from .robot_models import robot_record
+from .robot_scenarios import PandaSetup
+
+__all__ = [
+    "CONTROLLERS",
+    "CertaintyEquivalence",
+    "FixedParameters",
+    "LoopRun",
+    "PandaClosedLoop",
+    "PandaClosedLoopResult",
+    "loop_metrics",
+    "run_loop",
+    "run_panda_closed_loop",
+]
+
+#: The controllers compared, in the order of the report: fixed URDF parameters (lower bar),
+#: fixed true parameters (upper bar), certainty equivalence with RLS and with the Hopfield
+#: network.
+CONTROLLERS: tuple[str, ...] = ("fixed_nominal", "fixed_true", "ce_rls", "ce_hopfield",
+                                 "ce_rls_cold", "ce_hopfield_cold")
+_ESTIMATOR_OF = {"ce_rls": "rls", "ce_hopfield": "hopfield", "ce_rls_cold": "rls",
+                 "ce_hopfield_cold": "hopfield"}
+
+
+@dataclass(frozen=True)
+class PandaClosedLoop:
+    """The closed-loop experiment: the Panda setup and the loop's own settings.
+
+    Attributes
+    ----------
+    panda : PandaSetup
+        Robot, truth, trajectory (the optimised exciting one), gains, sample period,
+        horizon, payload and torque noise (:class:`PandaSetup`).
+    substeps : int
+        RK4 steps per sample period.
+    error_bound : float
+        A run is stopped as lost when :math:`\\max_j |q_j - q_{d,j}|` exceeds this (rad).
+    noise_seed : int
+        Seed of the estimator's torque noise (the same sequence for every estimator).
+    """
+
+    panda: PandaSetup = field(default_factory=PandaSetup)
+    substeps: int = 1
+    error_bound: float = 0.5
+    noise_seed: int = 11
+
+    def quick(self) -> PandaClosedLoop:
+        """The setup's quick version (12 s at 500 Hz, the grasp at 5 s)."""
+        return replace(self, panda=self.panda.quick())
+
+    def describe(self) -> dict[str, Any]:
+        """Every setting, JSON-serialisable."""
+        out = asdict(self)
+        out["panda"] = self.panda.describe()
+        return out
+
+
+class _Lost(Exception):
+    """Raised inside the simulation by a controller whose tracking error left the bound."""
+
+
+class _LoggedLoop:
+    """What both controllers share: the computed-torque law, the log and the abort."""
+
+    def __init__(self, model: Any, trajectory: Any, *, kp: float, kd: float, samples: int,
+                 error_bound: float) -> None:
+        from ..robots import ComputedTorque
+
+        self.model = model
+        self.law = ComputedTorque(model, trajectory, kp=kp, kd=kd)
+        self.trajectory = trajectory
+        self.error_bound = float(error_bound)
+        N = model.n_joints
+        self.k = 0
+        self.log = {name: np.full((samples, N), np.nan)
+                    for name in ("q", "qd", "q_ref", "qd_ref", "tau")}
+        self.t = np.full(samples, np.nan)
+        self.control_seconds = 0.0
+
+    def _parameters(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Torque at sample ``t`` from the state ``(q, qd)``, logged."""
+        k = self.k
+        theta_full = self._parameters(t, q, qd)
+        c0 = time.perf_counter()
+        tau = self.law.torque(t, q, qd, theta_full)
+        self.control_seconds += time.perf_counter() - c0
+        q_d, qd_d, _ = self.trajectory.evaluate(t)
+        self.t[k] = t
+        for name, v in (("q", q), ("qd", qd), ("q_ref", q_d), ("qd_ref", qd_d), ("tau", tau)):
+            self.log[name][k] = v
+        self.k = k + 1
+        err = float(np.max(np.abs(q - q_d)))
+        if not (math.isfinite(err) and np.all(np.isfinite(tau))):
+            raise _Lost(f"non-finite state or torque at t = {t:.6g} s")
+        if err > self.error_bound:
+            raise _Lost(f"tracking error {err:.3g} rad above the bound {self.error_bound:g} "
+                        f"rad at t = {t:.6g} s")
+        return tau
+
+
+class FixedParameters(_LoggedLoop):
+    """Computed torque with fixed parameters, optionally switched at one instant.
+
+    Parameters
+    ----------
+    model : RobotModel
+    trajectory : JointTrajectory
+    kp, kd : float
+        Gains (1/s², 1/s).
+    theta_full : array_like (n_full,)
+        Parameters until ``switch_time``.
+    samples : int
+        Samples of the run (the log's length).
+    error_bound : float
+        Abort bound on :math:`\\max_j|e_j|` (rad).
+    theta_after : array_like (n_full,), optional
+        Parameters from ``switch_time`` on (the truth with the payload, for the upper bar).
+    switch_time : float
+        When they take over (s).
+    """
+
+    def __init__(self, model: Any, trajectory: Any, *, kp: float, kd: float, theta_full: Any,
+                 samples: int, error_bound: float, theta_after: Any = None,
+                 switch_time: float = math.inf) -> None:
+        super().__init__(model, trajectory, kp=kp, kd=kd, samples=samples,
+                         error_bound=error_bound)
+        self.before = np.asarray(theta_full, dtype=float)
+        self.after = self.before if theta_after is None else np.asarray(theta_after, float)
+        self.switch_time = float(switch_time)
+
+    def _parameters(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        # A sample at the grasp instant already sees the payload (simulate_robot attaches
+        # it at the end of the step that reaches it), hence >=, with a rounding margin.
+        return self.after if t >= self.switch_time - 1e-9 else self.before
+
+
+class CertaintyEquivalence(_LoggedLoop):
+    r"""Computed torque with the estimator's current estimate (module docs).
+
+    At sample :math:`k \ge 1` the estimator stream is updated with the midpoint row of
+    :math:`[t_{k-1}, t_k]`, scaled per joint,
+    :math:`(Y_b(\bar q, \bar{\dot q}, \Delta\dot q/T_s)/s_j,\ \tilde\tau_{k-1,j}/s_j)`, then
+    :math:`\tau_k` is computed with :math:`\hat\theta_k`.
+
+    Parameters
+    ----------
+    model : RobotModel
+    trajectory : JointTrajectory
+    kp, kd : float
+        Gains (1/s², 1/s).
+    estimator : AbstractEstimator
+        A regression estimator of ``model`` (its ``stream()`` is used).
+    sample_period : float
+        :math:`T_s` (s).
+    torque_scale : array_like (N,)
+        :math:`s_j`, the equations' scale.
+    noise_std : array_like (N,)
+        Standard deviation of the measured torque's noise (N m); zeros for none.
+    seed : int
+        Seed of that noise.
+    samples : int
+        Samples of the run (the log's length).
+    error_bound : float
+        Abort bound on :math:`\max_j|e_j|` (rad).
+    state : array_like, optional
+        The estimator's start state (default its ``init()``, i.e. its ``theta0``).
+    """
+
+    def __init__(self, model: Any, trajectory: Any, *, kp: float, kd: float, estimator: Any,
+                 sample_period: float, torque_scale: Any, noise_std: Any, seed: int,
+                 samples: int, error_bound: float, state: Any = None) -> None:
+        super().__init__(model, trajectory, kp=kp, kd=kd, samples=samples,
+                         error_bound=error_bound)
+        self.stream = estimator.stream(state)
+        self.ts = float(sample_period)
+        self.inv_scale = 1.0 / np.asarray(torque_scale, dtype=float)
+        self.noise_std = np.asarray(noise_std, dtype=float)
+        self.rng = np.random.default_rng(seed)
+        self.check_sign = "coulomb" in model.friction
+        self.theta = np.full((samples, model.n_parameters), np.nan)
+        self.zero_rows = 0
+        self.estimator_seconds = 0.0
+        self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def _parameters(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        e0 = time.perf_counter()
+        if self._prev is not None:
+            q0, v0, tau0 = self._prev
+            A = self.model.regressor(0.5 * (q0 + q), 0.5 * (v0 + qd), (qd - v0) / self.ts)
+            y = tau0 + self.noise_std * self.rng.standard_normal(tau0.shape[0])
+            A *= self.inv_scale[:, None]
+            y *= self.inv_scale
+            if self.check_sign:
+                # Coulomb friction is F_c sign(qd) over the interval only if the joint
+                # slides the same way throughout it.
+                bad = (v0 == 0.0) | (qd == 0.0) | (np.sign(v0) != np.sign(qd))
+                if bad.any():
+                    A[bad] = 0.0
+                    y[bad] = 0.0
+                    self.zero_rows += int(bad.sum())
+            try:
+                self.stream.update(A, y, self.ts)
+            except DataError as exc:
+                raise _Lost(f"the estimator refused the sample at t = {t:.6g} s: {exc}") \
+                    from None
+        theta = self.stream.theta
+        self.theta[self.k] = theta
+        out = self.model.full_from_base(theta)
+        self.estimator_seconds += time.perf_counter() - e0
+        return out  # type: ignore[no-any-return]
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Torque at sample ``t``; remembers the sample for the next row."""
+        tau = super().__call__(t, q, qd)
+        self._prev = (q, qd, tau)
+        return tau
+
+
+@dataclass(frozen=True)
+class LoopRun:
+    """One closed-loop run: what the controller saw and did at each sample.
+
+    Attributes
+    ----------
+    name : str
+        One of :data:`CONTROLLERS`.
+    t : ndarray (S,)
+        Sample times (fewer than planned when the run was lost).
+    q, qd, q_ref, qd_ref, tau : ndarray (S, N)
+        Joint positions and velocities, their references, the applied (held) torques.
+    estimator : str
+        Registry name of the estimator in the loop, ``""`` for a fixed controller.
+    theta : ndarray (S, n)
+        The base parameters each torque was computed with (the estimate, or the fixed
+        controller's parameters through :meth:`RobotModel.to_base`).
+    payload_mass : ndarray (S,)
+        :math:`\\hat m_p` from the estimate's change since the grasp; NaN before it and for
+        fixed controllers.
+    theta_true : ndarray (S, n)
+        True base parameters.
+    status, message : str
+        ``"completed"``, ``"lost"`` (error bound, non-finite signals, a refused sample) or
+        ``"diverged"`` (the simulator's error), and what happened.
+    us_per_sample : dict
+        Seconds per sample in microseconds: ``controller`` (the torque law),
+        ``estimator`` (row, update, readout and embedding) and ``loop`` (everything,
+        the plant's integration included).
+    zero_rows : int
+        Joint rows zero-weighted (reversals, stiction).
+    joints : tuple of str
+        Joint labels ``1..N``.
+    """
+
+    name: str
+    estimator: str
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    q_ref: np.ndarray
+    qd_ref: np.ndarray
+    tau: np.ndarray
+    theta: np.ndarray
+    payload_mass: np.ndarray
+    theta_true: np.ndarray
+    status: str
+    message: str
+    us_per_sample: dict[str, float]
+    zero_rows: int
+    joints: tuple[str, ...]
+
+    @property
+    def error(self) -> np.ndarray:
+        """Position tracking error :math:`q - q_d`, (S, N)."""
+        return self.q - self.q_ref
+
+    @property
+    def velocity_error(self) -> np.ndarray:
+        """Velocity tracking error :math:`\\dot q - \\dot q_d`, (S, N)."""
+        return self.qd - self.qd_ref
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """One row per sample: ``t``, ``q_ref.j``, ``qd_ref.j``, ``error.q.j``,
+        ``error.qd.j``, ``tau.j`` for every joint ``j`` and ``payload_mass_estimate``."""
+        data: dict[str, np.ndarray] = {"t": self.t}
+        for label, arr in (("q_ref", self.q_ref), ("qd_ref", self.qd_ref),
+                           ("error.q", self.error), ("error.qd", self.velocity_error),
+                           ("tau", self.tau)):
+            for j, name in enumerate(self.joints):
+                data[f"{label}.{name}"] = arr[:, j]
+        data["payload_mass_estimate"] = self.payload_mass
+        return pd.DataFrame(data)
+
+
+def _rms(x: np.ndarray) -> float | None:
+    return float(np.sqrt(np.mean(x**2))) if x.size else None
+
+
+def _rms_joints(x: np.ndarray) -> list[float] | None:
+    return np.sqrt(np.mean(x**2, axis=0)).tolist() if x.shape[0] else None
+
+
+def _mass_matrix(model: Any, q: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    r""":math:`M(q)` of base parameters ``theta`` from the base regressor:
+    column :math:`i` is :math:`Y_b(q, 0, e_i)\theta - Y_b(q, 0, 0)\theta` (at rest the
+    velocity terms, viscous and Coulomb friction vanish, the offset cancels)."""
+    N = q.shape[0]
+    z = np.zeros(N)
+    g = model.regressor(q, z, z) @ theta
+    return np.column_stack([model.regressor(q, z, e) @ theta - g for e in np.eye(N)])
+
+
+def _inertia_ratio_min(run: LoopRun, model: Any, points: int = 400) -> float | None:
+    r"""Smallest generalised eigenvalue of :math:`(\hat M(q), M(q))` over the run (at most
+    ``points`` samples, evenly spread, and the last): 1 when the controller's inertia is
+    right; the closed-loop error obeys :math:`\ddot e + K_d\dot e + K_p e = 0` only
+    through :math:`M^{-1}\hat M`, and a value <= 0 means :math:`\hat M` is not positive
+    definite there, i.e. the computed-torque feedback pushes some direction the wrong way."""
+    import scipy.linalg
+
+    if not run.t.size:
+        return None
+    idx = np.unique(np.r_[np.arange(0, run.t.size, max(1, run.t.size // points)),
+                          run.t.size - 1])
+    out = math.inf
+    for k in idx:
+        Mh = _mass_matrix(model, run.q[k], run.theta[k])
+        Mt = _mass_matrix(model, run.q[k], run.theta_true[k])
+        Mh = 0.5 * (Mh + Mh.T)  # symmetric to rounding; eigh wants it exactly
+        Mt = 0.5 * (Mt + Mt.T)
+        out = min(out, float(scipy.linalg.eigh(Mh, Mt, eigvals_only=True)[0]))
+    return out
+
+
+def loop_metrics(run: LoopRun, model: Any, setup: PandaClosedLoop) -> dict[str, Any]:
+    r"""The metrics of one run (module docs), JSON-serialisable.
+
+    Parameters
+    ----------
+    run : LoopRun
+    model : RobotModel
+    setup : PandaClosedLoop
+
+    Returns
+    -------
+    dict
+        ``tracking_rms_before`` / ``_after`` / ``_last_window`` (rad, overall) and their
+        ``_joints`` lists, ``peak_error_after`` (rad), ``control_rms`` (N m, overall) and
+        ``control_rms_joints``, ``payload_mass_end`` (kg) and ``payload_mass_error_end``
+        (relative), ``parameter_error_end_box_rms``, ``outside_box_fraction``,
+        ``inertia_ratio_min`` (the smallest eigenvalue of :math:`M^{-1}\hat M` over the
+        run, 1 for the truth, <= 0: :math:`\hat M` indefinite), ``stable``,
+        ``status``, ``message``, ``us_per_sample`` and ``zero_rows``. Values that do not
+        exist (after the grasp for a run lost before it, the payload of a fixed controller)
+        are None.
+    """
+    cfg = setup.panda
+    e = run.error
+    t = run.t
+    tc = cfg.payload_time
+    before = t < tc - 1e-9
+    after = ~before
+    last = t >= cfg.t_end - cfg.tracking_window - 1e-9
+    completed = run.status == "completed"
+    finite = bool(np.all(np.isfinite(e)) and np.all(np.isfinite(run.tau)))
+    peak = float(np.max(np.abs(e))) if e.size else math.inf
+    out: dict[str, Any] = {
+        "tracking_rms_before": _rms(e[before]),
+        "tracking_rms_before_joints": _rms_joints(e[before]),
+        "tracking_rms_after": _rms(e[after]) if completed else None,
+        "tracking_rms_after_joints": _rms_joints(e[after]) if completed else None,
+        "tracking_rms_last_window": _rms(e[last]) if completed else None,
+        "tracking_rms_last_window_joints": _rms_joints(e[last]) if completed else None,
+        "peak_error_after": float(np.max(np.abs(e[after]))) if completed else None,
+        "peak_error": peak,
+        "control_rms": _rms(run.tau),
+        "control_rms_joints": _rms_joints(run.tau),
+        "payload_mass_end": None, "payload_mass_error_end": None,
+        "parameter_error_end_box_rms": None, "outside_box_fraction": None,
+        "stable": bool(completed and finite and peak < setup.error_bound),
+        "status": run.status, "message": run.message,
+        "samples": int(t.size), "zero_rows": run.zero_rows,
+        "us_per_sample": dict(run.us_per_sample),
+    }
+    out["inertia_ratio_min"] = _inertia_ratio_min(run, model)
+    if run.estimator and t.size:
+        box = model.box
+        d = box.half_width
+        if completed:
+            out["payload_mass_end"] = float(run.payload_mass[-1])
+            out["payload_mass_error_end"] = float(
+                abs(run.payload_mass[-1] - cfg.payload_mass) / cfg.payload_mass)
+        err = (run.theta[-1] - run.theta_true[-1]) / d
+        out["parameter_error_end_box_rms"] = float(np.sqrt(np.mean(err**2)))
+        outside = np.any((run.theta < box.lower) | (run.theta > box.upper), axis=1)
+        out["outside_box_fraction"] = float(outside.mean())
+    return out
+
+
+def run_loop(setup: PandaClosedLoop, name: str, *, estimators: dict[str, Any] | None = None,
+             torque_scale: Any = None, states: dict[str, Any] | None = None) -> LoopRun:
+    """Simulate one controller of :data:`CONTROLLERS` on the true robot.
+
+    Parameters
+    ----------
+    setup : PandaClosedLoop
+    name : str
+        Which controller.
+    estimators : dict of str to estimator, optional
+        The designed estimators by registry name (``rls``, ``hopfield``); needed for the
+        ``ce_*`` controllers (:func:`run_panda_closed_loop` designs them).
+    torque_scale : array_like (N,), optional
+        :math:`s_j` of the equations (needed for the ``ce_*`` controllers); the torque noise
+        is ``setup.panda.torque_noise`` times it.
+    states : dict of str to ndarray, optional
+        Start states by registry name for the warm ``ce_rls`` and ``ce_hopfield``
+        (required for them); the ``_cold`` controllers start at the estimator's
+        ``init()``.
+
+    Returns
+    -------
+    LoopRun
+
+    Raises
+    ------
+    SettingError
+        An unknown controller, or a ``ce_*`` controller without its estimator and scale.
+    """
+    from ..robots import simulate_robot
+
+    if name not in CONTROLLERS:
+        raise SettingError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
+    cfg = setup.panda
+    model = cfg.model()
+    plant = cfg.plant()
+    payload = cfg.payload()
+    traj = cfg.excitation().trajectory
+    S = math.floor(cfg.t_end / cfg.sample_period + 1e-9) + 1
+    common = {"kp": cfg.kp, "kd": cfg.kd, "samples": S, "error_bound": setup.error_bound}
+    controller: _LoggedLoop
+    if name == "fixed_nominal":
+        controller = FixedParameters(model, traj, theta_full=model.theta_full_nominal,
+                                     **common)
+    elif name == "fixed_true":
+        controller = FixedParameters(model, traj, theta_full=plant.theta_full(),
+                                     theta_after=plant.theta_full(payload),
+                                     switch_time=cfg.payload_time, **common)
+    else:
+        est_name = _ESTIMATOR_OF[name]
+        cold = name.endswith("_cold")
+        if (estimators is None or est_name not in estimators or torque_scale is None
+                or not (cold or (states is not None and est_name in states))):
+            raise SettingError(f"controller {name!r} needs estimators[{est_name!r}], "
+                               f"torque_scale{'' if cold else f' and states[{est_name!r}]'}")
+        scale = np.asarray(torque_scale, dtype=float)
+        controller = CertaintyEquivalence(
+            model, traj, estimator=estimators[est_name], sample_period=cfg.sample_period,
+            torque_scale=scale, noise_std=cfg.torque_noise * scale, seed=setup.noise_seed,
+            state=None if cold else states[est_name], **common)  # type: ignore[index]
+    q0, qd0, _ = traj.evaluate(0.0)
+    status, message = "completed", f"ran to t = {cfg.t_end:g} s"
+    t0 = time.perf_counter()
+    try:
+        simulate_robot(plant, t_end=cfg.t_end, sample_period=cfg.sample_period,
+                       substeps=setup.substeps, q0=q0, qd0=qd0, controller=controller,
+                       payload=payload)
+    except _Lost as exc:
+        status, message = "lost", str(exc)
+    except DataError as exc:
+        status, message = "diverged", str(exc)
+    wall = time.perf_counter() - t0
+    k = controller.k
+    log = {key: v[:k] for key, v in controller.log.items()}
+    t = controller.t[:k]
+    theta_before = model.to_base(plant.theta_full())
+    theta_after = model.to_base(plant.theta_full(payload))
+    theta_true = np.where((t >= cfg.payload_time - 1e-9)[:, None], theta_after[None, :],
+                          theta_before[None, :])
+    mass = np.full(k, np.nan)
+    us = {"controller": 1e6 * controller.control_seconds / max(k, 1),
+          "loop": 1e6 * wall / max(k, 1)}
+    zero_rows = 0
+    est_label = ""
+    if isinstance(controller, FixedParameters):
+        after = t >= controller.switch_time - 1e-9
+        theta = np.where(after[:, None], model.to_base(controller.after)[None, :],
+                         model.to_base(controller.before)[None, :])
+    else:
+        assert isinstance(controller, CertaintyEquivalence)
+        est_label = _ESTIMATOR_OF[name]
+        theta = controller.theta[:k]
+        us["estimator"] = 1e6 * controller.estimator_seconds / max(k, 1)
+        zero_rows = controller.zero_rows
+        if k and t[-1] >= cfg.payload_time - 1e-9:
+            kc, m = payload_mass_track(model, theta, t, cfg.payload_time)
+            mass[kc:] = m
+    return LoopRun(name=name, estimator=est_label, t=t, theta=theta, payload_mass=mass,
+                   theta_true=theta_true, status=status, message=message, us_per_sample=us,
+                   zero_rows=zero_rows,
+                   joints=tuple(str(j) for j in range(1, model.n_joints + 1)), **log)
+
+
+@dataclass(frozen=True)
+class PandaClosedLoopResult:
+    """The closed-loop comparison.
+
+    Attributes
+    ----------
+    setup : PandaClosedLoop
+    model : RobotModel
+    runs : dict of str to LoopRun
+        By controller (:data:`CONTROLLERS`).
+    metrics : dict of str to dict
+        :func:`loop_metrics` by controller.
+    summary : dict
+        The JSON content: setup, design numbers, row residual, metrics, per-sample costs.
+    """
+
+    setup: PandaClosedLoop
+    model: Any
+    runs: dict[str, LoopRun]
+    metrics: dict[str, dict[str, Any]]
+    summary: dict[str, Any]
+
+
+def _row_residual(run: Any, model: Any, scale: np.ndarray, ts: float) -> dict[str, Any]:
+    """How well the midpoint rows hold on the open-loop run's exact signals: the RMS of
+    :math:`(A\\theta - y)` per joint in units of :math:`s_j` (the torque noise is 0.01
+    there), over intervals without a reversal or stiction."""
+    q, qd, tau = run.q, run.qd, run.tau
+    qm, vm, am = 0.5 * (q[1:] + q[:-1]), 0.5 * (qd[1:] + qd[:-1]), np.diff(qd, axis=0) / ts
+    Y = model.regressors(qm, vm, am)
+    theta = model.to_base(run.theta_full[:-1])
+    res = (np.einsum("kjn,kn->kj", Y, theta) - tau[:-1]) / scale
+    ok = (qd[1:] != 0) & (qd[:-1] != 0) & (np.sign(qd[1:]) == np.sign(qd[:-1]))
+    per = [float(np.sqrt(np.mean(res[ok[:, j], j] ** 2))) for j in range(res.shape[1])]
+    return {"midpoint_row_rms_per_joint": per, "midpoint_row_rms_max": max(per),
+            "kept_fraction": float(ok.mean()),
+            "meaning": "RMS of Y_b(midpoint) theta - tau over the exact open-loop run, in "
+                       "units of each joint's RMS torque (the loop's torque noise is "
+                       "PandaSetup.torque_noise in the same units)"}
+
+
+def run_panda_closed_loop(*, quick: bool = False, setup: PandaClosedLoop | None = None,
+                          controllers: tuple[str, ...] = CONTROLLERS,
+                          progress: Any = None) -> PandaClosedLoopResult:
+    """Run the closed-loop comparison (module docs).
+
+    Parameters
+    ----------
+    quick : bool
+        The quick setup (:meth:`PandaClosedLoop.quick`).
+    setup : PandaClosedLoop, optional
+        Another setup (default :class:`PandaClosedLoop`).
+    controllers : tuple of str
+        Which of :data:`CONTROLLERS`.
+    progress : bool, text stream or Progress, optional
+        Report progress (:func:`hopfield_id.progress.tracking`).
+
+    Returns
+    -------
+    PandaClosedLoopResult
+    """
+    base = setup if setup is not None else PandaClosedLoop()
+    cfg = base.quick() if quick else base
+    unknown = [c for c in controllers if c not in CONTROLLERS]
+    if unknown:
+        raise SettingError(f"unknown controller(s) {', '.join(unknown)}; known: "
+                           f"{', '.join(CONTROLLERS)}")
+    with tracking(progress, 3 + len(controllers), "example panda --closed-loop") as bar:
+        bar.set_note("model, trajectory and the open-loop design run")
+        p = cfg.panda
+        model = p.model()
+        p.excitation()
+        bar.update(1, "designing the estimators")
+        design_run = p.run()
+        noisy = design_run.with_noise(p.noise(seed=1))
+        scale = np.sqrt(np.mean(noisy.tau_measured**2, axis=0))
+        names = tuple(dict.fromkeys(_ESTIMATOR_OF[c] for c in controllers
+                                    if c in _ESTIMATOR_OF))
+        record = robot_record(noisy, model, torque_scale=scale)
+        estimators, numbers = (design_estimators(record, p, names=names) if names
+                               else ({}, {}))
+        # Warm starts: each estimator run over the open-loop record up to the grasp, i.e.
+        # the robot identified without the payload before the loop is closed.
+        assert record.regression is not None
+        kc = int(np.searchsorted(record.t, p.payload_time - 1e-12))
+        states = {n: e.run(record.regression.A[:kc], record.regression.y[:kc],
+                           record.sample_period).final_state for n, e in estimators.items()}
+        d = model.box.half_width
+        theta_pre = model.to_base(p.plant().theta_full())
+        warm = {n: float(np.sqrt(np.mean(((e.theta(states[n]) - theta_pre) / d) ** 2)))
+                for n, e in estimators.items()}
+        residual = _row_residual(design_run, model, scale, p.sample_period)
+        bar.update(1)
+        runs: dict[str, LoopRun] = {}
+        for name in controllers:
+            bar.set_note(name)
+            runs[name] = run_loop(cfg, name, estimators=estimators, torque_scale=scale,
+                                  states=states)
+            bar.update(1)
+        metrics = {name: loop_metrics(r, model, cfg) for name, r in runs.items()}
+        bar.update(1)
+    true_mass = float(model.payload_from_base_change(
+        model.to_base(p.plant().theta_full(p.payload())) - model.to_base(
+            p.plant().theta_full()))[0])
+    summary = {
+        "robot": {"name": model.name, "joints": list(model.joint_names),
+                  "base_parameters": model.n_parameters},
+        "setup": cfg.describe(),
+        "controllers": list(controllers),
+        "torque_scale": scale.tolist(),
+        "design": numbers,
+        "row_residual": residual,
+        "warm_start_parameter_error_box_rms": warm,
+        "payload_mass_from_true_base_change": true_mass,
+        "metrics": metrics,
+    }
+    return PandaClosedLoopResult(setup=cfg, model=model, runs=runs, metrics=metrics,
+                                 summary=summary)
