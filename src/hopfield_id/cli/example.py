@@ -8,6 +8,7 @@ import json
 import sys
 from pathlib import Path
 
+from ..errors import SettingError
 from ._out import add_output_arguments, output_dir
 
 NAME = "example"
@@ -34,7 +35,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
             "parameter_errors.png, payload_mass.png, validation_torques.png and "
             "validation_torques_noise.png. Both print the identifiability and uncertainty "
             "table (rank and conditioning of the box-scaled information, standard "
-            "deviations, saturation) on standard error."
+            "deviations, saturation) on standard error. panda --closed-loop: the "
+            "controller uses the current online estimate (see --closed-loop); default "
+            "output ./results/panda_closed_loop."
         ),
     )
     p.add_argument("example", choices=EXAMPLES, help="which example")
@@ -43,7 +46,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="emps: skip the evidence of summary['diagnostics'] (windowed LS, beta "
                         "sweep); the identifiability and uncertainty table is always made. "
                         "panda: 12 s at 500 Hz with the payload at 5 s (a check, not the "
-                        "result)")
+                        "result), also with --closed-loop")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="panda only: certainty-equivalence computed torque with the current "
+                        "online estimate (RLS, the Hopfield network; warm and cold starts) "
+                        "against fixed nominal and fixed true parameters, the payload "
+                        "grasped mid-run. Writes metrics.json, report.md, tracking_error.png "
+                        "and payload_mass.png")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress on standard error (default: a bar with an ETA on a "
                         "terminal, a line every 5 s otherwise)")
@@ -52,8 +61,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the example, print the comparison table, and the identifiability and
     uncertainty table on standard error."""
+    if args.closed_loop and args.example != "panda":
+        raise SettingError(f"--closed-loop is an option of 'example panda', not of "
+                           f"'example {args.example}'")
     if args.example == "panda":
-        return _panda(args)
+        return _panda_closed_loop(args) if args.closed_loop else _panda(args)
     from ..report import emps as emps_report
     from ..studies.emps import run_emps
 
@@ -80,4 +92,17 @@ def _panda(args: argparse.Namespace) -> int:
           "payload_mass.png, validation_torques.png, validation_torques_noise.png)")
     sys.stdout.flush()  # the table on stderr follows, also when both go to one pipe
     print(robots_report.identifiability_text(result), file=sys.stderr)
+    return 0
+
+
+def _panda_closed_loop(args: argparse.Namespace) -> int:
+    from ..report import robot_closed_loop as loop_report
+    from ..studies.robot_closed_loop import run_panda_closed_loop
+
+    out = output_dir(args, Path("results") / "panda_closed_loop")  # checked before any work
+    result = run_panda_closed_loop(quick=args.quick, progress=not args.no_progress)
+    summary = loop_report.write_outputs(result, out)
+    print(loop_report.metrics_table(summary))
+    print(f"{args.example} --closed-loop: wrote {out}/ (metrics.json, report.md, "
+          "tracking_error.png, payload_mass.png)")
     return 0

@@ -120,7 +120,10 @@ class PandaClosedLoop:
         Robot, truth, trajectory (the optimised exciting one), gains, sample period,
         horizon, payload and torque noise (:class:`PandaSetup`).
     substeps : int
-        RK4 steps per sample period.
+        RK4 steps per sample period. 2: with 1, the fixed true-parameter run at 1 kHz
+        stops at 1 ms with stick-slip chatter (its Coulomb feed-forward cancels the
+        friction of joints starting at rest exactly, and the event location then meets
+        more than 16 mode changes in one step); with 2 it runs (measured).
     error_bound : float
         A run is stopped as lost when :math:`\\max_j |q_j - q_{d,j}|` exceeds this (rad).
     noise_seed : int
@@ -128,7 +131,7 @@ class PandaClosedLoop:
     """
 
     panda: PandaSetup = field(default_factory=PandaSetup)
-    substeps: int = 1
+    substeps: int = 2
     error_bound: float = 0.5
     noise_seed: int = 11
 

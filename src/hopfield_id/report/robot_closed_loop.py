@@ -1,0 +1,181 @@
+"""Outputs of ``hopfield-id example panda --closed-loop``: ``metrics.json``, ``report.md``,
+``tracking_error.png`` and ``payload_mass.png`` (the computation is
+:func:`hopfield_id.studies.robot_closed_loop.run_panda_closed_loop`). Every sentence of
+the report is computed from the metrics of the run it describes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from ..studies.robot_closed_loop import PandaClosedLoopResult
+from .robots import _finite
+from .tables import json_default
+from .text_tables import markdown_table
+
+__all__ = ["metrics_table", "plot_payload_estimate", "plot_tracking_error",
+           "report_markdown", "write_outputs"]
+
+
+def _figure(rows: int, size: tuple[float, float]) -> tuple[Figure, np.ndarray]:
+    fig = Figure(figsize=size, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = np.atleast_1d(fig.subplots(rows, 1, sharex=True, squeeze=False)).reshape(-1)
+    return fig, axes
+
+
+def _thin(n: int, points: int = 4000) -> slice:
+    return slice(None, None, max(1, n // points))
+
+
+def plot_tracking_error(result: PandaClosedLoopResult) -> Figure:
+    """Tracking error norm :math:`\\|q - q_d\\|_2` (log scale) per controller, and the
+    worst joint's error, with the grasp marked."""
+    fig, axes = _figure(2, (11, 6.5))
+    tc = result.setup.panda.payload_time
+    for name, run in result.runs.items():
+        if not run.t.size:
+            continue
+        sl = _thin(run.t.size)
+        e = run.error
+        axes[0].semilogy(run.t[sl], np.maximum(np.linalg.norm(e[sl], axis=1), 1e-9), lw=1,
+                         label=f"{name} ({run.status})")
+        axes[1].plot(run.t[sl], np.max(np.abs(e[sl]), axis=1), lw=1, label=name)
+    for ax in axes:
+        ax.axvline(tc, color="0.5", ls=":", lw=0.9)
+        ax.grid(alpha=0.3, which="both")
+    axes[0].set_ylabel("‖q − q_d‖ [rad]")
+    axes[1].set_ylabel("max_j |q_j − q_d,j| [rad]")
+    axes[1].axhline(result.setup.error_bound, color="k", ls="--", lw=0.8)
+    axes[1].set_xlabel("t [s]")
+    axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.suptitle("Panda closed loop: tracking error (dotted: payload grasped; dashed: the "
+                 "bound at which a run is stopped)")
+    return fig
+
+
+def plot_payload_estimate(result: PandaClosedLoopResult) -> Figure:
+    """:math:`\\hat m_p(t)` of every certainty-equivalence run with the true mass and a
+    ±5 % band."""
+    fig, axes = _figure(1, (11, 4))
+    ax = axes[0]
+    cfg = result.setup.panda
+    m, tc = cfg.payload_mass, cfg.payload_time
+    for name, run in result.runs.items():
+        if run.estimator and np.any(np.isfinite(run.payload_mass)):
+            sl = _thin(run.t.size)
+            ax.plot(run.t[sl] - tc, run.payload_mass[sl], lw=1, label=f"{name} ({run.status})")
+    ax.axhline(m, color="k", ls="--", lw=1, label="true mass")
+    ax.axhspan(0.95 * m, 1.05 * m, color="0.85", zorder=0)
+    ax.set_xlim(0.0, cfg.t_end - tc)
+    ax.set_ylim(-0.5 * m, 1.5 * m)
+    ax.set_xlabel("time after the grasp [s]")
+    ax.set_ylabel("m̂_p [kg] (payload_from_base_change)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.suptitle("Panda closed loop: payload mass from the estimate in the loop")
+    return fig
+
+
+def _num(v: Any, fmt: str = ".3g") -> str:
+    return "—" if v is None else format(v, fmt)
+
+
+def metrics_table(summary: dict[str, Any], width: int = 100) -> str:
+    """Markdown table: one row per controller, the headline metrics."""
+    head = ["controller", "status", "RMS before [rad]", "RMS after [rad]",
+            "RMS last window [rad]", "peak after [rad]", "effort RMS [N m]",
+            "m̂_p end [kg]", "min eig M⁻¹M̂", "µs/sample ctrl+est"]
+    rows = []
+    for name, m in summary["metrics"].items():
+        us = m["us_per_sample"]
+        rows.append([name, m["status"], _num(m["tracking_rms_before"]),
+                     _num(m["tracking_rms_after"]), _num(m["tracking_rms_last_window"]),
+                     _num(m["peak_error_after"]), _num(m["control_rms"], ".4g"),
+                     _num(m["payload_mass_end"], ".3f"), _num(m["inertia_ratio_min"]),
+                     f"{us['controller'] + us.get('estimator', 0.0):.0f}"])
+    return markdown_table(head, rows, width=width)
+
+
+def _claims(summary: dict[str, Any]) -> list[str]:
+    """Sentences computed from the metrics."""
+    out = []
+    met = summary["metrics"]
+    cfg = summary["setup"]["panda"]
+    nominal = met.get("fixed_nominal")
+    for name, m in met.items():
+        if m["status"] != "completed":
+            out.append(f"- **{name}**: {m['status']} — {m['message']}; the smallest "
+                       f"eigenvalue of M⁻¹M̂ over the run was {_num(m['inertia_ratio_min'])}"
+                       f"{' (M̂ indefinite)' if (m['inertia_ratio_min'] or 1) <= 0 else ''}.")
+            continue
+        text = (f"- **{name}**: completed; tracking RMS {m['tracking_rms_before']:.3g} rad "
+                f"before and {m['tracking_rms_after']:.3g} rad after the grasp, peak "
+                f"{m['peak_error_after']:.3g} rad after it")
+        if nominal is not None and name != "fixed_nominal" and nominal["tracking_rms_after"]:
+            ratio = m["tracking_rms_after"] / nominal["tracking_rms_after"]
+            text += (f"; {ratio:.3g} times the fixed nominal controller's after-grasp RMS "
+                     f"({'lower' if ratio < 1 else 'not lower'})")
+        if m["payload_mass_end"] is not None:
+            text += (f"; payload mass at the end {m['payload_mass_end']:.3f} kg "
+                     f"({100 * m['payload_mass_error_end']:.1f} % off the true "
+                     f"{cfg['payload_mass']:g} kg)")
+        out.append(text + ".")
+    return out
+
+
+def report_markdown(result: PandaClosedLoopResult, width: int = 100) -> str:
+    """The report: setup, the metrics table, measured claims, per-joint tables."""
+    s = result.summary
+    cfg = result.setup.panda
+    res = s["row_residual"]
+    lines = [
+        "# Panda closed loop: certainty-equivalence computed torque", "",
+        f"{cfg.t_end:g} s at {1 / cfg.sample_period:g} Hz on the Franka Panda (7 joints, "
+        f"{s['robot']['base_parameters']} base parameters), the optimised exciting "
+        f"trajectory, K_p = {cfg.kp:g}, K_d = {cfg.kd:g}, a {cfg.payload_mass:g} kg payload "
+        f"grasped at {cfg.payload_time:g} s, torque noise {100 * cfg.torque_noise:g} % of "
+        "each joint's RMS torque on the estimator's rows. Each certainty-equivalence "
+        "controller computes the torque with the current estimate; the estimator is "
+        "updated with the midpoint row of the last sample interval (central difference "
+        "of the measured velocities, one sample old). Warm runs start from the estimate "
+        "of the open-loop identification run before the grasp "
+        f"(box-RMS parameter error {', '.join(f'{k} {v:.3g}' for k, v in s['warm_start_parameter_error_box_rms'].items())}); "  # noqa: E501
+        "cold runs from the box start of `example panda`. Runs are stopped when an error "
+        f"exceeds {result.setup.error_bound:g} rad.", "",
+        f"Midpoint rows on the exact open-loop run: RMS residual at most "
+        f"{res['midpoint_row_rms_max']:.2g} of a joint's RMS torque (the noise is "
+        f"{cfg.torque_noise:g}); {100 * res['kept_fraction']:.1f} % of the joint rows kept.",
+        "", "## Metrics", "", metrics_table(s, width), "",
+        "## Measured claims", "", *_claims(s), "",
+        "min eig M⁻¹M̂: the smallest generalised eigenvalue of the controller's inertia "
+        "matrix against the true one over the run; computed torque gives the designed "
+        "error dynamics only when it is 1, and a value <= 0 means the controller's M̂ "
+        "is not positive definite (the feedback pushes some direction the wrong way).", "",
+        "## Tracking RMS per joint after the grasp [rad]", "",
+    ]
+    joints = [str(j) for j in range(1, len(s["robot"]["joints"]) + 1)]
+    rows = [[name, *(["—"] * len(joints) if m["tracking_rms_after_joints"] is None else
+                     [f"{v:.3g}" for v in m["tracking_rms_after_joints"]])]
+            for name, m in s["metrics"].items()]
+    lines += [markdown_table(["controller", *joints], rows, width=width), ""]
+    return "\n".join(lines)
+
+
+def write_outputs(result: PandaClosedLoopResult, out_dir: Path | str) -> dict[str, Any]:
+    """Write metrics.json, report.md, tracking_error.png and payload_mass.png to
+    ``out_dir``; returns the summary."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = result.summary
+    (out / "metrics.json").write_text(json.dumps(_finite(summary), indent=2,
+                                                 default=json_default) + "\n")
+    plot_tracking_error(result).savefig(out / "tracking_error.png", dpi=110)
+    plot_payload_estimate(result).savefig(out / "payload_mass.png", dpi=110)
+    (out / "report.md").write_text(report_markdown(result))
+    return summary
