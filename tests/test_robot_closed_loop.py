@@ -1,0 +1,128 @@
+"""``example panda --closed-loop`` (issue 15 item 5): certainty-equivalence computed torque
+on the Panda with the current online estimate. Short horizons (2 s, the grasp at 1 s) for
+the properties, one ``--quick`` CLI run for the outputs and the comparison."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pinocchio")
+try:  # the example-robot-data wheel has URDF files but no importable module
+    importlib.metadata.distribution("example-robot-data")
+except importlib.metadata.PackageNotFoundError:
+    pytest.skip("example-robot-data is not installed", allow_module_level=True)
+
+from hopfield_id.cli import main
+from hopfield_id.studies.robot_closed_loop import (
+    CONTROLLERS,
+    PandaClosedLoop,
+    loop_metrics,
+    run_loop,
+    run_panda_closed_loop,
+)
+
+
+def short(sample_period: float = 2e-3, substeps: int = 2) -> PandaClosedLoop:
+    """The quick setup cut to 2 s with the grasp at 1 s."""
+    base = PandaClosedLoop().quick()
+    return replace(base, substeps=substeps,
+                   panda=replace(base.panda, t_end=2.0, payload_time=1.0,
+                                 sample_period=sample_period))
+
+
+def test_full_from_base_acts_as_the_base_vector() -> None:
+    setup = short()
+    model = setup.panda.model()
+    rng = np.random.default_rng(0)
+    tb = model.theta_nominal + rng.normal(size=model.n_parameters)
+    q, qd, qdd = (a[0] for a in model.random_states(1, rng))
+    full = model.full_from_base(tb)
+    assert np.allclose(model.full_regressor(q, qd, qdd) @ full,
+                       model.regressor(q, qd, qdd) @ tb, atol=1e-11)
+    assert np.array_equal(model.to_base(full), tb)
+
+
+def test_true_parameters_track_to_the_hold_error() -> None:
+    """With the true parameters (switched at the grasp) the error is only the zero-order
+    hold's (and the friction feed-forward's): small, and it shrinks with the sample
+    period, roughly in proportion (measured ratios 2.0-2.6 per halving)."""
+    rms = []
+    for ts in (2e-3, 1e-3, 5e-4):
+        setup = short(ts)
+        run = run_loop(setup, "fixed_true")
+        m = loop_metrics(run, setup.panda.model(), setup)
+        assert m["stable"] and m["status"] == "completed"
+        assert m["inertia_ratio_min"] == pytest.approx(1.0, abs=1e-9)
+        rms.append(max(m["tracking_rms_before"], m["tracking_rms_after"]))
+    assert rms[0] < 1e-3  # rad; the nominal controller's is about 0.09 rad
+    assert rms[1] < 0.7 * rms[0] and rms[2] < 0.7 * rms[1], rms
+
+
+def test_hopfield_estimates_stay_in_the_box_in_the_loop() -> None:
+    setup = short()
+    result = run_panda_closed_loop(setup=setup, controllers=("ce_hopfield", "ce_rls"))
+    box = result.model.box
+    run = result.runs["ce_hopfield"]
+    assert run.t.size > 100
+    assert np.all(run.theta >= box.lower) and np.all(run.theta <= box.upper)
+    assert result.metrics["ce_hopfield"]["outside_box_fraction"] == 0.0
+    # the rows: the midpoint residual is far below the 1 % noise
+    assert result.summary["row_residual"]["midpoint_row_rms_max"] < 1e-3
+    frame = run.to_dataframe()
+    assert {"t", "q_ref.1", "qd_ref.7", "error.q.3", "error.qd.5", "tau.7",
+            "payload_mass_estimate"} <= set(frame.columns)
+    assert len(frame) == run.t.size
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    """``hopfield-id example panda --closed-loop --quick`` once."""
+    out = tmp_path_factory.mktemp("panda_cl")
+    assert main(["example", "panda", "--closed-loop", "--quick", "--out", str(out),
+                 "--no-progress"]) == 0
+    return out, json.loads((out / "metrics.json").read_text())
+
+
+def test_cli_quick_writes_the_outputs(quick_run: tuple[Path, dict]) -> None:
+    out, summary = quick_run
+    for name in ("metrics.json", "report.md", "tracking_error.png", "payload_mass.png"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0
+    assert list(summary["metrics"]) == list(CONTROLLERS)
+    report = (out / "report.md").read_text()
+    assert "## Measured claims" in report and "fixed_nominal" in report
+
+
+def test_comparison_is_what_was_measured(quick_run: tuple[Path, dict]) -> None:
+    """What the quick run shows (measured, not assumed): the fixed controllers complete;
+    the true one tracks 100 times better than the nominal one; the warm RLS controller
+    tracks as well as the true one before the grasp; after it, every certainty-equivalence
+    run is lost, with an indefinite estimated inertia matrix. If that changes, the docs'
+    claims must change with it."""
+    _, s = quick_run
+    m = s["metrics"]
+    tc = s["setup"]["panda"]["payload_time"]
+    assert m["fixed_nominal"]["stable"] and m["fixed_true"]["stable"]
+    assert m["fixed_true"]["tracking_rms_after"] < 0.01 * m["fixed_nominal"][
+        "tracking_rms_after"]
+    assert m["ce_rls"]["tracking_rms_before"] < 2 * m["fixed_true"]["tracking_rms_before"]
+    assert m["ce_rls"]["tracking_rms_before"] < 0.1 * m["fixed_nominal"]["tracking_rms_before"]
+    for name in ("ce_rls", "ce_hopfield"):
+        assert m[name]["status"] == "lost"
+        lost_at = s["setup"]["panda"]["sample_period"] * (m[name]["samples"] - 1)
+        assert lost_at > tc
+        assert m[name]["inertia_ratio_min"] < 0
+    assert m["fixed_nominal"]["inertia_ratio_min"] > 0
+
+
+def test_closed_loop_misuse_is_one_line(capsys: pytest.CaptureFixture[str],
+                                       tmp_path: Path) -> None:
+    assert main(["example", "emps", "--closed-loop", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert "--closed-loop is an option of 'example panda'" in err
