@@ -51,7 +51,9 @@ def test_full_from_base_acts_as_the_base_vector() -> None:
 def test_true_parameters_track_to_the_hold_error() -> None:
     """With the true parameters (switched at the grasp) the error is only the zero-order
     hold's (and the friction feed-forward's): small, and it shrinks with the sample
-    period, roughly in proportion (measured ratios 2.0-2.6 per halving)."""
+    period in proportion (measured ratios 1.96-2.01 per halving: first order, the hold),
+    while more RK4 steps per sample change it by 1e-11 rad (the integration error is
+    negligible)."""
     rms = []
     for ts in (2e-3, 1e-3, 5e-4):
         setup = short(ts)
@@ -62,6 +64,10 @@ def test_true_parameters_track_to_the_hold_error() -> None:
         rms.append(max(m["tracking_rms_before"], m["tracking_rms_after"]))
     assert rms[0] < 1e-3  # rad; the nominal controller's is about 0.09 rad
     assert rms[1] < 0.7 * rms[0] and rms[2] < 0.7 * rms[1], rms
+    finer = short(1e-3, substeps=4)
+    m4 = loop_metrics(run_loop(finer, "fixed_true"), finer.panda.model(), finer)
+    assert max(m4["tracking_rms_before"], m4["tracking_rms_after"]) == pytest.approx(
+        rms[1], rel=1e-4)
 
 
 def test_hopfield_estimates_stay_in_the_box_in_the_loop() -> None:
