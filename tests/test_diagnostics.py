@@ -15,6 +15,7 @@ from hopfield_id import (
     Hopfield,
     KalmanFilter,
     Parameter,
+    ProjectedRLS,
     RecursiveLeastSquares,
     replay,
 )
@@ -198,6 +199,10 @@ def test_rls_standard_deviations_match_the_least_squares_covariance() -> None:
         "cls": ContinuousLS(forgetting_rate=0.0, initial_covariance=1e6,
                             covariance_bound=None, theta0=np.zeros(3)),
         "hopfield": Hopfield(beta=0.05, lower=lower, upper=upper, theta0=np.zeros(3)),
+        # The box never active: RLS's recursion, so RLS's covariance (declared by the class).
+        "projected_rls": ProjectedRLS(forgetting_factor=1.0, initial_covariance=1e6,
+                                      covariance_bound=None, lower=lower, upper=upper,
+                                      theta0=np.zeros(3)),
     }
     runs = {k: e.run(A, y, TS) for k, e in ests.items()}
     diag = diagnose_regression(A, y, runs, ests, parameter_names=["p", "q", "r"],
@@ -209,13 +214,15 @@ def test_rls_standard_deviations_match_the_least_squares_covariance() -> None:
     formula = np.sqrt(s2 * np.diag(G))
     noise = sigma * rng.normal(size=(4000, N))
     scatter = (noise @ A @ G).std(axis=0)  # OLS estimates minus the truth, per draw
-    for name in ("rls", "kf", "cls"):
+    for name in ("rls", "kf", "cls", "projected_rls"):
         e = diag.estimators[name]
         std = np.array([e.std[p] for p in ("p", "q", "r")])
         np.testing.assert_allclose(std, scatter, rtol=0.05, err_msg=name)
         if name != "kf":  # sigma estimated from the residuals: the textbook formula
             np.testing.assert_allclose(std, formula, rtol=1e-3, err_msg=name)
     assert diag.estimators["rls"].std_source == "sigma2_P"
+    assert diag.estimators["projected_rls"].std_source == "sigma2_P"
+    assert diag.estimators["hopfield"].std_source == "fisher_information"
     assert diag.estimators["cls"].std_source == "sigma2_h_P"
     kf = diag.estimators["kf"]
     assert kf.std_source == "filter_covariance"

@@ -295,6 +295,13 @@ class _EstimatorCore(abc.ABC):
     family: ClassVar[Family]
     #: Descriptive entries appended to ``hyperparameters()`` (e.g. the integrator).
     notes: ClassVar[dict[str, Any]] = {}
+    #: What ``covariance(state)`` means, for the uncertainty diagnostics: ``"sigma2_P"``
+    #: (:math:`\sigma^2 P` is the parameter covariance, :math:`\sigma^2` the residual
+    #: variance), ``"sigma2_h_P"`` (the same for a continuous-time :math:`P`, times the
+    #: sample period), ``"filter_covariance"`` (:math:`P` itself), or None (no
+    #: covariance: the diagnostics use the record's Fisher information).
+    covariance_meaning: ClassVar[Literal["sigma2_P", "sigma2_h_P", "filter_covariance"]
+                                 | None] = None
 
     label: str | None = setting(default=None, doc="name used in results",
                                 hyperparameter=False)

@@ -4,7 +4,7 @@ section 8.7): exponential forgetting and bounded-gain forgetting."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -67,6 +67,7 @@ class ContinuousLS(CovarianceInState, AbstractEstimator):
     """
 
     name: ClassVar[str] = "cls"
+    covariance_meaning: ClassVar[Literal["sigma2_h_P"]] = "sigma2_h_P"
     kind: ClassVar[int] = _engine.CONTINUOUS_LS
     notes: ClassVar[dict[str, str]] = {"integration": "exact zero-order-hold solution"}
 
@@ -122,6 +123,7 @@ class BoundedGainLS(CovarianceInState, AbstractEstimator):
     """
 
     name: ClassVar[str] = "bgf"
+    covariance_meaning: ClassVar[Literal["sigma2_h_P"]] = "sigma2_h_P"
     kind: ClassVar[int] = _engine.CONTINUOUS_LS
     notes: ClassVar[dict[str, str]] = {
         "integration": "exact zero-order-hold solution, rate frozen per sample"}

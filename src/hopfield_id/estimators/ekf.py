@@ -29,7 +29,7 @@ bounded.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -83,6 +83,7 @@ class ExtendedKalmanFilter(AbstractSignalEstimator):
     """
 
     name: ClassVar[str] = "ekf"
+    covariance_meaning: ClassVar[Literal["filter_covariance"]] = "filter_covariance"
     notes: ClassVar[dict[str, str]] = {"covariance_update": "Joseph form, symmetrised"}
 
     process_noise: Any = setting(doc="random-walk covariance Q per sample")

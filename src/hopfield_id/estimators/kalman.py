@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -61,6 +61,7 @@ class KalmanFilter(CovarianceInState, AbstractEstimator):
     """
 
     name: ClassVar[str] = "kf"
+    covariance_meaning: ClassVar[Literal["filter_covariance"]] = "filter_covariance"
     kind: ClassVar[int] = _engine.KALMAN
 
     process_noise: Any = setting(doc="random-walk covariance R1 per sample",

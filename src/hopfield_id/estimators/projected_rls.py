@@ -4,7 +4,7 @@ the recommended estimator)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -67,6 +67,7 @@ class ProjectedRLS(CovarianceInState, AbstractEstimator):
     """
 
     name: ClassVar[str] = "projected_rls"
+    covariance_meaning: ClassVar[Literal["sigma2_P"]] = "sigma2_P"
     kind: ClassVar[int] = _engine.PROJECTED_RLS
     notes: ClassVar[dict[str, Any]] = {
         "windup": "trace bound; saturated coordinates left out of the update"}

@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -75,6 +75,7 @@ class RecursiveLeastSquares(CovarianceInState, AbstractEstimator):
     """
 
     name: ClassVar[str] = "rls"
+    covariance_meaning: ClassVar[Literal["sigma2_P"]] = "sigma2_P"
     kind: ClassVar[int] = _engine.RLS
 
     forgetting_factor: float = setting(doc="forgetting factor lambda in (0, 1]")

@@ -25,9 +25,13 @@ names each parameter that is not excited and each collinear pair.
 **Uncertainty of each estimate** (its standard deviation), from the estimator's own
 covariance where it has one, otherwise from the Fisher information of the record:
 
-* :class:`~hopfield_id.estimators.RecursiveLeastSquares`: with :math:`\lambda = 1` and a
-  large :math:`P_0`, :math:`P_N \approx (\sum_k A_k^\top A_k)^{-1}` is the *normalised*
-  covariance: the least-squares estimate has covariance :math:`\sigma^2 P`, with the
+Which case applies is declared by the estimator class (``covariance_meaning``).
+
+* :class:`~hopfield_id.estimators.RecursiveLeastSquares` (and
+  :class:`~hopfield_id.estimators.ProjectedRLS`, the same recursion clipped): with
+  :math:`\lambda = 1` and a large :math:`P_0`,
+  :math:`P_N \approx (\sum_k A_k^\top A_k)^{-1}` is the *normalised* covariance:
+  the least-squares estimate has covariance :math:`\sigma^2 P`, with the
   noise variance estimated from the residuals at the final estimate,
   :math:`\hat\sigma^2 = \sum_k \|y_k - A_k\hat\theta\|^2/(Nm - n)` (MATLAB's
   ``ParameterCovariance`` of ``recursiveLS`` is P for the same reason: it assumes unit
@@ -77,12 +81,7 @@ from ..errors import DataError, IdentifiabilityWarning
 from ..estimators import (
     AbstractEstimator,
     AbstractSignalEstimator,
-    BoundedGainLS,
-    ContinuousLS,
     EstimatorRun,
-    ExtendedKalmanFilter,
-    KalmanFilter,
-    RecursiveLeastSquares,
 )
 from ..model.nonlinear import model_functions
 from ..simulation.results import output_names as model_output_names
@@ -579,14 +578,16 @@ def estimator_diagnostics(
     r_rec, dof_rec = record_residuals if record_residuals is not None else (r, dof)
     fisher = _fisher_std(S, r_rec, d_model, dof_rec, th)
     noise_ratio: dict[str, float] = {}
-    if isinstance(estimator, RecursiveLeastSquares):
+    # The estimator declares what its covariance means (no list of classes here).
+    meaning = type(estimator).covariance_meaning
+    if meaning == "sigma2_P":
         std = np.sqrt(sigma2 * np.clip(np.diag(estimator.covariance(run.final_state)), 0, None))
         source = "sigma2_P"
-    elif isinstance(estimator, ContinuousLS | BoundedGainLS):
+    elif meaning == "sigma2_h_P":
         P = estimator.covariance(run.final_state)
         std = np.sqrt(sigma2 * sample_period * np.clip(np.diag(P), 0, None))
         source = "sigma2_h_P"
-    elif isinstance(estimator, KalmanFilter | ExtendedKalmanFilter):
+    elif meaning == "filter_covariance":
         std = np.sqrt(np.clip(np.diag(estimator.covariance(run.final_state)), 0, None))
         source = "filter_covariance"
         R2 = estimator.measurement_noise
