@@ -246,7 +246,7 @@ def test_robot_file_builds_the_model_it_describes(arm2_path: Path, tmp_path: Pat
     ("[robots]\nexample = 'panda'\n", 1, "unknown key 'robots' in the top level (did you "
                                          "mean 'robot'?)"),
     ("[robot]\nurdf = 'missing.urdf'\nmargin = 0.5\n", 2, "does not exist"),
-    ("[robot\nmargin = 0.5\n", 1, "not valid TOML"),
+    ("[robot\nmargin = 0.5\n", 1, "invalid TOML"),
     ("[robot]\nexample = 'panda'\nmargin = 0.5\nlocked = 3\n", 4,
      "robot.locked must be a table"),
 ])

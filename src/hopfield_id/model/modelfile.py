@@ -64,8 +64,6 @@ from __future__ import annotations
 
 import math
 import os
-import re
-import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -77,6 +75,14 @@ from ..errors import ExpressionError, ModelError, ModelFileError
 from .expressions import MAX_EXACT_DIGITS, name_problem, parse_expression, substitute
 from .graybox import GrayBoxModel, default_derivative_name
 from .parameters import Parameter
+from .tomlfile import (
+    MAX_FILE_BYTES,
+    MAX_NESTING,
+    TomlDocument,
+    parse_toml,
+    read_toml_text,
+    short_int,
+)
 
 __all__ = [
     "MAX_FILE_BYTES",
@@ -107,13 +113,6 @@ _PARAMETER_KEYS = ("nominal", "lower", "upper", "unit", "description")
 _REQUIRED_PARAMETER_KEYS = ("nominal", "lower", "upper")
 _ESTIMATION_KEYS = ("regressed",)
 
-#: Largest model file accepted, in bytes of UTF-8 (a model of 10 000 parameters takes
-#: about 600 kB).
-MAX_FILE_BYTES = 4 * 2**20
-#: Deepest nesting of arrays and inline tables accepted. Python's TOML parser recurses
-#: once per level and would fail with RecursionError at a depth that depends on the
-#: caller's stack; model files need two or three levels.
-MAX_NESTING = 32
 
 
 @dataclass(frozen=True)
@@ -157,19 +156,7 @@ def load_model_file(path: str | os.PathLike[str]) -> ModelFile:
     """
     path = Path(path)
     source = str(path)
-    with path.open("rb") as stream:
-        # Read one byte past the limit: st_size is 0 for pipes and devices.
-        data = stream.read(MAX_FILE_BYTES + 1)
-    if len(data) > MAX_FILE_BYTES:
-        size = max(path.stat().st_size, len(data))
-        raise _too_large(size, source)
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = data[: exc.start].count(b"\n") + 1
-        raise ModelFileError(
-            "model files must be UTF-8 encoded", source=source, line=line
-        ) from None
+    text = read_toml_text(path, what="model file")
     return model_file_from_toml_text(text, source=source, path=path)
 
 
@@ -215,274 +202,12 @@ def model_file_from_toml_text(
     """
     if not isinstance(text, str):
         raise ModelFileError(f"model text must be a string, got {type(text).__name__}")
-    if len(text) > MAX_FILE_BYTES // 4:
-        size = len(text.encode("utf-8", errors="surrogatepass"))
-        if size > MAX_FILE_BYTES:
-            raise _too_large(size, source)
-    text = text.removeprefix("\ufeff")
-    scanner = _Scanner(text)
-    if scanner.too_deep is not None:
-        line, column = scanner.too_deep
-        raise ModelFileError(
-            f"arrays or inline tables are nested more than {MAX_NESTING} levels deep; "
-            "model files need only a few levels",
-            source=source,
-            line=line,
-            column=column,
-        )
-    try:
-        document = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise _decode_error(exc, text, source) from None
-    except ValueError as exc:
-        # Integers beyond Python's digit limit for str -> int (4300 digits).
-        line, column = _long_number_position(text)
-        raise ModelFileError(
-            f"invalid TOML: {exc}", source=source, line=line, column=column
-        ) from None
-    except (RecursionError, MemoryError) as exc:
-        raise ModelFileError(
-            f"invalid TOML: the document is too complex to parse ({type(exc).__name__})",
-            source=source,
-        ) from None
-    return _Loader(text, source, scanner).build(document, path)
-
-
-def _too_large(size: int, source: str) -> ModelFileError:
-    return ModelFileError(
-        f"the model file is too large ({size / 2**20:.1f} MiB; at most "
-        f"{MAX_FILE_BYTES // 2**20} MiB are accepted)",
-        source=source,
-    )
-
-
-_LONG_NUMBER = re.compile(r"[0-9_]{4000,}")
-
-
-def _long_number_position(text: str) -> tuple[int | None, int | None]:
-    """(line, column) of the first run of 4000 or more digits, for tomllib's ValueError."""
-    match = _LONG_NUMBER.search(text)
-    if match is None:
-        return None, None
-    line = text.count("\n", 0, match.start()) + 1
-    column = match.start() - (text.rfind("\n", 0, match.start()) + 1) + 1
-    return line, column
-
-
-# -- TOML errors ----------------------------------------------------------------------------
-_TOML_POSITION = re.compile(r"\s*\(at line (\d+), column (\d+)\)\s*$")
-_TOML_END = re.compile(r"\s*\(at end of document\)\s*$")
-
-
-def _decode_error(exc: tomllib.TOMLDecodeError, text: str, source: str) -> ModelFileError:
-    message = str(exc)
-    line = getattr(exc, "lineno", None)
-    column = getattr(exc, "colno", None)
-    # Python < 3.14 only puts the position into the message.
-    match = _TOML_POSITION.search(message)
-    if match:
-        line, column = int(match[1]), int(match[2])
-        message = message[: match.start()]
-    elif _TOML_END.search(message):
-        message = message[: _TOML_END.search(message).start()] + " at end of file"
-        lines = text.split("\n")
-        line, column = len(lines), len(lines[-1]) + 1
-    else:
-        message = getattr(exc, "msg", message)
-    return ModelFileError(f"invalid TOML: {message}", source=source, line=line, column=column)
-
-
-# -- locating keys in the TOML text ---------------------------------------------------------
-@dataclass(frozen=True)
-class _Location:
-    line: int  # 1-based line of the key (or table header)
-    column: int  # 1-based column of the key
-    value_line: int  # 1-based line where the value starts
-    value_column: int  # 0-based character index of the value on value_line (-1: header)
-
-
-_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
-
-
-def _parse_key(line: str, pos: int) -> tuple[tuple[str, ...], int] | None:
-    """Dotted key at ``line[pos:]`` -> (parts, position after it), or None."""
-    parts: list[str] = []
-    n = len(line)
-    while True:
-        while pos < n and line[pos] in " \t":
-            pos += 1
-        if pos >= n:
-            return None
-        ch = line[pos]
-        if ch == '"':
-            end = pos + 1
-            while end < n and line[end] != '"':
-                end += 2 if line[end] == "\\" else 1
-            if end >= n:
-                return None
-            try:
-                # tomllib decodes the escapes exactly as it did for the document itself.
-                parts.append(tomllib.loads(f"k = {line[pos : end + 1]}")["k"])
-            except tomllib.TOMLDecodeError:
-                return None
-            pos = end + 1
-        elif ch == "'":
-            end = line.find("'", pos + 1)
-            if end < 0:
-                return None
-            parts.append(line[pos + 1 : end])
-            pos = end + 1
-        else:
-            match = _BARE_KEY.match(line, pos)
-            if not match:
-                return None
-            parts.append(match[0])
-            pos = match.end()
-        while pos < n and line[pos] in " \t":
-            pos += 1
-        if pos < n and line[pos] == ".":
-            pos += 1
-            continue
-        return tuple(parts), pos
-
-
-class _Scanner:
-    """Finds the line of every key of a TOML document, well enough for error messages.
-
-    tomllib does not report positions of parsed values, so the text is scanned again,
-    skipping strings, comments and multi-line values. Keys inside inline tables are not
-    recorded; lookups fall back to the enclosing key.
-    """
-
-    def __init__(self, text: str) -> None:
-        self.lines = text.split("\n")
-        self.locations: dict[tuple[str, ...], _Location] = {}
-        self._multiline: str | None = None  # open ''' or """ delimiter
-        self._depth = 0  # open [ and { of a value spanning lines
-        #: (line, column) where a value first nests deeper than MAX_NESTING, or None.
-        self.too_deep: tuple[int, int] | None = None
-        self._lineno = 0
-        table: tuple[str, ...] = ()
-        for index, line in enumerate(self.lines):
-            lineno = self._lineno = index + 1
-            if self._multiline is not None or self._depth > 0:
-                self._scan_value(line, 0)
-                continue
-            stripped = line.lstrip(" \t")
-            start = len(line) - len(stripped)
-            if not stripped or stripped.startswith("#"):
-                continue
-            if stripped.startswith("["):
-                double = stripped.startswith("[[")
-                parsed = _parse_key(line, start + (2 if double else 1))
-                if parsed is not None:
-                    table = parsed[0]
-                    self._record(table, _Location(lineno, start + 1, lineno, -1))
-                continue
-            parsed = _parse_key(line, start)
-            if parsed is None:
-                continue
-            parts, pos = parsed
-            if pos >= len(line) or line[pos] != "=":
-                continue
-            pos += 1
-            while pos < len(line) and line[pos] in " \t":
-                pos += 1
-            self._record((*table, *parts), _Location(lineno, start + 1, lineno, pos))
-            self._scan_value(line, pos)
-
-    def _record(self, path: tuple[str, ...], location: _Location) -> None:
-        self.locations.setdefault(path, location)
-        # A dotted key or header (``[solver.options]``, ``solver.rtol = 1``) also defines
-        # its parents; they are located where they first appear, so that an unknown
-        # parent is reported at a line.
-        parent = _Location(location.line, location.column, location.line, -1)
-        for k in range(1, len(path)):
-            self.locations.setdefault(path[:k], parent)
-    def _scan_value(self, line: str, pos: int) -> None:
-        n = len(line)
-        if self._multiline is not None:
-            end = self._find_closing(line, pos, self._multiline)
-            if end < 0:
-                return
-            pos, self._multiline = end, None
-        while pos < n:
-            ch = line[pos]
-            if ch == "#":
-                return
-            if line.startswith(('"""', "'''"), pos):
-                delimiter = line[pos : pos + 3]
-                end = self._find_closing(line, pos + 3, delimiter)
-                if end < 0:
-                    self._multiline = delimiter
-                    return
-                pos = end
-            elif ch in "\"'":
-                end = self._find_closing(line, pos + 1, ch)
-                pos = n if end < 0 else end
-            else:
-                if ch in "[{":
-                    self._depth += 1
-                    if self._depth > MAX_NESTING and self.too_deep is None:
-                        self.too_deep = (self._lineno, pos + 1)
-                elif ch in "]}":
-                    self._depth = max(self._depth - 1, 0)
-                pos += 1
-
-    @staticmethod
-    def _find_closing(line: str, pos: int, delimiter: str) -> int:
-        """Index just after ``delimiter`` closing a string, -1 if not on this line."""
-        escapes = delimiter.startswith('"')
-        while pos < len(line):
-            if escapes and line[pos] == "\\":
-                pos += 2
-                continue
-            if line.startswith(delimiter, pos):
-                end = pos + len(delimiter)
-                # TOML lets up to two quotes precede a closing triple delimiter.
-                while len(delimiter) == 3 and line.startswith(delimiter[0], end):
-                    end += 1
-                return end
-            pos += 1
-        return -1
-
-    def find(self, *path: str) -> _Location | None:
-        """Location of ``path`` or of its nearest located ancestor."""
-        while path:
-            location = self.locations.get(tuple(path))
-            if location is not None:
-                return location
-            path = path[:-1]
-        return None
-
-    def string_start(self, *path: str) -> tuple[int, int] | None:
-        """(line, column offset) where the content of the string value at ``path`` starts."""
-        location = self.locations.get(tuple(path))
-        if location is None or location.value_column < 0:
-            return None
-        line = self.lines[location.value_line - 1]
-        col = location.value_column
-        if line.startswith(('"""', "'''"), col):
-            if not line[col + 3 :].strip():
-                # TOML drops a newline right after the opening delimiter.
-                return location.value_line + 1, 0
-            return location.value_line, col + 3
-        if line.startswith(('"', "'"), col):
-            return location.value_line, col + 1
-        return location.value_line, col
+    # Every number is checked by the loader, at its key and with its own limits.
+    document = parse_toml(text, source=source, what="model file", check_integers=False)
+    return _Loader(document).build(document.data, path)
 
 
 # -- building the model -------------------------------------------------------------------
-def _short_int(value: int) -> str:
-    """An integer for a message: in full up to 30 digits, else its head and digit count."""
-    text = str(value) if value.bit_length() < 4000 else None
-    if text is None:
-        return f"(an integer of {value.bit_length()} bits)"
-    if len(text) <= 30:
-        return text
-    return f"{text[:12]}... ({len(text.lstrip('-'))} digits)"
-
-
 def _describe(value: Any) -> str:
     kinds = {bool: "boolean", int: "integer", float: "float", str: "string"}
     kinds.update({list: "array", dict: "table"})
@@ -490,9 +215,9 @@ def _describe(value: Any) -> str:
 
 
 class _Loader:
-    def __init__(self, text: str, source: str, scanner: _Scanner | None = None) -> None:
-        self.source = source
-        self.scanner = scanner if scanner is not None else _Scanner(text)
+    def __init__(self, document: TomlDocument) -> None:
+        self.source = document.source
+        self.scanner = document.keys
 
     def error(self, reason: str, *path: str, value: bool = False) -> ModelFileError:
         location = self.scanner.find(*path) if path else None
@@ -547,7 +272,7 @@ class _Loader:
         except OverflowError:
             dotted = ".".join(path)
             raise self.error(
-                f"{dotted!r} = {_short_int(value)} is too large for a floating-point "
+                f"{dotted!r} = {short_int(value)} is too large for a floating-point "
                 "number (at most about 1.8e308); write it in the units where it is of "
                 "moderate size",
                 *path,
@@ -778,7 +503,7 @@ class _Loader:
         # The bound of integer literals inside expressions applies here too.
         if len(str(abs(value))) > MAX_EXACT_DIGITS:
             raise self.error(
-                f"'equations.{state}' = {_short_int(value)} has more than "
+                f"'equations.{state}' = {short_int(value)} has more than "
                 f"{MAX_EXACT_DIGITS} digits",
                 *where,
                 value=True,

@@ -64,7 +64,6 @@ import difflib
 import functools
 import math
 import re
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -84,6 +83,7 @@ from ..data.recordings import (
 )
 from ..errors import DataError, HopfieldIDError, ModelFileError, SettingError
 from ..model.graybox import GrayBoxModel, RegressionSamples
+from ..model.tomlfile import MAX_FILE_BYTES, load_toml, parse_toml, read_toml_text
 
 if TYPE_CHECKING:  # the robots layer needs Pinocchio, an optional extra: imported on use
     from ..robots import RobotModel, RobotRecord
@@ -100,7 +100,9 @@ _ROBOT_KEYS = ("example", "variant", "urdf", "joints", "locked", "margin", "fric
 _TOP_KEYS = ("robot", "channels")
 _PAYLOAD_KEYS = ("mass", "radius")
 _FRICTION_BOUND_KEYS = ("viscous", "coulomb", "offset")
-_TOML_POSITION = re.compile(r"\(at line (\d+), column (\d+)\)")
+#: A line that opens the ``[robot]`` table or sets a ``robot`` key (for files that the
+#: TOML reader refuses, see :func:`is_robot_reference`).
+_ROBOT_LINE = re.compile(r"^[ \t]*(\[[ \t]*robot[ \t]*[\].]|robot[ \t]*[.=])", re.MULTILINE)
 
 
 @dataclass(frozen=True)
@@ -542,17 +544,8 @@ def robot_spec_from_toml_text(text: str, *, source: str = "<robot file>",
         Invalid TOML, no ``[robot]`` table, an unknown key (with a suggestion), a missing or
         ill-typed value; each with the file and line.
     """
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        # Python < 3.14 puts the position into the message only.
-        found = _TOML_POSITION.search(str(exc))
-        reason = str(exc)[: found.start()].rstrip() if found else str(exc)
-        raise ModelFileError(f"not valid TOML: {reason}", source=source,
-                             line=int(found[1]) if found else None,
-                             column=int(found[2]) if found else None) from None
-    except ValueError as exc:  # e.g. an integer beyond Python's digit limit
-        raise ModelFileError(f"not valid TOML: {exc}", source=source) from None
+    # Bounded (size, nesting, 64-bit integers) like every TOML file the package reads.
+    doc = parse_toml(text, source=source, what="robot file").data
     lines = _Lines(text)
     _refuse_unknown(doc, _TOP_KEYS, "", lines, source)
     robot = doc.get("robot")
@@ -673,7 +666,7 @@ def load_robot_file(path: str | Path) -> RobotFile:
     path = Path(path)
     source = str(path)
     try:
-        text = path.read_text()
+        text = read_toml_text(path, what="robot file")
     except OSError as exc:
         raise ModelFileError(f"cannot read the robot file ({exc.strerror})",
                              source=source) from None
@@ -697,8 +690,9 @@ def load_robot_file(path: str | Path) -> RobotFile:
 
 def is_robot_reference(reference: str | Path) -> bool:
     """Whether ``reference`` names a robot: ``robot:<name>``, or a ``.toml`` file with a
-    ``[robot]`` table (a file that is not valid TOML is left to the model-file reader, whose
-    errors are located)."""
+    ``[robot]`` table. A file the bounded TOML reader refuses (too large, too deep, not
+    valid TOML) is a robot file when a line of it starts a ``robot`` table or key, so
+    that the robot-file reader reports the problem; else the model-file reader does."""
     text = str(reference)
     if text.startswith(ROBOT_PREFIX):
         return True
@@ -706,9 +700,17 @@ def is_robot_reference(reference: str | Path) -> bool:
     if path.suffix != ".toml" or not path.is_file():
         return False
     try:
-        return "robot" in tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError):
+        # Integers are left to the reader of the file's kind, which locates them.
+        return "robot" in load_toml(path, what="robot file", check_integers=False).data
+    except OSError:
         return False
+    except ModelFileError:
+        try:
+            with path.open("rb") as stream:
+                head = stream.read(MAX_FILE_BYTES).decode("utf-8", errors="replace")
+        except OSError:
+            return False
+        return _ROBOT_LINE.search(head) is not None
 
 
 def resolve_robot(reference: str | Path) -> RobotFile:

@@ -49,6 +49,7 @@ from ..errors import SettingError
 from ..estimators.registry import Problem
 from ..model.builtin import get_model
 from ..model.graybox import GrayBoxModel
+from ..model.tomlfile import TomlDocument
 from ..signals import (
     PRBS,
     Chirp,
@@ -533,19 +534,10 @@ SCENARIO_FILE_KEYS = ("model", "inputs", "theta", "x0", "t_end", "sample_period"
                       "max_step")
 
 
-def _line_of(text: str, key: str) -> int | None:
-    """1-based line where ``key`` is assigned or opens a table (for located errors)."""
-    import re
-
-    pattern = re.compile(rf"^\s*(\[+\s*)?([\w.]*\.)?{re.escape(key)}\s*(=|\])")
-    for i, line in enumerate(text.splitlines(), start=1):
-        if pattern.match(line):
-            return i
-    return None
-
-
-def _refuse_unknown(text: str, path: Path, table: Mapping[str, Any], allowed: tuple[str, ...],
-                    where: str) -> None:
+def _refuse_unknown(document: TomlDocument, table: Mapping[str, Any],
+                    allowed: tuple[str, ...], path: tuple[str, ...], where: str) -> None:
+    """Refuse a key of ``table`` (at ``path`` in ``document``) not in ``allowed``, at its
+    line, with the nearest allowed key."""
     import difflib
 
     from ..errors import ModelFileError
@@ -554,40 +546,48 @@ def _refuse_unknown(text: str, path: Path, table: Mapping[str, Any], allowed: tu
         if key not in allowed:
             near = difflib.get_close_matches(key, allowed, n=1)
             hint = f"; did you mean {near[0]!r}?" if near else f"; known keys: {', '.join(allowed)}"
-            raise ModelFileError(f"unknown key {key!r} in {where}{hint}", source=str(path),
-                                 line=_line_of(text, key))
+            raise ModelFileError(f"unknown key {key!r} in {where}{hint}",
+                                 source=document.source, line=document.line(*path, key))
 
 
 def load_scenario_file(path: str | Path) -> Scenario:
     """A scenario from a TOML file whose ``[scenario]`` table names a model file
     (``model = "model.toml"``, relative to this file) with ``inputs``, ``theta``, ``x0``,
     ``t_end`` and ``sample_period`` (the format of a sweep's model-file scenario,
-    ``docs/sweeps.md``)."""
-    import tomllib
+    ``docs/sweeps.md``).
 
-    from ..errors import ModelFileError
+    Raises
+    ------
+    ModelFileError
+        The file (or the model file it names) is too large, nests too deep, is not valid
+        TOML, holds an integer beyond 64 bits or an unknown key; located.
+    SettingError
+        A file cannot be read, a key is missing or a value is wrong.
+    """
+    from ..model.tomlfile import load_toml, read_toml_text
 
     path = Path(path)
     try:
-        raw = path.read_text()
-        doc = tomllib.loads(raw)
+        document = load_toml(path, what="scenario file")
     except OSError as exc:
         raise SettingError(f"cannot read scenario file {path}: {exc}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelFileError(f"invalid TOML: {exc}", source=str(path)) from exc
-    _refuse_unknown(raw, path, doc, ("scenario",), "the scenario file")
+    doc = document.data
+    _refuse_unknown(document, doc, ("scenario",), (), "the scenario file")
     spec = doc.get("scenario")
     if not isinstance(spec, dict) or "model" not in spec:
         raise SettingError(f"{path}: needs a [scenario] table with model = \"MODEL.toml\"")
-    _refuse_unknown(raw, path, spec, SCENARIO_FILE_KEYS, "[scenario]")
+    _refuse_unknown(document, spec, SCENARIO_FILE_KEYS, ("scenario",), "[scenario]")
     missing = [k for k in ("inputs", "theta", "x0", "t_end", "sample_period") if k not in spec]
     if missing:
         raise SettingError(f"{path}: [scenario] needs {', '.join(missing)}")
+    if not isinstance(spec["model"], str):
+        raise SettingError(f"{path}: scenario.model must be the path of a model file "
+                           f"(a string); got {spec['model']!r}")
     model_path = Path(spec["model"])
     if not model_path.is_absolute():
         model_path = path.parent / model_path
     try:
-        text = model_path.read_text()
+        text = read_toml_text(model_path, what="model file")
     except OSError as exc:
         raise SettingError(f"{path}: cannot read scenario.model {model_path}: {exc}") from exc
     return scenario_from_model_text(

@@ -54,9 +54,11 @@ PRESETS = {"beta-study": "beta_study.toml"}
 
 def load_preset(name: str, *, quick: bool = False) -> Design:
     """A packaged design by name (``hopfield-id sweep --preset NAME``)."""
-    import tomllib
+    from ...model.tomlfile import parse_toml
 
     if name not in PRESETS:
         raise SettingError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
     text = resources.files(__name__).joinpath("presets", PRESETS[name]).read_text()
-    return design_from_dict(tomllib.loads(text), source=f"preset:{name}", quick=quick)
+    document = parse_toml(text, source=f"preset:{name}", what="sweep file")
+    return design_from_dict(document.data, source=f"preset:{name}", quick=quick,
+                            document=document)

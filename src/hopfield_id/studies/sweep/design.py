@@ -43,7 +43,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,7 +50,8 @@ from typing import Any
 
 import numpy as np
 
-from ...errors import SettingError
+from ...errors import ModelFileError, SettingError
+from ...model.tomlfile import TomlDocument, load_toml, read_toml_text
 
 __all__ = [
     "DISTRIBUTIONS",
@@ -271,27 +271,45 @@ def expand(design: Design) -> list[Run]:
 
 def load_design(path: str | Path, *, quick: bool = False) -> Design:
     """Parse a ``SWEEP.toml`` file (a model file it names is read relative to it);
-    ``quick`` as in :func:`design_from_dict`."""
+    ``quick`` as in :func:`design_from_dict`.
+
+    Raises
+    ------
+    SettingError
+        The file cannot be read, is too large, nests too deep, is not valid TOML, holds
+        an integer beyond 64 bits (the message names the file and line) or does not
+        describe a valid design.
+    """
     path = Path(path)
     try:
-        text = path.read_text()
+        document = load_toml(path, what="sweep file")
     except OSError as exc:
         raise SettingError(f"cannot read the sweep file {path}: {exc}") from exc
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SettingError(f"{path}: invalid TOML: {exc}") from exc
-    return design_from_dict(doc, base_dir=path.parent, source=str(path), quick=quick)
+    except ModelFileError as exc:
+        # A sweep file's problems are SettingErrors; the located message is kept.
+        raise SettingError(str(exc)) from None
+    return design_from_dict(document.data, base_dir=path.parent, source=str(path),
+                            quick=quick, document=document)
 
 
-def _err(source: str, where: str, reason: str) -> SettingError:
-    return SettingError(f"{source}: {where}: {reason}")
+def _err(source: str, where: str, reason: str, line: int | None = None) -> SettingError:
+    at = f"{source}:{line}" if line is not None else source
+    return SettingError(f"{at}: {where}: {reason}")
 
 
-def _check_keys(d: Mapping[str, Any], allowed: set[str], source: str, where: str) -> None:
-    unknown = sorted(set(d) - allowed)
+def _check_keys(d: Mapping[str, Any], allowed: set[str], source: str, where: str,
+                path: tuple[str, ...] = (), document: TomlDocument | None = None) -> None:
+    """Refuse keys of ``d`` (the table at ``path``) not in ``allowed``, at the line of the
+    first when ``document`` is given, with the nearest allowed key."""
+    import difflib
+
+    unknown = sorted(set(d) - allowed, key=list(d).index)
     if unknown:
-        raise _err(source, where, f"unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+        near = difflib.get_close_matches(unknown[0], sorted(allowed), n=1)
+        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        line = document.line(*path, unknown[0]) if document is not None else None
+        raise _err(source, where, f"unknown key(s) {unknown}{hint}; allowed: "
+                                  f"{sorted(allowed)}", line)
 
 
 def _number_list(value: Any, source: str, where: str) -> list[Any]:
@@ -304,26 +322,29 @@ def _number_list(value: Any, source: str, where: str) -> list[Any]:
 
 
 def design_from_dict(doc: Mapping[str, Any], *, base_dir: str | Path = ".",
-                     source: str = "<dict>", quick: bool = False) -> Design:
+                     source: str = "<dict>", quick: bool = False,
+                     document: TomlDocument | None = None) -> Design:
     """Build a :class:`Design` from the parsed TOML document.
 
     ``quick=True`` forces the scenario's shortened version (``scenario.quick``) and
-    uses ``design.quick_seeds`` instead of ``design.seeds`` when given.
+    uses ``design.quick_seeds`` instead of ``design.seeds`` when given. ``document``
+    (from :func:`~hopfield_id.model.tomlfile.load_toml`) locates unknown keys at their
+    line.
     """
-    _check_keys(doc, _TOP_KEYS, source, "top level")
+    _check_keys(doc, _TOP_KEYS, source, "top level", (), document)
     for key in ("scenario", "estimators"):
         if key not in doc:
             raise _err(source, "top level", f"missing [{key}]")
-    scenario, axes = _scenario_spec(doc["scenario"], Path(base_dir), source, quick)
+    scenario, axes = _scenario_spec(doc["scenario"], Path(base_dir), source, quick, document)
     from .features import parse_features
 
     features = parse_features(doc.get("features", {}), source)
     ests = doc["estimators"]
     if not isinstance(ests, dict) or not ests:
         raise _err(source, "[estimators]", "give at least one [estimators.NAME] table")
-    estimators = tuple(_estimator(k, v, source) for k, v in ests.items())
+    estimators = tuple(_estimator(k, v, source, document) for k, v in ests.items())
     d = doc.get("design", {})
-    _check_keys(d, _DESIGN_KEYS, source, "[design]")
+    _check_keys(d, _DESIGN_KEYS, source, "[design]", ("design",), document)
     seeds = d.get("quick_seeds", d.get("seeds", [0])) if quick else d.get("seeds", [0])
     if isinstance(seeds, int) and not isinstance(seeds, bool):
         if seeds < 1:
@@ -378,7 +399,8 @@ def design_from_dict(doc: Mapping[str, Any], *, base_dir: str | Path = ".",
     )
 
 
-def _estimator(key: str, table: Any, source: str) -> EstimatorDesign:
+def _estimator(key: str, table: Any, source: str,
+               document: TomlDocument | None = None) -> EstimatorDesign:
     from ...estimators.registry import ESTIMATORS
 
     where = f"[estimators.{key}]"
@@ -438,8 +460,12 @@ def _estimator(key: str, table: Any, source: str) -> EstimatorDesign:
     known |= {k for k, methods in DERIVED.items() if method in methods}
     unknown = sorted({*fixed, *grid, *random} - known - set(DERIVED))
     if unknown:
+        first = unknown[0]
+        sub = next((t for t, d in (("grid", grid), ("random", random)) if first in d), None)
+        line = (document.line("estimators", key, *((sub,) if sub else ()), first)
+                if document is not None else None)
         raise _err(source, where, f"{method} has no setting {unknown}; its settings are "
-                                  f"{sorted(known)}")
+                                  f"{sorted(known)}", line)
     for k in {*fixed, *grid, *random} & set(DERIVED):
         if method not in DERIVED[k]:
             raise _err(source, where, f"{k!r} applies to {DERIVED[k]} only")
@@ -448,15 +474,16 @@ def _estimator(key: str, table: Any, source: str) -> EstimatorDesign:
     return EstimatorDesign(key, method, fixed, grid, random, int(samples) if random else 0)
 
 
-def _scenario_spec(table: Any, base_dir: Path, source: str,
-                   quick: bool) -> tuple[dict[str, Any], dict[str, list[Any]]]:
+def _scenario_spec(table: Any, base_dir: Path, source: str, quick: bool,
+                   document: TomlDocument | None = None
+                   ) -> tuple[dict[str, Any], dict[str, list[Any]]]:
     """The scenario specification (without axes) and the scenario axes."""
     from ..scenarios import SCENARIOS, scenario_from_spec
     from .setups import check_record_size
 
     if not isinstance(table, dict):
         raise _err(source, "[scenario]", "must be a table")
-    _check_keys(table, _SCENARIO_KEYS, source, "[scenario]")
+    _check_keys(table, _SCENARIO_KEYS, source, "[scenario]", ("scenario",), document)
     spec = dict(table)
     axes = spec.pop("axes", {})
     if quick:
@@ -482,13 +509,18 @@ def _scenario_spec(table: Any, base_dir: Path, source: str,
                                              "only")
         check_record_size(scenario_from_spec(spec), source)
         return spec, {}
+    if not isinstance(spec["model"], str):
+        raise _err(source, "scenario.model", f"must be the path of a model file (a string); "
+                                             f"got {spec['model']!r}")
     path = Path(spec["model"])
     if not path.is_absolute():
         path = base_dir / path
     try:
-        spec["model_text"] = path.read_text()
+        spec["model_text"] = read_toml_text(path, what="model file")
     except OSError as exc:
         raise _err(source, "scenario.model", f"cannot read {path}: {exc}") from exc
+    except ModelFileError as exc:
+        raise _err(source, "scenario.model", str(exc)) from None
     spec["model"] = str(spec["model"])
     for key in ("inputs", "theta", "t_end", "sample_period", "x0"):
         if key not in spec:
