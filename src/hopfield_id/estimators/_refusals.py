@@ -9,11 +9,12 @@ from __future__ import annotations
 
 from ..errors import DataError
 
-__all__ = ["NONFINITE", "WRONG_OUTPUTS", "nonfinite_update_error", "refusal_error",
-           "wrong_outputs_error"]
+__all__ = ["NONFINITE", "OK", "WRONG_OUTPUTS", "diverged_run_error", "nonfinite_update_error",
+           "overflow_run_error", "refusal_error", "wrong_outputs_error"]
 
 # The status codes of _kernels.py (repeated here so that this module stays free of Numba;
 # tests/test_stream.py checks that they agree).
+OK = 0
 NONFINITE = 1
 WRONG_OUTPUTS = 2
 
@@ -25,6 +26,27 @@ def nonfinite_update_error(whose: str = "the state") -> DataError:
         "update could not use the sample: it is not finite (NaN or inf in A or y), or the "
         "step overflows on it (|A|^2 or the gain beyond 1e308: rescale the signals) so "
         f"the new state would not be finite; {whose} was left unchanged"
+    )
+
+
+def overflow_run_error(label: str, sample: int, largest: float) -> DataError:
+    """A run stopped at a finite sample whose magnitude overflows the step's arithmetic
+    (the same step on the sample divided by its largest entry is finite)."""
+    return DataError(
+        f"{label}: the step overflowed at sample {sample}: its largest entry, "
+        f"{largest:.3g}, makes |A|^2 or the gain exceed the float range (1.8e308), so the "
+        "state would become non-finite; rescale the signals (e.g. units in which they are "
+        "of moderate size); the run stopped there"
+    )
+
+
+def diverged_run_error(label: str, sample: int) -> DataError:
+    """A run stopped at a finite sample of moderate size: the estimator's own state grew
+    until the step overflowed."""
+    return DataError(
+        f"{label}: the state became non-finite at sample {sample}: the estimate diverged "
+        "(the sample itself is finite and of a size the step handles); lower the gain or "
+        "step size, or check that the regression matches the data; the run stopped there"
     )
 
 

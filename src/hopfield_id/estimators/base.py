@@ -48,8 +48,11 @@ import pandas as pd
 from ..errors import DataError, SettingError
 from . import _engine
 from ._refusals import (
+    OK,
     WRONG_OUTPUTS,
+    diverged_run_error,
     nonfinite_update_error,
+    overflow_run_error,
     refusal_error,
     wrong_outputs_error,
 )
@@ -530,6 +533,7 @@ class AbstractEstimator(_EstimatorCore):
         A, y = check_samples(A, y, self.n)
         dts = sample_periods(dt, A.shape[0])
         z = (self.init() if state is None else self._checked_state(state)).copy()
+        start = z.copy()  # to tell an overflowing sample from a diverging state
         N, m, n = A.shape
         thetas = np.empty((N, n))
         errors = np.empty((N, m))
@@ -546,8 +550,26 @@ class AbstractEstimator(_EstimatorCore):
                 raise wrong_outputs_error(
                     f"{type(self).__name__} {self.label!r}", m,
                     self.hyperparameters().get("outputs"), f"the run stopped at sample {failed}")
-            raise DataError(f"{self.label}: the state became non-finite at sample {failed}")
+            raise self._overflow_or_divergence(start, A[failed], y[failed],
+                                               float(dts[failed]), failed)
         return EstimatorRun(str(self.label), thetas, errors, z)
+
+    def _overflow_or_divergence(self, start: np.ndarray, a: np.ndarray, y: np.ndarray,
+                                dt: float, failed: int) -> DataError:
+        """Why the step refused the finite sample ``(a, y)``, judged from the run's start
+        state ``start`` (the state at the failure may already hold part of the sample, as
+        a sliding window's buffer does): if the step refuses the sample there too but
+        takes it divided by its largest entry (the same regression y = A theta at a
+        moderate scale), the sample's magnitude overflows the arithmetic and the fix is to
+        rescale the signals; else the estimator's own state diverged."""
+        largest = float(max(np.max(np.abs(a)), np.max(np.abs(y))))
+        if largest > 1.0:
+            kind, hp = self.kind, self._hp  # type: ignore[attr-defined]
+            as_given = _engine.step(kind, hp, start.copy(), a, y, dt)
+            scaled = _engine.step(kind, hp, start.copy(), a / largest, y / largest, dt)
+            if as_given != OK and scaled == OK:
+                return overflow_run_error(str(self.label), failed, largest)
+        return diverged_run_error(str(self.label), failed)
 
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)

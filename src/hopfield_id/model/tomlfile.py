@@ -169,9 +169,11 @@ def parse_toml(text: str, *, source: str = "<string>", what: str = "TOML file",
     except ValueError as exc:
         # Integers beyond Python's digit limit for str -> int (4300 digits).
         line, column = _long_number_position(text)
-        raise ModelFileError(
-            f"invalid TOML: {exc}", source=source, line=line, column=column
-        ) from None
+        # Python's text suggests sys.set_int_max_str_digits, which is no fix for a file.
+        reason = ("invalid TOML: an integer of more than 4000 digits; TOML integers are "
+                  "64-bit (at most 19 digits): write a float, or use units in which the "
+                  "value is of moderate size" if line is not None else f"invalid TOML: {exc}")
+        raise ModelFileError(reason, source=source, line=line, column=column) from None
     except (RecursionError, MemoryError) as exc:
         raise ModelFileError(
             f"invalid TOML: the document is too complex to parse ({type(exc).__name__})",
