@@ -8,6 +8,7 @@ bounded to :data:`~._guard.TIME_LIMIT` seconds and :data:`~._guard.MEMORY_LIMIT`
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from typing import Any
 
@@ -200,3 +201,40 @@ def test_gradient_huge_residual_is_integrated_exactly() -> None:
     for y0 in (1e25, -1e300):
         run = estimator.run(np.ones((1, 1, 1)), np.full((1, 1), y0), DT)
         np.testing.assert_allclose(run.final_state, [y0 * -np.expm1(-6.0 * DT)], rtol=1e-12)
+
+
+def _run_message(make: Callable[[], AbstractEstimator], A: np.ndarray, y: np.ndarray,
+                 state: np.ndarray | None = None) -> str:
+    try:
+        make().run(A, y, DT, state=state)
+    except DataError as exc:
+        return str(exc)
+    return "no error"
+
+
+@pytest.mark.parametrize("name", [n for n in ESTIMATORS if n not in SCALE_FREE])
+def test_run_names_the_overflow_and_its_fix(name: str) -> None:
+    # A finite record whose sample 7 is 1e200 times the others: the step overflows on the
+    # sample's magnitude, so the message says so and says to rescale (not "non-finite").
+    A, y = _scaled(1.0)
+    A[7:], y[7:] = A[7:] * 1e200, y[7:] * 1e200
+    outcome = run_guarded(_run_message, ESTIMATORS[name], A, y)
+    assert outcome.kind == "returned", outcome.describe()
+    message = outcome.value
+    assert message.startswith(f"{name}: the step overflowed at sample 7: its largest entry, "
+                              f"{np.max(np.abs(np.concatenate([A[7].ravel(), y[7]]))):.3g}"), \
+        message
+    assert "rescale the signals" in message and "float range" in message
+    assert outcome.seconds <= TIME_LIMIT and outcome.peak_bytes <= MEMORY_LIMIT
+
+
+def test_run_tells_a_diverged_state_from_an_overflowing_sample() -> None:
+    # Moderate data from a start state at the float maximum: the state, not the sample,
+    # makes the step overflow, so rescaling the signals would not help.
+    estimator = ESTIMATORS["gradient"]
+    A, y = _scaled(1.0)
+    start = np.full(N, 1.7e308)
+    message = _run_message(estimator, A, y, start)
+    assert re.match(r"gradient: the state became non-finite at sample \d+: the estimate "
+                    r"diverged .*; lower the gain", message), message
+    assert "rescale" not in message

@@ -275,3 +275,27 @@ def test_worker_timeout_is_checked() -> None:
                                "estimators": {"gradient": {"grid": {"gain": [1.0]}}}})
     with pytest.raises(SettingError, match="worker_timeout must be a number of seconds > 0"):
         run_sweep(design, "unused", worker_timeout=0)
+
+
+# ------------------------------------------------------------------ located keys
+
+
+@pytest.mark.parametrize("old,new,line,expected", [
+    ("seeds = 2", "sedds = 2", 9,
+     r"\[design\]: unknown key\(s\) \['sedds'\] \(did you mean 'seeds'\?\); allowed: "),
+    ("quick = true", "quik = true", 4,
+     r"\[scenario\]: unknown key\(s\) \['quik'\] \(did you mean 'quick'\?\)"),
+    ('name = "small"', 'nmae = "small"', 1,
+     r"top level: unknown key\(s\) \['nmae'\] \(did you mean 'name'\?\)"),
+    ("grid.beta", "grid.betta", 7, r"\[estimators.hopfield\]: hopfield has no setting "
+                                   r"\['betta'\]"),
+])
+def test_an_unknown_key_of_a_sweep_file_is_refused_at_its_line(
+        old: str, new: str, line: int, expected: str, tmp_path: Path) -> None:
+    path = _write(tmp_path, old, new)
+    assert SMALL.splitlines()[line - 1].startswith(old.split(" ")[0])
+    with pytest.raises(SettingError) as info:
+        load_design(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}:{line}: "), message
+    assert re.search(expected, message), message

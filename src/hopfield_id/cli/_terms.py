@@ -1,6 +1,6 @@
 """Library hints said in the command line's terms.
 
-The data layer's messages name the Python arguments that fix a problem
+The library's messages name the Python arguments that fix a problem
 (``pass resample='linear'``); on the command line the same fix is a flag
 (``--resample linear``). Only the spellings below are rewritten, each for the exact form
 the library writes, so a message that merely contains similar words stays as it is.
@@ -22,11 +22,13 @@ _REWRITES: tuple[tuple[re.Pattern[str], str], ...] = (
     (re.compile(r"\(use '(\w+)'\)"), r"(use --nan-policy \1)"),
     (re.compile(r"sampling_rtol=([^\s;,)]+)"), r"--sampling-rtol \1"),
     (re.compile(r"pass time_unit='(\w+)'"), r"give --time-unit \1"),
+    # The sweep's library message names both spellings; the command needs only its own.
+    (re.compile(r"pass resume=True \(--resume\)"), "pass --resume"),
 )
 
 
 def in_cli_terms(message: str) -> str:
-    """``message`` with the data layer's Python hints replaced by the command's flags."""
+    """``message`` with the library's Python hints replaced by the command's flags."""
     for pattern, replacement in _REWRITES:
         message = pattern.sub(replacement, message)
     return message

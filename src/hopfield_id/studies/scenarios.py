@@ -570,7 +570,7 @@ def load_scenario_file(path: str | Path) -> Scenario:
     try:
         document = load_toml(path, what="scenario file")
     except OSError as exc:
-        raise SettingError(f"cannot read scenario file {path}: {exc}") from exc
+        raise SettingError(f"cannot read scenario file {path}: {exc.strerror or exc}") from exc
     doc = document.data
     _refuse_unknown(document, doc, ("scenario",), (), "the scenario file")
     spec = doc.get("scenario")

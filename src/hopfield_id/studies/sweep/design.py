@@ -284,7 +284,7 @@ def load_design(path: str | Path, *, quick: bool = False) -> Design:
     try:
         document = load_toml(path, what="sweep file")
     except OSError as exc:
-        raise SettingError(f"cannot read the sweep file {path}: {exc}") from exc
+        raise SettingError(f"cannot read the sweep file {path}: {exc.strerror or exc}") from exc
     except ModelFileError as exc:
         # A sweep file's problems are SettingErrors; the located message is kept.
         raise SettingError(str(exc)) from None
