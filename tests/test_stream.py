@@ -59,8 +59,8 @@ def test_two_outputs_and_converted_inputs_equal_run(row: Row):
 def test_status_codes_agree_with_the_kernels():
     from hopfield_id.estimators import _kernels, _refusals
 
-    assert (_refusals.NONFINITE, _refusals.WRONG_OUTPUTS) == (_kernels.NONFINITE,
-                                                             _kernels.WRONG_OUTPUTS)
+    assert (_refusals.OK, _refusals.NONFINITE, _refusals.WRONG_OUTPUTS) == (
+        _kernels.OK, _kernels.NONFINITE, _kernels.WRONG_OUTPUTS)
 
 
 def _hopfield() -> Hopfield:
