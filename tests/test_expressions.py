@@ -307,13 +307,23 @@ def _sentinel(*args: object, **kwargs: object) -> object:
     return 0
 
 
+# Frames that compile strings for their own definitions, not for the parsed text: a module
+# imported lazily inside the watched call builds its namedtuples and dataclasses with exec.
+_BENIGN_EXEC_FRAMES = ("<frozen importlib", "dataclasses.py", "collections/__init__.py")
+
+
 def _audit(event: str, args: tuple[object, ...]) -> None:
     # Executing code compiled from a string (eval/exec) shows up as an "exec" event whose
     # code object has a pseudo file name like "<string>"; module imports have real files.
+    # An exec whose stack runs through one of the benign frames above is not counted.
     if _WATCHING and event == "exec" and args:
         filename = getattr(args[0], "co_filename", "")
         if filename.startswith("<"):
-            _EXEC_EVENTS.append(filename)
+            import traceback
+
+            files = [f.filename for f in traceback.extract_stack()]
+            if not any(b in f for f in files for b in _BENIGN_EXEC_FRAMES):
+                _EXEC_EVENTS.append(filename)
 
 
 _AUDIT_INSTALLED = False
@@ -335,6 +345,9 @@ def watch_execution() -> Iterator[None]:
 
 def _check_safe(text: str) -> None:
     global _WATCHING
+    # Per text: one event must not fail every later case (and name the wrong text).
+    _SENTINEL_CALLS.clear()
+    _EXEC_EVENTS.clear()
     _WATCHING = True
     try:
         result = parse_expression(text, names=NAMES, source="fuzz", line=1)
