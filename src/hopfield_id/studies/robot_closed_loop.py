@@ -104,9 +104,11 @@ __all__ = [
 #: The controllers compared, in the order of the report: fixed URDF parameters (lower bar),
 #: fixed true parameters (upper bar), certainty equivalence with RLS and with the Hopfield
 #: network.
-CONTROLLERS: tuple[str, ...] = ("fixed_nominal", "fixed_true", "ce_rls", "ce_hopfield",
-                                 "ce_rls_cold", "ce_hopfield_cold")
-_ESTIMATOR_OF = {"ce_rls": "rls", "ce_hopfield": "hopfield", "ce_rls_cold": "rls",
+CONTROLLERS: tuple[str, ...] = ("fixed_nominal", "fixed_true", "ce_recommended", "ce_rls",
+                                 "ce_hopfield", "ce_recommended_cold", "ce_rls_cold",
+                                 "ce_hopfield_cold")
+_ESTIMATOR_OF = {"ce_recommended": "recommended", "ce_rls": "rls", "ce_hopfield": "hopfield",
+                 "ce_recommended_cold": "recommended", "ce_rls_cold": "rls",
                  "ce_hopfield_cold": "hopfield"}
 
 
