@@ -91,25 +91,41 @@ from .robot_scenarios import PandaSetup
 
 __all__ = [
     "CONTROLLERS",
+    "INERTIA_MARGIN",
     "CertaintyEquivalence",
     "FixedParameters",
     "LoopRun",
     "PandaClosedLoop",
     "PandaClosedLoopResult",
+    "inertia_regressor",
     "loop_metrics",
     "run_loop",
     "run_panda_closed_loop",
 ]
 
+#: The estimators in the loop, by the controller's stem: the recommended bounded estimator,
+#: RLS, the Hopfield network.
+_ESTIMATOR_OF = {"ce_recommended": "recommended", "ce_rls": "rls", "ce_hopfield": "hopfield"}
+_CE = tuple(f"{stem}{cold}" for cold in ("", "_cold") for stem in _ESTIMATOR_OF)
+
+def _estimator_of(name: str) -> str:
+    """Registry name of the estimator of controller ``name`` (``""`` for a fixed one)."""
+    stem = name.removesuffix("_unguarded").removesuffix("_cold")
+    return _ESTIMATOR_OF.get(stem, "")
+
+
 #: The controllers compared, in the order of the report: fixed URDF parameters (lower bar),
-#: fixed true parameters (upper bar), certainty equivalence with RLS and with the Hopfield
-#: network.
-CONTROLLERS: tuple[str, ...] = ("fixed_nominal", "fixed_true", "ce_recommended", "ce_rls",
-                                 "ce_hopfield", "ce_recommended_cold", "ce_rls_cold",
-                                 "ce_hopfield_cold")
-_ESTIMATOR_OF = {"ce_recommended": "recommended", "ce_rls": "rls", "ce_hopfield": "hopfield",
-                 "ce_recommended_cold": "recommended", "ce_rls_cold": "rls",
-                 "ce_hopfield_cold": "hopfield"}
+#: fixed true parameters (upper bar), then certainty equivalence with the recommended
+#: estimator, RLS and the Hopfield network, warm (started from the open-loop
+#: identification before the grasp) and ``_cold`` (from the box start), each with the
+#: inertia guard (:class:`CertaintyEquivalence`) and ``_unguarded`` without it.
+CONTROLLERS: tuple[str, ...] = ("fixed_nominal", "fixed_true", *_CE,
+                                 *(f"{c}_unguarded" for c in _CE))
+
+#: Default margin :math:`\mu` of the inertia guard (:class:`CertaintyEquivalence`): an
+#: estimate is used only if :math:`\hat M(q) \succeq \mu M_0(q)`, a tenth of the URDF's
+#: inertia in every direction (docs/robots.md, "Closed loop", for the choice).
+INERTIA_MARGIN: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -130,12 +146,16 @@ class PandaClosedLoop:
         A run is stopped as lost when :math:`\\max_j |q_j - q_{d,j}|` exceeds this (rad).
     noise_seed : int
         Seed of the estimator's torque noise (the same sequence for every estimator).
+    inertia_margin : float
+        :math:`\\mu` of the guarded controllers' inertia guard (:class:`CertaintyEquivalence`,
+        default :data:`INERTIA_MARGIN`); the ``_unguarded`` ones have none.
     """
 
     panda: PandaSetup = field(default_factory=PandaSetup)
     substeps: int = 2
     error_bound: float = 0.5
     noise_seed: int = 11
+    inertia_margin: float = INERTIA_MARGIN
 
     def quick(self) -> PandaClosedLoop:
         """The setup's quick version (12 s at 500 Hz, the grasp at 5 s)."""
@@ -236,7 +256,35 @@ class CertaintyEquivalence(_LoggedLoop):
     At sample :math:`k \ge 1` the estimator stream is updated with the midpoint row of
     :math:`[t_{k-1}, t_k]`, scaled per joint,
     :math:`(Y_b(\bar q, \bar{\dot q}, \Delta\dot q/T_s)/s_j,\ \tilde\tau_{k-1,j}/s_j)`, then
-    :math:`\tau_k` is computed with :math:`\hat\theta_k`.
+    :math:`\tau_k` is computed with the parameters :math:`\theta^u_k` the *inertia guard*
+    passes.
+
+    **Inertia guard** (``inertia_margin`` :math:`= \mu`). A rigid body's inertia matrix is
+    positive definite at every :math:`q`. With :math:`\tau = \hat M\ddot q_r + \hat h` and
+    the robot's :math:`M\ddot q + h = \tau`, the error :math:`e = q - q_d` obeys
+
+    .. math::
+
+        \ddot e = -M^{-1}\hat M\,(K_d\dot e + K_p e) + (M^{-1}\hat M - I)\,\ddot q_d
+                  + M^{-1}(\hat h - h),
+
+    so the feedback acts through :math:`M^{-1}(q)\hat M(q)`, and an estimate with an
+    indefinite :math:`\hat M(q)` pushes some direction the wrong way. With :math:`W(q)` of
+    :func:`inertia_regressor` (:math:`\hat M(q) = W(q)\theta`) and :math:`M_0(q) =
+    W(q)\theta_0` the URDF's (physically consistent, so positive definite), an estimate
+    :math:`\theta` *passes at* :math:`q` iff
+
+    .. math::
+
+        \tfrac12\big(\hat M(q) + \hat M(q)^\top\big) - \mu M_0(q) \succ 0
+
+    (a Cholesky factorisation of the 7×7 matrix succeeds), i.e. the smallest generalised
+    eigenvalue of :math:`(\hat M, M_0)` exceeds :math:`\mu`. At each sample the controller
+    uses the first that passes at :math:`q_k` of: the newest estimate
+    :math:`\hat\theta_k`; the last estimate it accepted (``held``); the URDF parameters
+    :math:`\theta_0` (``fallback``; they pass for any :math:`\mu < 1`). The estimator
+    itself is not touched: it keeps learning from every row. ``None`` switches the guard
+    off (plain certainty equivalence: :math:`\theta^u_k = \hat\theta_k`).
 
     Parameters
     ----------
@@ -260,13 +308,25 @@ class CertaintyEquivalence(_LoggedLoop):
         Abort bound on :math:`\max_j|e_j|` (rad).
     state : array_like, optional
         The estimator's start state (default its ``init()``, i.e. its ``theta0``).
+    inertia_margin : float or None
+        :math:`\mu \in [0, 1)` of the guard (default :data:`INERTIA_MARGIN`); None: no guard.
+
+    Raises
+    ------
+    SettingError
+        ``inertia_margin`` outside :math:`[0, 1)`.
     """
 
     def __init__(self, model: Any, trajectory: Any, *, kp: float, kd: float, estimator: Any,
                  sample_period: float, torque_scale: Any, noise_std: Any, seed: int,
-                 samples: int, error_bound: float, state: Any = None) -> None:
+                 samples: int, error_bound: float, state: Any = None,
+                 inertia_margin: float | None = INERTIA_MARGIN) -> None:
         super().__init__(model, trajectory, kp=kp, kd=kd, samples=samples,
                          error_bound=error_bound)
+        if inertia_margin is not None and not 0.0 <= float(inertia_margin) < 1.0:
+            raise SettingError(f"inertia_margin must be in [0, 1) or None, got "
+                               f"{inertia_margin!r}")
+        self.margin = None if inertia_margin is None else float(inertia_margin)
         self.stream = estimator.stream(state)
         self.ts = float(sample_period)
         self.inv_scale = 1.0 / np.asarray(torque_scale, dtype=float)
@@ -274,9 +334,47 @@ class CertaintyEquivalence(_LoggedLoop):
         self.rng = np.random.default_rng(seed)
         self.check_sign = "coulomb" in model.friction
         self.theta = np.full((samples, model.n_parameters), np.nan)
+        self.estimate = np.full((samples, model.n_parameters), np.nan)
         self.zero_rows = 0
+        self.held = 0
+        self.fallback = 0
+        self.first_held: float | None = None
         self.estimator_seconds = 0.0
+        self.guard_seconds = 0.0
+        self._nominal = np.asarray(model.theta_nominal, dtype=float)
+        self._accepted: np.ndarray | None = None
         self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def passes(self, W: np.ndarray, theta: np.ndarray) -> bool:
+        r"""Whether ``theta`` passes the guard at the :math:`q` of ``W``
+        (:func:`inertia_regressor`): Cholesky of
+        :math:`\mathrm{sym}(W\theta) - \mu W\theta_0` succeeds."""
+        assert self.margin is not None
+        Mh = W @ theta
+        A = 0.5 * (Mh + Mh.T) - self.margin * (W @ self._nominal)
+        try:
+            np.linalg.cholesky(A)
+        except np.linalg.LinAlgError:
+            return False
+        return True
+
+    def _guarded(self, t: float, q: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        g0 = time.perf_counter()
+        W = inertia_regressor(self.model, q)
+        if self.passes(W, theta):
+            self._accepted = theta
+            out = theta
+        else:
+            if self.first_held is None:
+                self.first_held = t
+            if self._accepted is not None and self.passes(W, self._accepted):
+                self.held += 1
+                out = self._accepted
+            else:
+                self.fallback += 1
+                out = self._nominal
+        self.guard_seconds += time.perf_counter() - g0
+        return out
 
     def _parameters(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         e0 = time.perf_counter()
@@ -299,11 +397,12 @@ class CertaintyEquivalence(_LoggedLoop):
             except DataError as exc:
                 raise _Lost(f"the estimator refused the sample at t = {t:.6g} s: {exc}") \
                     from None
-        theta = self.stream.theta
-        self.theta[self.k] = theta
-        out = self.model.full_from_base(theta)
+        estimate = np.array(self.stream.theta, dtype=float)
         self.estimator_seconds += time.perf_counter() - e0
-        return out  # type: ignore[no-any-return]
+        theta = estimate if self.margin is None else self._guarded(t, q, estimate)
+        self.estimate[self.k] = estimate
+        self.theta[self.k] = theta
+        return self.model.full_from_base(theta)  # type: ignore[no-any-return]
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Torque at sample ``t``; remembers the sample for the next row."""
@@ -327,8 +426,11 @@ class LoopRun:
     estimator : str
         Registry name of the estimator in the loop, ``""`` for a fixed controller.
     theta : ndarray (S, n)
-        The base parameters each torque was computed with (the estimate, or the fixed
-        controller's parameters through :meth:`RobotModel.to_base`).
+        The base parameters each torque was computed with (what the inertia guard passed,
+        or the fixed controller's parameters through :meth:`RobotModel.to_base`).
+    estimate : ndarray (S, n)
+        The estimator's estimate at each sample (``theta`` for a fixed controller; equal to
+        ``theta`` without a guard).
     payload_mass : ndarray (S,)
         :math:`\\hat m_p` from the estimate's change since the grasp; NaN before it and for
         fixed controllers.
@@ -339,10 +441,16 @@ class LoopRun:
         ``"diverged"`` (the simulator's error), and what happened.
     us_per_sample : dict
         Seconds per sample in microseconds: ``controller`` (the torque law),
-        ``estimator`` (row, update, readout and embedding) and ``loop`` (everything,
+        ``estimator`` (row, update and readout), ``guard`` (the inertia guard's
+        :func:`inertia_regressor` and Cholesky factorisations) and ``loop`` (everything,
         the plant's integration included).
     zero_rows : int
         Joint rows zero-weighted (reversals, stiction).
+    guard : dict
+        The inertia guard's record (empty without one): ``margin`` :math:`\\mu`,
+        ``held`` (samples that used the last accepted estimate), ``fallback`` (samples that
+        used the URDF parameters), ``first_rejected`` (time of the first rejected estimate,
+        s, or None).
     joints : tuple of str
         Joint labels ``1..N``.
     """
@@ -356,12 +464,14 @@ class LoopRun:
     qd_ref: np.ndarray
     tau: np.ndarray
     theta: np.ndarray
+    estimate: np.ndarray
     payload_mass: np.ndarray
     theta_true: np.ndarray
     status: str
     message: str
     us_per_sample: dict[str, float]
     zero_rows: int
+    guard: dict[str, Any]
     joints: tuple[str, ...]
 
     @property
@@ -395,22 +505,53 @@ def _rms_joints(x: np.ndarray) -> list[float] | None:
     return np.sqrt(np.mean(x**2, axis=0)).tolist() if x.shape[0] else None
 
 
-def _mass_matrix(model: Any, q: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    r""":math:`M(q)` of base parameters ``theta`` from the base regressor:
-    column :math:`i` is :math:`Y_b(q, 0, e_i)\theta - Y_b(q, 0, 0)\theta` (at rest the
-    velocity terms, viscous and Coulomb friction vanish, the offset cancels)."""
+def inertia_regressor(model: Any, q: np.ndarray) -> np.ndarray:
+    r"""The inertia matrix's regressor at ``q``: :math:`W(q)`, shape (N, N, n), with
+    :math:`\hat M(q) = W(q)\,\theta` for any base parameters :math:`\theta`.
+
+    Column :math:`j` of :math:`M` is what the base regressor gives for a unit acceleration
+    of joint :math:`j` at rest, minus its value at rest,
+
+    .. math::
+
+        W_{:,j,:}(q) = Y_b(q, 0, e_j) - Y_b(q, 0, 0),
+
+    since :math:`Y_b(q, 0, \ddot q)\theta = M(q)\ddot q + g(q) + f_0` (at rest the
+    velocity terms and viscous and Coulomb friction vanish; gravity :math:`g` and the offset
+    :math:`f_0` cancel). :math:`N + 1` calls of :meth:`RobotModel.regressor
+    <hopfield_id.robots.RobotModel.regressor>`; no regressor code is repeated.
+
+    Parameters
+    ----------
+    model : RobotModel
+    q : ndarray (N,)
+        Joint positions.
+
+    Returns
+    -------
+    ndarray (N, N, n)
+        ``W[i, j, :] @ theta`` is :math:`M_{ij}(q)`.
+    """
+    q = np.asarray(q, dtype=float)
     N = q.shape[0]
     z = np.zeros(N)
-    g = model.regressor(q, z, z) @ theta
-    return np.column_stack([model.regressor(q, z, e) @ theta - g for e in np.eye(N)])
+    g = model.regressor(q, z, z)
+    return np.stack([model.regressor(q, z, e) - g for e in np.eye(N)], axis=1)
 
 
-def _inertia_ratio_min(run: LoopRun, model: Any, points: int = 400) -> float | None:
+def _mass_matrix(model: Any, q: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    r""":math:`M(q)` of base parameters ``theta`` (:func:`inertia_regressor`)."""
+    return inertia_regressor(model, q) @ np.asarray(theta, dtype=float)
+
+
+def _inertia_ratio_min(run: LoopRun, model: Any, points: int = 400,
+                       theta: np.ndarray | None = None) -> float | None:
     r"""Smallest generalised eigenvalue of :math:`(\hat M(q), M(q))` over the run (at most
     ``points`` samples, evenly spread, and the last): 1 when the controller's inertia is
     right; the closed-loop error obeys :math:`\ddot e + K_d\dot e + K_p e = 0` only
     through :math:`M^{-1}\hat M`, and a value <= 0 means :math:`\hat M` is not positive
-    definite there, i.e. the computed-torque feedback pushes some direction the wrong way."""
+    definite there, i.e. the computed-torque feedback pushes some direction the wrong way.
+    ``theta`` (default ``run.theta``, what the controller used) may be ``run.estimate``."""
     import scipy.linalg
 
     if not run.t.size:
@@ -419,7 +560,7 @@ def _inertia_ratio_min(run: LoopRun, model: Any, points: int = 400) -> float | N
                           run.t.size - 1])
     out = math.inf
     for k in idx:
-        Mh = _mass_matrix(model, run.q[k], run.theta[k])
+        Mh = _mass_matrix(model, run.q[k], (run.theta if theta is None else theta)[k])
         Mt = _mass_matrix(model, run.q[k], run.theta_true[k])
         Mh = 0.5 * (Mh + Mh.T)  # symmetric to rounding; eigh wants it exactly
         Mt = 0.5 * (Mt + Mt.T)
@@ -444,7 +585,9 @@ def loop_metrics(run: LoopRun, model: Any, setup: PandaClosedLoop) -> dict[str, 
         ``control_rms_joints``, ``payload_mass_end`` (kg) and ``payload_mass_error_end``
         (relative), ``parameter_error_end_box_rms``, ``outside_box_fraction``,
         ``inertia_ratio_min`` (the smallest eigenvalue of :math:`M^{-1}\hat M` over the
-        run, 1 for the truth, <= 0: :math:`\hat M` indefinite), ``stable``,
+        run, 1 for the truth, <= 0: :math:`\hat M` indefinite; of the parameters the
+        controller used) and ``inertia_ratio_min_estimate`` (the same of the estimator's
+        estimates), ``guard`` (:attr:`LoopRun.guard`, None without one), ``stable``,
         ``status``, ``message``, ``us_per_sample`` and ``zero_rows``. Values that do not
         exist (after the grasp for a run lost before it, the payload of a fixed controller)
         are None.
@@ -476,6 +619,7 @@ def loop_metrics(run: LoopRun, model: Any, setup: PandaClosedLoop) -> dict[str, 
         "status": run.status, "message": run.message,
         "samples": int(t.size), "zero_rows": run.zero_rows,
         "us_per_sample": dict(run.us_per_sample),
+        "guard": dict(run.guard) or None, "inertia_ratio_min_estimate": None,
     }
     out["inertia_ratio_min"] = _inertia_ratio_min(run, model)
     if run.estimator and t.size:
@@ -485,10 +629,12 @@ def loop_metrics(run: LoopRun, model: Any, setup: PandaClosedLoop) -> dict[str, 
             out["payload_mass_end"] = float(run.payload_mass[-1])
             out["payload_mass_error_end"] = float(
                 abs(run.payload_mass[-1] - cfg.payload_mass) / cfg.payload_mass)
-        err = (run.theta[-1] - run.theta_true[-1]) / d
+        err = (run.estimate[-1] - run.theta_true[-1]) / d
         out["parameter_error_end_box_rms"] = float(np.sqrt(np.mean(err**2)))
-        outside = np.any((run.theta < box.lower) | (run.theta > box.upper), axis=1)
+        outside = np.any((run.estimate < box.lower) | (run.estimate > box.upper), axis=1)
         out["outside_box_fraction"] = float(outside.mean())
+        out["inertia_ratio_min_estimate"] = _inertia_ratio_min(run, model,
+                                                               theta=run.estimate)
     return out
 
 
@@ -541,8 +687,9 @@ def run_loop(setup: PandaClosedLoop, name: str, *, estimators: dict[str, Any] | 
                                      theta_after=plant.theta_full(payload),
                                      switch_time=cfg.payload_time, **common)
     else:
-        est_name = _ESTIMATOR_OF[name]
-        cold = name.endswith("_cold")
+        guarded = not name.endswith("_unguarded")
+        cold = name.removesuffix("_unguarded").endswith("_cold")
+        est_name = _estimator_of(name)
         if (estimators is None or est_name not in estimators or torque_scale is None
                 or not (cold or (states is not None and est_name in states))):
             raise SettingError(f"controller {name!r} needs estimators[{est_name!r}], "
@@ -551,7 +698,8 @@ def run_loop(setup: PandaClosedLoop, name: str, *, estimators: dict[str, Any] | 
         controller = CertaintyEquivalence(
             model, traj, estimator=estimators[est_name], sample_period=cfg.sample_period,
             torque_scale=scale, noise_std=cfg.torque_noise * scale, seed=setup.noise_seed,
-            state=None if cold else states[est_name], **common)  # type: ignore[index]
+            state=None if cold else states[est_name],  # type: ignore[index]
+            inertia_margin=setup.inertia_margin if guarded else None, **common)
     q0, qd0, _ = traj.evaluate(0.0)
     status, message = "completed", f"ran to t = {cfg.t_end:g} s"
     t0 = time.perf_counter()
@@ -576,22 +724,29 @@ def run_loop(setup: PandaClosedLoop, name: str, *, estimators: dict[str, Any] | 
           "loop": 1e6 * wall / max(k, 1)}
     zero_rows = 0
     est_label = ""
+    guard: dict[str, Any] = {}
     if isinstance(controller, FixedParameters):
         after = t >= controller.switch_time - 1e-9
         theta = np.where(after[:, None], model.to_base(controller.after)[None, :],
                          model.to_base(controller.before)[None, :])
+        estimate = theta
     else:
         assert isinstance(controller, CertaintyEquivalence)
-        est_label = _ESTIMATOR_OF[name]
+        est_label = est_name
         theta = controller.theta[:k]
+        estimate = controller.estimate[:k]
         us["estimator"] = 1e6 * controller.estimator_seconds / max(k, 1)
         zero_rows = controller.zero_rows
+        if controller.margin is not None:
+            us["guard"] = 1e6 * controller.guard_seconds / max(k, 1)
+            guard = {"margin": controller.margin, "held": controller.held,
+                     "fallback": controller.fallback, "first_rejected": controller.first_held}
         if k and t[-1] >= cfg.payload_time - 1e-9:
-            kc, m = payload_mass_track(model, theta, t, cfg.payload_time)
+            kc, m = payload_mass_track(model, estimate, t, cfg.payload_time)
             mass[kc:] = m
-    return LoopRun(name=name, estimator=est_label, t=t, theta=theta, payload_mass=mass,
-                   theta_true=theta_true, status=status, message=message, us_per_sample=us,
-                   zero_rows=zero_rows,
+    return LoopRun(name=name, estimator=est_label, t=t, theta=theta, estimate=estimate,
+                   payload_mass=mass, theta_true=theta_true, status=status, message=message,
+                   us_per_sample=us, zero_rows=zero_rows, guard=guard,
                    joints=tuple(str(j) for j in range(1, model.n_joints + 1)), **log)
 
 
@@ -636,6 +791,33 @@ def _row_residual(run: Any, model: Any, scale: np.ndarray, ts: float) -> dict[st
                        "PandaSetup.torque_noise in the same units)"}
 
 
+def _grasp_rows(run: LoopRun, model: Any, scale: np.ndarray, ts: float, tc: float,
+                noise: float, window: int = 10) -> dict[str, Any] | None:
+    r"""Does a row mix the two plants? The loop's midpoint rows of one run, recomputed
+    from its log without noise, against the true parameters of their interval
+    (:math:`\theta` before the grasp for :math:`[t_{k-1}, t_k]` with :math:`t_{k-1} < t_c`,
+    after it otherwise): the largest scaled residual over the joints the loop keeps, per
+    row. Returned: the largest before the grasp, the largest over the ``window`` rows on
+    each side of it, and how many of those exceed the torque noise (``noise``, scaled
+    units): a row spanning the grasp would fit neither parameter set and show as such a
+    spike. None for a run lost before the grasp."""
+    kc = int(np.searchsorted(run.t, tc - 1e-12))
+    if run.t.size < kc + 2:
+        return None
+    q, qd, tau = run.q, run.qd, run.tau
+    res = np.zeros(run.t.size - 1)
+    for i in range(res.size):
+        A = model.regressor(0.5 * (q[i] + q[i + 1]), 0.5 * (qd[i] + qd[i + 1]),
+                            (qd[i + 1] - qd[i]) / ts)
+        e = (A @ run.theta_true[i] - tau[i]) / scale
+        ok = (qd[i] != 0) & (qd[i + 1] != 0) & (np.sign(qd[i]) == np.sign(qd[i + 1]))
+        res[i] = float(np.max(np.abs(e[ok]), initial=0.0))
+    near = res[max(0, kc - window):kc + window]
+    return {"max_before": float(res[:kc].max(initial=0.0)), "max_near_grasp": float(
+        near.max(initial=0.0)), "rows_near_grasp": int(near.size),
+        "near_grasp_above_noise": int(np.sum(near > noise))}
+
+
 def run_panda_closed_loop(*, quick: bool = False, setup: PandaClosedLoop | None = None,
                           controllers: tuple[str, ...] = CONTROLLERS,
                           progress: Any = None) -> PandaClosedLoopResult:
@@ -671,8 +853,7 @@ def run_panda_closed_loop(*, quick: bool = False, setup: PandaClosedLoop | None 
         design_run = p.run()
         noisy = design_run.with_noise(p.noise(seed=1))
         scale = np.sqrt(np.mean(noisy.tau_measured**2, axis=0))
-        names = tuple(dict.fromkeys(_ESTIMATOR_OF[c] for c in controllers
-                                    if c in _ESTIMATOR_OF))
+        names = tuple(dict.fromkeys(e for e in map(_estimator_of, controllers) if e))
         record = robot_record(noisy, model, torque_scale=scale)
         estimators, numbers = (design_estimators(record, p, names=names) if names
                                else ({}, {}))
@@ -695,6 +876,9 @@ def run_panda_closed_loop(*, quick: bool = False, setup: PandaClosedLoop | None 
                                   states=states)
             bar.update(1)
         metrics = {name: loop_metrics(r, model, cfg) for name, r in runs.items()}
+        grasp_rows = {name: _grasp_rows(r, model, scale, p.sample_period, p.payload_time,
+                                        p.torque_noise)
+                      for name, r in runs.items() if r.estimator}
         bar.update(1)
     true_mass = float(model.payload_from_base_change(
         model.to_base(p.plant().theta_full(p.payload())) - model.to_base(
@@ -709,6 +893,7 @@ def run_panda_closed_loop(*, quick: bool = False, setup: PandaClosedLoop | None 
         "row_residual": residual,
         "warm_start_parameter_error_box_rms": warm,
         "payload_mass_from_true_base_change": true_mass,
+        "grasp_rows": grasp_rows,
         "metrics": metrics,
     }
     return PandaClosedLoopResult(setup=cfg, model=model, runs=runs, metrics=metrics,
