@@ -1,6 +1,8 @@
 """``example panda --closed-loop`` (issue 15 item 5): certainty-equivalence computed torque
-on the Panda with the current online estimate. Short horizons (2 s, the grasp at 1 s) for
-the properties, one ``--quick`` CLI run for the outputs and the comparison."""
+on the Panda with the current online estimate, with and without the inertia guard. Short
+horizons (2 s, the grasp at 1 s) for the properties; one CLI run of the ``--quick`` setup cut
+to 7 s (the grasp at 5 s, as in ``--quick``: every loss happens within 0.5 s of it) for the
+outputs and the comparison."""
 
 from __future__ import annotations
 
@@ -19,9 +21,14 @@ except importlib.metadata.PackageNotFoundError:
     pytest.skip("example-robot-data is not installed", allow_module_level=True)
 
 from hopfield_id.cli import main
+from hopfield_id.errors import SettingError
+from hopfield_id.studies import robot_closed_loop
 from hopfield_id.studies.robot_closed_loop import (
     CONTROLLERS,
+    CertaintyEquivalence,
     PandaClosedLoop,
+    inertia_passes,
+    inertia_regressor,
     loop_metrics,
     run_loop,
     run_panda_closed_loop,
@@ -70,14 +77,73 @@ def test_true_parameters_track_to_the_hold_error() -> None:
         rms[1], rel=1e-4)
 
 
-def test_hopfield_estimates_stay_in_the_box_in_the_loop() -> None:
+def test_inertia_regressor_is_the_mass_matrix() -> None:
+    """W(q) theta is Pinocchio's CRBA mass matrix for the URDF parameters; the guard passes
+    them, rejects a copy with one diagonal inertia flipped negative, and refuses a margin
+    outside [0, 1)."""
+    import pinocchio as pin
+
     setup = short()
-    result = run_panda_closed_loop(setup=setup, controllers=("ce_hopfield", "ce_rls"))
-    box = result.model.box
+    model = setup.panda.model()
+    rng = np.random.default_rng(1)
+    q = model.random_states(1, rng)[0][0]
+    pm = model.pinocchio_model
+    M = pin.crba(pm, pm.createData(), model.pin_configuration(q))
+    M = np.triu(M) + np.triu(M, 1).T
+    W = inertia_regressor(model, q)
+    assert W.shape == (7, 7, model.n_parameters)
+    assert np.allclose(W @ model.theta_nominal, M, atol=1e-10)
+    p = setup.panda
+    ce = CertaintyEquivalence(model, p.excitation().trajectory, kp=p.kp, kd=p.kd,
+                              estimator=_rls(model),
+                              sample_period=p.sample_period, torque_scale=np.ones(7),
+                              noise_std=np.zeros(7), seed=0, samples=10, error_bound=0.5)
+    assert ce.margin == robot_closed_loop.INERTIA_MARGIN == 0.1
+    assert ce.passes(W, model.theta_nominal)
+    # M_77 = Izz7 + ... : an estimate whose joint-7 inertia is the URDF's minus 2 M_77
+    j = model.parameter_names.index(next(n for n in model.parameter_names
+                                         if n.startswith("Izz7")))
+    bad = model.theta_nominal.copy()
+    bad[j] -= 2 * M[6, 6] / W[6, 6, j]
+    assert np.linalg.eigvalsh(W @ bad)[0] < 0 and not ce.passes(W, bad)
+    for margin in (-0.1, 1.0):
+        with pytest.raises(SettingError, match="inertia_margin"):
+            CertaintyEquivalence(model, p.excitation().trajectory, kp=p.kp, kd=p.kd,
+                                 estimator=_rls(model), sample_period=p.sample_period,
+                                 torque_scale=np.ones(7), noise_std=np.zeros(7), seed=0,
+                                 samples=10, error_bound=0.5, inertia_margin=margin)
+
+
+def _rls(model: object) -> object:
+    from hopfield_id.estimators import RecursiveLeastSquares
+
+    return RecursiveLeastSquares(forgetting_factor=0.999, initial_covariance=1.0,
+                                 covariance_bound=None, theta0=model.theta_nominal)  # type: ignore[attr-defined]
+
+
+def test_bounded_estimates_stay_in_the_box_in_the_loop() -> None:
+    """The recommended estimator and the Hopfield network never leave the box in the loop
+    (guarded and not); the guarded controller never uses an estimate that fails its test
+    (every parameter set it used passes at the sample's q). On this 2 s setup (warm start
+    from 1 s of data) the guarded Hopfield run rejects estimates from the first sample on
+    and is lost at 0.16 s (measured); its samples are checked all the same."""
+    setup = short()
+    result = run_panda_closed_loop(setup=setup, controllers=(
+        "ce_recommended", "ce_hopfield", "ce_hopfield_unguarded"))
+    model = result.model
+    box = model.box
+    for name in ("ce_recommended", "ce_hopfield", "ce_hopfield_unguarded"):
+        run = result.runs[name]
+        assert run.t.size > 50
+        assert np.all(run.estimate >= box.lower) and np.all(run.estimate <= box.upper)
+        assert result.metrics[name]["outside_box_fraction"] == 0.0
     run = result.runs["ce_hopfield"]
-    assert run.t.size > 100
-    assert np.all(run.theta >= box.lower) and np.all(run.theta <= box.upper)
-    assert result.metrics["ce_hopfield"]["outside_box_fraction"] == 0.0
+    assert run.guard["held"] + run.guard["fallback"] > 0
+    for k in range(0, run.t.size, 5):
+        assert inertia_passes(inertia_regressor(model, run.q[k]), run.theta[k],
+                              model.theta_nominal, setup.inertia_margin)
+    assert np.array_equal(result.runs["ce_hopfield_unguarded"].theta,
+                          result.runs["ce_hopfield_unguarded"].estimate)
     # the rows: the midpoint residual is far below the 1 % noise
     assert result.summary["row_residual"]["midpoint_row_rms_max"] < 1e-3
     frame = run.to_dataframe()

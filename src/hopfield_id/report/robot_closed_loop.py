@@ -90,16 +90,40 @@ def metrics_table(summary: dict[str, Any], width: int = 100) -> str:
     """Markdown table: one row per controller, the headline metrics."""
     head = ["controller", "status", "RMS before [rad]", "RMS after [rad]",
             "RMS last window [rad]", "peak after [rad]", "effort RMS [N m]",
-            "m̂_p end [kg]", "min eig M⁻¹M̂", "µs/sample ctrl+est"]
+            "m̂_p end [kg]", "min eig M⁻¹M̂ used", "min eig M⁻¹M̂ estimate",
+            "held / URDF samples", "µs/sample ctrl+est+guard"]
     rows = []
     for name, m in summary["metrics"].items():
         us = m["us_per_sample"]
-        rows.append([name, m["status"], _num(m["tracking_rms_before"]),
+        g = m.get("guard")
+        status = m["status"] if m["status"] == "completed" else (
+            f"{m['status']} at {_lost_at(summary, m):.3f} s")
+        rows.append([name, status, _num(m["tracking_rms_before"]),
                      _num(m["tracking_rms_after"]), _num(m["tracking_rms_last_window"]),
                      _num(m["peak_error_after"]), _num(m["control_rms"], ".4g"),
                      _num(m["payload_mass_end"], ".3f"), _num(m["inertia_ratio_min"]),
-                     f"{us['controller'] + us.get('estimator', 0.0):.0f}"])
+                     _num(m.get("inertia_ratio_min_estimate")),
+                     "—" if not g else f"{g['held']} / {g['fallback']}",
+                     f"{us['controller'] + us.get('estimator', 0.0) + us.get('guard', 0.0):.0f}"])
     return markdown_table(head, rows, width=width)
+
+
+def _lost_at(summary: dict[str, Any], m: dict[str, Any]) -> float:
+    """Time of the last sample of a run (s)."""
+    return float(summary["setup"]["panda"]["sample_period"] * (m["samples"] - 1))
+
+
+def _guard_text(m: dict[str, Any]) -> str:
+    g = m.get("guard")
+    if not g:
+        return ""
+    if g["first_rejected"] is None:
+        return "; the inertia guard never rejected an estimate"
+    return (f"; the inertia guard (μ = {g['margin']:g}) first rejected an estimate at "
+            f"{g['first_rejected']:.3f} s, held the last accepted one for {g['held']} and "
+            f"used the URDF parameters for {g['fallback']} samples (smallest eigenvalue of "
+            f"M⁻¹M̂ of the estimates {_num(m.get('inertia_ratio_min_estimate'))}, of what "
+            f"the controller used {_num(m['inertia_ratio_min'])})")
 
 
 def _claims(summary: dict[str, Any]) -> list[str]:
@@ -111,8 +135,10 @@ def _claims(summary: dict[str, Any]) -> list[str]:
     for name, m in met.items():
         if m["status"] != "completed":
             out.append(f"- **{name}**: {m['status']} — {m['message']}; the smallest "
-                       f"eigenvalue of M⁻¹M̂ over the run was {_num(m['inertia_ratio_min'])}"
-                       f"{' (M̂ indefinite)' if (m['inertia_ratio_min'] or 1) <= 0 else ''}.")
+                       f"eigenvalue of M⁻¹M̂ the controller used was "
+                       f"{_num(m['inertia_ratio_min'])}"
+                       f"{' (M̂ indefinite)' if (m['inertia_ratio_min'] or 1) <= 0 else ''}"
+                       f"{_guard_text(m)}.")
             continue
         text = (f"- **{name}**: completed; tracking RMS {m['tracking_rms_before']:.3g} rad "
                 f"before and {m['tracking_rms_after']:.3g} rad after the grasp, peak "
@@ -125,8 +151,19 @@ def _claims(summary: dict[str, Any]) -> list[str]:
             text += (f"; payload mass at the end {m['payload_mass_end']:.3f} kg "
                      f"({100 * m['payload_mass_error_end']:.1f} % off the true "
                      f"{cfg['payload_mass']:g} kg)")
-        out.append(text + ".")
+        out.append(text + _guard_text(m) + ".")
     return out
+
+
+def _grasp_rows_text(summary: dict[str, Any]) -> list[str]:
+    """The check for a row mixing the two plants (one line per estimator run)."""
+    rows = summary.get("grasp_rows") or {}
+    head = ["controller", "max before the grasp", "max near the grasp", "rows near",
+            "above the noise"]
+    body = [[name, f"{g['max_before']:.2g}", f"{g['max_near_grasp']:.2g}",
+             str(g["rows_near_grasp"]), str(g["near_grasp_above_noise"])]
+            for name, g in rows.items() if g is not None]
+    return [markdown_table(head, body)] if body else ["(no run reached the grasp)"]
 
 
 def report_markdown(result: PandaClosedLoopResult, width: int = 100) -> str:
@@ -147,16 +184,32 @@ def report_markdown(result: PandaClosedLoopResult, width: int = 100) -> str:
         "of the open-loop identification run before the grasp "
         f"(box-RMS parameter error {', '.join(f'{k} {v:.3g}' for k, v in s['warm_start_parameter_error_box_rms'].items())}); "  # noqa: E501
         "cold runs from the box start of `example panda`. Runs are stopped when an error "
-        f"exceeds {result.setup.error_bound:g} rad.", "",
+        f"exceeds {result.setup.error_bound:g} rad. The inertia guard (every `ce_*` "
+        "controller but the `_unguarded` ones): the torque uses the newest estimate only if "
+        f"sym(M̂(q)) − μ M₀(q) is positive definite at the current q (μ = "
+        f"{result.setup.inertia_margin:g}, M₀ the URDF's), else the last accepted estimate "
+        "if it passes there, else the URDF parameters; the estimator keeps learning from "
+        "every row.", "",
         f"Midpoint rows on the exact open-loop run: RMS residual at most "
         f"{res['midpoint_row_rms_max']:.2g} of a joint's RMS torque (the noise is "
         f"{cfg.torque_noise:g}); {100 * res['kept_fraction']:.1f} % of the joint rows kept.",
         "", "## Metrics", "", metrics_table(s, width), "",
         "## Measured claims", "", *_claims(s), "",
+        "## Does a row mix the two plants?", "",
+        "Each run's midpoint rows recomputed from its log without noise, against the true "
+        "parameters of their interval; the largest scaled residual over the kept joints "
+        f"(units of each joint's RMS torque; the noise is {cfg.torque_noise:g}). The grasp "
+        "falls on a sample, so the interval before it is the old plant's and the one "
+        "after it the new one's; a row spanning the grasp would fit neither.", "",
+        *_grasp_rows_text(s), "",
         "min eig M⁻¹M̂: the smallest generalised eigenvalue of the controller's inertia "
         "matrix against the true one over the run; computed torque gives the designed "
         "error dynamics only when it is 1, and a value <= 0 means the controller's M̂ "
-        "is not positive definite (the feedback pushes some direction the wrong way).", "",
+        "is not positive definite (the feedback pushes some direction the wrong way). "
+        "'used': the parameters the controller computed the torque with (after the "
+        "inertia guard); 'estimate': the estimator's. Held / URDF samples: how often the "
+        "guard used the last accepted estimate / the URDF parameters instead of the "
+        "newest estimate; `_unguarded` controllers have no guard.", "",
         "## Tracking RMS per joint after the grasp [rad]", "",
     ]
     joints = [str(j) for j in range(1, len(s["robot"]["joints"]) + 1)]

@@ -97,6 +97,7 @@ __all__ = [
     "LoopRun",
     "PandaClosedLoop",
     "PandaClosedLoopResult",
+    "inertia_passes",
     "inertia_regressor",
     "loop_metrics",
     "run_loop",
@@ -346,17 +347,10 @@ class CertaintyEquivalence(_LoggedLoop):
         self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def passes(self, W: np.ndarray, theta: np.ndarray) -> bool:
-        r"""Whether ``theta`` passes the guard at the :math:`q` of ``W``
-        (:func:`inertia_regressor`): Cholesky of
-        :math:`\mathrm{sym}(W\theta) - \mu W\theta_0` succeeds."""
+        """Whether ``theta`` passes the guard at the :math:`q` of ``W``
+        (:func:`inertia_passes` with the URDF parameters and this controller's margin)."""
         assert self.margin is not None
-        Mh = W @ theta
-        A = 0.5 * (Mh + Mh.T) - self.margin * (W @ self._nominal)
-        try:
-            np.linalg.cholesky(A)
-        except np.linalg.LinAlgError:
-            return False
-        return True
+        return inertia_passes(W, theta, self._nominal, self.margin)
 
     def _guarded(self, t: float, q: np.ndarray, theta: np.ndarray) -> np.ndarray:
         g0 = time.perf_counter()
@@ -537,6 +531,38 @@ def inertia_regressor(model: Any, q: np.ndarray) -> np.ndarray:
     z = np.zeros(N)
     g = model.regressor(q, z, z)
     return np.stack([model.regressor(q, z, e) - g for e in np.eye(N)], axis=1)
+
+
+def inertia_passes(W: np.ndarray, theta: np.ndarray, reference: np.ndarray,
+                   margin: float) -> bool:
+    r"""The inertia guard's test (:class:`CertaintyEquivalence`):
+    :math:`\tfrac12(\hat M + \hat M^\top) - \mu M_0 \succ 0` at one :math:`q`.
+
+    Parameters
+    ----------
+    W : ndarray (N, N, n)
+        :func:`inertia_regressor` at :math:`q`.
+    theta : ndarray (n,)
+        The base parameters tested, :math:`\hat M = W\theta`.
+    reference : ndarray (n,)
+        Base parameters of the reference :math:`M_0 = W\theta_0` (the URDF's).
+    margin : float
+        :math:`\mu \ge 0`.
+
+    Returns
+    -------
+    bool
+        Whether the Cholesky factorisation of the N×N matrix succeeds (equivalently the
+        smallest generalised eigenvalue of :math:`(\mathrm{sym}\,\hat M, M_0)` exceeds
+        :math:`\mu`, for :math:`M_0 \succ 0`).
+    """
+    Mh = W @ theta
+    A = 0.5 * (Mh + Mh.T) - margin * (W @ reference)
+    try:
+        np.linalg.cholesky(A)
+    except np.linalg.LinAlgError:
+        return False
+    return True
 
 
 def _mass_matrix(model: Any, q: np.ndarray, theta: np.ndarray) -> np.ndarray:
