@@ -154,10 +154,21 @@ def test_bounded_estimates_stay_in_the_box_in_the_loop() -> None:
 
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
-    """``hopfield-id example panda --closed-loop --quick`` once."""
+    """``hopfield-id example panda --closed-loop --quick`` once, its setup cut to 7 s (the
+    grasp at 5 s as in ``--quick``; the identification run is cut with it)."""
     out = tmp_path_factory.mktemp("panda_cl")
-    assert main(["example", "panda", "--closed-loop", "--quick", "--out", str(out),
-                 "--no-progress"]) == 0
+    quick = PandaClosedLoop.quick
+
+    def cut(self: PandaClosedLoop) -> PandaClosedLoop:
+        base = quick(self)
+        # 2 RK4 steps per sample: at 500 Hz with 4 the cold recommended run meets the
+        # simulator's stick-slip limit at the grasp (measured; with 2 every run is simulated)
+        return replace(base, substeps=2, panda=replace(base.panda, t_end=7.0))
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(PandaClosedLoop, "quick", cut)
+        assert main(["example", "panda", "--closed-loop", "--quick", "--out", str(out),
+                     "--no-progress"]) == 0
     return out, json.loads((out / "metrics.json").read_text())
 
 
@@ -166,30 +177,63 @@ def test_cli_quick_writes_the_outputs(quick_run: tuple[Path, dict]) -> None:
     for name in ("metrics.json", "report.md", "tracking_error.png", "payload_mass.png"):
         assert (out / name).is_file() and (out / name).stat().st_size > 0
     assert list(summary["metrics"]) == list(CONTROLLERS)
+    assert summary["setup"]["panda"]["t_end"] == 7.0
     report = (out / "report.md").read_text()
     assert "## Measured claims" in report and "fixed_nominal" in report
+    assert "## Does a row mix the two plants?" in report and "inertia guard" in report
 
 
 def test_comparison_is_what_was_measured(quick_run: tuple[Path, dict]) -> None:
-    """What the quick run shows (measured, not assumed): the fixed controllers complete;
-    the true one tracks 100 times better than the nominal one; the warm RLS controller
-    tracks as well as the true one before the grasp; after it, every certainty-equivalence
-    run is lost, with an indefinite estimated inertia matrix. If that changes, the docs'
-    claims must change with it."""
+    """What the run shows (measured, not assumed; the same holds in the full run of
+    docs/robots.md). Tolerances: the after-grasp RMS ratios measured are 0.01-0.37 of the
+    fixed nominal controller's (asserted < 0.5), the recommended estimator's payload mass
+    1.3-1.5 % off (asserted 5 %, the open-loop target), the guard's cost on the warm
+    recommended run 24x (asserted > 3x). If that changes, the docs' claims must change with
+    it."""
     _, s = quick_run
     m = s["metrics"]
     tc = s["setup"]["panda"]["payload_time"]
+    ts = s["setup"]["panda"]["sample_period"]
+    nominal = m["fixed_nominal"]["tracking_rms_after"]
     assert m["fixed_nominal"]["stable"] and m["fixed_true"]["stable"]
-    assert m["fixed_true"]["tracking_rms_after"] < 0.01 * m["fixed_nominal"][
-        "tracking_rms_after"]
+    assert m["fixed_true"]["tracking_rms_after"] < 0.01 * nominal
     assert m["ce_rls"]["tracking_rms_before"] < 2 * m["fixed_true"]["tracking_rms_before"]
-    assert m["ce_rls"]["tracking_rms_before"] < 0.1 * m["fixed_nominal"]["tracking_rms_before"]
-    for name in ("ce_rls", "ce_hopfield"):
-        assert m[name]["status"] == "lost"
-        lost_at = s["setup"]["panda"]["sample_period"] * (m[name]["samples"] - 1)
-        assert lost_at > tc
-        assert m[name]["inertia_ratio_min"] < 0
-    assert m["fixed_nominal"]["inertia_ratio_min"] > 0
+    # the guard: a guarded controller never uses an indefinite M_hat (by construction),
+    # every unguarded run that is lost used one
+    for name in CONTROLLERS[2:]:
+        guarded = not name.endswith("_unguarded")
+        assert (m[name]["guard"] is not None) == guarded
+        if guarded:
+            assert m[name]["inertia_ratio_min"] > 0, name
+        elif m[name]["status"] == "lost":
+            assert m[name]["inertia_ratio_min"] < 0, name
+    # completed, better than the fixed nominal controller after the grasp, in the box
+    for name in ("ce_recommended", "ce_recommended_unguarded", "ce_recommended_cold",
+                 "ce_recommended_cold_unguarded", "ce_hopfield"):
+        assert m[name]["stable"], name
+        assert m[name]["tracking_rms_after"] < 0.5 * nominal, name
+        assert m[name]["outside_box_fraction"] == 0.0, name
+    for name in ("ce_recommended", "ce_recommended_unguarded", "ce_recommended_cold",
+                 "ce_recommended_cold_unguarded"):
+        assert m[name]["payload_mass_error_end"] < 0.05, name
+    # the guard's price: it holds the pre-grasp estimate while the recommended estimator
+    # has already found the payload
+    assert m["ce_recommended"]["tracking_rms_after"] > 3 * m["ce_recommended_unguarded"][
+        "tracking_rms_after"]
+    # lost after the grasp within 0.6 s, with the guard or without: RLS, and the Hopfield
+    # network without the guard; the cold Hopfield network without it before the grasp
+    for name in ("ce_rls", "ce_rls_unguarded", "ce_rls_cold", "ce_rls_cold_unguarded",
+                 "ce_hopfield_unguarded"):
+        assert m[name]["status"] == "lost", name
+        assert tc < ts * (m[name]["samples"] - 1) < tc + 0.6, name
+    assert m["ce_hopfield_cold_unguarded"]["status"] == "lost"
+    assert ts * (m["ce_hopfield_cold_unguarded"]["samples"] - 1) < tc
+    # no row mixes the two plants: near the grasp every row fits its interval's truth
+    # to far below the noise
+    for name, g in s["grasp_rows"].items():
+        if g is not None:
+            assert g["near_grasp_above_noise"] == 0, name
+            assert g["max_near_grasp"] < 0.1 * s["setup"]["panda"]["torque_noise"], name
 
 
 def test_closed_loop_misuse_is_one_line(capsys: pytest.CaptureFixture[str],

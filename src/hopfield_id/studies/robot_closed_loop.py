@@ -8,7 +8,8 @@ joint state :math:`(q_k, \dot q_k)` (as every controller of
 
 1. forms the regression row of the *last* sample interval (below) and updates the
    estimator's :class:`~hopfield_id.estimators._stream.Stream` with it;
-2. computes the torque with the estimate :math:`\hat\theta_k` it now holds,
+2. computes the torque with the estimate :math:`\hat\theta_k` it now holds (or, with the
+   inertia guard below, the last one that passed it),
 
    .. math::
 
@@ -59,8 +60,16 @@ scaled by that run's RMS torque per joint, as there. All start at
 no payload (the lower bar, the controller of the open-loop example); ``fixed_true``, the
 true parameters, switched to the true ones with the payload at the grasp (the upper bar:
 its error is the zero-order hold's and the friction feed-forward's, no parameter error);
-``ce_rls`` and ``ce_hopfield``, certainty equivalence with RLS and with the Hopfield
-network.
+``ce_recommended``, ``ce_rls`` and ``ce_hopfield``, certainty equivalence with the
+recommended estimator (:func:`~hopfield_id.estimators.recommended_estimator`, the
+registry's ``recommended``), RLS and the Hopfield network, warm and ``_cold``, each with
+the inertia guard and ``_unguarded`` without it.
+
+**Inertia guard** (:class:`CertaintyEquivalence`, ``inertia_margin``): step 2 uses the
+newest estimate only if its inertia matrix at :math:`q_k` passes
+:math:`\mathrm{sym}\,\hat M(q_k) - \mu M_0(q_k) \succ 0` (:func:`inertia_passes`,
+:math:`M_0` the URDF's, :math:`\mu` = :data:`INERTIA_MARGIN`), else the last accepted
+estimate if it passes there, else the URDF parameters; the estimator is not changed.
 
 **Metrics** (:func:`loop_metrics`), per joint and overall (the RMS over all joints):
 tracking RMS of :math:`e = q - q_d` before :math:`[0, t_c)` and after
@@ -69,8 +78,9 @@ tracking RMS of :math:`e = q - q_d` before :math:`[0, t_c)` and after
 the estimate's change since the grasp
 (:func:`~hopfield_id.studies.robot_example.payload_mass_track`) and its relative error at
 the end; box-normalised parameter error at the end; the fraction of samples with an
-estimate outside the box; ``stable``: the run completed with finite signals and
-:math:`\max|e|` below :attr:`PandaClosedLoop.error_bound`.
+estimate outside the box; the smallest eigenvalue of :math:`M^{-1}\hat M` of what the
+controller used and of the estimates; the guard's counts; ``stable``: the run completed
+with finite signals and :math:`\max|e|` below :attr:`PandaClosedLoop.error_bound`.
 """
 
 from __future__ import annotations
@@ -139,10 +149,14 @@ class PandaClosedLoop:
         Robot, truth, trajectory (the optimised exciting one), gains, sample period,
         horizon, payload and torque noise (:class:`PandaSetup`).
     substeps : int
-        RK4 steps per sample period. 2: with 1, the fixed true-parameter run at 1 kHz
-        stops at 1 ms with stick-slip chatter (its Coulomb feed-forward cancels the
-        friction of joints starting at rest exactly, and the event location then meets
-        more than 16 mode changes in one step); with 2 it runs (measured).
+        RK4 steps per sample period: the fewest with which every controller's run is
+        simulated at 1 kHz (measured). With 1 the fixed true-parameter run stops at 1 ms
+        with stick-slip chatter (its Coulomb feed-forward cancels the friction of joints
+        starting at rest exactly, and the event location then meets more than 16 mode
+        changes in one step); with 2 the warm ``ce_recommended`` runs stop the same way at
+        5.0004 s (the arm at rest, the estimate's Coulomb feed-forward near the truth's);
+        with 4 all run. The integration error is not the reason: 4 instead of 2 steps
+        change the true-parameter run's tracking RMS by 1e-11 rad.
     error_bound : float
         A run is stopped as lost when :math:`\\max_j |q_j - q_{d,j}|` exceeds this (rad).
     noise_seed : int
@@ -153,7 +167,7 @@ class PandaClosedLoop:
     """
 
     panda: PandaSetup = field(default_factory=PandaSetup)
-    substeps: int = 2
+    substeps: int = 4
     error_bound: float = 0.5
     noise_seed: int = 11
     inertia_margin: float = INERTIA_MARGIN
