@@ -49,7 +49,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         "result), also with --closed-loop")
     p.add_argument("--closed-loop", action="store_true",
                    help="panda only: certainty-equivalence computed torque with the current "
-                        "online estimate (RLS, the Hopfield network; warm and cold starts) "
+                        "online estimate (the recommended estimator, RLS, the Hopfield "
+                        "network; warm and cold starts; with and without the inertia guard) "
                         "against fixed nominal and fixed true parameters, the payload "
                         "grasped mid-run. Writes metrics.json, report.md, tracking_error.png "
                         "and payload_mass.png")
