@@ -55,8 +55,9 @@ import numpy as np
 from ..data.assemble import FilteredRegression
 from ..data.derivatives import StateVariableFilter
 from ..errors import DataError, SettingError
+from ..estimators._stream import Stream
 from ..estimators.base import AbstractEstimator
-from ..model.graybox import GrayBoxModel
+from ..model.graybox import GrayBoxModel, LinearRegression
 
 __all__ = ["OnlineEstimator", "RegressionModel"]
 
@@ -212,6 +213,19 @@ class OnlineEstimator:
             self.required = self._filtered.required
         self._index = {name: i for i, name in enumerate(signals)}
         self._columns = np.array([self._index[s] for s in self.required], dtype=np.int64)
+        # Per-sample work hoisted here (update runs in control loops; see the B2 figures
+        # online_update_us / online_over_update in docs/performance.md):
+        # * without a filter the required channels are every signal in order, so the
+        #   measured values are the signal row itself;
+        # * a gray-box regression is evaluated by its compiled NumPy function directly,
+        #   skipping the record checks of ``samples`` (a sample's values are checked as
+        #   they are read) but computing exactly what ``samples`` computes, so the stream
+        #   stays bit-identical to ``run`` over ``samples`` of the record.
+        self._identity_columns = self.required == tuple(signals)
+        self._vectorized = (self.regression.compiled.vectorized
+                            if self._filtered is None and isinstance(self.regression,
+                                                                     LinearRegression)
+                            else None)
         self._theta0 = None if theta0 is None else np.asarray(theta0, dtype=float).copy()
         if warmup is None:
             warmup = 0 if self._filtered is None else self._filtered.warmup
@@ -223,7 +237,10 @@ class OnlineEstimator:
     # -- state --------------------------------------------------------------------------------
     def reset(self) -> None:
         """Back to the initial estimate, before any sample."""
-        self._state = self.estimator.init(self._theta0)
+        # The estimator's state lives in a Stream (one preallocated buffer, updated in
+        # place: bit-identical to AbstractEstimator.update, without its per-call state
+        # checks and copies).
+        self._stream = Stream(self.estimator, self.estimator.init(self._theta0))
         # The filter state at the last time stamp and the filter input of that sample,
         # which is held until the next time stamp (exact for any step length).
         self._filter_state: np.ndarray | None = None
@@ -235,30 +252,53 @@ class OnlineEstimator:
         # arrives and the estimate returned at t_k is the one available at t_k.
         self._pending: tuple[np.ndarray, np.ndarray] | None = None
         self._last_row: np.ndarray | None = None
+        # The last used sample and the estimate it is predicted with: the prediction is
+        # computed when asked for (most control loops never read it).
+        self._predicted: tuple[np.ndarray, np.ndarray] | None = None
         self._prediction: np.ndarray | None = None
-        self._residual: np.ndarray | None = None
+
+    @property
+    def _state(self) -> np.ndarray:
+        """A copy of the estimator's state (what checkpoints store)."""
+        return self._stream.state
+
+    @_state.setter
+    def _state(self, state: np.ndarray) -> None:
+        self._stream = Stream(self.estimator, state)
 
     @property
     def theta(self) -> np.ndarray:
         """Current estimate (full parameter values, in the model's parameter order)."""
-        return self.estimator.theta(self._state)
+        return self._stream.theta
 
     @property
     def estimate(self) -> dict[str, float]:
         """Current estimate by parameter name."""
         return dict(zip(self.model.parameter_names, map(float, self.theta), strict=True))
 
+    def _predict(self) -> np.ndarray | None:
+        """:math:`A_k\\hat\\theta_k` of the last used sample, computed once."""
+        # The state has not moved since that sample was taken (only update moves it, and
+        # update replaces _predicted), so this is the estimate update returned with it.
+        if self._prediction is None and self._predicted is not None:
+            self._prediction = self._predicted[0] @ self.theta
+        return self._prediction
+
     @property
     def prediction(self) -> np.ndarray | None:
         """Predicted output :math:`A_k\\hat\\theta_k` of the last sample (None before one
         was used, e.g. during the filter's warm-up)."""
-        return None if self._prediction is None else self._prediction.copy()
+        prediction = self._predict()
+        return None if prediction is None else prediction.copy()
 
     @property
     def residual(self) -> np.ndarray | None:
         """A-priori prediction error of the last sample, predicted minus measured
         (:math:`A_k\\hat\\theta_k - y_k`), or None."""
-        return None if self._residual is None else self._residual.copy()
+        prediction = self._predict()
+        if prediction is None or self._predicted is None:
+            return None
+        return prediction - self._predicted[1]
 
     @property
     def covariance(self) -> np.ndarray | None:
@@ -281,6 +321,22 @@ class OnlineEstimator:
     def _row(self, t: float, measurements: Mapping[str, float] | np.ndarray | Sequence[float]
              ) -> tuple[np.ndarray, list[str]]:
         """The signal row and the names of its bad (non-finite or non-numeric) values."""
+        if type(measurements) is dict:
+            # The common case, with the cheapest tests: every value a number and their
+            # sum finite (a NaN or an infinity makes it non-finite). Anything else, and a
+            # sum that overflows, takes the general path below, which names each bad value.
+            try:
+                values = [float(measurements[name]) for name in self.required]
+            except (KeyError, TypeError, ValueError):
+                values = None
+            if values is not None:
+                total = sum(values)
+                if total - total == 0.0:
+                    if self._identity_columns:
+                        return np.array(values), []
+                    row = np.zeros(len(self.regression.signals))
+                    row[self._columns] = values
+                    return row, []
         row = np.zeros(len(self.regression.signals))
         bad: list[str] = []
         if isinstance(measurements, Mapping):
@@ -309,6 +365,9 @@ class OnlineEstimator:
             raise DataError(f"an array measurement needs shape ({len(self.required)},), in the "
                             f"order {', '.join(self.required)}; got shape {values.shape}")
         row[self._columns] = values
+        total = float(values @ values)  # finite unless a value is not (or it overflows)
+        if total - total == 0.0:
+            return row, []
         bad = [s for s, v in zip(self.required, values, strict=True) if not math.isfinite(v)]
         return row, bad
 
@@ -354,7 +413,11 @@ class OnlineEstimator:
             non-finite or non-numeric value. The state is left unchanged, and later
             samples go on normally.
         """
-        t = self._check_time(t)
+        # The common time stamp (a float, finite, after the previous one) with the
+        # cheapest tests; _check_time converts anything else and gives the precise error.
+        if not (type(t) is float and -math.inf < t < math.inf
+                and (t > self._t_last or not self._count)):
+            t = self._check_time(t)
         row, bad = self._row(t, measurements)
         if bad:
             if self.bad_samples == "raise":
@@ -373,16 +436,27 @@ class OnlineEstimator:
         dt = t - self._t_last if self._count else math.nan
         if self._filtered is not None:
             A, y, filter_state, filter_input = self._filtered_sample(row, dt)
+        elif self._vectorized is not None:
+            # What LinearRegression.samples computes for this one row (its record checks
+            # are the row's, done above).
+            reg = self.regression
+            out = self._vectorized(row[None, :])[0]
+            mn = reg.m * reg.n
+            A, y = out[:mn].reshape(reg.m, reg.n), out[mn:]
         else:
-            out = self.regression.samples(row[None, :])
-            A, y = out.A[0], out.y[0]
+            samples = self.regression.samples(row[None, :])
+            A, y = samples.A[0], samples.y[0]
         if self._pending is not None:
-            self._state = self.estimator.update(self._state, *self._pending, dt)
+            A_p, y_p = self._pending
+            if A_p.shape[0] == 1:  # the stream's one-output path: a row and a float
+                self._stream.update(A_p[0], y_p[0], dt)
+            else:
+                self._stream.update(A_p, y_p, dt)
         # With a filter, samples before the end of its start-up transient are not used.
         if self._count >= self.warmup:
             self._pending = (A, y)
-            self._prediction = A @ self.theta
-            self._residual = self._prediction - y
+            self._predicted = (A, y)
+            self._prediction = None
         else:
             self._pending = None
         if self._filtered is not None:
@@ -390,7 +464,7 @@ class OnlineEstimator:
         self._last_row = row
         self._t_last = t
         self._count += 1
-        return self.theta
+        return self._stream.theta
 
     def _filtered_sample(self, row: np.ndarray, dt: float
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
