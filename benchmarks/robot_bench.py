@@ -38,17 +38,28 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "src"))
 
-from hopfield_id.data.record import Record  # noqa: E402
-from hopfield_id.model import RegressionSamples  # noqa: E402
+from hopfield_id.estimators.registry import ESTIMATORS  # noqa: E402
 from hopfield_id.report.tables import json_default  # noqa: E402
 from hopfield_id.studies.robot_example import (  # noqa: E402
     TARGETS,
     design_estimators,
     estimator_names,
 )
+from hopfield_id.studies.robot_models import robot_record  # noqa: E402
 from hopfield_id.studies.robot_scenarios import PandaSetup  # noqa: E402
 
 SAMPLE_PERIOD = 1e-3
+#: Per-sample cost of ``run`` (a 5-sample probe) above which an estimator is slow.
+SLOW_S = 1e-3
+SLOW_SAMPLES, SLOW_ROUNDS = 20, 3
+
+
+def regression_estimators() -> tuple[str, ...]:
+    """The example's estimators first (its design rules), then every other
+    regression-family entry of the registry (its comparison settings)."""
+    first = estimator_names()
+    return first + tuple(name for name, entry in ESTIMATORS.items()
+                         if entry.family == "regression" and name not in first)
 
 
 def best_of(fn: Callable[[], Any], repeats: int) -> float:
@@ -90,57 +101,73 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     model = setup.model()  # the first build also pays for first-use imports
     t_model = time.perf_counter() - t0
     ex = setup.excitation()
-    t = np.arange(n_samples) * SAMPLE_PERIOD
-    q, qd, qdd = ex.trajectory.evaluate(t)
-    rows = [(q[k].copy(), qd[k].copy(), qdd[k].copy()) for k in range(n_samples)]
-    theta_b = model.theta_nominal
+    # The example's own record and design (hopfield_id.studies.robot_example._run): the
+    # estimation run with 1 % torque noise, each joint scaled by its RMS measured torque,
+    # and the settings designed from that whole record, so every setting here (the
+    # Hopfield network's beta first: its sub-step count follows beta) is the example's.
+    t0 = time.perf_counter()
+    run = setup.run()
+    noisy = run.with_noise(setup.noise(seed=1))
+    scale = np.sqrt(np.mean(noisy.tau_measured**2, axis=0))
+    record = robot_record(noisy, model, torque_scale=scale)
+    t_record = time.perf_counter() - t0
+    names = regression_estimators()
+    estimators, design = design_estimators(record, setup, names=names)
+    # The timed samples: the first n_samples of that record, and the states they came from.
+    assert record.regression is not None
+    n_samples = min(n_samples, len(record))
+    A_all = np.ascontiguousarray(record.regression.A[:n_samples])
+    y_all = np.ascontiguousarray(record.regression.y[:n_samples])
+    rows = [(run.q[k].copy(), run.qd[k].copy(), run.qdd[k].copy()) for k in range(n_samples)]
+    A_list, y_list = list(A_all), list(y_all)
 
     def regress() -> list[np.ndarray]:
         return [model.regressor(a, b, c) for a, b, c in rows]
 
-    A_all = np.array(regress())
-    y_all = A_all @ theta_b
-    # The example's scaled equations (each joint divided by its RMS torque) and settings.
-    scale = np.sqrt(np.mean(y_all**2, axis=0))
-    A_all, y_all = A_all / scale[None, :, None], y_all / scale
-    A_list, y_list = list(A_all), list(y_all)
-    record = Record(model=model, t=t, signals=np.zeros((n_samples, len(model.signals))),
-                    sample_period=SAMPLE_PERIOD,
-                    regression=RegressionSamples(A=A_all, y=y_all))
-    names = estimator_names()
-    estimators, design = design_estimators(record, setup, names=names)
-    per = 1e6 / n_samples
-
-    jobs: dict[tuple[str, str], Callable[[], Any]] = {("regressor", ""): regress}
+    # Estimators slower than SLOW_S per sample (the sliding window and the filtered
+    # network re-solve n-dimensional problems per sample) are timed on their first
+    # SLOW_SAMPLES samples in the first SLOW_ROUNDS rounds only: at full size they alone
+    # would take minutes.
+    jobs: dict[tuple[str, str], tuple[Callable[[], Any], int, int]] = {
+        ("regressor", ""): (regress, n_samples, repeats)}
     for name, est in estimators.items():
-        def updates(est: Any = est) -> None:
+        est.run(A_all[:5], y_all[:5], SAMPLE_PERIOD)  # compile outside the timings
+        probe = best_of(lambda est=est: est.run(A_all[:5], y_all[:5], SAMPLE_PERIOD), 1) / 5
+        k, rounds = ((SLOW_SAMPLES, SLOW_ROUNDS) if probe > SLOW_S else (n_samples, repeats))
+        A_k_list, y_k_list, rows_k = A_list[:k], y_list[:k], rows[:k]
+
+        def updates(est: Any = est, A_k_list: list = A_k_list, y_k_list: list = y_k_list
+                    ) -> None:
             state = est.init()
-            for A_k, y_k in zip(A_list, y_list, strict=True):
+            for A_k, y_k in zip(A_k_list, y_k_list, strict=True):
                 state = est.update(state, A_k, y_k, SAMPLE_PERIOD)
 
-        def loop(est: Any = est) -> None:
+        def loop(est: Any = est, rows_k: list = rows_k, y_k_list: list = y_k_list) -> None:
             state = est.init()
-            for (a, b, c), y_k in zip(rows, y_list, strict=True):
+            for (a, b, c), y_k in zip(rows_k, y_k_list, strict=True):
                 A_k = model.regressor(a, b, c) / scale[:, None]
                 state = est.update(state, A_k, y_k, SAMPLE_PERIOD)
 
-        est.run(A_all[:5], y_all[:5], SAMPLE_PERIOD)  # compile outside the timings
-        jobs[(name, "update_us")] = updates
-        jobs[(name, "regressor_plus_update_us")] = loop
-        jobs[(name, "run_us")] = lambda est=est: est.run(A_all, y_all, SAMPLE_PERIOD)
+        jobs[(name, "update_us")] = (updates, k, rounds)
+        jobs[(name, "regressor_plus_update_us")] = (loop, k, rounds)
+        jobs[(name, "run_us")] = (lambda est=est, k=k: est.run(A_all[:k], y_all[:k],
+                                                               SAMPLE_PERIOD), k, rounds)
     # Rounds interleave every measurement, so a burst of load from other jobs on the machine
     # hits all of them alike; each keeps its best round.
     best = {key: float("inf") for key in jobs}
-    for _ in range(repeats):
-        for key, fn in jobs.items():
-            best[key] = min(best[key], best_of(fn, 1))
-    t_reg = best[("regressor", "")] * per
+    for r in range(repeats):
+        for key, (fn, _, rounds) in jobs.items():
+            if r < rounds:
+                best[key] = min(best[key], best_of(fn, 1))
+    us = {key: best[key] * 1e6 / jobs[key][1] for key in jobs}
+    t_reg = us[("regressor", "")]
     kinds = ("update_us", "regressor_plus_update_us", "run_us")
-    results: dict[str, dict[str, float]] = {
-        name: {kind: best[(name, kind)] * per for kind in kinds} for name in estimators}
-    for r in results.values():
+    results: dict[str, dict[str, Any]] = {
+        name: {kind: us[(name, kind)] for kind in kinds} for name in estimators}
+    for name, r in results.items():
         for kind in kinds:
             r[kind.replace("_us", "_x_rls")] = r[kind] / results["rls"][kind]
+        r["samples_timed"], r["rounds"] = jobs[(name, "run_us")][1:]
     bounded = "recommended" if "recommended" in results else "hopfield"
     target = TARGETS["us_per_sample"]
     got = results[bounded]["regressor_plus_update_us"]
@@ -161,11 +188,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                        "condition_number_dense": ex.condition_number_dense,
                        "condition_number_initial": ex.condition_number_initial,
                        "limit_use": ex.limit_use, "seconds": ex.seconds, "stopped": ex.stopped},
-        "model_build_s": t_model,
+        "model_build_s": t_model, "record_s": t_record,
+        "record": "the example's estimation run (PandaSetup().run(), 1 % torque noise, "
+                  "torques scaled by their RMS), its first samples timed",
         "samples": n_samples, "rounds": repeats, "regressor_us": t_reg,
         "estimators": results,
+        "beta": design["beta"], "beta_rule": design["beta_rule"],
         "settings": design["settings"],
         "target": {"estimator": bounded, "regressor_plus_update_us": got,
+                   "regressor_plus_update_x_rls": results[bounded]["regressor_plus_update_x_rls"],
                    "limit_us": target, "met": bool(got <= target)},
     }
     print(f"Panda: {model.n_full} full parameters -> {model.n_parameters} base "

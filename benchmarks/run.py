@@ -1,4 +1,4 @@
-"""Benchmark suite of issues 5 and 17 (B1-B6, cold starts): ``python benchmarks/run.py``.
+"""Benchmark suite of issues 5 and 17 (B1-B7, cold starts): ``python benchmarks/run.py``.
 
 Everything is measured in this one process on the same data, each timing is the best of
 several repeats (the machine may be shared), and every comparison is a ratio of two
@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import itertools
 import json
+import math
 import os
 import platform
 import shutil
@@ -80,6 +82,14 @@ def machine() -> str:
 
 def manipulator_record(n_samples: int) -> tuple[np.ndarray, np.ndarray, M.ManipulatorConfig]:
     """Regression samples of the Section 5.1 plant (compiled co-simulation, 1 ms)."""
+    A, y, cfg, _ = manipulator_signals(n_samples)
+    return A, y, cfg
+
+
+def manipulator_signals(n_samples: int
+                        ) -> tuple[np.ndarray, np.ndarray, M.ManipulatorConfig, np.ndarray]:
+    """:func:`manipulator_record` and the measured signals it was made from (columns in
+    the order of ``model.signals``), for the streaming interfaces that take signals."""
     # The settings the quoted B1-B3 numbers were measured with (before issue 12 made the
     # paper's box the reproduction's default).
     cfg = M.make_config("wide-box")
@@ -90,7 +100,7 @@ def manipulator_record(n_samples: int) -> tuple[np.ndarray, np.ndarray, M.Manipu
         theta=cfg.theta_schedule(), inputs={"u": cfg.input_signal()}, x0=cfg.x0,
         t_end=t_end, sample_period=cfg.sample_period, fused_substeps=1)
     s = model.linear_regression().samples(sim.signals)
-    return s.A[:n_samples], s.y[:n_samples], cfg
+    return s.A[:n_samples], s.y[:n_samples], cfg, np.asarray(sim.signals)[:n_samples]
 
 
 # The two integrator settings measured: the estimator's default (one sub-step, refined
@@ -187,7 +197,7 @@ def _kalman(n: int, theta0: np.ndarray):
 
 def b2(quick: bool, repeats: int) -> dict[str, Any]:
     K = 2_000 if quick else 20_000
-    A, y, cfg = manipulator_record(K)
+    A, y, cfg, Z = manipulator_signals(K)
     a, yy = A[:, 0, :], y[:, 0]
     dt = cfg.sample_period
     out: dict[str, Any] = {"samples": K}
@@ -240,7 +250,57 @@ def b2(quick: bool, repeats: int) -> dict[str, Any]:
     if out["padasip_rls_us"]:
         out["padasip_rls_over_hopfield_stream"] = (out["padasip_rls_us"]
                                                    / out["hopfield_stream_us"])
+    out.update(_online(cfg, Z, repeats))
     return out
+
+
+def _online(cfg: M.ManipulatorConfig, Z: np.ndarray, repeats: int) -> dict[str, Any]:
+    """:class:`~hopfield_id.simulation.OnlineEstimator` per sample (issue 17 item 2).
+
+    One measurement as a user gives it (a dict signal -> float, a float time stamp), the
+    model's regression evaluated, the Hopfield step and the estimate returned, against
+    the bare ``update(state, a, y, dt)`` on the same samples (the regression rows made
+    beforehand) and the regression evaluation of one row alone, timed in turn.
+    """
+    from hopfield_id.simulation.online import OnlineEstimator
+
+    model = cfg.model()
+    reg = model.linear_regression()
+    est = hopfield_for(cfg)
+    K = Z.shape[0]
+    dt = cfg.sample_period
+    rows = [dict(zip(reg.signals, map(float, z), strict=True)) for z in Z]
+    times = [k * dt for k in range(K)]
+    s = reg.samples(Z)
+    a_rows = [s.A[k, 0].copy() for k in range(K)]
+    y_rows = [float(v) for v in s.y[:, 0]]
+    z_rows = [z[None, :].copy() for z in Z]
+    vectorized = reg.compiled.vectorized
+
+    def online() -> None:
+        o = OnlineEstimator(model, est)
+        for k in range(K):
+            o.update(times[k], rows[k])
+
+    def update() -> None:
+        state = est.init()
+        for k in range(K):
+            state = est.update(state, a_rows[k], y_rows[k], dt)
+
+    def regressor() -> None:
+        for k in range(K):
+            vectorized(z_rows[k])
+
+    fns = {"online": online, "update": update, "regressor": regressor}
+    for fn in fns.values():
+        fn()
+    t = best_interleaved(fns, max(3, repeats))
+    us = {k: v / K * 1e6 for k, v in t.items()}
+    return {"online_update_us": us["online"], "online_bare_update_us": us["update"],
+            "online_regressor_us": us["regressor"],
+            "online_over_update": us["online"] / us["update"],
+            "online_over_regressor_plus_update": us["online"] / (us["update"]
+                                                                 + us["regressor"])}
 
 
 def _stream_and_breakdown(est: Hopfield, a: np.ndarray, yy: np.ndarray, dt: float,
@@ -560,6 +620,225 @@ def b5(quick: bool) -> dict[str, Any]:
     return out
 
 
+# -- B7 ---------------------------------------------------------------------------------
+
+#: The regression-family entries of the registry that B7 times (every one of them).
+B7_ESTIMATORS = ("recommended", "hopfield", "gradient", "rls", "projected_rls", "kf", "nlms",
+                 "sliding_window", "cls", "bgf", "filtered_hopfield")
+#: Per-sample cost above which a larger n is not timed (predicted from the last measured
+#: n with the estimator's fitted growth, at least cubic): it would take minutes for a
+#: figure the fit already gives.
+B7_SKIP_ABOVE_S = 2.0
+REALTIME_S = 1e-3  # the budget of one sample in a 1 kHz loop
+
+
+def _b7_problem(n: int, m: int) -> Any:
+    """The registry's :class:`Problem` for n parameters in the box [-2, 2]^n, m outputs
+    per sample, 1 ms sampling (a plain namespace stands for the model: the entries read
+    only its parameter and output counts)."""
+    from types import SimpleNamespace
+
+    from hopfield_id.estimators.registry import Problem
+
+    return Problem(model=SimpleNamespace(n_parameters=n, n_outputs=m),
+                   lower=-2.0 * np.ones(n), upper=2.0 * np.ones(n), theta0=np.zeros(n),
+                   sample_period=1e-3)
+
+
+def _b7_settings(name: str, n: int) -> dict[str, Any]:
+    """Study settings that scale with n: the registry's trace and gain bounds are set for
+    a few parameters (1e4 and 100 P0 against trace(P0 I) = 10 n); B7 keeps them the same
+    multiple of trace(P0 I) as at n = 3, so they neither refuse the settings nor cap the
+    covariance from the first sample at large n (costs do not depend on the values)."""
+    from hopfield_id.estimators.registry import P0, TRACE_BOUND
+
+    if name in ("rls", "projected_rls", "cls"):
+        return {"covariance_bound": TRACE_BOUND * max(1.0, n / 3)}
+    if name == "bgf":
+        return {"gain_bound": 100.0 * P0 * max(1.0, n / 3)}
+    return {}
+
+
+def _b7_record(rng: np.random.Generator, N: int, m: int, n: int
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """N persistently exciting samples of m outputs (rows of norm about 1), y = A theta
+    + 1 % noise with theta in the box."""
+    A = rng.normal(size=(N, m, n)) / np.sqrt(n)
+    y = A @ rng.uniform(-1.0, 1.0, size=n) + 0.01 * rng.normal(size=(N, m))
+    return A, y
+
+
+def _b7_cost(est: Any, A: np.ndarray, y: np.ndarray, budget: float) -> tuple[float, int, int]:
+    """Seconds per sample of ``est.run`` over the first k samples of the record, k chosen
+    so that the repeats fit in ``budget`` (at least 2 samples), best of the repeats
+    (3 for cheap steps, 1 when one sample takes over 10 ms). Returns (cost, k, repeats)."""
+    est.run(A[:2], y[:2], 1e-3)  # compiles this kind's entry point (once per process)
+    probe = best_of(lambda: est.run(A[:2], y[:2], 1e-3), 1) / 2
+    repeats = 3 if probe < 1e-4 else 2 if probe < 1e-2 else 1
+    k = int(min(A.shape[0], max(2, budget / (repeats * max(probe, 1e-9)))))
+    if k <= 2 and repeats == 1:
+        return probe, 2, 1
+    return best_of(lambda: est.run(A[:k], y[:k], 1e-3), repeats) / k, k, repeats
+
+
+def _fit_exponent(ns: list[int], costs: list[float | None], n_min: int) -> float | None:
+    """Least-squares slope of log cost against log n over the measured n >= n_min."""
+    pts = [(math.log(n), math.log(c)) for n, c in zip(ns, costs, strict=True)
+           if c is not None and n >= n_min]
+    if len(pts) < 2:
+        return None
+    x, yv = np.array(pts).T
+    return float(np.polyfit(x, yv, 1)[0])
+
+
+def _realtime_crossing(ns: list[int], costs: list[float | None], slope: float | None
+                       ) -> dict[str, Any]:
+    """The n at which the per-sample cost reaches :data:`REALTIME_S`: interpolated in
+    log-log between the two measured sizes around it, or extrapolated past the last
+    measured size with the large-n exponent (``how`` says which)."""
+    pts = [(n, c) for n, c in zip(ns, costs, strict=True) if c is not None]
+    if pts[0][1] >= REALTIME_S:
+        return {"n": float(pts[0][0]), "how": "at or below the smallest n"}
+    for (n0, c0), (n1, c1) in itertools.pairwise(pts):
+        if c0 < REALTIME_S <= c1:
+            f = math.log(REALTIME_S / c0) / math.log(c1 / c0)
+            return {"n": float(math.exp(math.log(n0) + f * math.log(n1 / n0))),
+                    "how": "interpolated"}
+    if slope is None or slope <= 0.05:
+        return {"n": None, "how": "cost does not grow measurably"}
+    n_last, c_last = pts[-1]
+    n_cross = n_last * (REALTIME_S / c_last) ** (1.0 / slope)
+    if n_cross > 10 * n_last:
+        # Further out the fit says nothing (memory, cache sizes change the exponent).
+        return {"n": None, "above": 10 * n_last,
+                "how": f"above {10 * n_last} (not extrapolated past 10x the largest n)"}
+    return {"n": float(n_cross), "how": "extrapolated with the large-n exponent"}
+
+
+def b7(quick: bool) -> dict[str, Any]:
+    """How the per-sample cost grows with n (issue 17 item 3).
+
+    Every regression estimator of the registry, built by ``ESTIMATORS[name].build`` as
+    ``compare`` builds it, replayed by ``est.run`` (the compiled loop of ``estimate``,
+    ``compare`` and sweeps) on generated records, n = 3 ... 1000, m = 1 and 7. Each cost
+    is also a ratio to the baseline, gradient at n = 3, m = 1, timed in this process
+    before and after the sweep (the smaller kept: the two show the machine's drift).
+    """
+    from hopfield_id.estimators.registry import ESTIMATORS
+
+    ns = [3, 10, 30, 100] if quick else [3, 10, 30, 100, 300, 1000]
+    ms = [1, 7]
+    budget = 0.02 if quick else 0.25
+    rng = np.random.default_rng(7)
+
+    def baseline() -> float:
+        est = ESTIMATORS["gradient"].build(_b7_problem(3, 1))
+        A, y = _b7_record(np.random.default_rng(0), 5_000, 1, 3)
+        est.run(A, y, 1e-3)
+        return best_of(lambda: est.run(A, y, 1e-3), 5) / A.shape[0]
+
+    base_before = baseline()
+    table: dict[str, dict[str, Any]] = {}
+    for m in ms:
+        for n in ns:
+            # One record per size, long enough for the cheapest estimator's budget (and
+            # at most 16 MB); each estimator replays a prefix of it.
+            N = int(max(4, min(3_000, 2e6 / (m * n))))
+            A, y = _b7_record(rng, N, m, n)
+            problem = _b7_problem(n, m)
+            for name in B7_ESTIMATORS:
+                row = table.setdefault(f"{name}/m{m}", {
+                    "estimator": name, "m": m, "n": [], "s_per_sample": [],
+                    "samples_timed": [], "repeats": [], "skipped": {}})
+                done = [(nn, c) for nn, c in zip(row["n"], row["s_per_sample"], strict=True)
+                        if c is not None]
+                if done:
+                    n0, c0 = done[-1]
+                    grow = max(3.0, _fit_exponent(*zip(*done, strict=True), 0) or 0.0)
+                    predicted = c0 * (n / n0) ** grow
+                    if predicted > B7_SKIP_ABOVE_S:
+                        row["n"].append(n)
+                        row["s_per_sample"].append(None)
+                        row["samples_timed"].append(0)
+                        row["repeats"].append(0)
+                        row["skipped"][str(n)] = (
+                            f"predicted {predicted:.3g} s per sample (n^{grow:.1f} from "
+                            f"n = {n0}): not timed, the fit gives it")
+                        continue
+                est = ESTIMATORS[name].build(problem, **_b7_settings(name, n))
+                cost, k, rep = _b7_cost(est, A, y, budget)
+                row["n"].append(n)
+                row["s_per_sample"].append(cost)
+                row["samples_timed"].append(k)
+                row["repeats"].append(rep)
+            print(f"B7: m = {m}, n = {n} done", flush=True)
+    base_after = baseline()
+    base = min(base_before, base_after)
+    # The exponent of the three largest sizes: at small n the fixed cost of a call
+    # (dispatch, record checks, allocation) hides the growth.
+    n_large = ns[-3]
+    for row in table.values():
+        c = row["s_per_sample"]
+        row["x_baseline"] = [None if v is None else v / base for v in c]
+        row["exponent_all_n"] = _fit_exponent(ns, c, 0)
+        row["exponent_large_n"] = _fit_exponent(ns, c, n_large)
+        row["realtime_1khz"] = _realtime_crossing(ns, c, row["exponent_large_n"])
+        if not row["skipped"]:
+            del row["skipped"]
+    out: dict[str, Any] = {
+        "path": "est.run(A, y, 1e-3) over a generated record (the compiled replay of "
+                "estimate, compare and sweeps), estimators built by "
+                "ESTIMATORS[name].build as compare builds them",
+        "n": ns, "m": ms,
+        "baseline": "gradient, n = 3, m = 1, est.run per sample",
+        "baseline_s_per_sample": base,
+        "baseline_before_after_s": [base_before, base_after],
+        "exponent_fit": f"log-log least squares over n >= {n_large} (exponent_large_n) "
+                        "and over every n (exponent_all_n)",
+        "realtime_budget_s": REALTIME_S,
+        "estimators": table,
+    }
+    out["plot"] = _b7_plot(out, quick)
+    return out
+
+
+def _b7_plot(res: dict[str, Any], quick: bool) -> str | None:
+    """``results/scaling.png`` (``scaling_quick.png`` with --quick): cost per sample
+    against n, log-log, one panel per m, the 1 kHz budget as a line."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("B7: matplotlib not installed; no plot")
+        return None
+    fig, axes = plt.subplots(1, len(res["m"]), figsize=(11, 4.5), sharey=True)
+    for ax, m in zip(np.atleast_1d(axes), res["m"], strict=True):
+        for row in res["estimators"].values():
+            if row["m"] != m:
+                continue
+            pts = [(n, c) for n, c in zip(row["n"], row["s_per_sample"], strict=True)
+                   if c is not None]
+            p = row["exponent_large_n"]
+            label = row["estimator"] + ("" if p is None else f" (n^{p:.2f})")
+            ax.loglog(*zip(*pts, strict=True), "o-", ms=3, label=label)
+        ax.axhline(REALTIME_S, color="k", ls="--", lw=0.8)
+        ax.text(res["n"][0], REALTIME_S * 1.3, "1 ms: 1 kHz real-time budget", fontsize=8)
+        ax.set_xlabel("parameters n")
+        ax.set_title(f"m = {m} output{'s' if m > 1 else ''} per sample")
+        ax.grid(True, which="both", lw=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    np.atleast_1d(axes)[0].set_ylabel("seconds per sample (est.run)")
+    fig.suptitle(f"B7: per-sample cost against n (exponent fitted over n >= {res['n'][-3]})")
+    fig.tight_layout()
+    path = HERE / "results" / ("scaling_quick.png" if quick else "scaling.png")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return str(path.relative_to(HERE.parent))
+
+
 # -- B6 ---------------------------------------------------------------------------------
 
 
@@ -613,7 +892,9 @@ def print_table(res: dict[str, Any]) -> None:
     r2 = res["B2"]
     for k in ("hopfield_us", "hopfield_fixed_4_us", "gradient_us", "rls_us",
               "padasip_rls_us", "filterpy_kf_us", "padasip_rls_over_hopfield",
-              "hopfield_stream_us", "padasip_rls_over_hopfield_stream"):
+              "hopfield_stream_us", "padasip_rls_over_hopfield_stream",
+              "online_update_us", "online_bare_update_us", "online_regressor_us",
+              "online_over_update", "online_over_regressor_plus_update"):
         print(f"| B2 | {k} | {f(r2.get(k))} |")
     for part, v in r2["hopfield_update_breakdown_us"].items():
         print(f"| B2 | update breakdown: {part} (us) | {f(v)} |")
@@ -644,9 +925,26 @@ def print_table(res: dict[str, Any]) -> None:
     r6 = res["B6"]
     for k in ("import_s", "cold_s", "warm_s", "warm_over_import"):
         print(f"| B6 | {k} | {f(r6[k])} |")
+    print_b7(res["B7"])
     for name, row in res["cold_start"]["entry_points"].items():
         print(f"| cold start | {name}: cold / warm (s) | {f(row['cold_s'])} / "
               f"{f(row['warm_s'])} |")
+
+
+def print_b7(r7: dict[str, Any]) -> None:
+    """B7 rows: cost per sample at the largest timed n, exponent, 1 kHz crossing."""
+    def f(v: Any, spec: str = ".3g") -> str:
+        return "n/a" if v is None else format(v, spec)
+
+    for row in r7["estimators"].values():
+        timed = [(n, c) for n, c in zip(row["n"], row["s_per_sample"], strict=True)
+                 if c is not None]
+        n, c = timed[-1]
+        cross = row["realtime_1khz"]
+        print(f"| B7 | {row['estimator']} m={row['m']}: s/sample at n={n}, x baseline, "
+              f"exponent (3 largest n), n at 1 ms | {f(c)}, {f(c / r7['baseline_s_per_sample'])}, "
+              f"{f(row['exponent_large_n'], '.2f')}, {f(cross['n'], '.0f')} "
+              f"({cross['how']}) |")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -659,7 +957,7 @@ def main(argv: list[str] | None = None) -> int:
                    "and keep the others, instead of writing *_partial.json")
     args = p.parse_args(argv)
     repeats = 2 if args.quick else 5
-    wanted = set(args.only or ["B1", "B2", "B3", "B4", "B5", "B6", "cold_start"])
+    wanted = set(args.only or ["B1", "B2", "B3", "B4", "B5", "B6", "B7", "cold_start"])
     res: dict[str, Any] = {"machine": machine()}
     with tempfile.TemporaryDirectory(prefix="hopfield_bench_") as tmp:
         work = Path(tmp)
@@ -667,7 +965,8 @@ def main(argv: list[str] | None = None) -> int:
                  "B2": lambda: b2(args.quick, repeats),
                  "B3": lambda: b3(args.quick, max(2, repeats - 1), work),
                  "B4": lambda: b4(args.quick), "B5": lambda: b5(args.quick),
-                 "B6": lambda: b6(args.quick, work), "cold_start": lambda: cold(args.quick)}
+                 "B6": lambda: b6(args.quick, work), "B7": lambda: b7(args.quick),
+                 "cold_start": lambda: cold(args.quick)}
         for name, fn in steps.items():
             if name in wanted:
                 t0 = time.perf_counter()
@@ -675,6 +974,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{name} done in {time.perf_counter() - t0:.1f} s", flush=True)
     if wanted == set(steps):
         print_table(res)
+    elif "B7" in res:
+        print_b7(res["B7"])
     out = HERE / "results" / ("quick.json" if args.quick else "latest.json")
     if args.only and args.merge and out.exists():
         merged = json.loads(out.read_text())
