@@ -681,10 +681,14 @@ def _b7_cost(est: Any, A: np.ndarray, y: np.ndarray, budget: float) -> tuple[flo
     return best_of(lambda: est.run(A[:k], y[:k], 1e-3), repeats) / k, k, repeats
 
 
-def _fit_exponent(ns: list[int], costs: list[float | None], n_min: int) -> float | None:
-    """Least-squares slope of log cost against log n over the measured n >= n_min."""
+def _fit_exponent(ns: list[int], costs: list[float | None], n_min: int,
+                  last: int | None = None) -> float | None:
+    """Least-squares slope of log cost against log n over the measured n >= n_min (only
+    the ``last`` largest measured ones when given)."""
     pts = [(math.log(n), math.log(c)) for n, c in zip(ns, costs, strict=True)
            if c is not None and n >= n_min]
+    if last is not None:
+        pts = pts[-last:]
     if len(pts) < 2:
         return None
     x, yv = np.array(pts).T
@@ -774,14 +778,15 @@ def b7(quick: bool) -> dict[str, Any]:
             print(f"B7: m = {m}, n = {n} done", flush=True)
     base_after = baseline()
     base = min(base_before, base_after)
-    # The exponent of the three largest sizes: at small n the fixed cost of a call
-    # (dispatch, record checks, allocation) hides the growth.
-    n_large = ns[-3]
+    # The exponent of the three largest measured sizes: at small n the fixed cost of a
+    # call (dispatch, record checks, allocation) hides the growth.
     for row in table.values():
         c = row["s_per_sample"]
         row["x_baseline"] = [None if v is None else v / base for v in c]
         row["exponent_all_n"] = _fit_exponent(ns, c, 0)
-        row["exponent_large_n"] = _fit_exponent(ns, c, n_large)
+        row["exponent_large_n"] = _fit_exponent(ns, c, 0, last=3)
+        row["exponent_large_n_sizes"] = [n for n, v in zip(ns, c, strict=True)
+                                         if v is not None][-3:]
         row["realtime_1khz"] = _realtime_crossing(ns, c, row["exponent_large_n"])
         if not row["skipped"]:
             del row["skipped"]
@@ -793,8 +798,9 @@ def b7(quick: bool) -> dict[str, Any]:
         "baseline": "gradient, n = 3, m = 1, est.run per sample",
         "baseline_s_per_sample": base,
         "baseline_before_after_s": [base_before, base_after],
-        "exponent_fit": f"log-log least squares over n >= {n_large} (exponent_large_n) "
-                        "and over every n (exponent_all_n)",
+        "exponent_fit": "log-log least squares over the three largest measured n "
+                        "(exponent_large_n, sizes in exponent_large_n_sizes) and over every "
+                        "measured n (exponent_all_n)",
         "realtime_budget_s": REALTIME_S,
         "estimators": table,
     }
@@ -830,7 +836,7 @@ def _b7_plot(res: dict[str, Any], quick: bool) -> str | None:
         ax.grid(True, which="both", lw=0.3)
         ax.legend(fontsize=7, loc="upper left")
     np.atleast_1d(axes)[0].set_ylabel("seconds per sample (est.run)")
-    fig.suptitle(f"B7: per-sample cost against n (exponent fitted over n >= {res['n'][-3]})")
+    fig.suptitle("B7: per-sample cost against n (exponent: the three largest measured n)")
     fig.tight_layout()
     path = HERE / "results" / ("scaling_quick.png" if quick else "scaling.png")
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -55,7 +55,6 @@ import numpy as np
 from ..data.assemble import FilteredRegression
 from ..data.derivatives import StateVariableFilter
 from ..errors import DataError, SettingError
-from ..estimators._stream import Stream
 from ..estimators.base import AbstractEstimator
 from ..model.graybox import GrayBoxModel, LinearRegression
 
@@ -237,10 +236,10 @@ class OnlineEstimator:
     # -- state --------------------------------------------------------------------------------
     def reset(self) -> None:
         """Back to the initial estimate, before any sample."""
-        # The estimator's state lives in a Stream (one preallocated buffer, updated in
+        # The estimator's state lives in its stream (one preallocated buffer, updated in
         # place: bit-identical to AbstractEstimator.update, without its per-call state
         # checks and copies).
-        self._stream = Stream(self.estimator, self.estimator.init(self._theta0))
+        self._stream = self.estimator.stream(self.estimator.init(self._theta0))
         # The filter state at the last time stamp and the filter input of that sample,
         # which is held until the next time stamp (exact for any step length).
         self._filter_state: np.ndarray | None = None
@@ -264,7 +263,7 @@ class OnlineEstimator:
 
     @_state.setter
     def _state(self, state: np.ndarray) -> None:
-        self._stream = Stream(self.estimator, state)
+        self._stream = self.estimator.stream(state)
 
     @property
     def theta(self) -> np.ndarray:
