@@ -820,6 +820,11 @@ def _b7_plot(res: dict[str, Any], quick: bool) -> str | None:
         print("B7: matplotlib not installed; no plot")
         return None
     fig, axes = plt.subplots(1, len(res["m"]), figsize=(11, 4.5), sharey=True)
+    names = list(dict.fromkeys(row["estimator"] for row in res["estimators"].values()))
+    # One colour and marker per estimator, the same in both panels (eleven lines: the
+    # default cycle of ten colours would repeat one).
+    colours = plt.cm.tab20(np.linspace(0, 1, 20))[::2].tolist() + [[0.0, 0.0, 0.0, 1.0]]
+    markers = "osD^v<>ph*X"
     for ax, m in zip(np.atleast_1d(axes), res["m"], strict=True):
         for row in res["estimators"].values():
             if row["m"] != m:
@@ -827,14 +832,17 @@ def _b7_plot(res: dict[str, Any], quick: bool) -> str | None:
             pts = [(n, c) for n, c in zip(row["n"], row["s_per_sample"], strict=True)
                    if c is not None]
             p = row["exponent_large_n"]
+            i = names.index(row["estimator"]) % len(markers)
             label = row["estimator"] + ("" if p is None else f" (n^{p:.2f})")
-            ax.loglog(*zip(*pts, strict=True), "o-", ms=3, label=label)
+            ax.loglog(*zip(*pts, strict=True), "-", marker=markers[i], ms=4,
+                      color=colours[i % len(colours)], label=label)
         ax.axhline(REALTIME_S, color="k", ls="--", lw=0.8)
-        ax.text(res["n"][0], REALTIME_S * 1.3, "1 ms: 1 kHz real-time budget", fontsize=8)
+        ax.text(res["n"][-1], REALTIME_S * 1.3, "1 ms: 1 kHz budget", fontsize=8,
+                ha="right")
         ax.set_xlabel("parameters n")
         ax.set_title(f"m = {m} output{'s' if m > 1 else ''} per sample")
         ax.grid(True, which="both", lw=0.3)
-        ax.legend(fontsize=7, loc="upper left")
+        ax.legend(fontsize=7, loc="upper left", ncol=2)
     np.atleast_1d(axes)[0].set_ylabel("seconds per sample (est.run)")
     fig.suptitle("B7: per-sample cost against n (exponent: the three largest measured n)")
     fig.tight_layout()
