@@ -823,7 +823,7 @@ def _b7_plot(res: dict[str, Any], quick: bool) -> str | None:
     names = list(dict.fromkeys(row["estimator"] for row in res["estimators"].values()))
     # One colour and marker per estimator, the same in both panels (eleven lines: the
     # default cycle of ten colours would repeat one).
-    colours = plt.cm.tab20(np.linspace(0, 1, 20))[::2].tolist() + [[0.0, 0.0, 0.0, 1.0]]
+    colours = [*plt.cm.tab20(np.linspace(0, 1, 20))[::2].tolist(), [0.0, 0.0, 0.0, 1.0]]
     markers = "osD^v<>ph*X"
     for ax, m in zip(np.atleast_1d(axes), res["m"], strict=True):
         for row in res["estimators"].values():
