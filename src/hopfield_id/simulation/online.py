@@ -251,8 +251,8 @@ class OnlineEstimator:
         # arrives and the estimate returned at t_k is the one available at t_k.
         self._pending: tuple[np.ndarray, np.ndarray] | None = None
         self._last_row: np.ndarray | None = None
-        # The last used sample and the estimate it is predicted with: the prediction is
-        # computed when asked for (most control loops never read it).
+        # The last used sample (A, y): its prediction is computed when asked for (most
+        # control loops never read it), with the estimate update returned with it.
         self._predicted: tuple[np.ndarray, np.ndarray] | None = None
         self._prediction: np.ndarray | None = None
 
