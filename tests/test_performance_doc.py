@@ -1,10 +1,11 @@
-"""The summary table of ``docs/performance.md`` quotes ``benchmarks/results/latest.json``.
+"""The summary table of ``docs/performance.md`` (and the README's) quote ``latest.json``.
 
 Every row of the table under "## Results (latest.json)" is listed in :data:`ROWS` with the
 ``latest.json`` values its value cell prints, in order; each printed number must be the
 JSON value rounded to the digits printed (``10.4`` matches 10.43 and 10.36, not 10.5).
 A row the table gains without an entry here, or a re-measured ``latest.json`` whose
-numbers the page no longer shows, fails. Nothing is timed; the test reads two files.
+numbers the page no longer shows, fails; the README's performance table is a subset of
+the same rows, checked the same way. Nothing is timed; the test reads three files.
 
 (The alternative, generating the table at build time like ``docs/hooks.py`` does for the
 settings tables, would leave the Markdown source without numbers for readers of the
@@ -23,6 +24,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "performance.md"
+README = ROOT / "README.md"
 LATEST = ROOT / "benchmarks" / "results" / "latest.json"
 
 Values = Callable[[dict[str, Any]], list[float]]
@@ -97,9 +99,9 @@ ROWS: dict[tuple[str, str], Values] = {
 _NUMBER = re.compile(r"(?<![\w.])(\d+(?:\.\d+)?)(?:e([+-]?\d+))?")
 
 
-def summary_rows(text: str) -> list[list[str]]:
-    """The cells of the rows of the table after '## Results (latest.json)'."""
-    lines = text.split("## Results (latest.json)", 1)[1].splitlines()
+def summary_rows(text: str, heading: str = "## Results (latest.json)") -> list[list[str]]:
+    """The cells of the rows of the first table after ``heading``."""
+    lines = text.split(heading, 1)[1].splitlines()
     start = next(i for i, line in enumerate(lines) if line.startswith("|"))
     rows = []
     for line in lines[start + 2:]:  # after the header and its rule
@@ -116,10 +118,8 @@ def matches(printed: str, exponent: str | None, value: float) -> bool:
     return abs(value / scale - float(printed)) <= 0.5 * 10.0**-decimals * (1 + 1e-9)
 
 
-def test_every_summary_number_is_latest_json() -> None:
-    latest = json.loads(LATEST.read_text(encoding="utf-8"))
-    rows = summary_rows(DOC.read_text(encoding="utf-8"))
-    assert len(rows) >= len(ROWS) // 2
+def check_rows(rows: list[list[str]], latest: dict[str, Any]) -> set[tuple[str, str]]:
+    """Assert that every row prints its ``latest.json`` values; return the keys seen."""
     seen = set()
     for bench, metric, value, *_ in rows:
         keys = [k for k in ROWS if k[0] == bench and metric.startswith(k[1])]
@@ -132,7 +132,21 @@ def test_every_summary_number_is_latest_json() -> None:
             assert matches(mantissa, exponent, v), (
                 f"{bench} | {metric}: prints {mantissa}{'e' + exponent if exponent else ''}, "
                 f"latest.json has {v:.6g}")
+    return seen
+
+
+def test_every_summary_number_is_latest_json() -> None:
+    latest = json.loads(LATEST.read_text(encoding="utf-8"))
+    rows = summary_rows(DOC.read_text(encoding="utf-8"))
+    seen = check_rows(rows, latest)
     assert seen == set(ROWS), f"rows missing from the table: {sorted(set(ROWS) - seen)}"
+
+
+def test_readme_performance_table_is_latest_json() -> None:
+    # The README quotes a subset of the rows, the same metrics in the same words.
+    latest = json.loads(LATEST.read_text(encoding="utf-8"))
+    rows = summary_rows(README.read_text(encoding="utf-8"), "## Performance")
+    assert len(check_rows(rows, latest)) >= 10
 
 
 @pytest.mark.parametrize(("printed", "exponent", "value", "ok"), [
