@@ -82,8 +82,10 @@ def _views(mem, n):  # type: ignore[no-untyped-def]
             _borrow(mem, o + n + 1, (1, n)))
 
 
-def _compile(kind: int) -> tuple[Callable[..., int], Callable[..., int]]:
-    """The one-output step and the general step of ``kind``, ``kind`` a closure constant
+def _compile(kind: int) -> tuple[Callable[..., int], Callable[..., int],
+                                 Callable[..., np.ndarray]]:
+    """The one-output step, the general step and the readout of ``kind``, ``kind`` a
+    closure constant
     (as in :func:`hopfield_id.estimators._engine._compile`)."""
 
     @_jit
@@ -112,14 +114,24 @@ def _compile(kind: int) -> tuple[Callable[..., int], Callable[..., int]]:
             work[j] = z[j]
         return _commit(_engine._step(kind, hp, work, A, y, h), z, work)
 
-    return one_output, general
+    @_jit
+    def theta_of(mem, n):  # type: ignore[no-untyped-def]
+        # The readout of _engine.readout, on the buffer: one array through the
+        # dispatcher instead of three, and no Python-level wrapper (0.95 -> 0.4 us).
+        hp, z, _, _, _, _ = _views(mem, n)
+        out = np.empty(n)
+        _engine._readout(kind, hp, z, out)
+        return out
+
+    return one_output, general, theta_of
 
 
-_COMPILED: dict[int, tuple[Callable[..., int], Callable[..., int]]] = {}
+_Steps = tuple[Callable[..., int], Callable[..., int], Callable[..., np.ndarray]]
+_COMPILED: dict[int, _Steps] = {}
 _LOCK = threading.Lock()
 
 
-def _steps(kind: int) -> tuple[Callable[..., int], Callable[..., int]]:
+def _steps(kind: int) -> _Steps:
     steps = _COMPILED.get(kind)
     if steps is None:
         if kind not in _engine.KINDS:
@@ -158,7 +170,7 @@ class Stream:
     True
     """
 
-    __slots__ = ("_estimator", "_general", "_kind", "_mem", "_n", "_one", "_state")
+    __slots__ = ("_estimator", "_general", "_kind", "_mem", "_n", "_one", "_state", "_theta")
 
     # The estimator is typed Any: base imports this module (its ``stream()``), so naming
     # AbstractEstimator here would make an import cycle.
@@ -176,7 +188,7 @@ class Stream:
         self._n = n
         self._mem = mem
         self._state = mem[2 + H:2 + H + S]  # a view: update() moves it in place
-        self._one, self._general = _steps(estimator.kind)
+        self._one, self._general, self._theta = _steps(estimator.kind)
 
     def update(self, A: Any, y: Any, dt: float) -> None:
         """Advance the state in place by one sample held for ``dt``.
@@ -251,9 +263,7 @@ class Stream:
     @property
     def theta(self) -> np.ndarray:
         """The current parameter estimate."""
-        out = np.empty(self._n)
-        _engine.readout(self._kind, self._estimator._hp, self._state, out)
-        return out
+        return self._theta(self._mem, self._n)
 
     def __repr__(self) -> str:
         return f"Stream({self._estimator!r})"
