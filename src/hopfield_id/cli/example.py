@@ -21,14 +21,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         NAME,
         help="worked examples (emps: real measurements; panda: a 7-joint robot)",
         description=(
-            "emps: online Hopfield and RLS estimates of M, Fv, Fc and offset of the EMPS "
+            "emps: online estimates (the recommended estimator, the Hopfield network, RLS) "
+            "of M, Fv, Fc and offset of the EMPS "
             "benchmark (Janot, Gautier and Brunot, 2019) from DATA_EMPS.mat, validated on "
             "DATA_EMPS_PULSES.mat, compared with the published IDIM-LS values. Writes "
             "summary.json, report.md, estimates.csv and estimates.png. "
             "panda: the Franka Panda of example-robot-data (7 arm joints, fingers locked; "
             "needs the robots extra): every base parameter and friction online with the "
-            "Hopfield network, RLS, the Kalman filter and the gradient law (and the "
-            "recommended estimator when installed) on an optimised exciting trajectory, a "
+            "recommended estimator, the Hopfield network, RLS, the Kalman filter and the "
+            "gradient law on an optimised exciting trajectory, a "
             "2 kg payload grasped mid-run, noise free and at 1 %% torque noise; checks the "
             "validation torque error per joint and the payload mass recovered from the "
             "base parameters against their targets. Writes summary.json, report.md, "
