@@ -38,45 +38,63 @@ def theta_readout(hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None:
         theta[j] = z[j]
 
 
-@_jit
-def _weighted_rows(z: np.ndarray, A: np.ndarray, y: np.ndarray, inv_weight: float) -> int:
-    """Add the rows of ``(A, y)`` to the information matrix with weight ``1/inv_weight``.
+#: :func:`row_update` status: :math:`s \le 0`, P lost positive definiteness through
+#: rounding; nothing was changed (the caller resets P).
+P_INDEFINITE = -1
 
-    With :math:`g = P a`, :math:`s = \\rho + a^\\top g` (:math:`\\rho` = ``inv_weight``):
-    :math:`\\hat\\theta \\mathrel{+}= g\\,(y - a^\\top\\hat\\theta)/s`,
-    :math:`P \\mathrel{-}= g g^\\top / s`. Only the upper triangle is computed and mirrored,
+
+@_jit
+def row_update(z: np.ndarray, a: np.ndarray, yi: float, g: np.ndarray,
+               inv_weight: float) -> int:
+    r"""Add one row ``(a, yi)`` with weight ``1/inv_weight`` (``g``: work array of n).
+
+    With :math:`g = P a`, :math:`s = \rho + a^\top g` (:math:`\rho` = ``inv_weight``):
+    :math:`\hat\theta \mathrel{+}= g\,(y - a^\top\hat\theta)/s`,
+    :math:`P \mathrel{-}= g g^\top / s`. Only the upper triangle is computed and mirrored,
     so P stays exactly symmetric in floating point.
 
-    Returns :data:`NONFINITE` when :math:`s` overflows (huge data: the gain
-    :math:`g/s` would round to zero and the row would be dropped without a word), else
-    :data:`OK`.
+    Returns :data:`NONFINITE` when :math:`s` overflows (huge data: the gain :math:`g/s`
+    would round to zero and the row would be dropped without a word),
+    :data:`P_INDEFINITE` when :math:`s \le 0`, else :data:`OK`.
     """
+    n = a.shape[0]
+    s = inv_weight
+    e = yi
+    for r in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += z[n + r * n + j] * a[j]
+        g[r] = acc
+        s += a[r] * acc
+        e -= a[r] * z[r]
+    if not math.isfinite(s):
+        return NONFINITE
+    if not s > 0.0:
+        return P_INDEFINITE
+    ge = e / s
+    for r in range(n):
+        z[r] += g[r] * ge
+    for r in range(n):
+        gr = g[r] / s
+        for j in range(r, n):
+            v = z[n + r * n + j] - gr * g[j]
+            z[n + r * n + j] = v
+            z[n + j * n + r] = v
+    return OK
+
+
+@_jit
+def _weighted_rows(z: np.ndarray, A: np.ndarray, y: np.ndarray, inv_weight: float) -> int:
+    """Add the rows of ``(A, y)`` with weight ``1/inv_weight``, one :func:`row_update`
+    each; a row that finds P indefinite ends the sample (the caller resets P)."""
     m, n = A.shape
     g = np.empty(n)
     for i in range(m):
-        s = inv_weight
-        e = y[i]
-        for r in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += z[n + r * n + j] * A[i, j]
-            g[r] = acc
-            s += A[i, r] * acc
-            e -= A[i, r] * z[r]
-        if not math.isfinite(s):
-            return NONFINITE
-        if not s > 0.0:
-            # P lost positive definiteness through rounding; the caller resets it.
+        status = row_update(z, A[i], y[i], g, inv_weight)
+        if status == P_INDEFINITE:
             return OK
-        ge = e / s
-        for r in range(n):
-            z[r] += g[r] * ge
-        for r in range(n):
-            gr = g[r] / s
-            for j in range(r, n):
-                v = z[n + r * n + j] - gr * g[j]
-                z[n + r * n + j] = v
-                z[n + j * n + r] = v
+        if status != OK:
+            return status
     return OK
 
 

@@ -18,7 +18,6 @@ hp = [lambda, trace_bound, lower (n), upper (n), P0 (n*n)];  z = [theta (n), P (
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numba
@@ -26,7 +25,13 @@ import numpy as np
 
 from .._numba_cache import invalidate_if_changed
 from ._kernels import NONFINITE, OK, sample_is_finite
-from ._kernels_ls import _finite, _guard_covariance, _scale_covariance
+from ._kernels_ls import (
+    P_INDEFINITE,
+    _finite,
+    _guard_covariance,
+    _scale_covariance,
+    row_update,
+)
 
 # The cached functions below call kernels of two other files (see _numba_cache).
 invalidate_if_changed(__file__, [str(Path(__file__).with_name(f))
@@ -40,38 +45,6 @@ def projected_rls_readout(hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> N
     """The estimate is kept (clipped) in ``z[:n]``."""
     for j in range(theta.shape[0]):
         theta[j] = z[j]
-
-
-@_jit
-def _row_update(z: np.ndarray, a: np.ndarray, yi: float, g: np.ndarray) -> int:
-    """One unit-weight RLS row update, as ``_kernels_ls._weighted_rows`` does it;
-    :data:`NONFINITE` when :math:`1 + a P a^\\top` overflows (the gain would round to zero
-    and the row be dropped silently), else :data:`OK`."""
-    n = a.shape[0]
-    s = 1.0
-    e = yi
-    for r in range(n):
-        acc = 0.0
-        for j in range(n):
-            acc += z[n + r * n + j] * a[j]
-        g[r] = acc
-        s += a[r] * acc
-        e -= a[r] * z[r]
-    if not math.isfinite(s):
-        return NONFINITE
-    if not s > 0.0:
-        # P lost positive definiteness through rounding; the caller resets it.
-        return OK
-    ge = e / s
-    for r in range(n):
-        z[r] += g[r] * ge
-    for r in range(n):
-        gr = g[r] / s
-        for j in range(r, n):
-            v = z[n + r * n + j] - gr * g[j]
-            z[n + r * n + j] = v
-            z[n + j * n + r] = v
-    return OK
 
 
 @_jit
@@ -107,10 +80,12 @@ def projected_rls_step(
             for j in range(n):
                 if a[j] == 0.0 and A[i, j] != 0.0:
                     yi -= A[i, j] * z[j]
-            status = _row_update(z, a, yi, g)
+            status = row_update(z, a, yi, g, 1.0)
         else:
-            status = _row_update(z, a, y[i], g)
-        if status != OK:
+            status = row_update(z, a, y[i], g, 1.0)
+        # An indefinite P changed nothing; the guard below resets it, and the next rows
+        # still count.
+        if status != OK and status != P_INDEFINITE:
             return status
         for j in range(n):
             z[j] = min(max(z[j], lo[j]), hi[j])

@@ -44,7 +44,7 @@ from ..errors import (
 )
 from .codegen import CompiledExpressions, compile_expressions
 from .expressions import substitute
-from .parameters import Parameter, ParameterBox
+from .parameters import Parameter, ParameterReadouts
 
 __all__ = [
     "MAX_EQUATION_SIZE",
@@ -81,7 +81,7 @@ def _symbol(name: str) -> sympy.Symbol:
     return sympy.Symbol(name, real=True)
 
 
-class GrayBoxModel:
+class GrayBoxModel(ParameterReadouts):
     """A physical model :math:`\\dot x = f(x, u, \\theta)` with uncertain parameters.
 
     Parameters
@@ -292,26 +292,6 @@ class GrayBoxModel:
     def parameter_symbols(self) -> tuple[sympy.Symbol, ...]:
         """Parameter symbols in estimation order."""
         return tuple(_symbol(p.name) for p in self.parameters)
-
-    @property
-    def parameter_names(self) -> tuple[str, ...]:
-        """Parameter names in estimation order."""
-        return tuple(p.name for p in self.parameters)
-
-    @property
-    def n_parameters(self) -> int:
-        """Number of parameters :math:`n`."""
-        return len(self.parameters)
-
-    @property
-    def theta_nominal(self) -> np.ndarray:
-        """Nominal parameter vector :math:`\\theta_n`."""
-        return np.array([p.nominal for p in self.parameters])
-
-    @property
-    def box(self) -> ParameterBox:
-        """The box given by the parameters' bounds."""
-        return ParameterBox.from_parameters(self.parameters)
 
     @cached_property
     def signals(self) -> tuple[str, ...]:

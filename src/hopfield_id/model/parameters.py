@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import ModelError, SettingError
 
-__all__ = ["Parameter", "ParameterBox"]
+__all__ = ["Parameter", "ParameterBox", "ParameterReadouts"]
 
 
 @dataclass(frozen=True)
@@ -181,3 +181,32 @@ class ParameterBox:
         """Hopfield state :math:`\\mu = \\beta\\,\\mathrm{artanh}(D^{-1}(\\theta - c))` whose
         read-out is ``theta`` (which must be strictly inside)."""
         return beta * np.arctanh(self.to_unit(theta))
+
+
+class ParameterReadouts:
+    """Read-outs of a model's ``parameters`` (a tuple of :class:`Parameter`, in estimation
+    order), shared by every model on the regression interface (a
+    :class:`~hopfield_id.model.graybox.GrayBoxModel`, a robot model whose parameters are its
+    base parameters)."""
+
+    parameters: tuple[Parameter, ...]
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """Parameter names in estimation order."""
+        return tuple(p.name for p in self.parameters)
+
+    @property
+    def n_parameters(self) -> int:
+        """Number of parameters :math:`n`."""
+        return len(self.parameters)
+
+    @property
+    def theta_nominal(self) -> np.ndarray:
+        """Nominal parameter vector :math:`\\theta_n`."""
+        return np.array([p.nominal for p in self.parameters])
+
+    @property
+    def box(self) -> ParameterBox:
+        """The box given by the parameters' bounds."""
+        return ParameterBox.from_parameters(self.parameters)

@@ -45,6 +45,7 @@ import scipy.linalg
 
 from ..errors import DataError, ModelError, SettingError
 from ..model import Parameter, ParameterBox, RegressionSamples
+from ..model.parameters import ParameterReadouts
 from ._pinocchio import require_pinocchio
 
 pin = require_pinocchio()
@@ -197,7 +198,7 @@ def _check_number(value: Any, name: str, *, positive: bool = True) -> float:
     return v
 
 
-class RobotModel:
+class RobotModel(ParameterReadouts):
     r"""A robot's inverse dynamics as an affine regression in its base parameters.
 
     Build it with :meth:`from_urdf` (or from a Pinocchio model). The estimated vector is
@@ -915,25 +916,9 @@ class RobotModel:
         self.parameters: tuple[Parameter, ...] = tuple(params)
 
     # -- the regression-model interface --------------------------------------------------------
-    @property
-    def parameter_names(self) -> tuple[str, ...]:
-        """Base-parameter names: the kept full parameter, with suffix ``R`` if regrouped."""
-        return tuple(p.name for p in self.parameters)
-
-    @property
-    def n_parameters(self) -> int:
-        """Number of base parameters (the rank)."""
-        return len(self.parameters)
-
-    @property
-    def theta_nominal(self) -> np.ndarray:
-        """Nominal base parameters :math:`K\\theta_n`."""
-        return np.array([p.nominal for p in self.parameters])
-
-    @property
-    def box(self) -> ParameterBox:
-        """Box of the base parameters (interval image of the full box)."""
-        return ParameterBox.from_parameters(self.parameters)
+    # parameter_names, n_parameters, theta_nominal and box come from ParameterReadouts: the
+    # parameters are the base parameters (names: the kept full parameter, suffix ``R`` if
+    # regrouped; nominal K theta_n; box: the interval image of the full box).
 
     @property
     def full_box(self) -> ParameterBox:
