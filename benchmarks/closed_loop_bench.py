@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -33,6 +32,8 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "src"))
+sys.path.insert(0, str(HERE))
+from _timing import best_of  # noqa: E402
 
 from hopfield_id import Gradient, Hopfield, RecursiveLeastSquares  # noqa: E402
 from hopfield_id.control import (  # noqa: E402
@@ -47,16 +48,6 @@ from hopfield_id.studies.scenarios import ManipulatorSetup  # noqa: E402
 
 TS = 1e-3
 SUBSTEPS = 4
-
-
-def best_of(fn: Callable[[], Any], repeats: int) -> float:
-    """Smallest wall time of ``repeats`` calls (the least disturbed by other load)."""
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:

@@ -26,7 +26,6 @@ import argparse
 import dataclasses
 import json
 import os
-import platform
 import sys
 import time
 from collections.abc import Callable
@@ -37,6 +36,8 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "src"))
+sys.path.insert(0, str(HERE))
+from _timing import best_of, machine  # noqa: E402
 
 from hopfield_id.estimators.registry import ESTIMATORS  # noqa: E402
 from hopfield_id.report.tables import json_default  # noqa: E402
@@ -60,30 +61,6 @@ def regression_estimators() -> tuple[str, ...]:
     first = estimator_names()
     return first + tuple(name for name, entry in ESTIMATORS.items()
                          if entry.family == "regression" and name not in first)
-
-
-def best_of(fn: Callable[[], Any], repeats: int) -> float:
-    """Smallest wall time of ``repeats`` calls (the least disturbed by other load)."""
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
-def machine() -> str:
-    """CPU, cores, OS and Python, for the JSON."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return (f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
-            f"Python {platform.python_version()}, NumPy {np.__version__}")
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:

@@ -14,7 +14,6 @@ import itertools
 import json
 import math
 import os
-import platform
 import shutil
 import subprocess
 import sys
@@ -29,9 +28,9 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent / "src"))
-
 import cold_start  # noqa: E402
 import numpy_reference  # noqa: E402
+from _timing import best_interleaved, best_of, machine  # noqa: E402
 
 from hopfield_id.estimators import Gradient, Hopfield, _engine  # noqa: E402
 from hopfield_id.estimators import _kernels_batch as KB  # noqa: E402
@@ -39,45 +38,6 @@ from hopfield_id.estimators._stream import Stream  # noqa: E402
 from hopfield_id.estimators.batch import run_batch  # noqa: E402
 from hopfield_id.paper import manipulator as M  # noqa: E402
 from hopfield_id.simulation import cosimulate  # noqa: E402
-
-
-def best_of(fn: Callable[[], Any], repeats: int) -> float:
-    """Smallest wall time of ``repeats`` calls (the least disturbed by other load)."""
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
-def best_interleaved(fns: dict[Any, Callable[[], Any]], repeats: int) -> dict[Any, float]:
-    """:func:`best_of` for several functions called in turn (A B C A B C ...), so that a
-    change of the machine's load affects each about equally; the ratios of the returned
-    minima are the figures to quote."""
-    best = dict.fromkeys(fns, float("inf"))
-    for _ in range(repeats):
-        for name, fn in fns.items():
-            t0 = time.perf_counter()
-            fn()
-            best[name] = min(best[name], time.perf_counter() - t0)
-    return best
-
-
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import numba
-
-    return (f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
-            f"Python {platform.python_version()}, NumPy {np.__version__}, "
-            f"Numba {numba.__version__}")
 
 
 def manipulator_record(n_samples: int) -> tuple[np.ndarray, np.ndarray, M.ManipulatorConfig]:
