@@ -5,7 +5,12 @@ Two flavours are generated from the same expressions:
 * a vectorised NumPy function ``vectorized(Z) -> (N, K)`` evaluating every expression on
   every row of a sample matrix, used to build regression samples from a whole record;
 * a scalar Numba function ``scalar(z, out)`` filling ``out[k]`` for one sample, used by
-  compiled loops (streaming, co-simulation).
+  compiled loops (streaming, co-simulation); ``row(z, out)``, the same with NumPy's
+  division-by-zero rule, and ``rows(Z, out)``, its compiled loop over the rows of a
+  record: what regression samples are built with
+  (:meth:`~hopfield_id.model.LinearRegression.samples`), so that a record and one streamed
+  sample go through the same machine code and agree bit for bit (NumPy's vectorised
+  ``sin``/``exp``/``pow`` may differ from the C library's in the last bit).
 
 The generated source is written to a file in a cache directory and imported from there,
 because Numba's on-disk cache only works for functions that live in a real file; the file
@@ -178,6 +183,28 @@ def _source(n_args: int, exprs: Sequence[sympy.Expr]) -> str:
         lines += [f"    for _k in range({len(exprs)}):", "        out[_k] = 0.0"]
     lines += body
     lines.append("    return")
+    # ``row`` is ``scalar`` with NumPy's error model: a division by zero gives an infinity
+    # or a NaN, as the vectorised function does, instead of raising ZeroDivisionError, so
+    # that regression samples keep NumPy's semantics (a non-finite sample the estimators
+    # refuse with their own message). ``scalar`` keeps Numba's default for the compiled
+    # loops that already use it.
+    lines += ["", "", "@numba.njit(cache=True, fastmath=False, error_model=\"numpy\")",
+              "def row(z, out):"]
+    for k in range(n_args):
+        lines.append(f"    _z{k} = z[{k}]")
+    if sparse:
+        lines += [f"    for _k in range({len(exprs)}):", "        out[_k] = 0.0"]
+    lines += body
+    lines += [
+        "    return",
+        "",
+        "",
+        "@numba.njit(cache=True, fastmath=False, error_model=\"numpy\")",
+        "def rows(Z, out):",
+        "    for _i in range(Z.shape[0]):",
+        "        row(Z[_i], out[_i])",
+        "    return",
+    ]
     lines += ["", "", "def vectorized(Z):", "    N = Z.shape[0]"]
     for k in range(n_args):
         lines.append(f"    _z{k} = Z[:, {k}]")
@@ -257,12 +284,20 @@ class CompiledExpressions:
         ``out[k]``.
     vectorized : callable
         ``vectorized(Z)`` returns an ``(N, K)`` array for an ``(N, len(arguments))`` input.
+    row : numba dispatcher
+        ``row(z, out)``: ``scalar`` with NumPy's error model (a division by zero gives an
+        infinity or a NaN instead of raising).
+    rows : numba dispatcher
+        ``rows(Z, out)`` writes ``row`` of each row of a C-contiguous float64 ``Z`` to the
+        same row of ``out`` (``(N, K)``, C-contiguous), bit for bit what ``row`` gives.
     """
 
     arguments: tuple[str, ...]
     expressions: tuple[sympy.Expr, ...]
     scalar: Any
     vectorized: Any
+    row: Any
+    rows: Any
 
     def __call__(self, Z: np.ndarray) -> np.ndarray:
         """Evaluate on rows of ``Z`` (vectorised NumPy path)."""
@@ -316,4 +351,6 @@ def compile_expressions(
         expressions=tuple(exprs),
         scalar=module.scalar,
         vectorized=module.vectorized,
+        row=module.row,
+        rows=module.rows,
     )

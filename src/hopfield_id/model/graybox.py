@@ -610,7 +610,13 @@ class LinearRegression:
                 f"signals contain a non-finite value at sample {row}, signal "
                 f"{self.signals[col]!r}; clean or drop such samples first"
             )
-        out = self.compiled(Z)
+        # The compiled row loop, not the vectorised NumPy function: a streamed sample
+        # (OnlineEstimator) is evaluated by the same compiled ``row``, so replaying a
+        # record gives the stream's samples bit for bit (NumPy's vectorised sin, exp, ...
+        # may round differently from the C library's in the last bit).
+        Z = np.ascontiguousarray(Z)
+        out = np.empty((Z.shape[0], len(self.compiled.expressions)))
+        self.compiled.rows(Z, out)
         mn = self.m * self.n
         A = np.ascontiguousarray(out[:, :mn].reshape(-1, self.m, self.n))
         y = np.ascontiguousarray(out[:, mn:])
