@@ -9,7 +9,8 @@ packed settings, the state and every scratch array in one preallocated buffer, a
 :meth:`AbstractEstimator.run` replays, so a stream fed a record ends in the state
 ``run`` ends in, bit for bit.
 
-Layout of the buffer (float64): ``[hp | state | work | sample row | y | theta row]``.
+Layout of the buffer (float64):
+``[hp | state | work | sample row | y | theta row | estimate]``.
 The step runs on ``work`` and is committed to ``state`` only when the kernel accepts it,
 so a refused sample leaves the stream as it was (as ``update`` leaves its argument).
 """
@@ -83,9 +84,9 @@ def _views(mem, n):  # type: ignore[no-untyped-def]
 
 
 def _compile(kind: int) -> tuple[Callable[..., int], Callable[..., int],
-                                 Callable[..., np.ndarray]]:
-    """The one-output step, the general step and the readout of ``kind``, ``kind`` a
-    closure constant
+                                 Callable[..., np.ndarray], Callable[..., int]]:
+    """The one-output step, the general step, the readout and the one-output step with
+    the readout into the buffer of ``kind``, ``kind`` a closure constant
     (as in :func:`hopfield_id.estimators._engine._compile`)."""
 
     @_jit
@@ -123,10 +124,22 @@ def _compile(kind: int) -> tuple[Callable[..., int], Callable[..., int],
         _engine._readout(kind, hp, z, out)
         return out
 
-    return one_output, general, theta_of
+    @_jit
+    def one_output_theta(mem, a, y0, h):  # type: ignore[no-untyped-def]
+        # The step and the readout of the new estimate into the buffer's last n floats,
+        # in one dispatch: a second call (theta_of) and the array it boxes cost more than
+        # the step itself (OnlineEstimator.update returns the estimate every sample).
+        status = one_output(mem, a, y0, h)
+        n = a.shape[0]
+        hp, z, _, _, _, _ = _views(mem, n)
+        _engine._readout(kind, hp, z, _borrow(mem, mem.shape[0] - n, n))
+        return status
+
+    return one_output, general, theta_of, one_output_theta
 
 
-_Steps = tuple[Callable[..., int], Callable[..., int], Callable[..., np.ndarray]]
+_Steps = tuple[Callable[..., int], Callable[..., int], Callable[..., np.ndarray],
+               Callable[..., int]]
 _COMPILED: dict[int, _Steps] = {}
 _LOCK = threading.Lock()
 
@@ -170,7 +183,8 @@ class Stream:
     True
     """
 
-    __slots__ = ("_estimator", "_general", "_kind", "_mem", "_n", "_one", "_state", "_theta")
+    __slots__ = ("_estimate", "_estimator", "_general", "_kind", "_mem", "_n", "_one",
+                 "_one_theta", "_state", "_theta")
 
     # The estimator is typed Any: base imports this module (its ``stream()``), so naming
     # AbstractEstimator here would make an import cycle.
@@ -179,7 +193,7 @@ class Stream:
         hp = estimator._hp
         n = estimator.n
         H, S = hp.shape[0], z.shape[0]
-        mem = np.zeros(2 + H + 2 * S + 2 * n + 1)
+        mem = np.zeros(2 + H + 2 * S + 3 * n + 1)
         mem[0], mem[1] = H, S
         mem[2:2 + H] = hp
         mem[2 + H:2 + H + S] = z
@@ -188,7 +202,8 @@ class Stream:
         self._n = n
         self._mem = mem
         self._state = mem[2 + H:2 + H + S]  # a view: update() moves it in place
-        self._one, self._general, self._theta = _steps(estimator.kind)
+        self._estimate = mem[mem.shape[0] - n:]  # written by update_theta's step
+        self._one, self._general, self._theta, self._one_theta = _steps(estimator.kind)
 
     def update(self, A: Any, y: Any, dt: float) -> None:
         """Advance the state in place by one sample held for ``dt``.
@@ -219,6 +234,21 @@ class Stream:
                 raise self._refused(status, 1)
             return
         self._update_any(A, y, dt)
+
+    def update_theta(self, A: Any, y: Any, dt: float) -> np.ndarray:
+        """:meth:`update`, then return :attr:`theta` (the new estimate, a new array).
+
+        The same step and the same readout as ``update`` followed by ``theta``, bit for
+        bit, in one compiled call on the fast path (a float64 row and a float output).
+        """
+        if (type(A) is np.ndarray and A.dtype is _F64 and A.ndim == 1 and len(A) == self._n
+                and isinstance(y, float) and type(dt) is float and 0.0 < dt < _INF):
+            status = self._one_theta(self._mem, A, y, dt)
+            if status != 0:
+                raise self._refused(status, 1)
+            return self._estimate.copy()
+        self._update_any(A, y, dt)
+        return self.theta
 
     def _update_any(self, A: Any, y: Any, dt: Any) -> None:
         """:meth:`update` for inputs off the fast path: converted and checked as by

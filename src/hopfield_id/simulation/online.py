@@ -46,6 +46,7 @@ import contextlib
 import hashlib
 import json
 import math
+import operator
 import os
 from collections.abc import Mapping, Sequence
 from typing import Any, Literal, Protocol, runtime_checkable
@@ -216,15 +217,27 @@ class OnlineEstimator:
         # online_update_us / online_over_update in docs/performance.md):
         # * without a filter the required channels are every signal in order, so the
         #   measured values are the signal row itself;
-        # * a gray-box regression is evaluated by its compiled NumPy function directly,
-        #   skipping the record checks of ``samples`` (a sample's values are checked as
-        #   they are read) but computing exactly what ``samples`` computes, so the stream
-        #   stays bit-identical to ``run`` over ``samples`` of the record.
+        # * the values of a dict sample are fetched by one C-level itemgetter call;
+        # * a gray-box regression is evaluated by its compiled ``row`` function, the one
+        #   ``LinearRegression.samples`` loops over a record with, so the stream stays
+        #   bit-identical to ``run`` over ``samples`` of the record; it writes into one of
+        #   two preallocated buffers (the other holds the pending sample), whose (A, y)
+        #   views are made here once.
         self._identity_columns = self.required == tuple(signals)
-        self._vectorized = (self.regression.compiled.vectorized
-                            if self._filtered is None and isinstance(self.regression,
-                                                                     LinearRegression)
-                            else None)
+        names = self.required
+        self._getter = (operator.itemgetter(*names) if len(names) > 1
+                        else lambda mapping: (mapping[names[0]],))
+        self._width = len(signals)
+        self._row_fn = (self.regression.compiled.row
+                        if self._filtered is None and isinstance(self.regression,
+                                                                 LinearRegression)
+                        else None)
+        self._slots: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...] = ()
+        if self._row_fn is not None:
+            reg = self.regression
+            mn = reg.m * reg.n
+            buffers = [np.empty(len(reg.compiled.expressions)) for _ in range(2)]
+            self._slots = tuple((b, b[:mn].reshape(reg.m, reg.n), b[mn:]) for b in buffers)
         self._theta0 = None if theta0 is None else np.asarray(theta0, dtype=float).copy()
         if warmup is None:
             warmup = 0 if self._filtered is None else self._filtered.warmup
@@ -250,6 +263,8 @@ class OnlineEstimator:
         # [t_k, t_{k+1}], as in AbstractEstimator.run, so it is integrated when t_{k+1}
         # arrives and the estimate returned at t_k is the one available at t_k.
         self._pending: tuple[np.ndarray, np.ndarray] | None = None
+        # The buffer of _slots the next sample is written to: never the pending one.
+        self._free = 0
         self._last_row: np.ndarray | None = None
         # The last used sample (A, y): its prediction is computed when asked for (most
         # control loops never read it), with the estimate update returned with it.
@@ -321,21 +336,28 @@ class OnlineEstimator:
              ) -> tuple[np.ndarray, list[str]]:
         """The signal row and the names of its bad (non-finite or non-numeric) values."""
         if type(measurements) is dict:
-            # The common case, with the cheapest tests: every value a number and their
-            # sum finite (a NaN or an infinity makes it non-finite). Anything else, and a
-            # sum that overflows, takes the general path below, which names each bad value.
+            # The common case, with the cheapest tests: every channel present (one C-level
+            # itemgetter call), the values summable and their sum finite (a NaN or an
+            # infinity makes it non-finite), one float each. Anything else (a missing
+            # channel, a string, a NaN, a sum that overflows, an array value) takes the
+            # general path below, which converts each value and names each bad one.
             try:
-                values = [float(measurements[name]) for name in self.required]
-            except (KeyError, TypeError, ValueError):
-                values = None
-            if values is not None:
+                values = self._getter(measurements)
                 total = sum(values)
-                if total - total == 0.0:
+                fast = bool(total - total == 0.0)
+            except (KeyError, TypeError, ValueError):
+                fast = False
+            if fast:
+                try:
+                    row = np.array(values, dtype=float)
+                except (TypeError, ValueError):
+                    row = None
+                if row is not None and row.shape == (len(values),):
                     if self._identity_columns:
-                        return np.array(values), []
-                    row = np.zeros(len(self.regression.signals))
-                    row[self._columns] = values
-                    return row, []
+                        return row, []
+                    full = np.zeros(self._width)
+                    full[self._columns] = row
+                    return full, []
         row = np.zeros(len(self.regression.signals))
         bad: list[str] = []
         if isinstance(measurements, Mapping):
@@ -435,23 +457,25 @@ class OnlineEstimator:
         dt = t - self._t_last if self._count else math.nan
         if self._filtered is not None:
             A, y, filter_state, filter_input = self._filtered_sample(row, dt)
-        elif self._vectorized is not None:
+        elif self._row_fn is not None:
             # What LinearRegression.samples computes for this one row (its record checks
-            # are the row's, done above).
-            reg = self.regression
-            out = self._vectorized(row[None, :])[0]
-            mn = reg.m * reg.n
-            A, y = out[:mn].reshape(reg.m, reg.n), out[mn:]
+            # are the row's, done above), by the same compiled function.
+            free = self._free
+            out, A, y = self._slots[free]
+            self._row_fn(row, out)
         else:
             samples = self.regression.samples(row[None, :])
             A, y = samples.A[0], samples.y[0]
+        theta = None
         if self._pending is not None:
             A_p, y_p = self._pending
             if A_p.shape[0] == 1:  # the stream's one-output path: a row and a float
-                self._stream.update(A_p[0], y_p[0], dt)
+                theta = self._stream.update_theta(A_p[0], y_p[0], dt)
             else:
                 self._stream.update(A_p, y_p, dt)
         # With a filter, samples before the end of its start-up transient are not used.
+        if self._row_fn is not None:
+            self._free = free ^ 1
         if self._count >= self.warmup:
             self._pending = (A, y)
             self._predicted = (A, y)
@@ -463,7 +487,7 @@ class OnlineEstimator:
         self._last_row = row
         self._t_last = t
         self._count += 1
-        return self._stream.theta
+        return self._stream.theta if theta is None else theta
 
     def _filtered_sample(self, row: np.ndarray, dt: float
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
