@@ -232,12 +232,15 @@ class OnlineEstimator:
                         if self._filtered is None and isinstance(self.regression,
                                                                  LinearRegression)
                         else None)
-        self._slots: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...] = ()
+        # Each slot: (buffer, A, y, the one-output row A[0] or None).
+        self._slots: tuple[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None],
+                           ...] = ()
         if self._row_fn is not None:
             reg = self.regression
             mn = reg.m * reg.n
             buffers = [np.empty(len(reg.compiled.expressions)) for _ in range(2)]
-            self._slots = tuple((b, b[:mn].reshape(reg.m, reg.n), b[mn:]) for b in buffers)
+            self._slots = tuple((b, b[:mn].reshape(reg.m, reg.n), b[mn:],
+                                 b[:reg.n] if reg.m == 1 else None) for b in buffers)
         self._theta0 = None if theta0 is None else np.asarray(theta0, dtype=float).copy()
         if warmup is None:
             warmup = 0 if self._filtered is None else self._filtered.warmup
@@ -263,8 +266,11 @@ class OnlineEstimator:
         # [t_k, t_{k+1}], as in AbstractEstimator.run, so it is integrated when t_{k+1}
         # arrives and the estimate returned at t_k is the one available at t_k.
         self._pending: tuple[np.ndarray, np.ndarray] | None = None
-        # The buffer of _slots the next sample is written to: never the pending one.
+        # The buffer of _slots the next sample is written to: never the pending one; and
+        # the pending sample's row A[0] and y when it is a one-output slot (None after a
+        # reset or a load: the general path reads _pending).
         self._free = 0
+        self._pending_row: tuple[np.ndarray, np.ndarray] | None = None
         self._last_row: np.ndarray | None = None
         # The last used sample (A, y): its prediction is computed when asked for (most
         # control loops never read it), with the estimate update returned with it.
@@ -461,27 +467,32 @@ class OnlineEstimator:
             # What LinearRegression.samples computes for this one row (its record checks
             # are the row's, done above), by the same compiled function.
             free = self._free
-            out, A, y = self._slots[free]
+            out, A, y, a0 = self._slots[free]
             self._row_fn(row, out)
         else:
             samples = self.regression.samples(row[None, :])
             A, y = samples.A[0], samples.y[0]
         theta = None
-        if self._pending is not None:
+        pending_row = self._pending_row
+        if pending_row is not None:
+            theta = self._stream.update_theta(pending_row[0], pending_row[1][0], dt)
+        elif self._pending is not None:
             A_p, y_p = self._pending
             if A_p.shape[0] == 1:  # the stream's one-output path: a row and a float
                 theta = self._stream.update_theta(A_p[0], y_p[0], dt)
             else:
                 self._stream.update(A_p, y_p, dt)
         # With a filter, samples before the end of its start-up transient are not used.
-        if self._row_fn is not None:
-            self._free = free ^ 1
         if self._count >= self.warmup:
             self._pending = (A, y)
             self._predicted = (A, y)
             self._prediction = None
+            if self._row_fn is not None:
+                self._free = free ^ 1
+                self._pending_row = None if a0 is None else (a0, y)
         else:
             self._pending = None
+            self._pending_row = None
         if self._filtered is not None:
             self._filter_state, self._filter_input = filter_state, filter_input
         self._last_row = row
