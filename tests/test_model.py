@@ -253,3 +253,29 @@ def test_expressions_too_large_to_compile_raise_model_error() -> None:
     model = _one_state(equations={"x": a * u + sympy.Add(*(x**k for k in range(1, 3001)))})
     with pytest.raises(ModelError, match="too large or too deeply nested to compile"):
         model.linear_regression()
+
+
+def test_samples_go_through_the_compiled_row_function(rng: np.random.Generator) -> None:
+    # samples() and one row through compiled.row (OnlineEstimator's path) agree bit for
+    # bit, whatever the record's memory layout.
+    reg = ManipulatorConfig().model().linear_regression()
+    Z = rng.normal(size=(200, 4)) * 10
+    s = reg.samples(np.asfortranarray(Z))
+    out = np.empty(len(reg.compiled.expressions))
+    for k in range(Z.shape[0]):
+        reg.compiled.row(Z[k].copy(), out)
+        np.testing.assert_array_equal(out[:3], s.A[k, 0])
+        np.testing.assert_array_equal(out[3:], s.y[k])
+    assert s.A.flags.c_contiguous and s.y.flags.c_contiguous
+
+
+def test_a_division_by_zero_in_samples_is_non_finite_not_an_exception() -> None:
+    # NumPy's rule in samples (an infinity the estimators then refuse), not Numba's
+    # default ZeroDivisionError.
+    th, v = sympy.symbols("th v")
+    model = GrayBoxModel(name="div", states=["x"], inputs=["v"],
+                         parameters=[Parameter("th", 1, 0, 2)], equations={"x": th / v})
+    assert model.signals == ("x", "v", "xdot")
+    with np.errstate(divide="ignore"):
+        s = model.linear_regression().samples(np.array([[1.0, 0.0, 2.0], [1.0, 2.0, 2.0]]))
+    assert np.isinf(s.A[0, 0, 0]) and s.A[1, 0, 0] == 0.5

@@ -342,3 +342,26 @@ def test_stale_temporary_files_are_removed(tmp_path: Path) -> None:
     online = OnlineEstimator(get_model("manipulator"), hopfield())
     online.save(path)
     assert path.exists() and not stale.exists() and live.exists()
+
+
+def test_value_types_and_a_warmup_without_filter_keep_the_batch_rows() -> None:
+    # NumPy scalars, ints and 0-d arrays as values give what floats give; a warm-up
+    # without a filter skips the first samples exactly (row k of run on the rest).
+    model = get_model("manipulator")
+    _, rows = stream(300)
+    reg = model.linear_regression()
+    Z = np.array([[r[s] for s in reg.signals] for r in rows])
+    samples = reg.samples(Z)
+    est = hopfield()
+    h = 2.0**-10  # time stamps k * h whose differences are h exactly, as run's steps
+    batch = est.run(samples.A[5:], samples.y[5:], h)
+    online = OnlineEstimator(model, est, warmup=5)
+    kinds = [float, np.float64, np.array, lambda v: v]
+    for k, r in enumerate(rows):
+        cast = kinds[k % len(kinds)]
+        got = online.update(k * h, {name: cast(v) for name, v in r.items()})
+        np.testing.assert_array_equal(got, batch.theta[max(k - 5, 0)])
+    ints = OnlineEstimator(model, est)
+    first = ints.update(0.0, {"x": 1, "xdot": 0, "u": 2, "xddot": -3})
+    np.testing.assert_array_equal(first, est.run(samples.A[:1], samples.y[:1], TS).theta[0])
+    np.testing.assert_array_equal(ints._last_row, [1.0, 0.0, 2.0, -3.0])

@@ -106,3 +106,25 @@ def test_bad_shapes_and_states_are_refused():
         Stream(est).update(np.ones((2, 3)), [0.0], DT)
     with pytest.raises(DataError, match="state"):
         Stream(est, state=np.zeros(5))
+
+
+@pytest.mark.parametrize("row", TABLE, ids=IDS)
+def test_update_theta_equals_update_then_theta(row: Row):
+    # The fused step + readout (OnlineEstimator's per-sample call) is update then theta,
+    # bit for bit, and returns a new array each time (the buffer is not handed out).
+    A, y = pe_regression(np.random.default_rng(2), 300, THETA_TRUE)
+    est = row.build()
+    fused, plain = Stream(est), Stream(est)
+    previous = None
+    for k in range(A.shape[0]):
+        got = fused.update_theta(A[k, 0], float(y[k, 0]), DT)
+        plain.update(A[k, 0], float(y[k, 0]), DT)
+        np.testing.assert_array_equal(got, plain.theta)
+        if previous is not None:
+            assert got is not previous and not np.shares_memory(got, previous)
+        previous = got
+    np.testing.assert_array_equal(fused.state, plain.state)
+    # Off the fast path (a list row): converted as update converts it.
+    np.testing.assert_array_equal(fused.update_theta(list(A[0, 0]), float(y[0, 0]), DT),
+                                  (plain.update(list(A[0, 0]), float(y[0, 0]), DT),
+                                   plain.theta)[1])
