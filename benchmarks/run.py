@@ -260,7 +260,8 @@ def _online(cfg: M.ManipulatorConfig, Z: np.ndarray, repeats: int) -> dict[str, 
     One measurement as a user gives it (a dict signal -> float, a float time stamp), the
     model's regression evaluated, the Hopfield step and the estimate returned, against
     the bare ``update(state, a, y, dt)`` on the same samples (the regression rows made
-    beforehand) and the regression evaluation of one row alone, timed in turn.
+    beforehand) and the regression evaluation of one row alone (``compiled.row``, the
+    function ``update`` and ``samples`` evaluate rows with), timed in turn.
     """
     from hopfield_id.simulation.online import OnlineEstimator
 
@@ -274,8 +275,9 @@ def _online(cfg: M.ManipulatorConfig, Z: np.ndarray, repeats: int) -> dict[str, 
     s = reg.samples(Z)
     a_rows = [s.A[k, 0].copy() for k in range(K)]
     y_rows = [float(v) for v in s.y[:, 0]]
-    z_rows = [z[None, :].copy() for z in Z]
-    vectorized = reg.compiled.vectorized
+    z_rows = [z.copy() for z in Z]
+    row_fn = reg.compiled.row
+    out_row = np.empty(len(reg.compiled.expressions))
 
     def online() -> None:
         o = OnlineEstimator(model, est)
@@ -289,7 +291,7 @@ def _online(cfg: M.ManipulatorConfig, Z: np.ndarray, repeats: int) -> dict[str, 
 
     def regressor() -> None:
         for k in range(K):
-            vectorized(z_rows[k])
+            row_fn(z_rows[k], out_row)
 
     fns = {"online": online, "update": update, "regressor": regressor}
     for fn in fns.values():
