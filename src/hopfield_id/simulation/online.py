@@ -56,6 +56,7 @@ import numpy as np
 from ..data.assemble import FilteredRegression
 from ..data.derivatives import StateVariableFilter
 from ..errors import DataError, SettingError
+from ..estimators._stream import Stream
 from ..estimators.base import AbstractEstimator
 from ..model.graybox import GrayBoxModel, LinearRegression
 
@@ -228,6 +229,7 @@ class OnlineEstimator:
         self._getter = (operator.itemgetter(*names) if len(names) > 1
                         else lambda mapping: (mapping[names[0]],))
         self._width = len(signals)
+        self._row_shape = (len(signals),)
         self._row_fn = (self.regression.compiled.row
                         if self._filtered is None and isinstance(self.regression,
                                                                  LinearRegression)
@@ -255,7 +257,7 @@ class OnlineEstimator:
         # The estimator's state lives in its stream (one preallocated buffer, updated in
         # place: bit-identical to AbstractEstimator.update, without its per-call state
         # checks and copies).
-        self._stream = self.estimator.stream(self.estimator.init(self._theta0))
+        self._bind(self.estimator.stream(self.estimator.init(self._theta0)))
         # The filter state at the last time stamp and the filter input of that sample,
         # which is held until the next time stamp (exact for any step length).
         self._filter_state: np.ndarray | None = None
@@ -284,7 +286,16 @@ class OnlineEstimator:
 
     @_state.setter
     def _state(self, state: np.ndarray) -> None:
-        self._stream = self.estimator.stream(state)
+        self._bind(self.estimator.stream(state))
+
+    def _bind(self, stream: Stream) -> None:
+        """Use ``stream`` for the estimator's state, and keep its fused one-output step:
+        the samples update gives it are a float64 row of length n from a buffer made
+        here and a float64 output, so Stream.update_theta's tests of them (a tenth of the
+        per-sample budget) would only repeat what is known; the hold time is tested in
+        update."""
+        self._stream = stream
+        self._step_theta = (stream._one_theta, stream._mem, stream._estimate)
 
     @property
     def theta(self) -> np.ndarray:
@@ -445,7 +456,25 @@ class OnlineEstimator:
         if not (type(t) is float and -math.inf < t < math.inf
                 and (t > self._t_last or not self._count)):
             t = self._check_time(t)
-        row, bad = self._row(t, measurements)
+        # The common sample, inline (a method call is a twentieth of the per-sample
+        # budget): a dict holding every channel, summable values with a finite sum (a NaN
+        # or an infinity makes it non-finite), one float each. Anything else, a missing
+        # channel, a string, a NaN, an overflowing sum or an array value, goes to _row,
+        # which converts each value and names each bad one.
+        row = None
+        if type(measurements) is dict and self._identity_columns:
+            try:
+                values = self._getter(measurements)
+                total = sum(values)
+                if total - total == 0.0:
+                    row = np.array(values, dtype=float)
+                    if row.shape != self._row_shape:
+                        row = None
+            except (KeyError, TypeError, ValueError):
+                row = None
+        bad: list[str] = []
+        if row is None:
+            row, bad = self._row(t, measurements)
         if bad:
             if self.bad_samples == "raise":
                 raise DataError(
@@ -474,8 +503,12 @@ class OnlineEstimator:
             A, y = samples.A[0], samples.y[0]
         theta = None
         pending_row = self._pending_row
-        if pending_row is not None:
-            theta = self._stream.update_theta(pending_row[0], pending_row[1][0], dt)
+        if pending_row is not None and dt < math.inf:  # dt > 0: the times increase
+            step, mem, estimate = self._step_theta
+            status = step(mem, pending_row[0], pending_row[1][0], dt)
+            if status != 0:
+                raise self._stream._refused(status, 1)
+            theta = estimate.copy()
         elif self._pending is not None:
             A_p, y_p = self._pending
             if A_p.shape[0] == 1:  # the stream's one-output path: a row and a float
