@@ -250,6 +250,20 @@ class Stream:
         self._update_any(A, y, dt)
         return self.theta
 
+    def unchecked_update_theta(self) -> tuple[Callable[..., int], np.ndarray, np.ndarray]:
+        """The compiled call of :meth:`update_theta`'s fast path, for a caller that makes
+        its samples itself: ``step(mem, a, y, dt)`` with ``a`` a float64 row of length n,
+        ``y`` a float and ``dt`` finite and > 0 (untested), returning 0 when the sample
+        was taken (the new estimate is then in ``estimate``; copy it) or a refusal
+        status, the state unchanged (call :meth:`update_theta` for the error).
+
+        Returns
+        -------
+        tuple
+            ``(step, mem, estimate)``.
+        """
+        return self._one_theta, self._mem, self._estimate
+
     def _update_any(self, A: Any, y: Any, dt: Any) -> None:
         """:meth:`update` for inputs off the fast path: converted and checked as by
         :meth:`AbstractEstimator.update`."""

@@ -56,7 +56,6 @@ import numpy as np
 from ..data.assemble import FilteredRegression
 from ..data.derivatives import StateVariableFilter
 from ..errors import DataError, SettingError
-from ..estimators._stream import Stream
 from ..estimators.base import AbstractEstimator
 from ..model.graybox import GrayBoxModel, LinearRegression
 
@@ -288,14 +287,14 @@ class OnlineEstimator:
     def _state(self, state: np.ndarray) -> None:
         self._bind(self.estimator.stream(state))
 
-    def _bind(self, stream: Stream) -> None:
+    def _bind(self, stream: Any) -> None:
         """Use ``stream`` for the estimator's state, and keep its fused one-output step:
         the samples update gives it are a float64 row of length n from a buffer made
         here and a float64 output, so Stream.update_theta's tests of them (a tenth of the
         per-sample budget) would only repeat what is known; the hold time is tested in
         update."""
         self._stream = stream
-        self._step_theta = (stream._one_theta, stream._mem, stream._estimate)
+        self._step_theta = stream.unchecked_update_theta()
 
     @property
     def theta(self) -> np.ndarray:
@@ -506,8 +505,8 @@ class OnlineEstimator:
         if pending_row is not None and dt < math.inf:  # dt > 0: the times increase
             step, mem, estimate = self._step_theta
             status = step(mem, pending_row[0], pending_row[1][0], dt)
-            if status != 0:
-                raise self._stream._refused(status, 1)
+            if status != 0:  # refused, the state unchanged: update_theta raises its error
+                self._stream.update_theta(pending_row[0], pending_row[1][0], dt)
             theta = estimate.copy()
         elif self._pending is not None:
             A_p, y_p = self._pending
