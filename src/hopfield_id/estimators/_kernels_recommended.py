@@ -140,7 +140,9 @@ def _cholesky(M: np.ndarray, k: int, L: np.ndarray, floor: float) -> None:
 
     A pivot below ``floor`` (rounding at the condition number the proximal weight
     allows) is raised to ``floor``: the factor then belongs to a matrix that differs from
-    ``M`` by less than ``floor`` on that diagonal entry.
+    ``M`` by less than ``floor`` on that diagonal entry. Only the lower triangle of ``M``
+    is read, column ``j`` only before ``L``'s column ``j`` is written, so ``M`` may be
+    ``L`` itself (factored in place).
     """
     for j in range(k):
         acc = M[j, j]
@@ -175,6 +177,26 @@ def _cholesky_solve(L: np.ndarray, k: int, b: np.ndarray) -> None:
 
 
 @_jit
+def _factor_free(H: np.ndarray, idx: np.ndarray, k: int, L: np.ndarray, floor: float
+                 ) -> None:
+    """Cholesky factor of ``H[idx[:k]][:, idx[:k]]`` into the leading block of ``L``.
+
+    With every coordinate free (the usual case) ``H`` is factored directly; otherwise the
+    lower triangle of the free block is gathered into ``L`` and factored in place, so no
+    work matrix is allocated per call.
+    """
+    n = H.shape[0]
+    if k == n:
+        _cholesky(H, k, L, floor)
+        return
+    for a in range(k):
+        ha = H[idx[a]]
+        for c_ in range(a + 1):
+            L[a, c_] = ha[idx[c_]]
+    _cholesky(L, k, L, floor)
+
+
+@_jit
 def box_qp(
     H: np.ndarray, g: np.ndarray, s: np.ndarray, free: np.ndarray, L: np.ndarray,
     idx: np.ndarray, max_iter: int,
@@ -203,7 +225,6 @@ def box_qp(
         dmax = max(dmax, H[j, j])
     floor = 1e-300 if dmax <= 0.0 else dmax * 1e-15
     tol = 1e-12 * dmax
-    M = np.empty((n, n))
     b = np.empty(n)
     it = 0
     while it < max_iter:
@@ -217,13 +238,12 @@ def box_qp(
             for a in range(k):
                 ja = idx[a]
                 acc = g[ja]
-                for j in range(n):
-                    if free[j] == 0.0:
-                        acc -= H[ja, j] * s[j]
+                if k < n:
+                    for j in range(n):
+                        if free[j] == 0.0:
+                            acc -= H[ja, j] * s[j]
                 b[a] = acc
-                for c_ in range(k):
-                    M[a, c_] = H[ja, idx[c_]]
-            _cholesky(M, k, L, floor)
+            _factor_free(H, idx, k, L, floor)
             _cholesky_solve(L, k, b)
             alpha = 1.0
             block = -1
@@ -270,10 +290,7 @@ def box_qp(
         if free[j] == 1.0:
             idx[k] = j
             k += 1
-    for a in range(k):
-        for c_ in range(k):
-            M[a, c_] = H[idx[a], idx[c_]]
-    _cholesky(M, k, L, floor)
+    _factor_free(H, idx, k, L, floor)
     return it
 
 
@@ -422,41 +439,67 @@ def recommended_step(
     z[sc + Z_NW] = lam * NW + wt
 
     # 4. Information with forgetting, per output and in the output's own units (so that
-    #    every past sample of output i is weighted by the current 1/sigma_i^2), upper
-    #    triangle then mirrored.
-    for p in range(m * (n * n + n)):
-        z[o_R + p] *= lam
+    #    every past sample of output i is weighted by the current 1/sigma_i^2), fused with
+    #    its combination (5.) into H = sum_i R_i/sigma_i^2 + rho I and g: one pass over the
+    #    m n^2 stored entries instead of five (forgetting, rank update, mirror, combination,
+    #    finiteness check). R_i is symmetric, so its entry (j, q) below the diagonal is the
+    #    mirror of (q, j): lam R_i[q, j] + (a'_q A_ij) D_j with a'_q = h A_iq D_q, computed
+    #    here with the same operations in the same order, hence to the last bit the copy
+    #    that the upper triangle used to be mirrored into (and read row by row).
+    W = lam * z[sc + Z_W] + h
+    z[sc + Z_W] = W
+    rho = hp[HP_EPS] * m * W
+    if armed:
+        rho = max(rho, h * sigma2 / (hp[HP_DELTA] * hp[HP_DELTA]))
+    H = np.zeros((n, n))
+    g = np.zeros(n)
+    ah = np.empty(n)
+    # 0 x (every stored entry), summed per column: NaN exactly when one is not finite,
+    # without a loop-carried test in the inner loop.
+    bad = np.zeros(n)
     for i in range(m):
         base = o_R + i * n * n
         ey = y[i]
         for j in range(n):
             ey -= A[i, j] * hp[o + j]
         for j in range(n):
-            aj = h * A[i, j] * hp[o + n + j]
-            if aj != 0.0:
-                for q in range(j, n):
-                    z[base + j * n + q] += aj * A[i, q] * hp[o + n + q]
-                z[o_r + i * n + j] += aj * ey
+            ah[j] = h * A[i, j] * hp[o + n + j]
+        sig2 = z[o_SIG + i]
+        weighted = sig2 > 0.0
+        wi = 1.0 / sig2 if weighted else 0.0
         for j in range(n):
-            for q in range(j + 1, n):
-                z[base + q * n + j] = z[base + j * n + q]
-    W = lam * z[sc + Z_W] + h
-    z[sc + Z_W] = W
+            aj = ah[j]
+            Aij = A[i, j]
+            dj = hp[o + n + j]
+            Rj = z[base + j * n: base + (j + 1) * n]
+            Hj = H[j]
+            for q in range(j):
+                Rj[q] = lam * Rj[q] + ah[q] * Aij * dj
+            for q in range(j, n):
+                Rj[q] = lam * Rj[q] + aj * A[i, q] * hp[o + n + q]
+            if weighted:
+                for q in range(n):
+                    Hj[q] += wi * Rj[q]
+            for q in range(n):
+                bad[q] += 0.0 * Rj[q]
+            rr = lam * z[o_r + i * n + j] + aj * ey
+            z[o_r + i * n + j] = rr
+            if weighted:
+                g[j] += wi * rr
+    check = 0.0
+    for q in range(n):
+        check += bad[q]
+    if not math.isfinite(check):
+        return NONFINITE
 
     # 5. Proximal step on the box.
-    rho = hp[HP_EPS] * m * W
-    if armed:
-        rho = max(rho, h * sigma2 / (hp[HP_DELTA] * hp[HP_DELTA]))
-    H = np.empty((n, n))
-    g = np.empty(n)
     s = np.empty(n)
-    combined_information(z, n, m, H, g)
     for j in range(n):
         H[j, j] += rho
         s[j] = min(max(z[j], -1.0), 1.0)
         g[j] += rho * s[j]
     free = np.empty(n)
-    L = np.zeros((n, n))
+    L = np.empty((n, n))
     z[sc + Z_QP_ITERATIONS] = box_qp(H, g, s, free, L, idx, 4 * n + 10)
     k = 0
     for j in range(n):
@@ -466,10 +509,18 @@ def recommended_step(
             k += 1
     # Only the leading k x k block is the factor of H_FF (earlier iterations of the
     # active-set method may have left larger factors behind).
-    for j in range(n):
-        for q in range(n):
-            z[o_L + j * n + q] = L[j, q] if (j < k and q < k) else 0.0
-    for p in range(z.shape[0]):
+    for j in range(k):
+        for q in range(k):
+            z[o_L + j * n + q] = L[j, q]
+        for q in range(k, n):
+            z[o_L + j * n + q] = 0.0
+    for p in range(o_L + k * n, o_L + n * n):
+        z[p] = 0.0
+    # Every entry but the per-output information (checked above).
+    for p in range(o_R):
+        if not math.isfinite(z[p]):
+            return NONFINITE
+    for p in range(o_r, z.shape[0]):
         if not math.isfinite(z[p]):
             return NONFINITE
     return OK
