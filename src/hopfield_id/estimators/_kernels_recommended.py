@@ -152,11 +152,31 @@ def _cholesky(M: np.ndarray, k: int, L: np.ndarray, floor: float) -> None:
             acc = floor
         djj = math.sqrt(acc)
         L[j, j] = djj
-        for i in range(j + 1, k):
+        # Four rows at a time: four independent sums, each in the order of the one-row
+        # loop (so the same bits), hide the latency of the additions that bounds a
+        # single dot product.
+        Lj = L[j]
+        i = j + 1
+        while i + 3 < k:
+            L0, L1, L2, L3 = L[i], L[i + 1], L[i + 2], L[i + 3]
+            a0, a1, a2, a3 = M[i, j], M[i + 1, j], M[i + 2, j], M[i + 3, j]
+            for p in range(j):
+                ljp = Lj[p]
+                a0 -= L0[p] * ljp
+                a1 -= L1[p] * ljp
+                a2 -= L2[p] * ljp
+                a3 -= L3[p] * ljp
+            L0[j] = a0 / djj
+            L1[j] = a1 / djj
+            L2[j] = a2 / djj
+            L3[j] = a3 / djj
+            i += 4
+        while i < k:
             acc = M[i, j]
             for p in range(j):
-                acc -= L[i, p] * L[j, p]
+                acc -= L[i, p] * Lj[p]
             L[i, j] = acc / djj
+            i += 1
         for i in range(j):
             L[i, j] = 0.0
 
