@@ -155,9 +155,9 @@ def _cholesky(M: np.ndarray, k: int, L: np.ndarray, floor: float) -> None:
         # Four rows at a time: four independent sums, each in the order of the one-row
         # loop (so the same bits), hide the latency of the additions that bounds a
         # single dot product.
-        Lj = L[j]
         i = j + 1
         while i + 3 < k:
+            Lj = L[j]
             L0, L1, L2, L3 = L[i], L[i + 1], L[i + 2], L[i + 3]
             a0, a1, a2, a3 = M[i, j], M[i + 1, j], M[i + 2, j], M[i + 3, j]
             for p in range(j):
@@ -174,7 +174,7 @@ def _cholesky(M: np.ndarray, k: int, L: np.ndarray, floor: float) -> None:
         while i < k:
             acc = M[i, j]
             for p in range(j):
-                acc -= L[i, p] * Lj[p]
+                acc -= L[i, p] * L[j, p]
             L[i, j] = acc / djj
             i += 1
         for i in range(j):
@@ -473,10 +473,13 @@ def recommended_step(
         rho = max(rho, h * sigma2 / (hp[HP_DELTA] * hp[HP_DELTA]))
     H = np.zeros((n, n))
     g = np.zeros(n)
-    ah = np.empty(n)
-    # 0 x (every stored entry), summed per column: NaN exactly when one is not finite,
-    # without a loop-carried test in the inner loop.
-    bad = np.zeros(n)
+    # Work vectors of 5. lent to this pass (fewer allocations, which matter at small n):
+    # s holds h D A_i^T, free sums 0 x (every stored entry) per column, NaN exactly when
+    # one is not finite, without a loop-carried test in the inner loop.
+    s = np.empty(n)
+    free = np.zeros(n)
+    ah = s
+    bad = free
     for i in range(m):
         base = o_R + i * n * n
         ey = y[i]
@@ -513,12 +516,10 @@ def recommended_step(
         return NONFINITE
 
     # 5. Proximal step on the box.
-    s = np.empty(n)
     for j in range(n):
         H[j, j] += rho
         s[j] = min(max(z[j], -1.0), 1.0)
         g[j] += rho * s[j]
-    free = np.empty(n)
     L = np.empty((n, n))
     z[sc + Z_QP_ITERATIONS] = box_qp(H, g, s, free, L, idx, 4 * n + 10)
     k = 0
