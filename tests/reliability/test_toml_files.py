@@ -22,6 +22,7 @@ import pytest
 from hopfield_id.cli import main
 
 from ._guard import MEMORY_LIMIT, TIME_LIMIT, run_guarded
+from .test_sweep_designs import SMALL
 
 MSD = Path(__file__).resolve().parents[2] / "examples" / "msd.toml"
 
@@ -33,17 +34,8 @@ sample_period = 0.01
 inputs.F = { type = "sine", frequency = 1.0 }
 theta = { type = "constant", value = [1.0, 0.5, 1.0] }
 """
-SWEEP = """name = "small"
-[scenario]
-builtin = "manipulator"
-quick = true
-t_end = 1.0
-[estimators.hopfield]
-grid.beta = [0.1, 1.0]
-[design]
-seeds = 2
-chunk_size = 2
-"""
+# The small sweep file of the sweep-design tests.
+SWEEP = SMALL
 ROBOT = """[robot]
 example = "panda"
 margin = 0.5

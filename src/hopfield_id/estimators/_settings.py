@@ -30,6 +30,17 @@ def estimate_size(theta0: Any) -> tuple[int, np.ndarray]:
     return arr.size, parameter_vector(arr, arr.size, "theta0")
 
 
+def checked_forgetting_factor(value: Any) -> float:
+    """A forgetting factor :math:`\\lambda \\in (0, 1]` per sample, as a float."""
+    try:
+        lam = float(value)
+    except (TypeError, ValueError) as exc:
+        raise SettingError(f"forgetting_factor must be a number, got {value!r}") from exc
+    if not (0.0 < lam <= 1.0):
+        raise SettingError(f"forgetting_factor must be in (0, 1]; got {value!r}")
+    return lam
+
+
 def covariance_matrix(value: Any, n: int, name: str, *, definite: bool) -> np.ndarray:
     """An ``n x n`` symmetric matrix from a scalar (times I), a diagonal or a matrix.
 

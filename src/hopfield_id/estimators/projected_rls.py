@@ -8,10 +8,9 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from ..errors import SettingError
 from ..model.parameters import ParameterBox
 from . import _engine
-from ._settings import CovarianceInState, matrix_setting
+from ._settings import CovarianceInState, checked_forgetting_factor, matrix_setting
 from .base import AbstractEstimator, parameter_vector, require_in_closed_box, setting
 
 __all__ = ["ProjectedRLS"]
@@ -86,14 +85,7 @@ class ProjectedRLS(CovarianceInState, AbstractEstimator):
         self._set("lower", box.lower)
         self._set("upper", box.upper)
         n = box.size
-        try:
-            lam = float(self.forgetting_factor)
-        except (TypeError, ValueError) as exc:
-            raise SettingError(
-                f"forgetting_factor must be a number, got {self.forgetting_factor!r}") from exc
-        if not (0.0 < lam <= 1.0):
-            raise SettingError(
-                f"forgetting_factor must be in (0, 1]; got {self.forgetting_factor!r}")
+        lam = checked_forgetting_factor(self.forgetting_factor)
         self._set("forgetting_factor", lam)
         self._set_covariance_settings(n)
         theta0 = parameter_vector(self.theta0, n, "theta0")

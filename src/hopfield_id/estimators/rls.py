@@ -8,10 +8,10 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from ..errors import SettingError
 from . import _engine
 from ._settings import (
     CovarianceInState,
+    checked_forgetting_factor,
     estimate_size,
     matrix_setting,
 )
@@ -86,14 +86,7 @@ class RecursiveLeastSquares(CovarianceInState, AbstractEstimator):
 
     def _validate(self) -> int:
         n, th0 = estimate_size(self.theta0)
-        try:
-            lam = float(self.forgetting_factor)
-        except (TypeError, ValueError) as exc:
-            raise SettingError(
-                f"forgetting_factor must be a number, got {self.forgetting_factor!r}") from exc
-        if not (0.0 < lam <= 1.0):
-            raise SettingError(
-                f"forgetting_factor must be in (0, 1]; got {self.forgetting_factor!r}")
+        lam = checked_forgetting_factor(self.forgetting_factor)
         self._set_covariance_settings(n)
         self._set("forgetting_factor", lam)
         self._set("theta0", th0)
