@@ -319,6 +319,20 @@ def test_memory_flag_is_checked_and_belongs_to_the_recommended_estimator(
         call(["manipulator", str(data), "--beta", "1", *out])
 
 
+def test_a_non_number_for_an_optional_setting_is_one_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # argparse names the type function unless it raises its own message.
+    from hopfield_id import cli
+
+    data = write_csv(tmp_path / "rec.csv", N=50)
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["estimate", "manipulator", str(data), "--memory", "abc",
+                  "--out", str(tmp_path / "o")])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.endswith("argument --memory: expected a number or None, got 'abc'")
+
+
 def test_main_setting_of_the_method_is_required(tmp_path: Path) -> None:
     data = write_csv(tmp_path / "rec.csv", N=500)
     for argv, flag in (

@@ -65,7 +65,14 @@ def _flag_type(f: dataclasses.Field[Any]) -> Any:
 
 
 def _float_or_none(text: str) -> float | None:
-    return None if text.lower() == "none" else float(text)
+    # argparse shows an ArgumentTypeError's own message (else the function's name).
+    if text.lower() == "none":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a number or None, got {text!r}") from None
 
 
 def _flag(setting: str) -> str:
