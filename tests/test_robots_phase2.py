@@ -351,7 +351,9 @@ def test_compare_runs_the_panda_scenario() -> None:
     assert result.metrics[0]["estimator"] == "rls"
     assert np.isfinite(result.runs["rls"].theta).all()
     assert scenario.describe()["events"] == [5.0]
-    with pytest.raises(SettingError, match=r"estimator\(s\) ekf for scenario 'panda'; "
+    with pytest.raises(SettingError, match=r"estimator\(s\) ekf need a gray-box model's "
+                                           r"symbolic equations, and scenario 'panda' has a "
+                                           r"numeric regression only \(a robot\); "
                                            "choose from recommended, hopfield"):
         compare(scenario, ["ekf"], timing_repeats=0)
     # Built anyway, a signal-family estimator says why it cannot run on a robot.

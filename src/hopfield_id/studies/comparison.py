@@ -95,6 +95,13 @@ def _check_names(scenario: Scenario, names: Sequence[str]) -> dict[str, Estimato
                 f"regression y = A theta for {', '.join(regression)}; estimators available "
                 f"on {scenario.name!r}: {', '.join(available)}"
             )
+    signal = [n for n in missing if n in ESTIMATORS]
+    if signal and not isinstance(scenario.model, GrayBoxModel):
+        raise SettingError(
+            f"estimator(s) {', '.join(signal)} need a gray-box model's symbolic equations, "
+            f"and scenario {scenario.name!r} has a numeric regression only (a robot); "
+            f"choose from {', '.join(available)}"
+        )
     raise SettingError(
         f"unknown estimator(s) {', '.join(missing)} for scenario {scenario.name!r}; "
         f"choose from {', '.join(available)}"
