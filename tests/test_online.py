@@ -365,3 +365,152 @@ def test_value_types_and_a_warmup_without_filter_keep_the_batch_rows() -> None:
     first = ints.update(0.0, {"x": 1, "xdot": 0, "u": 2, "xddot": -3})
     np.testing.assert_array_equal(first, est.run(samples.A[:1], samples.y[:1], TS).theta[0])
     np.testing.assert_array_equal(ints._last_row, [1.0, 0.0, 2.0, -3.0])
+
+
+# -- adversarial findings: hold time, refused samples, non-real values, overflowing steps ----
+
+
+def _msd_record(ts: float = 1e-3, N: int = 600):
+    from hopfield_id import PiecewiseConstant, load_model, measure, simulate_plant
+    from hopfield_id.signals import Multisine
+
+    model = load_model(Path(__file__).resolve().parents[1] / "examples" / "msd.toml")
+    plant = simulate_plant(model, theta=PiecewiseConstant(times=(0.3,), values=(
+        (5.0, 0.8, 1.5), (5.0, 0.8, 0.9))),
+        inputs={"F": Multisine(frequencies=(0.2, 0.5, 1.1, 3.0), amplitudes=2.0)},
+        x0=[0.0, 0.0], t_end=N * ts, sample_period=ts)
+    return model, measure(plant, snr_db=30.0, seed=1)
+
+
+def _msd_estimators(model, ts: float) -> dict:
+    from hopfield_id import recommended_estimator
+    from hopfield_id.estimators import Gradient
+
+    lo, up = model.box.lower, model.box.upper
+    return {"hopfield": Hopfield(beta=1.0, lower=lo, upper=up, theta0=model.theta_nominal),
+            "gradient": Gradient(gain=10.0, theta0=model.theta_nominal),
+            "recommended": recommended_estimator(model, sample_period=ts)}
+
+
+def test_streaming_the_record_time_stamps_equals_replay_bit_for_bit() -> None:
+    # Stamps k * 1e-3 differ from 1e-3 by a few ulp: with the nominal period they are
+    # held for 1e-3 exactly, as replay does, for the dt-dependent estimators too.
+    from hopfield_id import replay
+
+    model, record = _msd_record()
+    names = record.signal_names
+    for label, est in _msd_estimators(model, record.sample_period).items():
+        batch = replay({label: est}, record).estimates[label].theta
+        online = OnlineEstimator(model, est, sample_period=record.sample_period)
+        got = np.array([online.update(float(tk), dict(zip(names, z, strict=True)))
+                        for tk, z in zip(record.t, record.signals, strict=True)])
+        assert np.array_equal(got, batch), label
+        # Without a nominal period, the measured steps are used as before.
+        free = OnlineEstimator(model, est)
+        raw = np.array([free.update(float(tk), dict(zip(names, z, strict=True)))
+                        for tk, z in zip(record.t, record.signals, strict=True)])
+        np.testing.assert_allclose(raw, batch, rtol=0, atol=1e-12)
+
+
+def _huge_value_stream(policy: str):
+    model, record = _msd_record(ts=2.0**-10, N=400)
+    names, Z, t = record.signal_names, record.signals, record.t
+    est = _msd_estimators(model, record.sample_period)["hopfield"]
+    online = OnlineEstimator(model, est, bad_samples=policy)
+    errors = []
+    out = []
+    for k in range(Z.shape[0]):
+        row = dict(zip(names, map(float, Z[k]), strict=True))
+        if k == 200:
+            row["qdot"] = 1e200  # finite, accepted, refused by the estimator at k = 201
+        try:
+            out.append(online.update(float(t[k]), row))
+        except DataError as exc:
+            errors.append((k, str(exc)))
+            out.append(online.theta)
+    return model, record, est, online, errors, np.array(out)
+
+
+@pytest.mark.parametrize("policy", ["raise", "skip", "hold"])
+def test_a_huge_finite_value_is_dropped_by_the_policy_not_blocking_later_samples(
+        policy: str) -> None:
+    model, record, est, online, errors, out = _huge_value_stream(policy)
+    reg = model.linear_regression()
+    A, y = reg.samples(record.signals).A, reg.samples(record.signals).y
+    ts = record.sample_period
+    if policy == "raise":
+        assert [k for k, _ in errors] == [201]
+        assert "t = 0.1953125" in errors[0][1] and "refused" in errors[0][1]
+    else:
+        assert errors == []
+    n = record.signals.shape[0]
+    assert online.samples == n and np.all(np.isfinite(out))
+    # Reference: the state after sample 199 held over [t_199, t_200]; then the policy
+    # over [t_200, t_201]: nothing (raise, skip) or sample 199 again (hold); then 201...
+    state = est.init()
+    for k in range(200):
+        state = est.update(state, A[k], y[k], ts)
+    if policy == "hold":
+        state = est.update(state, A[199], y[199], ts)
+    for k in range(201, n):
+        np.testing.assert_array_equal(out[k], est.theta(state))
+        state = est.update(state, A[k], y[k], ts)
+
+
+def test_overflowing_values_complex_strings_and_arrays_are_bad_values() -> None:
+    model = get_model("manipulator")
+    good = {"x": 0.1, "xdot": 0.2, "u": 0.3, "xddot": 0.4}
+    cases = {"x": 10**400, "xdot": np.complex128(1 + 2j), "u": b"1", "xddot": "1.5"}
+    for name, value in [*cases.items(), ("x", 1 + 0j), ("x", np.array([1.0]))]:
+        online = OnlineEstimator(model, hopfield())
+        online.update(0.0, good)
+        with pytest.raises(DataError, match=f"'{name}'") as info:
+            online.update(1e-3, {**good, name: value})
+        assert online.samples == 1
+        if isinstance(value, np.ndarray):
+            assert "must be a scalar" in str(info.value) and "(1,)" in str(info.value)
+        skip = OnlineEstimator(model, hopfield(), bad_samples="skip")
+        skip.update(0.0, good)
+        skip.update(1e-3, {**good, name: value})
+        assert skip.samples == 1
+        hold = OnlineEstimator(model, hopfield(), bad_samples="hold")
+        hold.update(0.0, good)
+        hold.update(1e-3, {**good, name: value})
+        assert hold.samples == 2 and hold._last_row[hold._index[name]] == good[name]
+    # Arrays and sequences: the same rules per value.
+    online = OnlineEstimator(model, hopfield())
+    with pytest.raises(DataError, match="'x': a complex"):
+        online.update(0.0, np.array([1 + 2j, 0, 0, 0]))
+    with pytest.raises(DataError, match="'xdot': a str"):
+        online.update(0.0, [1.0, "2", 0.0, 0.0])
+    with pytest.raises(DataError, match="'x': a str"):
+        online.update(0.0, np.array(["1", "2", "3", "4"]))
+    # Real values of other types are still accepted.
+    from decimal import Decimal
+    from fractions import Fraction
+
+    online.update(0.0, {"x": Fraction(1, 2), "xdot": Decimal("0.25"), "u": np.float32(1.5),
+                        "xddot": np.array(2)})
+    np.testing.assert_array_equal(online._last_row, [0.5, 0.25, 1.5, 2.0])
+
+
+def test_time_stamps_must_be_real_and_an_overflowing_step_is_a_data_error() -> None:
+    from decimal import Decimal
+    from fractions import Fraction
+
+    model = get_model("manipulator")
+    good = {"x": 0.1, "xdot": 0.2, "u": 0.3, "xddot": 0.4}
+    for t in ("0.001", b"1", True, np.bool_(True), 1j, Decimal("0.001"), np.array([0.0])):
+        online = OnlineEstimator(model, hopfield())
+        with pytest.raises(DataError, match="time stamp t must be a real number"):
+            online.update(t, good)
+        assert online.samples == 0
+    online = OnlineEstimator(model, hopfield())
+    for t in (0, Fraction(1, 1000), np.float32(0.002), np.int64(1), np.array(2.0)):
+        online.update(t, good)
+    assert online.samples == 5 and online.time == 2.0
+    online = OnlineEstimator(model, hopfield())
+    online.update(-1e308, good)
+    with pytest.raises(DataError, match=r"t = -1e\+308 then t = 1e\+308.*overflows"):
+        online.update(1e308, good)
+    assert online.samples == 1

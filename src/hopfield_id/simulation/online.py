@@ -28,8 +28,12 @@ part :math:`b_i(x, u)` and each regressed state :math:`x_i` go through the *same
 
 Irregular streams: a step of any length (timestamp jitter, a dropped sample) is integrated
 exactly, by the estimator (it takes each sample's hold time) and by the filter (discretised
-for that step). A bad sample (NaN, not a number) is refused, skipped or replaced by the
-last good value (``bad_samples``), and later samples go on normally either way.
+for that step); with a nominal ``sample_period`` a step that differs from it only by the
+rounding of the time stamps is that period exactly, so a regular stream is bit-identical
+to ``run`` / :func:`~hopfield_id.simulation.replay` at that period. A bad sample (NaN, not
+a real number, or a finite value so large that the estimator refuses to integrate it) is
+refused, skipped or replaced by the last good value (``bad_samples``), and later samples
+go on normally either way.
 
 The complete state (estimator state, filter state, last time, sample count) is saved with
 :func:`numpy.savez`, exactly (no text round-trip), with a fingerprint of the model (its
@@ -46,6 +50,7 @@ import contextlib
 import hashlib
 import json
 import math
+import numbers
 import operator
 import os
 from collections.abc import Mapping, Sequence
@@ -64,6 +69,18 @@ __all__ = ["OnlineEstimator", "RegressionModel"]
 _FORMAT = "hopfield-id-online-v3"
 BadSamplePolicy = Literal["raise", "skip", "hold"]
 _POLICIES = ("raise", "skip", "hold")
+# The types whose sum of a dict sample's values the fast path of update takes as is (every
+# value a real number); any other (a complex, a Fraction, an array...) goes through _row,
+# which converts and checks each value.
+_FAST_TOTALS = frozenset({float, int, np.float64})
+# Rule for the hold time: with a nominal period Ts, a step t_{k+1} - t_k within
+# 2**-50 * max(|t_k|, |t_{k+1}|) of Ts is Ts exactly. Why that bound: a time stamp
+# t_k = t_0 + k Ts computed in floating point (k * Ts, t0 + k * Ts, an accumulated clock)
+# is within 1 ulp of the exact value, the subtraction adds at most 1/2 ulp(dt) <= 1/2
+# ulp(max|t|), so |dt - Ts| <= 2.5 ulp(max|t|) from rounding alone; and 2**-50 * x is
+# between 4 and 8 ulp(x). Any larger deviation is genuine jitter or a dropped sample and is
+# integrated exactly as measured.
+_STAMP_ROUNDING = 2.0**-50
 
 
 @runtime_checkable
@@ -120,11 +137,25 @@ class OnlineEstimator:
         ``ceil(5 * order / (cutoff * sample_period))`` (five time constants per pole);
         0 without a filter.
     bad_samples : {"raise", "skip", "hold"}
-        A sample with a non-finite or non-numeric value: ``"raise"`` (default) raises a
+        A sample with a non-finite or non-numeric value (a str, bytes, a complex, an
+        array that is not a scalar): ``"raise"`` (default) raises a
         :class:`DataError` and changes nothing; ``"skip"`` ignores it the same way but
         returns the current estimate (the next step spans the gap, the previous sample
         held over it); ``"hold"`` replaces each bad value by the last good value of that
-        channel and uses the sample. In every case later samples go on normally.
+        channel and uses the sample. A sample whose values are finite but which the
+        estimator refuses when its hold interval ends (the step overflows, e.g. a value
+        of 1e200) is found at the next time stamp: ``"raise"`` drops it, takes the new
+        sample and raises a :class:`DataError` naming the refused sample's time;
+        ``"skip"`` drops it (the estimate is held over its interval); ``"hold"`` uses the
+        previous sample in its place. In every case later samples go on normally.
+    sample_period : float, optional
+        Nominal sampling period :math:`T_s` of the stream (default: the filter's
+        ``sample_period``; none without a filter). A step :math:`t_{k+1} - t_k` that
+        differs from it by no more than the rounding of the time stamps
+        (:math:`2^{-50}\\max(|t_k|, |t_{k+1}|)`, 4 to 8 ulp) is taken as :math:`T_s`
+        exactly, so streaming time stamps such as ``k * 1e-3`` gives, bit for bit, what
+        ``run`` / :func:`~hopfield_id.simulation.replay` give at that period; a larger
+        deviation (jitter, a dropped sample) is integrated as measured.
 
     Attributes
     ----------
@@ -173,6 +204,7 @@ class OnlineEstimator:
         theta0: Any = None,
         warmup: int | None = None,
         bad_samples: BadSamplePolicy = "raise",
+        sample_period: float | None = None,
     ) -> None:
         if not isinstance(model, GrayBoxModel | RegressionModel):
             raise SettingError(
@@ -199,6 +231,17 @@ class OnlineEstimator:
         self.estimator = estimator
         self.signal_filter = signal_filter
         self.bad_samples = bad_samples
+        if sample_period is not None and not (
+                isinstance(sample_period, numbers.Real) and not isinstance(sample_period, bool)
+                and 0.0 < float(sample_period) < math.inf):
+            raise SettingError(f"sample_period must be a finite number > 0, got "
+                               f"{sample_period!r}")
+        self._explicit_period = None if sample_period is None else float(sample_period)
+        self.sample_period: float | None = (
+            self._explicit_period if sample_period is not None
+            else None if signal_filter is None else float(signal_filter.sample_period))
+        # 0.0: no nominal period (update tests it for truth, the cheapest test).
+        self._nominal = 0.0 if self.sample_period is None else self.sample_period
         self.regression = model.linear_regression()
         signals = self.regression.signals
         self._filtered: FilteredRegression | None = None
@@ -221,8 +264,9 @@ class OnlineEstimator:
         # * a gray-box regression is evaluated by its compiled ``row`` function, the one
         #   ``LinearRegression.samples`` loops over a record with, so the stream stays
         #   bit-identical to ``run`` over ``samples`` of the record; it writes into one of
-        #   two preallocated buffers (the other holds the pending sample), whose (A, y)
-        #   views are made here once.
+        #   three preallocated buffers, in turn (the others hold the pending sample and
+        #   the one before it, which bad_samples="hold" uses in place of a pending sample
+        #   the estimator refuses), whose (A, y) views are made here once.
         self._identity_columns = self.required == tuple(signals)
         names = self.required
         self._getter = (operator.itemgetter(*names) if len(names) > 1
@@ -239,7 +283,7 @@ class OnlineEstimator:
         if self._row_fn is not None:
             reg = self.regression
             mn = reg.m * reg.n
-            buffers = [np.empty(len(reg.compiled.expressions)) for _ in range(2)]
+            buffers = [np.empty(len(reg.compiled.expressions)) for _ in range(3)]
             self._slots = tuple((b, b[:mn].reshape(reg.m, reg.n), b[mn:],
                                  b[:reg.n] if reg.m == 1 else None) for b in buffers)
         self._theta0 = None if theta0 is None else np.asarray(theta0, dtype=float).copy()
@@ -267,6 +311,9 @@ class OnlineEstimator:
         # [t_k, t_{k+1}], as in AbstractEstimator.run, so it is integrated when t_{k+1}
         # arrives and the estimate returned at t_k is the one available at t_k.
         self._pending: tuple[np.ndarray, np.ndarray] | None = None
+        # The sample used before the pending one (what "hold" integrates in place of a
+        # pending sample the estimator refuses); None when there is none.
+        self._before: tuple[np.ndarray, np.ndarray] | None = None
         # The buffer of _slots the next sample is written to: never the pending one; and
         # the pending sample's row A[0] and y when it is a one-output slot (None after a
         # reset or a load: the general path reads _pending).
@@ -349,33 +396,35 @@ class OnlineEstimator:
 
     # -- streaming ----------------------------------------------------------------------------
     def _row(self, t: float, measurements: Mapping[str, float] | np.ndarray | Sequence[float]
-             ) -> tuple[np.ndarray, list[str]]:
-        """The signal row and the names of its bad (non-finite or non-numeric) values."""
+             ) -> tuple[np.ndarray, dict[str, str]]:
+        """The signal row and its bad values: name -> why (not finite, not a real number,
+        not a scalar)."""
         if type(measurements) is dict:
             # The common case, with the cheapest tests: every channel present (one C-level
-            # itemgetter call), the values summable and their sum finite (a NaN or an
-            # infinity makes it non-finite), one float each. Anything else (a missing
-            # channel, a string, a NaN, a sum that overflows, an array value) takes the
-            # general path below, which converts each value and names each bad one.
+            # itemgetter call), the values summable, real (the sum of a float, an int or a
+            # float64) and their sum finite (a NaN or an infinity makes it non-finite), one
+            # float each. Anything else (a missing channel, a string, a complex, a NaN, a
+            # sum that overflows, an array value) takes the general path below, which
+            # converts each value and names each bad one.
             try:
                 values = self._getter(measurements)
                 total = sum(values)
-                fast = bool(total - total == 0.0)
-            except (KeyError, TypeError, ValueError):
+                fast = type(total) in _FAST_TOTALS and bool(total - total == 0.0)
+            except (KeyError, TypeError, ValueError, OverflowError):
                 fast = False
             if fast:
                 try:
                     row = np.array(values, dtype=float)
-                except (TypeError, ValueError):
+                except (TypeError, ValueError, OverflowError):
                     row = None
                 if row is not None and row.shape == (len(values),):
                     if self._identity_columns:
-                        return row, []
+                        return row, {}
                     full = np.zeros(self._width)
                     full[self._columns] = row
-                    return full, []
+                    return full, {}
         row = np.zeros(len(self.regression.signals))
-        bad: list[str] = []
+        bad: dict[str, str] = {}
         if isinstance(measurements, Mapping):
             missing = [s for s in self.required if s not in measurements]
             if missing:
@@ -383,36 +432,57 @@ class OnlineEstimator:
                     f"measurement at t = {t!r} is missing channel(s) "
                     f"{', '.join(map(repr, missing))}; model {self.model.name!r} needs "
                     f"{', '.join(self.required)}")
-            for name in self.required:
-                try:
-                    value = float(measurements[name])
-                except (TypeError, ValueError):
-                    value = math.nan
-                if not math.isfinite(value):
-                    bad.append(name)
-                row[self._index[name]] = value
-            return row, bad
-        try:
-            values = np.asarray(measurements, dtype=float)
-        except (TypeError, ValueError):
-            raise DataError(f"measurements at t = {t!r} must be a mapping signal -> value or "
-                            f"{len(self.required)} numbers in the order of `required` "
-                            f"({', '.join(self.required)})") from None
-        if values.shape != (len(self.required),):
-            raise DataError(f"an array measurement needs shape ({len(self.required)},), in the "
-                            f"order {', '.join(self.required)}; got shape {values.shape}")
-        row[self._columns] = values
-        total = float(values @ values)  # finite unless a value is not (or it overflows)
-        if total - total == 0.0:
-            return row, []
-        bad = [s for s, v in zip(self.required, values, strict=True) if not math.isfinite(v)]
+            values = [measurements[name] for name in self.required]
+        elif isinstance(measurements, np.ndarray) and measurements.dtype.kind in "biuf":
+            values = measurements.astype(float)
+            if values.shape != (len(self.required),):
+                raise DataError(
+                    f"an array measurement needs shape ({len(self.required)},), in the "
+                    f"order {', '.join(self.required)}; got shape {values.shape}")
+            row[self._columns] = values
+            total = float(values @ values)  # finite unless a value is not (or it overflows)
+            if total - total == 0.0:
+                return row, {}
+            return row, {s: "not finite" for s, v in zip(self.required, values, strict=True)
+                         if not math.isfinite(v)}
+        else:
+            arr = (measurements if isinstance(measurements, np.ndarray)
+                   else None if isinstance(measurements, str | bytes | bytearray)
+                   or not isinstance(measurements, Sequence)
+                   else np.empty(len(measurements), dtype=object))
+            if arr is None or arr.ndim != 1:
+                raise DataError(
+                    f"measurements at t = {t!r} must be a mapping signal -> value or "
+                    f"{len(self.required)} numbers in the order of `required` "
+                    f"({', '.join(self.required)}); got {type(measurements).__name__}"
+                    + ("" if arr is None else f" of shape {arr.shape}"))
+            if arr.shape != (len(self.required),):
+                raise DataError(
+                    f"an array measurement needs shape ({len(self.required)},), in the "
+                    f"order {', '.join(self.required)}; got shape {arr.shape}")
+            values = list(measurements)
+        for name, raw in zip(self.required, values, strict=True):
+            value, why = _real_value(raw)
+            if why is not None:
+                bad[name] = why
+            row[self._index[name]] = value
         return row, bad
 
     def _check_time(self, t: Any) -> float:
+        """``t`` as a float, finite and after the previous time stamp, or a DataError."""
+        if (isinstance(t, bool | np.bool_)
+                or not (isinstance(t, numbers.Real)
+                        or (isinstance(t, np.ndarray) and t.shape == ()
+                            and t.dtype.kind in "iuf"))):
+            raise DataError(
+                f"time stamp t must be a real number (int, float, a NumPy real scalar or "
+                f"0-d array, a Fraction), got {type(t).__name__} {t!r} at sample "
+                f"{self._count}" + (" (convert a Decimal with float(t))"
+                                    if type(t).__name__ == "Decimal" else ""))
         try:
             t = float(t)
-        except (TypeError, ValueError):
-            raise DataError(f"time must be a number, got {t!r}") from None
+        except (TypeError, ValueError, OverflowError):
+            raise DataError(f"time stamp t must be a real number, got {t!r}") from None
         if not math.isfinite(t):
             raise DataError(f"time t = {t} is not finite (sample {self._count})")
         if self._count and not t > self._t_last:
@@ -422,6 +492,41 @@ class OnlineEstimator:
             )
         return t
 
+    def _step_overflows(self, t: float) -> DataError:
+        """The error for two time stamps so far apart that their difference overflows."""
+        return DataError(
+            f"time stamps t = {self._t_last!r} then t = {t!r} (sample {self._count}): the "
+            "step between them overflows to inf; the estimator state is unchanged")
+
+    def _refused(self, t: float, dt: float, exc: DataError) -> str | None:
+        """Apply the bad-sample policy to the pending sample, which the estimator refused
+        over ``[t_last, t]`` (state unchanged); return the message to raise, if any, once
+        the sample at ``t`` is taken."""
+        t_refused = self._t_last
+        before = self._before
+        why = f"the estimator refused the sample at t = {t_refused!r} ({exc})"
+        if self.bad_samples == "hold" and before is not None:
+            A_b, y_b = before
+            try:
+                if A_b.shape[0] == 1:
+                    self._stream.update_theta(A_b[0], y_b[0], dt)
+                else:
+                    self._stream.update(A_b, y_b, dt)
+            except DataError as again:
+                why += f"; the previous sample held in its place was refused too ({again})"
+            else:
+                why = ""
+        # The pending sample is dropped; the one before it stays the last used one, copied
+        # out of the buffers that are reused.
+        self._pending = None if before is None else (before[0].copy(), before[1].copy())
+        if not why:
+            return None
+        if self.bad_samples == "skip":
+            return None
+        return (f"{why}; it was dropped (bad_samples={self.bad_samples!r}"
+                + (", nothing to hold" if self.bad_samples == "hold" else "")
+                + f"), and the sample at t = {t!r} was taken: later samples go on normally")
+
     def update(self, t: float, measurements: Mapping[str, float] | np.ndarray | Sequence[float]
                ) -> np.ndarray:
         """Consume the measurement taken at time ``t``; return the new estimate.
@@ -429,57 +534,73 @@ class OnlineEstimator:
         Parameters
         ----------
         t : float
-            Sample time in seconds, strictly increasing across calls.
+            Sample time in seconds, strictly increasing across calls: an int, a float, a
+            NumPy real scalar, a 0-d real array or a Fraction (not a bool, a str or a
+            Decimal: convert it with ``float``).
         measurements : mapping of str to float, or array_like
             Values of every name in :attr:`required` (a mapping may hold extra keys), or
-            an array of them in the order of :attr:`required`.
+            an array of them in the order of :attr:`required`. Each value is a real scalar
+            (int, float, a NumPy real scalar or 0-d array, a Fraction or a Decimal); a
+            str, bytes, a complex or an array of another shape is a bad value.
 
         Returns
         -------
         numpy.ndarray, shape (n,)
             The estimate available at ``t``: every earlier sample integrated over its hold
             interval :math:`[t_j, t_{j+1}]`, the same row as ``run`` gives for this
-            sample. The sample at ``t`` is integrated when the next time stamp arrives.
+            sample (bit for bit when the stream is regular at :attr:`sample_period`). The
+            sample at ``t`` is integrated when the next time stamp arrives.
             :attr:`prediction` and :attr:`residual` then hold this sample's a-priori
             prediction and error.
 
         Raises
         ------
         DataError
-            Missing channel, non-increasing time, or (with ``bad_samples="raise"``) a
-            non-finite or non-numeric value. The state is left unchanged, and later
-            samples go on normally.
+            Missing channel, a time stamp that is not a real number, not increasing or
+            too far from the previous one (the step overflows), or (with
+            ``bad_samples="raise"``) a non-finite or non-numeric value. The state is left
+            unchanged, and later samples go on normally. Also (``"raise"``, or ``"hold"``
+            with nothing to hold) when the estimator refuses the previous sample: that one
+            is dropped and this one taken.
         """
         # The common time stamp (a float, finite, after the previous one) with the
         # cheapest tests; _check_time converts anything else and gives the precise error.
         if not (type(t) is float and -math.inf < t < math.inf
                 and (t > self._t_last or not self._count)):
             t = self._check_time(t)
+        dt = t - self._t_last if self._count else math.nan
+        if dt == math.inf:
+            raise self._step_overflows(t)
+        ts = self._nominal
+        if ts and dt != ts and abs(dt - ts) <= _STAMP_ROUNDING * max(-t, t, abs(self._t_last)):
+            dt = ts  # the nominal period, up to the rounding of the time stamps
         # The common sample, inline (a method call is a twentieth of the per-sample
-        # budget): a dict holding every channel, summable values with a finite sum (a NaN
-        # or an infinity makes it non-finite), one float each. Anything else, a missing
-        # channel, a string, a NaN, an overflowing sum or an array value, goes to _row,
-        # which converts each value and names each bad one.
+        # budget): a dict holding every channel, real values (their sum a float, an int or
+        # a float64) with a finite sum (a NaN or an infinity makes it non-finite), one
+        # float each. Anything else, a missing channel, a string, a complex, a NaN, an
+        # overflowing sum or an array value, goes to _row, which converts each value and
+        # names each bad one.
         row = None
         if type(measurements) is dict and self._identity_columns:
             try:
                 values = self._getter(measurements)
                 total = sum(values)
-                if total - total == 0.0:
+                if type(total) in _FAST_TOTALS and total - total == 0.0:
                     row = np.array(values, dtype=float)
                     if row.shape != self._row_shape:
                         row = None
-            except (KeyError, TypeError, ValueError):
+            except (KeyError, TypeError, ValueError, OverflowError):
                 row = None
-        bad: list[str] = []
+        bad: dict[str, str] = {}
         if row is None:
             row, bad = self._row(t, measurements)
         if bad:
             if self.bad_samples == "raise":
+                why = "; ".join(f"{name!r}: {reason}" for name, reason in bad.items())
                 raise DataError(
                     f"channel(s) {', '.join(map(repr, bad))} at t = {t!r} not finite or not a "
-                    "number; the estimator state is unchanged (bad_samples='skip' or 'hold' "
-                    "go on instead)")
+                    f"number ({why}); the estimator state is unchanged (bad_samples='skip' "
+                    "or 'hold' go on instead)")
             if self.bad_samples == "skip" or self._last_row is None:
                 if self.bad_samples == "hold":
                     raise DataError(f"channel(s) {', '.join(map(repr, bad))} at t = {t!r} "
@@ -488,7 +609,6 @@ class OnlineEstimator:
             for name in bad:
                 j = self._index[name]
                 row[j] = self._last_row[j]
-        dt = t - self._t_last if self._count else math.nan
         if self._filtered is not None:
             A, y, filter_state, filter_input = self._filtered_sample(row, dt)
         elif self._row_fn is not None:
@@ -501,26 +621,34 @@ class OnlineEstimator:
             samples = self.regression.samples(row[None, :])
             A, y = samples.A[0], samples.y[0]
         theta = None
+        refusal = None
         pending_row = self._pending_row
-        if pending_row is not None and dt < math.inf:  # dt > 0: the times increase
+        if pending_row is not None:  # dt > 0 and finite: the times increase, tested above
             step, mem, estimate = self._step_theta
-            status = step(mem, pending_row[0], pending_row[1][0], dt)
-            if status != 0:  # refused, the state unchanged: update_theta raises its error
-                self._stream.update_theta(pending_row[0], pending_row[1][0], dt)
+            if step(mem, pending_row[0], pending_row[1][0], dt) != 0:
+                # Refused, the state unchanged: update_theta gives the estimator's reason.
+                try:
+                    self._stream.update_theta(pending_row[0], pending_row[1][0], dt)
+                except DataError as exc:
+                    refusal = self._refused(t, dt, exc)
             theta = estimate.copy()
         elif self._pending is not None:
             A_p, y_p = self._pending
-            if A_p.shape[0] == 1:  # the stream's one-output path: a row and a float
-                theta = self._stream.update_theta(A_p[0], y_p[0], dt)
-            else:
-                self._stream.update(A_p, y_p, dt)
+            try:
+                if A_p.shape[0] == 1:  # the stream's one-output path: a row and a float
+                    theta = self._stream.update_theta(A_p[0], y_p[0], dt)
+                else:
+                    self._stream.update(A_p, y_p, dt)
+            except DataError as exc:
+                refusal = self._refused(t, dt, exc)
         # With a filter, samples before the end of its start-up transient are not used.
         if self._count >= self.warmup:
+            self._before = self._pending
             self._pending = (A, y)
             self._predicted = (A, y)
             self._prediction = None
             if self._row_fn is not None:
-                self._free = free ^ 1
+                self._free = (1, 2, 0)[free]
                 self._pending_row = None if a0 is None else (a0, y)
         else:
             self._pending = None
@@ -530,6 +658,8 @@ class OnlineEstimator:
         self._last_row = row
         self._t_last = t
         self._count += 1
+        if refusal is not None:
+            raise DataError(refusal)
         return self._stream.theta if theta is None else theta
 
     def _filtered_sample(self, row: np.ndarray, dt: float
@@ -580,6 +710,12 @@ class OnlineEstimator:
             "warmup": self.warmup,
             "bad_samples": self.bad_samples,
         }
+        if self._explicit_period is not None and (
+                self.signal_filter is None
+                or self._explicit_period != self.signal_filter.sample_period):
+            # Only a period other than the filter's enters the fingerprint, so checkpoints
+            # written before this option existed stay loadable.
+            spec["sample_period"] = self._explicit_period.hex()
         text = json.dumps(spec, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()
 
@@ -634,11 +770,12 @@ class OnlineEstimator:
         theta0: Any = None,
         warmup: int | None = None,
         bad_samples: BadSamplePolicy = "raise",
+        sample_period: float | None = None,
     ) -> OnlineEstimator:
         """Rebuild an online estimator from :meth:`save` output.
 
-        The model, estimator, filter, ``theta0`` and policies must be the ones the
-        checkpoint was written with (checked by :meth:`fingerprint`).
+        The model, estimator, filter, ``theta0``, policies and ``sample_period`` must be
+        the ones the checkpoint was written with (checked by :meth:`fingerprint`).
 
         Raises
         ------
@@ -647,7 +784,7 @@ class OnlineEstimator:
             written for a different model, estimator or filter.
         """
         online = cls(model, estimator, signal_filter=signal_filter, theta0=theta0,
-                     warmup=warmup, bad_samples=bad_samples)
+                     warmup=warmup, bad_samples=bad_samples, sample_period=sample_period)
         where = os.fspath(path)
         try:
             with np.load(where, allow_pickle=False) as data:
@@ -686,6 +823,28 @@ class OnlineEstimator:
         if bool(arrays["has_last_row"]):
             online._last_row = np.array(arrays["last_row"], dtype=float)
         return online
+
+
+def _real_value(value: Any) -> tuple[float, str | None]:
+    """``value`` as a float and None, or (NaN or the value) and why it is a bad value."""
+    if isinstance(value, str | bytes | bytearray):
+        return math.nan, f"a {type(value).__name__}, not a real number"
+    if isinstance(value, complex | np.complexfloating):
+        return math.nan, f"a complex ({type(value).__name__}), not a real number"
+    if isinstance(value, np.ndarray):
+        if value.shape != ():
+            return math.nan, f"an array of shape {value.shape}: it must be a scalar"
+        if value.dtype.kind not in "biuf":
+            return math.nan, f"a 0-d array of dtype {value.dtype}, not a real number"
+    try:
+        number = float(value)
+    except OverflowError:
+        return math.nan, "too large for a float"
+    except (TypeError, ValueError):
+        return math.nan, f"a {type(value).__name__}, not a number"
+    if not math.isfinite(number):
+        return number, "not finite"
+    return number, None
 
 
 def _checksum(arrays: Mapping[str, np.ndarray]) -> str:
