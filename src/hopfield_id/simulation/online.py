@@ -150,7 +150,8 @@ class OnlineEstimator:
         previous sample in its place. In every case later samples go on normally.
     sample_period : float, optional
         Nominal sampling period :math:`T_s` of the stream (default: the filter's
-        ``sample_period``; none without a filter). A step :math:`t_{k+1} - t_k` that
+        ``sample_period``, else the estimator's own ``sample_period`` if it has one, as
+        :func:`~hopfield_id.recommended_estimator` does; otherwise none). A step :math:`t_{k+1} - t_k` that
         differs from it by no more than the rounding of the time stamps
         (:math:`2^{-50}\\max(|t_k|, |t_{k+1}|)`, 4 to 8 ulp) is taken as :math:`T_s`
         exactly, so streaming time stamps such as ``k * 1e-3`` gives, bit for bit, what
@@ -237,9 +238,13 @@ class OnlineEstimator:
             raise SettingError(f"sample_period must be a finite number > 0, got "
                                f"{sample_period!r}")
         self._explicit_period = None if sample_period is None else float(sample_period)
+        # An estimator that is built for a period (the recommended one) states it too; it is
+        # part of the estimator's settings, hence already of the checkpoint fingerprint.
+        own = getattr(estimator, "sample_period", None)
         self.sample_period: float | None = (
             self._explicit_period if sample_period is not None
-            else None if signal_filter is None else float(signal_filter.sample_period))
+            else float(signal_filter.sample_period) if signal_filter is not None
+            else float(own) if isinstance(own, numbers.Real) and own > 0 else None)
         # 0.0: no nominal period (update tests it for truth, the cheapest test).
         self._nominal = 0.0 if self.sample_period is None else self.sample_period
         self.regression = model.linear_regression()
