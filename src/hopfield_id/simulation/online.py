@@ -151,8 +151,8 @@ class OnlineEstimator:
     sample_period : float, optional
         Nominal sampling period :math:`T_s` of the stream (default: the filter's
         ``sample_period``, else the estimator's own ``sample_period`` if it has one, as
-        :func:`~hopfield_id.recommended_estimator` does; otherwise none). A step :math:`t_{k+1} - t_k` that
-        differs from it by no more than the rounding of the time stamps
+        :func:`~hopfield_id.recommended_estimator` does; otherwise none). A step
+        :math:`t_{k+1} - t_k` that differs from it by no more than the rounding of the time stamps
         (:math:`2^{-50}\\max(|t_k|, |t_{k+1}|)`, 4 to 8 ulp) is taken as :math:`T_s`
         exactly, so streaming time stamps such as ``k * 1e-3`` gives, bit for bit, what
         ``run`` / :func:`~hopfield_id.simulation.replay` give at that period; a larger
