@@ -405,10 +405,14 @@ def test_streaming_the_record_time_stamps_equals_replay_bit_for_bit() -> None:
         got = np.array([online.update(float(tk), dict(zip(names, z, strict=True)))
                         for tk, z in zip(record.t, record.signals, strict=True)])
         assert np.array_equal(got, batch), label
-        # Without a nominal period, the measured steps are used as before.
+        # Without a nominal period, the measured steps are used as before; an estimator
+        # built for a period (the recommended one) supplies it, so it is exact anyway.
         free = OnlineEstimator(model, est)
         raw = np.array([free.update(float(tk), dict(zip(names, z, strict=True)))
                         for tk, z in zip(record.t, record.signals, strict=True)])
+        if getattr(est, "sample_period", None) is not None:
+            assert free.sample_period == record.sample_period
+            assert np.array_equal(raw, batch), label
         np.testing.assert_allclose(raw, batch, rtol=0, atol=1e-12)
 
 
