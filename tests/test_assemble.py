@@ -103,3 +103,67 @@ def test_time_in_milliseconds(tmp_path: Path) -> None:
     np.testing.assert_allclose(final_estimate(record), TRUE, rtol=1e-6)
     with pytest.raises(SettingError, match="time unit must be one of"):
         record_from_file(model, data, time_unit="fortnight")
+
+
+def msd_file(path: Path, *, time_scale: float = 1.0, qdot_scale: float = 1.0) -> Path:
+    """A 30 dB record of the example mass-spring-damper, as ``measure`` writes it: noise
+    dominates the one-sample difference of ``q`` (its RMS is ~10x that of ``qdot``)."""
+    from hopfield_id import load_model, measure
+    from hopfield_id.signals import Multisine, PiecewiseConstant
+
+    model = load_model(Path(__file__).parents[1] / "examples" / "msd.toml")
+    ts = 2.0**-10
+    plant = simulate_plant(
+        model, theta=PiecewiseConstant(times=(1.5,), values=((5.0, 0.8, 1.5), (5.0, 0.8, 0.9))),
+        inputs={"F": Multisine(frequencies=(0.2, 0.5, 1.1, 3.0), amplitudes=2.0)},
+        x0=[0.0, 0.0], t_end=4000 * ts, sample_period=ts)
+    rec = measure(plant, snr_db=30.0, seed=1)
+    frame = pd.DataFrame(rec.signals, columns=rec.signal_names)
+    frame.insert(0, "t", rec.t * time_scale)
+    frame["qdot"] *= qdot_scale
+    frame.to_csv(path, index=False)
+    return path
+
+
+def test_a_noisy_record_in_seconds_is_accepted(tmp_path: Path) -> None:
+    # The old check compared RMS(np.gradient(q)/dt) with RMS(qdot): at 30 dB the noise made
+    # the ratio ~10 and refused good data as "in 'min'". The least-squares scale is ~1.
+    from hopfield_id import load_model
+
+    model = load_model(Path(__file__).parents[1] / "examples" / "msd.toml")
+    record = record_from_file(model, msd_file(tmp_path / "s.csv"))
+    assert record.sample_period == pytest.approx(2.0**-10)
+
+
+@pytest.mark.parametrize("scale,unit", [(1000.0, "ms"), (1 / 60, "min")])
+def test_a_noisy_record_in_another_unit_is_still_caught(
+        tmp_path: Path, scale: float, unit: str) -> None:
+    from hopfield_id import load_model
+
+    model = load_model(Path(__file__).parents[1] / "examples" / "msd.toml")
+    data = msd_file(tmp_path / f"{unit}.csv", time_scale=scale)
+    with pytest.raises(DataError, match=f"looks like it is in '{unit}', not 's'; "
+                                        f"pass time_unit='{unit}'"):
+        record_from_file(model, data)
+    record_from_file(model, data, time_unit=unit)
+
+
+@pytest.mark.parametrize("time_scale,qdot_scale,unit,expected", [
+    # Seconds read as minutes: the advice is the other unit, never the one given.
+    (1.0, 1.0, "min", "looks like it is in 's', not 'min'; pass time_unit='s'"),
+    (1.0, 1.0, "ms", "looks like it is in 's', not 'ms'; pass time_unit='s'"),
+    # A derivative column in other units (x 20) matches no time unit: no unit proposed.
+    (1.0, 20.0, "s", "are 0.05 times those of column 'qdot'.*no time unit explains"),
+    (1000.0, 20.0, "ms", "no time unit explains a factor 0.05: check that the two columns"),
+])
+def test_the_advice_never_proposes_the_unit_in_use(
+        tmp_path: Path, time_scale: float, qdot_scale: float, unit: str, expected: str) -> None:
+    from hopfield_id import load_model
+    from hopfield_id.data.assemble import TIME_UNITS
+
+    model = load_model(Path(__file__).parents[1] / "examples" / "msd.toml")
+    data = msd_file(tmp_path / "x.csv", time_scale=time_scale, qdot_scale=qdot_scale)
+    with pytest.raises(DataError, match=expected) as caught:
+        record_from_file(model, data, time_unit=unit)
+    assert f"time_unit={unit!r}" not in str(caught.value)
+    assert not any(f"in {u!r}, not {u!r}" in str(caught.value) for u in TIME_UNITS)

@@ -410,25 +410,100 @@ def _low_pass_all(Z: np.ndarray, model: GrayBoxModel, chains: dict[str, tuple[st
                                          n_derivatives=0)[0]
 
 
+# A measured derivative agrees with the finite difference of its state within this factor
+# when the time unit is right; the smallest ratio between two time units is 60 (min/s), so
+# any unit slip lands far outside it.
+_TIME_SCALE_TOLERANCE = 5.0
+# A scale this close (as a factor) to the ratio of two time units is read as that unit slip;
+# the two nearest ratios (1000 and 3600) are a factor 3.6 apart, so 1.5 names at most one.
+_UNIT_RATIO_TOLERANCE = 1.5
+
+
+def _time_scale(t: np.ndarray, x: np.ndarray, xd: np.ndarray) -> tuple[float, float]:
+    """Least-squares scale between the increments of a state and of its measured derivative.
+
+    Parameters
+    ----------
+    t : ndarray
+        Sample times, in the unit under test.
+    x, xd : ndarray
+        A state and its measured derivative at ``t``.
+
+    Returns
+    -------
+    tuple of float
+        ``(c, se)``: the ``c`` minimising ``sum((dx - c * ix)**2)`` over the record and its
+        standard error, where ``dx`` are the increments of ``x`` over consecutive windows
+        and ``ix`` the trapezoidal integrals of ``xd`` over the same windows; ``c`` is 1
+        when the time unit is right, ``1/1000`` for milliseconds read as seconds.
+        ``(nan, nan)`` when the derivative integrates to nothing (zero, or fewer than
+        three finite windows).
+
+    Notes
+    -----
+    Measurement noise in ``x`` dominates its one-sample difference, so a ratio of RMS
+    values (finite difference over derivative) is inflated by the noise and not by the
+    unit. The least-squares ``c`` is not: the noise of ``x`` is uncorrelated with ``xd``,
+    so it adds variance to ``c`` (reported as ``se``) but no bias. Noise in ``xd`` only
+    shrinks ``c`` towards 0 by ``SNR / (1 + SNR)``, a factor 2 even at 0 dB, far from any
+    unit ratio. The windows are about 1/64 of the record rather than one sample: the
+    increment grows with the window while the noise of its two end points does not, so
+    the variance falls, and disjoint windows keep the residuals independent, so ``se`` is
+    honest. The trapezoidal integral of a sampled derivative is exact to O(dt**2) whatever
+    the window, so a long window adds no bias.
+    """
+    n = t.size
+    if n < 4:
+        return float("nan"), float("nan")
+    m = max(1, (n - 1) // 64)
+    steps = 0.5 * (xd[1:] + xd[:-1]) * np.diff(t)
+    edges = np.arange(0, n - 1 - m + 1, m)
+    ix = np.add.reduceat(steps, edges)[: edges.size]
+    # The last window may be short (reduceat runs to the end); its integral still matches
+    # the increment to its end.
+    ends = np.minimum(edges + m, n - 1)
+    dx = x[ends] - x[edges]
+    ok = np.isfinite(dx) & np.isfinite(ix)
+    dx, ix = dx[ok], ix[ok]
+    # Scaled by the largest integral so that the sums neither overflow nor underflow.
+    peak = float(np.max(np.abs(ix))) if ix.size else 0.0
+    if ix.size < 3 or peak == 0.0 or not np.isfinite(peak):
+        return float("nan"), float("nan")
+    r = ix / peak
+    sxx = float(np.dot(r, r))
+    c = float(np.dot(r, dx / peak)) / sxx
+    resid = dx / peak - c * r
+    se = float(np.sqrt(np.dot(resid, resid) / (r.size - 1) / sxx))
+    return c, se
+
+
 def _check_time_scale(model: GrayBoxModel, rec: Any, column: Mapping[str, str],
                       path: str | Path, time_unit: str) -> None:
-    """Where the file measures a state and its derivative, their finite-difference ratio
-    must be about 1: a factor of 1000 means the time column's unit is wrong."""
+    """Where the file measures a state and its derivative, the least-squares scale between
+    their increments (:func:`_time_scale`) must be about 1: a factor near 1000 means the time
+    column is in milliseconds, not in ``time_unit``."""
     for s in model.states:
         d = model.derivative_names[s]
         if s not in rec.channels or d not in rec.channels:
             continue
-        x, xd = rec.channel(s), rec.channel(d)
-        fd = np.gradient(x, rec.time)
-        scale = float(np.sqrt(np.mean(xd**2)))
-        if scale == 0.0 or not np.isfinite(scale):
+        c, se = _time_scale(rec.time, rec.channel(s), rec.channel(d))
+        if not np.isfinite(c):
             continue
-        ratio = float(np.sqrt(np.mean(fd**2))) / scale
-        if not 0.2 < ratio < 5.0:
-            guess = min(TIME_UNITS, key=lambda u: abs(np.log(
-                TIME_UNITS[u] / (ratio * TIME_UNITS[time_unit]))))
-            raise DataError(
-                f"{path}: the time column does not match the measured derivative: "
-                f"d{s}/dt from column {column[s]!r} is {ratio:.3g} times column "
-                f"{column[d]!r}; the time looks like it is in {guess!r}, not "
-                f"{time_unit!r}; pass time_unit={guess!r}")
+        # Consistent with 1 within the noise (a short or quiet record cannot tell), or
+        # within the tolerance: nothing to say.
+        if abs(c - 1.0) <= 4.0 * se or 1.0 / _TIME_SCALE_TOLERANCE < c < _TIME_SCALE_TOLERANCE:
+            continue
+        where = (f"{path}: the time column does not match the measured derivative: the "
+                 f"increments of column {column[s]!r} are {c:.3g} times those of column "
+                 f"{column[d]!r} integrated over time in {time_unit!r}")
+        # The unit the time column would have to be in for c to be 1; only units other
+        # than the one in use are candidates, so the advice can never be the unit given.
+        others = [u for u in TIME_UNITS if u != time_unit]
+        guess = min(others, key=lambda u: abs(np.log(
+            TIME_UNITS[u] / (abs(c) * TIME_UNITS[time_unit]))))
+        miss = abs(np.log(TIME_UNITS[guess] / (abs(c) * TIME_UNITS[time_unit])))
+        if c > 0 and miss <= np.log(_UNIT_RATIO_TOLERANCE):
+            raise DataError(f"{where}; the time looks like it is in {guess!r}, not "
+                            f"{time_unit!r}; pass time_unit={guess!r}")
+        raise DataError(f"{where}; no time unit explains a factor {c:.3g}: check that the "
+                        f"two columns are the state and its derivative, in matching units")
