@@ -296,3 +296,18 @@ def test_signal_family_uses_the_jacobian() -> None:
     assert diag.estimators["ekf"].std_source == "filter_covariance"
     assert diag.estimators["hoh"].std_source == "fisher_information"
     assert all(v is not None and v > 0 for v in diag.estimators["hoh"].std.values())
+
+
+@pytest.mark.parametrize("window", [float("nan"), float("inf"), -1.0, 0.0])
+def test_identifiability_refuses_a_window_that_is_not_a_positive_length(window: float) -> None:
+    # nan used to fail inside round() with a bare ValueError; -1 and 0 dropped the windows.
+    from hopfield_id.errors import SettingError
+
+    S = np.random.default_rng(0).normal(size=(200, 1, 2))
+    with pytest.raises(SettingError, match="finite positive number of seconds"):
+        identifiability(S, ("a", "b"), [0, 0], [1, 1], sample_period=1e-3, window=window,
+                        warn=False)
+    # Longer than the record: no windows, as documented (the CLI refuses it instead).
+    ident = identifiability(S, ("a", "b"), [0, 0], [1, 1], sample_period=1e-3, window=1e9,
+                            warn=False)
+    assert ident.windows == () and ident.window_seconds is None

@@ -600,3 +600,30 @@ def test_an_estimate_inside_the_box_is_not_flagged(tmp_path: Path) -> None:
     assert call(["manipulator", str(write_csv(tmp_path / "d.csv")), *RLS,
                  "--out", str(out)]) == 0
     assert json.loads((out / "summary.json").read_text())["saturated"] == []
+
+
+@pytest.mark.parametrize("window,expected", [
+    # nan failed in round() with a traceback (exit 1); the others were accepted and the
+    # windowed diagnostics silently dropped ("window_s": null).
+    ("nan", "--diagnostics-window must be a finite positive number of seconds; got nan"),
+    ("inf", "--diagnostics-window must be a finite positive number of seconds; got inf"),
+    ("-1", "--diagnostics-window must be a finite positive number of seconds; got -1.0"),
+    ("0", "--diagnostics-window must be a finite positive number of seconds; got 0.0"),
+    ("1e9", "--diagnostics-window 1e+09 s is not shorter than the record (0.5 s, 500 "
+            "samples)"),
+    ("1e-9", "--diagnostics-window 1e-09 s spans 0 samples; a window needs at least 6"),
+])
+def test_a_diagnostics_window_that_gives_no_windows_is_one_line(
+        window: str, expected: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from hopfield_id.cli import main
+
+    data = write_csv(tmp_path / "rec.csv", N=500)
+    rc = main(["estimate", "manipulator", str(data), *RLS, "--diagnostics-window", window,
+               "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err
+    assert expected in err and len(err.strip().splitlines()) == 1, err
+    assert main(["estimate", "manipulator", str(data), *RLS, "--diagnostics-window", "0.1",
+                 "--out", str(tmp_path / "ok")]) == 0
+    summary = json.loads((tmp_path / "ok" / "summary.json").read_text())
+    assert json.dumps(summary).count('"window_s": 0.1') == 1

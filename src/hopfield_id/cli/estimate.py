@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -164,7 +165,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         "100 (1 - |y - yhat| / |y - mean y|) (repeatable)")
     p.add_argument("--diagnostics-window", type=float, default=None, metavar="SECONDS",
                    help="sliding-window length of the identifiability diagnostics (default "
-                        "a tenth of the record)")
+                        "a tenth of the record); positive, shorter than the record and at "
+                        "least two samples per parameter")
     add_output_arguments(p, "./results/estimate")
     p.add_argument("--no-progress", action="store_true", help="never show a progress bar")
 
@@ -264,6 +266,49 @@ def _record(args: argparse.Namespace, model: Any, channels: dict[str, str], path
         raise
 
 
+def _check_diagnostics_window(window: float | None, record: Any = None) -> None:
+    """Refuse a ``--diagnostics-window`` that gives no windowed diagnostics.
+
+    Called once before the data is read (finite, positive) and once with the record
+    (long enough for a full-rank window, shorter than the record). The library drops the
+    windows silently in the second case; on the command line the user asked for them, so
+    the command stops (exit 2) rather than write a summary with ``"window_s": null``.
+
+    Parameters
+    ----------
+    window : float or None
+        The flag's value in seconds (None: the default, a tenth of the record).
+    record : Record, optional
+        The estimation record, once read.
+
+    Raises
+    ------
+    SettingError
+        The window is not finite and positive, spans fewer samples than a full-rank
+        window needs (two per parameter), or is not shorter than the record.
+    """
+    if window is None:
+        return
+    if not (math.isfinite(window) and window > 0.0):
+        raise SettingError(f"--diagnostics-window must be a finite positive number of "
+                           f"seconds; got {window!r}")
+    if record is None:
+        return
+    ts = record.sample_period
+    samples = len(record) - record.warmup  # what the diagnostics see
+    width = round(window / ts)
+    need = 2 * len(record.model.parameter_names)
+    if width >= samples:
+        raise SettingError(
+            f"--diagnostics-window {window:g} s is not shorter than the record "
+            f"({samples * ts:.6g} s, {samples} samples); give a shorter window, or omit "
+            "it for a tenth of the record")
+    if width < need:
+        raise SettingError(
+            f"--diagnostics-window {window:g} s spans {width} samples; a window needs at "
+            f"least {need} (two per parameter), {need * ts:.6g} s at this sample period")
+
+
 def run(args: argparse.Namespace) -> int:
     """Estimate, write the outputs, print the final estimate (stdout) and the
     identifiability, uncertainty and validation tables (stderr)."""
@@ -274,8 +319,10 @@ def run(args: argparse.Namespace) -> int:
 
     model, channels = _load_model(args)
     check_flags(args, model)  # before any data is read
+    _check_diagnostics_window(args.diagnostics_window)
     out = output_dir(args, Path("results") / "estimate")
     record = _record(args, model, channels, args.data)
+    _check_diagnostics_window(args.diagnostics_window, record)  # before the estimation
     estimator = make_estimator(args, model, record.sample_period)
     others = [_record(args, model, channels, path) for path in args.validate]
     progress = not args.no_progress and sys.stderr.isatty()

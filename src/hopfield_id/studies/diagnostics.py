@@ -77,7 +77,7 @@ from typing import Any
 import numpy as np
 
 from ..data.record import Record
-from ..errors import DataError, IdentifiabilityWarning
+from ..errors import DataError, IdentifiabilityWarning, SettingError
 from ..estimators import (
     AbstractEstimator,
     AbstractSignalEstimator,
@@ -86,10 +86,21 @@ from ..estimators import (
 from ..model.nonlinear import model_functions
 from ..simulation.results import output_names as model_output_names
 
-__all__ = ["THRESHOLDS", "Diagnostics", "Direction", "EstimatorDiagnostics",
-           "Identifiability", "Thresholds", "WindowDiagnostics", "diagnose",
-           "diagnose_regression", "estimator_diagnostics", "identifiability",
-           "sensitivities"]
+__all__ = [
+    "THRESHOLDS",
+    "Diagnostics",
+    "Direction",
+    "EstimatorDiagnostics",
+    "Identifiability",
+    "Thresholds",
+    "WindowDiagnostics",
+    "check_window",
+    "diagnose",
+    "diagnose_regression",
+    "estimator_diagnostics",
+    "identifiability",
+    "sensitivities",
+]
 
 Estimator = AbstractEstimator | AbstractSignalEstimator
 
@@ -400,6 +411,33 @@ def _information(S: np.ndarray, d: np.ndarray) -> np.ndarray:
     return flat.T @ flat / S.shape[0]
 
 
+def check_window(window: float | None) -> None:
+    """Refuse a sliding-window length that is not a finite positive number of seconds.
+
+    Parameters
+    ----------
+    window : float or None
+        The length in seconds; None (the default length) passes.
+
+    Raises
+    ------
+    SettingError
+        ``window`` is NaN, infinite, zero or negative (NaN would otherwise fail inside
+        ``round`` with a bare ValueError, and a non-positive one silently drop the
+        windows).
+    """
+    if window is None:
+        return
+    try:
+        value = float(window)
+    except (TypeError, ValueError):
+        raise SettingError(f"the diagnostics window must be a number of seconds; "
+                           f"got {window!r}") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise SettingError(f"the diagnostics window must be a finite positive number of "
+                           f"seconds; got {window!r}")
+
+
 def identifiability(
     S: np.ndarray,
     parameter_names: Sequence[str],
@@ -428,9 +466,11 @@ def identifiability(
     t0 : float
         Time of the first sample.
     window : float, optional
-        Sliding-window length in seconds (default: ``1/thresholds.windows`` of the
-        record); windows start every half window. No windows when shorter than
-        ``2 n`` samples.
+        Sliding-window length in seconds, finite and positive (default:
+        ``1/thresholds.windows`` of the record); windows start every half window. No
+        windows (``window_seconds`` is None) when it spans fewer than ``2 n`` samples or
+        the whole record: a window cannot be rank ``n`` with fewer samples, and one as long
+        as the record says nothing the whole-record figures do not.
     evaluated_at : str
         Where the sensitivities were taken (for the report).
     thresholds : Thresholds
@@ -441,7 +481,10 @@ def identifiability(
     ------
     DataError
         No samples, or non-finite sensitivities.
+    SettingError
+        ``window`` is not a finite positive number of seconds.
     """
+    check_window(window)
     S = np.asarray(S, dtype=float)
     if S.ndim == 2:
         S = S[:, None, :]
