@@ -637,3 +637,26 @@ def test_run_batch_equals_run_bit_for_bit(name):
         assert _engine.run(ests[0].kind, hp[b], zs, As[b], ys[b], dts, th, er) == failed[b]
         np.testing.assert_array_equal(th, thetas[b])
         np.testing.assert_array_equal(zs, zb[b])
+
+
+def test_a_sample_held_for_a_subnormal_time_adds_no_information_and_no_error():
+    # A hold time of 5e-324 s left H and g subnormal, the Cholesky pivot floor underflowed
+    # to 0 and the kernel raised ZeroDivisionError (0/0); now such samples count for ~0.
+    lower, upper, A, y, _ = _two_output_record(N=3000, change=3000, noise=0.01)
+    est = BoxLeastSquares(lower=lower, upper=upper, theta0=0.5 * (lower + upper),
+                          sample_period=H, outputs=2)
+    without = est.theta(est.run(A[3:], y[3:], H).final_state)
+    dts = np.full(len(y), H)
+    dts[:3] = 5e-324
+    leading = est.theta(est.run(A, y, dts).final_state)
+    np.testing.assert_allclose((leading - without) / (upper - lower), 0.0, atol=1e-10)
+    # Every sample held for 5e-324 s: finite, in the box (the information is rounded to
+    # the subnormal grid, so no accuracy is promised).
+    tiny = est.theta(est.run(A, y, 5e-324).final_state)
+    assert np.all(np.isfinite(tiny)) and np.all((lower <= tiny) & (tiny <= upper))
+    # Streaming with time stamps 0, 5e-324, 1e-323.
+    stream = est.stream()
+    stamps = [0.0, 5e-324, 1e-323]
+    for k in range(1, len(stamps)):
+        stream.update(A[k], y[k], stamps[k] - stamps[k - 1])
+    assert np.all(np.isfinite(stream.state))

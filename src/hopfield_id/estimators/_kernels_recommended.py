@@ -103,6 +103,11 @@ def state_size(n: int, m: int) -> int:
     return n + Z_SCALARS + m * (n * n + n) + n * n + n + 3 * m
 
 
+# Largest pivot of H below which the proximal step is solved rescaled (recommended_step):
+# 1e-15 of it, box_qp's pivot floor, must stay a normal number.
+_TINY_PIVOT = 2.0**-900
+
+
 @_jit
 def combined_information(z: np.ndarray, n: int, m: int, R: np.ndarray, r: np.ndarray
                          ) -> None:
@@ -520,6 +525,26 @@ def recommended_step(
         H[j, j] += rho
         s[j] = min(max(z[j], -1.0), 1.0)
         g[j] += rho * s[j]
+    # Samples held for a subnormal time (h ~ 5e-324) as the first of a record leave every
+    # entry of H and g subnormal: box_qp's pivot floor (1e-15 of the largest pivot) then
+    # underflows to 0 and its Cholesky factor divides 0 by 0. The minimiser of
+    # s'Hs/2 - g's is the same for H, g scaled alike, so such a problem is solved scaled by
+    # an even power of two (exact) and its factor stored scaled back by the square root of
+    # that power (exact too, and ~sqrt(h), far from underflow). Such a sample carries
+    # ~0 information and moves the estimate by ~0, as the mathematics says it should;
+    # problems of any usual scale skip this branch and keep their bits.
+    unscale = 1.0
+    dmax = 0.0
+    for j in range(n):
+        dmax = max(dmax, H[j, j])
+    if 0.0 < dmax < _TINY_PIVOT:
+        half_exp = -math.frexp(dmax)[1] // 2
+        up = math.ldexp(1.0, half_exp)  # applied twice: 2**(2 half_exp) may overflow
+        for j in range(n):
+            g[j] = g[j] * up * up
+            for q in range(n):
+                H[j, q] = H[j, q] * up * up
+        unscale = math.ldexp(1.0, -half_exp)
     L = np.empty((n, n))
     z[sc + Z_QP_ITERATIONS] = box_qp(H, g, s, free, L, idx, 4 * n + 10)
     k = 0
@@ -532,7 +557,7 @@ def recommended_step(
     # active-set method may have left larger factors behind).
     for j in range(k):
         for q in range(k):
-            z[o_L + j * n + q] = L[j, q]
+            z[o_L + j * n + q] = L[j, q] * unscale
         for q in range(k, n):
             z[o_L + j * n + q] = 0.0
     for p in range(o_L + k * n, o_L + n * n):
