@@ -12,6 +12,7 @@ from hopfield_id.signals import (
     PRBS,
     PRBS_TAPS,
     Chirp,
+    Constant,
     Multisine,
     PiecewiseConstant,
     Ramp,
@@ -203,3 +204,13 @@ def test_scenario_files_accept_prbs_and_chirp() -> None:
     c = signal_from_spec({"type": "chirp", "f0": 0.1, "f1": 2.0, "duration": 10.0},
                          "scenario.inputs.u")
     assert isinstance(c, Chirp) and c.describe()["f1_hz"] == 2.0
+
+
+@pytest.mark.parametrize("value", [(5.0, 0.8, 1.5), [1.0], None, "fast"])
+def test_constant_refuses_what_is_not_one_number_when_built(value) -> None:
+    # A tuple used to be accepted and fail at the first call with "TypeError: float()
+    # argument must be ...".
+    with pytest.raises(SettingError, match=r"Constant takes one real number; got .*"
+                       r"for a constant vector \(e\.g\. theta\) use PiecewiseConstant"):
+        Constant(value)
+    assert Constant(np.float32(2.0))(np.zeros(3)).tolist() == [2.0, 2.0, 2.0]

@@ -90,3 +90,24 @@ def test_result_table_columns() -> None:
     assert list(df.columns) == ["t", "x", "u", "xdot", "true.a", "true.b",
                                 "g.a", "g.b", "g.prediction_error.xdot"]
     assert len(df) == 101
+
+
+@pytest.mark.parametrize("solver", ["DOP853", "rk4"])
+def test_a_bare_array_or_number_as_a_signal_is_refused_with_the_accepted_forms(
+        solver: str) -> None:
+    # A constant theta as an array failed inside the integrator with "TypeError:
+    # 'numpy.ndarray' object is not callable"; like the closed loop (and like a bare
+    # number for an input), it is refused up front with the spelling that works.
+    model = _decay_model()
+    sched = PiecewiseConstant(times=(), values=((-1.0, 1.0),))
+    common = dict(x0=[0.5], t_end=0.1, sample_period=0.01, solver=solver)
+    with pytest.raises(SettingError, match=r"theta must be a signal of time: a Signal "
+                       r"\(e\.g\. PiecewiseConstant\(times=\(\), values=\(\(<a>, <b>\),\)\).*"
+                       r"or a callable t -> value; got ndarray"):
+        simulate_plant(model, theta=np.array([-1.0, 1.0]), inputs={"u": Constant(1.0)},
+                       **common)
+    with pytest.raises(SettingError, match=r"inputs\['u'\] must be a signal of time.*"
+                       r"Constant\(<value>\).*got float 1\.0"):
+        simulate_plant(model, theta=sched, inputs={"u": 1.0}, **common)
+    rec = simulate_plant(model, theta=sched, inputs={"u": Constant(1.0)}, **common)
+    np.testing.assert_allclose(rec.theta, [[-1.0, 1.0]] * len(rec.t))

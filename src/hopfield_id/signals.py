@@ -180,9 +180,27 @@ class Sine(Signal):
 
 @dataclass(frozen=True)
 class Constant(Signal):
-    """A constant signal."""
+    """A constant signal.
+
+    Raises
+    ------
+    SettingError
+        ``value`` is not one real number (a constant vector, e.g. of parameters, is
+        ``PiecewiseConstant(times=(), values=((...),))``).
+    """
 
     value: float
+
+    def __post_init__(self) -> None:
+        # Checked here: otherwise a tuple is accepted and fails at the first call, deep in
+        # a simulation, as "float() argument must be ...".
+        try:
+            float(self.value)
+        except (TypeError, ValueError):
+            raise SettingError(
+                f"Constant takes one real number; got {self.value!r}; for a constant "
+                "vector (e.g. theta) use PiecewiseConstant(times=(), values=((...),))"
+            ) from None
 
     def __call__(self, t: np.ndarray | float) -> np.ndarray:
         return np.full(np.shape(t), float(self.value))

@@ -177,7 +177,7 @@ def fused_cosimulate(
     if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
         raise SettingError(f"substeps must be an integer >= 1, got {substeps!r}")
     substeps = int(substeps)
-    x0 = check_plant_inputs(model, inputs, x0)
+    x0 = check_plant_inputs(model, inputs, x0, theta)
     if not estimators:
         raise SettingError("estimators must hold at least one estimator")
     regression = model.linear_regression()

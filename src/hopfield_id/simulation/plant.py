@@ -99,8 +99,39 @@ def sample_times(t_end: float, sample_period: float) -> np.ndarray:
     return np.arange(n_samples) * sample_period
 
 
-def check_plant_inputs(model: GrayBoxModel, inputs: Mapping[str, Any], x0: Any) -> np.ndarray:
-    """Validate the input signals and the initial state of a plant simulation."""
+def check_signal(name: str, signal: Any, example: str) -> None:
+    """Refuse a signal that is not a function of time.
+
+    Parameters
+    ----------
+    name : str
+        What the signal is, for the message (``"theta"``, ``"inputs['F']"``).
+    signal : object
+        The value given.
+    example : str
+        How its constant would be written as a signal.
+
+    Raises
+    ------
+    SettingError
+        ``signal`` is not callable (a number or an array, which used to fail later with
+        "object is not callable" from inside the integrator).
+    """
+    if not callable(signal):
+        raise SettingError(
+            f"{name} must be a signal of time: a Signal (e.g. {example}) or a callable "
+            f"t -> value; got {type(signal).__name__} {signal!r}")
+
+
+def check_plant_inputs(model: GrayBoxModel, inputs: Mapping[str, Any], x0: Any,
+                       theta: Any = None) -> np.ndarray:
+    """Validate the input signals, the parameter signal (when given) and the initial state
+    of a plant simulation."""
+    if theta is not None:
+        # Like the closed loop's check: constants are signals too, so one spelling
+        # (PiecewiseConstant) serves a constant theta and one that changes.
+        check_signal("theta", theta, "PiecewiseConstant(times=(), values=((" + ", ".join(
+            f"<{p}>" for p in model.parameter_names) + "),)) for a constant vector")
     missing = [u for u in model.inputs if u not in inputs]
     if missing:
         raise SettingError(f"inputs must give a signal for every model input; missing {missing}")
@@ -108,6 +139,8 @@ def check_plant_inputs(model: GrayBoxModel, inputs: Mapping[str, Any], x0: Any) 
     if unknown:
         raise SettingError(f"inputs names {unknown}, which are not inputs of model "
                            f"{model.name!r} (inputs: {list(model.inputs)})")
+    for u in model.inputs:
+        check_signal(f"inputs[{u!r}]", inputs[u], "Constant(<value>) for a constant")
     x0 = np.asarray(x0, dtype=float)
     ns = len(model.states)
     if x0.shape != (ns,):
@@ -138,7 +171,10 @@ def simulate_plant(
     theta : Signal or callable
         ``theta(t)`` returns the true parameter vector (full values). Abrupt changes are
         declared by a :class:`~hopfield_id.signals.Signal`'s ``breakpoints`` (e.g.
-        :class:`~hopfield_id.signals.PiecewiseConstant`); integration restarts there.
+        :class:`~hopfield_id.signals.PiecewiseConstant`); integration restarts there. A
+        constant vector is ``PiecewiseConstant(times=(), values=((...),))``; a bare array
+        is refused (:class:`~hopfield_id.errors.SettingError`), as a bare number is for an
+        input.
     inputs : mapping of str to Signal or callable
         One signal per model input; their breakpoints restart the integration too.
     x0 : sequence of float
@@ -164,7 +200,7 @@ def simulate_plant(
     for name, value in (("rtol", rtol), ("atol", atol), ("max_step", max_step)):
         if not (value > 0):
             raise SettingError(f"{name} must be > 0, got {value!r}")
-    x0 = check_plant_inputs(model, inputs, x0)
+    x0 = check_plant_inputs(model, inputs, x0, theta)
     if solver == "auto":
         solver = "rk4" if model.discontinuities else "DOP853"
     if solver == "rk4":
