@@ -279,3 +279,21 @@ def test_a_division_by_zero_in_samples_is_non_finite_not_an_exception() -> None:
     with np.errstate(divide="ignore"):
         s = model.linear_regression().samples(np.array([[1.0, 0.0, 2.0], [1.0, 2.0, 2.0]]))
     assert np.isinf(s.A[0, 0, 0]) and s.A[1, 0, 0] == 0.5
+
+
+def test_integer_constants_beyond_int64_compile_and_match_the_vectorised_function(
+        rng: np.random.Generator) -> None:
+    # Numba refuses an int64-overflowing literal (found by the model-file fuzz test: a
+    # constant (-5)**30); the compiled row prints it as the float Python would use, so the
+    # record path (compiled rows) and the vectorised function agree bit for bit.
+    x, xdot, u, a = sympy.symbols("x xdot u a")
+    model = GrayBoxModel(
+        name="big", states=["x", "xdot"], inputs=["u"],
+        parameters=[Parameter("a", 0.5, -2.0, 3.0)],
+        equations={"x": xdot, "xdot": a * x + (-5) ** 30 + u / sympy.Integer(7) ** 40})
+    reg = model.linear_regression()
+    Z = rng.normal(size=(64, len(model.signals)))
+    s = reg.samples(Z)
+    vec = np.asarray(reg.compiled.vectorized(Z))
+    np.testing.assert_array_equal(np.column_stack([s.A[:, 0, :], s.y]), vec)
+    assert s.y[0, 0] != 0.0 and np.all(np.isfinite(s.y))

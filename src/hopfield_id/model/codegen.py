@@ -99,6 +99,21 @@ class _ScalarPrinter(PythonCodePrinter):
         super().__init__(settings)
         self.helpers: set[str] = set()
 
+    def _print_Integer(self, expr: sympy.Integer) -> str:
+        # Numba types an integer literal as int64 and refuses a larger one (a constant such
+        # as 5**30 in a user's equation); Python, and so the vectorised function, converts it
+        # to the nearest float when it meets a float, which is what the literal says here.
+        p = int(expr)
+        return str(p) if -(2**63) <= p < 2**63 else repr(float(p))
+
+    def _print_Rational(self, expr: sympy.Rational) -> str:
+        p, q = int(expr.p), int(expr.q)
+        if -(2**63) <= p < 2**63 and q < 2**63:
+            return super()._print_Rational(expr)
+        # p / q of Python integers is correctly rounded: the same float as the vectorised
+        # function computes.
+        return repr(p / q)
+
     def _print_Max(self, expr: sympy.Expr) -> str:
         # PythonCodePrinter prints max(...), whose NaN rule differs from numpy.maximum.
         self.helpers.add("_hid_max")
