@@ -53,7 +53,7 @@ import numpy as np
 from ..errors import SettingError
 from ..estimators.base import positive_float
 from ..model.graybox import GrayBoxModel
-from ..simulation.closed_loop import AbstractController
+from ..simulation.closed_loop import AbstractController, ModelSignalNames
 from .structure import MechanicalStructure
 
 __all__ = ["ComputedTorque", "pd_gains"]
@@ -80,7 +80,7 @@ def _reference_checked(reference: Any, r: int) -> Any:
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
-class ComputedTorque(AbstractController):
+class ComputedTorque(ModelSignalNames, AbstractController):
     r"""Computed-torque tracking (module docs) on the loop's estimate, fixed parameters or
     a known schedule.
 
@@ -162,16 +162,6 @@ class ComputedTorque(AbstractController):
     def gains(self) -> tuple[float, float]:
         """:math:`(K_p, K_d)` in 1/s² and 1/s."""
         return self._kp, self._kd  # type: ignore[attr-defined]
-
-    @property
-    def state_names(self) -> tuple[str, ...]:
-        """The model's states."""
-        return tuple(self.model.states)
-
-    @property
-    def input_names(self) -> tuple[str, ...]:
-        """The model's inputs."""
-        return tuple(self.model.inputs)
 
     @property
     def tracked(self) -> tuple[str, ...]:

@@ -55,7 +55,7 @@ import sympy
 from ..errors import SettingError
 from ..estimators.base import parameter_vector, positive_float
 from ..model.graybox import GrayBoxModel, affine_in
-from ..simulation.closed_loop import AbstractController
+from ..simulation.closed_loop import AbstractController, ModelSignalNames
 from .computed_torque import _reference_checked
 from .structure import MechanicalStructure
 
@@ -76,7 +76,7 @@ def sliding_gains(bandwidth: float, damping: float, inertia: float) -> tuple[flo
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
-class SlotineLi(AbstractController):
+class SlotineLi(ModelSignalNames, AbstractController):
     r"""Slotine-Li adaptive tracking with its own adaptation law (module docs).
 
     Parameters
@@ -174,16 +174,6 @@ class SlotineLi(AbstractController):
         return a
 
     # -- the interface ------------------------------------------------------------------
-    @property
-    def state_names(self) -> tuple[str, ...]:
-        """The model's states."""
-        return tuple(self.model.states)
-
-    @property
-    def input_names(self) -> tuple[str, ...]:
-        """The model's input."""
-        return tuple(self.model.inputs)
-
     @property
     def tracked(self) -> tuple[str, ...]:
         """The position."""

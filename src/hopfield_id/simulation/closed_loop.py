@@ -66,6 +66,7 @@ __all__ = [
     "AbstractSampledPlant",
     "ClosedLoopResult",
     "GrayBoxPlant",
+    "ModelSignalNames",
     "simulate_closed_loop",
 ]
 
@@ -184,7 +185,24 @@ class AbstractSampledPlant(abc.ABC):
         """The state at sample ``k + 1`` from ``x`` at sample ``k`` with ``u`` held."""
 
 
-class AbstractPlant(abc.ABC):
+class ModelSignalNames:
+    """``state_names`` and ``input_names`` read from ``self.model`` (a plant, or a
+    controller that reads every state and writes every input of its model)."""
+
+    model: Any
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """The model's states, in the order of ``x``."""
+        return tuple(self.model.states)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """The model's inputs, in the order of ``u``."""
+        return tuple(self.model.inputs)
+
+
+class AbstractPlant(ModelSignalNames, abc.ABC):
     """The true system of a closed loop: dynamics, true parameters, integrator.
 
     Attributes
@@ -195,16 +213,6 @@ class AbstractPlant(abc.ABC):
     """
 
     model: Any
-
-    @property
-    def state_names(self) -> tuple[str, ...]:
-        """States, in the order of ``x``."""
-        return tuple(self.model.states)
-
-    @property
-    def input_names(self) -> tuple[str, ...]:
-        """Inputs, in the order of ``u``."""
-        return tuple(self.model.inputs)
 
     @abc.abstractmethod
     def sample(self, t: np.ndarray) -> AbstractSampledPlant:
