@@ -277,7 +277,7 @@ class OnlineEstimator:
         self._getter = (operator.itemgetter(*names) if len(names) > 1
                         else lambda mapping: (mapping[names[0]],))
         self._width = len(signals)
-        self._row_shape = (len(signals),)
+        self._row_shape = (len(names),)  # the values fetched from a dict sample
         self._row_fn = (self.regression.compiled.row
                         if self._filtered is None and isinstance(self.regression,
                                                                  LinearRegression)
@@ -404,30 +404,8 @@ class OnlineEstimator:
              ) -> tuple[np.ndarray, dict[str, str]]:
         """The signal row and its bad values: name -> why (not finite, not a real number,
         not a scalar)."""
-        if type(measurements) is dict:
-            # The common case, with the cheapest tests: every channel present (one C-level
-            # itemgetter call), the values summable, real (the sum of a float, an int or a
-            # float64) and their sum finite (a NaN or an infinity makes it non-finite), one
-            # float each. Anything else (a missing channel, a string, a complex, a NaN, a
-            # sum that overflows, an array value) takes the general path below, which
-            # converts each value and names each bad one.
-            try:
-                values = self._getter(measurements)
-                total = sum(values)
-                fast = type(total) in _FAST_TOTALS and bool(total - total == 0.0)
-            except (KeyError, TypeError, ValueError, OverflowError):
-                fast = False
-            if fast:
-                try:
-                    row = np.array(values, dtype=float)
-                except (TypeError, ValueError, OverflowError):
-                    row = None
-                if row is not None and row.shape == (len(values),):
-                    if self._identity_columns:
-                        return row, {}
-                    full = np.zeros(self._width)
-                    full[self._columns] = row
-                    return full, {}
+        # The common dict sample was tried in update (its fast path); here every value is
+        # converted and each bad one named.
         row = np.zeros(len(self.regression.signals))
         bad: dict[str, str] = {}
         if isinstance(measurements, Mapping):
@@ -586,7 +564,7 @@ class OnlineEstimator:
         # overflowing sum or an array value, goes to _row, which converts each value and
         # names each bad one.
         row = None
-        if type(measurements) is dict and self._identity_columns:
+        if type(measurements) is dict:
             try:
                 values = self._getter(measurements)
                 total = sum(values)
@@ -594,6 +572,10 @@ class OnlineEstimator:
                     row = np.array(values, dtype=float)
                     if row.shape != self._row_shape:
                         row = None
+                    elif not self._identity_columns:
+                        full = np.zeros(self._width)
+                        full[self._columns] = row
+                        row = full
             except (KeyError, TypeError, ValueError, OverflowError):
                 row = None
         bad: dict[str, str] = {}
