@@ -105,3 +105,38 @@ def test_read_only_package_falls_back_to_the_user_wide_cache(tmp_path: Path):
     first, second, entries = _edit_and_rerun(tmp_path, {}, readonly=True)
     assert (first, second) == (1.5, 2.5)
     assert len(entries) == 1 and (tmp_path / "xdg" / "numba") in entries[0].parents
+
+
+def test_a_sibling_rule_covers_a_kernel_it_was_not_told_about(tmp_path: Path):
+    # invalidate_with_siblings needs no list of what calls what: the same edit of kern.py
+    # reaches g through the rule "every sibling file is a dependency".
+    loop = LOOP.replace(
+        'from hopfield_id._numba_cache import invalidate_if_changed\n\n'
+        'invalidate_if_changed(__file__, [str(Path(__file__).with_name("kern.py"))])',
+        'from hopfield_id._numba_cache import invalidate_with_siblings\n\n'
+        'invalidate_with_siblings(__file__, "*.py")')
+    assert loop != LOOP
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "kern.py").write_text(KERN.format(value=1.0))
+    (pkg / "loop.py").write_text(loop)
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("NUMBA_CACHE_DIR", "NUMBA_CACHE_LOCATOR_CLASSES")}
+    env.update({"PYTHONPATH": os.pathsep.join([str(pkg), SRC]),
+                "XDG_CACHE_HOME": str(tmp_path / "xdg"), "PYTHONDONTWRITEBYTECODE": "1"})
+    assert _run(pkg, env) == 1.5
+    (pkg / "kern.py").write_text(KERN.format(value=2.0))
+    assert _run(pkg, env) == 2.5
+
+
+def test_every_cached_estimator_module_follows_the_sibling_rule():
+    # A cached module that inlines another file's kernels without the rule keeps stale
+    # machine code after that file changes (seen: the streaming loops of _stream.py ran an
+    # old recommended_step). _signal_kernels caches nothing itself: its generated modules
+    # are named by a hash of their source and of _numerics.py.
+    folder = Path(SRC) / "hopfield_id" / "estimators"
+    cached = [p for p in sorted(folder.glob("_*.py"))
+              if "cache=True" in p.read_text() and p.name != "_signal_kernels.py"]
+    assert len(cached) >= 9
+    for path in cached:
+        assert "\ninvalidate_with_siblings(__file__)\n" in path.read_text(), path.name

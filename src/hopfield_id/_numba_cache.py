@@ -27,7 +27,7 @@ import numba
 from numba.core.caching import _CacheLocator
 from numba.misc.appdirs import AppDirs
 
-__all__ = ["cache_directory", "invalidate_if_changed"]
+__all__ = ["cache_directory", "invalidate_if_changed", "invalidate_with_siblings"]
 
 # Numba's own locator order (numba.core.caching._CacheImpl._locator_classes).
 _DEFAULT_LOCATORS = ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")
@@ -112,3 +112,16 @@ def invalidate_if_changed(module_file: str, dependencies: Iterable[str]) -> bool
         # Another process may be cleaning the same directory; what is left is either
         # deleted or fresh, and the stamp is rewritten by the next import.
         return False
+
+
+def invalidate_with_siblings(module_file: str, pattern: str = "_*.py") -> bool:
+    """:func:`invalidate_if_changed` with every file next to ``module_file`` that matches
+    ``pattern`` as a dependency.
+
+    The one rule of the compiled estimators: each of their cached modules depends on all
+    of them (``estimators/_*.py``), so no list of what calls what can go stale when a
+    kernel starts calling another file (``_stream.py`` inlines the steps of every
+    ``_kernels*.py`` through ``_engine.py``). An edit recompiles them all, once.
+    """
+    siblings = sorted(str(p) for p in Path(module_file).parent.glob(pattern))
+    return invalidate_if_changed(module_file, siblings)

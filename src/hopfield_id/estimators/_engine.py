@@ -46,14 +46,13 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from pathlib import Path
 from typing import NamedTuple
 
 import numba
 import numpy as np
 from numba.extending import overload
 
-from .._numba_cache import invalidate_if_changed
+from .._numba_cache import invalidate_with_siblings
 from . import _kernels as K
 from . import _kernels_batch as KB
 from . import _kernels_filtered as KF
@@ -61,8 +60,8 @@ from . import _kernels_ls as LS
 from . import _kernels_projected_rls as KP
 from . import _kernels_recommended as KR
 
-# The loops below inline kernels from other files; see _numba_cache.
-invalidate_if_changed(__file__, [str(p) for p in Path(__file__).parent.glob("_kernels*.py")])
+# Cached functions here may inline code of any estimators/_*.py (see _numba_cache).
+invalidate_with_siblings(__file__)
 
 GRADIENT = 0
 HOPFIELD = 1

@@ -31,11 +31,17 @@ import math
 import numba
 import numpy as np
 
+from .._numba_cache import invalidate_with_siblings
+
 # Status codes of every kernel step (messages: ``_refusals.py``).
 OK = 0
 NONFINITE = 1
 #: The sample has another number of outputs than the estimator's state was made for.
 WRONG_OUTPUTS = 2
+
+
+# Cached functions here may inline code of any estimators/_*.py (see _numba_cache).
+invalidate_with_siblings(__file__)
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 # Helpers of the hot m = 1 paths are inlined at Numba-IR level: every call of a compiled

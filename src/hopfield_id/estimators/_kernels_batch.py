@@ -36,6 +36,7 @@ from llvmlite import ir as llvm_ir
 from numba import types
 from numba.extending import intrinsic
 
+from .._numba_cache import invalidate_with_siblings
 from . import _kernels as K
 
 __all__ = [
@@ -51,6 +52,10 @@ __all__ = [
 LANES = 16
 # Samples copied into the block's structure-of-arrays buffer at a time.
 CHUNK = 64
+
+
+# Cached functions here may inline code of any estimators/_*.py (see _numba_cache).
+invalidate_with_siblings(__file__)
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
 # error_model="numpy": a float division is the bare IEEE instruction. Numba's default

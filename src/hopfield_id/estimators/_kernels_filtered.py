@@ -31,7 +31,11 @@ import math
 import numba
 import numpy as np
 
+from .._numba_cache import invalidate_with_siblings
 from ._kernels import NONFINITE, OK, exponential_solve, phi_gain, sample_is_finite
+
+# Cached functions here may inline code of any estimators/_*.py (see _numba_cache).
+invalidate_with_siblings(__file__)
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 

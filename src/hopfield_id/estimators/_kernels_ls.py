@@ -19,7 +19,11 @@ import math
 import numba
 import numpy as np
 
+from .._numba_cache import invalidate_with_siblings
 from ._kernels import NONFINITE, OK, phi_gain, sample_is_finite
+
+# Cached functions here may inline code of any estimators/_*.py (see _numba_cache).
+invalidate_with_siblings(__file__)
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
@@ -238,17 +242,24 @@ def _cholesky_solve(R: np.ndarray, b: np.ndarray) -> bool:
             for k in range(j):
                 acc -= Lc[i, k] * Lc[j, k]
             Lc[i, j] = acc / d
-    for i in range(n):
-        acc = b[i]
-        for k in range(i):
-            acc -= Lc[i, k] * b[k]
-        b[i] = acc / Lc[i, i]
-    for i in range(n - 1, -1, -1):
-        acc = b[i]
-        for k in range(i + 1, n):
-            acc -= Lc[k, i] * b[k]
-        b[i] = acc / Lc[i, i]
+    cholesky_factor_solve(Lc, n, b)
     return True
+
+
+@_jit
+def cholesky_factor_solve(L: np.ndarray, k: int, b: np.ndarray) -> None:
+    """Solve ``L L^T x = b`` in place of ``b`` (the leading ``k x k`` block of the lower
+    factor ``L``): forward, then backward substitution."""
+    for i in range(k):
+        acc = b[i]
+        for p in range(i):
+            acc -= L[i, p] * b[p]
+        b[i] = acc / L[i, i]
+    for i in range(k - 1, -1, -1):
+        acc = b[i]
+        for p in range(i + 1, k):
+            acc -= L[p, i] * b[p]
+        b[i] = acc / L[i, i]
 
 
 @_jit

@@ -18,12 +18,10 @@ hp = [lambda, trace_bound, lower (n), upper (n), P0 (n*n)];  z = [theta (n), P (
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numba
 import numpy as np
 
-from .._numba_cache import invalidate_if_changed
+from .._numba_cache import invalidate_with_siblings
 from ._kernels import NONFINITE, OK, sample_is_finite
 from ._kernels_ls import (
     P_INDEFINITE,
@@ -33,9 +31,8 @@ from ._kernels_ls import (
     row_update,
 )
 
-# The cached functions below call kernels of two other files (see _numba_cache).
-invalidate_if_changed(__file__, [str(Path(__file__).with_name(f))
-                                 for f in ("_kernels.py", "_kernels_ls.py")])
+# Cached functions here may inline code of any estimators/_*.py (see _numba_cache).
+invalidate_with_siblings(__file__)
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 

@@ -59,16 +59,16 @@ R_i (m n*n), r_i (m n), L (n*n), free (n), S (m), sigma2_scale (m), previous res
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numba
 import numpy as np
 
-from .._numba_cache import invalidate_if_changed
+from .._numba_cache import invalidate_with_siblings
 from ._kernels import NONFINITE, OK, WRONG_OUTPUTS, sample_is_finite
+from ._kernels_ls import cholesky_factor_solve
 
-# The cached functions below call kernels of _kernels.py (see _numba_cache).
-invalidate_if_changed(__file__, [str(Path(__file__).with_name("_kernels.py"))])
+# Cached functions here may inline code of any estimators/_*.py (see _numba_cache).
+invalidate_with_siblings(__file__)
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
@@ -187,21 +187,6 @@ def _cholesky(M: np.ndarray, k: int, L: np.ndarray, floor: float) -> None:
 
 
 @_jit
-def _cholesky_solve(L: np.ndarray, k: int, b: np.ndarray) -> None:
-    """Solve ``L L^T x = b`` in place (leading ``k x k`` block)."""
-    for i in range(k):
-        acc = b[i]
-        for p in range(i):
-            acc -= L[i, p] * b[p]
-        b[i] = acc / L[i, i]
-    for i in range(k - 1, -1, -1):
-        acc = b[i]
-        for p in range(i + 1, k):
-            acc -= L[p, i] * b[p]
-        b[i] = acc / L[i, i]
-
-
-@_jit
 def _factor_free(H: np.ndarray, idx: np.ndarray, k: int, L: np.ndarray, floor: float
                  ) -> None:
     """Cholesky factor of ``H[idx[:k]][:, idx[:k]]`` into the leading block of ``L``.
@@ -269,7 +254,7 @@ def box_qp(
                             acc -= H[ja, j] * s[j]
                 b[a] = acc
             _factor_free(H, idx, k, L, floor)
-            _cholesky_solve(L, k, b)
+            cholesky_factor_solve(L, k, b)
             alpha = 1.0
             block = -1
             for a in range(k):
@@ -412,7 +397,7 @@ def recommended_step(
         w = np.empty(m)
         for i in range(m):
             w[i] = nu[i]
-        _cholesky_solve(Lc, m, w)
+        cholesky_factor_solve(Lc, m, w)
         for i in range(m):
             u += nu[i] * w[i]
         u /= m

@@ -23,6 +23,11 @@ import math
 import numba
 import numpy as np
 
+from .._numba_cache import invalidate_with_siblings
+
+# Cached functions here may inline code of any estimators/_*.py (see _numba_cache).
+invalidate_with_siblings(__file__)
+
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
 # [6/6] Padé coefficients of exp: b_k = (12 - k)! 6! / (12! k! (6 - k)!)

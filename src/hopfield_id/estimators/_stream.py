@@ -27,6 +27,7 @@ import numpy as np
 from numba import types
 from numba.extending import intrinsic
 
+from .._numba_cache import invalidate_with_siblings
 from ..errors import DataError, SettingError
 from . import _engine
 from . import _kernels as K
@@ -35,6 +36,10 @@ __all__ = ["Stream"]
 
 _F64 = np.dtype(np.float64)
 _INF = math.inf
+
+# Cached functions here may inline code of any estimators/_*.py (see _numba_cache).
+invalidate_with_siblings(__file__)
+
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 _inline = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
 
