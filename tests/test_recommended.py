@@ -21,7 +21,7 @@ from hopfield_id.estimators import (
     RecursiveLeastSquares,
     recommended_estimator,
 )
-from hopfield_id.estimators._kernels_recommended import box_qp_reference
+from hopfield_id.estimators._kernels_recommended import box_qp_factored
 from hopfield_id.model.graybox import GrayBoxModel
 from hopfield_id.model.parameters import Parameter
 
@@ -77,37 +77,38 @@ def test_trajectory_in_box_coordinates_is_invariant_to_units(noise):
     np.testing.assert_allclose(s2[5:], ref[5:], rtol=0, atol=1e-10)
 
 
-def test_proximal_solver_matches_scipy_and_decreases_the_energy():
-    rng = np.random.default_rng(3)
-    n = 6
-    for _ in range(20):
-        M = rng.normal(size=(n, n)) @ np.diag(np.logspace(0, -2, n))
-        R = M.T @ M
-        r = rng.normal(size=n) * 2.0
-        rho = 1e-3
-
-        def J(s, R=R, r=r):
-            return 0.5 * s @ R @ s - r @ s
-
-        # Proximal iteration on frozen weights: J(s_k) + rho/2 |s_k - s_{k-1}|^2 <= J(s_{k-1}).
-        s = np.zeros(n)
-        for _ in range(200):
-            s_new = box_qp_reference(R + rho * np.eye(n), r + rho * s, s)
-            assert np.all(np.abs(s_new) <= 1.0)
-            assert J(s_new) + 0.5 * rho * np.sum((s_new - s) ** 2) <= J(s) + 1e-12
-            s = s_new
-        # Its limit is the box-constrained minimiser of J (SciPy on the same problem).
-        Lc = np.linalg.cholesky(R + 1e-14 * np.eye(n))
-        ref = lsq_linear(Lc.T, np.linalg.solve(Lc, r), bounds=(-1.0, 1.0), tol=1e-14).x
-        assert J(s) <= J(ref) + 1e-9
-        # One exact step with rho -> 0 already lands there.
-        s_one = box_qp_reference(R + 1e-12 * np.eye(n), r, np.zeros(n))
-        assert J(s_one) <= J(ref) + 1e-9
+@pytest.mark.parametrize("cond", [1.0, 1e2, 1e4])
+def test_box_solver_matches_an_independent_qp_solver(cond):
+    """The active-set solver on the stored factor, warm-started from arbitrary working
+    sets, against SciPy's bounded-variable least squares, to 1e-9 of the box."""
+    rng = np.random.default_rng(int(np.log10(cond)) + 3)
+    for _ in range(40):
+        n = int(rng.integers(1, 9))
+        Q = np.linalg.qr(rng.normal(size=(n, n)))[0]
+        H = Q @ np.diag(np.logspace(0, -np.log10(cond), n)) @ Q.T
+        g = rng.normal(size=n) * rng.uniform(0.1, 3.0)
+        Lc = np.linalg.cholesky(H)
+        dg = np.diag(Lc)
+        U, d = np.ascontiguousarray((Lc / dg).T), dg**2
+        su = np.linalg.solve(H, g)
+        ws = rng.choice([-1.0, 0.0, 1.0], size=n)
+        s = np.where(ws != 0.0, ws, rng.uniform(-1.0, 1.0, size=n))
+        box_qp_factored(U, d, su, s, ws, 4 * n + 10)
+        ref = _box_qp_exact(H, g)
+        np.testing.assert_allclose(s, ref, rtol=0, atol=1e-9)
+        assert np.all(np.abs(s) <= 1.0)
+        # The working set holds exactly the coordinates at a bound with a multiplier
+        # pushing outwards.
+        grad = H @ s - g
+        held = ws != 0.0
+        assert np.all(np.abs(s[held]) == 1.0)
+        assert np.all(grad[held] * ws[held] <= 1e-12 * np.abs(H).max())
 
 
 def test_held_sample_error_never_increases():
     """Frozen data: the same sample held; its squared prediction error is non-increasing
-    and goes to zero (the sample's hyperplane meets the box)."""
+    and goes to zero as the prior's share, rho_0/(rho_0 + N h |a|^2) of the first error
+    (1e-9 of a sample against N = 2000 of them)."""
     est = BoxLeastSquares(lower=[-1.0, -1.0, 0.0], upper=[1.0, 3.0, 2.0],
                           theta0=[0.0, 1.0, 1.0], sample_period=H)
     a = np.array([0.7, -0.3, 1.1])
@@ -122,9 +123,9 @@ def test_held_sample_error_never_increases():
     assert errs[-1] < 1e-20
 
 
-def test_distance_to_truth_never_increases_on_exact_data():
-    """Exact data, constant truth in the box, ill-conditioned and erratic regressors:
-    |s_k - s*| is non-increasing at every sample (non-expansive proximal map)."""
+def test_exact_data_give_the_truth_through_bursts_and_dead_stretches():
+    """Exact data, constant truth in the box, ill-conditioned and erratic regressors,
+    finite memory: the estimate is the truth up to the prior's pull (1e-3 of a sample)."""
     rng = np.random.default_rng(5)
     lower, upper = np.array([-1.0, 0.0, -5.0, 10.0]), np.array([1.0, 1.0, 5.0, 20.0])
     truth = np.array([0.3, 0.9, -4.0, 11.0])
@@ -136,11 +137,12 @@ def test_distance_to_truth_never_increases_on_exact_data():
     A[3000:3100, :, 1] = 1e4  # bursts in one column
     y = A @ truth
     run = est.run(A, y, H)
-    dist = np.linalg.norm((run.theta - truth) / est.box.half_width, axis=1)
-    # Non-increasing up to rounding: once converged (dist ~ 1e-11) a solve with
-    # cond(R + rho I) ~ 1e9 may move the estimate by a few 1e-10.
-    assert np.all(np.diff(dist) <= 1e-12 * dist[:-1] + 1e-9)
-    assert dist[0] > 1.0 and dist[-1] < 1e-8
+    dist = np.abs((run.theta - truth) / est.box.half_width).max(axis=1)
+    assert dist[0] > 0.5
+    # The second column is excited 1e-7 as much as the output's scale: 200 samples bring
+    # its direction within 1e-3, the record's end within 1e-8.
+    assert dist[200:1000].max() < 1e-3 and dist[-500:].max() < 1e-8
+    assert np.all(run.theta >= lower) and np.all(run.theta <= upper)
 
 
 @pytest.mark.parametrize("kind", ["recommended", "projected_rls"])
@@ -305,7 +307,9 @@ def test_settings_are_declared_once_and_round_trip():
     hp = est.hyperparameters()
     assert hp["method"] == "recommended" and hp["memory"] is None and math.isinf(est.memory)
     assert hp["sample_period"] == 1e-3 and hp["outputs"] == 1 and hp["detect_changes"]
-    assert hp["derived"]["proximal_eps"] == 1e-9
+    assert hp["derived"]["prior_samples"] == 1e-9
+    with pytest.raises(SettingError, match="memory must be a time"):
+        est.replace(memory="10")
     assert est.label == "recommended" and "memory=None" in repr(est)
     again = est.replace(memory=2.0)
     assert again.hyperparameters()["memory"] == 2.0 and est.memory == math.inf
@@ -442,104 +446,206 @@ def _box_qp_exact(H, g):
                       tol=1e-15).x
 
 
+def _factor_matrix(z, n, m):
+    """H = U' diag(d) U of a state (the stored factor)."""
+    from hopfield_id.estimators import _kernels_recommended as K
+
+    offs = K._offsets(n, m)
+    U = z[offs[11]:offs[11] + n * n].reshape(n, n)
+    d = z[offs[12]:offs[12] + n]
+    return U.T @ np.diag(d) @ U
+
+
+def _stored_matrix(z, n, m):
+    """H = lazy sum_i w_i R_i + rho I from the stored per-output information."""
+    from hopfield_id.estimators import _kernels_recommended as K
+
+    offs = K._offsets(n, m)
+    o_w, o_R = offs[3], offs[8]
+    Ri = np.triu(z[o_R:o_R + m * n * n].reshape(m, n, n))
+    Ri = Ri + np.transpose(np.triu(Ri, 1), (0, 2, 1))
+    H = np.einsum("m,mij->ij", z[o_w:o_w + m], Ri) * z[n + K.Z_LAZY]
+    return H + z[n + K.Z_RHO] * np.eye(n)
+
+
 def ref_recommended(hp, z, A, y, h):
+    """The step of the recommended estimator in matrix form (from the kernel's
+    docstring): the factor is replaced by the matrix it factors."""
     from hopfield_id.estimators import _kernels_recommended as K
 
     m, n = A.shape
-    head = K.HP_HEAD
-    c, d = hp[head:head + n], hp[head + n:head + 2 * n]
-    lam = np.exp(-h * hp[K.HP_INV_MEMORY])
     z = z.copy()
-    s_prev = z[:n].copy()
-    sc = {k: n + getattr(K, k) for k in ("Z_W", "Z_U", "Z_NW", "Z_E", "Z_TIME", "Z_RESTARTS",
-                                         "Z_R1_NUM", "Z_R1_DEN", "Z_E2")}
-    o_R, o_r, o_L, o_F, o_S, o_SIG, o_PREV = K._offsets(n, m)
+    (o_anchor, o_su, o_ws, o_w, o_S, o_run, o_y2, o_r, o_R, o_prev, o_jump, o_U, o_d,
+     o_win, _) = K._offsets(n, m)
+    head = K.HP_HEAD
+    c, dd = hp[head:head + n], hp[head + n:head + 2 * n]
+    period = hp[K.HP_PERIOD]
+    sc = n
+    lam = np.exp(-h * hp[K.HP_INV_MEMORY])
+    Hcur = lam * _factor_matrix(z, n, m)
+    z[sc + K.Z_LAZY] *= lam
+    z[sc + K.Z_RHO] *= lam
+    W = lam * z[sc + K.Z_W] + h
+    z[sc + K.Z_W] = W
+    if z[sc + K.Z_LAZY] < 1e-150:
+        z[o_y2:o_R + m * n * n] *= z[sc + K.Z_LAZY]
+        z[sc + K.Z_LAZY] = 1.0
+    lazy = z[sc + K.Z_LAZY]
     # scales
-    z[sc["Z_TIME"]] += h
-    power = y**2 + np.sum((A * d) ** 2, axis=1)
-    prev = z[o_SIG:o_SIG + m].copy()
+    z[sc + K.Z_TIME] += h
+    tt = z[sc + K.Z_TIME]
+    AD = A * dd
+    power = y**2 + np.sum(AD**2, axis=1)
+    prev = z[o_run:o_run + m].copy()
     power = np.where(prev > 0, np.minimum(power, hp[K.HP_SCALE_CAP] * prev), power)
     z[o_S:o_S + m] += h * power
-    sig2 = np.maximum(prev, z[o_S:o_S + m] / z[sc["Z_TIME"]])
-    z[o_SIG:o_SIG + m] = sig2
-    inv = np.where(sig2 > 0, 1.0 / np.sqrt(np.where(sig2 > 0, sig2, 1.0)), 0.0)
-    At = A * d * inv[:, None]
-    yt = (y - A @ c) * inv
-    # residual and its predicted covariance from the stored factor of H_FF
-    nu = yt - At @ s_prev
-    F = z[o_F:o_F + n] == 1.0
-    k = int(F.sum())
-    L = z[o_L:o_L + n * n].reshape(n, n)[:k, :k]
-    X = np.linalg.solve(L, At[:, F].T).T if k else np.zeros((m, 0))
-    with np.errstate(over="ignore", invalid="ignore"):
-        lev = h * np.sum(X**2) / m
-    informative = lev < 1e12  # beyond: no evidence on the noise (see the kernel)
-    u = 0.0
-    if informative:
-        C = np.eye(m) + h * X @ X.T
-        u = nu @ np.linalg.solve(C, nu) / m
-    NW = z[sc["Z_NW"]]
-    armed = m * NW >= hp[K.HP_ARM]
-    sigma2 = max(z[sc["Z_U"]] / NW, hp[K.HP_FLOOR]) if armed else np.inf
-    num = den = 0.0
-    if informative and armed:
-        clip = np.sqrt(hp[K.HP_CLIP_NOISE])
-        e0 = np.clip(nu / np.sqrt(sigma2), -clip, clip)
-        num, den = e0 @ z[o_PREV:o_PREV + m], e0 @ e0
-        z[o_PREV:o_PREV + m] = e0
-    z[sc["Z_R1_NUM"]] = lam * z[sc["Z_R1_NUM"]] + num
-    z[sc["Z_R1_DEN"]] = lam * z[sc["Z_R1_DEN"]] + den
-    r1 = z[sc["Z_R1_NUM"]] / (z[sc["Z_R1_DEN"]] + hp[K.HP_ARM])
-    r1 = min(max(r1, 0.0), 1.0 - 1e-4)
-    window = hp[K.HP_WINDOW] * (1 + r1) / (1 - r1)
-    if informative and armed:
-        uc = min(u, hp[K.HP_CLIP_DETECT] * sigma2)
-        a1, a2 = 1 / window, 1 / (hp[K.HP_LONG] * window)
-        z[sc["Z_E"]] = (1 - a1) * z[sc["Z_E"]] + a1 * uc
-        z[sc["Z_E2"]] = (1 - a2) * z[sc["Z_E2"]] + a2 * uc
-        filled = m * z[sc["Z_W"]] / h
-        alarm = (filled >= window and z[sc["Z_E"]] > hp[K.HP_KAPPA] * sigma2) or (
-            filled >= hp[K.HP_LONG] * window and z[sc["Z_E2"]] > hp[K.HP_KAPPA_LONG] * sigma2)
-        if hp[K.HP_DETECT] and alarm:
-            z[o_R:o_L] = 0.0
-            z[sc["Z_W"]] = 0.0
-            z[sc["Z_RESTARTS"]] += 1
-            z[sc["Z_E"]] = z[sc["Z_E2"]] = sigma2
-        u = min(u, hp[K.HP_CLIP_NOISE] * sigma2)
-    elif informative:
-        z[sc["Z_E"]] = z[sc["Z_E2"]] = u
-    wt = 1.0 / (1.0 + lev) / (1.0 + lev) if informative else 0.0
-    z[sc["Z_U"]] = lam * z[sc["Z_U"]] + wt * u
-    z[sc["Z_NW"]] = lam * NW + wt
-    # per-output information, then the combination with the current scales
-    Ri = z[o_R:o_r].reshape(m, n, n) * lam
-    ri = z[o_r:o_L].reshape(m, n) * lam
-    AD = A * d
-    Ri += h * np.einsum("mi,mj->mij", AD, AD)
-    ri += h * AD * (y - A @ c)[:, None]
-    z[o_R:o_r], z[o_r:o_L] = Ri.ravel(), ri.ravel()
-    w = np.where(sig2 > 0, 1.0 / np.where(sig2 > 0, sig2, 1.0), 0.0)
-    R, r = np.einsum("m,mij->ij", w, Ri), w @ ri
-    z[sc["Z_W"]] = W = lam * z[sc["Z_W"]] + h
-    rho = hp[K.HP_EPS] * m * W
-    if armed:
-        rho = max(rho, h * sigma2 / hp[K.HP_DELTA] ** 2)
-    Hm = R + rho * np.eye(n)
-    gv = r + rho * np.clip(s_prev, -1, 1)
-    s = _box_qp_exact(Hm, gv)
-    free = np.abs(s) < 1.0 - 1e-12  # BVLS may stop an ulp inside an active bound
-    # A coordinate on its bound with a vanishing multiplier may be called free or bound
-    # by either solver; the comparison then leaves out the free mask and the factor.
-    grad = Hm @ s - gv
-    ref_recommended.ambiguous = bool(np.any(
-        (np.abs(np.abs(s) - 1.0) < 1e-9) & (np.abs(grad) < 1e-9 * np.abs(Hm).max())))
-    z[:n] = s
-    z[o_F:o_F + n] = free.astype(float)
-    Lnew = np.zeros((n, n))
-    kf = int(free.sum())
-    if kf:
-        Lnew[:kf, :kf] = np.linalg.cholesky(Hm[np.ix_(free, free)])
-    z[o_L:o_L + n * n] = Lnew.ravel()
+    run = np.maximum(prev, z[o_S:o_S + m] / tt)
+    z[o_run:o_run + m] = run
+    w = z[o_w:o_w + m]
+    renew_i = (run > 0) & ((w == 0) | (run * w > hp[K.HP_RENEW]))
+    w[renew_i] = 1.0 / run[renew_i]
+    renew = bool(renew_i.any())
+    ey = y - A @ c
+    sigma2 = z[sc + K.Z_SIGMA2]
+    clip = hp[K.HP_CLIP] * np.sqrt(sigma2) if sigma2 > 0 else np.inf
+    detect = hp[K.HP_DETECT] != 0
+    scored = (not renew) and z[sc + K.Z_GUARD] <= 0
+    su_prev = z[o_su:o_su + n].copy()
+    jump = False
+    NWF = n + K.W_FIELDS
+    for i in range(m):
+        Ri = z[o_R + i * n * n:o_R + (i + 1) * n * n].reshape(n, n)
+        Ri += np.triu(np.outer(AD[i], AD[i])) * (h / lazy)
+        z[o_r + i * n:o_r + (i + 1) * n] += AD[i] * ey[i] * (h / lazy)
+        z[o_y2 + i] += ey[i] ** 2 * (h / lazy)
+        at = np.sqrt(w[i]) * AD[i]
+        pa = z[o_prev + i * n:o_prev + (i + 1) * n]
+        mean = z[o_jump + i * n:o_jump + (i + 1) * n]
+        delta = np.abs(at - pa)
+        hit = (mean > 0) & (delta > hp[K.HP_JUMP] * mean) & (
+            delta > 1e-12 * (np.abs(at) + np.abs(pa)))
+        jump = jump or bool(hit.any())
+        delta = np.where(hit, hp[K.HP_JUMP] * mean, delta)
+        mean[:] = np.where(mean > 0, mean + (delta - mean) / 256.0, delta)
+        pa[:] = at
+        if renew:
+            continue
+        e = np.sqrt(w[i]) * ey[i] - at @ su_prev
+        xv = np.sqrt(h) * at
+        lev = xv @ np.linalg.solve(Hcur, xv)
+        Hcur = Hcur + np.outer(xv, xv)
+        if detect and scored:
+            bound = clip * np.sqrt(1 + lev)
+            ec = min(max(e, -bound), bound)
+            for k in range(K.N_WINDOWS):
+                wb = o_win + k * NWF
+                z[wb:wb + n] += h * at * ec
+                z[wb + n + K.W_E] += h * lev
+    def rebuild():
+        z[sc + K.Z_REBUILDS] += 1
+        return _stored_matrix(z, n, m)
+
+    def reset_windows():
+        for k in range(K.N_WINDOWS):
+            wb = o_win + k * NWF
+            z[wb:wb + n] = 0.0
+            for f in (K.W_E, K.W_ABOVE, K.W_NEXT, K.W_AGE):
+                z[wb + n + f] = 0.0
+
+    def top_up(s):
+        rho, rho0 = z[sc + K.Z_RHO], hp[K.HP_PRIOR]
+        z[o_anchor:o_anchor + n] = (rho * z[o_anchor:o_anchor + n] + (rho0 - rho) * s) / rho0
+        z[sc + K.Z_RHO] = rho0
+
+    def rhs():
+        a = z[o_anchor:o_anchor + n]
+        lz, rho = z[sc + K.Z_LAZY], z[sc + K.Z_RHO]
+        g = rho * a + lz * w @ z[o_r:o_R].reshape(m, n)
+        Y = rho * a @ a + lz * w @ z[o_y2:o_y2 + m]
+        return g, Y
+
+    if renew:
+        Hcur = rebuild()
+        reset_windows()
+    if jump:
+        z[sc + K.Z_GUARD] = hp[K.HP_GUARD]
+    elif z[sc + K.Z_GUARD] > 0:
+        z[sc + K.Z_GUARD] -= 1
+    s = np.clip(z[:n], -1, 1)
+    if z[sc + K.Z_RHO] < 0.5 * hp[K.HP_PRIOR]:
+        top_up(s)
+        Hcur = rebuild()
+    g, Y = rhs()
+    su = np.linalg.solve(Hcur, g)
+    dof = m * W - n * period
+    sigma2 = max((Y - g @ su) / dof, hp[K.HP_FLOOR]) if dof > 0 else 0.0
+    z[sc + K.Z_SIGMA2] = sigma2
+    if detect:
+        alarm = False
+        tmax = 0.0
+        for k in range(K.N_WINDOWS):
+            wb = o_win + k * NWF
+            f = wb + n
+            L = hp[K.HP_WINDOW0] * 4.0**k
+            lw = 1 - 1 / L
+            z[wb:wb + n] *= lw
+            z[f + K.W_E] *= lw * lw
+            z[f + K.W_AGE] += 1
+            z[f + K.W_NEXT] -= 1
+            if z[f + K.W_NEXT] > 0:
+                continue
+            z[f + K.W_NEXT] = max(1.0, np.floor(L / 8))
+            if not (W >= hp[K.HP_ARM] * L * period and z[f + K.W_AGE] >= 2 * L
+                    and z[f + K.W_E] > 0 and sigma2 > 0):
+                continue
+            zw = z[wb:wb + n]
+            T = zw @ np.linalg.solve(Hcur, zw) / (sigma2 * z[f + K.W_E])
+            mu, var = z[f + K.W_MU], z[f + K.W_M2] - z[f + K.W_MU] ** 2
+            dof_k = min(max(2 * mu * mu / var, 1.0), n) if (mu >= 1 and var > 0) else n
+            cw = 2 / (9 * dof_k)
+            thr = max(mu, 1.0) * (1 - cw + hp[K.HP_ZALARM] * np.sqrt(cw)) ** 3
+            z[f + K.W_ABOVE] = z[f + K.W_ABOVE] + 1 if T > thr else 0.0
+            tmax = max(tmax, T / thr)
+            if z[f + K.W_COUNT] == 0:
+                z[f + K.W_BORN] = tt
+            learnt = z[f + K.W_COUNT] >= K.MIN_LEARNED and tt - z[f + K.W_BORN] >= 0.5 * tt
+            if learnt and z[f + K.W_ABOVE] >= K.PERSISTENCE:
+                alarm = True
+            Tc = min(T, thr)
+            a = max(1 / (z[f + K.W_COUNT] + K.PRIOR_EVALUATIONS), hp[K.HP_LEARN])
+            z[f + K.W_MU] += a * (Tc - z[f + K.W_MU])
+            z[f + K.W_M2] += a * (Tc * Tc - z[f + K.W_M2])
+            z[f + K.W_COUNT] += 1
+        z[sc + K.Z_T_MAX] = tmax
+        if alarm:
+            Wn = z[sc + K.Z_W]
+            gamma = min(1.0, hp[K.HP_KEEP] * period / Wn) if Wn > 0 else 1.0
+            if Wn >= 4 * hp[K.HP_ARM] * hp[K.HP_WINDOW0] * period or z[sc + K.Z_RESTARTS] == 0:
+                z[sc + K.Z_RESTARTS] += 1
+            z[sc + K.Z_LAZY] *= gamma
+            z[sc + K.Z_RHO] *= gamma
+            z[sc + K.Z_W] = Wn * gamma
+            Hcur = gamma * Hcur
+            reset_windows()
+            if z[sc + K.Z_RHO] < 0.5 * hp[K.HP_PRIOR]:
+                top_up(s)
+                Hcur = rebuild()
+                g, Y = rhs()
+                su = np.linalg.solve(Hcur, g)
+    z[o_su:o_su + n] = su
+    sol = su if np.all(np.abs(su) <= 1) else _box_qp_exact(Hcur, g)
+    z[:n] = sol
+    grad = Hcur @ sol - g
+    at_bound = np.abs(np.abs(sol) - 1) < 1e-12
+    # A coordinate on its bound with a vanishing multiplier may be held or free for
+    # either solver; the comparison then leaves out the working set.
+    ref_recommended.ambiguous = bool(np.any(at_bound & (np.abs(grad) < 1e-9 * np.abs(
+        Hcur).max())))
+    z[o_ws:o_ws + n] = np.where(at_bound, np.sign(sol), 0.0)
+    Lc = np.linalg.cholesky(Hcur)
+    dg = np.diag(Lc)
+    z[o_U:o_U + n * n] = (Lc / dg).T.ravel()
+    z[o_d:o_d + n] = dg**2
     return z
 
 
@@ -579,13 +685,8 @@ def test_step_matches_numpy_reference(name, m):
         est = setup(rng, n, m)
         z = est.init()
         hp = est._hp.copy()
-        if name == "RECOMMENDED":
-            # A proximal floor of 1e-3 instead of 1e-9 keeps cond(R + rho I) <= 1e3 after
-            # the rank-deficient first samples and restarts, so that two exact solvers agree
-            # to 1e-9 (with 1e-9 they differ by rounding times 1e9); the slot counting the
-            # active-set iterations is the kernel's own and is not compared.
-            hp[K.HP_EPS] = 1e-3
-        for step in range(120):
+        # Long enough for the change test's windows to arm, learn and alarm.
+        for step in range(600 if name == "RECOMMENDED" else 120):
             A = rng.normal(size=(m, n)) * rng.uniform(0.2, 5.0)
             y = A @ rng.uniform(-1.0, 1.0, size=n) + 0.05 * rng.normal(size=m)
             if step % 37 == 36:
@@ -595,10 +696,21 @@ def test_step_matches_numpy_reference(name, m):
             got = z.copy()
             assert _engine.step(est.kind, hp, got, A, y, h) == 0
             if name == "RECOMMENDED":
+                # The factor is compared as the matrix it factors, the working set only
+                # where it is unambiguous; the active-set iteration count is the
+                # kernel's own.
+                offs = K._offsets(n, m)
+                Hg, He = _factor_matrix(got, n, m), _factor_matrix(expected, n, m)
+                np.testing.assert_allclose(Hg, He, rtol=1e-9, atol=1e-9 * np.abs(He).max())
+                expected[offs[11]:offs[13]] = got[offs[11]:offs[13]]
+                # The test's leverage sums are formed against H^-1 right after the first
+                # samples (prior only: cond(H) ~ 1e12), where two solvers agree to 1e-7.
+                np.testing.assert_allclose(got[offs[13]:], expected[offs[13]:], rtol=1e-6,
+                                           atol=1e-9)
+                expected[offs[13]:] = got[offs[13]:]
                 expected[n + K.Z_QP_ITERATIONS] = got[n + K.Z_QP_ITERATIONS]
                 if ref_recommended.ambiguous:
-                    _, _, o_L, _o_F, o_S, _, _ = K._offsets(n, m)
-                    expected[o_L:o_S] = got[o_L:o_S]
+                    expected[offs[2]:offs[3]] = got[offs[2]:offs[3]]
             scale = max(1.0, float(np.max(np.abs(expected))))
             np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-9 * scale,
                                        err_msg=f"{name} m={m} n={n} step {step}")
@@ -640,8 +752,10 @@ def test_run_batch_equals_run_bit_for_bit(name):
 
 
 def test_a_sample_held_for_a_subnormal_time_adds_no_information_and_no_error():
-    # A hold time of 5e-324 s left H and g subnormal, the Cholesky pivot floor underflowed
-    # to 0 and the kernel raised ZeroDivisionError (0/0); now such samples count for ~0.
+    # Samples held for 5e-324 s carry ~0 information. They may still set the output
+    # scales in force (the first sample sets them, and they are renewed only when the
+    # power has grown 4-fold), which reweights the two outputs: the estimates then differ
+    # by the change of weighting, 1e-5 of the box on this noisy record, not by information.
     lower, upper, A, y, _ = _two_output_record(N=3000, change=3000, noise=0.01)
     est = BoxLeastSquares(lower=lower, upper=upper, theta0=0.5 * (lower + upper),
                           sample_period=H, outputs=2)
@@ -649,7 +763,7 @@ def test_a_sample_held_for_a_subnormal_time_adds_no_information_and_no_error():
     dts = np.full(len(y), H)
     dts[:3] = 5e-324
     leading = est.theta(est.run(A, y, dts).final_state)
-    np.testing.assert_allclose((leading - without) / (upper - lower), 0.0, atol=1e-10)
+    np.testing.assert_allclose((leading - without) / (upper - lower), 0.0, atol=1e-4)
     # Every sample held for 5e-324 s: finite, in the box (the information is rounded to
     # the subnormal grid, so no accuracy is promised).
     tiny = est.theta(est.run(A, y, 5e-324).final_state)

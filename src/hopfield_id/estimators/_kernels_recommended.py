@@ -1,59 +1,85 @@
 """Compiled step of the recommended estimator (:class:`~.recommended.BoxLeastSquares`).
 
-Box-constrained exponentially forgetting least squares, advanced one proximal step per
-sample, with a test that empties the memory when the parameters change. Every quantity
-below is dimensionless or in seconds, so the step is unchanged when a parameter (with its
-box) or an output is expressed in other units.
+Box-constrained, exponentially forgetting, weighted least squares, solved exactly at
+every sample from a factorisation that is *updated*, never rebuilt in the steady state,
+and a change test that restarts the information when the parameters jump. Every
+quantity is dimensionless or in seconds, so the step is unchanged when a parameter (with
+its box) or an output is expressed in other units.
 
-**Coordinates.** :math:`\\theta = c + D s`, :math:`s \\in [-1, 1]^n` (box centre ``c``,
-half widths ``D``). Output :math:`i` is divided by a running scale :math:`\\sigma_i`:
+**Coordinates.** :math:`\\theta = c + D s`, :math:`s \\in [-1, 1]^n`. Output :math:`i` is
+weighted by :math:`w_i = 1/\\bar\\sigma_i^2`, its scale in force:
+:math:`\\tilde a_i = \\sqrt{w_i}\\, D A_i^\\top`, :math:`\\tilde y_i = \\sqrt{w_i}(y_i - A_i c)`.
+The running scale :math:`\\sigma_i^2` is the largest value so far of the time average of
+:math:`y_i^2 + \\|A_i D\\|^2` (each sample's contribution capped at ``scale_cap`` times
+the current value); the scale in force is renewed to it when it has grown by a factor
+``renew`` (4: the RMS doubled), and the information is then recombined with the new
+weights (every past sample weighted by the scale now in force).
+
+**Objective** after sample :math:`k`, with :math:`\\lambda = e^{-h/T}` (:math:`T` the
+memory) and the information since the last detected change:
 
 .. math::
 
-    \\tilde a_i = D A_i^\\top/\\sigma_i, \\qquad \\tilde y_i = (y_i - A_i c)/\\sigma_i ,
+    J_k(s) = \\tfrac12 s^\\top H_k s - g_k^\\top s, \\quad
+    H_k = \\sum_i w_i R_{i,k} + \\rho_k I, \\quad
+    g_k = \\sum_i w_i r_{i,k} + \\rho_k a_k,
 
-:math:`\\sigma_i^2` = the largest value so far of the time average since the start of
-:math:`y_i^2 + \\|A_i D\\|^2`, each sample's contribution capped at :math:`F^2 = 100` times
-the current :math:`\\sigma_i^2` (one outlier cannot freeze the scale; a quiet stretch
-cannot shrink it and so inflate the normalised noise).
-
-**Information** (a time integral, unit seconds), forgetting :math:`\\lambda = e^{-h/T}`:
-:math:`R_k = \\sum_i R_{i,k}/\\sigma_i^2`, :math:`r_k = \\sum_i r_{i,k}/\\sigma_i^2` with
 :math:`R_{i,k} = \\lambda R_{i,k-1} + h D A_i^\\top A_i D`,
-:math:`r_{i,k} = \\lambda r_{i,k-1} + h D A_i^\\top (y_i - A_i c)` kept per output in the
-output's own units, so that every past sample is weighted by the *current* scale (a scale
-that grows during a start-up transient must not leave the first, noisy samples with a
-larger weight), and :math:`W_k = \\lambda W_{k-1} + h` (memory filled so far).
+:math:`r_{i,k} = \\lambda r_{i,k-1} + h D A_i^\\top (y_i - A_i c)`: weighted least squares
+plus an isotropic prior of weight :math:`\\rho` anchored at :math:`a`. The prior starts at
+:math:`\\rho_0` (``prior``: 1e-9 of one sample's information, times m) at the start
+estimate, forgets like the data, and is topped up to :math:`\\rho_0` (anchored at the
+current estimate) whenever it has decayed to half of it, so
+:math:`\\rho_0/2 \\le \\rho \\le \\rho_0` at every sample. The estimate is the exact
+minimiser :math:`s_k = \\arg\\min_{[-1,1]^n} J_k`.
 
-**Estimate**: one proximal step on the box,
+**Factorisation.** :math:`H = L \\operatorname{diag}(d) L^\\top`, :math:`L` unit lower
+triangular, stored as its transpose (row :math:`j` of ``U`` is column :math:`j` of
+:math:`L`). Forgetting scales :math:`d` (O(n)); each output adds a rank-one term by
+method C1 of Gill, Golub, Murray & Saunders (1974), 2 multiply-adds per entry, which
+also returns the leverage :math:`h\\tilde a^\\top H^{-1}\\tilde a` at no extra cost. The
+per-output :math:`R_i` are kept (upper triangles, under one lazy forgetting scale) only to
+recombine at a scale renewal or a prior top-up; those rebuild the factor in O(mn² + n³)
+and happen a bounded number of times (renewals: at most
+:math:`\\log_4` of the output's dynamic range; top-ups: once per :math:`T\\ln 2` seconds
+and after each restart). Per sample: O(mn²) for the updates, O(n²) for the unconstrained
+minimiser :math:`s_u = H^{-1}g` (two triangular solves), O(|B| n²) when :math:`|B|`
+parameters are held at a bound.
 
-.. math::
+**Box.** When :math:`s_u` lies in the box it is :math:`s_k`. Otherwise a primal
+active-set method (Nocedal & Wright, Algorithm 16.3), warm-started at the previous
+working set, solves the equality-constrained problems through the Schur complement of
+the held set in :math:`H^{-1}`: :math:`s = s_u + V\\nu`, :math:`V = H^{-1}E_B`,
+:math:`(E_B^\\top V)\\nu = b_B - E_B^\\top s_u`; :math:`\\nu` are the multipliers
+(:math:`\\nabla J = E_B\\nu`), so the optimality check costs nothing more.
 
-    s_k = \\arg\\min_{s\\in[-1,1]^n} J_k(s) + \\tfrac{\\rho_k}{2}\\|s - s_{k-1}\\|^2,\\qquad
-    J_k(s) = \\tfrac12 s^\\top R_k s - r_k^\\top s ,
+**Change test.** A bank of exponential windows of :math:`L_j = L_0 4^j` samples
+(:math:`L_0` = ``window0``) accumulates the score of the *unconstrained* fit's a-priori
+residual :math:`e = \\tilde y - \\tilde a^\\top s_u` (so a box that excludes the truth
+raises no alarm): :math:`z_j = \\sum \\lambda_j^{k-l} h\\tilde a_l e_l`, with its null
+expectation :math:`E_j = \\sum \\lambda_j^{2(k-l)} h\\ell_l` (:math:`\\ell` the leverage).
+Every :math:`L_j/8` samples :math:`T_j = z_j^\\top H^{-1} z_j/(\\hat\\sigma^2 E_j)` is formed,
+:math:`\\hat\\sigma^2` the residual variance of the fit itself (:math:`(Y - g^\\top
+s_u)/(mW - nh)`, floored at ``floor``). Under white noise and a right model :math:`T` has
+mean 1; coloured noise and model error scale it and change its spread, so each window
+learns the mean and second moment of its own :math:`T` (winsorised) and alarms when
+:math:`T` exceeds the scaled :math:`\\chi^2_k/k` quantile at ``z_alarm`` standard normal
+deviates (Wilson-Hilferty), :math:`k = 2\\mu^2/\\mathrm{var}` the effective degrees of
+freedom (Satterthwaite), on two evaluations in a row. A window is armed once the memory
+holds ``arm`` times its length. Residuals are clipped at ``clip`` standard deviations,
+and samples at a jump of a regressor (a switched term such as ``sign(v)`` at a reversal,
+whose measured sign chatters) and ``guard`` samples after it stay out of the test (they
+stay in the fit). An alarm multiplies all information by :math:`\\gamma = \\min(1,
+K h/W)`: the old information keeps the weight of ``keep`` samples, the shape of a prior
+that holds the unexcited directions, and the new data dominates after a few samples.
 
-:math:`\\rho_k = \\max(\\epsilon\\, m\\, W_k,\\ h\\hat\\sigma^2/\\delta^2)`, solved exactly by a
-primal active-set method warm-started at :math:`s_{k-1}` (:func:`box_qp`).
+Layouts (offsets from :func:`_offsets`):
 
-**Change test.** The a-priori residual :math:`\\nu = \\tilde y - \\tilde A s_{k-1}` has
-predicted covariance :math:`\\hat\\sigma^2 C`, :math:`C = I + h\\tilde A_F H_{FF}^{-1}\\tilde
-A_F^\\top` (:math:`H = R + \\rho I` of the previous sample, free coordinates :math:`F`);
-:math:`u = \\nu^\\top C^{-1}\\nu/m`. The noise level :math:`\\hat\\sigma^2` is a weighted mean of
-:math:`u` (weight :math:`(1 + \\ell)^{-2}`, :math:`\\ell = \\mathrm{tr}(C - I)/m`), each term
-clipped at the level white noise exceeds once in :math:`10^6` samples. An EWMA of
-:math:`u` over a window of :math:`L = 10\\,\\hat\\tau` samples (:math:`\\hat\\tau` the residual's
-correlation time from the lag-one autocorrelation of the standardised residuals, with a
-prior of 100 white samples; at least 1) above
-:math:`\\kappa\\hat\\sigma^2` (:math:`\\kappa = 10`) empties the information:
-:math:`R, r, W \\leftarrow 0`; :math:`s` stays as the proximal anchor.
+``hp = [head (HP_HEAD), c (n), d (n), lower (n), upper (n)]``
 
-Layouts (offsets are computed by :func:`_offsets`):
-
-``hp = [1/T, eps, sigma2_floor, kappa, window_factor, arm_dof, m, detect, clip_noise,
-clip_detect, step_delta, scale_cap, c (n), d (n), lower (n), upper (n)]``
-
-``z = [s (n), W, U, N_w, E, t_total, restarts, qp_iterations, r1_num, r1_den, E_long,
-R_i (m n*n), r_i (m n), L (n*n), free (n), S (m), sigma2_scale (m), previous residual (m)]``
+``z = [s (n), scalars (Z_SCALARS), anchor (n), s_u (n), working set (n), w (m), S (m),
+sigma2_run (m), y2 (m), r (m n), R (m n n), previous a (m n), jump means (m n),
+U (n n), d (n), windows (NW x (n + W_FIELDS))]``
 """
 
 from __future__ import annotations
@@ -65,68 +91,65 @@ import numpy as np
 
 from .._numba_cache import invalidate_with_siblings
 from ._kernels import NONFINITE, OK, WRONG_OUTPUTS, sample_is_finite
-from ._kernels_ls import cholesky_factor_solve
 
 # Cached functions here may inline code of any estimators/_*.py (see _numba_cache).
 invalidate_with_siblings(__file__)
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
 
-__all__ = ["WRONG_OUTPUTS", "box_qp", "combined_information", "recommended_readout",
-           "recommended_step", "state_size"]
+__all__ = ["WRONG_OUTPUTS", "box_qp_factored", "recommended_readout", "recommended_step",
+           "state_size"]
 
 # hp head
-(HP_INV_MEMORY, HP_EPS, HP_FLOOR, HP_KAPPA, HP_WINDOW, HP_ARM, HP_OUTPUTS, HP_DETECT,
- HP_CLIP_NOISE, HP_CLIP_DETECT, HP_DELTA, HP_SCALE_CAP, HP_LONG, HP_KAPPA_LONG) = range(14)
-HP_HEAD = 14
+(HP_INV_MEMORY, HP_OUTPUTS, HP_DETECT, HP_PRIOR, HP_FLOOR, HP_KEEP, HP_WINDOW0, HP_ZALARM,
+ HP_ARM, HP_LEARN, HP_CLIP, HP_JUMP, HP_GUARD, HP_SCALE_CAP, HP_RENEW, HP_PERIOD) = range(16)
+HP_HEAD = 16
 
 # scalars after s
-(Z_W, Z_U, Z_NW, Z_E, Z_TIME, Z_RESTARTS, Z_QP_ITERATIONS, Z_R1_NUM, Z_R1_DEN,
- Z_E2) = range(10)
+(Z_LAZY, Z_RHO, Z_W, Z_TIME, Z_RESTARTS, Z_QP_ITERATIONS, Z_GUARD, Z_SIGMA2, Z_REBUILDS,
+ Z_T_MAX) = range(10)
 Z_SCALARS = 10
+
+#: windows of the change test
+N_WINDOWS = 8
+# per window, after its score z (n): E, mean, second moment, count, above, countdown, age
+(W_E, W_MU, W_M2, W_COUNT, W_ABOVE, W_NEXT, W_AGE, W_BORN) = range(8)
+W_FIELDS = 8
+#: evaluations of a window's statistic (eight window lengths) before it may alarm
+MIN_LEARNED = 64.0
+#: evaluations in a row above the threshold that make an alarm
+PERSISTENCE = 3.0
+#: prior weight (in evaluations) of the white-noise values of the learnt moments
+PRIOR_EVALUATIONS = 8.0
 
 
 @_jit
-def _offsets(n: int, m: int) -> tuple[int, int, int, int, int, int, int]:
-    """Offsets of the per-output R_i (m n*n), r_i (m n), L, free mask, scale sums,
-    scales and previous residuals."""
-    o_R = n + Z_SCALARS
-    o_r = o_R + m * n * n
-    o_L = o_r + m * n
-    o_F = o_L + n * n
-    o_S = o_F + n
-    return o_R, o_r, o_L, o_F, o_S, o_S + m, o_S + 2 * m
+def _offsets(n: int, m: int) -> tuple[int, int, int, int, int, int, int, int, int, int,
+                                       int, int, int, int, int]:
+    """Offsets of: anchor, s_u, working set, w, S, sigma2_run, y2, r, R, previous a, jump
+    means, U, d, windows; and the end."""
+    o_anchor = n + Z_SCALARS
+    o_su = o_anchor + n
+    o_ws = o_su + n
+    o_w = o_ws + n
+    o_S = o_w + m
+    o_run = o_S + m
+    o_y2 = o_run + m
+    o_r = o_y2 + m
+    o_R = o_r + m * n
+    o_prev = o_R + m * n * n
+    o_jump = o_prev + m * n
+    o_U = o_jump + m * n
+    o_d = o_U + n * n
+    o_win = o_d + n
+    end = o_win + N_WINDOWS * (n + W_FIELDS)
+    return (o_anchor, o_su, o_ws, o_w, o_S, o_run, o_y2, o_r, o_R, o_prev, o_jump, o_U,
+            o_d, o_win, end)
 
 
 def state_size(n: int, m: int) -> int:
     """Length of the state for ``n`` parameters and ``m`` outputs."""
-    return n + Z_SCALARS + m * (n * n + n) + n * n + n + 3 * m
-
-
-# Largest pivot of H below which the proximal step is solved rescaled (recommended_step):
-# 1e-15 of it, box_qp's pivot floor, must stay a normal number.
-_TINY_PIVOT = 2.0**-900
-
-
-@_jit
-def combined_information(z: np.ndarray, n: int, m: int, R: np.ndarray, r: np.ndarray
-                         ) -> None:
-    """:math:`R = \\sum_i R_i/\\sigma_i^2`, :math:`r = \\sum_i r_i/\\sigma_i^2` (current scales)."""
-    o_R, o_r, _, _, _, o_SIG, _ = _offsets(n, m)
-    for j in range(n):
-        r[j] = 0.0
-        for q in range(n):
-            R[j, q] = 0.0
-    for i in range(m):
-        sig2 = z[o_SIG + i]
-        if not sig2 > 0.0:
-            continue
-        w = 1.0 / sig2
-        base = o_R + i * n * n
-        for j in range(n):
-            for q in range(n):
-                R[j, q] += w * z[base + j * n + q]
-            r[j] += w * z[o_r + i * n + j]
+    return int(_offsets(n, m)[-1])
 
 
 @_jit
@@ -139,431 +162,592 @@ def recommended_readout(hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> Non
         theta[j] = min(max(th, hp[o + 2 * n + j]), hp[o + 3 * n + j])
 
 
-@_jit
-def _cholesky(M: np.ndarray, k: int, L: np.ndarray, floor: float) -> None:
-    """Lower Cholesky factor of the leading ``k x k`` block of ``M`` into ``L``.
+# -- factor algebra ------------------------------------------------------------------------
 
-    A pivot below ``floor`` (rounding at the condition number the proximal weight
-    allows) is raised to ``floor``: the factor then belongs to a matrix that differs from
-    ``M`` by less than ``floor`` on that diagonal entry. Only the lower triangle of ``M``
-    is read, column ``j`` only before ``L``'s column ``j`` is written, so ``M`` may be
-    ``L`` itself (factored in place).
-    """
+@_jit
+def ldl_rank_one(U: np.ndarray, d: np.ndarray, x: np.ndarray) -> float:
+    """:math:`LDL^\\top \\leftarrow LDL^\\top + x x^\\top` in place (method C1); ``x`` is
+    overwritten. Returns :math:`x^\\top (LDL^\\top)^{-1} x` of the matrix before the
+    update."""
+    n = d.shape[0]
+    alpha = 1.0
+    lev = 0.0
+    for j in range(n):
+        p = x[j]
+        if p == 0.0:
+            continue
+        dj = d[j]
+        lev += p * p / dj
+        dbar = dj + alpha * p * p
+        beta = p * alpha / dbar
+        alpha = dj * alpha / dbar
+        d[j] = dbar
+        Uj = U[j]
+        for q in range(j + 1, n):
+            xq = x[q] - p * Uj[q]
+            x[q] = xq
+            Uj[q] += beta * xq
+    return lev
+
+
+@_jit
+def ldl_solve(U: np.ndarray, d: np.ndarray, b: np.ndarray) -> None:
+    """:math:`b \\leftarrow (LDL^\\top)^{-1} b` in place."""
+    n = d.shape[0]
+    for j in range(n):
+        bj = b[j]
+        if bj != 0.0:
+            Uj = U[j]
+            for q in range(j + 1, n):
+                b[q] -= bj * Uj[q]
+    for j in range(n):
+        b[j] /= d[j]
+    for j in range(n - 1, -1, -1):
+        Uj = U[j]
+        acc = b[j]
+        for q in range(j + 1, n):
+            acc -= Uj[q] * b[q]
+        b[j] = acc
+
+
+@_jit
+def ldl_quadratic(U: np.ndarray, d: np.ndarray, b: np.ndarray, work: np.ndarray) -> float:
+    """:math:`b^\\top (LDL^\\top)^{-1} b` (one forward substitution)."""
+    n = d.shape[0]
+    for j in range(n):
+        work[j] = b[j]
+    q = 0.0
+    for j in range(n):
+        wj = work[j]
+        if wj != 0.0:
+            Uj = U[j]
+            for k in range(j + 1, n):
+                work[k] -= wj * Uj[k]
+        q += wj * wj / d[j]
+    return q
+
+
+@_jit
+def ldl_factor(U: np.ndarray, d: np.ndarray) -> None:
+    """Factor the symmetric matrix whose upper triangle is in ``U`` (in place) into
+    ``U`` (unit upper, :math:`L^\\top`) and ``d``. A pivot below 1e-15 of the largest
+    diagonal entry (rounding at that condition number) is raised to it."""
+    n = d.shape[0]
+    dmax = 0.0
+    for j in range(n):
+        dmax = max(dmax, U[j, j])
+    floor = max(dmax * 1e-15, 1e-300)
+    for j in range(n):
+        dj = U[j, j]
+        if not dj > floor:
+            dj = floor
+        d[j] = dj
+        Uj = U[j]
+        for k in range(j + 1, n):
+            f = Uj[k] / dj
+            if f != 0.0:
+                Uk = U[k]
+                for q in range(k, n):
+                    Uk[q] -= f * Uj[q]
+        U[j, j] = 1.0
+        for k in range(j + 1, n):
+            Uj[k] /= dj
+        for k in range(j):
+            U[j, k] = 0.0
+
+
+# -- the box -------------------------------------------------------------------------------
+
+@_jit
+def _small_cholesky_solve(S: np.ndarray, k: int, b: np.ndarray) -> None:
+    """Solve the leading ``k x k`` block of the SPD ``S`` against ``b`` (in place)."""
+    Lc = np.zeros((k, k))
+    dmax = 0.0
+    for a in range(k):
+        dmax = max(dmax, S[a, a])
+    floor = max(dmax * 1e-15, 1e-300)
     for j in range(k):
-        acc = M[j, j]
+        acc = S[j, j]
         for p in range(j):
-            acc -= L[j, p] * L[j, p]
+            acc -= Lc[j, p] * Lc[j, p]
         if not acc > floor:
             acc = floor
         djj = math.sqrt(acc)
-        L[j, j] = djj
-        # Four rows at a time: four independent sums, each in the order of the one-row
-        # loop (so the same bits), hide the latency of the additions that bounds a
-        # single dot product.
-        i = j + 1
-        while i + 3 < k:
-            Lj = L[j]
-            L0, L1, L2, L3 = L[i], L[i + 1], L[i + 2], L[i + 3]
-            a0, a1, a2, a3 = M[i, j], M[i + 1, j], M[i + 2, j], M[i + 3, j]
+        Lc[j, j] = djj
+        for i in range(j + 1, k):
+            acc = S[i, j]
             for p in range(j):
-                ljp = Lj[p]
-                a0 -= L0[p] * ljp
-                a1 -= L1[p] * ljp
-                a2 -= L2[p] * ljp
-                a3 -= L3[p] * ljp
-            L0[j] = a0 / djj
-            L1[j] = a1 / djj
-            L2[j] = a2 / djj
-            L3[j] = a3 / djj
-            i += 4
-        while i < k:
-            acc = M[i, j]
-            for p in range(j):
-                acc -= L[i, p] * L[j, p]
-            L[i, j] = acc / djj
-            i += 1
-        for i in range(j):
-            L[i, j] = 0.0
+                acc -= Lc[i, p] * Lc[j, p]
+            Lc[i, j] = acc / djj
+    for i in range(k):
+        acc = b[i]
+        for p in range(i):
+            acc -= Lc[i, p] * b[p]
+        b[i] = acc / Lc[i, i]
+    for i in range(k - 1, -1, -1):
+        acc = b[i]
+        for p in range(i + 1, k):
+            acc -= Lc[p, i] * b[p]
+        b[i] = acc / Lc[i, i]
 
 
 @_jit
-def _factor_free(H: np.ndarray, idx: np.ndarray, k: int, L: np.ndarray, floor: float
-                 ) -> None:
-    """Cholesky factor of ``H[idx[:k]][:, idx[:k]]`` into the leading block of ``L``.
-
-    With every coordinate free (the usual case) ``H`` is factored directly; otherwise the
-    lower triangle of the free block is gathered into ``L`` and factored in place, so no
-    work matrix is allocated per call.
-    """
-    n = H.shape[0]
-    if k == n:
-        _cholesky(H, k, L, floor)
-        return
-    for a in range(k):
-        ha = H[idx[a]]
-        for c_ in range(a + 1):
-            L[a, c_] = ha[idx[c_]]
-    _cholesky(L, k, L, floor)
-
-
-@_jit
-def box_qp(
-    H: np.ndarray, g: np.ndarray, s: np.ndarray, free: np.ndarray, L: np.ndarray,
-    idx: np.ndarray, max_iter: int,
-) -> int:
-    """Minimise :math:`\\tfrac12 s^\\top H s - g^\\top s` over :math:`[-1, 1]^n` in place.
-
-    Primal active-set method (Nocedal & Wright, *Numerical Optimization*, Algorithm 16.3,
-    for bounds), ``H`` symmetric positive definite. ``s`` must be feasible on entry;
-    coordinates at a bound start in the working set. Each iteration minimises over the
-    free coordinates with the others held; it then steps towards that minimiser as far
-    as the box allows (adding the blocking bound to the working set) or, at the minimiser
-    of the current face, releases the bound whose multiplier has the wrong sign. The
-    objective never increases, so stopping at ``max_iter`` (degenerate cycling) still
-    leaves a feasible point no worse than the start.
-
-    On return ``free[j]`` is 1.0 for the free coordinates, ``idx[:k]`` lists them and
-    ``L[:k, :k]`` is the Cholesky factor of ``H[free][:, free]``.
-
-    Returns the number of iterations used.
-    """
-    n = s.shape[0]
+def _solve_working_set(U: np.ndarray, d: np.ndarray, su: np.ndarray, ws: np.ndarray,
+                       p: np.ndarray, nu: np.ndarray, idx: np.ndarray, V: np.ndarray
+                       ) -> int:
+    """Minimiser ``p`` of J with the coordinates of the working set ``ws`` (+-1) held at
+    their bounds, and the multipliers ``nu[:k]`` of ``idx[:k]``; returns k."""
+    n = su.shape[0]
+    k = 0
     for j in range(n):
-        free[j] = 0.0 if abs(s[j]) >= 1.0 else 1.0
+        if ws[j] != 0.0:
+            idx[k] = j
+            k += 1
+    for j in range(n):
+        p[j] = su[j]
+    if k == 0:
+        return 0
+    for a in range(k):
+        col = V[a]
+        for j in range(n):
+            col[j] = 0.0
+        col[idx[a]] = 1.0
+        ldl_solve(U, d, col)
+    S = np.empty((k, k))
+    for a in range(k):
+        for b in range(k):
+            S[a, b] = V[b, idx[a]]
+        nu[a] = ws[idx[a]] - su[idx[a]]
+    _small_cholesky_solve(S, k, nu)
+    for a in range(k):
+        va = V[a]
+        na = nu[a]
+        for j in range(n):
+            p[j] += na * va[j]
+    for a in range(k):
+        p[idx[a]] = ws[idx[a]]
+    return k
+
+
+@_jit
+def box_qp_factored(U: np.ndarray, d: np.ndarray, su: np.ndarray, s: np.ndarray,
+                    ws: np.ndarray, max_iter: int) -> int:
+    """Minimise :math:`J(s) = \\tfrac12 s^\\top H s - g^\\top s` over :math:`[-1, 1]^n`,
+    :math:`H = LDL^\\top`, given its unconstrained minimiser ``su`` (so g is not needed).
+
+    ``s`` (feasible on entry, the previous estimate) and ``ws`` (the working set: +1 or
+    -1 for a coordinate held at that bound, 0 free; consistent with ``s``) are updated in
+    place. Primal active-set method: each iteration solves the problem with the working
+    set held (:func:`_solve_working_set`); it steps towards that point as far as the box
+    allows (adding the blocking bound) or, at it, releases the held bound whose
+    multiplier has the wrong sign (at +1 the gradient must be <= 0). J never increases,
+    so stopping at ``max_iter`` still leaves a feasible point no worse than the start.
+    Returns the number of iterations.
+    """
+    n = su.shape[0]
+    inside = True
+    for j in range(n):
+        if not (-1.0 <= su[j] <= 1.0):
+            inside = False
+            break
+    if inside:
+        # The unconstrained minimiser is feasible, hence the minimiser (J is convex).
+        for j in range(n):
+            s[j] = su[j]
+            ws[j] = 0.0
+        return 1
+    p = np.empty(n)
+    nu = np.empty(n)
+    idx = np.empty(n, dtype=np.int64)
+    V = np.empty((n, n))
     dmax = 0.0
     for j in range(n):
-        dmax = max(dmax, H[j, j])
-    floor = 1e-300 if dmax <= 0.0 else dmax * 1e-15
-    tol = 1e-12 * dmax
-    b = np.empty(n)
+        dmax = max(dmax, d[j])
+    tol = 1e-13 * dmax
     it = 0
     while it < max_iter:
         it += 1
-        k = 0
+        k = _solve_working_set(U, d, su, ws, p, nu, idx, V)
+        alpha = 1.0
+        block = -1
         for j in range(n):
-            if free[j] == 1.0:
-                idx[k] = j
-                k += 1
-        if k > 0:
-            for a in range(k):
-                ja = idx[a]
-                acc = g[ja]
-                if k < n:
-                    for j in range(n):
-                        if free[j] == 0.0:
-                            acc -= H[ja, j] * s[j]
-                b[a] = acc
-            _factor_free(H, idx, k, L, floor)
-            cholesky_factor_solve(L, k, b)
-            alpha = 1.0
-            block = -1
-            for a in range(k):
-                ja = idx[a]
-                if b[a] > 1.0:
-                    step = (1.0 - s[ja]) / (b[a] - s[ja])
-                elif b[a] < -1.0:
-                    step = (-1.0 - s[ja]) / (b[a] - s[ja])
-                else:
-                    continue
-                if step < alpha:
-                    alpha = step
-                    block = ja
-            if block >= 0:
-                alpha = max(alpha, 0.0)
-                for a in range(k):
-                    ja = idx[a]
-                    s[ja] += alpha * (b[a] - s[ja])
-                s[block] = 1.0 if s[block] > 0.0 else -1.0
-                free[block] = 0.0
+            if ws[j] != 0.0:
                 continue
-            for a in range(k):
-                s[idx[a]] = b[a]
-        # At the minimiser of the current face: release the worst wrong-signed bound
-        # (at +1 the bound is right when the gradient is <= 0, at -1 when it is >= 0).
+            if p[j] > 1.0:
+                step = (1.0 - s[j]) / (p[j] - s[j])
+            elif p[j] < -1.0:
+                step = (-1.0 - s[j]) / (p[j] - s[j])
+            else:
+                continue
+            if step < alpha:
+                alpha = step
+                block = j
+        if block >= 0:
+            alpha = max(alpha, 0.0)
+            for j in range(n):
+                if ws[j] == 0.0:
+                    s[j] += alpha * (p[j] - s[j])
+            ws[block] = 1.0 if p[block] > 1.0 else -1.0
+            s[block] = ws[block]
+            continue
+        for j in range(n):
+            s[j] = p[j]
         worst = -1
         worst_val = tol
-        for j in range(n):
-            if free[j] == 0.0:
-                grad = -g[j]
-                for p in range(n):
-                    grad += H[j, p] * s[p]
-                wrong = grad if s[j] > 0.0 else -grad
-                if wrong > worst_val:
-                    worst_val = wrong
-                    worst = j
+        for a in range(k):
+            j = idx[a]
+            wrong = nu[a] * ws[j]  # at +1 the multiplier (gradient) must be <= 0
+            if wrong > worst_val:
+                worst_val = wrong
+                worst = j
         if worst < 0:
             return it
-        free[worst] = 1.0
-    # Iteration cap: factor the final free block so that L matches ``free``.
-    k = 0
-    for j in range(n):
-        if free[j] == 1.0:
-            idx[k] = j
-            k += 1
-    _factor_free(H, idx, k, L, floor)
+        ws[worst] = 0.0
     return it
 
 
-@_jit
-def _empty_information(z: np.ndarray, n: int, m: int) -> None:
-    o_R, o_r, _, _, _, _, _ = _offsets(n, m)
-    for p in range(m * n * n):
-        z[o_R + p] = 0.0
-    for p in range(m * n):
-        z[o_r + p] = 0.0
-    z[n + Z_W] = 0.0
-    z[n + Z_RESTARTS] += 1.0
+# -- recombination -------------------------------------------------------------------------
 
+@_jit
+def _rebuild(hp: np.ndarray, z: np.ndarray, n: int, m: int) -> None:
+    """Factor :math:`H = \\Lambda\\sum_i w_i \\tilde R_i + \\rho I` afresh (after a scale
+    renewal or a prior top-up)."""
+    (_, _, _, o_w, _, _, _, _, o_R, _, _, o_U, o_d, _, _) = _offsets(n, m)
+    lazy = z[n + Z_LAZY]
+    U = z[o_U:o_U + n * n].reshape((n, n))
+    d = z[o_d:o_d + n]
+    for j in range(n):
+        Uj = U[j]
+        for q in range(n):
+            Uj[q] = 0.0
+    for i in range(m):
+        wi = z[o_w + i] * lazy
+        if wi == 0.0:
+            continue
+        base = o_R + i * n * n
+        for j in range(n):
+            Uj = U[j]
+            row = base + j * n
+            for q in range(j, n):
+                Uj[q] += wi * z[row + q]
+    rho = z[n + Z_RHO]
+    for j in range(n):
+        U[j, j] += rho
+    ldl_factor(U, d)
+    z[n + Z_REBUILDS] += 1.0
+
+
+@_jit
+def _top_up_prior(hp: np.ndarray, z: np.ndarray, n: int, m: int, s: np.ndarray) -> None:
+    """Raise the prior weight to rho_0; the added part is anchored at ``s``."""
+    o_anchor = n + Z_SCALARS
+    rho = z[n + Z_RHO]
+    rho0 = hp[HP_PRIOR]
+    for j in range(n):
+        z[o_anchor + j] = (rho * z[o_anchor + j] + (rho0 - rho) * s[j]) / rho0
+    z[n + Z_RHO] = rho0
+
+
+@_jit
+def _gradient_rhs(z: np.ndarray, n: int, m: int, g: np.ndarray) -> float:
+    """:math:`g = \\Lambda\\sum_i w_i \\tilde r_i + \\rho a` into ``g``; returns
+    :math:`Y = \\Lambda\\sum_i w_i \\tilde y2_i + \\rho\\|a\\|^2`."""
+    (o_anchor, _, _, o_w, _, _, o_y2, o_r, _, _, _, _, _, _, _) = _offsets(n, m)
+    lazy = z[n + Z_LAZY]
+    rho = z[n + Z_RHO]
+    Y = 0.0
+    for j in range(n):
+        aj = z[o_anchor + j]
+        g[j] = rho * aj
+        Y += rho * aj * aj
+    for i in range(m):
+        wi = z[o_w + i] * lazy
+        if wi == 0.0:
+            continue
+        Y += wi * z[o_y2 + i]
+        base = o_r + i * n
+        for j in range(n):
+            g[j] += wi * z[base + j]
+    return Y
+
+
+@_jit
+def _restart(hp: np.ndarray, z: np.ndarray, n: int, m: int) -> None:
+    """A detected change: the information keeps the weight of ``keep`` samples."""
+    W = z[n + Z_W]
+    gamma = min(1.0, hp[HP_KEEP] * hp[HP_PERIOD] / W) if W > 0.0 else 1.0
+    # An alarm before the second window could arm after the last restart is that change
+    # still being resolved (the kept information disagreeing with the new data): it
+    # restarts again but is not counted as another change.
+    if W >= 4.0 * hp[HP_ARM] * hp[HP_WINDOW0] * hp[HP_PERIOD] or z[n + Z_RESTARTS] == 0.0:
+        z[n + Z_RESTARTS] += 1.0
+    (_, _, _, _, _, _, _, _, _, _, _, _, o_d, o_win, _) = _offsets(n, m)
+    z[n + Z_LAZY] *= gamma
+    z[n + Z_RHO] *= gamma
+    z[n + Z_W] = W * gamma
+    for j in range(n):
+        z[o_d + j] *= gamma
+    _reset_windows(z, n, o_win)
+
+
+@_jit
+def _reset_windows(z: np.ndarray, n: int, o_win: int) -> None:
+    for w in range(N_WINDOWS):
+        base = o_win + w * (n + W_FIELDS)
+        for j in range(n):
+            z[base + j] = 0.0
+        f = base + n
+        z[f + W_E] = 0.0
+        z[f + W_ABOVE] = 0.0
+        z[f + W_NEXT] = 0.0
+        z[f + W_AGE] = 0.0
+
+
+@_jit
+def _chi2_quantile_ratio(k: float, zq: float) -> float:
+    """Wilson-Hilferty: the chi-square(k) quantile at ``zq`` normal deviates, over k."""
+    c = 2.0 / (9.0 * k)
+    v = 1.0 - c + zq * math.sqrt(c)
+    return v * v * v
+
+
+@_jit
+def _threshold(f: np.ndarray, base: int, n: int, zq: float) -> float:
+    mu = f[base + W_MU]
+    var = f[base + W_M2] - mu * mu
+    k = float(n)
+    if mu >= 1.0 and var > 0.0:
+        k = min(max(2.0 * mu * mu / var, 1.0), float(n))
+    return max(mu, 1.0) * _chi2_quantile_ratio(k, zq)
+
+
+# -- the step ------------------------------------------------------------------------------
 
 @_jit
 def recommended_step(
     hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: float
 ) -> int:
-    """One sample held for ``h``: scales, change test, information, proximal box step."""
+    """One sample held for ``h``: scales, information and factor, change test, box."""
     if not sample_is_finite(A, y):
         return NONFINITE
     m, n = A.shape
     if m != int(hp[HP_OUTPUTS]):
         return WRONG_OUTPUTS
     o = HP_HEAD
-    o_R, o_r, o_L, o_F, o_S, o_SIG, o_PREV = _offsets(n, m)
+    (o_anchor, o_su, o_ws, o_w, o_S, o_run, o_y2, o_r, o_R, o_prev, o_jump, o_U, o_d,
+     o_win, _) = _offsets(n, m)
     sc = n
-    lam = math.exp(-h * hp[HP_INV_MEMORY])
+    U = z[o_U:o_U + n * n].reshape((n, n))
+    d = z[o_d:o_d + n]
+    su = z[o_su:o_su + n]
 
-    # 1. Output scales and the normalised sample.
+    # 1. Forgetting: the lazy scale of the stored R_i, r_i, y2_i; d; the prior; W.
+    lam = math.exp(-h * hp[HP_INV_MEMORY])
+    z[sc + Z_LAZY] *= lam
+    z[sc + Z_RHO] *= lam
+    for j in range(n):
+        d[j] *= lam
+    W = lam * z[sc + Z_W] + h
+    z[sc + Z_W] = W
+    lazy = z[sc + Z_LAZY]
+    if lazy < 1e-150:
+        for p in range(o_y2, o_R + m * n * n):
+            z[p] *= lazy
+        z[sc + Z_LAZY] = 1.0
+        lazy = 1.0
+    inv_lazy = 1.0 / lazy
+
+    # 2. Output scales; a renewal (RMS doubled) recombines the information below.
     z[sc + Z_TIME] += h
     tt = z[sc + Z_TIME]
-    At = np.empty((m, n))
-    yt = np.empty(m)
+    renew = False
     for i in range(m):
         acc = y[i] * y[i]
         for j in range(n):
             ad = A[i, j] * hp[o + n + j]
             acc += ad * ad
-        prev = z[o_SIG + i]
+        prev = z[o_run + i]
         if prev > 0.0:
             acc = min(acc, hp[HP_SCALE_CAP] * prev)
         z[o_S + i] += h * acc
-        sig2 = max(prev, z[o_S + i] / tt)
-        z[o_SIG + i] = sig2
-        inv = 1.0 / math.sqrt(sig2) if sig2 > 0.0 else 0.0
-        e = y[i]
-        for j in range(n):
-            e -= A[i, j] * hp[o + j]
-            At[i, j] = A[i, j] * hp[o + n + j] * inv
-        yt[i] = e * inv
+        run = max(prev, z[o_S + i] / tt)
+        z[o_run + i] = run
+        wi = z[o_w + i]
+        if run > 0.0 and (wi == 0.0 or run * wi > hp[HP_RENEW]):
+            z[o_w + i] = 1.0 / run
+            renew = True
 
-    # 2. A-priori residual, its predicted covariance sigma^2 C and u = nu^T C^-1 nu / m.
-    nu = np.empty(m)
+    # 3. Per output: a-priori residual of the unconstrained fit, the stored information,
+    #    the rank-one update of the factor (with the leverage) and the test's scores.
+    detect = hp[HP_DETECT] != 0.0
+    guard_jump = False
+    x = np.empty(n)
+    ad = np.empty(n)
+    sigma2 = z[sc + Z_SIGMA2]
+    clip = hp[HP_CLIP] * math.sqrt(sigma2) if sigma2 > 0.0 else math.inf
+    scored = not renew and z[sc + Z_GUARD] <= 0.0
+    lev_sum = 0.0
     for i in range(m):
-        acc = yt[i]
-        for j in range(n):
-            acc -= At[i, j] * z[j]
-        nu[i] = acc
-    k = 0
-    idx = np.empty(n, dtype=np.int64)
-    for j in range(n):
-        if z[o_F + j] == 1.0:
-            idx[k] = j
-            k += 1
-    X = np.empty((m, k))
-    for i in range(m):
-        # forward solve L x = a_F: then a_F^T H_FF^-1 a_F' = x^T x'
-        for a in range(k):
-            acc = At[i, idx[a]]
-            for p in range(a):
-                acc -= z[o_L + a * n + p] * X[i, p]
-            X[i, a] = acc / z[o_L + a * n + a]
-    C = np.empty((m, m))
-    lev = 0.0
-    for i in range(m):
-        for q in range(i, m):
-            acc = 0.0
-            for a in range(k):
-                acc += X[i, a] * X[q, a]
-            C[i, q] = h * acc
-            C[q, i] = h * acc
-        lev += C[i, i]
-        C[i, i] += 1.0
-    lev /= m
-    # With a leverage beyond 1e12 (no information yet in the directions of this sample)
-    # the residual is the distance from the proximal anchor, not noise, and C can no longer
-    # be factored to any digit: such a sample is no evidence for the noise level or the test.
-    informative = lev < 1e12
-    u = 0.0
-    if informative:
-        Lc = np.empty((m, m))
-        _cholesky(C, m, Lc, 1e-300)
-        w = np.empty(m)
-        for i in range(m):
-            w[i] = nu[i]
-        cholesky_factor_solve(Lc, m, w)
-        for i in range(m):
-            u += nu[i] * w[i]
-        u /= m
-
-    # 3. Noise level, residual correlation time and the change test.
-    NW = z[sc + Z_NW]
-    armed = m * NW >= hp[HP_ARM]
-    sigma2 = max(z[sc + Z_U] / NW, hp[HP_FLOOR]) if armed else math.inf
-    # Lag-one autocorrelation of the standardised residuals (clipped at the alarm level),
-    # with a prior of ARM_DOF white samples in the denominator: residuals far below the
-    # noise level (exact data at the floor) then read as white, and the first residuals
-    # of a change cannot by themselves turn the estimate to "fully correlated".
-    num = 0.0
-    den = 0.0
-    if informative and armed:
-        clip_r = math.sqrt(hp[HP_CLIP_NOISE])
-        inv_sd = 1.0 / math.sqrt(sigma2)
-        for i in range(m):
-            e0 = min(max(nu[i] * inv_sd, -clip_r), clip_r)
-            num += e0 * z[o_PREV + i]
-            den += e0 * e0
-            z[o_PREV + i] = e0
-    z[sc + Z_R1_NUM] = lam * z[sc + Z_R1_NUM] + num
-    z[sc + Z_R1_DEN] = lam * z[sc + Z_R1_DEN] + den
-    r1 = z[sc + Z_R1_NUM] / (z[sc + Z_R1_DEN] + hp[HP_ARM])
-    r1 = min(max(r1, 0.0), 1.0 - 1e-4)
-    window = hp[HP_WINDOW] * (1.0 + r1) / (1.0 - r1)
-    if informative and armed:
-        # Two windows: ten correlation times against kappa (large changes, fast) and a
-        # hundred against kappa_long (smaller but lasting rises).
-        uc = min(u, hp[HP_CLIP_DETECT] * sigma2)
-        a1 = 1.0 / window
-        a2 = 1.0 / (hp[HP_LONG] * window)
-        z[sc + Z_E] = (1.0 - a1) * z[sc + Z_E] + a1 * uc
-        z[sc + Z_E2] = (1.0 - a2) * z[sc + Z_E2] + a2 * uc
-        filled = m * z[sc + Z_W] / h
-        alarm = (filled >= window and z[sc + Z_E] > hp[HP_KAPPA] * sigma2) or (
-            filled >= hp[HP_LONG] * window and z[sc + Z_E2] > hp[HP_KAPPA_LONG] * sigma2)
-        if hp[HP_DETECT] != 0.0 and alarm:
-            _empty_information(z, n, m)
-            z[sc + Z_E] = sigma2
-            z[sc + Z_E2] = sigma2
-        u = min(u, hp[HP_CLIP_NOISE] * sigma2)
-    elif informative:
-        z[sc + Z_E] = u
-        z[sc + Z_E2] = u
-    wt = 1.0 / ((1.0 + lev) * (1.0 + lev)) if informative else 0.0
-    z[sc + Z_U] = lam * z[sc + Z_U] + wt * u
-    z[sc + Z_NW] = lam * NW + wt
-
-    # 4. Information with forgetting, per output and in the output's own units (so that
-    #    every past sample of output i is weighted by the current 1/sigma_i^2), fused with
-    #    its combination (5.) into H = sum_i R_i/sigma_i^2 + rho I and g: one pass over the
-    #    m n^2 stored entries instead of five (forgetting, rank update, mirror, combination,
-    #    finiteness check). R_i is symmetric, so its entry (j, q) below the diagonal is the
-    #    mirror of (q, j): lam R_i[q, j] + (a'_q A_ij) D_j with a'_q = h A_iq D_q, computed
-    #    here with the same operations in the same order, hence to the last bit the copy
-    #    that the upper triangle used to be mirrored into (and read row by row).
-    W = lam * z[sc + Z_W] + h
-    z[sc + Z_W] = W
-    rho = hp[HP_EPS] * m * W
-    if armed:
-        rho = max(rho, h * sigma2 / (hp[HP_DELTA] * hp[HP_DELTA]))
-    H = np.zeros((n, n))
-    g = np.zeros(n)
-    # Work vectors of 5. lent to this pass (fewer allocations, which matter at small n):
-    # s holds h D A_i^T, free sums 0 x (every stored entry) per column, NaN exactly when
-    # one is not finite, without a loop-carried test in the inner loop.
-    s = np.empty(n)
-    free = np.zeros(n)
-    ah = s
-    bad = free
-    for i in range(m):
-        base = o_R + i * n * n
         ey = y[i]
         for j in range(n):
             ey -= A[i, j] * hp[o + j]
+            ad[j] = A[i, j] * hp[o + n + j]
+        # stored information, in the output's own units, under the lazy scale
+        hl = h * inv_lazy
+        base = o_R + i * n * n
         for j in range(n):
-            ah[j] = h * A[i, j] * hp[o + n + j]
-        sig2 = z[o_SIG + i]
-        weighted = sig2 > 0.0
-        wi = 1.0 / sig2 if weighted else 0.0
-        for j in range(n):
-            aj = ah[j]
-            Aij = A[i, j]
-            dj = hp[o + n + j]
-            Rj = z[base + j * n: base + (j + 1) * n]
-            Hj = H[j]
-            for q in range(j):
-                Rj[q] = lam * Rj[q] + ah[q] * Aij * dj
+            aj = hl * ad[j]
+            row = base + j * n
             for q in range(j, n):
-                Rj[q] = lam * Rj[q] + aj * A[i, q] * hp[o + n + q]
-            if weighted:
-                for q in range(n):
-                    Hj[q] += wi * Rj[q]
-            for q in range(n):
-                bad[q] += 0.0 * Rj[q]
-            rr = lam * z[o_r + i * n + j] + aj * ey
-            z[o_r + i * n + j] = rr
-            if weighted:
-                g[j] += wi * rr
-    check = 0.0
-    for q in range(n):
-        check += bad[q]
-    if not math.isfinite(check):
-        return NONFINITE
-
-    # 5. Proximal step on the box.
-    for j in range(n):
-        H[j, j] += rho
-        s[j] = min(max(z[j], -1.0), 1.0)
-        g[j] += rho * s[j]
-    # Samples held for a subnormal time (h ~ 5e-324) as the first of a record leave every
-    # entry of H and g subnormal: box_qp's pivot floor (1e-15 of the largest pivot) then
-    # underflows to 0 and its Cholesky factor divides 0 by 0. The minimiser of
-    # s'Hs/2 - g's is the same for H, g scaled alike, so such a problem is solved scaled by
-    # an even power of two (exact) and its factor stored scaled back by the square root of
-    # that power (exact too, and ~sqrt(h), far from underflow). Such a sample carries
-    # ~0 information and moves the estimate by ~0, as the mathematics says it should;
-    # problems of any usual scale skip this branch and keep their bits.
-    unscale = 1.0
-    dmax = 0.0
-    for j in range(n):
-        dmax = max(dmax, H[j, j])
-    if 0.0 < dmax < _TINY_PIVOT:
-        half_exp = -math.frexp(dmax)[1] // 2
-        up = math.ldexp(1.0, half_exp)  # applied twice: 2**(2 half_exp) may overflow
+                z[row + q] += aj * ad[q]
+            z[o_r + i * n + j] += aj * ey
+        z[o_y2 + i] += hl * ey * ey
+        wi = z[o_w + i]
+        sw = math.sqrt(wi)
+        # regressor jumps (switched terms): mean absolute change per entry
         for j in range(n):
-            g[j] = g[j] * up * up
-            for q in range(n):
-                H[j, q] = H[j, q] * up * up
-        unscale = math.ldexp(1.0, -half_exp)
-    L = np.empty((n, n))
-    z[sc + Z_QP_ITERATIONS] = box_qp(H, g, s, free, L, idx, 4 * n + 10)
-    k = 0
+            at = sw * ad[j]
+            pj = o_prev + i * n + j
+            delta = abs(at - z[pj])
+            mean = z[o_jump + i * n + j]
+            if mean > 0.0 and delta > hp[HP_JUMP] * mean \
+                    and delta > 1e-12 * (abs(at) + abs(z[pj])):
+                guard_jump = True
+                delta = hp[HP_JUMP] * mean
+            z[o_jump + i * n + j] = mean + (delta - mean) / 256.0 if mean > 0.0 else delta
+            z[pj] = at
+        if renew:
+            continue
+        e = sw * ey
+        for j in range(n):
+            e -= sw * ad[j] * su[j]
+        sh = math.sqrt(h * wi)
+        for j in range(n):
+            x[j] = sh * ad[j]
+        lev = ldl_rank_one(U, d, x)
+        lev_sum += lev
+        if detect and scored:
+            ec = min(max(e, -clip * math.sqrt(1.0 + lev)), clip * math.sqrt(1.0 + lev))
+            for w in range(N_WINDOWS):
+                wb = o_win + w * (n + W_FIELDS)
+                for j in range(n):
+                    z[wb + j] += h * sw * ad[j] * ec
+                z[wb + n + W_E] += h * lev
+    if renew:
+        _rebuild(hp, z, n, m)
+        _reset_windows(z, n, o_win)
+    if guard_jump:
+        z[sc + Z_GUARD] = hp[HP_GUARD]
+    elif z[sc + Z_GUARD] > 0.0:
+        z[sc + Z_GUARD] -= 1.0
+
+    # 4. Prior: topped up when it has halved (forgetting or a restart).
+    s = np.empty(n)
+    for j in range(n):
+        s[j] = min(max(z[j], -1.0), 1.0)
+    if z[sc + Z_RHO] < 0.5 * hp[HP_PRIOR]:
+        _top_up_prior(hp, z, n, m, s)
+        _rebuild(hp, z, n, m)
+
+    # 5. The unconstrained minimiser and the fit's residual variance.
+    g = np.empty(n)
+    Y = _gradient_rhs(z, n, m, g)
+    for j in range(n):
+        su[j] = g[j]
+    ldl_solve(U, d, su)
+    rss = Y
+    for j in range(n):
+        rss -= g[j] * su[j]
+    dof = m * W - n * hp[HP_PERIOD]
+    # 0 stands for "not yet": no more samples than parameters
+    sigma2 = max(rss / dof, hp[HP_FLOOR]) if dof > 0.0 else 0.0
+    z[sc + Z_SIGMA2] = sigma2
+
+    # 6. Change test: decay the windows, evaluate those that are due and armed.
+    if detect:
+        window0 = hp[HP_WINDOW0]
+        alarm = False
+        tmax = 0.0
+        for w in range(N_WINDOWS):
+            wb = o_win + w * (n + W_FIELDS)
+            f = wb + n
+            L = window0 * 4.0**w
+            lw = 1.0 - 1.0 / L
+            for j in range(n):
+                z[wb + j] *= lw
+            z[f + W_E] *= lw * lw
+            z[f + W_AGE] += 1.0
+            z[f + W_NEXT] -= 1.0
+            if z[f + W_NEXT] > 0.0:
+                continue
+            z[f + W_NEXT] = max(1.0, math.floor(L / 8.0))
+            armed = (W >= hp[HP_ARM] * L * hp[HP_PERIOD] and z[f + W_AGE] >= 2.0 * L
+                     and z[f + W_E] > 0.0 and sigma2 > 0.0)
+            if not armed:
+                continue
+            q = ldl_quadratic(U, d, z[wb:wb + n], x)
+            T = q / (sigma2 * z[f + W_E])
+            thr = _threshold(z, f, n, hp[HP_ZALARM])
+            if T > thr:
+                z[f + W_ABOVE] += 1.0
+            else:
+                z[f + W_ABOVE] = 0.0
+            tmax = max(tmax, T / thr)
+            if z[f + W_COUNT] == 0.0:
+                z[f + W_BORN] = tt
+            # The null is learnt over at least half of the record so far, so that it has
+            # seen the slow structure of the excitation (model error and noise in the
+            # regressors change the statistic along the excitation's cycle).
+            learnt = z[f + W_COUNT] >= MIN_LEARNED and tt - z[f + W_BORN] >= 0.5 * tt
+            if learnt and z[f + W_ABOVE] >= PERSISTENCE:
+                alarm = True
+            # learn the null, winsorised at the threshold
+            Tc = min(T, thr)
+            a = max(1.0 / (z[f + W_COUNT] + PRIOR_EVALUATIONS), hp[HP_LEARN])
+            z[f + W_MU] += a * (Tc - z[f + W_MU])
+            z[f + W_M2] += a * (Tc * Tc - z[f + W_M2])
+            z[f + W_COUNT] += 1.0
+        z[sc + Z_T_MAX] = tmax
+        if alarm:
+            _restart(hp, z, n, m)
+            if z[sc + Z_RHO] < 0.5 * hp[HP_PRIOR]:
+                _top_up_prior(hp, z, n, m, s)
+                _rebuild(hp, z, n, m)
+                Y = _gradient_rhs(z, n, m, g)
+                for j in range(n):
+                    su[j] = g[j]
+                ldl_solve(U, d, su)
+
+    # 7. The box.
+    ws = z[o_ws:o_ws + n]
+    for j in range(n):
+        if ws[j] != 0.0:
+            s[j] = ws[j]
+    z[sc + Z_QP_ITERATIONS] = box_qp_factored(U, d, su, s, ws, 4 * n + 10)
     for j in range(n):
         z[j] = min(max(s[j], -1.0), 1.0)
-        z[o_F + j] = free[j]
-        if free[j] == 1.0:
-            k += 1
-    # Only the leading k x k block is the factor of H_FF (earlier iterations of the
-    # active-set method may have left larger factors behind).
-    for j in range(k):
-        for q in range(k):
-            z[o_L + j * n + q] = L[j, q] * unscale
-        for q in range(k, n):
-            z[o_L + j * n + q] = 0.0
-    for p in range(o_L + k * n, o_L + n * n):
-        z[p] = 0.0
-    # Every entry but the per-output information (checked above).
-    for p in range(o_R):
+    for p in range(o_anchor):
         if not math.isfinite(z[p]):
             return NONFINITE
-    for p in range(o_r, z.shape[0]):
-        if not math.isfinite(z[p]):
+    for j in range(n):
+        if not (math.isfinite(su[j]) and d[j] > 0.0 and math.isfinite(d[j])):
             return NONFINITE
     return OK
 
 
-@_jit
-def box_qp_reference(H: np.ndarray, g: np.ndarray, s0: np.ndarray) -> np.ndarray:
-    """:func:`box_qp` from ``s0`` with fresh work arrays (for tests)."""
-    n = s0.shape[0]
-    s = s0.copy()
-    free = np.empty(n)
-    L = np.zeros((n, n))
-    idx = np.empty(n, dtype=np.int64)
-    box_qp(H, g, s, free, L, idx, 4 * n + 10)
-    return s
+def init_state(hp: np.ndarray, n: int, m: int, s0: np.ndarray) -> np.ndarray:
+    """State at ``s0`` (box units) with only the prior as information."""
+    z = np.zeros(state_size(n, m))
+    z[:n] = s0
+    (o_anchor, o_su, _, _, _, _, _, _, _, _, _, o_U, o_d, o_win, _) = _offsets(n, m)
+    z[n + Z_LAZY] = 1.0
+    z[n + Z_RHO] = hp[HP_PRIOR]
+    z[o_anchor:o_anchor + n] = s0
+    z[o_su:o_su + n] = s0
+    z[o_U:o_U + n * n].reshape(n, n)[np.diag_indices(n)] = 1.0
+    z[o_d:o_d + n] = hp[HP_PRIOR]
+    for w in range(N_WINDOWS):
+        f = o_win + w * (n + W_FIELDS) + n
+        z[f + W_MU] = 1.0
+        z[f + W_M2] = 1.0 + 2.0 / n
+    return z

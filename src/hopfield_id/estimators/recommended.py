@@ -1,8 +1,8 @@
-r"""The recommended bounded estimator: box-constrained least squares that needs no tuning.
+r"""The recommended bounded estimator: exact box-constrained least squares, no tuning.
 
 :class:`BoxLeastSquares` is what :func:`recommended_estimator` returns. Its one setting
 is physical, the ``memory`` in seconds; everything else follows from the box, the sample
-period and the data by the rules documented in ``docs/choosing-an-estimator.md`` (each
+period and the data by the rules documented in ``docs/estimators/recommended.md`` (each
 constant below names its rule).
 """
 
@@ -22,44 +22,49 @@ from .base import AbstractEstimator, parameter_vector, require_in_closed_box, se
 
 __all__ = ["BoxLeastSquares", "outputs_of", "recommended_estimator"]
 
-# Derived settings (rules and derivations: docs/choosing-an-estimator.md, "Rules").
-PROXIMAL_EPS = 1e-9
-"""Proximal weight floor as a fraction of the information an output brings per second:
-keeps cond(R + rho I) <= 1e9, where a Cholesky solve still has 7 correct digits."""
-NOISE_FLOOR = 1e-8
-"""Smallest noise level (normalised units): residuals below 1e-4 of the output scale
-(80 dB) count as exact data."""
-CHANGE_RATIO = 10.0
-"""kappa: the windowed a-priori error energy must rise 10 dB above the noise level."""
-WINDOW_FACTOR = 10.0
-"""The change test averages over ten correlation times of the residual."""
-ARM_DOF = 100.0
-"""Degrees of freedom behind the noise level before the test is armed (+-14 %); also the
-prior, in white samples, of the residual's lag-one autocorrelation."""
-LONG_WINDOW = 10.0
-"""The second window of the change test is ten times longer ..."""
-CHANGE_RATIO_LONG = 2.0
-"""... and trips at a 3 dB rise."""
-DETECT_CLIP = 3.0
-"""One sample adds at most DETECT_CLIP * kappa * sigma^2 to the test's average, so an
-alarm needs large residuals over at least a third of the window."""
-STEP_DELTA = 0.1
-"""Random-walk prior of the proximal step: about 5 % of the box width per sample."""
-SCALE_CAP = 10.0
-"""A sample counts at most SCALE_CAP times the running RMS in the output scale."""
+# Derived settings (rules and derivations: docs/estimators/recommended.md, "Rules").
+PRIOR = 1e-9
+"""Weight of the isotropic prior, in samples of unit-scale information per output: keeps
+the first samples (fewer than n) and unexcited directions well posed, and moves an
+estimate by ~1e-9/(N e) of its distance to the anchor after N samples whose excitation
+in its direction is e (relative to the output's scale)."""
+NOISE_FLOOR = 1e-10
+"""Smallest residual variance (normalised units): residuals below 1e-5 of the output
+scale (100 dB) count as exact data."""
+RESTART_KEEP = 4.0
+"""At a detected change the old information keeps the weight of this many samples."""
+WINDOW_SAMPLES = 4.0
+"""Shortest window of the change test, in samples per parameter (at least 16)."""
+ALARM_DEVIATES = 5.0
+"""Alarm level in standard normal deviates of the statistic's learnt distribution
+(one-sided p = 2.9e-7 per evaluation)."""
+ARM_FACTOR = 8.0
+"""A window is armed once the memory holds this many window lengths (the fit then moves
+by ~1/8 of a window's evidence, so its a-priori residual is a fair null)."""
+LEARN_RATE = 1.0 / 1024.0
+"""Slowest learning rate of each window's null distribution, per evaluation."""
+RESIDUAL_CLIP = 5.0
+"""Residuals count in the test up to this many standard deviations."""
+JUMP_RATIO = 16.0
+"""A regressor entry that changes by more than this many times its mean absolute change
+per sample is a jump (a switched term); the test skips it and the guard after it."""
+GUARD_WINDOWS = 0.5
+"""Samples skipped after a jump, in shortest windows."""
+SCALE_CAP = 100.0
+"""A sample counts at most SCALE_CAP times the running power in the output scale."""
+SCALE_RENEW = 4.0
+"""The output scale in force is renewed when the running power has grown this much."""
 
 
 def _memory_seconds(memory: Any, sample_period: float) -> float:
     """The memory in seconds (inf for None: no forgetting), checked against the period."""
     if memory is None:
         return math.inf
-    if isinstance(memory, bool):
-        raise SettingError(f"memory must be a time in seconds or None, got {memory!r}")
-    try:
-        T = float(memory)
-    except (TypeError, ValueError) as exc:
-        raise SettingError(f"memory must be a time in seconds or None, got {memory!r}"
-                           ) from exc
+    if isinstance(memory, bool) or not isinstance(
+            memory, int | float | np.integer | np.floating):
+        raise SettingError(f"memory must be a time in seconds (a number) or None, got "
+                           f"{memory!r}")
+    T = float(memory)
     if math.isnan(T) or T <= 0.0:
         raise SettingError(f"memory must be > 0 seconds (or None for no forgetting), got "
                            f"{memory!r}")
@@ -73,70 +78,59 @@ def _memory_seconds(memory: Any, sample_period: float) -> float:
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class BoxLeastSquares(AbstractEstimator):
-    r"""Box-constrained exponentially forgetting least squares with a change test.
+    r"""Exact box-constrained weighted least squares with forgetting and a change test.
 
-    In box coordinates :math:`\theta = c + D s`, :math:`s \in [-1, 1]^n`, with each output
-    divided by its running scale :math:`\sigma_i` (:math:`\tilde a_i = D A_i^\top/\sigma_i`,
-    :math:`\tilde y_i = (y_i - A_i c)/\sigma_i`):
+    In box coordinates :math:`\theta = c + D s`, :math:`s \in [-1, 1]^n`, with output
+    :math:`i` weighted by :math:`w_i = 1/\bar\sigma_i^2` (its scale in force), the estimate
+    after every sample is the exact minimiser
 
     .. math::
 
-        R_k = \lambda R_{k-1} + h\sum_i \tilde a_i \tilde a_i^\top, \quad
-        r_k = \lambda r_{k-1} + h\sum_i \tilde a_i \tilde y_i, \quad
-        \lambda = e^{-h/T}, \\
-        s_k = \arg\min_{s \in [-1,1]^n}\ \tfrac12 s^\top R_k s - r_k^\top s
-              + \tfrac{\rho_k}{2}\|s - s_{k-1}\|^2 ,
+        s_k = \arg\min_{s \in [-1,1]^n} \tfrac12 s^\top H_k s - g_k^\top s, \quad
+        H_k = \sum_i w_i R_{i,k} + \rho_k I, \quad
+        g_k = \sum_i w_i r_{i,k} + \rho_k a_k,
 
-    one proximal (implicit-Euler) step of the projected gradient flow of the forgetting
-    least-squares energy :math:`J_k(s) = \tfrac12 s^\top R_k s - r_k^\top s` per sample,
-    solved exactly by an active-set method; :math:`T` is ``memory``. It is the
-    :math:`\beta \to 0` limit of :class:`~hopfield_id.estimators.FilteredHopfield`
-    reached without integrating the stiff network.
+    :math:`R_{i,k} = \lambda R_{i,k-1} + h D A_i^\top A_i D`,
+    :math:`r_{i,k} = \lambda r_{i,k-1} + h D A_i^\top (y_i - A_i c)`,
+    :math:`\lambda = e^{-h/T}` (:math:`T` = ``memory``), over the information since the
+    last detected change, with an isotropic prior :math:`\rho_0/2 \le \rho_k \le \rho_0`
+    (:math:`\rho_0` = ``PRIOR`` samples of information) anchored at :math:`a_k`.
+    :math:`H = LDL^\top` is updated by rank-one modifications (O(mn²) per sample), never
+    refactored in the steady state; the box is handled by an active-set method on the
+    Schur complement of the held coordinates (O(|B| n²) with |B| of them at a bound).
 
-    A change test compares the recent a-priori prediction error with the noise level it
-    has learnt (both normalised by the predicted variance); when the error over the last
-    ten residual-correlation times is 10 dB above the noise, the information is emptied
-    and the estimate restarts from where it is on the new data only. Between changes the
-    memory grows (``memory=None``) or forgets with time constant ``memory``.
+    A change test compares, over a bank of windows, the score of the *unconstrained*
+    fit's a-priori residuals with its null distribution, which each window learns (so
+    coloured noise and a small model error do not raise alarms, and a box that excludes
+    the truth does not either). At an alarm the information keeps the weight of
+    ``RESTART_KEEP`` samples and the estimate follows the new data. The derivations are
+    in ``docs/estimators/recommended.md``.
 
-    Properties (tested in ``tests/test_recommended.py``):
+    Properties (tested in ``tests/test_recommended.py`` and
+    ``tests/test_recommended_exact.py``):
 
-    * Estimates never leave the box (they are the solution of a box-constrained problem,
-      clipped once more against rounding).
-    * Frozen data: with :math:`(R, r)` fixed, :math:`J(s_k)` decreases at every sample
-      (:math:`J(s_k) + \tfrac{\rho}{2}\|s_k - s_{k-1}\|^2 \le J(s_{k-1})`); for one sample
-      held, the squared prediction error of that sample does.
-    * Exact data from a constant :math:`\theta^*` in the box: the distance
-      :math:`\|s_k - s^*\|` never increases, for any regressor sequence, forgetting or
-      restart, because the proximal map of a convex function is non-expansive and
-      :math:`s^*` is its fixed point. This is the Euclidean counterpart of the Bregman
-      divergence that the continuous network decreases.
+    * Estimates never leave the box.
+    * The estimate is the minimiser of the objective above to the rounding of the
+      factorisation (checked against an independent QP solver).
     * Units: rescaling a parameter and its box, or an output, leaves the trajectory in
-      box coordinates unchanged (all quantities are in box units, normalised outputs and
-      seconds).
-
-    The settings are normalised when the estimator is made: ``memory=None`` is stored
-    as ``inf`` (what the kernel reads) and reported as None by ``hyperparameters()``;
-    the derived constants of the module (``PROXIMAL_EPS`` ... ``SCALE_CAP``) are reported
-    under ``"derived"``.
+      box coordinates unchanged.
 
     Parameters
     ----------
     lower, upper : array_like (n,)
         The box (full values).
     theta0 : array_like (n,)
-        Default initial estimate, inside the closed box.
+        Default initial estimate, inside the closed box (the prior's anchor).
     sample_period : float
-        The sample period in seconds (> 0); ``memory`` must not be shorter.
+        The nominal sample period in seconds (> 0); ``memory`` must not be shorter.
     memory : float or None
         Forgetting time constant :math:`T` in seconds, or None (the default) for no
-        forgetting: least squares over everything since the last detected change. Set it
-        for parameters that drift or change by less than the test can see (a rise of the
-        prediction error below 10 dB).
+        forgetting: least squares over everything since the last detected change.
     outputs : int
         Number of outputs :math:`m` per sample (each has its own scale).
     detect_changes : bool
-        Keep the change test on (the default; :func:`recommended_estimator` always does).
+        Run the change test (default True). With False the estimate is the box-LS
+        optimum over the whole record (with its forgetting).
     label : str, optional
     """
 
@@ -144,18 +138,21 @@ class BoxLeastSquares(AbstractEstimator):
     kind: ClassVar[int] = _engine.RECOMMENDED
     notes: ClassVar[dict[str, Any]] = {
         "derived": {
-            "proximal_eps": PROXIMAL_EPS,
+            "prior_samples": PRIOR,
             "noise_floor": NOISE_FLOOR,
-            "change_ratio": CHANGE_RATIO,
-            "window_correlation_times": WINDOW_FACTOR,
-            "arm_degrees_of_freedom": ARM_DOF,
-            "long_window_factor": LONG_WINDOW,
-            "change_ratio_long": CHANGE_RATIO_LONG,
-            "detect_clip": DETECT_CLIP,
-            "step_delta": STEP_DELTA,
+            "restart_keep_samples": RESTART_KEEP,
+            "window_samples_per_parameter": WINDOW_SAMPLES,
+            "alarm_deviates": ALARM_DEVIATES,
+            "arm_factor": ARM_FACTOR,
+            "learn_rate": LEARN_RATE,
+            "residual_clip": RESIDUAL_CLIP,
+            "jump_ratio": JUMP_RATIO,
+            "guard_windows": GUARD_WINDOWS,
             "scale_cap": SCALE_CAP,
+            "scale_renew": SCALE_RENEW,
         },
-        "integration": "exact proximal step (active-set box QP) per sample",
+        "integration": "exact box-constrained minimiser per sample (updated LDL factor, "
+                       "active set on its Schur complement)",
     }
 
     lower: Any = setting(doc="lower bounds of the box")
@@ -168,7 +165,8 @@ class BoxLeastSquares(AbstractEstimator):
             "detected change)",
         to_json=lambda v: None if math.isinf(v) else float(v))
     outputs: int = setting(default=1, doc="outputs per sample (each has its own scale)")
-    detect_changes: bool = setting(default=True, doc="empty the memory on a detected change")
+    detect_changes: bool = setting(default=True, doc="run the change test (restart the "
+                                   "information at a detected parameter change)")
 
     def _validate(self) -> int:
         box = ParameterBox(lower=self.lower, upper=self.upper)
@@ -176,14 +174,11 @@ class BoxLeastSquares(AbstractEstimator):
         self._set("lower", box.lower)
         self._set("upper", box.upper)
         sample_period = self.sample_period
-        if isinstance(sample_period, bool):
+        if isinstance(sample_period, bool) or not isinstance(
+                sample_period, int | float | np.integer | np.floating):
             raise SettingError(f"sample_period must be a number of seconds, got "
                                f"{sample_period!r}")
-        try:
-            h = float(sample_period)
-        except (TypeError, ValueError) as exc:
-            raise SettingError(f"sample_period must be a number of seconds, got "
-                               f"{sample_period!r}") from exc
+        h = float(sample_period)
         if not (math.isfinite(h) and h > 0.0):
             raise SettingError(f"sample_period must be finite and > 0 seconds, got "
                                f"{sample_period!r}")
@@ -205,21 +200,25 @@ class BoxLeastSquares(AbstractEstimator):
 
     def _pack(self) -> np.ndarray:
         box = self._box_checked()
+        n, m, h = box.size, self.outputs, self.sample_period
+        window0 = max(16.0, WINDOW_SAMPLES * (n + 1))
         head = np.empty(KR.HP_HEAD)
         head[KR.HP_INV_MEMORY] = 0.0 if math.isinf(self.memory) else 1.0 / self.memory
-        head[KR.HP_EPS] = PROXIMAL_EPS
-        head[KR.HP_FLOOR] = NOISE_FLOOR
-        head[KR.HP_KAPPA] = CHANGE_RATIO
-        head[KR.HP_WINDOW] = WINDOW_FACTOR
-        head[KR.HP_ARM] = ARM_DOF
-        head[KR.HP_OUTPUTS] = self.outputs
+        head[KR.HP_OUTPUTS] = m
         head[KR.HP_DETECT] = 1.0 if self.detect_changes else 0.0
-        head[KR.HP_CLIP_NOISE] = CHANGE_RATIO
-        head[KR.HP_LONG] = LONG_WINDOW
-        head[KR.HP_KAPPA_LONG] = CHANGE_RATIO_LONG
-        head[KR.HP_CLIP_DETECT] = DETECT_CLIP * CHANGE_RATIO
-        head[KR.HP_DELTA] = STEP_DELTA
-        head[KR.HP_SCALE_CAP] = SCALE_CAP * SCALE_CAP
+        head[KR.HP_PRIOR] = PRIOR * m * h
+        head[KR.HP_FLOOR] = NOISE_FLOOR
+        head[KR.HP_KEEP] = RESTART_KEEP
+        head[KR.HP_WINDOW0] = window0
+        head[KR.HP_ZALARM] = ALARM_DEVIATES
+        head[KR.HP_ARM] = ARM_FACTOR
+        head[KR.HP_LEARN] = LEARN_RATE
+        head[KR.HP_CLIP] = RESIDUAL_CLIP
+        head[KR.HP_JUMP] = JUMP_RATIO
+        head[KR.HP_GUARD] = max(8.0, GUARD_WINDOWS * window0)
+        head[KR.HP_SCALE_CAP] = SCALE_CAP
+        head[KR.HP_RENEW] = SCALE_RENEW
+        head[KR.HP_PERIOD] = h
         return np.concatenate([head, box.center, box.half_width, box.lower, box.upper])
 
     def _box_checked(self) -> ParameterBox:
@@ -228,50 +227,54 @@ class BoxLeastSquares(AbstractEstimator):
         return box
 
     def init(self, theta0: Any = None) -> np.ndarray:
-        """State with the estimate at ``theta0``, no information and no noise level yet."""
+        """State with the estimate (and the prior's anchor) at ``theta0``."""
         theta = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
         require_in_closed_box(self._box_checked(), theta, "theta0")
-        n, m = self.n, self.outputs
-        z = np.zeros(KR.state_size(n, m))
-        z[:n] = np.clip(self._box_checked().to_unit(theta), -1.0, 1.0)
-        _, _, o_L, o_F, _, _, _ = KR._offsets(n, m)
-        z[o_F:o_F + n] = 1.0
-        # A vanishing factor of H: the first samples have unbounded leverage, so they
-        # neither count towards the noise level nor towards the test.
-        z[o_L:o_L + n * n].reshape(n, n)[np.diag_indices(n)] = 1e-100
-        return z
+        s0 = np.clip(self._box_checked().to_unit(theta), -1.0, 1.0)
+        return KR.init_state(self._pack(), self.n, self.outputs, s0)
 
     # -- diagnostics -------------------------------------------------------------------
     def restarts(self, state: np.ndarray) -> int:
-        """Number of detected changes (the information was emptied that often)."""
+        """Number of detected changes (the information was restarted that often)."""
         return int(self._checked_state(state)[self.n + KR.Z_RESTARTS])
 
     def information(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        """:math:`(R, r, W)`: information matrix, vector (box units, seconds) and memory."""
+        """:math:`(H, g, W)` of the objective :math:`J(s) = \tfrac12 s^\top H s - g^\top s`
+        (box units, prior included) and the memory filled so far in seconds."""
         z = self._checked_state(state)
-        n = self.n
-        R = np.empty((n, n))
-        r = np.empty(n)
-        KR.combined_information(z, n, self.outputs, R, r)
-        return R, r, float(z[n + KR.Z_W])
-
-    def unit_estimate(self, state: np.ndarray) -> np.ndarray:
-        """The estimate in box coordinates :math:`s = D^{-1}(\\theta - c)`."""
-        return self._checked_state(state)[: self.n].copy()
+        n, m = self.n, self.outputs
+        offs = KR._offsets(n, m)
+        o_w, o_R = offs[3], offs[8]
+        lazy = z[n + KR.Z_LAZY]
+        H = np.zeros((n, n))
+        for i in range(m):
+            Ri = np.triu(z[o_R + i * n * n:o_R + (i + 1) * n * n].reshape(n, n))
+            H += z[o_w + i] * lazy * Ri
+        H = np.triu(H) + np.triu(H, 1).T
+        H[np.diag_indices(n)] += z[n + KR.Z_RHO]
+        g = np.empty(n)
+        KR._gradient_rhs(z, n, m, g)
+        return H, g, float(z[n + KR.Z_W])
 
     def energy(self, state: np.ndarray, s: Any) -> float:
-        """:math:`J(s) = \\tfrac12 s^\\top R s - r^\\top s` of the information in ``state``."""
-        R, r, _ = self.information(state)
+        """:math:`J(s) = \tfrac12 s^\top H s - g^\top s` of the information in ``state``."""
+        H, g, _ = self.information(state)
         s = np.asarray(s, dtype=float)
-        return float(0.5 * s @ R @ s - r @ s)
+        return float(0.5 * s @ H @ s - g @ s)
 
-    def noise_level(self, state: np.ndarray) -> float:
-        """Learnt noise variance :math:`\\hat\\sigma^2` (normalised units); inf until armed."""
+    def unconstrained(self, state: np.ndarray) -> np.ndarray:
+        """The unconstrained minimiser :math:`c + D H^{-1} g` (full units; it may lie
+        outside the box: then the box excludes what the data say)."""
         z = self._checked_state(state)
-        NW = z[self.n + KR.Z_NW]
-        if self.outputs * NW < ARM_DOF:
-            return math.inf
-        return max(z[self.n + KR.Z_U] / NW, NOISE_FLOOR)
+        box = self._box_checked()
+        o_su = KR._offsets(self.n, self.outputs)[1]
+        return box.center + box.half_width * z[o_su:o_su + self.n]
+
+    def residual_variance(self, state: np.ndarray) -> float:
+        r""":math:`\hat\sigma^2` of the fit in normalised units (floored at
+        ``NOISE_FLOOR``; inf until there are more samples than parameters)."""
+        v = float(self._checked_state(state)[self.n + KR.Z_SIGMA2])
+        return v if v > 0.0 else math.inf
 
 
 def outputs_of(model: Any) -> int:
@@ -287,7 +290,8 @@ def outputs_of(model: Any) -> int:
 
 
 def recommended_estimator(model: Any, *, sample_period: float,
-                          memory: float | None = None) -> BoxLeastSquares:
+                          memory: float | None = None,
+                          detect_changes: bool = True) -> BoxLeastSquares:
     """The recommended bounded estimator for ``model``.
 
     Parameters
@@ -302,6 +306,9 @@ def recommended_estimator(model: Any, *, sample_period: float,
     memory : float or None
         Forgetting time constant in seconds; None (default) keeps everything since the
         last detected change.
+    detect_changes : bool
+        Run the change test (default True); False gives the box-LS optimum of the
+        whole record.
 
     Returns
     -------
@@ -329,4 +336,4 @@ def recommended_estimator(model: Any, *, sample_period: float,
                            f"({model.n_parameters},)")
     return BoxLeastSquares(lower=box.lower, upper=box.upper, theta0=theta0,
                            sample_period=sample_period, memory=memory,
-                           outputs=outputs_of(model))
+                           outputs=outputs_of(model), detect_changes=detect_changes)
