@@ -1,0 +1,139 @@
+"""Small cases of the trust suite (``benchmarks/trust.py``) that the default estimator must pass.
+
+Each case runs the recommended estimator through the public API on a record of at most
+50 s at 1 ms. The cases the current kernel fails are marked ``xfail(strict=False)`` with
+the failure measured when they were written; a fixed kernel turns them into XPASS, and
+the marks can then go.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import sympy as sp
+from scipy.optimize import lsq_linear
+
+from hopfield_id import (
+    GrayBoxModel,
+    Multisine,
+    Parameter,
+    ParameterRamp,
+    PiecewiseConstant,
+    cosimulate,
+    recommended_estimator,
+)
+
+H = 1e-3
+FORCE = Multisine(frequencies=(0.2, 0.5, 1.1, 2.3), amplitudes=2.0)
+CURRENT = Multisine(frequencies=(0.2, 0.5, 1.1, 2.3), amplitudes=8.0)
+
+
+def msd_model() -> GrayBoxModel:
+    """The README's mass-spring-damper, q'' = -k q - c q' + b F."""
+    q, qdot, F, k, c, b = sp.symbols("q qdot F k c b")
+    return GrayBoxModel(
+        name="msd", states=["q", "qdot"], inputs=["F"],
+        parameters=[Parameter("k", nominal=4.0, lower=1.0, upper=10.0),
+                    Parameter("c", nominal=0.5, lower=0.0, upper=2.0),
+                    Parameter("b", nominal=1.0, lower=0.2, upper=3.0)],
+        equations={"q": qdot, "qdot": -k * q - c * qdot + b * F})
+
+
+def motor_model() -> GrayBoxModel:
+    """The tutorial's DC motor, w' = Kt_J i - b_J w - Fc_J sign(w)."""
+    w, i, kt, b, fc = sp.symbols("w i Kt_J b_J Fc_J")
+    return GrayBoxModel(
+        name="dc_motor", states=["w"], inputs=["i"],
+        parameters=[Parameter("Kt_J", nominal=4.0, lower=1.0, upper=10.0),
+                    Parameter("b_J", nominal=1.0, lower=0.0, upper=5.0),
+                    Parameter("Fc_J", nominal=5.0, lower=0.0, upper=20.0)],
+        equations={"w": kt * i - b * w - fc * sp.sign(w)})
+
+
+def run(model: GrayBoxModel, theta, t_end: float, inputs: dict, **measure):
+    """The recommended estimator co-simulated with ``model``: (estimator, run, result)."""
+    est = recommended_estimator(model, sample_period=H)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a truth outside the box warns, on purpose
+        result = cosimulate(model, {"recommended": est}, theta=theta, inputs=inputs,
+                            x0=[0.0] * len(model.states), t_end=t_end, sample_period=H,
+                            **measure)
+    return est, result.estimates["recommended"], result
+
+
+def box_error(model: GrayBoxModel, theta: np.ndarray, truth) -> float:
+    """Largest error over parameters in fractions of the box width."""
+    width = model.box.upper - model.box.lower
+    return float(np.max(np.abs(np.asarray(theta) - np.asarray(truth)) / width))
+
+
+@pytest.mark.xfail(strict=False, reason="a 21 % drop of b in noise-free data is not "
+                   "detected: no restart, the estimate stays at b = 1.5 (infinite memory)")
+def test_readme_quick_start_change_is_tracked() -> None:
+    """README quick start, noise free: theta (5, 0.8, 1.5) -> (5, 0.8, 0.9) at 20 s."""
+    truth = PiecewiseConstant(times=(20.0,), values=((5.0, 0.8, 1.5), (5.0, 0.8, 0.9)))
+    _, r, _ = run(msd_model(), truth, 40.0, {"F": FORCE})
+    np.testing.assert_allclose(r.theta[-1], [5.0, 0.8, 0.9], atol=1e-3)
+
+
+def test_dc_motor_coulomb_30dB_output_noise_no_restart() -> None:
+    """DC motor with Coulomb friction, constant parameters, 30 dB white noise on the
+    regression output w' only (the regressors i, -w, -sign(w) exact): no restart, final
+    estimate within 2 % of the box."""
+    model = motor_model()
+    truth = (5.0, 2.0, 10.0)
+    est, r, _ = run(model, PiecewiseConstant(times=(), values=(truth,)), 30.0,
+                    {"i": CURRENT}, snr_db=30.0, noisy_signals=["wdot"], seed=1,
+                    solver="rk4")
+    assert est.restarts(r.final_state) == 0
+    assert box_error(model, r.theta[-1], truth) <= 0.02
+
+
+@pytest.mark.xfail(strict=False, reason="noise on the measured speed (sign(w) wrong near "
+                   "w = 0) makes the change test fire 7 times on constant parameters")
+def test_dc_motor_coulomb_30dB_measured_speed_no_restart() -> None:
+    """The same motor measured as by :func:`hopfield_id.measure` (30 dB on w and w'):
+    still no restart on constant parameters."""
+    model = motor_model()
+    truth = (5.0, 2.0, 10.0)
+    est, r, _ = run(model, PiecewiseConstant(times=(), values=(truth,)), 30.0,
+                    {"i": CURRENT}, snr_db=30.0, seed=1, solver="rk4")
+    assert est.restarts(r.final_state) == 0
+
+
+@pytest.mark.parametrize("snr_db", [None, 30.0])
+def test_box_excluding_truth_at_most_one_restart(snr_db: float | None) -> None:
+    """True k = 12 above the box [1, 10], stationary data: at most one restart."""
+    measure = {} if snr_db is None else {"snr_db": snr_db, "seed": 1}
+    est, r, _ = run(msd_model(), PiecewiseConstant(times=(), values=((12.0, 0.8, 1.5),)),
+                    40.0, {"F": FORCE}, **measure)
+    assert est.restarts(r.final_state) <= 1
+
+
+@pytest.mark.xfail(strict=False, reason="noise free with the truth outside the box, the "
+                   "estimate stops at (10, 0.876, 1.502) from the first seconds on, 0.097 "
+                   "box widths from the box-LS optimum (10, 0.682, 1.284)")
+def test_box_excluding_truth_reaches_box_ls_optimum() -> None:
+    """Noise free, true k = 12 outside the box: the final estimate is the box-constrained
+    least-squares fit of the record (SciPy's BVLS) to 1e-3 box widths."""
+    model = msd_model()
+    est, r, result = run(model, PiecewiseConstant(times=(), values=((12.0, 0.8, 1.5),)),
+                         40.0, {"F": FORCE})
+    s = model.linear_regression().samples(result.signals)
+    A, y = s.A.reshape(-1, 3), s.y.reshape(-1)
+    opt = lsq_linear(A, y, bounds=(model.box.lower, model.box.upper), method="bvls",
+                     tol=1e-14).x
+    assert box_error(model, est.theta(r.final_state), opt) <= 1e-3
+
+
+@pytest.mark.xfail(strict=False, reason="no restart and infinite memory: k stays at its "
+                   "start value 4 while the truth ramps to 6 (22 % of the box behind)")
+def test_slow_drift_is_tracked() -> None:
+    """k ramps 4 -> 6 over 40 s (5-45 s), noise free: within 2 % of the box 5 s after
+    the ramp's end."""
+    model = msd_model()
+    truth = ParameterRamp(start=5.0, end=45.0, before=(4.0, 0.5, 1.0), after=(6.0, 0.5, 1.0))
+    _, r, _ = run(model, truth, 50.0, {"F": FORCE})
+    assert box_error(model, r.theta[-1], (6.0, 0.5, 1.0)) <= 0.02
