@@ -323,8 +323,9 @@ def checkpoints(case: Case) -> tuple[int, ...]:
 # -- coverage --------------------------------------------------------------------------
 
 
-def coverage(case: Case, est: BoxLeastSquares, y: np.ndarray) -> list[bool]:
-    """Per parameter: does the 95 % interval of the diagnostics cover the truth?"""
+def coverage(case: Case, est: BoxLeastSquares, y: np.ndarray) -> tuple[list[bool], int]:
+    """Per parameter: does the 95 % interval of the diagnostics cover the truth? And the
+    number of restarts of the run."""
     run = est.run(case.A, y, case.sample_period)
     names = [f"p{j}" for j in range(case.n)]
     with warnings.catch_warnings():
@@ -339,7 +340,7 @@ def coverage(case: Case, est: BoxLeastSquares, y: np.ndarray) -> list[bool]:
     for j, p in enumerate(names):
         std = d.std[p]
         out.append(bool(std is not None and abs(final[j] - case.theta[-1, j]) <= Z95 * std))
-    return out
+    return out, est.restarts(run.final_state)
 
 
 # -- one case --------------------------------------------------------------------------
@@ -426,13 +427,17 @@ def run_case(case: Case, full: bool) -> dict[str, Any]:
         res["estimators"][name]["distance_to_optimum_max"] = max(dist.values())
 
     if case.constant and case.truth_in_box and case.noise != "none":
-        cov = {"single": coverage(case, est, case.y)}
-        if full and case.noise_spec[0] == "white":
+        cov: dict[str, Any] = {"single": coverage(case, est, case.y)[0]}
+        if full:
             draws = [coverage(case, est, case.redraw(s)) for s in range(1, MC_SEEDS + 1)]
-            cov["monte_carlo"] = float(np.mean(draws))
+            cov["monte_carlo"] = float(np.mean([c for c, _ in draws]))
             cov["monte_carlo_seeds"] = MC_SEEDS
+            rec["monte_carlo_restarts"] = {
+                "seeds": MC_SEEDS, "total": int(sum(k for _, k in draws)),
+                "draws_with_restart": int(sum(k > 0 for _, k in draws))}
         rec["coverage"] = cov
     res["targets"] = targets(res)
+    res["targets_by_estimator"] = {name: targets(res, name) for name in ESTIMATORS}
     res["seconds"] = time.perf_counter() - t0
     return res
 
@@ -454,30 +459,32 @@ def _ratio(a: float, b: float) -> float:
     return a / b if b > 0 else (0.0 if a == 0 else math.inf)
 
 
-def targets(res: dict[str, Any]) -> dict[str, Any]:
-    """Pass/fail of the recommended estimator on one case (None: does not apply)."""
-    rec, ref = res["estimators"]["recommended"], res["estimators"]["rls"]
+def targets(res: dict[str, Any], name: str = "recommended") -> dict[str, Any]:
+    """Pass/fail of estimator ``name`` on one case against the suite's targets (a key is
+    missing where a target does not apply; restart targets only for the recommended)."""
+    est, ref = res["estimators"][name], res["estimators"]["rls"]
     out: dict[str, Any] = {}
     if res["constant"] and res["truth_in_box"]:
-        out["no_false_alarm"] = rec["false_alarms"] == 0
+        if "false_alarms" in est:
+            out["no_false_alarm"] = est["false_alarms"] == 0
         floor = 1e-9
-        out["late_ratio_to_infinite_memory"] = (rec["late_error_max"] + floor) / (
+        out["late_ratio_to_infinite_memory"] = (est["late_error_max"] + floor) / (
             ref["late_error_max"] + floor)
         out["late_within_2x_infinite_memory"] = out["late_ratio_to_infinite_memory"] <= 2.0
-    if not res["truth_in_box"]:
-        out["at_most_one_restart"] = rec["restarts"] <= 1
+    if not res["truth_in_box"] and "restarts" in est:
+        out["at_most_one_restart"] = est["restarts"] <= 1
     if res["changes"]:
         ratios = [_ratio(a["time_to_band"], b["time_to_band"])
-                  for a, b in zip(rec["changes"], ref["changes"], strict=True)]
+                  for a, b in zip(est["changes"], ref["changes"], strict=True)]
         out["time_to_band_ratio_to_tuned_rls"] = ratios
         out["changes_found_within_2x_rls"] = all(
-            not ch["missed"] and r <= 2.0 for ch, r in zip(rec["changes"], ratios,
+            not ch["missed"] and r <= 2.0 for ch, r in zip(est["changes"], ratios,
                                                           strict=True))
     if res["ramp"] is not None:
-        v = rec["ramp_time_to_band"]
+        v = est["ramp_time_to_band"]
         out["ramp_tracked_within_5s"] = (not math.isnan(v)) and v <= 5.0
-    if "distance_to_optimum_max" in rec:
-        out["distance_within_1e-8"] = rec["distance_to_optimum_max"] <= DIST_TARGET
+    if "distance_to_optimum_max" in est:
+        out["distance_within_1e-8"] = est["distance_to_optimum_max"] <= DIST_TARGET
     out["all"] = all(v for k, v in out.items() if isinstance(v, bool))
     return out
 
@@ -523,17 +530,22 @@ def summary(results: list[dict[str, Any]]) -> dict[str, Any]:
             v, where = _worst(results, name, fn)
             s[metric] = {"worst": v, "case": where}
         s["missed_changes_total"] = sum(r["estimators"][name]["missed"] for r in results)
+        s["cases_within_targets"] = sum(r["targets_by_estimator"][name]["all"]
+                                        for r in results)
+        def dist(r: dict, e: dict) -> float | None:
+            return e.get("distance_to_optimum_max") if r["truth_in_box"] else None
+
+        v, where = _worst(results, name, dist)
+        s["distance_to_optimum"] = {"worst": v, "case": where}
         if name == "recommended":
             def delay(r: dict, e: dict) -> float | None:
                 v = [c["detection_delay"] for c in e["changes"]]
                 return max((math.inf if math.isnan(x) else x) for x in v) if v else None
 
-            def dist(r: dict, e: dict) -> float | None:
-                return e.get("distance_to_optimum_max")
-
-            for metric, fn in (("detection_delay", delay), ("distance_to_optimum", dist)):
-                v, where = _worst(results, name, fn)
-                s[metric] = {"worst": v, "case": where}
+            v, where = _worst(results, name, delay)
+            s["detection_delay"] = {"worst": v, "case": where}
+            v, where = _worst(results, name, lambda r, e: e.get("distance_to_optimum_max"))
+            s["distance_to_optimum_incl_outside"] = {"worst": v, "case": where}
             fa = [(r["name"], r["estimators"][name]["false_alarms"]) for r in results]
             s["false_alarms_total"] = sum(v for _, v in fa)
             s["false_alarms_constant_in_box"] = sum(
@@ -541,6 +553,13 @@ def summary(results: list[dict[str, Any]]) -> dict[str, Any]:
                 if r["constant"] and r["truth_in_box"])
             s["false_alarm_cases"] = [n for n, v in fa if v > 0]
             s["restarts_total"] = sum(r["estimators"][name]["restarts"] for r in results)
+            mc = [r["estimators"][name]["monte_carlo_restarts"] for r in results
+                  if "monte_carlo_restarts" in r["estimators"][name]]
+            if mc:
+                s["monte_carlo_false_alarms"] = {
+                    "cases": len(mc), "seeds": MC_SEEDS,
+                    "total": sum(v["total"] for v in mc),
+                    "draws_with_restart": sum(v["draws_with_restart"] for v in mc)}
         out["estimators"][name] = s
     out["coverage"] = _coverage_summary(results)
     tg: dict[str, Any] = {}
@@ -606,6 +625,16 @@ def _s(v: Any, digits: int = 2) -> str:
     return f"{v:.{digits}f}"
 
 
+def _dist(x: Any) -> str:
+    """One distance to the optimum: a float, or the recommended's record (its default
+    run; the run with the change test off, marked "off", where it had restarted)."""
+    if not isinstance(x, dict):
+        return f"{x:.1e}"
+    if not _nan(x["default"]):
+        return f"{x['default']:.1e}"
+    return f"off {x['detection_off']:.1e}"
+
+
 def _ok(b: bool | None) -> str:
     return "—" if b is None else ("✓" if b else "✗")
 
@@ -646,12 +675,20 @@ def markdown(results: list[dict[str, Any]], summ: dict[str, Any], meta: dict[str
              f"{_pct(cov['all_noisy']['fraction'], 1)} % of {cov['all_noisy']['parameters']}"
              + (f"; Monte Carlo ({mc['seeds']} seeds, {mc['cases']} cases): "
                 f"{_pct(mc['fraction'], 1)} %" if mc else "") + " |")
+    fa = summ["estimators"]["recommended"]["false_alarm_cases"]
     L += ["", f"Cases within every target: {summ['cases_within_targets']} of "
-          f"{summ['cases']}.", "", "## Worst case per estimator", "",
+          f"{summ['cases']}. Cases with false alarms: {', '.join(fa) or 'none'}."]
+    mcfa = summ["estimators"]["recommended"].get("monte_carlo_false_alarms")
+    if mcfa:
+        L += ["", f"Monte Carlo over {mcfa['seeds']} noise draws of the {mcfa['cases']} "
+              f"constant noisy cases: {mcfa['total']} restarts, in {mcfa['draws_with_restart']}"
+              f" of {mcfa['cases'] * mcfa['seeds']} runs."]
+    L += ["",
+          "## Worst case per estimator", "",
           "| estimator | late error, constant [%] | time to 2 % after a change [s] | "
           "ramp: time to 2 % after its end [s] | missed changes | false alarms | "
-          "detection delay [s] | distance to optimum [box widths] |",
-          "|---|---|---|---|---|---|---|---|"]
+          "detection delay [s] | distance to optimum [box widths] | cases within targets |",
+          "|---|---|---|---|---|---|---|---|---|"]
     for name in ESTIMATORS:
         s = summ["estimators"][name]
 
@@ -662,12 +699,15 @@ def markdown(results: list[dict[str, Any]], summ: dict[str, Any], meta: dict[str
 
         fa = (f"{s['false_alarms_total']} (constant, in box: "
               f"{s['false_alarms_constant_in_box']})" if "false_alarms_total" in s else "—")
-        dist = (f"{s['distance_to_optimum']['worst']:.1e} "
-                f"({s['distance_to_optimum']['case']})" if "distance_to_optimum" in s else "—")
+        d = s["distance_to_optimum"]
+        dist = f"{d['worst']:.1e} ({d['case']})"
+        if "distance_to_optimum_incl_outside" in s:
+            d = s["distance_to_optimum_incl_outside"]
+            dist += f"; truth outside the box too: {d['worst']:.1e} ({d['case']})"
         L.append(f"| {name} | {w('late_error_constant', _pct)} | "
                  f"{w('time_to_band_after_change', _s)} | {w('ramp_time_to_band', _s)} | "
                  f"{s['missed_changes_total']} | {fa} | {w('detection_delay', _s)} | "
-                 f"{dist} |")
+                 f"{dist} | {s['cases_within_targets']} of {summ['cases']} |")
     L += ["", "## Cases", "",
           "| case | n | m | h [s] | T [s] | cond | noise | model error | truth moves |",
           "|---|---|---|---|---|---|---|---|---|"]
@@ -697,17 +737,21 @@ def markdown(results: list[dict[str, Any]], summ: dict[str, Any], meta: dict[str
                 times = ", ".join(f"{x:.2f}" for x in e["restart_times"][:4])
                 more = ", …" if len(e["restart_times"]) > 4 else ""
                 restarts = f"{e['restarts']}" + (f" ({times}{more})" if times else "")
+                if "monte_carlo_restarts" in e:
+                    mc = e["monte_carlo_restarts"]
+                    restarts += f"; MC: in {mc['draws_with_restart']}/{mc['seeds']} draws"
             delay = " / ".join(_s(c["detection_delay"]) for c in e["changes"]) \
                 if name == "recommended" and e["changes"] else "—"
             ttb = " / ".join(_s(c["time_to_band"]) for c in e["changes"]) or "—"
             ratio = "—"
             if name == "recommended" and "time_to_band_ratio_to_tuned_rls" in tg:
-                ratio = " / ".join(_s(x) for x in tg["time_to_band_ratio_to_tuned_rls"])
+                ratio = " / ".join(
+                    "RLS never" if math.isnan(c["time_to_band"]) else _s(x) for x, c in zip(
+                        tg["time_to_band_ratio_to_tuned_rls"],
+                        r["estimators"]["rls"]["changes"], strict=True))
             dist = "—"
             if "distance_to_optimum" in e:
-                dist = " / ".join("—" if _nan(v) else f"{v:.1e}" for v in (
-                    x["default"] if isinstance(x, dict) else x
-                    for x in e["distance_to_optimum"].values()))
+                dist = " / ".join(_dist(x) for x in e["distance_to_optimum"].values())
             covered = "—"
             if "coverage" in e:
                 cv = e["coverage"]

@@ -302,8 +302,8 @@ def _finish(name: str, family: str, description: str, tags: tuple[str, ...], t: 
             A: np.ndarray, theta: np.ndarray, lower: Any, upper: Any, theta0: Any,
             h: float, unmodelled: np.ndarray | None, *, noise: str = "none",
             snr: float | None = None, model_error: float = 0.0, seed: int = 0,
-            changes: tuple[float, ...] = (), ramp: tuple[float, float] | None = None
-            ) -> Case:
+            changes: tuple[float, ...] = (), ramp: tuple[float, float] | None = None,
+            A_measured: np.ndarray | None = None) -> Case:
     y = np.einsum("kmn,kn->km", A, theta)
     if model_error > 0.0:
         g = unmodelled.reshape(y.shape)
@@ -313,6 +313,8 @@ def _finish(name: str, family: str, description: str, tags: tuple[str, ...], t: 
                 y[:, i] += model_error * np.sqrt(np.mean(y[:, i] ** 2)) * g[:, i] / rms_g
     label = "none" if noise == "none" else \
         (f"{snr:g} dB" if noise == "white" else f"AR(1) {snr:g} dB")
+    if A_measured is not None:
+        A = A_measured
     return Case(name=name, family=family, description=description, tags=tags, t=t, A=A,
                 y=y + _noise(y, noise, snr, seed), theta=theta,
                 lower=np.asarray(lower, float), upper=np.asarray(upper, float),
@@ -326,10 +328,13 @@ def plant_case(name: str, family: str, description: str, tags: tuple[str, ...], 
                snr: float | None = None, model_error: float = 0.0,
                jumps: tuple[tuple[float, int, float], ...] = (),
                ramp: tuple[float, float, int, float] | None = None,
-               truth: list[float] | None = None, seed: int = 0) -> Case:
+               truth: list[float] | None = None, speed_snr: float | None = None,
+               seed: int = 0) -> Case:
     """A plant of :data:`PLANTS` with truth :data:`TRUTH` (or ``truth``); ``jumps``:
     ``(time, parameter, change in fractions of its box width)`` each; ``ramp``:
-    ``(start, end, parameter, change in fractions of the box width)``."""
+    ``(start, end, parameter, change in fractions of the box width)``; ``speed_snr``
+    (``dc_motor`` only): the regressors are built from the speed measured with white
+    noise at that SNR (errors in variables: -w and -sign(w) of the noisy speed)."""
     lo, hi, nominal = (np.asarray(v, float) for v in BOXES[family])
     t = np.arange(round(t_end / h) + 1) * h
     base = np.asarray(TRUTH[family] if truth is None else truth, float)
@@ -337,9 +342,17 @@ def plant_case(name: str, family: str, description: str, tags: tuple[str, ...], 
     theta = schedule(t, values, changes, ramp_spec)
     u = excitation(excite, t + 0.37 * seed, INPUT_AMPLITUDE[family])
     A, g = PLANTS[family](t, theta, u, h)
+    A_measured = None
+    if speed_snr is not None:
+        w = -A[:, 0, 1]
+        w_m = w + _noise(w[:, None], "white", speed_snr, seed + 1)[:, 0]
+        A_measured = A.copy()
+        A_measured[:, 0, 1] = -w_m
+        A_measured[:, 0, 2] = -np.sign(w_m)
     return _finish(name, family, description, tags, t, A, theta, lo, hi, nominal, h, g,
                    noise=noise, snr=snr, model_error=model_error, seed=seed,
-                   changes=changes, ramp=None if ramp is None else (ramp[0], ramp[1]))
+                   changes=changes, ramp=None if ramp is None else (ramp[0], ramp[1]),
+                   A_measured=A_measured)
 
 
 def random_case(name: str, description: str, tags: tuple[str, ...], *, n: int, m: int = 1,
@@ -422,6 +435,9 @@ def _specs() -> list[tuple[str, Callable[[], Case]]]:
             h=1e-3, t_end=30.0, noise="white", snr=snr)
     add("motor_coulomb_ar1", P, "dc_motor", "DC motor, coloured noise",
         ("friction", "noise"), h=1e-3, t_end=30.0, noise="ar1", snr=30.0)
+    add("motor_coulomb_eiv_30dB", P, "dc_motor",
+        "DC motor, 30 dB on the speed in the regressors too", ("friction", "noise"),
+        h=1e-3, t_end=30.0, speed_snr=30.0, **W30)
     add("motor_coulomb_prbs_30dB", P, "dc_motor", "DC motor, PRBS current",
         ("friction", "input"), h=1e-3, t_end=30.0, excite="prbs", **W30)
     add("stribeck_30dB", P, "stribeck", "axis with Stribeck friction",
