@@ -485,6 +485,11 @@ def targets(res: dict[str, Any], name: str = "recommended") -> dict[str, Any]:
         out["ramp_tracked_within_5s"] = (not math.isnan(v)) and v <= 5.0
     if "distance_to_optimum_max" in est:
         out["distance_within_1e-8"] = est["distance_to_optimum_max"] <= DIST_TARGET
+        last = list(est["distance_to_optimum"].values())[-1]
+        if isinstance(last, dict):
+            last = last["default"] if not _nan(last["default"]) else last["detection_off"]
+        out["distance_at_end"] = last
+        out["distance_at_end_within_1e-8"] = last <= DIST_TARGET
     out["all"] = all(v for k, v in out.items() if isinstance(v, bool))
     return out
 
@@ -552,6 +557,8 @@ def summary(results: list[dict[str, Any]]) -> dict[str, Any]:
                 r["estimators"][name]["false_alarms"] for r in results
                 if r["constant"] and r["truth_in_box"])
             s["false_alarm_cases"] = [n for n, v in fa if v > 0]
+            s["false_alarms_first_second"] = sum(
+                sum(t < 1.0 for t in _false_alarm_times(r)) for r in results)
             s["restarts_total"] = sum(r["estimators"][name]["restarts"] for r in results)
             mc = [r["estimators"][name]["monte_carlo_restarts"] for r in results
                   if "monte_carlo_restarts" in r["estimators"][name]]
@@ -565,7 +572,7 @@ def summary(results: list[dict[str, Any]]) -> dict[str, Any]:
     tg: dict[str, Any] = {}
     for key in ("no_false_alarm", "late_within_2x_infinite_memory", "at_most_one_restart",
                 "changes_found_within_2x_rls", "ramp_tracked_within_5s",
-                "distance_within_1e-8"):
+                "distance_within_1e-8", "distance_at_end_within_1e-8"):
         applicable = [r for r in results if key in r["targets"]]
         failed = [r["name"] for r in applicable if not r["targets"][key]]
         tg[key] = {"cases": len(applicable), "passed": len(applicable) - len(failed),
@@ -576,6 +583,15 @@ def summary(results: list[dict[str, Any]]) -> dict[str, Any]:
     out["cases_within_targets"] = sum(r["targets"]["all"] for r in results)
     out["cases"] = len(results)
     return out
+
+
+def _false_alarm_times(r: dict[str, Any]) -> list[float]:
+    """Times of the recommended's restarts on ``r`` that are false alarms."""
+    windows = [(c, c + TOLERANCE) for c in r["changes"]]
+    if r["ramp"] is not None:
+        windows.append((r["ramp"][0], r["ramp"][1] + TOLERANCE))
+    return [t for t in r["estimators"]["recommended"]["restart_times"]
+            if not any(lo <= t <= hi for lo, hi in windows)]
 
 
 def _coverage_summary(results: list[dict[str, Any]]) -> dict[str, Any]:
@@ -661,6 +677,7 @@ def markdown(results: list[dict[str, Any]], summ: dict[str, Any], meta: dict[str
         "changes_found_within_2x_rls": "abrupt change found, time to 2 % ≤ 2× tuned RLS",
         "ramp_tracked_within_5s": "40 s ramp tracked to 2 % within 5 s of its end",
         "distance_within_1e-8": "distance to the box-LS optimum ≤ 1e-8 box width",
+        "distance_at_end_within_1e-8": "(the same, at the end of the record only)",
     }
     for key, label in labels.items():
         t = summ["targets"][key]
@@ -677,7 +694,9 @@ def markdown(results: list[dict[str, Any]], summ: dict[str, Any], meta: dict[str
                 f"{_pct(mc['fraction'], 1)} %" if mc else "") + " |")
     fa = summ["estimators"]["recommended"]["false_alarm_cases"]
     L += ["", f"Cases within every target: {summ['cases_within_targets']} of "
-          f"{summ['cases']}. Cases with false alarms: {', '.join(fa) or 'none'}."]
+          f"{summ['cases']}. Cases with false alarms: {', '.join(fa) or 'none'} "
+          f"({summ['estimators']['recommended']['false_alarms_first_second']} of the false "
+          "alarms in the first second)."]
     mcfa = summ["estimators"]["recommended"].get("monte_carlo_false_alarms")
     if mcfa:
         L += ["", f"Monte Carlo over {mcfa['seeds']} noise draws of the {mcfa['cases']} "
