@@ -549,7 +549,7 @@ def ref_recommended(hp, z, A, y, h):
         for k in range(K.N_WINDOWS):
             wb = o_win + k * NWF
             z[wb:wb + n] = 0.0
-            for f in (K.W_E, K.W_ABOVE, K.W_NEXT, K.W_AGE):
+            for f in (K.W_E, K.W_ABOVE, K.W_NEXT, K.W_AGE, K.W_YABOVE, K.W_SEGMENT):
                 z[wb + n + f] = 0.0
 
     def top_up(s):
@@ -580,8 +580,17 @@ def ref_recommended(hp, z, A, y, h):
     dof = m * W - n * period
     sigma2 = max((Y - g @ su) / dof, hp[K.HP_FLOOR]) if dof > 0 else 0.0
     z[sc + K.Z_SIGMA2] = sigma2
+    def threshold(mu, m2):
+        var = m2 - mu**2
+        mu_e = max(mu, 1.0)
+        dof_k = min(max(2 * mu_e * mu_e / var, 1.0), n) if var > 0 else n
+        cw = 2 / (9 * dof_k)
+        return mu_e * (1 - cw + hp[K.HP_ZALARM] * np.sqrt(cw)) ** 3
+
     if detect:
         alarm = False
+        halve = False
+        shrink = 1.0
         tmax = 0.0
         for k in range(K.N_WINDOWS):
             wb = o_win + k * NWF
@@ -600,10 +609,8 @@ def ref_recommended(hp, z, A, y, h):
                 continue
             zw = z[wb:wb + n]
             T = zw @ np.linalg.solve(Hcur, zw) / (sigma2 * z[f + K.W_E])
-            mu, var = z[f + K.W_MU], z[f + K.W_M2] - z[f + K.W_MU] ** 2
-            dof_k = min(max(2 * mu * mu / var, 1.0), n) if (mu >= 1 and var > 0) else n
-            cw = 2 / (9 * dof_k)
-            thr = max(mu, 1.0) * (1 - cw + hp[K.HP_ZALARM] * np.sqrt(cw)) ** 3
+            thr = threshold(z[f + K.W_MU], z[f + K.W_M2])
+            thr_young = K.YOUNG_MARGIN * threshold(z[f + K.W_YMU], z[f + K.W_YM2])
             z[f + K.W_ABOVE] = z[f + K.W_ABOVE] + 1 if T > thr else 0.0
             tmax = max(tmax, T / thr)
             if z[f + K.W_COUNT] == 0:
@@ -616,7 +623,24 @@ def ref_recommended(hp, z, A, y, h):
             z[f + K.W_MU] += a * (Tc - z[f + K.W_MU])
             z[f + K.W_M2] += a * (Tc * Tc - z[f + K.W_M2])
             z[f + K.W_COUNT] += 1
+            z[f + K.W_YABOVE] = z[f + K.W_YABOVE] + 1 if T > thr_young else 0.0
+            if z[f + K.W_YCOUNT] >= K.MIN_LEARNED and z[f + K.W_YABOVE] >= K.PERSISTENCE:
+                halve = True
+                shrink = min(shrink, max(0.25, thr_young / T))
+                z[f + K.W_YABOVE] = 0.0
+            if z[f + K.W_SEGMENT] < K.SEGMENT_LEARNING:
+                Tc = min(T, thr_young)
+                a = max(1 / (z[f + K.W_YCOUNT] + K.PRIOR_EVALUATIONS), hp[K.HP_LEARN])
+                z[f + K.W_YMU] += a * (Tc - z[f + K.W_YMU])
+                z[f + K.W_YM2] += a * (Tc * Tc - z[f + K.W_YM2])
+                z[f + K.W_YCOUNT] += 1
+            z[f + K.W_SEGMENT] += 1
         z[sc + K.Z_T_MAX] = tmax
+        if halve and not alarm:
+            for key in (K.Z_LAZY, K.Z_RHO, K.Z_W):
+                z[sc + key] *= shrink
+            Hcur = shrink * Hcur
+            z[sc + K.Z_HALVINGS] += 1
         if alarm:
             Wn = z[sc + K.Z_W]
             gamma = min(1.0, hp[K.HP_KEEP] * period / Wn) if Wn > 0 else 1.0
@@ -627,6 +651,7 @@ def ref_recommended(hp, z, A, y, h):
             z[sc + K.Z_W] = Wn * gamma
             Hcur = gamma * Hcur
             reset_windows()
+        if alarm or halve:
             if z[sc + K.Z_RHO] < 0.5 * hp[K.HP_PRIOR]:
                 top_up(s)
                 Hcur = rebuild()

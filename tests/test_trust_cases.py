@@ -1,9 +1,8 @@
 """Small cases of the trust suite (``benchmarks/trust.py``) that the default estimator must pass.
 
 Each case runs the recommended estimator through the public API on a record of at most
-50 s at 1 ms. The cases the current kernel fails are marked ``xfail(strict=False)`` with
-the failure measured when they were written; a fixed kernel turns them into XPASS, and
-the marks can then go.
+50 s at 1 ms. A case the estimator still fails is marked ``xfail(strict=False)`` with
+the failure as measured.
 """
 
 from __future__ import annotations
@@ -69,8 +68,6 @@ def box_error(model: GrayBoxModel, theta: np.ndarray, truth) -> float:
     return float(np.max(np.abs(np.asarray(theta) - np.asarray(truth)) / width))
 
 
-@pytest.mark.xfail(strict=False, reason="a 21 % drop of b in noise-free data is not "
-                   "detected: no restart, the estimate stays at b = 1.5 (infinite memory)")
 def test_readme_quick_start_change_is_tracked() -> None:
     """README quick start, noise free: theta (5, 0.8, 1.5) -> (5, 0.8, 0.9) at 20 s."""
     truth = PiecewiseConstant(times=(20.0,), values=((5.0, 0.8, 1.5), (5.0, 0.8, 0.9)))
@@ -91,8 +88,6 @@ def test_dc_motor_coulomb_30dB_output_noise_no_restart() -> None:
     assert box_error(model, r.theta[-1], truth) <= 0.02
 
 
-@pytest.mark.xfail(strict=False, reason="noise on the measured speed (sign(w) wrong near "
-                   "w = 0) makes the change test fire 7 times on constant parameters")
 def test_dc_motor_coulomb_30dB_measured_speed_no_restart() -> None:
     """The same motor measured as by :func:`hopfield_id.measure` (30 dB on w and w'):
     still no restart on constant parameters."""
@@ -112,9 +107,6 @@ def test_box_excluding_truth_at_most_one_restart(snr_db: float | None) -> None:
     assert est.restarts(r.final_state) <= 1
 
 
-@pytest.mark.xfail(strict=False, reason="noise free with the truth outside the box, the "
-                   "estimate stops at (10, 0.876, 1.502) from the first seconds on, 0.097 "
-                   "box widths from the box-LS optimum (10, 0.682, 1.284)")
 def test_box_excluding_truth_reaches_box_ls_optimum() -> None:
     """Noise free, true k = 12 outside the box: the final estimate is the box-constrained
     least-squares fit of the record (SciPy's BVLS) to 1e-3 box widths."""
@@ -128,8 +120,9 @@ def test_box_excluding_truth_reaches_box_ls_optimum() -> None:
     assert box_error(model, est.theta(r.final_state), opt) <= 1e-3
 
 
-@pytest.mark.xfail(strict=False, reason="no restart and infinite memory: k stays at its "
-                   "start value 4 while the truth ramps to 6 (22 % of the box behind)")
+@pytest.mark.xfail(strict=False, reason="noise free, the change test restarts 6 times "
+                   "during the ramp and then learns the lag as its null: k is 14 % of the "
+                   "box behind 5 s after the ramp (at 30 dB the shrinking memory tracks it)")
 def test_slow_drift_is_tracked() -> None:
     """k ramps 4 -> 6 over 40 s (5-45 s), noise free: within 2 % of the box 5 s after
     the ramp's end."""

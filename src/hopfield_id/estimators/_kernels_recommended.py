@@ -107,14 +107,21 @@ HP_HEAD = 16
 
 # scalars after s
 (Z_LAZY, Z_RHO, Z_W, Z_TIME, Z_RESTARTS, Z_QP_ITERATIONS, Z_GUARD, Z_SIGMA2, Z_REBUILDS,
- Z_T_MAX) = range(10)
-Z_SCALARS = 10
+ Z_T_MAX, Z_HALVINGS) = range(11)
+Z_SCALARS = 11
 
 #: windows of the change test
 N_WINDOWS = 8
 # per window, after its score z (n): E, mean, second moment, count, above, countdown, age
-(W_E, W_MU, W_M2, W_COUNT, W_ABOVE, W_NEXT, W_AGE, W_BORN) = range(8)
-W_FIELDS = 8
+(W_E, W_MU, W_M2, W_COUNT, W_ABOVE, W_NEXT, W_AGE, W_BORN, W_YMU, W_YM2, W_YCOUNT,
+ W_YABOVE, W_SEGMENT) = range(13)
+W_FIELDS = 13
+#: evaluations after a restart that the young null is learnt from
+SEGMENT_LEARNING = 128.0
+#: the memory shrinks when the statistic exceeds this many times the young null's alarm
+#: level (the young null is learnt on few evaluations; real residuals vary along a
+#: trajectory more than in its first window lengths)
+YOUNG_MARGIN = 4.0
 #: evaluations of a window's statistic (eight window lengths) before it may alarm
 MIN_LEARNED = 64.0
 #: evaluations in a row above the threshold that make an alarm
@@ -481,10 +488,27 @@ def _restart(hp: np.ndarray, z: np.ndarray, n: int, m: int) -> None:
     # restarts again but is not counted as another change.
     if W >= 4.0 * hp[HP_ARM] * hp[HP_WINDOW0] * hp[HP_PERIOD] or z[n + Z_RESTARTS] == 0.0:
         z[n + Z_RESTARTS] += 1.0
+    _forget(z, n, m, gamma)
+
+
+@_jit
+def _scale_information(z: np.ndarray, n: int, m: int, gamma: float) -> None:
+    """Multiply all information (and the prior) by ``gamma``."""
+    o_d = _offsets(n, m)[12]
+    z[n + Z_LAZY] *= gamma
+    z[n + Z_RHO] *= gamma
+    z[n + Z_W] *= gamma
+    for j in range(n):
+        z[o_d + j] *= gamma
+
+
+@_jit
+def _forget(z: np.ndarray, n: int, m: int, gamma: float) -> None:
+    """Multiply all information (and the prior) by ``gamma``; the test starts anew."""
     (_, _, _, _, _, _, _, _, _, _, _, _, o_d, o_win, _) = _offsets(n, m)
     z[n + Z_LAZY] *= gamma
     z[n + Z_RHO] *= gamma
-    z[n + Z_W] = W * gamma
+    z[n + Z_W] *= gamma
     for j in range(n):
         z[o_d + j] *= gamma
     _reset_windows(z, n, o_win)
@@ -501,6 +525,8 @@ def _reset_windows(z: np.ndarray, n: int, o_win: int) -> None:
         z[f + W_ABOVE] = 0.0
         z[f + W_NEXT] = 0.0
         z[f + W_AGE] = 0.0
+        z[f + W_YABOVE] = 0.0
+        z[f + W_SEGMENT] = 0.0
 
 
 @_jit
@@ -513,12 +539,17 @@ def _chi2_quantile_ratio(k: float, zq: float) -> float:
 
 @_jit
 def _threshold(f: np.ndarray, base: int, n: int, zq: float) -> float:
-    mu = f[base + W_MU]
-    var = f[base + W_M2] - mu * mu
+    """Alarm level of a window from the learnt mean and second moment at ``base``."""
+    mu = f[base]
+    var = f[base + 1] - mu * mu
+    # Satterthwaite: a scaled chi-square with the learnt mean and variance has
+    # 2 mean^2/var degrees of freedom; below the white-noise level (mu < 1: residuals at
+    # the floor) the level and spread of white noise stand in.
+    mu_e = max(mu, 1.0)
     k = float(n)
-    if mu >= 1.0 and var > 0.0:
-        k = min(max(2.0 * mu * mu / var, 1.0), float(n))
-    return max(mu, 1.0) * _chi2_quantile_ratio(k, zq)
+    if var > 0.0:
+        k = min(max(2.0 * mu_e * mu_e / var, 1.0), float(n))
+    return mu_e * _chi2_quantile_ratio(k, zq)
 
 
 # -- the step ------------------------------------------------------------------------------
@@ -667,6 +698,8 @@ def recommended_step(
     if detect:
         window0 = hp[HP_WINDOW0]
         alarm = False
+        halve = False
+        shrink = 1.0
         tmax = 0.0
         for w in range(N_WINDOWS):
             wb = o_win + w * (n + W_FIELDS)
@@ -687,7 +720,8 @@ def recommended_step(
                 continue
             q = ldl_quadratic(U, d, z[wb:wb + n], x)
             T = q / (sigma2 * z[f + W_E])
-            thr = _threshold(z, f, n, hp[HP_ZALARM])
+            thr = _threshold(z, f + W_MU, n, hp[HP_ZALARM])
+            thr_young = YOUNG_MARGIN * _threshold(z, f + W_YMU, n, hp[HP_ZALARM])
             if T > thr:
                 z[f + W_ABOVE] += 1.0
             else:
@@ -707,9 +741,32 @@ def recommended_step(
             z[f + W_MU] += a * (Tc - z[f + W_MU])
             z[f + W_M2] += a * (Tc * Tc - z[f + W_M2])
             z[f + W_COUNT] += 1.0
+            # The young null: learnt only early in each segment (after a restart or a
+            # halving). A drift makes the statistic grow with the segment's age, a model
+            # error or coloured noise does not; persistently above the young null, the
+            # information is halved (a shorter memory while the data keep disagreeing).
+            if T > thr_young:
+                z[f + W_YABOVE] += 1.0
+            else:
+                z[f + W_YABOVE] = 0.0
+            if z[f + W_YCOUNT] >= MIN_LEARNED and z[f + W_YABOVE] >= PERSISTENCE:
+                halve = True
+                shrink = min(shrink, max(0.25, thr_young / T))
+                z[f + W_YABOVE] = 0.0
+            if z[f + W_SEGMENT] < SEGMENT_LEARNING:
+                Tc = min(T, thr_young)
+                a = max(1.0 / (z[f + W_YCOUNT] + PRIOR_EVALUATIONS), hp[HP_LEARN])
+                z[f + W_YMU] += a * (Tc - z[f + W_YMU])
+                z[f + W_YM2] += a * (Tc * Tc - z[f + W_YM2])
+                z[f + W_YCOUNT] += 1.0
+            z[f + W_SEGMENT] += 1.0
         z[sc + Z_T_MAX] = tmax
+        if halve and not alarm:
+            _scale_information(z, n, m, shrink)
+            z[sc + Z_HALVINGS] += 1.0
         if alarm:
             _restart(hp, z, n, m)
+        if alarm or halve:
             if z[sc + Z_RHO] < 0.5 * hp[HP_PRIOR]:
                 _top_up_prior(hp, z, n, m, s)
                 _rebuild(hp, z, n, m)
@@ -750,4 +807,6 @@ def init_state(hp: np.ndarray, n: int, m: int, s0: np.ndarray) -> np.ndarray:
         f = o_win + w * (n + W_FIELDS) + n
         z[f + W_MU] = 1.0
         z[f + W_M2] = 1.0 + 2.0 / n
+        z[f + W_YMU] = 1.0
+        z[f + W_YM2] = 1.0 + 2.0 / n
     return z

@@ -35,7 +35,7 @@ RESTART_KEEP = 4.0
 """At a detected change the old information keeps the weight of this many samples."""
 WINDOW_SAMPLES = 4.0
 """Shortest window of the change test, in samples per parameter (at least 16)."""
-ALARM_DEVIATES = 5.0
+ALARM_DEVIATES = 5.5
 """Alarm level in standard normal deviates of the statistic's learnt distribution
 (one-sided p = 2.9e-7 per evaluation)."""
 ARM_FACTOR = 8.0
@@ -201,7 +201,7 @@ class BoxLeastSquares(AbstractEstimator):
     def _pack(self) -> np.ndarray:
         box = self._box_checked()
         n, m, h = box.size, self.outputs, self.sample_period
-        window0 = max(16.0, WINDOW_SAMPLES * (n + 1))
+        window0 = max(32.0, WINDOW_SAMPLES * (n + 1))
         head = np.empty(KR.HP_HEAD)
         head[KR.HP_INV_MEMORY] = 0.0 if math.isinf(self.memory) else 1.0 / self.memory
         head[KR.HP_OUTPUTS] = m
