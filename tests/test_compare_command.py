@@ -216,7 +216,7 @@ def test_compare_carries_diagnostics_and_named_runs() -> None:
     diag = result.diagnostics
     assert diag is not None and diag.identifiability.identified
     assert set(diag.estimators) == {"rls", "hopfield"}
-    assert diag.estimators["rls"].std_source == "sigma2_P"
-    assert diag.estimators["hopfield"].std_source == "fisher_information"
+    assert diag.estimators["rls"].std_source == "hac_newey_west"
+    assert diag.estimators["hopfield"].std_source == "not_available"
     frame = result.runs["rls"].to_dataframe(result.record.t)
     assert list(frame.columns) == ["t", *s.parameter_names, "prediction_error.xddot"]

@@ -1,4 +1,5 @@
-"""Identifiability and uncertainty diagnostics (issue 16, part 2)."""
+"""Identifiability and uncertainty diagnostics: rank, excitation, collinearity, the
+standard deviations of each estimator and the box warnings."""
 
 from __future__ import annotations
 
@@ -17,10 +18,11 @@ from hopfield_id import (
     Parameter,
     ProjectedRLS,
     RecursiveLeastSquares,
+    recommended_estimator,
     replay,
 )
 from hopfield_id.data.record import Record
-from hopfield_id.errors import IdentifiabilityWarning
+from hopfield_id.errors import BoxWarning, IdentifiabilityWarning
 from hopfield_id.report.diagnostics import diagnostics_text
 from hopfield_id.studies.diagnostics import (
     THRESHOLDS,
@@ -98,20 +100,22 @@ def test_flags_a_parameter_not_excited_and_a_duplicated_one() -> None:
     assert got[0] * got[1] < 0
     assert ident.condition_number == np.inf
     # What the record determines has a finite deviation; what it does not, none (the
-    # Fisher information is singular there). RLS reports its own P: a parameter never
-    # excited keeps P0, so its deviation is about sqrt(P0) sigma, far above a's.
+    # information is singular there), in the record's Fisher deviations and in RLS's
+    # sandwich covariance alike. The network has no deviation of its own.
     h = diag.estimators["hopfield"]
-    assert h.std_source == "fisher_information"
-    assert h.std["a"] is not None and h.std["a"] > 0
-    assert h.std["b"] is None and h.std["c"] is None and h.std["d"] is None
+    assert h.std_source == "not_available" and set(h.std.values()) == {None}
+    assert h.fisher_std["a"] is not None and h.fisher_std["a"] > 0
+    assert h.fisher_std["b"] is None and h.fisher_std["c"] is None
+    assert h.fisher_std["d"] is None
     r = diag.estimators["rls"]
-    assert r.std_source == "sigma2_P"
-    assert r.std["d"] > 100 * r.std["a"]
+    assert r.std_source == "hac_newey_west"
+    assert r.std["a"] is not None and r.std["a"] > 0
+    assert r.std["b"] is None and r.std["c"] is None and r.std["d"] is None
     # JSON without NaN or infinity; the table names the problems
     json.dumps(diag.to_dict(), allow_nan=False)
     text = diagnostics_text(diag)
     assert "rank 2 of 4" in text and "warning: parameter d is not excited" in text
-    assert "n.i." in text
+    assert "n.i." in text and "n/a" in text
     assert all(len(line) <= 100 for line in text.splitlines())
 
 
@@ -133,7 +137,8 @@ def test_a_well_posed_record_raises_no_warning() -> None:
         diag = diagnose(rec, res.estimates, ests)
     assert diag.identifiability.identified and diag.identifiability.rank == 3
     assert np.isfinite(diag.identifiability.condition_number)
-    assert all(v is not None for e in diag.estimators.values() for v in e.std.values())
+    assert all(v is not None for e in diag.estimators.values() for v in e.fisher_std.values())
+    assert all(v is not None for v in diag.estimators["rls"].std.values())
 
 
 def test_collinearity_threshold_is_the_stated_one() -> None:
@@ -182,9 +187,10 @@ def test_sliding_windows_see_excitation_that_stops() -> None:
 
 def test_rls_standard_deviations_match_the_least_squares_covariance() -> None:
     # A noisy linear model y = A theta + v, v ~ N(0, sigma^2): ordinary least squares has
-    # covariance sigma^2 (A^T A)^-1. RLS without forgetting (P0 = 1e6 I, a negligible
-    # prior) must report it, with sigma estimated from the residuals: checked against the
-    # formula and against the scatter of least squares over 4000 noise draws, within 5 %.
+    # covariance sigma^2 (A^T A)^-1. With white noise the sandwich covariance of RLS
+    # without forgetting (P0 = 1e6 I, a negligible prior) and of continuous LS is that
+    # formula, and the Kalman filter's P is too: checked against the formula and against
+    # the scatter of least squares over 4000 noise draws, within 5 %.
     rng = np.random.default_rng(7)
     N, sigma = 10_000, 0.1
     A = np.column_stack([np.sin(np.arange(N) * 0.01), rng.normal(size=N), np.ones(N)])
@@ -218,50 +224,114 @@ def test_rls_standard_deviations_match_the_least_squares_covariance() -> None:
         e = diag.estimators[name]
         std = np.array([e.std[p] for p in ("p", "q", "r")])
         np.testing.assert_allclose(std, scatter, rtol=0.05, err_msg=name)
-        if name != "kf":  # sigma estimated from the residuals: the textbook formula
-            np.testing.assert_allclose(std, formula, rtol=1e-3, err_msg=name)
-    assert diag.estimators["rls"].std_source == "sigma2_P"
-    assert diag.estimators["projected_rls"].std_source == "sigma2_P"
-    assert diag.estimators["hopfield"].std_source == "fisher_information"
-    assert diag.estimators["cls"].std_source == "sigma2_h_P"
+        np.testing.assert_allclose(std, formula, rtol=0.05, err_msg=name)
+    for name in ("rls", "projected_rls", "cls"):
+        e = diag.estimators[name]
+        assert e.std_source == "hac_newey_west", name
+        # white scores: a bandwidth of a few samples, all 10 000 samples weighted 1
+        assert 1.0 <= e.hac_bandwidth < 5.0, name
+        assert e.effective_samples == pytest.approx(N), name
+    assert diag.estimators["hopfield"].std_source == "not_available"
     kf = diag.estimators["kf"]
     assert kf.std_source == "filter_covariance"
     assert kf.noise_ratio["y"] == pytest.approx(1.0, rel=0.05)
-    # The Fisher route of the network is the same formula (the record's noise level from
-    # its least-squares fit, whatever the network reached in 10 s).
+    # The record's Fisher deviations, reported for the network too, are the same formula
+    # (the record's noise level from its least-squares fit, whatever the network reached
+    # in 10 s).
     h = diag.estimators["hopfield"]
-    assert h.std_source == "fisher_information"
-    std_h = np.array([h.std[p] for p in ("p", "q", "r")])
+    std_h = np.array([h.fisher_std[p] for p in ("p", "q", "r")])
     np.testing.assert_allclose(std_h, scatter, rtol=0.05)
+    np.testing.assert_allclose(std_h, formula, rtol=1e-3)
 
 
-def test_saturation_is_flagged_per_parameter() -> None:
-    # A true value outside the network's box drives that estimate to its bound; x and u
-    # are orthogonal over the record, so the other estimate is not dragged along.
-    a, b, x, u = sp.symbols("a b x u")
+def _two_parameter_record(b: np.ndarray, N: int = 20_000) -> tuple[GrayBoxModel, Record]:
+    """x' = a x + b u with a = -1.2 and b given per sample; x and u are orthogonal over
+    the record, so an estimate of b held at a bound does not drag a along."""
+    a_, b_, x_, u_ = sp.symbols("a b x u")
     model = GrayBoxModel(name="sat", states=["x"], inputs=["u"],
                          parameters=[Parameter("a", -1.0, -3.0, 0.0),
                                      Parameter("b", 1.0, 0.0, 2.0)],
-                         equations={"x": a * x + b * u})
-    N = 20_000
+                         equations={"x": a_ * x_ + b_ * u_})
     t = np.arange(N) * TS
     x = np.sin(2 * np.pi * t)
     u = np.cos(4 * np.pi * t)
-    Z = np.column_stack([x, u, -1.2 * x + 3.5 * u])  # b = 3.5 lies outside (0, 2)
-    rec = Record(model=model, t=t, signals=Z, sample_period=TS,
-                 regression=model.linear_regression().samples(Z))
+    Z = np.column_stack([x, u, -1.2 * x + b * u])
+    return model, Record(model=model, t=t, signals=Z, sample_period=TS,
+                         regression=model.linear_regression().samples(Z))
+
+
+def _box_warnings(model: GrayBoxModel, rec: Record, ests: dict) -> tuple[dict, list[str]]:
+    res = replay(ests, rec)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        diag = diagnose(rec, res.estimates, ests)
+    return diag.estimators, [str(w.message) for w in caught if w.category is BoxWarning]
+
+
+def test_a_box_that_excludes_the_truth_warns_once_naming_parameter_and_bound() -> None:
+    # b = 3.5 lies outside the network's box (0, 2): the estimate ends on the upper bound
+    # and the record's unconstrained optimum is 3.5, 1.5 (75 % of the width) beyond it.
+    model, rec = _two_parameter_record(np.full(20_000, 3.5))
     h = Hopfield(beta=1.0, lower=model.box.lower, upper=model.box.upper,
                  theta0=model.theta_nominal)
-    res = replay({"h": h}, rec)
-    diag = diagnose(rec, res.estimates, {"h": h}, warn=False)
-    e = diag.estimators["h"]
+    diags, messages = _box_warnings(model, rec, {"h": h, "recommended": recommended_estimator(
+        model, sample_period=TS)})
+    assert len(messages) == 2
+    assert sum("'recommended'" in m for m in messages) == 1
+    r = diags["recommended"]
+    assert r.box_warned == ("b",) and r.final["b"] == pytest.approx(2.0)
+    assert r.box_warnings[0].unconstrained_optimum == pytest.approx(3.5, abs=1e-6)
+    messages = [m for m in messages if "'h'" in m]
+    e = diags["h"]
     assert e.box == "estimator"
-    assert e.saturated["b"] and e.at_bound_final["b"] and e.saturation_fraction["b"] > 0.5
-    assert not e.saturated["a"]
-    # the definition: share of samples within 1 % of the box width of a bound
+    assert e.at_bound_final["b"] and e.saturation_fraction["b"] > 0.5
+    assert e.box_warned == ("b",)
+    w = e.box_warnings[0]
+    assert (w.parameter, w.bound, w.value) == ("b", "upper", 2.0)
+    assert w.unconstrained_optimum == pytest.approx(3.5, abs=1e-6)
+    assert w.outside_by == pytest.approx(1.5, abs=1e-6)
+    assert w.outside_percent == pytest.approx(75.0, abs=1e-4)
+    assert len(messages) == 1
+    assert "b ends at its upper bound 2" in messages[0] and "3.5" in messages[0]
+    # the definition of the share: samples within 1 % of the box width of a bound
+    res = replay({"h": h}, rec)
     th = res.estimates["h"].theta[:, 1]
     assert e.saturation_fraction["b"] == pytest.approx(np.mean(th >= 2.0 - 0.02))
+    assert e.to_dict()["box_warnings"] == [w.to_dict()]
+    diag = diagnose(rec, res.estimates, {"h": h}, warn=False)
     assert "*" in diagnostics_text(diag)
+
+
+def test_rls_and_estimates_that_end_inside_the_box_never_warn() -> None:
+    # b = 3.5 for the first half (every bounded estimate goes to its bound), then 1.0
+    # (inside): projected RLS with a memory of 1 s follows the change back inside and must
+    # not warn, although half of its samples sat on the bound. RLS has no box and never
+    # warns, whatever its estimate.
+    b = np.where(np.arange(20_000) < 10_000, 3.5, 1.0)
+    model, rec = _two_parameter_record(b)
+    box = {"lower": model.box.lower, "upper": model.box.upper}
+    rls = {"initial_covariance": 1e4, "covariance_bound": None, "theta0": model.theta_nominal}
+    ests = {"forgetting": ProjectedRLS(forgetting_factor=0.999, **rls, **box),
+            "rls": RecursiveLeastSquares(forgetting_factor=1.0, **rls)}
+    diags, messages = _box_warnings(model, rec, ests)
+    f = diags["forgetting"]
+    assert f.saturation_fraction["b"] > 0.4 and not f.at_bound_final["b"]
+    assert f.final["b"] == pytest.approx(1.0, abs=1e-3)
+    assert f.box_warnings == ()
+    assert diags["rls"].box == "model" and diags["rls"].box_warnings == ()
+    assert messages == []
+
+
+def test_a_final_estimate_at_a_bound_with_the_optimum_inside_does_not_warn() -> None:
+    # b = 1.99 is inside the box but within its 1 % margin of the upper bound 2: the
+    # estimate is there because the data say so.
+    model, rec = _two_parameter_record(np.full(20_000, 1.99))
+    p = ProjectedRLS(forgetting_factor=1.0, initial_covariance=1e4, covariance_bound=None,
+                     lower=model.box.lower, upper=model.box.upper, theta0=model.theta_nominal)
+    diags, messages = _box_warnings(model, rec, {"p": p})
+    assert diags["p"].final["b"] == pytest.approx(1.99, abs=1e-6)
+    assert diags["p"].at_bound_final["b"]
+    assert diags["p"].box_warnings == () and messages == []
 
 
 def test_signal_family_uses_the_jacobian() -> None:
@@ -294,8 +364,8 @@ def test_signal_family_uses_the_jacobian() -> None:
     assert diag.identifiability.rank == 2
     assert "Jacobian" in diag.identifiability.evaluated_at
     assert diag.estimators["ekf"].std_source == "filter_covariance"
-    assert diag.estimators["hoh"].std_source == "fisher_information"
-    assert all(v is not None and v > 0 for v in diag.estimators["hoh"].std.values())
+    assert diag.estimators["hoh"].std_source == "not_available"
+    assert all(v is not None and v > 0 for v in diag.estimators["hoh"].fisher_std.values())
 
 
 @pytest.mark.parametrize("window", [float("nan"), float("inf"), -1.0, 0.0])

@@ -27,21 +27,31 @@ def test_emps_identifiability_agrees_with_the_excitation_evidence(result: dict) 
     assert ident.window_seconds == pytest.approx(5.0)
 
 
-def test_emps_rls_deviation_is_the_least_squares_one(result: dict) -> None:
+def test_emps_deviations_are_the_sandwich_of_coloured_residuals(result: dict) -> None:
+    # The record's Fisher deviations are the textbook least-squares ones,
+    # sqrt(sigma^2 diag (A^T A)^-1), for every estimator. The residuals of this real
+    # record are strongly coloured (a Bartlett bandwidth of hundreds of samples), so the
+    # sandwich deviations of RLS (P0 = 1e4 I, a weak prior) and of the recommended
+    # estimator are several times larger, and equal to each other (both are least
+    # squares over the whole record).
     A, y = result["A"], result["y"]
     G = np.linalg.inv(A.T @ A)
     theta = G @ A.T @ y
     s2 = np.sum((y - A @ theta) ** 2) / (A.shape[0] - 4)
     formula = np.sqrt(s2 * np.diag(G))
-    rls = result["identifiability"].estimators["rls"]
-    std = np.array([rls.std[p] for p in ("M", "Fv", "Fc", "offset")])
-    # P0 = 1e4 I is a weak prior: within 0.1 % of ordinary least squares
-    np.testing.assert_allclose(std, formula, rtol=1e-3)
-    hop = result["identifiability"].estimators["hopfield"]
-    assert hop.std_source == "fisher_information"
-    np.testing.assert_allclose([hop.std[p] for p in ("M", "Fv", "Fc", "offset")], formula,
-                               rtol=1e-3)
-    assert not any(hop.saturated.values())
+    names = ("M", "Fv", "Fc", "offset")
+    diag = result["identifiability"].estimators
+    for name in ("rls", "recommended", "hopfield"):
+        np.testing.assert_allclose([diag[name].fisher_std[p] for p in names], formula,
+                                   rtol=1e-3, err_msg=name)
+        assert diag[name].box_warnings == (), name
+    rls, rec = diag["rls"], diag["recommended"]
+    assert rls.std_source == rec.std_source == "hac_newey_west"
+    assert rls.hac_bandwidth > 100
+    std = np.array([rls.std[p] for p in names])
+    assert np.all(std > 3 * formula)
+    np.testing.assert_allclose([rec.std[p] for p in names], std, rtol=1e-3)
+    assert diag["hopfield"].std_source == "not_available"
 
 
 def test_emps_table_is_readable(result: dict) -> None:

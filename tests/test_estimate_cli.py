@@ -571,12 +571,8 @@ def test_data_hints_name_the_flags(mutate, expected, tmp_path: Path,
     assert "nan_policy=" not in err and "resample=" not in err and "time=" not in err
 
 
-def test_an_estimate_held_at_the_box_is_flagged_in_the_summary_and_on_stderr(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    # Issue 11 item 2: theta1 = -9 lies outside this box [-5, -1]; the Hopfield estimate
-    # can only sit on the bound, and the command must say so.
-    from hopfield_id.cli import main
-
+def _narrow_model(tmp_path: Path) -> Path:
+    """The manipulator with theta1 in [-5, -1]: the data's theta1 = -9 lies outside."""
     lines = ['name = "narrow"', 'states = ["x", "xdot"]', 'inputs = ["u"]']
     for p, lo, hi in (("theta1", -5.0, -1.0), ("theta2", -2.0, 0.0), ("theta3", 0.5, 3.0)):
         lines += [f"[parameters.{p}]", f"nominal = {0.5 * (lo + hi)}", f"lower = {lo}",
@@ -584,22 +580,73 @@ def test_an_estimate_held_at_the_box_is_flagged_in_the_summary_and_on_stderr(
     lines += ["[equations]", 'x = "xdot"', 'xdot = "theta1*sin(x) + theta2*xdot + theta3*u"']
     path = tmp_path / "narrow.toml"
     path.write_text("\n".join(lines) + "\n")
-    rc = main(["estimate", str(path), str(write_csv(tmp_path / "d.csv")), "--method",
-               "hopfield", "--beta", "0.1", "--out", str(tmp_path / "o")])
+    return path
+
+
+@pytest.mark.parametrize("method", [["--method", "hopfield", "--beta", "0.1"], []])
+def test_an_estimate_held_at_the_box_is_flagged_in_the_summary_and_on_stderr(
+        method: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # theta1 = -9 lies outside this box [-5, -1]: the bounded estimate (the network's, the
+    # default recommended one's) can only sit on the lower bound, with the record's
+    # unconstrained optimum -9 beyond it, and the command must say so once per parameter,
+    # on one line, without a Python warning or traceback.
+    from hopfield_id.cli import main
+
+    rc = main(["estimate", str(_narrow_model(tmp_path)), str(write_csv(tmp_path / "d.csv")),
+               *method, "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert rc == 0
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
-    assert "theta1" in summary["saturated"]
+    entries = {w["parameter"]: w for w in summary["box_warnings"]}
+    assert "theta1" in entries
+    w = entries["theta1"]
+    assert (w["bound"], w["value"]) == ("lower", -5.0)
     assert summary["final"]["theta1"] == pytest.approx(-5.0, abs=0.05)
-    assert "warning: " in err and "held at a bound of the box" in err
-    assert err.split("warning: ")[-1].startswith(", ".join(summary["saturated"]))
+    assert w["unconstrained_optimum"] == pytest.approx(-9.0, abs=0.1)
+    assert w["outside_by"] == pytest.approx(4.0, abs=0.1)
+    assert w["outside_percent"] == pytest.approx(100.0, abs=2.5)
+    lines = [line for line in err.splitlines() if line.startswith("warning: estimator ")]
+    assert len(lines) == len(entries)
+    assert any("theta1 ends at its lower bound -5" in line for line in lines)
+    assert "BoxWarning" not in err and "Traceback" not in err
+
+
+def test_rls_has_no_box_and_never_warns(tmp_path: Path,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    # RLS ends at theta1 = -9, outside the model's box, but it has no box of its own.
+    out = tmp_path / "o"
+    assert call([str(_narrow_model(tmp_path)), str(write_csv(tmp_path / "d.csv")), *RLS,
+                 "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["final"]["theta1"] == pytest.approx(-9.0, abs=0.1)
+    assert summary["box_warnings"] == []
+    assert "warning: estimator" not in capsys.readouterr().err
 
 
 def test_an_estimate_inside_the_box_is_not_flagged(tmp_path: Path) -> None:
     out = tmp_path / "o"
     assert call(["manipulator", str(write_csv(tmp_path / "d.csv")), *RLS,
                  "--out", str(out)]) == 0
-    assert json.loads((out / "summary.json").read_text())["saturated"] == []
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["box_warnings"] == []
+    # every standard deviation a number, the Fisher ones alongside
+    rls = summary["identifiability"]["estimators"]["rls"]
+    assert rls["std_source"] == "hac_newey_west"
+    assert all(isinstance(v, float) for v in rls["std"].values())
+
+
+def test_an_estimator_without_a_deviation_prints_na(tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "o"
+    assert call(["manipulator", str(write_csv(tmp_path / "d.csv")), "--method", "hopfield",
+                 "--beta", "0.1", "--out", str(out)]) == 0
+    text = (out / "summary.json").read_text()
+    hop = json.loads(text)["identifiability"]["estimators"]["hopfield"]
+    assert hop["std_source"] == "not_available"
+    assert set(hop["std"].values()) == {None} and '"std": {' in text
+    assert all(isinstance(v, float) for v in hop["fisher_std"].values())
+    err = capsys.readouterr().err
+    assert "n/a" in err and "nan" not in err.lower().replace("--nan", "")
 
 
 @pytest.mark.parametrize("window,expected", [

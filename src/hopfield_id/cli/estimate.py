@@ -17,12 +17,13 @@ import dataclasses
 import json
 import math
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
 from ..data.assemble import TIME_UNITS
 from ..data.recordings import SAMPLING_RTOL
-from ..errors import SettingError
+from ..errors import BoxWarning, SettingError
 from ..estimators.registry import ESTIMATORS, PROBLEM_SETTINGS
 from ._out import add_output_arguments, output_dir
 
@@ -331,9 +332,13 @@ def run(args: argparse.Namespace) -> int:
     final = estimator.theta(run_.final_state)
     # A model not affine in theta has no regressors: its sensitivities (the Jacobian) are
     # taken at the final estimate, where the question "is it determined?" is asked.
-    diagnostics = diagnose(record, result.estimates, {args.method: estimator},
-                           at=None if model.is_affine else final, at_name="final estimate",
-                           window=args.diagnostics_window)
+    with warnings.catch_warnings():
+        # Said once, as one line after the tables (saturation_warning), not as a
+        # Python warning with its source line.
+        warnings.simplefilter("ignore", BoxWarning)
+        diagnostics = diagnose(record, result.estimates, {args.method: estimator},
+                               at=None if model.is_affine else final,
+                               at_name="final estimate", window=args.diagnostics_window)
     validation = [validate(other, final) for other in others]
     summary = write_outputs(result, args.method, estimator, out, diagnostics=diagnostics,
                             fit=validate(record, final), validation=validation)
@@ -343,7 +348,7 @@ def run(args: argparse.Namespace) -> int:
           "residuals.png)")
     sys.stdout.flush()  # the tables follow the summary, also when both go to one pipe
     print(summary_text(summary, diagnostics), file=sys.stderr)
-    warning = saturation_warning(summary, diagnostics)
+    warning = saturation_warning(summary)
     if warning:
         print(warning, file=sys.stderr)
     return 0

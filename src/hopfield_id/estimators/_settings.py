@@ -41,6 +41,12 @@ def checked_forgetting_factor(value: Any) -> float:
     return lam
 
 
+def exponential_weights(factor: float, samples: int) -> np.ndarray:
+    """:math:`w_k = q^{N-1-k}`, :math:`k = 0..N-1`: the weight of each of the last ``samples``
+    samples under forgetting factor ``factor`` per sample (the last sample weighs 1)."""
+    return np.power(float(factor), np.arange(int(samples) - 1, -1, -1, dtype=float))
+
+
 def covariance_matrix(value: Any, n: int, name: str, *, definite: bool) -> np.ndarray:
     """An ``n x n`` symmetric matrix from a scalar (times I), a diagonal or a matrix.
 

@@ -298,13 +298,15 @@ class _EstimatorCore(abc.ABC):
     family: ClassVar[Family]
     #: Descriptive entries appended to ``hyperparameters()`` (e.g. the integrator).
     notes: ClassVar[dict[str, Any]] = {}
-    #: What ``covariance(state)`` means, for the uncertainty diagnostics: ``"sigma2_P"``
-    #: (:math:`\sigma^2 P` is the parameter covariance, :math:`\sigma^2` the residual
-    #: variance), ``"sigma2_h_P"`` (the same for a continuous-time :math:`P`, times the
-    #: sample period), ``"filter_covariance"`` (:math:`P` itself), or None (no
-    #: covariance: the diagnostics use the record's Fisher information).
-    covariance_meaning: ClassVar[Literal["sigma2_P", "sigma2_h_P", "filter_covariance"]
-                                 | None] = None
+    #: How the uncertainty diagnostics obtain the standard deviation of the final
+    #: estimate: ``"least_squares"`` (the final estimate is, at least approximately, the
+    #: least-squares solution over the samples weighted by :meth:`least_squares_weights`:
+    #: a heteroskedasticity-and-autocorrelation-consistent sandwich covariance from the
+    #: record, :func:`hopfield_id.studies.diagnostics.hac_covariance`),
+    #: ``"filter_covariance"`` (``covariance(state)`` is the covariance under the
+    #: filter's noise model), or None (the estimate is no least-squares solution before
+    #: convergence, so no standard deviation describes it).
+    covariance_meaning: ClassVar[Literal["least_squares", "filter_covariance"] | None] = None
 
     label: str | None = setting(default=None, doc="name used in results",
                                 hyperparameter=False)
@@ -335,6 +337,27 @@ class _EstimatorCore(abc.ABC):
     def _set_box(self, box: ParameterBox) -> None:
         """Declare the box the estimates never leave (used by ``_validate`` only)."""
         object.__setattr__(self, "_box", box)
+
+    def least_squares_weights(self, state: np.ndarray, samples: int, sample_period: float
+                              ) -> np.ndarray:
+        """Weights :math:`w_k \\ge 0` of the last ``samples`` samples in the least-squares
+        problem the final estimate solves, :math:`\\min_\\theta \\sum_k w_k
+        \\|y_k - A_k\\theta\\|^2` (the last sample last).
+
+        Only meaningful when ``covariance_meaning == "least_squares"``. The default is
+        infinite memory, every sample weighted 1; estimators that forget override it.
+
+        Parameters
+        ----------
+        state : ndarray
+            The final state.
+        samples : int
+            How many of the latest samples to weight.
+        sample_period : float
+            Seconds between samples (for forgetting rates in 1/s).
+        """
+        del state, sample_period
+        return np.ones(int(samples))
 
     def _set_bounded_start(self, lower: Any, upper: Any, theta0: Any) -> int:
         """Validate and store ``lower``, ``upper`` and ``theta0`` (strictly inside), declare

@@ -3,6 +3,7 @@ section 8.7): exponential forgetting and bounded-gain forgetting."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
@@ -14,6 +15,7 @@ from ._settings import (
     CovarianceInState,
     covariance_matrix,
     estimate_size,
+    exponential_weights,
     matrix_setting,
 )
 from .base import AbstractEstimator, parameter_vector, positive_float, setting
@@ -67,7 +69,7 @@ class ContinuousLS(CovarianceInState, AbstractEstimator):
     """
 
     name: ClassVar[str] = "cls"
-    covariance_meaning: ClassVar[Literal["sigma2_h_P"]] = "sigma2_h_P"
+    covariance_meaning: ClassVar[Literal["least_squares"]] = "least_squares"
     kind: ClassVar[int] = _engine.CONTINUOUS_LS
     notes: ClassVar[dict[str, str]] = {"integration": "exact zero-order-hold solution"}
 
@@ -91,6 +93,13 @@ class ContinuousLS(CovarianceInState, AbstractEstimator):
     def init(self, theta0: Any = None) -> np.ndarray:
         """State ``[theta, P.ravel()]``."""
         return _state(self, theta0, self.initial_covariance, self.theta0)
+
+    def least_squares_weights(self, state: np.ndarray, samples: int, sample_period: float
+                              ) -> np.ndarray:
+        """:math:`e^{-\\lambda h (N-1-k)}`: the forgetting rate's weight on each held
+        sample (the zero-order-hold solution is that weighted least-squares problem)."""
+        del state
+        return exponential_weights(math.exp(-self.forgetting_rate * sample_period), samples)
 
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
@@ -123,7 +132,7 @@ class BoundedGainLS(CovarianceInState, AbstractEstimator):
     """
 
     name: ClassVar[str] = "bgf"
-    covariance_meaning: ClassVar[Literal["sigma2_h_P"]] = "sigma2_h_P"
+    covariance_meaning: ClassVar[Literal["least_squares"]] = "least_squares"
     kind: ClassVar[int] = _engine.CONTINUOUS_LS
     notes: ClassVar[dict[str, str]] = {
         "integration": "exact zero-order-hold solution, rate frozen per sample"}
@@ -157,3 +166,16 @@ class BoundedGainLS(CovarianceInState, AbstractEstimator):
     def init(self, theta0: Any = None) -> np.ndarray:
         """State ``[theta, P.ravel()]``."""
         return _state(self, theta0, self.initial_covariance, self.theta0)
+
+    def least_squares_weights(self, state: np.ndarray, samples: int, sample_period: float
+                              ) -> np.ndarray:
+        """:math:`e^{-\\lambda_N h (N-1-k)}` with the rate of the final state,
+        :math:`\\lambda_N = \\lambda_0 (1 - \\mathrm{tr} P_N/k_0)`.
+
+        An approximation: the rate varies with :math:`P` along the record, and the weights
+        take its final value for every sample (exact once :math:`P` has settled, which is
+        when the estimate has converged and its uncertainty is asked for).
+        """
+        rate = self.max_forgetting_rate * max(
+            0.0, 1.0 - float(np.trace(self.covariance(state))) / self.gain_bound)
+        return exponential_weights(math.exp(-rate * sample_period), samples)

@@ -10,7 +10,12 @@ import numpy as np
 
 from ..model.parameters import ParameterBox
 from . import _engine
-from ._settings import CovarianceInState, checked_forgetting_factor, matrix_setting
+from ._settings import (
+    CovarianceInState,
+    checked_forgetting_factor,
+    exponential_weights,
+    matrix_setting,
+)
 from .base import AbstractEstimator, parameter_vector, require_in_closed_box, setting
 
 __all__ = ["ProjectedRLS"]
@@ -66,7 +71,7 @@ class ProjectedRLS(CovarianceInState, AbstractEstimator):
     """
 
     name: ClassVar[str] = "projected_rls"
-    covariance_meaning: ClassVar[Literal["sigma2_P"]] = "sigma2_P"
+    covariance_meaning: ClassVar[Literal["least_squares"]] = "least_squares"
     kind: ClassVar[int] = _engine.PROJECTED_RLS
     notes: ClassVar[dict[str, Any]] = {
         "windup": "trace bound; saturated coordinates left out of the update"}
@@ -106,3 +111,10 @@ class ProjectedRLS(CovarianceInState, AbstractEstimator):
         th = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
         require_in_closed_box(box, th, "theta0")
         return np.concatenate([th, self.initial_covariance.ravel()])
+
+    def least_squares_weights(self, state: np.ndarray, samples: int, sample_period: float
+                              ) -> np.ndarray:
+        """:math:`\\lambda^{N-1-k}`, as :class:`RecursiveLeastSquares` (the clipping makes
+        the estimate the box-constrained solution only approximately)."""
+        del state, sample_period
+        return exponential_weights(self.forgetting_factor, samples)

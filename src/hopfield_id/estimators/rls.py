@@ -13,6 +13,7 @@ from ._settings import (
     CovarianceInState,
     checked_forgetting_factor,
     estimate_size,
+    exponential_weights,
     matrix_setting,
 )
 from .base import AbstractEstimator, parameter_vector, setting
@@ -75,7 +76,7 @@ class RecursiveLeastSquares(CovarianceInState, AbstractEstimator):
     """
 
     name: ClassVar[str] = "rls"
-    covariance_meaning: ClassVar[Literal["sigma2_P"]] = "sigma2_P"
+    covariance_meaning: ClassVar[Literal["least_squares"]] = "least_squares"
     kind: ClassVar[int] = _engine.RLS
 
     forgetting_factor: float = setting(doc="forgetting factor lambda in (0, 1]")
@@ -100,3 +101,10 @@ class RecursiveLeastSquares(CovarianceInState, AbstractEstimator):
         """State ``[theta, P.ravel()]`` with :math:`P = P_0`."""
         th = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
         return np.concatenate([th, self.initial_covariance.ravel()])
+
+    def least_squares_weights(self, state: np.ndarray, samples: int, sample_period: float
+                              ) -> np.ndarray:
+        """:math:`\\lambda^{N-1-k}`: the exponentially weighted least-squares problem the
+        recursion solves (the prior :math:`P_0^{-1}`, weighted :math:`\\lambda^N`, aside)."""
+        del state, sample_period
+        return exponential_weights(self.forgetting_factor, samples)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -52,6 +52,7 @@ class SlidingWindowLS(AbstractEstimator):
     """
 
     name: ClassVar[str] = "sliding_window"
+    covariance_meaning: ClassVar[Literal["least_squares"]] = "least_squares"
     kind: ClassVar[int] = _engine.SLIDING_WINDOW
 
     window_length: int = setting(doc="window length L in samples (>= n)", unit="samples")
@@ -88,3 +89,11 @@ class SlidingWindowLS(AbstractEstimator):
         th = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
         w = self.n * (self.n + 1) // 2 + self.n
         return np.concatenate([th, np.zeros(3 + w * (self.window_length + 1))])
+
+    def least_squares_weights(self, state: np.ndarray, samples: int, sample_period: float
+                              ) -> np.ndarray:
+        """1 on the last :math:`L` samples, 0 before: the window's least-squares problem."""
+        del state, sample_period
+        w = np.zeros(int(samples))
+        w[max(0, int(samples) - self.window_length):] = 1.0
+        return w

@@ -14,10 +14,10 @@ __all__ = ["STD_LABELS", "diagnostics_text", "parameter_rows"]
 
 #: Short labels of the sources of a standard deviation (the table's footnotes).
 STD_LABELS = {
-    "sigma2_P": "sigma^2 P (its own covariance, sigma from the residuals)",
-    "sigma2_h_P": "sigma^2 h P (its own covariance, sigma from the residuals)",
+    "hac_newey_west": "the HAC sandwich of its least-squares problem (Newey-West, "
+                      "robust to coloured residuals)",
     "filter_covariance": "P (the filter's covariance)",
-    "fisher_information": "Fisher information of the record (not its own covariance)",
+    "not_available": "not a least-squares estimate before it converges (n/a)",
 }
 
 
@@ -25,6 +25,12 @@ def _num(v: float | None, digits: int = 4) -> str:
     if v is None or not math.isfinite(v):
         return "n.i."
     return f"{v:.{digits}g}"
+
+
+def _std(v: float | None, source: str) -> str:
+    """A standard deviation: "n/a" when the estimator has none, "n.i." when the record
+    does not determine the parameter."""
+    return "n/a" if source == "not_available" else _num(v, 2)
 
 
 def _direction(components: list[tuple[str, float]]) -> str:
@@ -35,8 +41,8 @@ def parameter_rows(diag: Diagnostics, truth: Mapping[str, float] | None = None
                    ) -> tuple[list[str], list[list[str]], list[list[int]]]:
     """Header, rows (one per parameter) and column groups (one per estimator) of the
     table: relative excitation, the true value if known, then per estimator the final
-    estimate, its standard deviation and the share of samples at a bound (``*``:
-    saturated)."""
+    estimate, its standard deviation and the share of samples at a bound (``*``: held at
+    a bound, see :class:`~hopfield_id.studies.diagnostics.BoxBoundWarning`)."""
     ident = diag.identifiability
     header = ["parameter", "excitation"]
     if truth is not None:
@@ -52,8 +58,9 @@ def parameter_rows(diag: Diagnostics, truth: Mapping[str, float] | None = None
         if truth is not None:
             row.append(_num(truth[p]))
         for e in diag.estimators.values():
-            sat = f"{100 * e.saturation_fraction[p]:.0f} %" + ("*" if e.saturated[p] else "")
-            row += [_num(e.final[p]), _num(e.std[p], 2), sat]
+            sat = f"{100 * e.saturation_fraction[p]:.0f} %" + ("*" if p in e.box_warned
+                                                                  else "")
+            row += [_num(e.final[p]), _std(e.std[p], e.std_source), sat]
         rows.append(row)
     return header, rows, groups
 
@@ -95,7 +102,10 @@ def diagnostics_text(diag: Diagnostics, *, truth: Mapping[str, float] | None = N
     table = text_table(header, rows, width=width, keep=2 + (truth is not None), groups=groups)
     notes = []
     for name, e in diag.estimators.items():
-        note = f"  {name}: std from {STD_LABELS[e.std_source]}"
+        note = (f"  {name}: no std, {STD_LABELS[e.std_source]}" if e.std_source ==
+                "not_available" else f"  {name}: std from {STD_LABELS[e.std_source]}")
+        if e.hac_bandwidth is not None:
+            note += f" (bandwidth {e.hac_bandwidth:.3g} samples)"
         rms = ", ".join(f"{o} {v:.3g}" for o, v in e.residual_rms.items())
         note += f"; residual RMS {rms}"
         if e.noise_ratio:
@@ -105,8 +115,8 @@ def diagnostics_text(diag: Diagnostics, *, truth: Mapping[str, float] | None = N
     notes.append(f"  excitation: sqrt(R_jj / max R_ii) of D R D ('!' below "
                  f"{th.excitation_rtol:g}); n.i.: not identified (zero information); at "
                  f"bound: share of samples within {100 * th.saturation_margin:g} % of the box "
-                 f"width of a bound (* saturated: >= {100 * th.saturation_flag:g} % or at a "
-                 "bound at the end)")
+                 "width of a bound (* held there at the end with the unconstrained "
+                 "least-squares optimum beyond it)")
     return "\n".join([*(_wrap(x, width) for x in lines), "", table, "",
                       *(_wrap(x, width) for x in notes)])
 

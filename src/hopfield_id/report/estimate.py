@@ -15,7 +15,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from ..simulation.results import EstimationResult, output_names
-from ..studies.diagnostics import Diagnostics
+from ..studies.diagnostics import BoxBoundWarning, Diagnostics
 from .diagnostics import diagnostics_text
 from .tables import json_default, write_csv
 from .text_tables import text_table
@@ -140,9 +140,10 @@ def write_outputs(result: EstimationResult, label: str, estimator: Any, out: Pat
         "data": result.record.info.get("source"),
         "hyperparameters": estimator.hyperparameters(),
         "signals": {k: v for k, v in result.record.info.items() if k != "source"},
-        # Parameters held at a bound of the box (see saturation_warning): their estimate
-        # is the bound, not a value the data determined.
-        **({"saturated": [p for p, s in own.saturated.items() if s]} if own is not None
+        # Parameters held at a bound of the estimator's box with the record's unconstrained
+        # optimum beyond it (see saturation_warning): their estimate is the bound, not a
+        # value the data determined.
+        **({"box_warnings": [w.to_dict() for w in own.box_warnings]} if own is not None
            else {}),
         **({"identifiability": diagnostics.to_dict()} if diagnostics is not None else {}),
         **({"fit": fit} if fit is not None else {}),
@@ -174,17 +175,13 @@ def fit_text(summary: dict[str, Any], *, width: int = 100) -> str:
             "MATLAB's compare):\n" + text_table(header, rows, width=width, keep=2))
 
 
-def saturation_warning(summary: dict[str, Any], diagnostics: Diagnostics) -> str:
-    """One warning line naming the saturated parameters of ``summary`` ("" if none)."""
-    names = summary.get("saturated") or []
-    if not names:
-        return ""
-    th = diagnostics.identifiability.thresholds
-    return (f"warning: {', '.join(names)} held at a bound of the box (>= "
-            f"{100 * th.saturation_flag:g} % of the samples within "
-            f"{100 * th.saturation_margin:g} % of it, or there at the end): the estimate "
-            "is the bound, not a value the data determined. Widen the box in the model, "
-            "or check the units of the data (the time unit, the channel map)")
+def saturation_warning(summary: dict[str, Any]) -> str:
+    """One ``warning:`` line per entry of ``summary["box_warnings"]`` ("" if none): a
+    parameter whose final estimate is at a bound of the estimator's own box while the
+    record's unconstrained least-squares optimum lies beyond it (see
+    :class:`~hopfield_id.studies.diagnostics.BoxBoundWarning`)."""
+    entries = summary.get("box_warnings") or []
+    return "\n".join(f"warning: {BoxBoundWarning(**entry).message()}" for entry in entries)
 
 
 def summary_text(summary: dict[str, Any], diagnostics: Diagnostics | None, *,

@@ -22,46 +22,56 @@ dominate them, the same over sliding windows, the relative excitation of each pa
 equal to the cosine of the unscaled columns). An :class:`~hopfield_id.errors.IdentifiabilityWarning`
 names each parameter that is not excited and each collinear pair.
 
-**Uncertainty of each estimate** (its standard deviation), from the estimator's own
-covariance where it has one, otherwise from the Fisher information of the record:
+**Uncertainty of each estimate** (its standard deviation). Which case applies is declared
+by the estimator class (``covariance_meaning``):
 
-Which case applies is declared by the estimator class (``covariance_meaning``).
+* ``"least_squares"``: the final estimate is, at least approximately, a least-squares
+  solution :math:`\hat\theta = \arg\min\sum_k w_k\|y_k - A_k\theta\|^2` over the samples
+  its memory holds, with the weights :math:`w_k` the class states
+  (``least_squares_weights``): all 1 for infinite memory, :math:`\lambda^{N-1-k}` for
+  RLS and projected RLS, :math:`e^{-\lambda h(N-1-k)}` for continuous-time LS, the last
+  :math:`L` samples for the sliding window, the memory since the last detected change for
+  the recommended :class:`~hopfield_id.estimators.BoxLeastSquares`. Its covariance is the
+  heteroskedasticity-and-autocorrelation-consistent sandwich of :func:`hac_covariance`,
 
-* :class:`~hopfield_id.estimators.RecursiveLeastSquares` (and
-  :class:`~hopfield_id.estimators.ProjectedRLS`, the same recursion clipped): with
-  :math:`\lambda = 1` and a large :math:`P_0`,
-  :math:`P_N \approx (\sum_k A_k^\top A_k)^{-1}` is the *normalised* covariance:
-  the least-squares estimate has covariance :math:`\sigma^2 P`, with the
-  noise variance estimated from the residuals at the final estimate,
-  :math:`\hat\sigma^2 = \sum_k \|y_k - A_k\hat\theta\|^2/(Nm - n)` (MATLAB's
-  ``ParameterCovariance`` of ``recursiveLS`` is P for the same reason: it assumes unit
-  noise variance). With forgetting, :math:`P` weighs the last :math:`\approx 1/(1-\lambda)`
-  samples and :math:`\sigma^2 P` is the covariance of that memory's estimate (slightly
-  pessimistic: the exact value of exponentially weighted least squares is
-  :math:`\sigma^2 P (\sum\lambda^{2(N-k)}A_k^\top A_k) P`).
-* :class:`~hopfield_id.estimators.ContinuousLS`, :class:`~hopfield_id.estimators.BoundedGainLS`:
-  :math:`P^{-1} \approx h\sum_k A_k^\top A_k` (h the sample period), so the covariance is
-  :math:`\sigma^2 h P`.
-* :class:`~hopfield_id.estimators.KalmanFilter`,
-  :class:`~hopfield_id.estimators.ExtendedKalmanFilter`: :math:`P` itself is the
+  .. math::  \frac{N_e}{N_e-n}\,B^{-1}\hat\Omega B^{-1}, \qquad
+             B = \sum_k w_k A_k^\top A_k ,
+
+  :math:`\hat\Omega` the Newey-West long-run covariance of the scores
+  :math:`w_k A_k^\top e_k` at the final estimate (Bartlett kernel, Andrews' AR(1) plug-in
+  bandwidth), labelled ``hac_newey_west``. Unlike :math:`\sigma^2 P` (white noise of
+  constant variance, a right model) it stays calibrated when the residual is coloured or
+  the model slightly wrong: :math:`\sigma^2 P` is then overconfident by the square root of
+  the ratio of the scores' long-run to short-run variance (4.4 for AR(1) noise with
+  :math:`\phi = 0.9` on an offset).
+* ``"filter_covariance"`` (:class:`~hopfield_id.estimators.KalmanFilter`,
+  :class:`~hopfield_id.estimators.ExtendedKalmanFilter`): :math:`P` itself is the
   covariance under the filter's noise model, valid when ``measurement_noise`` is the true
   noise variance; the ratio of the residual variance to it is reported to check that.
-* every other estimator (the Hopfield family, the gradient laws, NLMS, the sliding
-  window, the filtered network): the Cramér-Rao covariance of the record,
-  :math:`(\sum_k S_k^\top \Sigma^{-1} S_k)^{-1}` with :math:`S_k` at the final estimate
-  and :math:`\Sigma` the per-output noise variances, labelled ``fisher_information``. The
-  noise variances are those of the record's own least-squares fit for an affine model
-  (the record's noise, whatever the estimator reached), of the residuals at the final
-  estimate otherwise (an upper bound if it has not converged). It says how well the record
-  determines the parameters, not how much this estimator's output scatters (a slow
-  network averages more, a fast one less). Parameters in a direction of numerically zero
-  information get no finite value (None).
+* None (the Hopfield family, the gradient laws, NLMS, the filtered network): their
+  estimate is no least-squares solution before it converges, and its scatter depends on
+  the gain and the time since the last change; no standard deviation is reported
+  (``std`` None, source ``not_available``).
+
+For every estimator, ``fisher_std`` is the Cramér-Rao standard deviation of the record,
+:math:`(\sum_k S_k^\top \Sigma^{-1} S_k)^{-1}` with :math:`S_k` at the final estimate and
+:math:`\Sigma` the per-output noise variances (of the record's own least-squares fit for
+an affine model, of the residuals at the final estimate otherwise): how well the record
+determines the parameters with white noise, not how much this estimator's output
+scatters. Parameters in a direction of numerically zero information get no finite value
+(None) in either.
 
 **Saturation** of each estimate: the fraction of samples within ``saturation_margin``
 (1 %) of the box width from a bound, per parameter, against the estimator's own box if it
-has one (the model's box otherwise), and a flag when that fraction reaches
-``saturation_flag`` or the final estimate is at a bound (the network's gain vanishes
-there, so a saturated estimate says "the box is wrong", not "this is the value").
+has one (the model's box otherwise), and whether the final estimate is there. A
+parameter is *held at a bound* (:class:`BoxBoundWarning`, one
+:class:`~hopfield_id.errors.BoxWarning` each) only when the estimator has a box of its
+own, its final estimate is within the margin of a bound, and the record's unconstrained
+least-squares optimum over the same weighted samples,
+:math:`\hat\theta - B^{+}\sum_k w_k S_k^\top e_k` (one Gauss-Newton step from the final
+estimate for a model not affine in :math:`\theta`), lies beyond that bound: the data then
+ask for a value the box excludes. A transient at a bound, a final value inside, or an
+estimator without a box never warn.
 
 The thresholds are one :class:`Thresholds` object, written into every output.
 """
@@ -77,7 +87,7 @@ from typing import Any
 import numpy as np
 
 from ..data.record import Record
-from ..errors import DataError, IdentifiabilityWarning, SettingError
+from ..errors import BoxWarning, DataError, IdentifiabilityWarning, SettingError
 from ..estimators import (
     AbstractEstimator,
     AbstractSignalEstimator,
@@ -88,9 +98,11 @@ from ..simulation.results import output_names as model_output_names
 
 __all__ = [
     "THRESHOLDS",
+    "BoxBoundWarning",
     "Diagnostics",
     "Direction",
     "EstimatorDiagnostics",
+    "HACCovariance",
     "Identifiability",
     "Thresholds",
     "WindowDiagnostics",
@@ -98,6 +110,7 @@ __all__ = [
     "diagnose",
     "diagnose_regression",
     "estimator_diagnostics",
+    "hac_covariance",
     "identifiability",
     "sensitivities",
 ]
@@ -127,9 +140,6 @@ class Thresholds:
         box coordinates) is at least this in magnitude.
     saturation_margin : float
         "At a bound": within this fraction of the box width from it (1 %).
-    saturation_flag : float
-        Saturation is flagged from this fraction of the samples on (5 %), or when the
-        final estimate is at a bound.
     windows : int
         Sliding windows: the record is cut into windows of ``1/windows`` of its length,
         each starting half a window after the previous one (unless a window length is
@@ -141,7 +151,6 @@ class Thresholds:
     collinearity: float = 0.999
     weak_component: float = 0.2
     saturation_margin: float = 0.01
-    saturation_flag: float = 0.05
     windows: int = 10
 
 
@@ -301,6 +310,54 @@ class Identifiability:
 
 
 @dataclass(frozen=True)
+class BoxBoundWarning:
+    """A parameter whose final estimate is held at a bound of the estimator's own box while
+    the record's unconstrained least-squares optimum lies beyond that bound.
+
+    Attributes
+    ----------
+    estimator : str
+    parameter : str
+    bound : str
+        ``"lower"`` or ``"upper"``.
+    value : float
+        The bound.
+    final : float
+        The final estimate (within the margin of the bound).
+    unconstrained_optimum : float
+        The record's unconstrained least-squares optimum of this parameter (over the
+        samples the estimate uses).
+    outside_by : float
+        How far the optimum lies beyond the bound, in the parameter's units (> 0).
+    outside_percent : float
+        The same in % of the box width.
+    """
+
+    estimator: str
+    parameter: str
+    bound: str
+    value: float
+    final: float
+    unconstrained_optimum: float
+    outside_by: float
+    outside_percent: float
+
+    def message(self) -> str:
+        """One sentence: which parameter, which bound, how far outside the optimum is."""
+        side = "below" if self.bound == "lower" else "above"
+        return (f"estimator {self.estimator!r}: {self.parameter} ends at its {self.bound} "
+                f"bound {self.value:.6g} of the box; the record's unconstrained least-squares "
+                f"optimum {self.unconstrained_optimum:.6g} lies {self.outside_by:.3g} "
+                f"{side} it ({self.outside_percent:.3g} % of the box width): the estimate "
+                "is the bound, not a value the data determined (check the box and the "
+                "units of the data)")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
 class EstimatorDiagnostics:
     """Uncertainty and saturation of one estimator's result (see the module docs).
 
@@ -310,23 +367,35 @@ class EstimatorDiagnostics:
     final : dict of str to float
         The estimate after the last sample.
     std : dict of str to float or None
-        Standard deviation of each parameter (None: not determined by the record).
+        Standard deviation of each parameter; None when the record does not determine
+        it, or for every parameter when ``std_source`` is ``"not_available"``.
     std_source : str
-        ``sigma2_P`` (RLS), ``sigma2_h_P`` (continuous-time LS), ``filter_covariance``
-        (KF, EKF) or ``fisher_information``.
+        ``"hac_newey_west"`` (least-squares estimators: the sandwich covariance of
+        :func:`hac_covariance`), ``"filter_covariance"`` (KF, EKF) or
+        ``"not_available"`` (estimators whose estimate is no least-squares solution).
     fisher_std : dict of str to float or None
-        The Fisher-information standard deviations, for every estimator (equal to
-        ``std`` when that is their source).
+        The Cramér-Rao standard deviations of the record (its Fisher information with
+        white noise), for every estimator: what the record could determine, not the
+        scatter of this estimator's output.
     residual_rms : dict of str to float
         RMS of the residuals at the final estimate, per output (predicted - measured).
     residual_dof : int
-        :math:`Nm - n`, the degrees of freedom of :math:`\\hat\\sigma^2`.
+        :math:`Nm - n`.
     noise_ratio : dict of str to float
         Filters only: residual variance over ``measurement_noise``, per output (near 1
         when the filter's noise model is right).
+    hac_bandwidth : float or None
+        Least-squares estimators: the Bartlett bandwidth of the long-run covariance, in
+        samples (1: white scores).
+    effective_samples : float or None
+        Least-squares estimators: :math:`(\\sum w_k)^2/\\sum w_k^2` of their weights.
     saturation_fraction : dict of str to float
+        Share of the samples within the margin of a bound.
     at_bound_final : dict of str to bool
-    saturated : dict of str to bool
+        The final estimate within the margin of a bound.
+    box_warnings : tuple of BoxBoundWarning
+        Parameters held at a bound of the estimator's own box with the unconstrained
+        optimum beyond it (never for an estimator without a box).
     box : str
         ``"estimator"`` (its own box) or ``"model"``.
     """
@@ -339,28 +408,37 @@ class EstimatorDiagnostics:
     residual_rms: dict[str, float]
     residual_dof: int
     noise_ratio: dict[str, float] = field(default_factory=dict)
+    hac_bandwidth: float | None = None
+    effective_samples: float | None = None
     saturation_fraction: dict[str, float] = field(default_factory=dict)
     at_bound_final: dict[str, bool] = field(default_factory=dict)
-    saturated: dict[str, bool] = field(default_factory=dict)
+    box_warnings: tuple[BoxBoundWarning, ...] = ()
     box: str = "model"
+
+    @property
+    def box_warned(self) -> tuple[str, ...]:
+        """The parameters with a box warning."""
+        return tuple(w.parameter for w in self.box_warnings)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form."""
         out = asdict(self)
+        out["box_warnings"] = [w.to_dict() for w in self.box_warnings]
         out["std_note"] = STD_SOURCES[self.std_source]
         return out
 
 
 #: What each source of a standard deviation means (written next to the numbers).
 STD_SOURCES = {
-    "sigma2_P": "sqrt(sigma^2 diag P): RLS's P is the covariance for unit noise variance; "
-                "sigma^2 from the residuals at the final estimate",
-    "sigma2_h_P": "sqrt(sigma^2 h diag P): continuous-time LS, P^-1 ~ h sum A^T A; "
-                  "sigma^2 from the residuals at the final estimate",
+    "hac_newey_west": "sandwich covariance B^-1 S B^-1 of the least-squares estimate over "
+                      "the estimator's memory, S the Newey-West (Bartlett, Andrews AR(1) "
+                      "bandwidth) long-run covariance of the scores A_k^T e_k: valid for "
+                      "coloured and heteroskedastic residuals",
     "filter_covariance": "sqrt(diag P): the filter's covariance, valid if measurement_noise "
                          "is the true noise variance (see noise_ratio)",
-    "fisher_information": "Fisher information of the record at the final estimate "
-                          "(the least-squares covariance), not the estimator's own",
+    "not_available": "none: this estimator's output is not a least-squares solution before "
+                     "it converges, so no covariance describes it (fisher_std: what the "
+                     "record could determine)",
 }
 
 
@@ -535,6 +613,192 @@ def identifiability(
 # -- the estimators -----------------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class HACCovariance:
+    """A heteroskedasticity-and-autocorrelation-consistent covariance (:func:`hac_covariance`).
+
+    Attributes
+    ----------
+    covariance : ndarray (n, n)
+        :math:`\\frac{N_e}{N_e-n} B^{+} \\hat\\Omega B^{+}` (zero rows and columns for
+        the parameters the samples do not determine).
+    std : ndarray (n,)
+        Standard deviations, inf for a parameter the samples do not determine.
+    bandwidth : float
+        The Andrews AR(1) plug-in bandwidth :math:`\\hat S_N` in samples (before rounding).
+    lags : int
+        :math:`L = \\max(1, \\operatorname{round}\\hat S_N)`: the Bartlett weights
+        :math:`1 - j/L` of the lags :math:`j < L`.
+    effective_samples : float
+        :math:`N_e = (\\sum_k w_k)^2/\\sum_k w_k^2`.
+    """
+
+    covariance: np.ndarray
+    std: np.ndarray
+    bandwidth: float
+    lags: int
+    effective_samples: float
+
+
+#: Andrews (1991), eq. (6.2): the Bartlett kernel's optimal bandwidth constant.
+_ANDREWS_BARTLETT = 1.1447
+#: Largest AR(1) coefficient the bandwidth rule takes from the scores: keeps the plug-in
+#: finite for a unit-root score (the bandwidth is capped at the record length anyway).
+_RHO_MAX = 0.999
+
+
+def _andrews_bandwidth(G: np.ndarray, samples: float) -> float:
+    """Andrews' (1991) AR(1) plug-in bandwidth of the Bartlett kernel for the scores ``G``.
+
+    Each component :math:`a` of the scores is fitted an AR(1), :math:`\\hat\\rho_a =
+    \\sum_k g_{k,a}g_{k-1,a}/\\sum_k g_{k-1,a}^2`, and weighted by the inverse of its
+    long-run variance (so the rule is free of the parameters' units):
+    :math:`\\hat\\alpha = \\operatorname{mean}_a 4\\hat\\rho_a^2/(1-\\hat\\rho_a^2)^2`,
+    :math:`\\hat S_N = 1.1447\\,(\\hat\\alpha N)^{1/3}`.
+    """
+    if G.shape[0] < 3:
+        return 1.0
+    x0, x1 = G[:-1], G[1:]
+    den = np.sum(x0 * x0, axis=0)
+    ok = den > 0
+    if not ok.any():
+        return 1.0
+    rho = np.clip(np.sum(x0 * x1, axis=0)[ok] / den[ok], -_RHO_MAX, _RHO_MAX)
+    alpha = float(np.mean(4.0 * rho**2 / (1.0 - rho**2) ** 2))
+    return float(_ANDREWS_BARTLETT * (alpha * samples) ** (1.0 / 3.0))
+
+
+def _bartlett_long_run(G: np.ndarray, L: int) -> np.ndarray:
+    """:math:`\\hat\\Omega = \\sum_{|j|<L} (1 - |j|/L)\\,\\Gamma_j`,
+    :math:`\\Gamma_j = \\sum_k g_k g_{k+j}^\\top`, in :math:`O(N n^2)` whatever ``L``.
+
+    The Bartlett weights are the overlap of two windows of length :math:`L`: with the
+    scores padded by :math:`L-1` zeros on both sides and the window sums
+    :math:`b_t = \\sum_{i=0}^{L-1} g_{t+i}`, each pair of samples :math:`j` apart lies in
+    :math:`L - |j|` windows, so :math:`\\hat\\Omega = \\frac1L\\sum_t b_t b_t^\\top`
+    exactly (the window sums by one cumulative sum).
+    """
+    n = G.shape[1]
+    if L <= 1:
+        return G.T @ G
+    pad = np.zeros((L - 1, n))
+    c = np.concatenate([np.zeros((1, n)), np.cumsum(np.concatenate([pad, G, pad]), axis=0)])
+    blocks = c[L:] - c[:-L]
+    return blocks.T @ blocks / L
+
+
+def hac_covariance(S: np.ndarray, e: np.ndarray, weights: Any = None, *,
+                   rank_rtol: float = THRESHOLDS.rank_rtol) -> HACCovariance:
+    r"""Heteroskedasticity-and-autocorrelation-consistent covariance of a least-squares
+    estimate, from its own regression samples.
+
+    For the (weighted) least-squares estimate :math:`\hat\theta = \arg\min \sum_k w_k
+    \|y_k - S_k\theta\|^2` with residuals :math:`e_k` at :math:`\hat\theta` (either sign),
+
+    .. math::
+
+        \widehat{\mathrm{Cov}}\,\hat\theta = \frac{N_e}{N_e - n}\, B^{-1}\hat\Omega B^{-1},
+        \qquad B = \sum_k w_k S_k^\top S_k ,
+
+    with :math:`\hat\Omega` the Newey-West (1987) long-run covariance of the scores
+    :math:`g_k = w_k S_k^\top e_k` (all outputs of a sample in one score):
+    :math:`\hat\Omega = \sum_{|j|<L} (1 - |j|/L)\,\sum_k g_k g_{k+j}^\top`, the Bartlett
+    kernel with Andrews' (1991) AR(1) plug-in bandwidth :math:`\hat S_N = 1.1447
+    (\hat\alpha N_e)^{1/3}` (:math:`L` its rounded value, at most the number of samples),
+    and :math:`N_e = (\sum w_k)^2/\sum w_k^2` the effective number of samples
+    (:math:`N` for equal weights). For white residuals of constant variance
+    :math:`\hat\Omega \to \sigma^2 B` and the sandwich is the textbook
+    :math:`\sigma^2 B^{-1}`; for coloured or heteroskedastic residuals, or a slightly
+    wrong model (the estimate then converges to the population least-squares
+    projection), it stays consistent where :math:`\sigma^2 B^{-1}` is overconfident by
+    the ratio of the scores' long-run to short-run variance.
+
+    Cost :math:`O(N n^2)` (:math:`O(Nmn)` for the scores), whatever the bandwidth (see
+    :func:`_bartlett_long_run`); no :math:`N \times N` matrix.
+
+    Parameters
+    ----------
+    S : ndarray (N, m, n) or (N, n)
+        Regressors (sensitivities) of the samples.
+    e : ndarray (N, m) or (N,)
+        Residuals at the estimate.
+    weights : array_like (N,), optional
+        The least-squares weights :math:`w_k \ge 0` (default all 1). Leading samples of
+        negligible weight (below 1e-12 of the largest) are left out.
+    rank_rtol : float
+        Directions of :math:`B` (scaled to unit diagonal) with an eigenvalue below this
+        times the largest count as not determined: their parameters get an infinite
+        standard deviation.
+
+    Returns
+    -------
+    HACCovariance
+
+    Raises
+    ------
+    DataError
+        Shapes that do not match, negative or non-finite weights.
+
+    References
+    ----------
+    W. K. Newey, K. D. West, "A simple, positive semi-definite, heteroskedasticity and
+    autocorrelation consistent covariance matrix", Econometrica 55 (1987) 703-708.
+    D. W. K. Andrews, "Heteroskedasticity and autocorrelation consistent covariance matrix
+    estimation", Econometrica 59 (1991) 817-858.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> A = np.column_stack([rng.normal(size=5000), np.ones(5000)])
+    >>> y = A @ [2.0, 0.5] + 0.1 * rng.normal(size=5000)
+    >>> theta = np.linalg.lstsq(A, y, rcond=None)[0]
+    >>> hac = hac_covariance(A, A @ theta - y)
+    >>> np.round(hac.std / (0.1 / np.sqrt(5000)), 1)  # white noise: sigma/sqrt(N)
+    array([1., 1.])
+    """
+    S = np.asarray(S, dtype=float)
+    e = np.asarray(e, dtype=float)
+    if S.ndim == 2:
+        S = S[:, None, :]
+    if e.ndim == 1:
+        e = e[:, None]
+    N, m, n = S.shape
+    if e.shape != (N, m):
+        raise DataError(f"residuals of shape {e.shape} for regressors of shape {S.shape}")
+    w = np.ones(N) if weights is None else np.asarray(weights, dtype=float)
+    if w.shape != (N,) or not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise DataError(f"weights must be {N} finite values >= 0")
+    top = float(w.max()) if N else 0.0
+    if top <= 0:
+        return HACCovariance(np.zeros((n, n)), np.full(n, np.inf), 1.0, 1, 0.0)
+    first = int(np.argmax(w > 1e-12 * top))
+    S, e, w = S[first:], e[first:], w[first:]
+    n_eff = float(w.sum() ** 2 / np.sum(w**2))
+    G = w[:, None] * np.einsum("kmi,km->ki", S, e)
+    root = (S * np.sqrt(w)[:, None, None]).reshape(-1, n)
+    B = root.T @ root
+    bandwidth = _andrews_bandwidth(G, n_eff)
+    L = int(min(S.shape[0], max(1, round(bandwidth))))
+    omega = _bartlett_long_run(G, L)
+    # Unit-diagonal scaling: the rank test and the inverse do not depend on the units.
+    diag = np.diag(B)
+    d = np.where(diag > 0, 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0)), 1.0)
+    lam, vec = np.linalg.eigh(d[:, None] * B * d[None, :])
+    big = lam[-1] if lam.size and lam[-1] > 0 else 0.0
+    good = lam > rank_rtol * big if big > 0 else np.zeros(n, bool)
+    inv = (vec[:, good] / lam[good]) @ vec[:, good].T
+    dof = n_eff / (n_eff - n) if n_eff > n else np.inf
+    cov_s = dof * inv @ (d[:, None] * omega * d[None, :]) @ inv
+    cov = d[:, None] * cov_s * d[None, :]
+    lost = np.any(np.abs(vec[:, ~good]) > 1e-6, axis=1) if (~good).any() else np.zeros(n, bool)
+    std = np.where(lost, np.inf, np.sqrt(np.clip(np.diag(cov), 0.0, None)))
+    cov[lost, :] = 0.0
+    cov[:, lost] = 0.0
+    return HACCovariance(covariance=cov, std=std, bandwidth=bandwidth, lags=L,
+                         effective_samples=n_eff)
+
+
 def _fisher_std(S: np.ndarray, r: np.ndarray, d: np.ndarray, dof: int, th: Thresholds
                 ) -> np.ndarray:
     """Standard deviations from :math:`(\\sum S^\\top \\Sigma^{-1} S)^{-1}`, inf along
@@ -564,6 +828,49 @@ def _as_named(values: np.ndarray, names: Sequence[str]) -> dict[str, float | Non
     return {p: _finite_or_none(float(v)) for p, v in zip(names, values, strict=True)}
 
 
+def _unconstrained_optimum(S: np.ndarray, r: np.ndarray, w: np.ndarray, final: np.ndarray,
+                           th: Thresholds) -> np.ndarray:
+    """:math:`\\hat\\theta - B^{+}\\sum_k w_k S_k^\\top e_k`: the minimiser of
+    :math:`\\sum_k w_k\\|e_k\\|^2` without the box (exact for an affine model, one
+    Gauss-Newton step from the final estimate otherwise); NaN in directions the samples
+    do not determine."""
+    n = S.shape[-1]
+    root = (S * np.sqrt(w)[:, None, None]).reshape(-1, n)
+    B = root.T @ root
+    g = np.einsum("k,kmi,km->i", w, S, r)
+    diag = np.diag(B)
+    d = np.where(diag > 0, 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0)), 1.0)
+    lam, vec = np.linalg.eigh(d[:, None] * B * d[None, :])
+    big = lam[-1] if lam.size and lam[-1] > 0 else 0.0
+    good = lam > th.rank_rtol * big if big > 0 else np.zeros(n, bool)
+    step = d * ((vec[:, good] / lam[good]) @ (vec[:, good].T @ (d * g)))
+    lost = np.any(np.abs(vec[:, ~good]) > 1e-6, axis=1) if (~good).any() else np.zeros(n, bool)
+    return np.where(lost, np.nan, final - step)
+
+
+def _box_warnings(name: str, names: Sequence[str], final: np.ndarray, optimum: np.ndarray,
+                  lo: np.ndarray, hi: np.ndarray, margin: np.ndarray
+                  ) -> tuple[BoxBoundWarning, ...]:
+    """The parameters whose final estimate is within ``margin`` of a bound with the
+    unconstrained optimum beyond that bound."""
+    out = []
+    width = hi - lo
+    for j, p in enumerate(names):
+        if not math.isfinite(optimum[j]):
+            continue
+        if final[j] <= lo[j] + margin[j] and optimum[j] < lo[j]:
+            bound, value, by = "lower", lo[j], lo[j] - optimum[j]
+        elif final[j] >= hi[j] - margin[j] and optimum[j] > hi[j]:
+            bound, value, by = "upper", hi[j], optimum[j] - hi[j]
+        else:
+            continue
+        out.append(BoxBoundWarning(
+            estimator=name, parameter=p, bound=bound, value=float(value),
+            final=float(final[j]), unconstrained_optimum=float(optimum[j]),
+            outside_by=float(by), outside_percent=float(100.0 * by / width[j])))
+    return tuple(out)
+
+
 def estimator_diagnostics(
     name: str,
     estimator: Estimator,
@@ -586,12 +893,15 @@ def estimator_diagnostics(
     ----------
     name : str
     estimator : estimator
-        What produced ``run`` (its class decides the source of the standard deviation).
+        What produced ``run`` (its class declares the source of the standard deviation,
+        ``covariance_meaning``, and the weights of its least-squares problem).
     run : EstimatorRun
     S : ndarray (N, m, n)
-        Sensitivities at the final estimate (the regressors of an affine model).
+        Sensitivities at the final estimate (the regressors of an affine model), the
+        samples after the record's warm-up.
     residuals : ndarray (N, m)
-        Prediction errors of the final estimate over the record (predicted - measured).
+        Prediction errors of the final estimate over the same samples (predicted -
+        measured).
     parameter_names, output_names : sequence of str
     lower, upper : array_like (n,)
         The model's box (used when the estimator has none).
@@ -600,8 +910,8 @@ def estimator_diagnostics(
         Leading samples of ``run`` to leave out of the saturation fractions.
     record_residuals : (ndarray (N, m), int), optional
         Residuals of the record's own least-squares fit and their degrees of freedom: the
-        noise level of the Fisher route (default: ``residuals``, an upper bound when the
-        estimate has not converged).
+        noise level of the Fisher standard deviations (default: ``residuals``, an upper
+        bound when the estimate has not converged).
     thresholds : Thresholds
     """
     th = thresholds
@@ -611,7 +921,6 @@ def estimator_diagnostics(
     N, m, n = S.shape
     final = estimator.theta(run.final_state)
     dof = N * m - n
-    sigma2 = float(np.sum(r**2) / max(dof, 1))
     lo = np.asarray(lower, dtype=float)
     hi = np.asarray(upper, dtype=float)
     box = "model"
@@ -621,15 +930,18 @@ def estimator_diagnostics(
     r_rec, dof_rec = record_residuals if record_residuals is not None else (r, dof)
     fisher = _fisher_std(S, r_rec, d_model, dof_rec, th)
     noise_ratio: dict[str, float] = {}
+    bandwidth: float | None = None
+    n_eff: float | None = None
     # The estimator declares what its covariance means (no list of classes here).
     meaning = type(estimator).covariance_meaning
-    if meaning == "sigma2_P":
-        std = np.sqrt(sigma2 * np.clip(np.diag(estimator.covariance(run.final_state)), 0, None))
-        source = "sigma2_P"
-    elif meaning == "sigma2_h_P":
-        P = estimator.covariance(run.final_state)
-        std = np.sqrt(sigma2 * sample_period * np.clip(np.diag(P), 0, None))
-        source = "sigma2_h_P"
+    weights = np.ones(N)
+    if meaning == "least_squares":
+        weights = np.asarray(estimator.least_squares_weights(run.final_state, N,
+                                                             sample_period), dtype=float)
+        hac = hac_covariance(S, r, weights, rank_rtol=th.rank_rtol)
+        std = hac.std
+        source = "hac_newey_west"
+        bandwidth, n_eff = hac.bandwidth, hac.effective_samples
     elif meaning == "filter_covariance":
         std = np.sqrt(np.clip(np.diag(estimator.covariance(run.final_state)), 0, None))
         source = "filter_covariance"
@@ -639,13 +951,17 @@ def estimator_diagnostics(
         noise_ratio = {o: float(v / w) for o, v, w in zip(output_names, per_output, noise_var,
                                                           strict=True)}
     else:
-        std = fisher
-        source = "fisher_information"
+        std = np.full(n, np.nan)
+        source = "not_available"
     theta = run.theta[warmup:]
     margin = th.saturation_margin * (hi - lo)
     near = (theta <= lo + margin) | (theta >= hi - margin)
     frac = near.mean(axis=0) if theta.shape[0] else np.zeros(n)
     at_end = (final <= lo + margin) | (final >= hi - margin)
+    warned: tuple[BoxBoundWarning, ...] = ()
+    if box == "estimator" and at_end.any() and N:
+        optimum = _unconstrained_optimum(S, r, weights, final, th)
+        warned = _box_warnings(name, names, final, optimum, lo, hi, margin)
     return EstimatorDiagnostics(
         name=name,
         final={p: float(v) for p, v in zip(names, final, strict=True)},
@@ -656,12 +972,20 @@ def estimator_diagnostics(
                       for i, o in enumerate(output_names)},
         residual_dof=int(dof),
         noise_ratio=noise_ratio,
+        hac_bandwidth=bandwidth,
+        effective_samples=n_eff,
         saturation_fraction={p: float(f) for p, f in zip(names, frac, strict=True)},
         at_bound_final={p: bool(a) for p, a in zip(names, at_end, strict=True)},
-        saturated={p: bool(f >= th.saturation_flag or a)
-                   for p, f, a in zip(names, frac, at_end, strict=True)},
+        box_warnings=warned,
         box=box,
     )
+
+
+def _warn_boxes(estimators: Mapping[str, EstimatorDiagnostics]) -> None:
+    """One :class:`~hopfield_id.errors.BoxWarning` per parameter held at a bound."""
+    for e in estimators.values():
+        for w in e.box_warnings:
+            warnings.warn(w.message(), BoxWarning, stacklevel=3)
 
 
 def diagnose_regression(
@@ -702,7 +1026,10 @@ def diagnose_regression(
         Sliding-window length in seconds.
     thresholds : Thresholds
     warn : bool
-        Warn (:class:`~hopfield_id.errors.IdentifiabilityWarning`) about problems.
+        Warn (:class:`~hopfield_id.errors.IdentifiabilityWarning`) about problems of the
+        record, and (:class:`~hopfield_id.errors.BoxWarning`) once per parameter an
+        estimator holds at a bound of its box that the record's unconstrained optimum
+        lies beyond.
     """
     A = np.asarray(A, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -733,6 +1060,8 @@ def diagnose_regression(
             name, est, run, A_used, residuals, parameter_names=parameter_names,
             output_names=onames, lower=lower, upper=upper, sample_period=sample_period,
             warmup=warmup, record_residuals=record_residuals, thresholds=thresholds)
+    if warn:
+        _warn_boxes(out)
     return Diagnostics(ident, out)
 
 
@@ -788,7 +1117,9 @@ def diagnose(
         Sliding-window length in seconds (default a tenth of the record).
     thresholds : Thresholds
     warn : bool
-        Warn (:class:`~hopfield_id.errors.IdentifiabilityWarning`) about problems.
+        Warn (:class:`~hopfield_id.errors.IdentifiabilityWarning`) about problems of the
+        record, and (:class:`~hopfield_id.errors.BoxWarning`) once per parameter held at
+        a bound (see :class:`BoxBoundWarning`).
 
     Examples
     --------
@@ -804,7 +1135,7 @@ def diagnose(
     >>> result = replay({"rls": rls}, record)
     >>> diag = diagnose(record, result.estimates, {"rls": rls})
     >>> diag.identifiability.rank, diag.estimators["rls"].std_source
-    (3, 'sigma2_P')
+    (3, 'hac_newey_west')
     """
     model = record.model
     names = tuple(model.parameter_names)
@@ -836,4 +1167,6 @@ def diagnose(
             name, est, run, S, e, parameter_names=names, output_names=onames,
             lower=lower, upper=upper, sample_period=record.sample_period, warmup=w,
             thresholds=thresholds)
+    if warn:
+        _warn_boxes(out)
     return Diagnostics(ident, out)
