@@ -11,6 +11,7 @@ import pytest
 import sympy as sp
 
 from hopfield_id import (
+    BoxLeastSquares,
     ContinuousLS,
     GrayBoxModel,
     Hopfield,
@@ -381,3 +382,46 @@ def test_identifiability_refuses_a_window_that_is_not_a_positive_length(window: 
     ident = identifiability(S, ("a", "b"), [0, 0], [1, 1], sample_period=1e-3, window=1e9,
                             warn=False)
     assert ident.windows == () and ident.window_seconds is None
+
+
+def test_least_squares_weights_are_the_problem_each_estimator_solves() -> None:
+    # The final estimate of each least-squares estimator must be the minimiser of
+    # sum_k w_k |y_k - A_k theta|^2 with the weights it states (the samples its memory
+    # holds): checked against the weighted least-squares solution, to a small fraction of
+    # its own standard deviation. The parameters change at the middle of the record, so
+    # a wrong memory would show.
+    from hopfield_id import SlidingWindowLS
+
+    rng = np.random.default_rng(3)
+    N, h = 8000, 1e-3
+    t = np.arange(N) * h
+    A = np.column_stack([np.sin(2 * np.pi * 3 * t), np.cos(2 * np.pi * 7 * t), np.ones(N)])
+    theta = np.where((t < 4.0)[:, None], [1.0, -0.5, 0.2], [1.3, -0.4, 0.1])
+    y = np.einsum("ki,ki->k", A, theta) + 0.05 * rng.normal(size=N)
+    lower, upper = np.full(3, -2.0), np.full(3, 2.0)
+    prior = {"initial_covariance": 1e6, "theta0": np.zeros(3)}
+    ests = {
+        "rls": RecursiveLeastSquares(forgetting_factor=0.999, covariance_bound=None, **prior),
+        "cls": ContinuousLS(forgetting_rate=2.0, covariance_bound=None, **prior),
+        "window": SlidingWindowLS(window_length=1500, theta0=np.zeros(3)),
+        "recommended": BoxLeastSquares(lower=lower, upper=upper, theta0=np.zeros(3),
+                                       sample_period=h, memory=0.5),
+        # no forgetting: the samples since the change it detects
+        "recommended_none": BoxLeastSquares(lower=lower, upper=upper, theta0=np.zeros(3),
+                                            sample_period=h, memory=None),
+    }
+    for name, est in ests.items():
+        run = est.run(A, y, h)
+        w = est.least_squares_weights(run.final_state, N, h)
+        assert w.shape == (N,) and w[-1] == pytest.approx(1.0), name
+        root = np.sqrt(w)[:, None]
+        wls, *_ = np.linalg.lstsq(root * A, np.sqrt(w) * y, rcond=None)
+        diag = diagnose_regression(A, y, {name: run}, {name: est},
+                                   parameter_names=["p", "q", "r"], lower=lower,
+                                   upper=upper, sample_period=h, output_names=["y"],
+                                   warn=False).estimators[name]
+        std = np.array([diag.std[p] for p in ("p", "q", "r")])
+        final = est.theta(run.final_state)
+        assert np.all(np.abs(final - wls) < 0.1 * std), (name, final, wls, std)
+        assert diag.effective_samples < 0.5 * N, name  # the memory, not the record
+    assert ests["recommended_none"].restarts(run.final_state) >= 1
