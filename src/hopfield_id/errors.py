@@ -86,7 +86,13 @@ class SettingError(HopfieldIDError, ValueError):
 
 
 class BoxWarning(UserWarning):
-    """A true parameter left the box the Hopfield network can represent."""
+    """A parameter is outside the box a bounded estimator can represent.
+
+    Raised when a known true parameter leaves an estimator's box (simulated records), and
+    by the diagnostics (:func:`hopfield_id.diagnose`) when an estimator's final estimate
+    sits at a bound of its own box while the record's unconstrained least-squares optimum
+    lies beyond it. The message names the estimator, the parameter and the bound.
+    """
 
 
 class IdentifiabilityWarning(UserWarning):
