@@ -118,8 +118,10 @@ result = replay(estimators, record)
 # 4. Read the diagnostics
 # -----------------------
 # Rank and condition number of the box-scaled information matrix, the weakest direction
-# by parameter name, standard deviations (RLS: from its covariance; Hopfield: from the
-# Fisher information of the record, labelled as such) and saturation against the box.
+# by parameter name, standard deviations (RLS: the sandwich covariance of its
+# least-squares problem, right for coloured residuals; Hopfield: none, ``n/a``, since its
+# estimate is no least-squares solution before it converges) and saturation against the
+# box.
 diag = diagnose(record, result.estimates, estimators, warn=False)
 print(diagnostics_text(diag, truth=dict(zip(model.parameter_names, true_theta, strict=True))))
 
