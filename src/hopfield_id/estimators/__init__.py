@@ -23,7 +23,6 @@ from .kalman import KalmanFilter
 from .nlms import NormalizedGradient
 from .projected_rls import ProjectedRLS
 from .recommended import BoxLeastSquares, recommended_estimator
-from .recommended_uncertainty import box_least_squares_weights  # noqa: F401 (declares it)
 from .rls import RecursiveLeastSquares
 from .sliding_window import SlidingWindowLS
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -18,6 +18,7 @@ from ..errors import SettingError
 from ..model.parameters import ParameterBox
 from . import _engine
 from . import _kernels_recommended as KR
+from ._settings import exponential_weights
 from .base import AbstractEstimator, parameter_vector, require_in_closed_box, setting
 
 __all__ = ["BoxLeastSquares", "outputs_of", "recommended_estimator"]
@@ -136,6 +137,7 @@ class BoxLeastSquares(AbstractEstimator):
 
     name: ClassVar[str] = "recommended"
     kind: ClassVar[int] = _engine.RECOMMENDED
+    covariance_meaning: ClassVar[Literal["least_squares"]] = "least_squares"
     notes: ClassVar[dict[str, Any]] = {
         "derived": {
             "prior_samples": PRIOR,
@@ -269,6 +271,34 @@ class BoxLeastSquares(AbstractEstimator):
         box = self._box_checked()
         o_su = KR._offsets(self.n, self.outputs)[1]
         return box.center + box.half_width * z[o_su:o_su + self.n]
+
+    def least_squares_weights(self, state: np.ndarray, samples: int, sample_period: float
+                              ) -> np.ndarray:
+        r"""Weights of the last ``samples`` samples in the problem the final estimate
+        solves: :math:`q^{N-1-k}`, :math:`q = e^{-h/T}` (1 without forgetting), over the
+        :math:`K` most recent samples that the memory :math:`W` of the state holds
+        (:math:`W = h\sum_{j<K} q^j`: :math:`K = W/h` for :math:`q = 1`, else
+        :math:`K = \ln(1 - W(1-q)/h)/\ln q`).
+
+        Approximations, exact for one output, an estimate inside the box and no detected
+        change: the outputs' scales are left out (each output is weighted by
+        :math:`1/\bar\sigma_i^2` inside the estimator), a restart keeps the old
+        information with the weight of ``RESTART_KEEP`` samples (left out) and a shrunk
+        memory is read as that many recent samples.
+        """
+        h = float(sample_period)
+        q = 1.0 if math.isinf(self.memory) else math.exp(-h / self.memory)
+        W = float(self._checked_state(state)[self.n + KR.Z_W])
+        if q == 1.0:
+            K = W / h
+        else:
+            inner = 1.0 - W * (1.0 - q) / h
+            K = math.inf if inner <= 0.0 else math.log(inner) / math.log(q)
+        K = int(min(samples, max(0, round(K))))
+        w = np.zeros(int(samples))
+        if K:
+            w[samples - K:] = exponential_weights(q, K)
+        return w
 
     def residual_variance(self, state: np.ndarray) -> float:
         r""":math:`\hat\sigma^2` of the fit in normalised units (floored at
