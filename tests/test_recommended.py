@@ -107,8 +107,8 @@ def test_box_solver_matches_an_independent_qp_solver(cond):
 
 def test_held_sample_error_never_increases():
     """Frozen data: the same sample held; its squared prediction error is non-increasing
-    and goes to zero as the prior's share, rho_0/(rho_0 + N h |a|^2) of the first error
-    (1e-9 of a sample against N = 2000 of them)."""
+    and goes to zero as the prior's share, rho/(rho + N h |a|^2) of the first error (the
+    prior's weight after 2000 samples, (3/2000)^3 of a sample, against 2000 of them)."""
     est = BoxLeastSquares(lower=[-1.0, -1.0, 0.0], upper=[1.0, 3.0, 2.0],
                           theta0=[0.0, 1.0, 1.0], sample_period=H)
     a = np.array([0.7, -0.3, 1.1])
@@ -120,12 +120,14 @@ def test_held_sample_error_never_increases():
         state = est.update(state, a, y, H)
     errs = np.array(errs)
     assert np.all(np.diff(errs) <= 1e-15)
-    assert errs[-1] < 1e-20
+    assert errs[-1] < 1e-20 * errs[0]
 
 
 def test_exact_data_give_the_truth_through_bursts_and_dead_stretches():
     """Exact data, constant truth in the box, ill-conditioned and erratic regressors,
-    finite memory: the estimate is the truth up to the prior's pull (1e-3 of a sample)."""
+    finite memory: the estimate is the truth once the prior has faded (its weight falls
+    as (n/N)^3 to 1e-9 of a sample; the second column's excitation over the 50-sample
+    memory is 1e-6 of a sample)."""
     rng = np.random.default_rng(5)
     lower, upper = np.array([-1.0, 0.0, -5.0, 10.0]), np.array([1.0, 1.0, 5.0, 20.0])
     truth = np.array([0.3, 0.9, -4.0, 11.0])
@@ -139,9 +141,7 @@ def test_exact_data_give_the_truth_through_bursts_and_dead_stretches():
     run = est.run(A, y, H)
     dist = np.abs((run.theta - truth) / est.box.half_width).max(axis=1)
     assert dist[0] > 0.5
-    # The second column is excited 1e-7 as much as the output's scale: 200 samples bring
-    # its direction within 1e-3, the record's end within 1e-8.
-    assert dist[200:1000].max() < 1e-3 and dist[-500:].max() < 1e-8
+    assert dist[-500:].max() < 1e-8
     assert np.all(run.theta >= lower) and np.all(run.theta <= upper)
 
 
@@ -307,7 +307,7 @@ def test_settings_are_declared_once_and_round_trip():
     hp = est.hyperparameters()
     assert hp["method"] == "recommended" and hp["memory"] is None and math.isinf(est.memory)
     assert hp["sample_period"] == 1e-3 and hp["outputs"] == 1 and hp["detect_changes"]
-    assert hp["derived"]["prior_samples"] == 1e-9
+    assert hp["derived"]["prior_floor_samples"] == 1e-9
     with pytest.raises(SettingError, match="memory must be a time"):
         est.replace(memory="10")
     assert est.label == "recommended" and "memory=None" in repr(est)
@@ -552,10 +552,18 @@ def ref_recommended(hp, z, A, y, h):
             for f in (K.W_E, K.W_ABOVE, K.W_NEXT, K.W_AGE, K.W_YABOVE, K.W_SEGMENT):
                 z[wb + n + f] = 0.0
 
-    def top_up(s):
-        rho, rho0 = z[sc + K.Z_RHO], hp[K.HP_PRIOR]
-        z[o_anchor:o_anchor + n] = (rho * z[o_anchor:o_anchor + n] + (rho0 - rho) * s) / rho0
-        z[sc + K.Z_RHO] = rho0
+    def on_schedule(s):
+        """The prior back within a factor 2 of its schedule; True if it moved."""
+        rho = z[sc + K.Z_RHO]
+        r = min(1.0, hp[K.HP_PRIOR_SAMPLES] / max(z[sc + K.Z_SAMPLES], 1.0))
+        target = max(hp[K.HP_PRIOR_FLOOR], hp[K.HP_PRIOR] * r**3)
+        if rho < 0.5 * target:
+            z[o_anchor:o_anchor + n] = (rho * z[o_anchor:o_anchor + n]
+                                        + (target - rho) * s) / target
+        elif rho <= 2.0 * target:
+            return False
+        z[sc + K.Z_RHO] = target
+        return True
 
     def rhs():
         a = z[o_anchor:o_anchor + n]
@@ -571,9 +579,9 @@ def ref_recommended(hp, z, A, y, h):
         z[sc + K.Z_GUARD] = hp[K.HP_GUARD]
     elif z[sc + K.Z_GUARD] > 0:
         z[sc + K.Z_GUARD] -= 1
+    z[sc + K.Z_SAMPLES] += 1
     s = np.clip(z[:n], -1, 1)
-    if z[sc + K.Z_RHO] < 0.5 * hp[K.HP_PRIOR]:
-        top_up(s)
+    if on_schedule(s):
         Hcur = rebuild()
     g, Y = rhs()
     su = np.linalg.solve(Hcur, g)
@@ -651,12 +659,10 @@ def ref_recommended(hp, z, A, y, h):
             z[sc + K.Z_W] = Wn * gamma
             Hcur = gamma * Hcur
             reset_windows()
-        if alarm or halve:
-            if z[sc + K.Z_RHO] < 0.5 * hp[K.HP_PRIOR]:
-                top_up(s)
-                Hcur = rebuild()
-                g, Y = rhs()
-                su = np.linalg.solve(Hcur, g)
+        if (alarm or halve) and on_schedule(s):
+            Hcur = rebuild()
+            g, Y = rhs()
+            su = np.linalg.solve(Hcur, g)
     z[o_su:o_su + n] = su
     sol = su if np.all(np.abs(su) <= 1) else _box_qp_exact(Hcur, g)
     z[:n] = sol

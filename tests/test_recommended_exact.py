@@ -49,15 +49,19 @@ def _reference(est: BoxLeastSquares, state: np.ndarray, A: np.ndarray, y: np.nda
                ) -> np.ndarray:
     """The box-LS optimum in box units from the raw samples: every sample weighted by h
     and by its output's scale in force (read from the state), plus the prior
-    rho_0 |s - s_0|^2 / 2 (no restart, no forgetting: the prior is the start's)."""
+    rho |s - s_0|^2 / 2 with the weight the state holds (its schedule's) and the start as
+    its anchor."""
     n, m = est.n, est.outputs
     offs = K._offsets(n, m)
     w = state[offs[3]:offs[3] + m]
     c, d = est.box.center, est.box.half_width
     rows = np.sqrt(H * w)[None, :, None] * A * d[None, None, :]
     rhs = np.sqrt(H * w)[None, :] * (y - A @ c)
-    rho0 = est._hp[K.HP_PRIOR]
-    s0 = est.box.to_unit(est.theta0)
+    # the prior in force (its weight follows a schedule and its anchor moves only at a
+    # top-up, neither of which happens without forgetting and restarts after the start)
+    rho0 = state[n + K.Z_RHO]
+    s0 = state[offs[0]:offs[0] + n]
+    assert np.allclose(s0, est.box.to_unit(est.theta0))
     M = np.vstack([rows.reshape(-1, n), np.sqrt(rho0) * np.eye(n)])
     b = np.concatenate([rhs.reshape(-1), np.sqrt(rho0) * s0])
     # The n x n Cholesky form of the same problem keeps the solver's work small and its

@@ -26,11 +26,16 @@ memory) and the information since the last detected change:
 
 :math:`R_{i,k} = \\lambda R_{i,k-1} + h D A_i^\\top A_i D`,
 :math:`r_{i,k} = \\lambda r_{i,k-1} + h D A_i^\\top (y_i - A_i c)`: weighted least squares
-plus an isotropic prior of weight :math:`\\rho` anchored at :math:`a`. The prior starts at
-:math:`\\rho_0` (``prior``: 1e-9 of one sample's information, times m) at the start
-estimate, forgets like the data, and is topped up to :math:`\\rho_0` (anchored at the
-current estimate) whenever it has decayed to half of it, so
-:math:`\\rho_0/2 \\le \\rho \\le \\rho_0` at every sample. The estimate is the exact
+plus an isotropic prior of weight :math:`\\rho` anchored at :math:`a`. The prior follows
+the schedule :math:`\\rho^*_N = \\max(\\rho_f, \\rho_0\\min(1, (N_0/N)^3))` after N samples
+(``prior``: :math:`\\rho_0` = one sample's information, times m; ``prior_floor``
+:math:`\\rho_f` = 1e-9 of it; ``prior_samples`` :math:`N_0` = n): it holds the first
+samples near the start (no jump to the box's corners while fewer than n directions are
+seen), and its pull on an excited estimate, :math:`\\sim\\rho^*_N/N`, is below 1e-8 of the
+distance to the anchor after :math:`100 N_0^{3/4}` samples. It
+forgets like the data and is reset to the schedule (downwards, or upwards anchored at the
+current estimate) whenever it is a factor 2 off, so
+:math:`\\rho^*/2 \\le \\rho \\le 2\\rho^*` at every sample. The estimate is the exact
 minimiser :math:`s_k = \\arg\\min_{[-1,1]^n} J_k`.
 
 **Factorisation.** :math:`H = L \\operatorname{diag}(d) L^\\top`, :math:`L` unit lower
@@ -102,13 +107,14 @@ __all__ = ["WRONG_OUTPUTS", "box_qp_factored", "recommended_readout", "recommend
 
 # hp head
 (HP_INV_MEMORY, HP_OUTPUTS, HP_DETECT, HP_PRIOR, HP_FLOOR, HP_KEEP, HP_WINDOW0, HP_ZALARM,
- HP_ARM, HP_LEARN, HP_CLIP, HP_JUMP, HP_GUARD, HP_SCALE_CAP, HP_RENEW, HP_PERIOD) = range(16)
-HP_HEAD = 16
+ HP_ARM, HP_LEARN, HP_CLIP, HP_JUMP, HP_GUARD, HP_SCALE_CAP, HP_RENEW, HP_PERIOD,
+ HP_PRIOR_FLOOR, HP_PRIOR_SAMPLES) = range(18)
+HP_HEAD = 18
 
 # scalars after s
 (Z_LAZY, Z_RHO, Z_W, Z_TIME, Z_RESTARTS, Z_QP_ITERATIONS, Z_GUARD, Z_SIGMA2, Z_REBUILDS,
- Z_T_MAX, Z_HALVINGS) = range(11)
-Z_SCALARS = 11
+ Z_T_MAX, Z_HALVINGS, Z_SAMPLES) = range(12)
+Z_SCALARS = 12
 
 #: windows of the change test
 N_WINDOWS = 8
@@ -445,14 +451,31 @@ def _rebuild(hp: np.ndarray, z: np.ndarray, n: int, m: int) -> None:
 
 
 @_jit
-def _top_up_prior(hp: np.ndarray, z: np.ndarray, n: int, m: int, s: np.ndarray) -> None:
-    """Raise the prior weight to rho_0; the added part is anchored at ``s``."""
+def _prior_target(hp: np.ndarray, z: np.ndarray, n: int) -> float:
+    """:math:`\\rho^*_N = \\max(\\rho_f, \\rho_0 \\min(1, (N_0/N)^3))` after N samples."""
+    count = max(z[n + Z_SAMPLES], 1.0)
+    r = min(1.0, hp[HP_PRIOR_SAMPLES] / count)
+    return max(hp[HP_PRIOR_FLOOR], hp[HP_PRIOR] * r * r * r)
+
+
+@_jit
+def _keep_prior_on_schedule(hp: np.ndarray, z: np.ndarray, n: int, m: int, s: np.ndarray
+                            ) -> bool:
+    """Hold the prior weight within a factor 2 of its schedule (a top-up is anchored at
+    ``s``); True when the factor was rebuilt."""
     o_anchor = n + Z_SCALARS
     rho = z[n + Z_RHO]
-    rho0 = hp[HP_PRIOR]
-    for j in range(n):
-        z[o_anchor + j] = (rho * z[o_anchor + j] + (rho0 - rho) * s[j]) / rho0
-    z[n + Z_RHO] = rho0
+    target = _prior_target(hp, z, n)
+    if rho < 0.5 * target:
+        for j in range(n):
+            z[o_anchor + j] = (rho * z[o_anchor + j] + (target - rho) * s[j]) / target
+    elif rho > 2.0 * target:
+        pass  # the anchor stays; only its weight follows the schedule down
+    else:
+        return False
+    z[n + Z_RHO] = target
+    _rebuild(hp, z, n, m)
+    return True
 
 
 @_jit
@@ -672,13 +695,13 @@ def recommended_step(
     elif z[sc + Z_GUARD] > 0.0:
         z[sc + Z_GUARD] -= 1.0
 
-    # 4. Prior: topped up when it has halved (forgetting or a restart).
+    # 4. Prior: held within a factor 2 of its schedule (it forgets with the data, and
+    #    its schedule decays as the samples accumulate).
+    z[sc + Z_SAMPLES] += 1.0
     s = np.empty(n)
     for j in range(n):
         s[j] = min(max(z[j], -1.0), 1.0)
-    if z[sc + Z_RHO] < 0.5 * hp[HP_PRIOR]:
-        _top_up_prior(hp, z, n, m, s)
-        _rebuild(hp, z, n, m)
+    _keep_prior_on_schedule(hp, z, n, m, s)
 
     # 5. The unconstrained minimiser and the fit's residual variance.
     g = np.empty(n)
@@ -766,14 +789,11 @@ def recommended_step(
             z[sc + Z_HALVINGS] += 1.0
         if alarm:
             _restart(hp, z, n, m)
-        if alarm or halve:
-            if z[sc + Z_RHO] < 0.5 * hp[HP_PRIOR]:
-                _top_up_prior(hp, z, n, m, s)
-                _rebuild(hp, z, n, m)
-                Y = _gradient_rhs(z, n, m, g)
-                for j in range(n):
-                    su[j] = g[j]
-                ldl_solve(U, d, su)
+        if (alarm or halve) and _keep_prior_on_schedule(hp, z, n, m, s):
+            Y = _gradient_rhs(z, n, m, g)
+            for j in range(n):
+                su[j] = g[j]
+            ldl_solve(U, d, su)
 
     # 7. The box.
     ws = z[o_ws:o_ws + n]

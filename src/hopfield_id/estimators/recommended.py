@@ -24,11 +24,14 @@ from .base import AbstractEstimator, parameter_vector, require_in_closed_box, se
 __all__ = ["BoxLeastSquares", "outputs_of", "recommended_estimator"]
 
 # Derived settings (rules and derivations: docs/estimators/recommended.md, "Rules").
-PRIOR = 1e-9
-"""Weight of the isotropic prior, in samples of unit-scale information per output: keeps
-the first samples (fewer than n) and unexcited directions well posed, and moves an
-estimate by ~1e-9/(N e) of its distance to the anchor after N samples whose excitation
-in its direction is e (relative to the output's scale)."""
+PRIOR = 1.0
+"""Start weight of the isotropic prior, in samples of unit-scale information per output:
+the first samples (fewer than n) leave the estimate near the start instead of at the
+box's corners."""
+PRIOR_FLOOR = 1e-9
+"""Final weight of the prior, in the same units: it keeps unexcited directions well posed
+and moves an estimate by ~1e-9/(N e) of its distance to the anchor after N samples whose
+excitation in its direction is e (relative to the output's scale)."""
 NOISE_FLOOR = 1e-10
 """Smallest residual variance (normalised units): residuals below 1e-5 of the output
 scale (100 dB) count as exact data."""
@@ -94,10 +97,11 @@ class BoxLeastSquares(AbstractEstimator):
     :math:`R_{i,k} = \lambda R_{i,k-1} + h D A_i^\top A_i D`,
     :math:`r_{i,k} = \lambda r_{i,k-1} + h D A_i^\top (y_i - A_i c)`,
     :math:`\lambda = e^{-h/T}` (:math:`T` = ``memory``), over the information since the
-    last detected change, with an isotropic prior :math:`\rho_0/2 \le \rho_k \le \rho_0`
-    (:math:`\rho_0` = ``PRIOR`` samples of information) anchored at :math:`a_k`.
-    :math:`H = LDL^\top` is updated by rank-one modifications (O(mn²) per sample), never
-    refactored in the steady state; the box is handled by an active-set method on the
+    last detected change, with an isotropic prior anchored at :math:`a_k` whose weight
+    follows :math:`\rho^*_N = \max(\rho_f, \rho_0\min(1, (n/N)^3))` within a factor 2
+    after N samples (:math:`\rho_0` = ``PRIOR``, :math:`\rho_f` = ``PRIOR_FLOOR`` samples of
+    information). :math:`H = LDL^\top` is updated by rank-one modifications (O(mn²) per
+    sample), refactored only when the prior steps along its schedule (O(log N) times); the box is handled by an active-set method on the
     Schur complement of the held coordinates (O(|B| n²) with |B| of them at a bound).
 
     A change test compares, over a bank of windows, the score of the *unconstrained*
@@ -141,6 +145,7 @@ class BoxLeastSquares(AbstractEstimator):
     notes: ClassVar[dict[str, Any]] = {
         "derived": {
             "prior_samples": PRIOR,
+            "prior_floor_samples": PRIOR_FLOOR,
             "noise_floor": NOISE_FLOOR,
             "restart_keep_samples": RESTART_KEEP,
             "window_samples_per_parameter": WINDOW_SAMPLES,
@@ -221,6 +226,8 @@ class BoxLeastSquares(AbstractEstimator):
         head[KR.HP_SCALE_CAP] = SCALE_CAP
         head[KR.HP_RENEW] = SCALE_RENEW
         head[KR.HP_PERIOD] = h
+        head[KR.HP_PRIOR_FLOOR] = PRIOR_FLOOR * m * h
+        head[KR.HP_PRIOR_SAMPLES] = float(n)
         return np.concatenate([head, box.center, box.half_width, box.lower, box.upper])
 
     def _box_checked(self) -> ParameterBox:
