@@ -335,9 +335,9 @@ def test_stale_temporary_files_are_removed(tmp_path: Path) -> None:
     path = tmp_path / "c.npz"
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
                           capture_output=True, text=True, check=True).stdout.strip()
-    stale = tmp_path / f"c.npz.tmp-{dead}"
+    stale = tmp_path / f".c.npz.{dead}-{'0' * 16}.tmp"
     stale.write_bytes(b"half written")
-    live = tmp_path / f"c.npz.tmp-{os.getppid()}"
+    live = tmp_path / f".c.npz.{os.getppid()}-{'1' * 16}.tmp"
     live.write_bytes(b"another process writing")
     online = OnlineEstimator(get_model("manipulator"), hopfield())
     online.save(path)

@@ -85,6 +85,11 @@ class SettingError(HopfieldIDError, ValueError):
     """An estimator or experiment setting is out of its valid range."""
 
 
+class OutputPathError(HopfieldIDError, OSError):
+    """An output path cannot be written safely: it is a symbolic link, a folder or a
+    special file (device, FIFO, socket), or a folder on the way to it is a link."""
+
+
 class BoxWarning(UserWarning):
     """A true parameter left the box the Hopfield network can represent."""
 

@@ -5,8 +5,10 @@ before any work, and the default folder is replaced with a note on standard erro
 from __future__ import annotations
 
 import os
+import socket
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -88,3 +90,181 @@ def test_the_default_folder_is_replaced_with_a_note(tmp_path: Path,
     assert main(argv) == 0
     err = capsys.readouterr().err
     assert "replacing the results of an earlier run in results/estimate/" in err
+
+
+# ------------------------------------------------------- no write outside the output folder
+
+def _outside(tmp_path: Path) -> Path:
+    f = tmp_path / "outside" / "precious.txt"
+    f.parent.mkdir(exist_ok=True)
+    f.write_text("precious")
+    return f
+
+
+def _one_line_refusal(err: str, path: Path, words: str = "symbolic link") -> None:
+    lines = [ln for ln in err.splitlines() if "error" in ln]
+    assert "Traceback" not in err and len(lines) == 1, err
+    assert str(path) in lines[0] and words in lines[0], err
+
+
+@pytest.mark.parametrize("name", ["estimates.csv", "summary.json", "estimates.png"])
+def test_a_link_planted_in_the_default_folder_is_refused(
+        name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    argv = _commands(tmp_path)["estimate"]
+    outside = _outside(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "results" / "estimate").mkdir(parents=True)
+    link = Path("results") / "estimate" / name
+    link.symlink_to(outside)
+    t0 = time.perf_counter()
+    assert main(argv) == 2
+    _one_line_refusal(capsys.readouterr().err, link)
+    assert outside.read_text() == "precious" and link.is_symlink()
+    assert time.perf_counter() - t0 < 20
+
+
+@pytest.mark.parametrize("command", ["estimate", "compare"])
+def test_a_link_in_an_out_folder_is_refused_even_with_overwrite(
+        command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = _commands(tmp_path)[command]
+    outside = _outside(tmp_path)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").symlink_to(outside)
+    assert main([*argv, "--out", str(out), "--overwrite"]) == 2
+    _one_line_refusal(capsys.readouterr().err, out / "summary.json")
+    assert outside.read_text() == "precious"
+    # Nothing half written is left behind under a temporary name.
+    assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_a_linked_default_folder_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    argv = _commands(tmp_path)["estimate"]
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(tmp_path)
+    Path("results").mkdir()
+    Path("results/estimate").symlink_to(elsewhere)
+    assert main(argv) == 2
+    _one_line_refusal(capsys.readouterr().err, Path("results/estimate"))
+    assert list(elsewhere.iterdir()) == []
+
+
+def _special(kind: str, path: Path) -> Any:
+    if kind == "fifo":
+        os.mkfifo(path)
+        return None
+    if kind == "socket":
+        s = socket.socket(socket.AF_UNIX)
+        s.bind(str(path))
+        return s
+    if kind == "folder":
+        path.mkdir()
+        return None
+    path.symlink_to("/dev/null")  # a device, through a link
+    return None
+
+
+@pytest.mark.parametrize("kind", ["fifo", "socket", "folder", "device link"])
+def test_a_special_file_as_destination_is_refused(
+        kind: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = _commands(tmp_path)["estimate"]
+    out = tmp_path / "out"
+    out.mkdir()
+    dest = out / "estimates.csv"
+    held = _special(kind, dest)
+    try:
+        t0 = time.perf_counter()
+        assert main([*argv, "--out", str(out), "--overwrite"]) == 2  # a FIFO would block
+        words = {"fifo": "a FIFO", "socket": "a socket", "folder": "a folder",
+                 "device link": "a symbolic link"}[kind]
+        _one_line_refusal(capsys.readouterr().err, dest, words)
+        assert time.perf_counter() - t0 < 20
+    finally:
+        if held is not None:
+            held.close()
+
+
+def test_a_linked_sweep_parts_folder_is_not_followed(tmp_path: Path) -> None:
+    from hopfield_id.errors import OutputPathError
+    from hopfield_id.studies.sweep import design_from_dict, run_sweep
+
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    out = tmp_path / "sw"
+    out.mkdir()
+    (out / "parts").symlink_to(elsewhere)
+    design = design_from_dict({"name": "s", "scenario": {"builtin": "manipulator",
+                                                         "quick": True, "t_end": 0.5},
+                               "estimators": {"rls": {"grid": {"forgetting_factor": [1.0]}}},
+                               "design": {"seeds": 1}})
+    with pytest.raises(OutputPathError, match=r"parts.*symbolic link"):
+        run_sweep(design, out, progress=False)
+    assert list(elsewhere.iterdir()) == []
+
+
+# ------------------------------------------------------- the writer itself
+
+def test_the_writer_replaces_atomically_with_the_usual_mode(tmp_path: Path) -> None:
+    from hopfield_id._safe_write import open_output, write_text
+
+    dest = tmp_path / "a.txt"
+    write_text(dest, "one")
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert dest.read_text() == "one"
+    assert dest.stat().st_mode & 0o777 == 0o644 & ~umask
+    with pytest.raises(RuntimeError), open_output(dest) as f:
+        f.write("half")
+        raise RuntimeError("killed mid-write")
+    assert dest.read_text() == "one" and sorted(p.name for p in tmp_path.iterdir()) == [
+        "a.txt"]
+
+
+def test_the_writer_never_follows_a_folder_link_below_its_root(tmp_path: Path) -> None:
+    from hopfield_id._safe_write import make_output_dirs, write_text
+    from hopfield_id.errors import OutputPathError
+
+    root = tmp_path / "root"
+    (root / "sub").mkdir(parents=True)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (root / "sub" / "deep").symlink_to(elsewhere)
+    with pytest.raises(OutputPathError, match=r"deep.*symbolic link"):
+        write_text(root / "sub" / "deep" / "f.txt", "x", root=root)
+    with pytest.raises(OutputPathError, match=r"deep.*symbolic link"):
+        make_output_dirs(root / "sub" / "deep" / "more", root=root)
+    assert list(elsewhere.iterdir()) == []
+    # The root itself is the caller's choice and may be a link.
+    linked_root = tmp_path / "linked"
+    linked_root.symlink_to(root)
+    write_text(linked_root / "sub" / "ok.txt", "y", root=linked_root)
+    assert (root / "sub" / "ok.txt").read_text() == "y"
+
+
+def test_a_checkpoint_never_writes_through_a_planted_link(tmp_path: Path) -> None:
+    from hopfield_id.errors import DataError
+    from hopfield_id.estimators import Hopfield
+    from hopfield_id.model import get_model
+    from hopfield_id.simulation.online import OnlineEstimator
+
+    outside = _outside(tmp_path)
+    model = get_model("manipulator")
+    est = Hopfield(beta=2.0, lower=model.box.lower, upper=model.box.upper,
+                   theta0=model.theta_nominal)
+    online = OnlineEstimator(model, est)
+    ck = tmp_path / "ck.npz"
+    # Every name a checkpoint writer could predict: the old pid-suffixed one and ours.
+    for pid in (os.getpid(), os.getpid() + 1):
+        (tmp_path / f"ck.npz.tmp-{pid}").symlink_to(outside)
+        (tmp_path / f".ck.npz.{pid}-{'0' * 16}.tmp").symlink_to(outside)
+    online.save(ck)
+    assert outside.read_text() == "precious" and not ck.is_symlink()
+    assert OnlineEstimator.load(ck, model, est).samples == 0
+    ck.unlink()
+    ck.symlink_to(outside)
+    with pytest.raises(DataError, match=r"ck\.npz.*symbolic link"):
+        online.save(ck)
+    assert outside.read_text() == "precious"

@@ -40,4 +40,4 @@ def output_dir(args: argparse.Namespace, default: Path,
     if earlier:
         print(f"hopfield-id {args.command}: replacing the results of an earlier run in "
               f"{default}/ (give --out to keep several)", file=sys.stderr)
-    return prepare_output_dir(default, overwrite=True)
+    return prepare_output_dir(default, overwrite=True, follow_links=False)

@@ -103,10 +103,13 @@ def reproduce_all(out_dir: str | Path, *, quick: bool = False, study: bool = Fal
     if own:
         raise SettingError(f"{', '.join(_flag(k) for k in own)} applies to one experiment; "
                            "run `reproduce manipulator` or `reproduce nonlip` with it")
+    from .._safe_write import make_output_dirs
     from .summary import write_summary
 
     out = Path(out_dir)
-    results = {name: reproduce(name, out / name, quick=quick,
+    # Each experiment's folder is created (or checked) without following a link planted
+    # inside out_dir: the results must land in out_dir.
+    results = {name: reproduce(name, make_output_dirs(out / name, root=out), quick=quick,
                                study=study and name == "nonlip", scheduler=scheduler,
                                workers=workers, progress=progress, **options)
                for name in EXPERIMENTS if name not in EXPLICIT_ONLY}

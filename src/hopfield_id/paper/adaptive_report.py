@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .._safe_write import save_figure, write_text
 from ..errors import SettingError
 from ..progress import advance, expect, note
 from ..report.adaptive import plot_estimates, plot_inputs, plot_tracking_errors
@@ -323,14 +324,14 @@ def _timeseries(results: dict[str, ClosedLoopResult], cfg: AdaptiveConfig) -> pd
 def _figures(results: dict[str, ClosedLoopResult], cfg: AdaptiveConfig, name: str,
              case: AdaptiveCase, out_dir: Path) -> None:
     tc = (cfg.change_time,)
-    plot_tracking_errors(results, change_times=tc,
-                         title=f"Tracking error, case {name}: {case.description}").savefig(
-        out_dir / f"fig_{name}_tracking_error.png", dpi=110)
-    plot_inputs(results, change_times=tc, title=f"Commanded torque, case {name}").savefig(
-        out_dir / f"fig_{name}_input.png", dpi=110)
-    plot_estimates(results, bounds=(cfg.lower, cfg.upper), change_times=tc,
-                   title=f"Estimates used by the controllers, case {name}").savefig(
-        out_dir / f"fig_{name}_estimates.png", dpi=110)
+    save_figure(plot_tracking_errors(results, change_times=tc,
+                         title=f"Tracking error, case {name}: {case.description}"),
+                out_dir / f"fig_{name}_tracking_error.png", dpi=110)
+    save_figure(plot_inputs(results, change_times=tc, title=f"Commanded torque, case {name}"),
+                out_dir / f"fig_{name}_input.png", dpi=110)
+    save_figure(plot_estimates(results, bounds=(cfg.lower, cfg.upper), change_times=tc,
+                   title=f"Estimates used by the controllers, case {name}"),
+                out_dir / f"fig_{name}_estimates.png", dpi=110)
 
 
 def reproduce(out_dir: Path, *, quick: bool = False, study: bool = False) -> dict[str, Any]:
@@ -367,8 +368,8 @@ def reproduce(out_dir: Path, *, quick: bool = False, study: bool = False) -> dic
                            if isinstance(vv, (int, float, bool, type(None)))}
                        for k, r in per_case["paper"].items()},
     }
-    (out_dir / "config.json").write_text(json.dumps(config_dict(cfg, loops), indent=2,
+    write_text(out_dir / "config.json", json.dumps(config_dict(cfg, loops), indent=2,
                                                     default=json_default))
-    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, default=json_default))
-    (out_dir / "report.md").write_text(render(per_case, cfg, case_list, quick=quick))
+    write_text(out_dir / "metrics.json", json.dumps(metrics, indent=2, default=json_default))
+    write_text(out_dir / "report.md", render(per_case, cfg, case_list, quick=quick))
     return metrics

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .._safe_write import write_text
 from ..studies.sweep import mean_square_half_width
 from .claims import manipulator_claims, manipulator_features
 from .claims_map import Axes, MapCell, failed_check, run_map_sweep
@@ -102,7 +103,7 @@ def compute_map(base: ManipulatorConfig, out_dir: Path, *, quick: bool,
     doc = map_design(base, betas, amps)
     table = run_map_sweep(doc, Path(out_dir) / "claims_map_sweep", scheduler=scheduler,
                           workers=workers)
-    (Path(out_dir) / "claims_map_sweep" / "grid.json").write_text(json.dumps(
+    write_text(Path(out_dir) / "claims_map_sweep" / "grid.json", root=out_dir, text=json.dumps(
         {"beta": betas, "input_amplitude": amps, "beta0": base.beta,
          "beta_steps_quarter_decades": list(QUICK_BETA_STEPS if quick else BETA_STEPS)},
         indent=2))

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from .._safe_write import save_figure, write_text
 from ..errors import SettingError
 from ..estimators import Gradient, Hopfield
 from ..progress import advance, expect, note
@@ -54,15 +55,14 @@ SENSITIVITY_GAINS = (1.0, 3.0, 10.0, 30.0, 100.0)
 def write_figures(result: EstimationResult, cfg: ManipulatorConfig, out_dir: Path) -> None:
     """``fig2_theta1_error.png``, ``fig3_prediction_error_integral.png``, ``fig_parameters.png``."""
     tc = (cfg.change_time,)
-    plot_parameter_error(result, 0, PAPER_ESTIMATORS, change_times=tc,
-                         title="Estimation error for θ1 (cf. paper Figure 2)").savefig(
-        out_dir / "fig2_theta1_error.png", dpi=120)
-    plot_prediction_error_integral(result, PAPER_ESTIMATORS, change_times=tc,
+    save_figure(plot_parameter_error(result, 0, PAPER_ESTIMATORS, change_times=tc,
+                         title="Estimation error for θ1 (cf. paper Figure 2)"),
+                out_dir / "fig2_theta1_error.png", dpi=120)
+    save_figure(plot_prediction_error_integral(result, PAPER_ESTIMATORS, change_times=tc,
                                    title="Integral of prediction error (cf. paper Figure 3)"
-                                   ).savefig(out_dir / "fig3_prediction_error_integral.png",
-                                             dpi=120)
-    plot_parameters(result, None, bounds=(cfg.lower, cfg.upper), change_times=tc).savefig(
-        out_dir / "fig_parameters.png", dpi=120)
+                                   ), out_dir / "fig3_prediction_error_integral.png", dpi=120)
+    save_figure(plot_parameters(result, None, bounds=(cfg.lower, cfg.upper), change_times=tc),
+                out_dir / "fig_parameters.png", dpi=120)
 
 
 def convergence_time(t: np.ndarray, theta: np.ndarray, truth: np.ndarray, end: float,
@@ -260,7 +260,7 @@ def write_map(cells: list[MapCell], cfg: ManipulatorConfig, out_dir: Path) -> No
         claims=[(f"claim_{k}", _TITLES[k]) for k in mm.CLAIMS] + [("all_hold", "all hold")],
         marker={"beta": cfg.beta, "input_amplitude": cfg.input_amplitude}, log_x=True,
         log_y=True, title=f"Section 5.1 claims map, variant {cfg.variant}")
-    fig.savefig(out_dir / "claims_map.png", dpi=120)
+    save_figure(fig, out_dir / "claims_map.png", dpi=120)
 
 
 def map_summary(cells: list[MapCell], checks: dict[str, ClaimCheck]) -> list[dict[str, Any]]:
@@ -325,14 +325,14 @@ def reproduce(out_dir: Path, *, quick: bool = False, study: bool = False,
     metrics["claim_failures"] = {k: [f[3] for f in c.failures] for k, c in checks.items()}
     metrics["claim_features"] = {k: feats[k] for k in PAPER_ESTIMATORS}
     metrics["claims_map_summary"] = map_summary(cells, checks)
-    (out_dir / "config.json").write_text(json.dumps(config_dict(cfg, estimators), indent=2))
-    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, default=json_default))
+    write_text(out_dir / "config.json", json.dumps(config_dict(cfg, estimators), indent=2))
+    write_text(out_dir / "metrics.json", json.dumps(metrics, indent=2, default=json_default))
     write_csv(result.to_dataframe(), out_dir / "timeseries.csv")
     write_figures(result, cfg, out_dir)
     write_map(cells, cfg, out_dir)
     advance(1, note="beta sensitivity and report")
     sensitivity = beta_sensitivity(cfg, result)
-    (out_dir / "report.md").write_text(render(metrics, cfg, sensitivity, checks, cells,
+    write_text(out_dir / "report.md", render(metrics, cfg, sensitivity, checks, cells,
                                               quick=quick))
     advance(1)
     return metrics

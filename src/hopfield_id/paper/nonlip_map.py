@@ -17,6 +17,7 @@ from typing import Any
 
 import pandas as pd
 
+from .._safe_write import save_figure, write_text
 from ..errors import SettingError
 from ..report.claims import claims_map_figure
 from ..report.tables import write_csv
@@ -134,7 +135,7 @@ def compute_map(base: NonlipConfig, out_dir: Path, *, quick: bool, scheduler: An
     table = run_map_sweep(map_design(base, betas, changes),
                           Path(out_dir) / "claims_map_sweep", scheduler=scheduler,
                           workers=workers)
-    (Path(out_dir) / "claims_map_sweep" / "grid.json").write_text(json.dumps(
+    write_text(Path(out_dir) / "claims_map_sweep" / "grid.json", root=out_dir, text=json.dumps(
         {"beta": betas, "theta2_change": changes, "order": list(ORDERS), "beta0": base.beta,
          "beta_steps_half_decades": list(QUICK_BETA_STEPS if quick else BETA_STEPS)},
         indent=2))
@@ -217,7 +218,7 @@ def write_map(cells: list[MapCell], cfg: NonlipConfig, out_dir: Path) -> pd.Data
         claims=[(f"claim_{k}", _TITLES[k]) for k in CLAIMS] + [("all_hold", "all hold")],
         facet="order", marker=marker, log_x=True, log_y=False,
         title=f"Section 5.2 claims map, variant {cfg.variant}")
-    fig.savefig(out_dir / "claims_map.png", dpi=110)
+    save_figure(fig, out_dir / "claims_map.png", dpi=110)
     return table
 
 

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from .._safe_write import save_figure, write_text
 from ..progress import advance, expect, note
 from ..report.tables import json_default, write_csv
 from ..simulation.results import EstimationResult
@@ -50,7 +51,7 @@ def _figures(result: EstimationResult, cfg: NonlipConfig, out_dir: Path) -> list
         ax.set_title(f"Figure {fig_no}: estimation of theta{j + 1}")
         ax.legend(fontsize=8, **outside)
         name = f"figure{fig_no}_theta{j + 1}.png"
-        fig.savefig(out_dir / name, dpi=120)
+        save_figure(fig, out_dir / name, dpi=120)
         files.append(name)
     key = paper_key(cfg)
     fig = Figure(figsize=(8, 5), layout="constrained")
@@ -62,7 +63,7 @@ def _figures(result: EstimationResult, cfg: NonlipConfig, out_dir: Path) -> list
     a2.plot(t, result.estimates[key].prediction_error[:, 0], "r", lw=1)
     a2.set_ylabel("prediction error")
     a2.set_xlabel("t [s]")
-    fig.savefig(out_dir / "figure6_output.png", dpi=120)
+    save_figure(fig, out_dir / "figure6_output.png", dpi=120)
     files.append("figure6_output.png")
     return files
 
@@ -223,7 +224,7 @@ def reproduce(out_dir: Path, *, quick: bool = False, study: bool = False,
         rows = run_study(quick=quick, base=cfg)
     advance(1, note="figures and report")
     write_csv(result.to_dataframe(), out_dir / "timeseries.csv", significant=17)
-    (out_dir / "config.json").write_text(json.dumps(config_dict(cfg, estimators), indent=2,
+    write_text(out_dir / "config.json", json.dumps(config_dict(cfg, estimators), indent=2,
                                                     default=json_default))
     full = {**metrics, "variant": cfg.variant, "paper_network": paper_key(cfg),
             "claims": {k: c.holds for k, c in checks.items()},
@@ -233,11 +234,11 @@ def reproduce(out_dir: Path, *, quick: bool = False, study: bool = False,
             "claims_map_summary": nm.map_summary(cells, checks, str(cfg.taylor_order))}
     if rows is not None:
         full["study"] = rows
-        (out_dir / "study.json").write_text(json.dumps(rows, indent=2))
-    (out_dir / "metrics.json").write_text(json.dumps(full, indent=2, default=json_default))
+        write_text(out_dir / "study.json", json.dumps(rows, indent=2))
+    write_text(out_dir / "metrics.json", json.dumps(full, indent=2, default=json_default))
     _figures(result, cfg, out_dir)
     nm.write_map(cells, cfg, out_dir)
-    (out_dir / "report.md").write_text(_report(cfg, metrics, checks,
+    write_text(out_dir / "report.md", _report(cfg, metrics, checks,
                                                nm.map_lines(cells, cfg, quick), rows))
     advance(1)
     return full

@@ -12,6 +12,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from .._safe_write import write_text
+
 __all__ = ["render_summary", "write_summary"]
 
 
@@ -49,5 +51,5 @@ def write_summary(results: Mapping[str, Mapping[str, Any]], path: str | Path, *,
     """Write :func:`render_summary` to ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(render_summary(results, quick=quick))
+    write_text(path, render_summary(results, quick=quick))
     return path

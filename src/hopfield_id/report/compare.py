@@ -24,6 +24,7 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from .._safe_write import open_output, save_figure, write_text
 from ..studies.comparison import ComparisonResult
 from .diagnostics import diagnostics_text
 from .tables import json_default, strict_json, write_csv
@@ -97,7 +98,7 @@ def parameter_overlay(
     ax.set_title(title or f"estimates of {name}")
     ax.legend(fontsize=7, ncol=1, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(alpha=0.3)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     return path
 
 
@@ -128,7 +129,7 @@ def prediction_error_figure(
     ax.set_title(title)
     ax.legend(fontsize=7, ncol=1, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(alpha=0.3, which="both")
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     return path
 
 
@@ -289,13 +290,14 @@ def write_outputs(result: ComparisonResult, out: Path, *, seed: int, quick: bool
     df = pd.DataFrame(result.metrics)
     df.insert(1, "main_setting", [f"{result.specs[n].main}={result.chosen[n]:g}"
                                   for n in df["estimator"]])
-    df.to_csv(out / "metrics.csv", index=False, float_format="%.6g")
-    (out / "metrics.md").write_text(metrics_markdown(result))
+    with open_output(out / "metrics.csv", "w", newline="", what="table") as f:
+        df.to_csv(f, index=False, float_format="%.6g", lineterminator="\n")
+    write_text(out / "metrics.md", metrics_markdown(result))
     write_csv(timeseries_frame(result), out / "timeseries.csv")
     cfg = config_dict(result, seed=seed, quick=quick)
-    (out / "config.json").write_text(json.dumps(strict_json(cfg), indent=2,
+    write_text(out / "config.json", json.dumps(strict_json(cfg), indent=2,
                                                 default=json_default))
-    (out / "summary.json").write_text(json.dumps(strict_json(diagnostics_summary(result)),
+    write_text(out / "summary.json", json.dumps(strict_json(diagnostics_summary(result)),
                                                  indent=2, default=json_default))
     paths += [out / n for n in ("metrics.csv", "metrics.md", "timeseries.csv", "config.json",
                                 "summary.json")]

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from .._safe_write import save_figure, write_text
 from ..data.emps import EMPS_PARAMETERS, EMPS_PUBLISHED
 from ..studies.emps import BOX_LOWER, BOX_UPPER, TARGETS, run_emps
 from .diagnostics import diagnostics_text
@@ -104,11 +105,11 @@ def write_outputs(result: dict[str, Any], out_dir: Path | str) -> dict[str, Any]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = result["summary"]
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=json_default))
+    write_text(out / "summary.json", json.dumps(summary, indent=2, default=json_default))
     write_csv(estimates_frame(result), out / "estimates.csv")
-    plot_estimates(result["time"], result["runs"]).savefig(out / "estimates.png", dpi=110)
+    save_figure(plot_estimates(result["time"], result["runs"]), out / "estimates.png", dpi=110)
     report = ["# EMPS: online estimates vs published IDIM-LS", "", markdown_table(summary),
               "## Identifiability and uncertainty", "", "```text",
               identifiability_text(result), "```", ""]
-    (out / "report.md").write_text("\n".join(report))
+    write_text(out / "report.md", "\n".join(report))
     return summary

@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from .._safe_write import save_figure, write_text
 from ..simulation.results import EstimationResult, output_names
 from ..studies.diagnostics import Diagnostics
 from .diagnostics import diagnostics_text
@@ -123,9 +124,9 @@ def write_outputs(result: EstimationResult, label: str, estimator: Any, out: Pat
     out.mkdir(parents=True, exist_ok=True)
     run = result.estimates[label]
     write_csv(estimates_frame(result, label), out / "estimates.csv")
-    plot_estimates(result, label).savefig(out / "estimates.png", dpi=100)
-    plot_prediction(result, label).savefig(out / "prediction.png", dpi=100)
-    plot_residuals(result, label).savefig(out / "residuals.png", dpi=100)
+    save_figure(plot_estimates(result, label), out / "estimates.png", dpi=100)
+    save_figure(plot_prediction(result, label), out / "prediction.png", dpi=100)
+    save_figure(plot_residuals(result, label), out / "residuals.png", dpi=100)
     final = estimator.theta(run.final_state)
     warmup = result.record.warmup
     own = diagnostics.estimators.get(label) if diagnostics is not None else None
@@ -149,7 +150,7 @@ def write_outputs(result: EstimationResult, label: str, estimator: Any, out: Pat
         **({"validation": validation} if validation else {}),
         **(extra or {}),
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=json_default))
+    write_text(out / "summary.json", json.dumps(summary, indent=2, default=json_default))
     return summary
 
 

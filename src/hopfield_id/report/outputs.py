@@ -10,12 +10,15 @@ from ..errors import SettingError
 __all__ = ["prepare_output_dir"]
 
 
-def prepare_output_dir(path: str | Path, *, overwrite: bool, flag: str = "--out") -> Path:
+def prepare_output_dir(path: str | Path, *, overwrite: bool, flag: str = "--out",
+                       follow_links: bool = True) -> Path:
     """Create ``path`` (and its parents) for a command's outputs, or refuse clearly.
 
     Refused: a path that is a file or lies under a file, a folder that cannot be written,
     and a folder that already holds files unless ``overwrite`` (results are never replaced
-    without a word).
+    without a word). With ``follow_links=False`` (a default folder the user did not name,
+    relative to the working folder) a symbolic link among its components is refused too:
+    someone else may have planted it to send the results elsewhere.
 
     Raises
     ------
@@ -23,6 +26,12 @@ def prepare_output_dir(path: str | Path, *, overwrite: bool, flag: str = "--out"
         Naming ``flag`` and the fix.
     """
     out = Path(path)
+    if not follow_links:
+        for parent in [out, *out.parents]:
+            if parent.is_symlink():
+                raise SettingError(f"{str(parent)!r} is a symbolic link; refusing to write "
+                                   f"the default output folder {str(out)!r} through it: "
+                                   f"remove it or give {flag} DIR")
     for parent in [out, *out.parents]:
         if parent.exists() and not parent.is_dir():
             raise SettingError(f"{flag} {str(out)!r}: {str(parent)!r} is a file, not a folder; "

@@ -13,6 +13,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from .._safe_write import save_figure, write_text
 from ..studies.robot_closed_loop import PandaClosedLoopResult
 from .robots import _finite
 from .tables import json_default
@@ -226,9 +227,9 @@ def write_outputs(result: PandaClosedLoopResult, out_dir: Path | str) -> dict[st
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = result.summary
-    (out / "metrics.json").write_text(json.dumps(_finite(summary), indent=2,
+    write_text(out / "metrics.json", json.dumps(_finite(summary), indent=2,
                                                  default=json_default) + "\n")
-    plot_tracking_error(result).savefig(out / "tracking_error.png", dpi=110)
-    plot_payload_estimate(result).savefig(out / "payload_mass.png", dpi=110)
-    (out / "report.md").write_text(report_markdown(result))
+    save_figure(plot_tracking_error(result), out / "tracking_error.png", dpi=110)
+    save_figure(plot_payload_estimate(result), out / "payload_mass.png", dpi=110)
+    write_text(out / "report.md", report_markdown(result))
     return summary

@@ -15,6 +15,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from .._safe_write import save_figure, write_text
 from ..studies.robot_example import LEVELS, TARGETS
 from .diagnostics import diagnostics_text
 from .tables import json_default
@@ -294,15 +295,15 @@ def write_outputs(result: Mapping[str, Any], out_dir: Path | str) -> dict[str, A
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = dict(result["summary"])
-    (out / "summary.json").write_text(json.dumps(_finite(summary), indent=2,
+    write_text(out / "summary.json", json.dumps(_finite(summary), indent=2,
                                                  default=json_default) + "\n")
-    plot_parameter_errors(result).savefig(out / "parameter_errors.png", dpi=110)
-    plot_payload_mass(result).savefig(out / "payload_mass.png", dpi=110)
-    plot_validation_torques(result, "noise_free").savefig(out / "validation_torques.png",
-                                                          dpi=100)
-    plot_validation_torques(result, "noise_1pct").savefig(
-        out / "validation_torques_noise.png", dpi=100)
-    (out / "report.md").write_text(report_markdown(result))
+    save_figure(plot_parameter_errors(result), out / "parameter_errors.png", dpi=110)
+    save_figure(plot_payload_mass(result), out / "payload_mass.png", dpi=110)
+    save_figure(plot_validation_torques(result, "noise_free"), out / "validation_torques.png",
+                dpi=100)
+    save_figure(plot_validation_torques(result, "noise_1pct"),
+                out / "validation_torques_noise.png", dpi=100)
+    write_text(out / "report.md", report_markdown(result))
     return summary
 
 

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from .._safe_write import save_figure, write_text
 from ..studies.scenarios import scenario_from_spec
 from ..studies.sweep import (
     WORKER_TIMEOUT,
@@ -145,7 +146,7 @@ def write_figures(table: pd.DataFrame, design_axes: dict[str, list[str]],
         fig = make(table, design_axes)
         if fig is not None:
             p = out / f"{name}.png"
-            fig.savefig(p, dpi=110)
+            save_figure(fig, p, dpi=110)
             paths.append(p)
     return paths
 
@@ -322,9 +323,9 @@ def write_outputs(design: Design, result: SweepResult) -> list[Path]:
     if design.report == "beta-study":
         s = scenario_from_spec(design.scenario)
         study = bs.beta_study(result.table, mean_square_half_width(s.lower, s.upper))
-        (out / "beta_study.json").write_text(json.dumps(_json(study), indent=2))
+        write_text(out / "beta_study.json", json.dumps(_json(study), indent=2))
         fig = beta_vs_k_figure(study)
-        fig.savefig(out / "beta_vs_k.png", dpi=110)
+        save_figure(fig, out / "beta_vs_k.png", dpi=110)
         paths.append(out / "beta_vs_k.png")
         summary["beta_study"] = {
             _snr: {k: c[k] for k in ("S_hopfield", "S_gradient", "best_beta",
@@ -337,8 +338,8 @@ def write_outputs(design: Design, result: SweepResult) -> list[Path]:
                                     scenario=design.scenario)
     else:
         text = render_generic(summary, design.describe())
-    (out / "summary.json").write_text(json.dumps(_json(summary), indent=2))
-    (out / "report.md").write_text(text)
+    write_text(out / "summary.json", json.dumps(_json(summary), indent=2))
+    write_text(out / "report.md", text)
     return [*paths, out / "summary.json", out / "report.md"]
 
 

@@ -14,11 +14,15 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .._safe_write import open_output
+
 __all__ = ["json_default", "strict_json", "write_csv"]
 
 
-def write_csv(table: pd.DataFrame, path: str | Path, *, significant: int = 10) -> None:
-    """Write ``table`` as CSV with a header row and no index.
+def write_csv(table: pd.DataFrame, path: str | Path, *, significant: int = 10,
+              root: str | Path | None = None) -> None:
+    """Write ``table`` as CSV with a header row and no index, through
+    :func:`hopfield_id._safe_write.open_output` (never through a link).
 
     Parameters
     ----------
@@ -26,14 +30,17 @@ def write_csv(table: pd.DataFrame, path: str | Path, *, significant: int = 10) -
     path : path
     significant : int
         Significant digits of floating-point values (``%.<significant>g``).
+    root : path, optional
+        The output folder ``path`` lies in (default: its own folder).
     """
     # pandas extension dtypes (strings, categories) are not NumPy dtypes.
     numeric = all(isinstance(dt, np.dtype) and dt.kind in "iuf" for dt in table.dtypes)
-    if not numeric or any("," in str(c) or '"' in str(c) for c in table.columns):
-        table.to_csv(path, index=False, float_format=f"%.{significant}g")
-        return
-    np.savetxt(path, table.to_numpy(dtype=float), delimiter=",", fmt=f"%.{significant}g",
-               header=",".join(str(c) for c in table.columns), comments="")
+    with open_output(path, "w", root=root, newline="", what="table") as f:
+        if not numeric or any("," in str(c) or '"' in str(c) for c in table.columns):
+            table.to_csv(f, index=False, float_format=f"%.{significant}g", lineterminator="\n")
+            return
+        np.savetxt(f, table.to_numpy(dtype=float), delimiter=",", fmt=f"%.{significant}g",
+                   header=",".join(str(c) for c in table.columns), comments="")
 
 
 def json_default(obj: Any) -> Any:

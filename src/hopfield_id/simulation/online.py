@@ -46,7 +46,6 @@ checkpoint gives bit-identical estimates to an uninterrupted run.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import math
@@ -58,6 +57,7 @@ from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
+from .._safe_write import open_output, remove_stale_temporaries
 from ..data.assemble import FilteredRegression
 from ..data.derivatives import StateVariableFilter
 from ..errors import DataError, SettingError
@@ -729,22 +729,26 @@ class OnlineEstimator:
         """Write the complete state to ``path`` (NumPy ``.npz``), atomically, with a
         SHA-256 checksum over every field (an edited checkpoint is refused on load).
 
-        The file is written to ``<path>.tmp-<pid>`` and renamed; temporary files left by
-        a process that was killed mid-write are removed here.
+        The file is written to a fresh temporary file of an unpredictable name in the same
+        folder (created exclusively, never through a link) and renamed over ``path`` once
+        on disk; temporary files left by a process that was killed mid-write are removed
+        here. A ``path`` that is a symbolic link or a special file is refused.
+
+        Raises
+        ------
+        DataError
+            ``path`` cannot be written (named, with the reason).
         """
         path = os.fspath(path)
-        _remove_stale_temporaries(path)
-        tmp = f"{path}.tmp-{os.getpid()}"
+        remove_stale_temporaries(path)
         arrays = self._arrays()
         arrays["checksum"] = np.array(_checksum(arrays))
         try:
-            with open(tmp, "wb") as fh:
+            with open_output(path, "wb", durable=True, what="checkpoint") as fh:
                 np.savez(fh, **arrays)
-            os.replace(tmp, path)
         except OSError as exc:
-            with contextlib.suppress(OSError):
-                os.remove(tmp)
-            raise DataError(f"{path}: cannot write the checkpoint ({exc})") from None
+            raise DataError(f"{path}: cannot write the checkpoint "
+                            f"({getattr(exc, 'strerror', None) or exc})") from None
 
     @classmethod
     def load(
@@ -844,29 +848,3 @@ def _checksum(arrays: Mapping[str, np.ndarray]) -> str:
         h.update(str(value.shape).encode())
         h.update(value.tobytes())
     return h.hexdigest()
-
-
-def _remove_stale_temporaries(path: str) -> None:
-    """Remove ``<path>.tmp-<pid>`` files whose writing process no longer runs."""
-    folder = os.path.dirname(path) or "."
-    prefix = os.path.basename(path) + ".tmp-"
-    try:
-        names = os.listdir(folder)
-    except OSError:
-        return
-    for name in names:
-        if not name.startswith(prefix):
-            continue
-        pid_text = name[len(prefix):]
-        if not pid_text.isdigit():
-            continue
-        pid = int(pid_text)
-        if pid == os.getpid():
-            continue
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            with contextlib.suppress(OSError):
-                os.remove(os.path.join(folder, name))
-        except PermissionError:
-            continue  # another user's live process

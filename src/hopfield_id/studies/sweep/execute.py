@@ -24,6 +24,7 @@ from typing import Any
 import numba
 import pandas as pd
 
+from ..._safe_write import make_output_dirs, open_output, write_text
 from ...errors import DataError, SettingError
 from ...progress import Progress
 from .compute import ChunkTask, chunk_id, compute_chunk
@@ -52,13 +53,15 @@ def table_format() -> str:
     return "parquet"
 
 
-def _write_table(df: pd.DataFrame, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
+def _write_table(df: pd.DataFrame, path: Path, root: Path) -> None:
+    """Write a table or a part file into the sweep folder ``root`` (never through a link
+    planted there; a killed process leaves no half file)."""
     if path.suffix == ".parquet":
-        df.to_parquet(tmp, index=False)
+        with open_output(path, "wb", root=root, what="sweep table") as f:
+            df.to_parquet(f, index=False)
     else:
-        df.to_csv(tmp, index=False, float_format="%.17g")
-    os.replace(tmp, path)
+        with open_output(path, "w", root=root, newline="", what="sweep table") as f:
+            df.to_csv(f, index=False, float_format="%.17g", lineterminator="\n")
 
 
 def _read_table(path: Path) -> pd.DataFrame:
@@ -180,7 +183,7 @@ def _check_code_stamp(out: Path, resume: bool) -> None:
                 f"{out} holds runs computed by other code (stamp {before}, now {now}); "
                 "resuming would mix their numbers with new ones; choose another --out"
             )
-    path.write_text(json.dumps({"code_stamp": now}, indent=2))
+    write_text(path, json.dumps({"code_stamp": now}, indent=2))
 
 
 def completed_ids(out: Path) -> set[str]:
@@ -210,7 +213,7 @@ def consolidate(out: Path, order: Sequence[str] = ()) -> pd.DataFrame:
     df = df.assign(_o=df["run_id"].map(rank).fillna(math.inf)).sort_values(
         "_o", kind="stable").drop(columns="_o").reset_index(drop=True)
     target = out / f"runs.{table_format()}"
-    _write_table(df, target)
+    _write_table(df, target, out)
     for p in paths:
         if p.parent.name == "parts" or p != target:
             p.unlink(missing_ok=True)
@@ -250,10 +253,9 @@ class SweepResult:
 
 
 def _write_part(out: Path, cid: str, rows: list[dict[str, Any]]) -> Path:
-    parts = out / "parts"
-    parts.mkdir(parents=True, exist_ok=True)
+    parts = make_output_dirs(out / "parts", root=out)
     path = parts / f"part-{cid}-{uuid.uuid4().hex[:8]}.{table_format()}"
-    _write_table(pd.DataFrame(rows), path)
+    _write_table(pd.DataFrame(rows), path, out)
     return path
 
 
@@ -319,7 +321,7 @@ def run_sweep(
     plan = chunks(todo, design.chunk_size)
     if limit is not None:
         plan = plan[:limit]
-    (out / "design.json").write_text(json.dumps(design.describe(), indent=2))
+    write_text(out / "design.json", json.dumps(design.describe(), indent=2))
     stream = progress if progress not in (True, False) else None
     bar = Progress(sum(len(c) for c in plan), f"sweep {design.name}", unit="run",
                    stream=stream, enabled=progress is not False and bool(plan))
