@@ -13,21 +13,152 @@ written: ``$NUMBA_CACHE_DIR/<dir>_<hash>`` when that variable is set, ``__pycach
 next to the source file, else (a read-only install, e.g. a system site-packages) the
 user-wide ``~/.cache/numba/<dir>_<hash>`` (``$XDG_CACHE_HOME`` honoured).
 ``NUMBA_CACHE_LOCATOR_CLASSES`` reorders or restricts them, as it does for Numba.
+
+When none of those can be written (a read-only install and an unwritable home), the
+package's own functions are cached in a private folder of the user,
+``$TMPDIR/hopfield_id-<uid>/numba`` (:func:`private_directory`: created with mode 0700
+and used only if it is a real folder owned by this user that nobody else can write, since
+Numba's cache index is a pickle and loading it runs code). Without such a folder they run
+uncached, with a one-line note on standard error, instead of failing at import with
+Numba's ``cannot cache function``.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import stat
+import sys
 import tempfile
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 import numba
-from numba.core.caching import _CacheLocator
+from numba.core import caching as _caching
+from numba.core import dispatcher as _dispatcher
+from numba.core.caching import _CacheLocator, _SourceFileBackedLocatorMixin
 from numba.misc.appdirs import AppDirs
 
-__all__ = ["cache_directory", "invalidate_if_changed", "invalidate_with_siblings"]
+from ._safe_write import write_text
+
+__all__ = ["cache_directory", "invalidate_if_changed", "invalidate_with_siblings",
+           "note_once", "private_directory", "trusted_directory"]
+
+_PACKAGE = Path(__file__).resolve().parent
+_NOTED: set[str] = set()
+
+
+def _uid() -> int:
+    # Windows has no user ids; a folder per process is private there too.
+    return os.getuid() if hasattr(os, "getuid") else os.getpid()
+
+
+def note_once(text: str) -> None:
+    """Print ``hopfield-id: <text>`` on standard error, once per process."""
+    if text not in _NOTED:
+        _NOTED.add(text)
+        print(f"hopfield-id: {text}", file=sys.stderr)
+
+
+def trusted_directory(path: Path) -> str | None:
+    """Why ``path`` may not hold code this process will load (None: it may).
+
+    It must be a real folder (not a symbolic link), owned by the current user and not
+    writable by the group or others: anyone else who can write there can make this
+    process run their code (a generated module, a pickled Numba cache index).
+    """
+    try:
+        st = os.lstat(path)
+    except OSError as exc:
+        return f"cannot inspect it ({exc.strerror})"
+    if stat.S_ISLNK(st.st_mode):
+        return "it is a symbolic link"
+    if not stat.S_ISDIR(st.st_mode):
+        return "it is not a folder"
+    uid = getattr(os, "getuid", None)
+    if uid is not None and st.st_uid != uid():
+        return f"it is owned by uid {st.st_uid}, not by this user (uid {uid()})"
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return f"others can write to it (mode {stat.S_IMODE(st.st_mode):o})"
+    return None
+
+
+def private_directory(sub: str | None = None) -> Path | None:
+    """``$TMPDIR/hopfield_id-<uid>`` (or its ``sub`` folder), created with mode 0700, or
+    None with a one-line note when it is not a private folder of this user."""
+    base = Path(tempfile.gettempdir()) / f"hopfield_id-{_uid()}"
+    path = base if sub is None else base / sub
+    for folder in (base, path):
+        try:
+            os.mkdir(folder, 0o700)
+        except FileExistsError:
+            pass
+        except OSError as exc:
+            note_once(f"cannot create the private cache folder {folder} ({exc.strerror}); "
+                      "compiled code and generated modules are not cached on disk")
+            return None
+        why = trusted_directory(folder)
+        if why is not None:
+            note_once(f"not using the cache folder {folder}: {why}; compiled code and "
+                      "generated modules are not cached on disk (remove it to cache again)")
+            return None
+    return path
+
+
+def _ours(py_file: str) -> bool:
+    try:
+        return Path(py_file).resolve().is_relative_to(_PACKAGE)
+    except (OSError, ValueError):
+        return False
+
+
+class PrivateCacheLocator(_SourceFileBackedLocatorMixin, _CacheLocator):
+    """Numba cache locator of last resort for this package's files: the private folder
+    ``$TMPDIR/hopfield_id-<uid>/numba`` (see :func:`private_directory`)."""
+
+    def __init__(self, py_func: Any, py_file: str) -> None:
+        self._py_file = py_file
+        self._lineno = py_func.__code__.co_firstlineno
+        base = private_directory("numba")
+        assert base is not None  # from_function checked it
+        self._cache_path = str(base / self.get_suitable_cache_subpath(py_file))
+
+    def get_cache_path(self) -> str:
+        return self._cache_path
+
+    @classmethod
+    def from_function(cls, py_func: Any, py_file: str) -> PrivateCacheLocator | None:
+        if not _ours(py_file) or private_directory("numba") is None:
+            return None
+        return super().from_function(py_func, py_file)  # type: ignore[no-any-return]
+
+
+if PrivateCacheLocator not in _caching.CacheImpl._locator_classes:
+    _caching.CacheImpl._locator_classes.append(PrivateCacheLocator)
+
+_enable_caching = _dispatcher.Dispatcher.enable_caching
+
+
+def _enable_caching_or_run_uncached(self: Any) -> None:
+    """Numba's ``enable_caching``; for this package's functions with nowhere to cache,
+    run them uncached with a note instead of failing at import."""
+    try:
+        _enable_caching(self)
+    except RuntimeError as exc:
+        module = getattr(self.py_func, "__module__", "") or ""
+        # This package and its generated modules (hopfield_id_generated_*) only.
+        if not module.startswith("hopfield_id") or "cannot cache function" not in str(exc):
+            raise
+        if not _NOTED:  # one line: a refused private folder has said it already
+            note_once("no folder to cache compiled code in (home, install and temporary "
+                      "folders unusable); running uncached, every start compiles again")
+        self._cache = _caching.NullCache()
+
+
+if getattr(_dispatcher.Dispatcher.enable_caching, "__name__", "") != \
+        _enable_caching_or_run_uncached.__name__:
+    _dispatcher.Dispatcher.enable_caching = _enable_caching_or_run_uncached
 
 # Numba's own locator order (numba.core.caching._CacheImpl._locator_classes).
 _DEFAULT_LOCATORS = ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")
@@ -47,6 +178,8 @@ def _candidates(module_file: str) -> list[Path]:
                 for c in (numba.config.CACHE_LOCATOR_CLASSES or "").split(",") if c.strip()]
     names = override or list(_DEFAULT_LOCATORS)
     dirs = [where[name] for name in names if where.get(name) is not None]
+    if not override and _ours(module_file):
+        dirs.append(Path(tempfile.gettempdir()) / f"hopfield_id-{_uid()}" / "numba" / subpath)
     # An unfamiliar locator class in the override: keep every known directory honest.
     if override and any(name not in where for name in override):
         dirs += [d for d in where.values() if d is not None and d not in dirs]
@@ -66,7 +199,10 @@ def _writable(path: Path) -> bool:
 def cache_directory(module_file: str) -> Path | None:
     """The directory Numba keeps the cache of ``module_file`` in (None: nowhere
     writable, so nothing is cached)."""
+    private = Path(tempfile.gettempdir()) / f"hopfield_id-{_uid()}"
     for path in _candidates(str(module_file)):
+        if path.is_relative_to(private) and private_directory("numba") is None:
+            continue
         if _writable(path):
             return path
     return None
@@ -106,7 +242,7 @@ def invalidate_if_changed(module_file: str, dependencies: Iterable[str]) -> bool
         for entry in cache_dir.glob(f"{src.stem}.*.nb[ic]"):
             entry.unlink(missing_ok=True)
             removed = True
-        stamp.write_text(stamp_value)
+        write_text(stamp, stamp_value)
         return removed
     except OSError:
         # Another process may be cleaning the same directory; what is left is either

@@ -24,7 +24,6 @@ import hashlib
 import importlib.util
 import os
 import sys
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +35,8 @@ import sympy
 from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.pycode import PythonCodePrinter
 
+from .._numba_cache import note_once, private_directory, trusted_directory
+from .._safe_write import write_text
 from ..errors import ModelError
 
 __all__ = ["CompiledExpressions", "cache_directory", "compile_expressions"]
@@ -43,11 +44,15 @@ __all__ = ["CompiledExpressions", "cache_directory", "compile_expressions"]
 _MODULES: dict[str, ModuleType] = {}
 
 
-def cache_directory() -> Path:
-    """Directory holding generated modules and Numba's cache for them.
+def cache_directory() -> Path | None:
+    """Directory holding generated modules and Numba's cache for them (None: none is
+    safe, and generated modules are loaded from memory, uncached).
 
     ``HOPFIELD_ID_CACHE_DIR`` overrides it; otherwise ``$XDG_CACHE_HOME/hopfield_id`` or
-    ``~/.cache/hopfield_id``. Falls back to the temporary directory when not writable.
+    ``~/.cache/hopfield_id``. When that cannot be written, the private folder
+    ``$TMPDIR/hopfield_id-<uid>/generated``. Either is used only if it is a real folder
+    owned by this user that nobody else can write (the modules in it are imported, and
+    Numba's cache beside them is a pickle), else a one-line note goes to standard error.
     """
     env = os.environ.get("HOPFIELD_ID_CACHE_DIR")
     if env:
@@ -57,13 +62,17 @@ def cache_directory() -> Path:
         base = (Path(xdg) if xdg else Path.home() / ".cache") / "hopfield_id"
     path = base / "generated"
     try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / ".write-test"
+        path.mkdir(parents=True, exist_ok=True, mode=0o700)
+        probe = path / f".write-test-{os.getpid()}"
         probe.touch()
         probe.unlink()
     except OSError:
-        path = Path(tempfile.gettempdir()) / "hopfield_id_generated"
-        path.mkdir(parents=True, exist_ok=True)
+        return private_directory("generated")
+    why = trusted_directory(path)
+    if why is not None:
+        note_once(f"not using the cache folder {path}: {why}; generated modules are not "
+                  "cached on disk")
+        return None
     return path
 
 
@@ -270,11 +279,19 @@ def load_generated(
     name = f"{prefix}_{digest}"
     if name in _MODULES:
         return _MODULES[name]
-    path = cache_directory() / f"{name}.py"
+    folder = cache_directory()
+    if folder is None:
+        # Nowhere safe to keep it: executed from memory, so Numba cannot cache it either.
+        module = ModuleType(name)
+        module.__file__ = f"<generated {name}>"
+        sys.modules[name] = module
+        exec(compile(source.replace("cache=True", "cache=False"), module.__file__, "exec"),
+             module.__dict__)
+        _MODULES[name] = module
+        return module
+    path = folder / f"{name}.py"
     if not path.exists() or path.read_text() != source:
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(source)
-        os.replace(tmp, path)
+        write_text(path, source, root=folder)
     spec = importlib.util.spec_from_file_location(name, path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
