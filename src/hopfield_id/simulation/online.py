@@ -52,6 +52,7 @@ import math
 import numbers
 import operator
 import os
+import zipfile
 from collections.abc import Mapping, Sequence
 from typing import Any, Literal, Protocol, runtime_checkable
 
@@ -777,17 +778,22 @@ class OnlineEstimator:
         online = cls(model, estimator, signal_filter=signal_filter, theta0=theta0,
                      warmup=warmup, bad_samples=bad_samples, sample_period=sample_period)
         where = os.fspath(path)
+        expected = set(online._arrays()) | {"checksum"}
         try:
-            with np.load(where, allow_pickle=False) as data:
-                arrays = {k: np.array(data[k]) for k in data.files}
-        except Exception as exc:  # zip, pickle and EOF errors of a corrupt file all land here
+            arrays = _read_checkpoint(where, expected, online)
+        except DataError:
+            raise
+        except Exception as exc:  # zip, format and EOF errors of a corrupt file all land here
             raise DataError(
                 f"{where}: not a readable online-estimator checkpoint "
                 f"({type(exc).__name__}: {exc})") from None
-        expected = set(online._arrays()) | {"checksum"}
         if set(arrays) != expected:
             raise DataError(f"{where}: not an online-estimator checkpoint of format {_FORMAT} "
                             f"(fields {sorted(arrays)})")
+        for key in ("format", "fingerprint", "checksum"):
+            if arrays[key].shape != () or arrays[key].dtype.kind != "U":
+                raise DataError(f"{where}: field {key!r} is not a text (dtype "
+                                f"{arrays[key].dtype}, shape {arrays[key].shape})")
         if str(arrays["format"]) != _FORMAT:
             raise DataError(f"{where}: unknown checkpoint format {str(arrays['format'])!r}")
         stored = str(arrays.pop("checksum"))
@@ -799,10 +805,10 @@ class OnlineEstimator:
                 f"{where}: checkpoint was written for a different model, estimator "
                 "hyperparameters, filter, theta0 or policy; refusing to load it into this setup"
             )
-        state = np.array(arrays["estimator_state"], dtype=float)
-        if state.shape != online._state.shape:
-            raise DataError(f"{where}: estimator state has shape {state.shape}")
-        online._state = state
+        # The checksum only says the fields are the ones written, not by whom: each value
+        # is checked against what this setup can have produced.
+        _check_checkpoint_values(where, arrays, online)
+        online._state = np.array(arrays["estimator_state"], dtype=float)
         if bool(arrays["has_filter_state"]):
             online._filter_state = np.array(arrays["filter_state"], dtype=float)
             online._filter_input = np.array(arrays["filter_input"], dtype=float)
@@ -814,6 +820,82 @@ class OnlineEstimator:
         if bool(arrays["has_last_row"]):
             online._last_row = np.array(arrays["last_row"], dtype=float)
         return online
+
+
+#: Largest uncompressed member of a checkpoint beyond its estimator state's own size.
+_MEMBER_ALLOWANCE = 1 << 20
+
+
+def _read_checkpoint(where: str, expected: set[str], online: OnlineEstimator
+                     ) -> dict[str, np.ndarray]:
+    """The fields of the ``.npz`` at ``where``, after checking its members' names and
+    declared sizes (a member decompressing to gigabytes is refused unread)."""
+    state_bytes = 8 * online._state.size
+    limit = _MEMBER_ALLOWANCE + 8 * state_bytes
+    with zipfile.ZipFile(where) as zf:
+        infos = zf.infolist()
+        for info in infos:
+            if info.file_size > limit:
+                raise DataError(f"{where}: member {info.filename!r} declares "
+                                f"{info.file_size} bytes uncompressed, more than a "
+                                f"checkpoint of this setup holds ({limit}); refusing to "
+                                "read it")
+        if len(infos) > len(expected):
+            raise DataError(f"{where}: {len(infos)} members; an online-estimator checkpoint "
+                            f"has {len(expected)}: refusing to read it")
+        for info in infos:
+            if not info.filename.endswith(".npy") or info.filename[:-4] not in expected:
+                raise DataError(f"{where}: unknown member {info.filename!r}; not an "
+                                f"online-estimator checkpoint of format {_FORMAT}")
+    with np.load(where, allow_pickle=False) as data:
+        return {k: np.array(data[k]) for k in data.files}
+
+
+def _check_checkpoint_values(where: str, arrays: Mapping[str, np.ndarray],
+                             online: OnlineEstimator) -> None:
+    """Refuse (``DataError``) a field of the wrong type, shape or range."""
+    def bad(key: str, why: str) -> DataError:
+        return DataError(f"{where}: field {key!r} {why}; refusing to resume from it")
+
+    def real(key: str, ndim: int) -> np.ndarray:
+        value = arrays[key]
+        if value.dtype.kind != "f" or value.ndim != ndim:
+            raise bad(key, f"must be a {ndim}-d float array, not dtype {value.dtype} and "
+                           f"shape {value.shape}")
+        if not np.all(np.isfinite(value)):
+            raise bad(key, "holds a non-finite value")
+        return value
+
+    for key in ("has_filter_state", "has_pending", "has_last_row"):
+        if arrays[key].dtype.kind != "b" or arrays[key].shape != ():
+            raise bad(key, f"must be a boolean, not dtype {arrays[key].dtype} and shape "
+                           f"{arrays[key].shape}")
+    state = real("estimator_state", online._state.ndim)
+    if state.shape != online._state.shape:
+        raise bad("estimator_state", f"has shape {state.shape}, this setup's "
+                                     f"{online._state.shape}")
+    count = arrays["count"]
+    if count.dtype.kind not in "iu" or count.shape != () or int(count) < 0:
+        raise bad("count", f"must be an integer >= 0, not {count!r}")
+    t_last = arrays["t_last"]
+    if t_last.dtype.kind != "f" or t_last.shape != ():
+        raise bad("t_last", f"must be a float, not dtype {t_last.dtype}")
+    # NaN before the first sample only; a finite time stamp afterwards.
+    if int(count) > 0 and not math.isfinite(float(t_last)):
+        raise bad("t_last", f"is {float(t_last)!r} after {int(count)} samples")
+    if bool(arrays["has_filter_state"]):
+        if online._filtered is None:
+            raise bad("has_filter_state", "is set but this setup has no filter")
+        real("filter_state", 2)
+        real("filter_input", 1)
+    if bool(arrays["has_pending"]):
+        n = np.asarray(online.theta).size
+        A, y = real("pending_A", 2), real("pending_y", 1)
+        if A.shape[1] != n or A.shape[0] != y.shape[0] or not y.size:
+            raise bad("pending_A", f"has shape {A.shape} (with pending_y {y.shape}); this "
+                                   f"setup has {n} parameters")
+    if bool(arrays["has_last_row"]):
+        real("last_row", 1)
 
 
 def _real_value(value: Any) -> tuple[float, str | None]:
