@@ -190,6 +190,72 @@ def test_a_corrupt_table_is_a_data_error_naming_it(tmp_path: Path) -> None:
         run_sweep(design, out, resume=True, progress=False)
 
 
+# ------------------------------------------------------------------ content, not names
+
+OTHER = ("grid.beta = [0.1, 1.0]", "grid.beta = [0.3, 3.0]")
+
+
+def _design(tmp_path: Path, name: str, change: tuple[str, str] = ("name", "name")) -> Any:
+    folder = tmp_path / name
+    folder.mkdir(exist_ok=True)
+    return load_design(_write(folder, *change))
+
+
+def _forged_part(out: Path, design: Any, tmp_path: Path, forge: str) -> Path:
+    """A part file dropped into ``out/parts``: another design's, or this design's with
+    a forged run id or without its design column."""
+    other = tmp_path / f"other-{forge}"
+    _interrupted(design, other)
+    (part,) = (other / "parts").glob("part-*.parquet")
+    df = pd.read_parquet(part)
+    if forge == "run id":
+        df.loc[0, "run_id"] = "0123456789abcdef"
+    elif forge == "no design column":
+        df = df.drop(columns=[ex.DESIGN_COLUMN])
+    target = out / "parts" / "part-0000000000000000-deadbeef.parquet"
+    df.to_parquet(target, index=False)
+    return target
+
+
+@pytest.mark.parametrize("forge", ["another design", "run id", "no design column"])
+def test_a_part_that_does_not_belong_is_set_aside_and_reported(
+        forge: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    design = _design(tmp_path, "a")
+    source = _design(tmp_path, "b", OTHER) if forge == "another design" else design
+    out = tmp_path / "out"
+    _interrupted(design, out)
+    planted = _forged_part(out, source, tmp_path, forge)
+    capsys.readouterr()
+    res = run_sweep(design, out, resume=True, progress=False)
+    err = capsys.readouterr().err
+    assert f"part file {planted} does not belong to this sweep" in err, err
+    assert res.rejected == (out / "rejected" / planted.name,) and res.rejected[0].exists()
+    assert not planted.exists() and not res.missing
+    full = run_sweep(design, tmp_path / "full", progress=False).table
+    pd.testing.assert_frame_equal(res.table, full, check_exact=True)
+    assert set(res.table[ex.DESIGN_COLUMN]) == {ex.design_hash(design)}
+
+
+def test_a_swapped_design_file_is_refused_instead_of_mixing_grids(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    first, second = _design(tmp_path, "a"), _design(tmp_path, "b", OTHER)
+    out = tmp_path / "out"
+    run_sweep(first, out, progress=False)
+    before = pd.read_parquet(out / "runs.parquet")
+    run_sweep(second, tmp_path / "b-out", limit=0, progress=False)
+    (out / "design.json").write_text((tmp_path / "b-out" / "design.json").read_text())
+    with pytest.raises(SettingError, match=r"runs.parquet holds results of another design "
+                                           r"\(its rows are of design [0-9a-f]{16}, not of "
+                                           r"this design [0-9a-f]{16}\).*another --out"):
+        run_sweep(second, out, resume=True, progress=False)
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "runs.parquet"), before)
+    # The command line says it in one line.
+    rc = main(["sweep", str(tmp_path / "b" / "design.toml"), "--out", str(out), "--resume"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert "holds results of another design" in err
+
+
 def test_a_design_whose_runs_all_fail_writes_its_outputs_and_exits_1(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = _write(tmp_path, "grid.beta = [0.1, 1.0]", "grid.beta = [-1.0, -2.0]")

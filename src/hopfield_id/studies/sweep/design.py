@@ -59,10 +59,14 @@ __all__ = [
     "EstimatorDesign",
     "Run",
     "design_from_dict",
+    "design_hash",
     "expand",
     "load_design",
     "run_id",
 ]
+
+#: Keys of ``design.json`` that decide no number (a renamed or moved file may resume).
+NEUTRAL_KEYS = ("name", "description", "source")
 
 # Bump when the numbers a run id stands for change meaning (metrics, noise convention).
 FORMAT = 1
@@ -194,6 +198,17 @@ class Design:
             **({"scenario_axes": self.scenario_axes} if self.scenario_axes else {}),
             **({"features": self.features} if self.features else {}),
         }
+
+
+def design_hash(design: Design) -> str:
+    """16 hex digits identifying everything of ``design`` that decides its runs (not its
+    name, description, file or chunk size): recorded in every part file and table row, so a resumed
+    sweep can tell its own results from anyone else's whatever the file names say."""
+    described = json.loads(json.dumps(design.describe()))  # tuples and lists alike
+    # The chunk size groups runs for computing, and decides none of their numbers.
+    ignored = {*NEUTRAL_KEYS, "chunk_size"}
+    return run_id({**{k: v for k, v in described.items() if k not in ignored},
+                   "scenario_key": design.scenario_key})
 
 
 def _json_float(v: float) -> float | str:

@@ -28,10 +28,10 @@ from ..._safe_write import make_output_dirs, open_output, write_text
 from ...errors import DataError, SettingError
 from ...progress import Progress
 from .compute import ChunkTask, chunk_id, compute_chunk
-from .design import Design, Run, chunks, expand
+from .design import NEUTRAL_KEYS, Design, Run, chunks, design_hash, expand
 
 __all__ = ["SweepResult", "check_scheduler", "completed_ids", "consolidate", "run_sweep",
-           "table_format"]
+           "table_format", "verify_results"]
 
 RESUBMITS = 2  # extra submissions of a chunk whose task Dask gave up on
 #: Seconds to wait for a ``tcp://`` scheduler to answer.
@@ -40,8 +40,8 @@ CONNECT_TIMEOUT = 10.0
 #: computed are reported missing).
 WORKER_TIMEOUT = 60.0
 _POLL = 0.05  # seconds between looks at the futures
-# Keys of design.json that do not decide any number (a renamed or moved file may resume).
-_NEUTRAL_KEYS = ("name", "description", "source")
+#: The column of every part file and table naming the design its rows belong to.
+DESIGN_COLUMN = "design_hash"
 
 
 def table_format() -> str:
@@ -130,7 +130,7 @@ def _short(value: Any) -> str:
 def _describe_difference(before: dict[str, Any], now: dict[str, Any]) -> list[str]:
     """What differs between two ``design.json`` contents, one item per setting."""
     diff = []
-    for k in sorted((set(before) | set(now)) - set(_NEUTRAL_KEYS)):
+    for k in sorted((set(before) | set(now)) - set(NEUTRAL_KEYS)):
         a, b = before.get(k), now.get(k)
         if a == b:
             continue
@@ -186,6 +186,64 @@ def _check_code_stamp(out: Path, resume: bool) -> None:
     write_text(path, json.dumps({"code_stamp": now}, indent=2))
 
 
+def _foreign(df: pd.DataFrame, dhash: str, ids: set[str]) -> str | None:
+    """Why the rows ``df`` are not results of the design ``dhash`` with run ids ``ids``
+    (None: they are)."""
+    if DESIGN_COLUMN not in df.columns:
+        return f"it records no {DESIGN_COLUMN}"
+    hashes = sorted(set(df[DESIGN_COLUMN].astype(str)) - {dhash})
+    if hashes:
+        return f"its rows are of design {hashes[0]}, not of this design {dhash}"
+    strangers = sorted(set(df["run_id"].astype(str)) - ids)
+    if strangers:
+        return (f"{len(strangers)} of its run ids are not runs of this design (e.g. "
+                f"{strangers[0]})")
+    return None
+
+
+def verify_results(out: Path, design: Design) -> list[Path]:
+    """Check every table and part file in ``out`` against ``design`` by content.
+
+    A part file that does not belong (another design's hash, run ids outside the design,
+    no design column) is moved to ``out/rejected/`` and reported on standard error; its
+    runs, if they are this design's, are computed again. A consolidated table that does
+    not belong is refused: ``design.json`` was replaced, and mixing grids would give a
+    summary of neither design.
+
+    Returns
+    -------
+    list of Path
+        The part files set aside (their new paths).
+
+    Raises
+    ------
+    SettingError
+        The table ``runs.*`` holds rows of another design.
+    """
+    out = Path(out)
+    dhash = design_hash(design)
+    ids = {r.run_id for r in expand(design)}
+    rejected = []
+    for path in _tables(out):
+        df = _read_any(path)
+        if df is None:
+            continue
+        why = _foreign(df, dhash, ids)
+        if why is None:
+            continue
+        if path.parent.name != "parts":
+            raise SettingError(
+                f"{path} holds results of another design ({why}): the folder's design.json "
+                "does not describe its table, so resuming would mix two grids; choose "
+                "another --out for this design")
+        aside = make_output_dirs(out / "rejected", root=out) / path.name
+        os.replace(path, aside)
+        print(f"sweep: part file {path} does not belong to this sweep ({why}); moved to "
+              f"{aside}, its runs are not used", file=sys.stderr)
+        rejected.append(aside)
+    return rejected
+
+
 def completed_ids(out: Path) -> set[str]:
     """Run ids already recorded in ``out`` (table and part files)."""
     ids: set[str] = set()
@@ -237,6 +295,8 @@ class SweepResult:
     seconds : float
         Wall time of the computation (excluding consolidation and figures).
     out : Path
+    rejected : tuple of Path
+        Part files set aside in ``out/rejected/`` by a resume: not of this design.
     """
 
     table: pd.DataFrame
@@ -245,6 +305,7 @@ class SweepResult:
     missing: tuple[str, ...]
     seconds: float
     out: Path
+    rejected: tuple[Path, ...] = ()
 
     @property
     def runs_per_second(self) -> float:
@@ -252,10 +313,12 @@ class SweepResult:
         return self.computed / self.seconds if self.seconds > 0 else math.nan
 
 
-def _write_part(out: Path, cid: str, rows: list[dict[str, Any]]) -> Path:
+def _write_part(out: Path, cid: str, rows: list[dict[str, Any]], dhash: str) -> Path:
     parts = make_output_dirs(out / "parts", root=out)
     path = parts / f"part-{cid}-{uuid.uuid4().hex[:8]}.{table_format()}"
-    _write_table(pd.DataFrame(rows), path, out)
+    df = pd.DataFrame(rows)
+    df.insert(1, DESIGN_COLUMN, dhash)
+    _write_table(df, path, out)
     return path
 
 
@@ -316,6 +379,9 @@ def run_sweep(
         raise SettingError(f"{out} already holds results of a sweep; pass resume=True "
                            "(--resume) to continue it, or choose another --out")
     _check_same_design(out, design, resume)
+    rejected = verify_results(out, design) if resume else []
+    if rejected:
+        done = completed_ids(out)
     _check_code_stamp(out, resume)
     todo = [r for r in runs if r.run_id not in done]
     plan = chunks(todo, design.chunk_size)
@@ -341,7 +407,7 @@ def run_sweep(
     table = consolidate(out, order)
     present = set(table["run_id"].astype(str))
     missing = tuple(r.run_id for r in runs if r.run_id not in present)
-    return SweepResult(table, len(runs), computed, missing, seconds, out)
+    return SweepResult(table, len(runs), computed, missing, seconds, out, tuple(rejected))
 
 
 def _run_local(design: Design, out: Path, plan: list[list[Run]], workers: int | None,
@@ -357,7 +423,7 @@ def _run_local(design: Design, out: Path, plan: list[list[Run]], workers: int | 
         for i, chunk in enumerate(plan):
             rows = compute_chunk(ChunkTask(design.scenario, tuple(chunk),
                                          features=design.features))
-            _write_part(out, chunk_id(chunk), rows)
+            _write_part(out, chunk_id(chunk), rows, design_hash(design))
             n += len(rows)
             bar.update(len(rows))
             if on_chunk is not None:
@@ -485,7 +551,7 @@ def _run_dask(design: Design, out: Path, plan: list[list[Run]], scheduler: Any,
                               "missing, run again with --resume", file=sys.stderr)
                     continue
                 fut.release()
-                _write_part(out, cid, rows)
+                _write_part(out, cid, rows, design_hash(design))
                 n += len(rows)
                 done_chunks += 1
                 bar.update(len(rows))
