@@ -96,6 +96,12 @@ ERROR_CASES: dict[str, tuple[str | bytes, dict[str, Any], str]] = {
         {},
         r"the file has 100000 columns; at most 10000 are supported",
     ),
+    "time step beyond the float range": (
+        "t,x\n-1.7e308,1.0\n1.7e308,2.0\n1.75e308,3.0\n",
+        {},
+        r"the time step from index 0 to 1 \(t = -1.7e\+308 to 1.7e\+308\) exceeds the "
+        r"float range",
+    ),
 }
 
 
@@ -167,3 +173,41 @@ def test_valid_data_file_loads_exactly(case: str, tmp_path: Path) -> None:
     for name, values in columns.items():
         np.testing.assert_array_equal(loaded[name], values)
     assert outcome.seconds <= TIME_LIMIT and outcome.peak_bytes <= MEMORY_LIMIT
+
+
+def _derivative_file(path: Path, step: float) -> Path:
+    """A state, its derivative and an input, sampled 3000 times at ``step`` seconds (the
+    signals themselves are those of a 1 ms record: only the time column is hostile)."""
+    k = np.arange(3000)
+    t = k * 1e-3
+    x = np.sin(3 * t) + 0.5 * np.sin(7.3 * t + 1)
+    xd = 3 * np.cos(3 * t) + 3.65 * np.cos(7.3 * t + 1)
+    xdd = -9 * np.sin(3 * t) - 26.645 * np.sin(7.3 * t + 1)
+    u = (xdd + 9.0 * np.sin(x) + 0.5 * xd) / 1.3
+    rows = "".join(f"{float(kk) * step!r},{float(a)!r},{float(b)!r},{float(c)!r},"
+                   f"{float(d)!r}\n" for kk, a, b, c, d in zip(k, x, xd, u, xdd, strict=True))
+    path.write_text("t,x,xdot,u,xddot\n" + rows)
+    return path
+
+
+def _assemble(path: Path) -> int:
+    from hopfield_id.data.assemble import record_from_file
+    from hopfield_id.model.builtin import get_model
+
+    return len(record_from_file(get_model("manipulator"), path))
+
+
+@pytest.mark.parametrize("step", [5e-324, 1e-320, 2.5e-310])
+def test_the_time_unit_check_fails_closed_when_it_cannot_compute(
+        step: float, tmp_path: Path) -> None:
+    path = _derivative_file(tmp_path / "tiny_steps.csv", step)
+    outcome = run_guarded(_assemble, path)
+    assert outcome.kind == "raised" and outcome.error_type is DataError, outcome.describe()
+    assert re.search(r"tiny_steps.csv: the time column cannot be checked against the "
+                     r"measured derivative 'xdot'.*check the time column and its unit",
+                     outcome.message), outcome.message
+    assert outcome.seconds < TIME_LIMIT and outcome.peak_bytes < MEMORY_LIMIT
+
+
+def test_the_time_unit_check_still_passes_a_good_file(tmp_path: Path) -> None:
+    assert _assemble(_derivative_file(tmp_path / "good.csv", 1e-3)) == 3000

@@ -238,3 +238,87 @@ def test_run_tells_a_diverged_state_from_an_overflowing_sample() -> None:
     assert re.match(r"gradient: the state became non-finite at sample \d+: the estimate "
                     r"diverged .*; lower the gain", message), message
     assert "rescale" not in message
+
+
+# ------------------------------------------------------------------ the other side: underflow
+
+#: id -> record so small that |A|^2 underflows: the steps would see zeros and return their
+#: start (1e-200, 1e-300) or divide by a subnormal number (1e-160). Refused like overflow.
+UNDERFLOWING = {f"data x {s:g}": s for s in (1e-160, 1e-200, 1e-300)}
+
+
+def _recommended() -> AbstractEstimator:
+    from hopfield_id.estimators import recommended_estimator
+    from hopfield_id.model.parameters import ParameterBox
+
+    class Model:
+        box = ParameterBox(lower=LOWER, upper=UPPER)
+        theta_nominal = THETA0
+        n_parameters = N
+
+    return recommended_estimator(Model(), sample_period=DT)
+
+
+@pytest.mark.parametrize("record", sorted(UNDERFLOWING))
+@pytest.mark.parametrize("name", [*ESTIMATORS, "recommended"])
+def test_an_underflowing_record_is_refused_not_returned_as_the_start(
+        name: str, record: str) -> None:
+    make = _recommended if name == "recommended" else ESTIMATORS[name]
+    A, y = _scaled(UNDERFLOWING[record])
+    outcome = run_guarded(_run, make, A, y)
+    assert outcome.kind == "raised" and outcome.error_type is DataError, outcome.describe()
+    assert re.search(r"the regressors A underflow: the largest entry, \S+, is below "
+                     r"1.49e-154.*rescale the signals", outcome.message), outcome.message
+    assert outcome.seconds <= TIME_LIMIT and outcome.peak_bytes <= MEMORY_LIMIT
+
+
+def test_small_but_representable_data_is_still_estimated() -> None:
+    A, y = _scaled(1e-150)  # |A|^2 about 1e-300: normal floats
+    est = _recommended()
+    theta = est.run(np.repeat(A, 200, axis=0), np.repeat(y, 200, axis=0), DT).theta[-1]
+    assert np.allclose(theta, THETA, atol=1e-6), theta
+
+
+# ------------------------------------------------------------------ loose types
+
+@pytest.mark.parametrize("value", ["10", b"10", np.str_("10"), True, 1 + 0j])
+def test_a_number_setting_given_as_text_or_a_flag_is_refused(value: Any) -> None:
+    from hopfield_id.errors import SettingError
+    from hopfield_id.estimators import recommended_estimator
+    from hopfield_id.model.parameters import ParameterBox
+
+    class Model:
+        box = ParameterBox(lower=LOWER, upper=UPPER)
+        theta_nominal = THETA0
+        n_parameters = N
+
+    with pytest.raises(SettingError, match=r"memory must be a (real number|time in seconds) "
+                                           r"or None, got"):
+        recommended_estimator(Model(), sample_period=DT, memory=value)
+    with pytest.raises(SettingError, match=r"forgetting_factor must be a real number, got"):
+        RecursiveLeastSquares(forgetting_factor=value, initial_covariance=100.0,
+                              covariance_bound=None, theta0=THETA0)
+    assert recommended_estimator(Model(), sample_period=DT, memory=10).memory == 10.0
+
+
+@pytest.mark.parametrize("value", [True, np.bool_(False), np.array(True)])
+def test_a_boolean_measurement_is_refused(value: Any) -> None:
+    from hopfield_id.model.builtin import get_model
+    from hopfield_id.simulation.online import OnlineEstimator
+
+    model = get_model("manipulator")
+    online = OnlineEstimator(model, Hopfield(beta=2.0, lower=model.box.lower,
+                                             upper=model.box.upper,
+                                             theta0=model.theta_nominal))
+    sample = dict.fromkeys(online.required, 0.5)
+    online.update(0.0, sample)
+    with pytest.raises(DataError, match=r"'x': a boolean .*not a measurement"):
+        online.update(1e-3, {**sample, "x": value})
+    assert online.samples == 1  # unchanged
+
+
+@pytest.mark.parametrize("dtype", [bool, "U3", complex])
+def test_a_record_of_flags_or_text_is_refused(dtype: Any) -> None:
+    A, y = _scaled(1.0)
+    with pytest.raises(DataError, match=r"A must hold real numbers, got an array of dtype "):
+        ESTIMATORS["rls"]().run(A.astype(dtype), y, DT)

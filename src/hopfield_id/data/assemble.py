@@ -419,7 +419,7 @@ _TIME_SCALE_TOLERANCE = 5.0
 _UNIT_RATIO_TOLERANCE = 1.5
 
 
-def _time_scale(t: np.ndarray, x: np.ndarray, xd: np.ndarray) -> tuple[float, float]:
+def _time_scale(t: np.ndarray, x: np.ndarray, xd: np.ndarray) -> tuple[float, float] | None:
     """Least-squares scale between the increments of a state and of its measured derivative.
 
     Parameters
@@ -431,13 +431,14 @@ def _time_scale(t: np.ndarray, x: np.ndarray, xd: np.ndarray) -> tuple[float, fl
 
     Returns
     -------
-    tuple of float
+    tuple of float or None
         ``(c, se)``: the ``c`` minimising ``sum((dx - c * ix)**2)`` over the record and its
         standard error, where ``dx`` are the increments of ``x`` over consecutive windows
         and ``ix`` the trapezoidal integrals of ``xd`` over the same windows; ``c`` is 1
         when the time unit is right, ``1/1000`` for milliseconds read as seconds.
-        ``(nan, nan)`` when the derivative integrates to nothing (zero, or fewer than
-        three finite windows).
+        None when the record cannot tell (fewer than three finite windows, or a
+        derivative that integrates to zero). ``c`` or ``se`` may be non-finite when the
+        arithmetic fails (time steps of 5e-324 s): the caller must refuse that.
 
     Notes
     -----
@@ -454,7 +455,13 @@ def _time_scale(t: np.ndarray, x: np.ndarray, xd: np.ndarray) -> tuple[float, fl
     """
     n = t.size
     if n < 4:
-        return float("nan"), float("nan")
+        return None
+    with np.errstate(all="ignore"):  # a failed computation is reported by the caller
+        return _scale_of(t, x, xd, n)
+
+
+def _scale_of(t: np.ndarray, x: np.ndarray, xd: np.ndarray, n: int
+              ) -> tuple[float, float] | None:
     m = max(1, (n - 1) // 64)
     steps = 0.5 * (xd[1:] + xd[:-1]) * np.diff(t)
     edges = np.arange(0, n - 1 - m + 1, m)
@@ -467,8 +474,10 @@ def _time_scale(t: np.ndarray, x: np.ndarray, xd: np.ndarray) -> tuple[float, fl
     dx, ix = dx[ok], ix[ok]
     # Scaled by the largest integral so that the sums neither overflow nor underflow.
     peak = float(np.max(np.abs(ix))) if ix.size else 0.0
-    if ix.size < 3 or peak == 0.0 or not np.isfinite(peak):
-        return float("nan"), float("nan")
+    if ix.size < 3 or peak == 0.0:
+        return None
+    if not np.isfinite(peak):
+        return math.nan, math.nan
     r = ix / peak
     sxx = float(np.dot(r, r))
     c = float(np.dot(r, dx / peak)) / sxx
@@ -486,11 +495,20 @@ def _check_time_scale(model: GrayBoxModel, rec: Any, column: Mapping[str, str],
         d = model.derivative_names[s]
         if s not in rec.channels or d not in rec.channels:
             continue
-        c, se = _time_scale(rec.time, rec.channel(s), rec.channel(d))
-        if not np.isfinite(c):
-            continue
+        scale = _time_scale(rec.time, rec.channel(s), rec.channel(d))
+        if scale is None:
+            continue  # too short, or a derivative integrating to zero: nothing to compare
+        c, se = scale
+        if not (math.isfinite(c) and math.isfinite(se)):
+            # Fail closed: a comparison that cannot be computed proves nothing.
+            raise DataError(
+                f"{path}: the time column cannot be checked against the measured "
+                f"derivative {column[d]!r}: the scale between the increments of "
+                f"{column[s]!r} and its integral over time is {c!r} (the smallest time "
+                f"step, {float(np.min(np.diff(rec.time))):.3g} {time_unit}, is beyond the "
+                "float range of the check); check the time column and its unit")
         # Consistent with 1 within the noise (a short or quiet record cannot tell), or
-        # within the tolerance: nothing to say.
+        # within the tolerance: nothing to say. Written so that NaN fails both tests.
         if abs(c - 1.0) <= 4.0 * se or 1.0 / _TIME_SCALE_TOLERANCE < c < _TIME_SCALE_TOLERANCE:
             continue
         where = (f"{path}: the time column does not match the measured derivative: the "

@@ -703,15 +703,21 @@ def load_recording(
             f"{source}: time must be strictly increasing; at index {rows[k]} t = {t[k]:.12g} "
             f"follows t = {t[k - 1]:.12g} (index {rows[k - 1]})"
         )
+    if not np.all(np.isfinite(steps)):
+        k = int(np.flatnonzero(~np.isfinite(steps))[0]) + 1
+        raise DataError(f"{source}: the time step from index {rows[k - 1]} to {rows[k]} "
+                        f"(t = {t[k - 1]:.12g} to {t[k]:.12g}) exceeds the float range; "
+                        "check the time column and its unit")
     median = float(np.median(steps))
     deviation = np.abs(steps - median)
     worst = int(np.argmax(deviation))
-    irregular = deviation[worst] > sampling_rtol * median
+    # Written as "not within", so that a NaN (an arithmetic failure) is refused too.
+    irregular = not deviation[worst] <= sampling_rtol * median
     mismatch = False
     if sample_period is not None and time is not None:
         measured = (t[-1] - t[0]) / (t.size - 1)
         tol = min(sampling_rtol, PERIOD_RTOL)
-        mismatch = abs(measured - sample_period) > tol * sample_period
+        mismatch = not abs(measured - sample_period) <= tol * sample_period
     if irregular or mismatch:
         if resample is None:
             if irregular:

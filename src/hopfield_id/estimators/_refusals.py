@@ -9,14 +9,18 @@ from __future__ import annotations
 
 from ..errors import DataError
 
-__all__ = ["NONFINITE", "OK", "WRONG_OUTPUTS", "diverged_run_error", "nonfinite_update_error",
-           "overflow_run_error", "refusal_error", "wrong_outputs_error"]
+__all__ = ["NONFINITE", "OK", "UNDERFLOW", "WRONG_OUTPUTS", "diverged_run_error",
+           "nonfinite_update_error", "overflow_run_error", "refusal_error",
+           "underflow_run_error", "wrong_outputs_error"]
 
 # The status codes of _kernels.py (repeated here so that this module stays free of Numba;
 # tests/test_stream.py checks that they agree).
 OK = 0
 NONFINITE = 1
 WRONG_OUTPUTS = 2
+#: Largest regressor entry whose square is below the smallest normal float (2.2e-308):
+#: |A|^2 and every gain built from it lose their digits to subnormals or zero.
+UNDERFLOW = 2.2250738585072014e-308 ** 0.5
 
 
 def nonfinite_update_error(whose: str = "the state") -> DataError:
@@ -37,6 +41,19 @@ def overflow_run_error(label: str, sample: int, largest: float) -> DataError:
         f"{largest:.3g}, makes |A|^2 or the gain exceed the float range (1.8e308), so the "
         "state would become non-finite; rescale the signals (e.g. units in which they are "
         "of moderate size); the run stopped there"
+    )
+
+
+def underflow_run_error(label: str, sample: int | None, largest: float) -> DataError:
+    """A record (``sample`` None) or a sample whose regressors are so small that their
+    squares underflow: the step would see zeros (and return its start) or divide by a
+    subnormal number."""
+    where = "the regressors A" if sample is None else f"sample {sample}"
+    return DataError(
+        f"{label}: {where} underflow: the largest entry, {largest:.3g}, is below "
+        f"{UNDERFLOW:.3g}, so |A|^2 and the gain fall below the smallest normal float "
+        "(2.2e-308) and the estimate would stay at its start or become non-finite; rescale "
+        "the signals (e.g. units in which they are of moderate size)"
     )
 
 

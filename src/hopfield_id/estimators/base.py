@@ -49,11 +49,13 @@ from ..errors import DataError, SettingError
 from . import _engine
 from ._refusals import (
     OK,
+    UNDERFLOW,
     WRONG_OUTPUTS,
     diverged_run_error,
     nonfinite_update_error,
     overflow_run_error,
     refusal_error,
+    underflow_run_error,
     wrong_outputs_error,
 )
 from ._stream import Stream
@@ -207,9 +209,24 @@ class EstimatorRun:
     to_pandas = to_dataframe
 
 
+#: Declared types of the settings that must be real numbers (see _check_number_settings).
+_NUMBER_TYPES = frozenset({"float", "int", "float|None", "int|None", "None|float"})
+
+
 def _as_float_array(value: Any, name: str) -> np.ndarray:
+    if type(value) is np.ndarray and value.dtype == _F64:
+        return value
     try:
-        return np.asarray(value, dtype=float)
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise DataError(f"{name} must be numeric, got {type(value).__name__}") from exc
+    # NumPy would read True as 1.0 and the text "1.5" as 1.5: neither is a measurement.
+    if raw.dtype.kind in "bUSczmMV":
+        raise DataError(f"{name} must hold real numbers, got an array of dtype {raw.dtype} "
+                        "(booleans, text, complex numbers and dates are not measurements); "
+                        "convert the data to floats first")
+    try:
+        return np.asarray(raw, dtype=float)
     except (TypeError, ValueError) as exc:
         raise DataError(f"{name} must be numeric, got {type(value).__name__}") from exc
 
@@ -312,6 +329,7 @@ class _EstimatorCore(abc.ABC):
     # -- construction -------------------------------------------------------------------
     def __post_init__(self) -> None:
         object.__setattr__(self, "_box", None)
+        self._check_number_settings()
         n = self._validate()
         object.__setattr__(self, "n", int(n))
         if self.label is None:
@@ -327,6 +345,27 @@ class _EstimatorCore(abc.ABC):
                 value.flags.writeable = False
         # The compiled steps trust the state's length (no bounds checks): remember it.
         object.__setattr__(self, "_state_size", int(np.asarray(self.init()).size))
+
+    def _check_number_settings(self) -> None:
+        """Refuse text and booleans for every setting declared as a number (``float``,
+        ``int``, optionally ``None``): ``float("10")`` and ``float(True)`` would accept
+        them, and a setting read from a file as text is a mistake to report, not to
+        guess."""
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            kind = str(f.type).replace(" ", "")
+            if kind not in _NUMBER_TYPES:
+                continue
+            value = getattr(self, f.name)
+            if value is None and kind.endswith("|None"):
+                continue
+            if isinstance(value, str | bytes | bytearray | bool | np.bool_ | np.str_
+                          | np.bytes_ | complex | np.complexfloating):
+                none = " or None" if kind.endswith("|None") else ""
+                what = ("a time in seconds" if f.metadata.get("unit") == "s"
+                        else "a real number")
+                raise SettingError(f"{f.name} must be {what}{none}, got {value!r} "
+                                   f"(a {type(value).__name__}); pass it as a number, not "
+                                   "as text or a boolean")
 
     def _set(self, name: str, value: Any) -> None:
         """Store a normalised setting (used by ``_validate`` only)."""
@@ -539,6 +578,13 @@ class AbstractEstimator(_EstimatorCore):
         # made precise afterwards, so the record is not scanned twice.
         A, y = check_samples(A, y, self.n)
         dts = sample_periods(dt, A.shape[0])
+        # Overflow is caught by the steps; a record too small to square is not (its
+        # squares are zero: the estimate silently stays at its start), so it is refused
+        # here. NaN fails the comparison below and is left to the steps, which refuse it.
+        if A.size:
+            largest = max(float(A.max()), -float(A.min()))
+            if 0.0 < largest < UNDERFLOW:
+                raise underflow_run_error(str(self.label), None, largest)
         z = (self.init() if state is None else self._checked_state(state)).copy()
         start = z.copy()  # to tell an overflowing sample from a diverging state
         N, m, n = A.shape
@@ -570,6 +616,8 @@ class AbstractEstimator(_EstimatorCore):
         moderate scale), the sample's magnitude overflows the arithmetic and the fix is to
         rescale the signals; else the estimator's own state diverged."""
         largest = float(max(np.max(np.abs(a)), np.max(np.abs(y))))
+        if 0.0 < float(np.max(np.abs(a))) < UNDERFLOW:
+            return underflow_run_error(str(self.label), failed, float(np.max(np.abs(a))))
         if largest > 1.0:
             kind, hp = self.kind, self._hp  # type: ignore[attr-defined]
             as_given = _engine.step(kind, hp, start.copy(), a, y, dt)

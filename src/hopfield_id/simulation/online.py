@@ -74,6 +74,9 @@ _POLICIES = ("raise", "skip", "hold")
 # value a real number); any other (a complex, a Fraction, an array...) goes through _row,
 # which converts and checks each value.
 _FAST_TOTALS = frozenset({float, int, np.float64})
+# Value types the sum does not reveal (booleans add up as 0 and 1, a 0-d array as its
+# value): such a sample goes to _row, which refuses a flag where a measurement belongs.
+_SLOW_VALUES = frozenset({bool, np.bool_, np.ndarray})
 # Rule for the hold time: with a nominal period Ts, a step t_{k+1} - t_k within
 # 2**-50 * max(|t_k|, |t_{k+1}|) of Ts is Ts exactly. Why that bound: a time stamp
 # t_k = t_0 + k Ts computed in floating point (k * Ts, t0 + k * Ts, an accumulated clock)
@@ -561,7 +564,7 @@ class OnlineEstimator:
         # The common sample, inline (a method call is a twentieth of the per-sample
         # budget): a dict holding every channel, real values (their sum a float, an int or
         # a float64) with a finite sum (a NaN or an infinity makes it non-finite), one
-        # float each. Anything else, a missing channel, a string, a complex, a NaN, an
+        # float each. Anything else, a missing channel, a string, a boolean, a complex, a NaN, an
         # overflowing sum or an array value, goes to _row, which converts each value and
         # names each bad one.
         row = None
@@ -569,7 +572,8 @@ class OnlineEstimator:
             try:
                 values = self._getter(measurements)
                 total = sum(values)
-                if type(total) in _FAST_TOTALS and total - total == 0.0:
+                if (type(total) in _FAST_TOTALS and total - total == 0.0
+                        and _SLOW_VALUES.isdisjoint(map(type, values))):
                     row = np.array(values, dtype=float)
                     if row.shape != self._row_shape:
                         row = None
@@ -902,6 +906,10 @@ def _real_value(value: Any) -> tuple[float, str | None]:
     """``value`` as a float and None, or (NaN or the value) and why it is a bad value."""
     if isinstance(value, str | bytes | bytearray):
         return math.nan, f"a {type(value).__name__}, not a real number"
+    # float(True) is 1.0: a flag where a measurement belongs is a wiring mistake.
+    if isinstance(value, bool | np.bool_) or (isinstance(value, np.ndarray)
+                                              and value.dtype.kind == "b"):
+        return math.nan, f"a boolean ({value!r}), not a measurement"
     if isinstance(value, complex | np.complexfloating):
         return math.nan, f"a complex ({type(value).__name__}), not a real number"
     if isinstance(value, np.ndarray):
