@@ -109,3 +109,23 @@ def test_a_sweep_folder_with_results_asks_for_resume_in_flags(
            "another --out" in err, err
     assert "resume=True" not in err
     assert main([*argv, "--resume"]) == 0
+
+
+@pytest.mark.parametrize(("argv", "expected"), [
+    (["compare", "manipulator", "--quick", "--seed", "-1"],
+     "--seed must be an integer >= 0 (a NumPy random seed), got -1"),
+    (["weights", "nonlip", "--order", "2", "--expansion-point", "nan,inf"],
+     "--expansion-point must be finite numbers, got 'nan,inf'"),
+    (["weights", "nonlip", "--order", "2", "--expansion-point", "1,-inf"],
+     "--expansion-point must be finite numbers, got '1,-inf'"),
+])
+def test_an_out_of_range_number_is_one_line_before_any_work(
+        argv: list[str], expected: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.chdir(tmp_path)
+    t0 = time.perf_counter()
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err and expected in captured.err, captured.err
+    assert len(captured.err.strip().splitlines()) == 1 and "nan" not in captured.out
+    assert not (tmp_path / "results").exists() and time.perf_counter() - t0 < 10

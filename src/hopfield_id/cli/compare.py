@@ -70,6 +70,9 @@ def _names(text: str) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     """Run the comparison and write its outputs."""
+    if args.seed < 0:  # before any work (argparse took it as an integer)
+        raise SettingError(f"--seed must be an integer >= 0 (a NumPy random seed), got "
+                           f"{args.seed}")
     if str(args.scenario).endswith(".toml"):
         if args.quick:
             raise SettingError("--quick applies to built-in scenarios; a scenario file sets "

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 from ..errors import HopfieldIDError
@@ -87,6 +88,10 @@ def run(args: argparse.Namespace) -> int:
                     f"--expansion-point must be {model.n_parameters} comma-separated numbers, "
                     f"got {args.expansion_point!r}"
                 ) from None
+            if not all(math.isfinite(v) for v in point):
+                raise HopfieldIDError(
+                    f"--expansion-point must be finite numbers, got {args.expansion_point!r}"
+                )
             if len(point) != model.n_parameters:
                 raise HopfieldIDError(
                     f"--expansion-point needs {model.n_parameters} values "

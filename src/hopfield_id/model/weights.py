@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import sympy
 
+from ..errors import SettingError
 from .expansion import (
     DEFAULT_MAX_TERMS,
     TaylorEnergy,
@@ -216,6 +217,10 @@ def network_weights(
         energy = taylor_energy(model, order, kappa=kappa, max_terms=max_terms)
     theta0 = model.theta_nominal if expansion_point is None else np.asarray(
         expansion_point, dtype=float)
+    if not np.all(np.isfinite(theta0)):
+        # A NaN or an infinity would be printed as weights (nan, zoo), not refused later.
+        raise SettingError(f"expansion_point must be finite numbers, got "
+                           f"{[float(v) for v in np.ravel(theta0)]}")
     point = {p: _nice(float(v)) for p, v in zip(point_symbols(model), theta0, strict=True)}
     delta = deviation_symbols(model)
     if not scaled:

@@ -180,6 +180,13 @@ def _time_run(est: Any, rec: Record, repeats: int, bar: Any) -> tuple[EstimatorR
     return run, 1e6 * best / rec.t.size
 
 
+def check_seed(seed: Any) -> None:
+    """Refuse a noise seed NumPy cannot take (``SettingError``): an integer >= 0."""
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise SettingError(f"seed must be an integer >= 0 (a NumPy random seed), got "
+                           f"{seed!r}")
+
+
 def compare(
     scenario: Scenario,
     names: Sequence[str],
@@ -206,6 +213,7 @@ def compare(
         Report progress, one unit per replay (:func:`hopfield_id.progress.tracking`):
         ``True`` for a bar with an ETA on a terminal and a line every 5 s in a log.
     """
+    check_seed(seed)
     registry = _check_names(scenario, names)
     # one unit per replay, and one for the diagnostics (about a replay's cost)
     replays = len(names) * (1 + timing_repeats) + 1 + (
