@@ -80,7 +80,8 @@ def trusted_directory(path: Path) -> str | None:
     if uid is not None and st.st_uid != uid():
         return f"it is owned by uid {st.st_uid}, not by this user (uid {uid()})"
     if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-        return f"others can write to it (mode {stat.S_IMODE(st.st_mode):o})"
+        return (f"others can write to it (mode {stat.S_IMODE(st.st_mode):o}; "
+                "`chmod go-w` it if that is a mistake)")
     return None
 
 

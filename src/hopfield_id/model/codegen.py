@@ -24,6 +24,7 @@ import hashlib
 import importlib.util
 import os
 import sys
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -63,9 +64,7 @@ def cache_directory() -> Path | None:
     path = base / "generated"
     try:
         path.mkdir(parents=True, exist_ok=True, mode=0o700)
-        probe = path / f".write-test-{os.getpid()}"
-        probe.touch()
-        probe.unlink()
+        tempfile.TemporaryFile(dir=path).close()  # a fresh name: no link can be planted
     except OSError:
         return private_directory("generated")
     why = trusted_directory(path)
