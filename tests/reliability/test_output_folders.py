@@ -268,3 +268,21 @@ def test_a_checkpoint_never_writes_through_a_planted_link(tmp_path: Path) -> Non
     with pytest.raises(DataError, match=r"ck\.npz.*symbolic link"):
         online.save(ck)
     assert outside.read_text() == "precious"
+
+
+def test_a_linked_claims_map_folder_is_refused(tmp_path: Path) -> None:
+    from hopfield_id.errors import OutputPathError
+    from hopfield_id.paper.claims_map import run_map_sweep
+
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "keep.txt").write_text("mine")
+    out = tmp_path / "experiment" / "claims_map_sweep"
+    out.parent.mkdir()
+    out.symlink_to(elsewhere)
+    doc = {"name": "m", "scenario": {"builtin": "manipulator", "quick": True, "t_end": 0.5},
+           "estimators": {"rls": {"grid": {"forgetting_factor": [1.0]}}},
+           "design": {"seeds": 1}}
+    with pytest.raises(OutputPathError, match=r"claims_map_sweep.*symbolic link"):
+        run_map_sweep(doc, out)
+    assert sorted(p.name for p in elsewhere.iterdir()) == ["keep.txt"]

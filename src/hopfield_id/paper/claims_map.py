@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..errors import SettingError
+from ..errors import OutputPathError, SettingError
 from ..studies.sweep import design_from_dict, run_sweep
 from .claims import ClaimCheck
 
@@ -58,6 +58,10 @@ def run_map_sweep(doc: dict[str, Any], out: Path, *, scheduler: Any = "local",
         Runs are missing after the sweep (a lost Dask worker): the map would be partial.
     """
     design = design_from_dict(doc, source="claims map")
+    if out.is_symlink():
+        # Inside the experiment's folder: a link there was planted, not chosen.
+        raise OutputPathError(f"{str(out)!r} is a symbolic link; refusing to replace the "
+                              "claims map through it: remove it")
     if out.exists():
         shutil.rmtree(out)  # a map is recomputed whole: its runs are cheap and pure
     result = run_sweep(design, out, scheduler=scheduler, workers=workers, progress=False)
