@@ -324,14 +324,14 @@ def _timeseries(results: dict[str, ClosedLoopResult], cfg: AdaptiveConfig) -> pd
 def _figures(results: dict[str, ClosedLoopResult], cfg: AdaptiveConfig, name: str,
              case: AdaptiveCase, out_dir: Path) -> None:
     tc = (cfg.change_time,)
-    save_figure(plot_tracking_errors(results, change_times=tc,
-                         title=f"Tracking error, case {name}: {case.description}"),
-                out_dir / f"fig_{name}_tracking_error.png", dpi=110)
-    save_figure(plot_inputs(results, change_times=tc, title=f"Commanded torque, case {name}"),
-                out_dir / f"fig_{name}_input.png", dpi=110)
-    save_figure(plot_estimates(results, bounds=(cfg.lower, cfg.upper), change_times=tc,
-                   title=f"Estimates used by the controllers, case {name}"),
-                out_dir / f"fig_{name}_estimates.png", dpi=110)
+    tracking = plot_tracking_errors(
+        results, change_times=tc, title=f"Tracking error, case {name}: {case.description}")
+    save_figure(tracking, out_dir / f"fig_{name}_tracking_error.png", dpi=110)
+    inputs = plot_inputs(results, change_times=tc, title=f"Commanded torque, case {name}")
+    save_figure(inputs, out_dir / f"fig_{name}_input.png", dpi=110)
+    estimates = plot_estimates(results, bounds=(cfg.lower, cfg.upper), change_times=tc,
+                               title=f"Estimates used by the controllers, case {name}")
+    save_figure(estimates, out_dir / f"fig_{name}_estimates.png", dpi=110)
 
 
 def reproduce(out_dir: Path, *, quick: bool = False, study: bool = False) -> dict[str, Any]:

@@ -55,12 +55,13 @@ SENSITIVITY_GAINS = (1.0, 3.0, 10.0, 30.0, 100.0)
 def write_figures(result: EstimationResult, cfg: ManipulatorConfig, out_dir: Path) -> None:
     """``fig2_theta1_error.png``, ``fig3_prediction_error_integral.png``, ``fig_parameters.png``."""
     tc = (cfg.change_time,)
-    save_figure(plot_parameter_error(result, 0, PAPER_ESTIMATORS, change_times=tc,
-                         title="Estimation error for θ1 (cf. paper Figure 2)"),
-                out_dir / "fig2_theta1_error.png", dpi=120)
-    save_figure(plot_prediction_error_integral(result, PAPER_ESTIMATORS, change_times=tc,
-                                   title="Integral of prediction error (cf. paper Figure 3)"
-                                   ), out_dir / "fig3_prediction_error_integral.png", dpi=120)
+    error = plot_parameter_error(result, 0, PAPER_ESTIMATORS, change_times=tc,
+                                 title="Estimation error for θ1 (cf. paper Figure 2)")
+    save_figure(error, out_dir / "fig2_theta1_error.png", dpi=120)
+    integral = plot_prediction_error_integral(
+        result, PAPER_ESTIMATORS, change_times=tc,
+        title="Integral of prediction error (cf. paper Figure 3)")
+    save_figure(integral, out_dir / "fig3_prediction_error_integral.png", dpi=120)
     save_figure(plot_parameters(result, None, bounds=(cfg.lower, cfg.upper), change_times=tc),
                 out_dir / "fig_parameters.png", dpi=120)
 
