@@ -286,3 +286,20 @@ def test_a_linked_claims_map_folder_is_refused(tmp_path: Path) -> None:
     with pytest.raises(OutputPathError, match=r"claims_map_sweep.*symbolic link"):
         run_map_sweep(doc, out)
     assert sorted(p.name for p in elsewhere.iterdir()) == ["keep.txt"]
+
+
+def test_a_linked_default_sweep_folder_is_refused(tmp_path: Path,
+                                                  monkeypatch: pytest.MonkeyPatch,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    design = tmp_path / "s.toml"
+    design.write_text('name = "s"\n[scenario]\nbuiltin = "manipulator"\nquick = true\n'
+                      't_end = 0.5\n[estimators.rls]\ngrid.forgetting_factor = [1.0]\n'
+                      '[design]\nseeds = 1\n')
+    monkeypatch.chdir(tmp_path)
+    Path("results").mkdir()
+    Path("results/sweep").symlink_to(elsewhere)
+    assert main(["sweep", str(design)]) == 2
+    _one_line_refusal(capsys.readouterr().err, Path("results/sweep"))
+    assert list(elsewhere.iterdir()) == []

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from ..errors import SettingError
+from ..report.outputs import refuse_linked_default
 
 NAME = "sweep"
 
@@ -63,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
               else load_design(args.design, quick=args.quick))
     out = args.out if args.out is not None else (
         Path("results") / "sweep" / (design.name + ("-quick" if args.quick else "")))
+    if args.out is None:
+        refuse_linked_default(out)
     result, _ = sweep(design, out, scheduler=sched, resume=args.resume,
                       workers=args.workers,
                       worker_timeout=(WORKER_TIMEOUT if args.worker_timeout is None

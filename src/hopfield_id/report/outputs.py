@@ -7,7 +7,19 @@ from pathlib import Path
 
 from ..errors import SettingError
 
-__all__ = ["prepare_output_dir"]
+__all__ = ["prepare_output_dir", "refuse_linked_default"]
+
+
+def refuse_linked_default(path: str | Path, flag: str = "--out") -> None:
+    """Refuse (``SettingError``) a default output folder with a symbolic link among its
+    components: the user did not choose it, so someone else may have planted the link to
+    send the results elsewhere."""
+    out = Path(path)
+    for parent in [out, *out.parents]:
+        if parent.is_symlink():
+            raise SettingError(f"{str(parent)!r} is a symbolic link; refusing to write the "
+                               f"default output folder {str(out)!r} through it: remove it "
+                               f"or give {flag} DIR")
 
 
 def prepare_output_dir(path: str | Path, *, overwrite: bool, flag: str = "--out",
@@ -27,11 +39,7 @@ def prepare_output_dir(path: str | Path, *, overwrite: bool, flag: str = "--out"
     """
     out = Path(path)
     if not follow_links:
-        for parent in [out, *out.parents]:
-            if parent.is_symlink():
-                raise SettingError(f"{str(parent)!r} is a symbolic link; refusing to write "
-                                   f"the default output folder {str(out)!r} through it: "
-                                   f"remove it or give {flag} DIR")
+        refuse_linked_default(out, flag)
     for parent in [out, *out.parents]:
         if parent.exists() and not parent.is_dir():
             raise SettingError(f"{flag} {str(out)!r}: {str(parent)!r} is a file, not a folder; "
