@@ -7,15 +7,30 @@ from pathlib import Path
 
 from ..errors import SettingError
 
-__all__ = ["prepare_output_dir"]
+__all__ = ["prepare_output_dir", "refuse_linked_default"]
 
 
-def prepare_output_dir(path: str | Path, *, overwrite: bool, flag: str = "--out") -> Path:
+def refuse_linked_default(path: str | Path, flag: str = "--out") -> None:
+    """Refuse (``SettingError``) a default output folder with a symbolic link among its
+    components: the user did not choose it, so someone else may have planted the link to
+    send the results elsewhere."""
+    out = Path(path)
+    for parent in [out, *out.parents]:
+        if parent.is_symlink():
+            raise SettingError(f"{str(parent)!r} is a symbolic link; refusing to write the "
+                               f"default output folder {str(out)!r} through it: remove it "
+                               f"or give {flag} DIR")
+
+
+def prepare_output_dir(path: str | Path, *, overwrite: bool, flag: str = "--out",
+                       follow_links: bool = True) -> Path:
     """Create ``path`` (and its parents) for a command's outputs, or refuse clearly.
 
     Refused: a path that is a file or lies under a file, a folder that cannot be written,
     and a folder that already holds files unless ``overwrite`` (results are never replaced
-    without a word).
+    without a word). With ``follow_links=False`` (a default folder the user did not name,
+    relative to the working folder) a symbolic link among its components is refused too:
+    someone else may have planted it to send the results elsewhere.
 
     Raises
     ------
@@ -23,6 +38,8 @@ def prepare_output_dir(path: str | Path, *, overwrite: bool, flag: str = "--out"
         Naming ``flag`` and the fix.
     """
     out = Path(path)
+    if not follow_links:
+        refuse_linked_default(out, flag)
     for parent in [out, *out.parents]:
         if parent.exists() and not parent.is_dir():
             raise SettingError(f"{flag} {str(out)!r}: {str(parent)!r} is a file, not a folder; "

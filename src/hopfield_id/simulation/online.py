@@ -46,18 +46,19 @@ checkpoint gives bit-identical estimates to an uninterrupted run.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import math
 import numbers
 import operator
 import os
+import zipfile
 from collections.abc import Mapping, Sequence
 from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
+from .._safe_write import open_output, remove_stale_temporaries
 from ..data.assemble import FilteredRegression
 from ..data.derivatives import StateVariableFilter
 from ..errors import DataError, SettingError
@@ -73,6 +74,9 @@ _POLICIES = ("raise", "skip", "hold")
 # value a real number); any other (a complex, a Fraction, an array...) goes through _row,
 # which converts and checks each value.
 _FAST_TOTALS = frozenset({float, int, np.float64})
+# Value types the sum does not reveal (booleans add up as 0 and 1, a 0-d array as its
+# value): such a sample goes to _row, which refuses a flag where a measurement belongs.
+_SLOW_VALUES = frozenset({bool, np.bool_, np.ndarray})
 # Rule for the hold time: with a nominal period Ts, a step t_{k+1} - t_k within
 # 2**-50 * max(|t_k|, |t_{k+1}|) of Ts is Ts exactly. Why that bound: a time stamp
 # t_k = t_0 + k Ts computed in floating point (k * Ts, t0 + k * Ts, an accumulated clock)
@@ -560,7 +564,7 @@ class OnlineEstimator:
         # The common sample, inline (a method call is a twentieth of the per-sample
         # budget): a dict holding every channel, real values (their sum a float, an int or
         # a float64) with a finite sum (a NaN or an infinity makes it non-finite), one
-        # float each. Anything else, a missing channel, a string, a complex, a NaN, an
+        # float each. Anything else, a missing channel, a string, a boolean, a complex, a NaN, an
         # overflowing sum or an array value, goes to _row, which converts each value and
         # names each bad one.
         row = None
@@ -568,7 +572,8 @@ class OnlineEstimator:
             try:
                 values = self._getter(measurements)
                 total = sum(values)
-                if type(total) in _FAST_TOTALS and total - total == 0.0:
+                if (type(total) in _FAST_TOTALS and total - total == 0.0
+                        and _SLOW_VALUES.isdisjoint(map(type, values))):
                     row = np.array(values, dtype=float)
                     if row.shape != self._row_shape:
                         row = None
@@ -729,22 +734,26 @@ class OnlineEstimator:
         """Write the complete state to ``path`` (NumPy ``.npz``), atomically, with a
         SHA-256 checksum over every field (an edited checkpoint is refused on load).
 
-        The file is written to ``<path>.tmp-<pid>`` and renamed; temporary files left by
-        a process that was killed mid-write are removed here.
+        The file is written to a fresh temporary file of an unpredictable name in the same
+        folder (created exclusively, never through a link) and renamed over ``path`` once
+        on disk; temporary files left by a process that was killed mid-write are removed
+        here. A ``path`` that is a symbolic link or a special file is refused.
+
+        Raises
+        ------
+        DataError
+            ``path`` cannot be written (named, with the reason).
         """
         path = os.fspath(path)
-        _remove_stale_temporaries(path)
-        tmp = f"{path}.tmp-{os.getpid()}"
+        remove_stale_temporaries(path)
         arrays = self._arrays()
         arrays["checksum"] = np.array(_checksum(arrays))
         try:
-            with open(tmp, "wb") as fh:
+            with open_output(path, "wb", durable=True, what="checkpoint") as fh:
                 np.savez(fh, **arrays)
-            os.replace(tmp, path)
         except OSError as exc:
-            with contextlib.suppress(OSError):
-                os.remove(tmp)
-            raise DataError(f"{path}: cannot write the checkpoint ({exc})") from None
+            raise DataError(f"{path}: cannot write the checkpoint "
+                            f"({getattr(exc, 'strerror', None) or exc})") from None
 
     @classmethod
     def load(
@@ -773,17 +782,22 @@ class OnlineEstimator:
         online = cls(model, estimator, signal_filter=signal_filter, theta0=theta0,
                      warmup=warmup, bad_samples=bad_samples, sample_period=sample_period)
         where = os.fspath(path)
+        expected = set(online._arrays()) | {"checksum"}
         try:
-            with np.load(where, allow_pickle=False) as data:
-                arrays = {k: np.array(data[k]) for k in data.files}
-        except Exception as exc:  # zip, pickle and EOF errors of a corrupt file all land here
+            arrays = _read_checkpoint(where, expected, online)
+        except DataError:
+            raise
+        except Exception as exc:  # zip, format and EOF errors of a corrupt file all land here
             raise DataError(
                 f"{where}: not a readable online-estimator checkpoint "
                 f"({type(exc).__name__}: {exc})") from None
-        expected = set(online._arrays()) | {"checksum"}
         if set(arrays) != expected:
             raise DataError(f"{where}: not an online-estimator checkpoint of format {_FORMAT} "
                             f"(fields {sorted(arrays)})")
+        for key in ("format", "fingerprint", "checksum"):
+            if arrays[key].shape != () or arrays[key].dtype.kind != "U":
+                raise DataError(f"{where}: field {key!r} is not a text (dtype "
+                                f"{arrays[key].dtype}, shape {arrays[key].shape})")
         if str(arrays["format"]) != _FORMAT:
             raise DataError(f"{where}: unknown checkpoint format {str(arrays['format'])!r}")
         stored = str(arrays.pop("checksum"))
@@ -795,10 +809,10 @@ class OnlineEstimator:
                 f"{where}: checkpoint was written for a different model, estimator "
                 "hyperparameters, filter, theta0 or policy; refusing to load it into this setup"
             )
-        state = np.array(arrays["estimator_state"], dtype=float)
-        if state.shape != online._state.shape:
-            raise DataError(f"{where}: estimator state has shape {state.shape}")
-        online._state = state
+        # The checksum only says the fields are the ones written, not by whom: each value
+        # is checked against what this setup can have produced.
+        _check_checkpoint_values(where, arrays, online)
+        online._state = np.array(arrays["estimator_state"], dtype=float)
         if bool(arrays["has_filter_state"]):
             online._filter_state = np.array(arrays["filter_state"], dtype=float)
             online._filter_input = np.array(arrays["filter_input"], dtype=float)
@@ -812,10 +826,90 @@ class OnlineEstimator:
         return online
 
 
+#: Largest uncompressed member of a checkpoint beyond its estimator state's own size.
+_MEMBER_ALLOWANCE = 1 << 20
+
+
+def _read_checkpoint(where: str, expected: set[str], online: OnlineEstimator
+                     ) -> dict[str, np.ndarray]:
+    """The fields of the ``.npz`` at ``where``, after checking its members' names and
+    declared sizes (a member decompressing to gigabytes is refused unread)."""
+    state_bytes = 8 * online._state.size
+    limit = _MEMBER_ALLOWANCE + 8 * state_bytes
+    with zipfile.ZipFile(where) as zf:
+        infos = zf.infolist()
+        for info in infos:
+            if info.file_size > limit:
+                raise DataError(f"{where}: member {info.filename!r} declares "
+                                f"{info.file_size} bytes uncompressed, more than a "
+                                f"checkpoint of this setup holds ({limit}); refusing to "
+                                "read it")
+        if len(infos) > len(expected):
+            raise DataError(f"{where}: {len(infos)} members; an online-estimator checkpoint "
+                            f"has {len(expected)}: refusing to read it")
+        for info in infos:
+            if not info.filename.endswith(".npy") or info.filename[:-4] not in expected:
+                raise DataError(f"{where}: unknown member {info.filename!r}; not an "
+                                f"online-estimator checkpoint of format {_FORMAT}")
+    with np.load(where, allow_pickle=False) as data:
+        return {k: np.array(data[k]) for k in data.files}
+
+
+def _check_checkpoint_values(where: str, arrays: Mapping[str, np.ndarray],
+                             online: OnlineEstimator) -> None:
+    """Refuse (``DataError``) a field of the wrong type, shape or range."""
+    def bad(key: str, why: str) -> DataError:
+        return DataError(f"{where}: field {key!r} {why}; refusing to resume from it")
+
+    def real(key: str, ndim: int) -> np.ndarray:
+        value = arrays[key]
+        if value.dtype.kind != "f" or value.ndim != ndim:
+            raise bad(key, f"must be a {ndim}-d float array, not dtype {value.dtype} and "
+                           f"shape {value.shape}")
+        if not np.all(np.isfinite(value)):
+            raise bad(key, "holds a non-finite value")
+        return value
+
+    for key in ("has_filter_state", "has_pending", "has_last_row"):
+        if arrays[key].dtype.kind != "b" or arrays[key].shape != ():
+            raise bad(key, f"must be a boolean, not dtype {arrays[key].dtype} and shape "
+                           f"{arrays[key].shape}")
+    state = real("estimator_state", online._state.ndim)
+    if state.shape != online._state.shape:
+        raise bad("estimator_state", f"has shape {state.shape}, this setup's "
+                                     f"{online._state.shape}")
+    count = arrays["count"]
+    if count.dtype.kind not in "iu" or count.shape != () or int(count) < 0:
+        raise bad("count", f"must be an integer >= 0, not {count!r}")
+    t_last = arrays["t_last"]
+    if t_last.dtype.kind != "f" or t_last.shape != ():
+        raise bad("t_last", f"must be a float, not dtype {t_last.dtype}")
+    # NaN before the first sample only; a finite time stamp afterwards.
+    if int(count) > 0 and not math.isfinite(float(t_last)):
+        raise bad("t_last", f"is {float(t_last)!r} after {int(count)} samples")
+    if bool(arrays["has_filter_state"]):
+        if online._filtered is None:
+            raise bad("has_filter_state", "is set but this setup has no filter")
+        real("filter_state", 2)
+        real("filter_input", 1)
+    if bool(arrays["has_pending"]):
+        n = np.asarray(online.theta).size
+        A, y = real("pending_A", 2), real("pending_y", 1)
+        if A.shape[1] != n or A.shape[0] != y.shape[0] or not y.size:
+            raise bad("pending_A", f"has shape {A.shape} (with pending_y {y.shape}); this "
+                                   f"setup has {n} parameters")
+    if bool(arrays["has_last_row"]):
+        real("last_row", 1)
+
+
 def _real_value(value: Any) -> tuple[float, str | None]:
     """``value`` as a float and None, or (NaN or the value) and why it is a bad value."""
     if isinstance(value, str | bytes | bytearray):
         return math.nan, f"a {type(value).__name__}, not a real number"
+    # float(True) is 1.0: a flag where a measurement belongs is a wiring mistake.
+    if isinstance(value, bool | np.bool_) or (isinstance(value, np.ndarray)
+                                              and value.dtype.kind == "b"):
+        return math.nan, f"a boolean ({value!r}), not a measurement"
     if isinstance(value, complex | np.complexfloating):
         return math.nan, f"a complex ({type(value).__name__}), not a real number"
     if isinstance(value, np.ndarray):
@@ -844,29 +938,3 @@ def _checksum(arrays: Mapping[str, np.ndarray]) -> str:
         h.update(str(value.shape).encode())
         h.update(value.tobytes())
     return h.hexdigest()
-
-
-def _remove_stale_temporaries(path: str) -> None:
-    """Remove ``<path>.tmp-<pid>`` files whose writing process no longer runs."""
-    folder = os.path.dirname(path) or "."
-    prefix = os.path.basename(path) + ".tmp-"
-    try:
-        names = os.listdir(folder)
-    except OSError:
-        return
-    for name in names:
-        if not name.startswith(prefix):
-            continue
-        pid_text = name[len(prefix):]
-        if not pid_text.isdigit():
-            continue
-        pid = int(pid_text)
-        if pid == os.getpid():
-            continue
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            with contextlib.suppress(OSError):
-                os.remove(os.path.join(folder, name))
-        except PermissionError:
-            continue  # another user's live process
