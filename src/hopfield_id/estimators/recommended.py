@@ -101,8 +101,9 @@ class BoxLeastSquares(AbstractEstimator):
     follows :math:`\rho^*_N = \max(\rho_f, \rho_0\min(1, (n/N)^3))` within a factor 2
     after N samples (:math:`\rho_0` = ``PRIOR``, :math:`\rho_f` = ``PRIOR_FLOOR`` samples of
     information). :math:`H = LDL^\top` is updated by rank-one modifications (O(mn²) per
-    sample), refactored only when the prior steps along its schedule (O(log N) times); the box is handled by an active-set method on the
-    Schur complement of the held coordinates (O(|B| n²) with |B| of them at a bound).
+    sample), refactored only when the prior steps along its schedule (O(log N) times);
+    the box is handled by an active-set method on the Schur complement of the held
+    coordinates (O(|B| n²) with |B| of them at a bound).
 
     A change test compares, over a bank of windows, the score of the *unconstrained*
     fit's a-priori residuals with its null distribution, which each window learns (so
