@@ -292,12 +292,15 @@ def test_the_default_method_is_the_recommended_estimator(tmp_path: Path) -> None
     frame = pd.read_csv(write_csv(tmp_path / "fine.csv", N=8000)).iloc[::2]
     frame.to_csv(data, index=False)
     model = get_model("manipulator")
-    for extra, memory in (([], None), (["--memory", "2.5"], 2.5)):
-        out = tmp_path / f"out{memory}"
+    for extra, memory, detect in (([], None, True), (["--memory", "2.5"], 2.5, True),
+                                  (["--no-detect-changes"], None, False)):
+        out = tmp_path / f"out{memory}{detect}"
         assert call(["manipulator", str(data), *extra, "--out", str(out)]) == 0
         s = json.loads((out / "summary.json").read_text())
         assert s["method"] == "recommended" and s["samples"] == 4000
-        ref = recommended_estimator(model, sample_period=2e-3, memory=memory)
+        assert s["hyperparameters"]["detect_changes"] is detect
+        ref = recommended_estimator(model, sample_period=2e-3, memory=memory,
+                                    detect_changes=detect)
         assert s["hyperparameters"] == json.loads(json.dumps(ref.hyperparameters()))
         for p, v in TRUE.items():
             assert s["final"][p] == pytest.approx(v, rel=1e-6, abs=1e-6)
@@ -315,8 +318,12 @@ def test_memory_flag_is_checked_and_belongs_to_the_recommended_estimator(
         call(["manipulator", str(data), "--method", "hopfield", "--beta", "1",
               "--memory", "1", *out])
     with pytest.raises(SettingError, match=r"--beta do.*not apply to --method recommended; "
-                                           r"its settings are --memory$"):
+                                           r"its settings are --memory, --no-detect-changes$"):
         call(["manipulator", str(data), "--beta", "1", *out])
+    with pytest.raises(SettingError, match=r"--no-detect-changes do.*not apply to --method "
+                                           r"hopfield"):
+        call(["manipulator", str(data), "--method", "hopfield", "--beta", "1",
+              "--no-detect-changes", *out])
 
 
 def test_a_non_number_for_an_optional_setting_is_one_line(

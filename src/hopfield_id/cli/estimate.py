@@ -33,7 +33,7 @@ DEFAULT_METHOD = "recommended"
 #: Settings that come from the model (box, start, outputs) or the record (sample period),
 #: or define an entry, never from flags; ``detect_changes`` stays on (what
 #: ``recommended_estimator`` builds).
-_NOT_FLAGS = {*PROBLEM_SETTINGS, "expansion_point", "variant", "detect_changes"}
+_NOT_FLAGS = {*PROBLEM_SETTINGS, "expansion_point", "variant"}
 
 
 def _setting_flags() -> dict[str, tuple[Any, str, list[str]]]:
@@ -57,6 +57,8 @@ def _setting_flags() -> dict[str, tuple[Any, str, list[str]]]:
 
 def _flag_type(f: dataclasses.Field[Any]) -> Any:
     text = str(f.type)
+    if text.startswith("bool"):
+        return bool
     if text.startswith("int"):
         return int
     if text.startswith("str"):
@@ -78,7 +80,9 @@ def _float_or_none(text: str) -> float | None:
 
 
 def _flag(setting: str) -> str:
-    return f"--{setting.replace('_', '-')}"
+    flag = setting.replace('_', '-')
+    kind = _setting_flags().get(setting, (None,))[0]
+    return f"--no-{flag}" if kind is bool else f"--{flag}"
 
 
 def required_flags(name: str) -> tuple[str, ...]:
@@ -126,6 +130,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                             for n in ESTIMATORS))
     group = p.add_argument_group("estimator settings (each applies to the methods named)")
     for setting, (kind, doc, methods) in _setting_flags().items():
+        if kind is bool:
+            # A switch that is on by default: the flag turns it off.
+            group.add_argument(f"--no-{setting.replace('_', '-')}", dest=setting,
+                               action="store_const", const=False, default=None,
+                               help=f"do not {doc} ({', '.join(methods)})")
+            continue
         group.add_argument(f"--{setting.replace('_', '-')}", dest=setting, type=kind,
                            default=None, metavar="SECONDS" if doc.endswith("[s]") else None,
                            help=f"{doc} ({', '.join(methods)})")
@@ -209,8 +219,8 @@ def check_flags(args: argparse.Namespace, model: Any) -> dict[str, Any]:
     given = {k: getattr(args, k) for k in _setting_flags() if getattr(args, k) is not None}
     foreign = sorted(set(given) - set(entry.user_settings))
     if foreign:
-        flags = ", ".join(f"--{k.replace('_', '-')}" for k in foreign)
-        own = [f"--{k.replace('_', '-')}" for k in entry.user_settings if k not in _NOT_FLAGS]
+        flags = ", ".join(_flag(k) for k in foreign)
+        own = [_flag(k) for k in entry.user_settings if k not in _NOT_FLAGS]
         raise SettingError(f"{flags} do(es) not apply to --method {args.method}; its settings "
                            "are " + (", ".join(own) or "(none)"))
     if entry.family == "regression" and not model.is_affine:
