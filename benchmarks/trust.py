@@ -283,8 +283,23 @@ def box_ls_optimum(case: Case, K: int) -> tuple[np.ndarray, str]:
     M = (case.A[:K] * d / sig[None, :, None]).reshape(-1, case.n)
     b = ((case.y[:K] - case.A[:K] @ c) / sig[None, :]).reshape(-1)
     Q, Rf = np.linalg.qr(M)
-    qb = Q.T @ b
-    s = cp.Variable(case.n)
+    return solve_box_ls(Rf, Q.T @ b)
+
+
+def own_objective_optimum(est: BoxLeastSquares, state: np.ndarray) -> tuple[np.ndarray, str]:
+    """Box coordinates of the minimiser of the estimator's own stated objective
+    :math:`\tfrac12 s^\top H s - g^\top s` (``information(state)``: its weights, forgetting,
+    restarts and prior), by the same solver as :func:`box_ls_optimum`."""
+    H, g, _ = est.information(state)
+    L = np.linalg.cholesky(H)
+    return solve_box_ls(L.T, np.linalg.solve(L, g))
+
+
+def solve_box_ls(Rf: np.ndarray, qb: np.ndarray) -> tuple[np.ndarray, str]:
+    """:math:`\arg\\min_{[-1,1]^n} \tfrac12\\|R s - q\\|^2`: Clarabel, refined on its active
+    set."""
+    n = Rf.shape[1]
+    s = cp.Variable(n)
     prob = cp.Problem(cp.Minimize(0.5 * cp.sum_squares(Rf @ s - qb)), [s >= -1, s <= 1])
     try:
         prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12,
@@ -370,7 +385,7 @@ def run_case(case: Case, full: bool) -> dict[str, Any]:
         res["late_error_reference"] = "box-LS optimum of the whole record"
 
     est = recommended(case)
-    rr = run_chunked(est, case, cps)
+    rr = run_chunked(est, case, checkpoints(case))
     rec = score(case, rr.theta, rr.restart_times, reference)
     rec["setting"] = "BoxLeastSquares(lower, upper, theta0, sample_period=h, outputs=m)"
     if cps:
@@ -388,6 +403,20 @@ def run_case(case: Case, full: bool) -> dict[str, Any]:
         vals = [v["default"] if not math.isnan(v["default"]) else v["detection_off"]
                 for v in dist.values()]
         rec["distance_to_optimum_max"] = max(vals)
+    # Exactness on its own terms: the estimate against the minimiser of the objective the
+    # estimator states (its output weights, forgetting, restarts, shrinking and prior), at
+    # the same checkpoints of every case.
+    own = {}
+    for K in checkpoints(case):
+        state = rr.states.get(K)
+        if state is None:
+            continue
+        s_opt, how = own_objective_optimum(est, state)
+        own[str(K)] = {"samples": K, "solver": how,
+                       "distance": float(np.max(np.abs(state[:case.n] - s_opt)) / 2.0)}
+    if own:
+        rec["distance_to_own_objective"] = own
+        rec["distance_to_own_objective_max"] = max(v["distance"] for v in own.values())
     res["estimators"]["recommended"] = rec
 
     grid = MEMORY_GRID_FULL if full else MEMORY_GRID
@@ -490,6 +519,8 @@ def targets(res: dict[str, Any], name: str = "recommended") -> dict[str, Any]:
             last = last["default"] if not _nan(last["default"]) else last["detection_off"]
         out["distance_at_end"] = last
         out["distance_at_end_within_1e-8"] = last <= DIST_TARGET
+    if "distance_to_own_objective_max" in est:
+        out["own_objective_within_1e-8"] = est["distance_to_own_objective_max"] <= DIST_TARGET
     out["all"] = all(v for k, v in out.items() if isinstance(v, bool))
     return out
 
@@ -572,7 +603,8 @@ def summary(results: list[dict[str, Any]]) -> dict[str, Any]:
     tg: dict[str, Any] = {}
     for key in ("no_false_alarm", "late_within_2x_infinite_memory", "at_most_one_restart",
                 "changes_found_within_2x_rls", "ramp_tracked_within_5s",
-                "distance_within_1e-8", "distance_at_end_within_1e-8"):
+                "distance_within_1e-8", "distance_at_end_within_1e-8",
+                "own_objective_within_1e-8"):
         applicable = [r for r in results if key in r["targets"]]
         failed = [r["name"] for r in applicable if not r["targets"][key]]
         tg[key] = {"cases": len(applicable), "passed": len(applicable) - len(failed),
@@ -678,6 +710,8 @@ def markdown(results: list[dict[str, Any]], summ: dict[str, Any], meta: dict[str
         "ramp_tracked_within_5s": "40 s ramp tracked to 2 % within 5 s of its end",
         "distance_within_1e-8": "distance to the box-LS optimum ≤ 1e-8 box width",
         "distance_at_end_within_1e-8": "(the same, at the end of the record only)",
+        "own_objective_within_1e-8": "distance to the minimiser of the estimator's own "
+                                     "stated objective ≤ 1e-8 box width",
     }
     for key, label in labels.items():
         t = summ["targets"][key]

@@ -108,7 +108,7 @@ def test_box_solver_matches_an_independent_qp_solver(cond):
 def test_held_sample_error_never_increases():
     """Frozen data: the same sample held; its squared prediction error is non-increasing
     and goes to zero as the prior's share, rho/(rho + N h |a|^2) of the first error (the
-    prior's weight after 2000 samples, (3/2000)^3 of a sample, against 2000 of them)."""
+    prior's weight after 2000 samples, at its floor of 1e-9 of a sample, against 2000)."""
     est = BoxLeastSquares(lower=[-1.0, -1.0, 0.0], upper=[1.0, 3.0, 2.0],
                           theta0=[0.0, 1.0, 1.0], sample_period=H)
     a = np.array([0.7, -0.3, 1.1])
@@ -126,7 +126,7 @@ def test_held_sample_error_never_increases():
 def test_exact_data_give_the_truth_through_bursts_and_dead_stretches():
     """Exact data, constant truth in the box, ill-conditioned and erratic regressors,
     finite memory: the estimate is the truth once the prior has faded (its weight falls
-    as (n/N)^3 to 1e-9 of a sample; the second column's excitation over the 50-sample
+    as exp(-N/n) to 1e-9 of a sample; the second column's excitation over the 50-sample
     memory is 1e-6 of a sample)."""
     rng = np.random.default_rng(5)
     lower, upper = np.array([-1.0, 0.0, -5.0, 10.0]), np.array([1.0, 1.0, 5.0, 20.0])
@@ -555,8 +555,8 @@ def ref_recommended(hp, z, A, y, h):
     def on_schedule(s):
         """The prior back within a factor 2 of its schedule; True if it moved."""
         rho = z[sc + K.Z_RHO]
-        r = min(1.0, hp[K.HP_PRIOR_SAMPLES] / max(z[sc + K.Z_SAMPLES], 1.0))
-        target = max(hp[K.HP_PRIOR_FLOOR], hp[K.HP_PRIOR] * r**3)
+        target = max(hp[K.HP_PRIOR_FLOOR],
+                     hp[K.HP_PRIOR] * np.exp(-z[sc + K.Z_SAMPLES] / hp[K.HP_PRIOR_SAMPLES]))
         if rho < 0.5 * target:
             z[o_anchor:o_anchor + n] = (rho * z[o_anchor:o_anchor + n]
                                         + (target - rho) * s) / target

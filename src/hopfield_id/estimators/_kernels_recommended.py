@@ -27,12 +27,11 @@ memory) and the information since the last detected change:
 :math:`R_{i,k} = \\lambda R_{i,k-1} + h D A_i^\\top A_i D`,
 :math:`r_{i,k} = \\lambda r_{i,k-1} + h D A_i^\\top (y_i - A_i c)`: weighted least squares
 plus an isotropic prior of weight :math:`\\rho` anchored at :math:`a`. The prior follows
-the schedule :math:`\\rho^*_N = \\max(\\rho_f, \\rho_0\\min(1, (N_0/N)^3))` after N samples
+the schedule :math:`\\rho^*_N = \\max(\\rho_f, \\rho_0 e^{-N/N_0})` after N samples
 (``prior``: :math:`\\rho_0` = one sample's information, times m; ``prior_floor``
 :math:`\\rho_f` = 1e-9 of it; ``prior_samples`` :math:`N_0` = n): it holds the first
 samples near the start (no jump to the box's corners while fewer than n directions are
-seen), and its pull on an excited estimate, :math:`\\sim\\rho^*_N/N`, is below 1e-8 of the
-distance to the anchor after :math:`100 N_0^{3/4}` samples. It
+seen), and it reaches its floor after :math:`21 N_0` samples. It
 forgets like the data and is reset to the schedule (downwards, or upwards anchored at the
 current estimate) whenever it is a factor 2 off, so
 :math:`\\rho^*/2 \\le \\rho \\le 2\\rho^*` at every sample. The estimate is the exact
@@ -452,10 +451,9 @@ def _rebuild(hp: np.ndarray, z: np.ndarray, n: int, m: int) -> None:
 
 @_jit
 def _prior_target(hp: np.ndarray, z: np.ndarray, n: int) -> float:
-    """:math:`\\rho^*_N = \\max(\\rho_f, \\rho_0 \\min(1, (N_0/N)^3))` after N samples."""
-    count = max(z[n + Z_SAMPLES], 1.0)
-    r = min(1.0, hp[HP_PRIOR_SAMPLES] / count)
-    return max(hp[HP_PRIOR_FLOOR], hp[HP_PRIOR] * r * r * r)
+    """:math:`\\rho^*_N = \\max(\\rho_f, \\rho_0 e^{-N/N_0})` after N samples."""
+    return max(hp[HP_PRIOR_FLOOR],
+               hp[HP_PRIOR] * math.exp(-z[n + Z_SAMPLES] / hp[HP_PRIOR_SAMPLES]))
 
 
 @_jit

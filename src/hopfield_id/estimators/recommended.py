@@ -98,7 +98,7 @@ class BoxLeastSquares(AbstractEstimator):
     :math:`r_{i,k} = \lambda r_{i,k-1} + h D A_i^\top (y_i - A_i c)`,
     :math:`\lambda = e^{-h/T}` (:math:`T` = ``memory``), over the information since the
     last detected change, with an isotropic prior anchored at :math:`a_k` whose weight
-    follows :math:`\rho^*_N = \max(\rho_f, \rho_0\min(1, (n/N)^3))` within a factor 2
+    follows :math:`\rho^*_N = \max(\rho_f, \rho_0 e^{-N/n})` within a factor 2
     after N samples (:math:`\rho_0` = ``PRIOR``, :math:`\rho_f` = ``PRIOR_FLOOR`` samples of
     information). :math:`H = LDL^\top` is updated by rank-one modifications (O(mn²) per
     sample), refactored only when the prior steps along its schedule (O(log N) times);
