@@ -502,8 +502,9 @@ def ref_recommended(hp, z, A, y, h):
     run = np.maximum(prev, z[o_S:o_S + m] / tt)
     z[o_run:o_run + m] = run
     w = z[o_w:o_w + m]
-    renew_i = (run > 0) & ((w == 0) | (run * w > hp[K.HP_RENEW]))
-    w[renew_i] = 1.0 / run[renew_i]
+    first = (run > 0) & (w == 0)
+    renew_i = (run > 0) & (w > 0) & (run * w > hp[K.HP_RENEW])
+    w[first | renew_i] = 1.0 / run[first | renew_i]
     renew = bool(renew_i.any())
     ey = y - A @ c
     sigma2 = z[sc + K.Z_SIGMA2]

@@ -625,7 +625,11 @@ def recommended_step(
         run = max(prev, z[o_S + i] / tt)
         z[o_run + i] = run
         wi = z[o_w + i]
-        if run > 0.0 and (wi == 0.0 or run * wi > hp[HP_RENEW]):
+        if run > 0.0 and wi == 0.0:
+            # The output's first power: its stored information is this sample alone, so
+            # the rank-one update below adds it with the new weight (no rebuild).
+            z[o_w + i] = 1.0 / run
+        elif run > 0.0 and run * wi > hp[HP_RENEW]:
             z[o_w + i] = 1.0 / run
             renew = True
 
