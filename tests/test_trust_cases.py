@@ -68,11 +68,16 @@ def box_error(model: GrayBoxModel, theta: np.ndarray, truth) -> float:
     return float(np.max(np.abs(np.asarray(theta) - np.asarray(truth)) / width))
 
 
-def test_readme_quick_start_change_is_tracked() -> None:
-    """README quick start, noise free: theta (5, 0.8, 1.5) -> (5, 0.8, 0.9) at 20 s."""
+@pytest.mark.parametrize("frequencies", [(0.2, 0.5, 1.1), (0.2, 0.5, 1.1, 2.3),
+                                         (0.2, 0.5, 1.1, 2.3, 3.1, 4.7)])
+def test_readme_quick_start_change_is_tracked(frequencies: tuple[float, ...]) -> None:
+    """README quick start, noise free, with 3, 4 and 6 tones: theta (5, 0.8, 1.5) ->
+    (5, 0.8, 0.9) at 20 s, found once, and the estimate on the new value."""
     truth = PiecewiseConstant(times=(20.0,), values=((5.0, 0.8, 1.5), (5.0, 0.8, 0.9)))
-    _, r, _ = run(msd_model(), truth, 40.0, {"F": FORCE})
+    est, r, _ = run(msd_model(), truth, 40.0,
+                    {"F": Multisine(frequencies=frequencies, amplitudes=2.0)})
     np.testing.assert_allclose(r.theta[-1], [5.0, 0.8, 0.9], atol=1e-3)
+    assert est.restarts(r.final_state) == 1
 
 
 def test_dc_motor_coulomb_30dB_output_noise_no_restart() -> None:
