@@ -613,11 +613,16 @@ def ref_recommended(hp, z, A, y, h):
             if z[f + K.W_NEXT] > 0:
                 continue
             z[f + K.W_NEXT] = max(1.0, np.floor(L / 8))
+            prior_now = max(hp[K.HP_PRIOR_FLOOR], hp[K.HP_PRIOR] * np.exp(
+                -z[sc + K.Z_SAMPLES] / hp[K.HP_PRIOR_SAMPLES]))
             if not (W >= hp[K.HP_ARM] * L * period and z[f + K.W_AGE] >= 2 * L
-                    and z[f + K.W_E] > 0 and sigma2 > 0):
+                    and z[f + K.W_E] > 0 and sigma2 > 0) or prior_now > hp[K.HP_PRIOR_FLOOR]:
                 continue
             zw = z[wb:wb + n]
-            T = zw @ np.linalg.solve(Hcur, zw) / (sigma2 * z[f + K.W_E])
+            s2_ref = z[f + K.W_S2]
+            s2_test = min(sigma2, s2_ref) if s2_ref > 0 else sigma2
+            z[f + K.W_S2] = sigma2 if s2_ref <= 0 else s2_ref + (sigma2 - s2_ref) / 8
+            T = zw @ np.linalg.solve(Hcur, zw) / (s2_test * z[f + K.W_E])
             thr = threshold(z[f + K.W_MU], z[f + K.W_M2])
             thr_young = K.YOUNG_MARGIN * threshold(z[f + K.W_YMU], z[f + K.W_YM2])
             z[f + K.W_ABOVE] = z[f + K.W_ABOVE] + 1 if T > thr else 0.0
@@ -627,8 +632,8 @@ def ref_recommended(hp, z, A, y, h):
             learnt = z[f + K.W_COUNT] >= K.MIN_LEARNED and tt - z[f + K.W_BORN] >= 0.5 * tt
             if learnt and z[f + K.W_ABOVE] >= K.PERSISTENCE:
                 alarm = True
-            Tc = min(T, thr)
             a = max(1 / (z[f + K.W_COUNT] + K.PRIOR_EVALUATIONS), hp[K.HP_LEARN])
+            Tc = min(T, thr)
             z[f + K.W_MU] += a * (Tc - z[f + K.W_MU])
             z[f + K.W_M2] += a * (Tc * Tc - z[f + K.W_M2])
             z[f + K.W_COUNT] += 1
@@ -653,7 +658,7 @@ def ref_recommended(hp, z, A, y, h):
         if alarm:
             Wn = z[sc + K.Z_W]
             gamma = min(1.0, hp[K.HP_KEEP] * period / Wn) if Wn > 0 else 1.0
-            if Wn >= 4 * hp[K.HP_ARM] * hp[K.HP_WINDOW0] * period or z[sc + K.Z_RESTARTS] == 0:
+            if Wn >= 16 * hp[K.HP_ARM] * hp[K.HP_WINDOW0] * period or z[sc + K.Z_RESTARTS] == 0:
                 z[sc + K.Z_RESTARTS] += 1
             z[sc + K.Z_LAZY] *= gamma
             z[sc + K.Z_RHO] *= gamma

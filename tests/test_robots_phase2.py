@@ -321,6 +321,16 @@ def test_example_panda_quick_meets_its_targets(panda_quick) -> None:
         assert abs(rls[level]["payload_mass_at_window"] - 2.0) <= 0.05 * 2.0
     assert s["meets"]["rls"]["validation_noise_free"]
     assert s["meets"]["rls"]["payload_mass_noise_1pct"]
+    # The default estimator meets every target of the example (measured: validation error
+    # 8e-6 noise free and 1.05 x the noise floor at 1 %, the payload mass within 5 % 2.0 s
+    # after the grasp at both noise levels).
+    rec = s["estimators"]["recommended"]
+    assert all(s["meets"]["recommended"].values()), s["meets"]["recommended"]
+    for level in ("noise_free", "noise_1pct"):
+        assert rec[level]["payload_mass_settling_s"] <= tg["payload_seconds"]
+        assert abs(rec[level]["payload_mass_at_window"] - 2.0) <= 0.05 * 2.0
+    assert rec["noise_free"]["validation_relative_error_max"] <= tg["validation_relative"]
+    assert rec["noise_1pct"]["validation_floor_ratio_max"] <= tg["validation_floor_ratio"]
     # Every verdict agrees with its number, and every miss is reported in report.md.
     report = (out / "report.md").read_text()
     for name, meets in s["meets"].items():

@@ -119,8 +119,8 @@ Z_SCALARS = 12
 N_WINDOWS = 8
 # per window, after its score z (n): E, mean, second moment, count, above, countdown, age
 (W_E, W_MU, W_M2, W_COUNT, W_ABOVE, W_NEXT, W_AGE, W_BORN, W_YMU, W_YM2, W_YCOUNT,
- W_YABOVE, W_SEGMENT) = range(13)
-W_FIELDS = 13
+ W_YABOVE, W_SEGMENT, W_S2) = range(14)
+W_FIELDS = 14
 #: evaluations after a restart that the young null is learnt from
 SEGMENT_LEARNING = 128.0
 #: the memory shrinks when the statistic exceeds this many times the young null's alarm
@@ -504,10 +504,11 @@ def _restart(hp: np.ndarray, z: np.ndarray, n: int, m: int) -> None:
     """A detected change: the information keeps the weight of ``keep`` samples."""
     W = z[n + Z_W]
     gamma = min(1.0, hp[HP_KEEP] * hp[HP_PERIOD] / W) if W > 0.0 else 1.0
-    # An alarm before the second window could arm after the last restart is that change
-    # still being resolved (the kept information disagreeing with the new data): it
-    # restarts again but is not counted as another change.
-    if W >= 4.0 * hp[HP_ARM] * hp[HP_WINDOW0] * hp[HP_PERIOD] or z[n + Z_RESTARTS] == 0.0:
+    # An alarm before the third window could arm after the last restart is that change
+    # still being resolved (the kept information disagreeing with the new data while the
+    # excitation visits the directions it changed): it restarts again but is not counted
+    # as another change.
+    if W >= 16.0 * hp[HP_ARM] * hp[HP_WINDOW0] * hp[HP_PERIOD] or z[n + Z_RESTARTS] == 0.0:
         z[n + Z_RESTARTS] += 1.0
     _forget(z, n, m, gamma)
 
@@ -741,10 +742,19 @@ def recommended_step(
             z[f + W_NEXT] = max(1.0, math.floor(L / 8.0))
             armed = (W >= hp[HP_ARM] * L * hp[HP_PERIOD] and z[f + W_AGE] >= 2.0 * L
                      and z[f + W_E] > 0.0 and sigma2 > 0.0)
-            if not armed:
+            # Nothing is learnt, nor tested, before the prior has faded to its floor: until
+            # then the fit is still converging (the first samples, or a weak direction),
+            # and its residual says so, not what the null of the record is.
+            if not armed or _prior_target(hp, z, n) > hp[HP_PRIOR_FLOOR]:
                 continue
+            # The residual variance of the window's own past (one window length back):
+            # right after a change the fit's variance jumps with the misfit itself, and
+            # normalising by it would hide the change it measures.
+            s2_ref = z[f + W_S2]
+            s2_test = min(sigma2, s2_ref) if s2_ref > 0.0 else sigma2
+            z[f + W_S2] = sigma2 if s2_ref <= 0.0 else s2_ref + (sigma2 - s2_ref) / 8.0
             q = ldl_quadratic(U, d, z[wb:wb + n], x)
-            T = q / (sigma2 * z[f + W_E])
+            T = q / (s2_test * z[f + W_E])
             thr = _threshold(z, f + W_MU, n, hp[HP_ZALARM])
             thr_young = YOUNG_MARGIN * _threshold(z, f + W_YMU, n, hp[HP_ZALARM])
             if T > thr:
@@ -760,9 +770,9 @@ def recommended_step(
             learnt = z[f + W_COUNT] >= MIN_LEARNED and tt - z[f + W_BORN] >= 0.5 * tt
             if learnt and z[f + W_ABOVE] >= PERSISTENCE:
                 alarm = True
-            # learn the null, winsorised at the threshold
-            Tc = min(T, thr)
+            # Learn the null, winsorised at the threshold.
             a = max(1.0 / (z[f + W_COUNT] + PRIOR_EVALUATIONS), hp[HP_LEARN])
+            Tc = min(T, thr)
             z[f + W_MU] += a * (Tc - z[f + W_MU])
             z[f + W_M2] += a * (Tc * Tc - z[f + W_M2])
             z[f + W_COUNT] += 1.0

@@ -32,20 +32,22 @@ PRIOR_FLOOR = 1e-9
 """Final weight of the prior, in the same units: it keeps unexcited directions well posed
 and moves an estimate by ~1e-9/(N e) of its distance to the anchor after N samples whose
 excitation in its direction is e (relative to the output's scale)."""
-NOISE_FLOOR = 1e-10
+NOISE_FLOOR = 1e-8
 """Smallest residual variance (normalised units): residuals below 1e-5 of the output
 scale (100 dB) count as exact data."""
 RESTART_KEEP = 4.0
 """At a detected change the old information keeps the weight of this many samples."""
-WINDOW_SAMPLES = 4.0
-"""Shortest window of the change test, in samples per parameter (at least 16)."""
+WINDOW_SAMPLES = 32.0
+"""Shortest window of the change test, in samples, whatever n: the statistic is normalised
+by the window's own leverage sum, so a window that sees fewer directions than n is still a
+fair test, and a short first window lets the test arm after 8 windows (256 samples)."""
 ALARM_DEVIATES = 5.5
 """Alarm level in standard normal deviates of the statistic's learnt distribution
 (one-sided p = 2.9e-7 per evaluation)."""
 ARM_FACTOR = 8.0
 """A window is armed once the memory holds this many window lengths (the fit then moves
 by ~1/8 of a window's evidence, so its a-priori residual is a fair null)."""
-LEARN_RATE = 1.0 / 1024.0
+LEARN_RATE = 1.0 / 64.0
 """Slowest learning rate of each window's null distribution, per evaluation."""
 RESIDUAL_CLIP = 5.0
 """Residuals count in the test up to this many standard deviations."""
@@ -149,7 +151,7 @@ class BoxLeastSquares(AbstractEstimator):
             "prior_floor_samples": PRIOR_FLOOR,
             "noise_floor": NOISE_FLOOR,
             "restart_keep_samples": RESTART_KEEP,
-            "window_samples_per_parameter": WINDOW_SAMPLES,
+            "window_samples": WINDOW_SAMPLES,
             "alarm_deviates": ALARM_DEVIATES,
             "arm_factor": ARM_FACTOR,
             "learn_rate": LEARN_RATE,
@@ -209,7 +211,7 @@ class BoxLeastSquares(AbstractEstimator):
     def _pack(self) -> np.ndarray:
         box = self._box_checked()
         n, m, h = box.size, self.outputs, self.sample_period
-        window0 = max(32.0, WINDOW_SAMPLES * (n + 1))
+        window0 = WINDOW_SAMPLES
         head = np.empty(KR.HP_HEAD)
         head[KR.HP_INV_MEMORY] = 0.0 if math.isinf(self.memory) else 1.0 / self.memory
         head[KR.HP_OUTPUTS] = m
