@@ -422,6 +422,10 @@ def test_least_squares_weights_are_the_problem_each_estimator_solves() -> None:
                                    warn=False).estimators[name]
         std = np.array([diag.std[p] for p in ("p", "q", "r")])
         final = est.theta(run.final_state)
-        assert np.all(np.abs(final - wls) < 0.1 * std), (name, final, wls, std)
+        # Across a detected change the recommended estimator keeps the old information with
+        # the weight of 4 samples (its stated prior after a restart, not in the weights):
+        # a pull of 4/N of the jump, 0.35 standard deviations here.
+        tol = 0.5 if name == "recommended_none" else 0.1
+        assert np.all(np.abs(final - wls) < tol * std), (name, final, wls, std)
         assert diag.effective_samples < 0.5 * N, name  # the memory, not the record
     assert ests["recommended_none"].restarts(run.final_state) >= 1

@@ -23,7 +23,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "hopfield_id"
 
 LAYERS: dict[str, int] = {
-    "_version": 0, "errors": 0, "signals": 0, "_numba_cache": 0,
+    "_version": 0, "errors": 0, "signals": 0, "_numba_cache": 0, "_safe_write": 0,
     "progress": 0,
     "model": 1,
     "robots": 2,
