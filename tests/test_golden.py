@@ -9,7 +9,8 @@ level of their computation) to an absolute one of 1e-10. The cosimulations compi
 estimator's step into one module with the plant, so a change to one kernel moves the last
 bits of the others' numbers through the compiler's code generation; measured when the
 recommended estimator's kernel was rewritten: 6e-9 relative at most above 1e-10, up to
-0.3 relative on numbers of order 1e-11 (an overshoot of 9e-12 % against 1.2e-11 %). Settings chosen later as new defaults are pinned here explicitly, so these
+0.3 relative on numbers of order 1e-11 (an overshoot of 9e-12 % against 1.2e-11 %).
+Settings chosen later as new defaults are pinned here explicitly, so these
 tests keep guarding the old computations. Entries added later, for estimators that did
 not exist then, are marked where they were added: the ``recommended`` entries of
 ``emps_summary.json`` (issue 13; the numbers of branch ``recommended``, also in
