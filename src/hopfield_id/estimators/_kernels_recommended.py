@@ -95,6 +95,7 @@ import numpy as np
 
 from .._numba_cache import invalidate_with_siblings
 from ._kernels import NONFINITE, OK, WRONG_OUTPUTS, sample_is_finite
+from ._kernels_ls import cholesky_factor_solve
 
 # Cached functions here may inline code of any estimators/_*.py (see _numba_cache).
 invalidate_with_siblings(__file__)
@@ -291,16 +292,7 @@ def _small_cholesky_solve(S: np.ndarray, k: int, b: np.ndarray) -> None:
             for p in range(j):
                 acc -= Lc[i, p] * Lc[j, p]
             Lc[i, j] = acc / djj
-    for i in range(k):
-        acc = b[i]
-        for p in range(i):
-            acc -= Lc[i, p] * b[p]
-        b[i] = acc / Lc[i, i]
-    for i in range(k - 1, -1, -1):
-        acc = b[i]
-        for p in range(i + 1, k):
-            acc -= Lc[p, i] * b[p]
-        b[i] = acc / Lc[i, i]
+    cholesky_factor_solve(Lc, k, b)
 
 
 @_jit
