@@ -97,6 +97,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     y_all = np.ascontiguousarray(record.regression.y[:n_samples])
     rows = [(run.q[k].copy(), run.qd[k].copy(), run.qdd[k].copy()) for k in range(n_samples)]
     A_list, y_list = list(A_all), list(y_all)
+    # The record leaves some rows out (weight 0: the example's stick phases); the timed
+    # regressor loop applies the same row weights, so that every estimator sees the
+    # samples of the record (the recommended estimator's cost depends on its active set,
+    # which rows inconsistent with y would change).
+    row_weight = [np.where(np.all(A == 0.0, axis=1), 0.0, 1.0)[:, None] for A in A_list]
 
     def regress() -> list[np.ndarray]:
         return [model.regressor(a, b, c) for a, b, c in rows]
@@ -119,10 +124,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             for A_k, y_k in zip(A_k_list, y_k_list, strict=True):
                 state = est.update(state, A_k, y_k, SAMPLE_PERIOD)
 
-        def loop(est: Any = est, rows_k: list = rows_k, y_k_list: list = y_k_list) -> None:
+        def loop(est: Any = est, rows_k: list = rows_k, y_k_list: list = y_k_list,
+                 w_k: list = row_weight[:k]) -> None:
             state = est.init()
-            for (a, b, c), y_k in zip(rows_k, y_k_list, strict=True):
-                A_k = model.regressor(a, b, c) / scale[:, None]
+            for (a, b, c), y_k, w in zip(rows_k, y_k_list, w_k, strict=True):
+                A_k = model.regressor(a, b, c) * (w / scale[:, None])
                 state = est.update(state, A_k, y_k, SAMPLE_PERIOD)
 
         jobs[(name, "update_us")] = (updates, k, rounds)
