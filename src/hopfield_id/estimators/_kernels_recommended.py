@@ -519,13 +519,8 @@ def _scale_information(z: np.ndarray, n: int, m: int, gamma: float) -> None:
 @_jit
 def _forget(z: np.ndarray, n: int, m: int, gamma: float) -> None:
     """Multiply all information (and the prior) by ``gamma``; the test starts anew."""
-    (_, _, _, _, _, _, _, _, _, _, _, _, o_d, o_win, _) = _offsets(n, m)
-    z[n + Z_LAZY] *= gamma
-    z[n + Z_RHO] *= gamma
-    z[n + Z_W] *= gamma
-    for j in range(n):
-        z[o_d + j] *= gamma
-    _reset_windows(z, n, o_win)
+    _scale_information(z, n, m, gamma)
+    _reset_windows(z, n, _offsets(n, m)[13])
 
 
 @_jit
