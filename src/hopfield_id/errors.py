@@ -7,9 +7,135 @@ either. Messages name the offending argument, what was expected and what was rec
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Protocol
+
+__all__ = [
+    "Arg",
+    "BoxWarning",
+    "DataError",
+    "ExpressionError",
+    "HopfieldIDError",
+    "IdentifiabilityWarning",
+    "ModelError",
+    "ModelFileError",
+    "NonlinearParameterError",
+    "OutputPathError",
+    "Placeholder",
+    "SettingError",
+    "Spelling",
+    "python_spelling",
+]
+
+
+@dataclasses.dataclass(frozen=True)
+class Placeholder:
+    """A value the user chooses, shown by what it stands for.
+
+    Python spells it ``<name>`` (``'<name>'`` when ``quoted``, for a string); a command
+    line spells it ``NAME``.
+    """
+
+    name: str
+    quoted: bool = False
+
+
+@dataclasses.dataclass(frozen=True, init=False)
+class Arg:
+    """An argument named in an error message, with the values it is advised to take.
+
+    The library spells ``Arg("resample", "linear", verb=True)`` as
+    ``pass resample='linear'``; the command line spells the same part
+    ``give --resample linear`` (see :class:`Spelling`). Several values are
+    alternatives: ``nan_policy='drop' or 'hold'``.
+
+    Attributes
+    ----------
+    name : str
+        The library's parameter name (``sample_period``; a field of a settings argument
+        is written ``derivatives.method``).
+    values : tuple
+        The values advised or in force (empty: the argument alone).
+    verb : bool
+        Lead with the verb of giving it (``pass`` in Python).
+    """
+
+    name: str
+    values: tuple[object, ...]
+    verb: bool
+
+    def __init__(self, name: str, *values: object, verb: bool = False) -> None:
+        object.__setattr__(self, "name", name)
+        object.__setattr__(self, "values", values)
+        object.__setattr__(self, "verb", verb)
+
+
+class Spelling(Protocol):
+    """How an interface writes an argument part of a message (Python, command line)."""
+
+    def __call__(self, part: Arg) -> str:
+        """The text of ``part``."""
+        ...
+
+
+def _python_value(value: object) -> str:
+    if isinstance(value, Placeholder):
+        return f"'<{value.name}>'" if value.quoted else f"<{value.name}>"
+    return repr(value)
+
+
+def python_spelling(part: Arg) -> str:
+    """``part`` as a Python call writes it: ``pass name='value' or 'other'``."""
+    text = part.name
+    if part.values:
+        text += "=" + " or ".join(_python_value(v) for v in part.values)
+    return f"pass {text}" if part.verb else text
+
 
 class HopfieldIDError(Exception):
-    """Base class of every error raised deliberately by hopfield-id."""
+    """Base class of every error raised deliberately by hopfield-id.
+
+    The message is given in parts: text, and :class:`Arg` parts naming the arguments
+    the error concerns, so that each interface can say them in its own terms
+    (``str(error)`` is the Python spelling; the command line writes flags).
+
+    Parameters
+    ----------
+    *parts : str or Arg
+        The message, in order.
+    argument : str, optional
+        The library parameter the error is about; default: the first :class:`Arg` part's.
+
+    Attributes
+    ----------
+    parts : tuple of (str or Arg)
+        The message's parts.
+    argument : str or None
+        The library parameter the error concerns (None: no single one).
+    """
+
+    def __init__(self, *parts: str | Arg, argument: str | None = None) -> None:
+        self.parts = parts
+        if argument is None:
+            argument = next((p.name for p in parts if isinstance(p, Arg)), None)
+        self.argument = argument
+        super().__init__(self.message())
+
+    def message(self, spell: Spelling = python_spelling) -> str:
+        """The message with its argument parts written by ``spell``."""
+        return "".join(spell(p) if isinstance(p, Arg) else str(p) for p in self.parts)
+
+    def __reduce__(self) -> tuple[object, ...]:
+        # Rebuilt from the parts in another process (sweep workers), keeping the argument.
+        return (_rebuild, (type(self), self.parts, self.argument, self.__dict__))
+
+
+def _rebuild(cls: type[HopfieldIDError], parts: tuple[str | Arg, ...],
+             argument: str | None, state: dict[str, object]) -> HopfieldIDError:
+    error = HopfieldIDError.__new__(cls)
+    HopfieldIDError.__init__(error, *parts, argument=argument)
+    error.__dict__.update(state)
+    return error
 
 
 class ModelError(HopfieldIDError, ValueError):

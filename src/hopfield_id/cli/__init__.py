@@ -9,7 +9,11 @@ from collections.abc import Sequence
 
 from ..errors import HopfieldIDError
 
-# Each entry is a module with ``add_parser(subparsers)`` and ``run(args) -> int``.
+__all__ = ["COMMANDS", "build_parser", "main"]
+
+# Each entry is a module with ``add_parser(subparsers)`` and ``run(args) -> int``, and
+# optionally ``ARGUMENT_DESTS``: library argument -> ``dest`` of the option that sets it,
+# for the arguments whose flag has another name.
 COMMANDS: tuple[str, ...] = (
     "hopfield_id.cli.reproduce",
     "hopfield_id.cli.compare",
@@ -39,6 +43,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.ArgumentParser:
+    """The parser of sub-command ``command``."""
+    for action in parser._actions:  # argparse keeps no public map of its sub-commands
+        if isinstance(action, argparse._SubParsersAction):
+            return action.choices[command]
+    raise LookupError(command)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the process exit code."""
     parser = build_parser()
@@ -50,9 +62,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(module.run(args) or 0)
     except HopfieldIDError as exc:
-        from ._terms import in_cli_terms
+        from ._terms import FlagSpelling, in_cli_terms
 
-        print(f"hopfield-id {args.command}: error: {in_cli_terms(str(exc))}", file=sys.stderr)
+        spelling = FlagSpelling.of(_subparser(parser, args.command),
+                                   getattr(module, "ARGUMENT_DESTS", None))
+        print(f"hopfield-id {args.command}: error: {in_cli_terms(exc, spelling)}",
+              file=sys.stderr)
         return 2
     except OSError as exc:
         # A path the user gave: missing, a directory where a file is expected (or the other

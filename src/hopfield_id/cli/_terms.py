@@ -1,34 +1,79 @@
-"""Library hints said in the command line's terms.
+"""Errors said in the command line's terms.
 
-The library's messages name the Python arguments that fix a problem
-(``pass resample='linear'``); on the command line the same fix is a flag
-(``--resample linear``). Only the spellings below are rewritten, each for the exact form
-the library writes, so a message that merely contains similar words stays as it is.
+The library's errors name the arguments they concern as :class:`~hopfield_id.errors.Arg`
+parts (``pass resample='linear'`` in Python). On the command line the same part is the
+flag that sets that argument (``give --resample linear``). The flag of each argument is
+read from the command's parser (an option's ``dest`` is the library's parameter name),
+plus the command's own table for arguments whose flag has another name
+(``derivatives.method`` is ``--derivatives``). An argument with no flag keeps its Python
+spelling.
 """
 
 from __future__ import annotations
 
-import re
+import argparse
+import dataclasses
 
-__all__ = ["in_cli_terms"]
+from ..errors import Arg, HopfieldIDError, Placeholder
 
-_REWRITES: tuple[tuple[re.Pattern[str], str], ...] = (
-    (re.compile(r"pass time='<column>', or time=None with sample_period=<Ts>"),
-     "give --time COLUMN, or --sample-period TS for a file without a time column"),
-    (re.compile(r"pass sample_period=([^\s;,)]+)"), r"give --sample-period \1"),
-    (re.compile(r"pass resample='linear'"), "give --resample linear"),
-    (re.compile(r"nan_policy='(\w+)' or '(\w+)'"), r"--nan-policy \1 or \2"),
-    (re.compile(r"nan_policy='(\w+)'"), r"--nan-policy \1"),
-    (re.compile(r"\(use '(\w+)'\)"), r"(use --nan-policy \1)"),
-    (re.compile(r"sampling_rtol=([^\s;,)]+)"), r"--sampling-rtol \1"),
-    (re.compile(r"pass time_unit='(\w+)'"), r"give --time-unit \1"),
-    # The sweep's library message names both spellings; the command needs only its own.
-    (re.compile(r"pass resume=True \(--resume\)"), "pass --resume"),
-)
+__all__ = ["Flag", "FlagSpelling", "in_cli_terms"]
 
 
-def in_cli_terms(message: str) -> str:
-    """``message`` with the library's Python hints replaced by the command's flags."""
-    for pattern, replacement in _REWRITES:
-        message = pattern.sub(replacement, message)
-    return message
+@dataclasses.dataclass(frozen=True)
+class Flag:
+    """An option of a command: its long name and whether it takes a value."""
+
+    option: str
+    takes_value: bool
+
+
+def _value(value: object) -> str:
+    if isinstance(value, Placeholder):
+        return value.name.upper()
+    return str(value)
+
+
+@dataclasses.dataclass(frozen=True)
+class FlagSpelling:
+    """Writes an :class:`~hopfield_id.errors.Arg` as the flag that sets it.
+
+    ``give --flag value or other`` for a flag with a value, ``pass --switch`` for a switch;
+    an argument the command has no flag for stays as Python writes it.
+    """
+
+    flags: dict[str, Flag]
+
+    @classmethod
+    def of(cls, parser: argparse.ArgumentParser,
+           aliases: dict[str, str] | None = None) -> FlagSpelling:
+        """The spelling of ``parser``'s options; ``aliases`` maps a library argument to
+        the ``dest`` of the option that sets it, where the two names differ."""
+        flags: dict[str, Flag] = {}
+        for action in parser._actions:  # argparse keeps no public list of its options
+            longs = [o for o in action.option_strings if o.startswith("--")]
+            if not longs or action.dest in flags or isinstance(action, argparse._HelpAction):
+                continue
+            flags[action.dest] = Flag(longs[0], action.nargs != 0)
+        for argument, dest in (aliases or {}).items():
+            if dest in flags:
+                flags[argument] = flags[dest]
+        return cls(flags)
+
+    def __call__(self, part: Arg) -> str:
+        """The flag spelling of ``part``."""
+        from ..errors import python_spelling
+
+        flag = self.flags.get(part.name)
+        if flag is None:
+            return python_spelling(part)
+        text = flag.option
+        if part.values and flag.takes_value:
+            text += " " + " or ".join(_value(v) for v in part.values)
+        if part.verb:
+            text = ("give " if flag.takes_value else "pass ") + text
+        return text
+
+
+def in_cli_terms(error: HopfieldIDError, spelling: FlagSpelling) -> str:
+    """``error``'s message with its arguments written as the command's flags."""
+    return error.message(spelling)

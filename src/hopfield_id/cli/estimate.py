@@ -14,9 +14,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import inspect
 import json
 import math
 import sys
+import types
+import typing
 import warnings
 from pathlib import Path
 from typing import Any
@@ -26,8 +29,11 @@ from ..data.recordings import SAMPLING_RTOL
 from ..errors import BoxWarning, SettingError
 from ..estimators.registry import ESTIMATORS, PROBLEM_SETTINGS
 from ._out import add_output_arguments, output_dir
+from ._terms import Flag, FlagSpelling
 
 NAME = "estimate"
+#: Library arguments set by an option of another name (see :mod:`hopfield_id.cli._terms`).
+ARGUMENT_DESTS = {"derivatives.method": "derivatives", "cutoff_hz": "cutoff"}
 #: The method run when ``--method`` is not given.
 DEFAULT_METHOD = "recommended"
 #: Settings that come from the model (box, start, outputs) or the record (sample period),
@@ -45,7 +51,7 @@ def _setting_flags() -> dict[str, tuple[Any, str, list[str]]]:
             if setting in _NOT_FLAGS:
                 continue
             f = fields[setting]
-            kind = _flag_type(f)
+            kind = _flag_type(declared_type(entry.cls, setting))
             doc = f.metadata.get("doc", "")
             unit = f.metadata.get("unit", "")
             if setting in flags:
@@ -55,15 +61,29 @@ def _setting_flags() -> dict[str, tuple[Any, str, list[str]]]:
     return flags
 
 
-def _flag_type(f: dataclasses.Field[Any]) -> Any:
-    text = str(f.type)
-    if text.startswith("bool"):
-        return bool
-    if text.startswith("int"):
-        return int
-    if text.startswith("str"):
-        return str
-    if "None" in text:
+def declared_type(cls: type, name: str) -> Any:
+    """The type ``cls`` declares for its field ``name``, resolved in the declaring
+    module (only that field's annotation is evaluated: others may name types imported
+    for type checking only)."""
+    for klass in cls.__mro__:
+        annotations = inspect.get_annotations(klass)
+        if name in annotations:
+            holder = types.SimpleNamespace(__annotations__={name: annotations[name]})
+            module = vars(sys.modules[klass.__module__])
+            return typing.get_type_hints(holder, globalns=module)[name]
+    raise LookupError(f"{cls.__name__} declares no field {name!r}")
+
+
+def _flag_type(kind: Any) -> Any:
+    """The argparse type of a setting declared ``kind``: its own type for bool, int and
+    str (``int | None`` as int), a number or None for ``float | None``, else a float
+    (numbers, and matrices given as one number)."""
+    args = typing.get_args(kind) or (kind,)
+    present = [a for a in args if a is not type(None)]
+    base = present[0] if len(present) == 1 else None
+    if base in (bool, int, str):
+        return base
+    if base is float and len(args) > 1:
         return _float_or_none
     return float
 
@@ -248,33 +268,26 @@ def make_estimator(args: argparse.Namespace, model: Any, sample_period: float) -
                           theta0=model.theta_nominal, sample_period=sample_period)
         return entry.build_from(problem, given)
     except SettingError as exc:
-        text = str(exc)
-        for setting in entry.user_settings:
-            if setting not in _NOT_FLAGS:
-                text = text.replace(setting, f"--{setting.replace('_', '-')}")
-        raise SettingError(f"--method {args.method}: {text}") from None
+        # Said in flags here, where the method's flags are known (``run`` raises it).
+        flags = FlagSpelling({s: Flag(_flag(s), _setting_flags()[s][0] is not bool)
+                              for s in entry.user_settings if s not in _NOT_FLAGS})
+        raise SettingError(f"--method {args.method}: {exc.message(flags)}",
+                           argument=exc.argument) from None
 
 
 def _record(args: argparse.Namespace, model: Any, channels: dict[str, str], path: Path) -> Any:
     """The record of ``path`` with the command's data options."""
     from ..data.assemble import DerivativeSettings
-    from ..errors import DataError
     from ..studies.robot_models import model_record_from_file
 
     derivatives = DerivativeSettings(
         method=args.derivatives, cutoff_hz=args.cutoff,
         butterworth_order=args.butterworth_order, svf_cutoff=args.svf_cutoff,
         svf_order=args.svf_order, window=args.window)
-    try:
-        return model_record_from_file(
-            model, path, channels=channels, time=args.time, sample_period=args.sample_period,
-            nan_policy=args.nan_policy, sampling_rtol=args.sampling_rtol,
-            resample=args.resample, derivatives=derivatives, time_unit=args.time_unit)
-    except DataError as exc:
-        if "butterworth or savgol" in str(exc):  # say it as a flag of this command
-            raise DataError(f"{exc} (--derivatives butterworth or --derivatives savgol)") \
-                from None
-        raise
+    return model_record_from_file(
+        model, path, channels=channels, time=args.time, sample_period=args.sample_period,
+        nan_policy=args.nan_policy, sampling_rtol=args.sampling_rtol,
+        resample=args.resample, derivatives=derivatives, time_unit=args.time_unit)
 
 
 def _check_diagnostics_window(window: float | None, record: Any = None) -> None:

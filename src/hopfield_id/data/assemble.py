@@ -24,7 +24,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..errors import DataError, SettingError
+from ..errors import Arg, DataError, SettingError
 from ..model.graybox import GrayBoxModel, RegressionSamples
 from .derivatives import StateVariableFilter, butterworth_derivatives, savgol_derivatives
 from .record import Record
@@ -342,8 +342,8 @@ def _assemble(model: GrayBoxModel, rec: Recording, plan: _Plan, settings: Deriva
             raise DataError(
                 f"{path}: model {model.name!r} is not affine in its parameters, so the "
                 "derivative-free (state-variable filter) regression does not exist; give "
-                "the derivative columns or compute them with the butterworth or savgol "
-                "method")
+                "the derivative columns or compute them with ",
+                Arg("derivatives.method", "butterworth", "savgol"))
         cutoff = settings.svf_cutoff if settings.svf_cutoff is not None else 0.05 / ts
         svf = StateVariableFilter(order=settings.svf_order, cutoff=cutoff, sample_period=ts)
         filtered = FilteredRegression(model, svf)
@@ -522,6 +522,6 @@ def _check_time_scale(model: GrayBoxModel, rec: Any, column: Mapping[str, str],
         miss = abs(np.log(TIME_UNITS[guess] / (abs(c) * TIME_UNITS[time_unit])))
         if c > 0 and miss <= np.log(_UNIT_RATIO_TOLERANCE):
             raise DataError(f"{where}; the time looks like it is in {guess!r}, not "
-                            f"{time_unit!r}; pass time_unit={guess!r}")
+                            f"{time_unit!r}; ", Arg("time_unit", guess, verb=True))
         raise DataError(f"{where}; no time unit explains a factor {c:.3g}: check that the "
                         f"two columns are the state and its derivative, in matching units")

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from ..errors import DataError, SettingError
+from ..errors import Arg, DataError, Placeholder, SettingError
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -482,7 +482,7 @@ def _apply_nan_policy(
         for _, values in named:
             keep &= np.isfinite(values)
         if not keep.any():
-            raise DataError(f"{source}: nan_policy='drop' removed every row")
+            raise DataError(f"{source}: ", Arg("nan_policy", "drop"), " removed every row")
         return time[keep], {n: v[keep] for n, v in columns.items()}, rows[keep]
     for name, values in named:
         bad = ~np.isfinite(values)
@@ -492,18 +492,19 @@ def _apply_nan_policy(
         where = f"index {first}" + (f" (t = {time[first]:.12g})" if name != time_name else "")
         if nan_policy == "error" or name == time_name:
             hint = (
-                "time values cannot be filled in; use nan_policy='drop'"
+                ("time values cannot be filled in; use ", Arg("nan_policy", "drop"))
                 if name == time_name
-                else "use nan_policy='drop' or 'hold' to accept it"
+                else ("use ", Arg("nan_policy", "drop", "hold"), " to accept it")
             )
             raise DataError(
                 f"{source}: channel {name!r} has a non-finite value ({float(values[first])}) at "
-                f"{where}; {hint}"
+                f"{where}; ", *hint
             )
         if first == 0:
             raise DataError(
-                f"{source}: channel {name!r} starts with a non-finite value at {where}; "
-                "nan_policy='hold' has no earlier value to hold (use 'drop')"
+                f"{source}: channel {name!r} starts with a non-finite value at {where}; ",
+                Arg("nan_policy", "hold"), " has no earlier value to hold (use ",
+                Arg("nan_policy", "drop"), ")"
             )
         # Zero-order hold: each bad sample takes the value of the last finite sample before it.
         last_good = np.maximum.accumulate(np.where(bad, 0, np.arange(values.size)))
@@ -643,18 +644,21 @@ def load_recording(
         if time in constants:
             raise DataError(f"{source}: time column {time!r} holds a single value")
         if sample_period is None:
-            hint = ""
+            hint: tuple[str | Arg, ...] = ()
             if "Ts" in constants:
                 ts = constants["Ts"]
-                hint = f"; the file stores Ts = {ts!r}, pass sample_period={ts!r}"
+                hint = (f"; the file stores Ts = {ts!r}, ", Arg("sample_period", ts, verb=True))
             raise DataError(
                 f"{source}: no time column {time!r} (columns: {_names(raw)})"
-                f"{_did_you_mean(time, raw)}; pass time='<column>', or time=None with "
-                f"sample_period=<Ts>{hint}"
+                f"{_did_you_mean(time, raw)}; ",
+                Arg("time", Placeholder("column", quoted=True), verb=True), ", or ",
+                Arg("sample_period", Placeholder("Ts")), " for a file without a time column",
+                *hint, argument="time"
             )
         time = None
     if time is None and sample_period is None:
-        raise SettingError(f"{source}: without a time column, sample_period is required")
+        raise SettingError(f"{source}: without a time column, ", Arg("sample_period"),
+                           " is required")
 
     names = [n for n in raw if n != time] if channels is None else list(channels)
     missing = [n for n in names if n not in raw]
@@ -725,12 +729,14 @@ def load_recording(
                     f"{source}: irregular sampling; the step from index {rows[worst]} to "
                     f"{rows[worst + 1]} is {steps[worst]:.12g} s, off the median step "
                     f"{median:.12g} s by {deviation[worst]:.12g} s (relative "
-                    f"{deviation[worst] / median:.3g} > sampling_rtol={sampling_rtol:g}); "
-                    "pass resample='linear' to interpolate"
+                    f"{deviation[worst] / median:.3g} > ", Arg("sampling_rtol", sampling_rtol),
+                    "); ", Arg("resample", "linear", verb=True), " to interpolate",
+                    argument="resample"
                 )
             raise DataError(
-                f"{source}: time column gives a sample period of {measured:.12g} s but "
-                f"sample_period={sample_period!r}; pass resample='linear' to interpolate"
+                f"{source}: time column gives a sample period of {measured:.12g} s but ",
+                Arg("sample_period", sample_period), "; ",
+                Arg("resample", "linear", verb=True), " to interpolate", argument="resample"
             )
         t, columns = _resample_linear(t, columns, sample_period or median)
     return Recording(time=t, channels=columns, source=source, constants=constants)

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import SettingError
+from ..errors import Arg, SettingError
 from .base import parameter_vector
 
 __all__ = [
@@ -26,7 +26,7 @@ def estimate_size(theta0: Any) -> tuple[int, np.ndarray]:
     """Number of parameters and the validated default estimate."""
     arr = np.asarray(theta0, dtype=float).reshape(-1)
     if arr.size == 0:
-        raise SettingError("theta0 must hold at least one parameter")
+        raise SettingError(Arg("theta0"), " must hold at least one parameter")
     return arr.size, parameter_vector(arr, arr.size, "theta0")
 
 
@@ -35,9 +35,9 @@ def checked_forgetting_factor(value: Any) -> float:
     try:
         lam = float(value)
     except (TypeError, ValueError) as exc:
-        raise SettingError(f"forgetting_factor must be a number, got {value!r}") from exc
+        raise SettingError(Arg("forgetting_factor"), f" must be a number, got {value!r}") from exc
     if not (0.0 < lam <= 1.0):
-        raise SettingError(f"forgetting_factor must be in (0, 1]; got {value!r}")
+        raise SettingError(Arg("forgetting_factor"), f" must be in (0, 1]; got {value!r}")
     return lam
 
 
@@ -56,29 +56,29 @@ def covariance_matrix(value: Any, n: int, name: str, *, definite: bool) -> np.nd
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise SettingError(f"{name} must be numeric, got {value!r}") from exc
+        raise SettingError(Arg(name), f" must be numeric, got {value!r}") from exc
     if arr.ndim == 0:
         arr = float(arr) * np.eye(n)
     elif arr.ndim == 1:
         if arr.shape != (n,):
-            raise SettingError(f"{name} as a diagonal must have length {n}; got {arr.shape}")
+            raise SettingError(Arg(name), f" as a diagonal must have length {n}; got {arr.shape}")
         arr = np.diag(arr)
     if arr.shape != (n, n):
         raise SettingError(
-            f"{name} must be a scalar, a length-{n} diagonal or an {n}x{n} matrix; "
+            Arg(name), f" must be a scalar, a length-{n} diagonal or an {n}x{n} matrix; "
             f"got shape {arr.shape}"
         )
     if not np.all(np.isfinite(arr)):
-        raise SettingError(f"{name} must be finite, got {arr.tolist()}")
+        raise SettingError(Arg(name), f" must be finite, got {arr.tolist()}")
     if not np.allclose(arr, arr.T, rtol=1e-12, atol=0.0):
-        raise SettingError(f"{name} must be symmetric; got {arr.tolist()}")
+        raise SettingError(Arg(name), f" must be symmetric; got {arr.tolist()}")
     arr = 0.5 * (arr + arr.T)
     eig = np.linalg.eigvalsh(arr)
     kind = "positive definite" if definite else "positive semi-definite"
     ok = eig.min() > 0 if definite else eig.min() >= -1e-14 * max(eig.max(), 1.0)
     if not ok:
         raise SettingError(
-            f"{name} must be {kind} (a covariance); its smallest eigenvalue is {eig.min():.6g}"
+            Arg(name), f" must be {kind} (a covariance); its smallest eigenvalue is {eig.min():.6g}"
         )
     return np.ascontiguousarray(arr)
 
@@ -90,9 +90,10 @@ def optional_bound(value: float | None, name: str) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError) as exc:
-        raise SettingError(f"{name} must be a number or None, got {value!r}") from exc
+        raise SettingError(Arg(name), f" must be a number or None, got {value!r}") from exc
     if not (np.isfinite(v) and v > 0):
-        raise SettingError(f"{name} must be finite and > 0 (or None for no bound), got {value!r}")
+        raise SettingError(Arg(name), " must be finite and > 0 (or None for no bound), got "
+                           f"{value!r}")
     return v
 
 
@@ -112,7 +113,7 @@ def covariance_and_bound(
     bound = optional_bound(covariance_bound, "covariance_bound")
     if bound <= np.trace(P0):
         raise SettingError(
-            f"covariance_bound ({bound:.6g}) must exceed the trace of initial_covariance "
+            Arg("covariance_bound"), f" ({bound:.6g}) must exceed the trace of initial_covariance "
             f"({np.trace(P0):.6g})"
         )
     return P0, bound

@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal
 import numpy as np
 import pandas as pd
 
-from ..errors import DataError, SettingError
+from ..errors import Arg, DataError, SettingError
 from . import _engine
 from ._refusals import (
     OK,
@@ -365,7 +365,7 @@ class _EstimatorCore(abc.ABC):
                 none = " or None" if kind.endswith("|None") else ""
                 what = ("a time in seconds" if f.metadata.get("unit") == "s"
                         else "a real number")
-                raise SettingError(f"{f.name} must be {what}{none}, got {value!r} "
+                raise SettingError(Arg(f.name), f" must be {what}{none}, got {value!r} "
                                    f"(a {type(value).__name__}); pass it as a number, not "
                                    "as text or a boolean")
 
@@ -762,28 +762,28 @@ class AbstractSignalEstimator(_EstimatorCore):
 def positive_float(value: Any, name: str, *, allow_zero: bool = False) -> float:
     """Validate a scalar setting."""
     if isinstance(value, bool):
-        raise SettingError(f"{name} must be a number, got {value!r}")
+        raise SettingError(Arg(name), f" must be a number, got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError) as exc:
-        raise SettingError(f"{name} must be a number, got {value!r}") from exc
+        raise SettingError(Arg(name), f" must be a number, got {value!r}") from exc
     ok = v >= 0 if allow_zero else v > 0
     if not (np.isfinite(v) and ok):
         bound = ">= 0" if allow_zero else "> 0"
-        raise SettingError(f"{name} must be finite and {bound}, got {value!r}")
+        raise SettingError(Arg(name), f" must be finite and {bound}, got {value!r}")
     return v
 
 
 def integer_setting(value: Any, name: str, minimum: int) -> int:
     """Validate an integer setting ``>= minimum`` (bools refused)."""
     if isinstance(value, bool):
-        raise SettingError(f"{name} must be an integer >= {minimum}, got {value!r}")
+        raise SettingError(Arg(name), f" must be an integer >= {minimum}, got {value!r}")
     try:
         ok = int(value) == value
     except (TypeError, ValueError, OverflowError):
         ok = False
     if not ok or int(value) < minimum:
-        raise SettingError(f"{name} must be an integer >= {minimum}, got {value!r}")
+        raise SettingError(Arg(name), f" must be an integer >= {minimum}, got {value!r}")
     return int(value)
 
 
@@ -792,13 +792,14 @@ def parameter_vector(value: Any, n: int, name: str) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise SettingError(f"{name} must be numeric, got {value!r}") from exc
+        raise SettingError(Arg(name), f" must be numeric, got {value!r}") from exc
     if arr.ndim == 0:
         arr = np.full(n, float(arr))
     if arr.shape != (n,):
-        raise SettingError(f"{name} must be a scalar or have length {n}; got shape {arr.shape}")
+        raise SettingError(Arg(name), f" must be a scalar or have length {n}; got shape "
+                           f"{arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise SettingError(f"{name} must be finite, got {arr}")
+        raise SettingError(Arg(name), f" must be finite, got {arr}")
     return arr.copy()
 
 
@@ -809,7 +810,7 @@ def require_in_closed_box(box: ParameterBox, theta: np.ndarray, name: str) -> No
     bad = np.flatnonzero((theta < box.lower) | (theta > box.upper))
     if bad.size:
         j = int(bad[0])
-        raise SettingError(f"{name}[{j}] = {theta[j]} is outside the box "
+        raise SettingError(Arg(name), f"[{j}] = {theta[j]} is outside the box "
                            f"[{box.lower[j]}, {box.upper[j]}]")
 
 

@@ -7,7 +7,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..errors import SettingError
+from ..errors import Arg, SettingError
 from ..model.parameters import ParameterBox
 from . import _engine
 from .base import AbstractEstimator, integer_setting, parameter_vector, positive_float, setting
@@ -85,12 +85,13 @@ class Hopfield(AbstractEstimator):
         self._set("substeps", substeps)
         tol = float(self.step_tolerance)
         if not tol > 0 or np.isnan(tol):
-            raise SettingError(f"step_tolerance must be > 0 (inf disables it), got {tol!r}")
+            raise SettingError(Arg("step_tolerance"), " must be > 0 (inf disables it), got "
+                               f"{tol!r}")
         self._set("step_tolerance", tol)
         if isinstance(self.max_substeps, bool) or int(self.max_substeps) != self.max_substeps \
                 or self.max_substeps < substeps:
             raise SettingError(
-                f"max_substeps must be an integer >= substeps = {substeps}, "
+                Arg("max_substeps"), f" must be an integer >= substeps = {substeps}, "
                 f"got {self.max_substeps!r}"
             )
         self._set("max_substeps", int(self.max_substeps))

@@ -14,7 +14,7 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from ..errors import SettingError
+from ..errors import Arg, SettingError
 from ..model.parameters import ParameterBox
 from . import _engine
 from . import _kernels_recommended as KR
@@ -68,15 +68,15 @@ def _memory_seconds(memory: Any, sample_period: float) -> float:
         return math.inf
     if isinstance(memory, bool) or not isinstance(
             memory, int | float | np.integer | np.floating):
-        raise SettingError(f"memory must be a time in seconds (a number) or None, got "
+        raise SettingError(Arg("memory"), f" must be a time in seconds (a number) or None, got "
                            f"{memory!r}")
     T = float(memory)
     if math.isnan(T) or T <= 0.0:
-        raise SettingError(f"memory must be > 0 seconds (or None for no forgetting), got "
+        raise SettingError(Arg("memory"), f" must be > 0 seconds (or None for no forgetting), got "
                            f"{memory!r}")
     if T < sample_period:
         raise SettingError(
-            f"memory = {T:g} s is shorter than the sample period {sample_period:g} s: "
+            Arg("memory"), f" = {T:g} s is shorter than the sample period {sample_period:g} s: "
             "the estimator would forget each sample before the next one arrives; use a "
             "memory of many sample periods (or None)")
     return T
@@ -186,21 +186,21 @@ class BoxLeastSquares(AbstractEstimator):
         sample_period = self.sample_period
         if isinstance(sample_period, bool) or not isinstance(
                 sample_period, int | float | np.integer | np.floating):
-            raise SettingError(f"sample_period must be a number of seconds, got "
+            raise SettingError(Arg("sample_period"), f" must be a number of seconds, got "
                                f"{sample_period!r}")
         h = float(sample_period)
         if not (math.isfinite(h) and h > 0.0):
-            raise SettingError(f"sample_period must be finite and > 0 seconds, got "
+            raise SettingError(Arg("sample_period"), f" must be finite and > 0 seconds, got "
                                f"{sample_period!r}")
         self._set("sample_period", h)
         self._set("memory", _memory_seconds(self.memory, h))
         outputs = self.outputs
         if isinstance(outputs, bool) or not isinstance(outputs, int | float | np.integer) \
                 or int(outputs) != outputs or outputs < 1:
-            raise SettingError(f"outputs must be an integer >= 1, got {outputs!r}")
+            raise SettingError(Arg("outputs"), f" must be an integer >= 1, got {outputs!r}")
         self._set("outputs", int(outputs))
         if not isinstance(self.detect_changes, bool | np.bool_):
-            raise SettingError(f"detect_changes must be True or False, got "
+            raise SettingError(Arg("detect_changes"), f" must be True or False, got "
                                f"{self.detect_changes!r}")
         self._set("detect_changes", bool(self.detect_changes))
         theta0 = parameter_vector(self.theta0, box.size, "theta0")

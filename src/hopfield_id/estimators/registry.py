@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import SettingError
+from ..errors import Arg, SettingError
 from .base import AbstractEstimator, AbstractSignalEstimator, Family
 from .continuous_ls import BoundedGainLS, ContinuousLS
 from .ekf import ExtendedKalmanFilter
@@ -219,8 +219,11 @@ class EstimatorEntry:
                     if f.default is dataclasses.MISSING and f.name in allowed
                     and f.name not in kwargs]
         if required:
-            raise SettingError(f"estimator {self.name!r} needs {', '.join(required)} (no "
-                               "default: these settings decide the result)")
+            names: list[str | Arg] = [Arg(required[0])]
+            for name in required[1:]:
+                names += [", ", Arg(name)]
+            raise SettingError(f"estimator {self.name!r} needs ", *names, " (no default: "
+                               "these settings decide the result)")
         return self._make(problem, kwargs)
 
     def _from_problem(self, problem: Problem) -> dict[str, Any]:

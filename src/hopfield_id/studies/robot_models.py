@@ -81,7 +81,7 @@ from ..data.recordings import (
     column_names,
     load_recording,
 )
-from ..errors import DataError, HopfieldIDError, ModelFileError, SettingError
+from ..errors import Arg, DataError, HopfieldIDError, ModelFileError, SettingError
 from ..model.graybox import GrayBoxModel, RegressionSamples
 from ..model.tomlfile import MAX_FILE_BYTES, load_toml, parse_toml, read_toml_text
 
@@ -401,8 +401,8 @@ def robot_record_from_file(
     if derived and not offline:
         raise DataError(
             f"{path}: no column for {', '.join(derived)}; record the joint velocities and "
-            "accelerations, or compute them from the positions with derivatives "
-            "butterworth or savgol")
+            "accelerations, or compute them from the positions with ",
+            Arg("derivatives.method", "butterworth", "savgol"))
     mapping = {column[s]: s for s in direct}
     rec = load_recording(path, time=time, sample_period=sample_period, nan_policy=nan_policy,
                          channels=list(mapping), sampling_rtol=sampling_rtol,

@@ -25,7 +25,7 @@ import numba
 import pandas as pd
 
 from ..._safe_write import make_output_dirs, open_output, write_text
-from ...errors import DataError, SettingError
+from ...errors import Arg, DataError, SettingError
 from ...progress import Progress
 from .compute import ChunkTask, chunk_id, compute_chunk
 from .design import NEUTRAL_KEYS, Design, Run, chunks, design_hash, expand
@@ -307,6 +307,13 @@ class SweepResult:
     out: Path
     rejected: tuple[Path, ...] = ()
 
+    def to_pandas(self) -> pd.DataFrame:
+        """The consolidated table, one row per run (a copy of :attr:`table`; the columns
+        of ``runs.parquet``/``runs.csv``)."""
+        return self.table.copy()
+
+    to_dataframe = to_pandas
+
     @property
     def runs_per_second(self) -> float:
         """Throughput of this call."""
@@ -376,8 +383,9 @@ def run_sweep(
     runs = expand(design)
     done = completed_ids(out)
     if done and not resume:
-        raise SettingError(f"{out} already holds results of a sweep; pass resume=True "
-                           "(--resume) to continue it, or choose another --out")
+        raise SettingError(f"{out} already holds results of a sweep; ",
+                           Arg("resume", True, verb=True), " to continue it, or choose "
+                           "another ", Arg("out"))
     _check_same_design(out, design, resume)
     rejected = verify_results(out, design) if resume else []
     if rejected:
