@@ -33,6 +33,7 @@ from hopfield_id import (
     PiecewiseConstant,
     RecursiveLeastSquares,
     diagnose,
+    diagnostics_text,
     load_model_file,
     measure,
     record_from_file,
@@ -40,7 +41,6 @@ from hopfield_id import (
     simulate_plant,
 )
 from hopfield_id.cli import main as hopfield_id_cli
-from hopfield_id.report.diagnostics import diagnostics_text
 
 MODEL = """
 name = "dc_motor"

@@ -16,7 +16,7 @@ the published IDIM-LS values.
 # -------------
 import matplotlib.pyplot as plt
 
-from hopfield_id.report.diagnostics import diagnostics_text
+from hopfield_id import diagnostics_text
 from hopfield_id.studies.emps import EMPS_PARAMETERS, run_emps
 
 out = run_emps(diagnostics=False)

@@ -24,12 +24,12 @@ from hopfield_id import (
     PiecewiseConstant,
     RecursiveLeastSquares,
     diagnose,
+    diagnostics_text,
     measure,
     model_from_toml_text,
     replay,
     simulate_plant,
 )
-from hopfield_id.report.diagnostics import diagnostics_text
 
 model = model_from_toml_text("""
 name = "cart"

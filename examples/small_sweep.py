@@ -20,7 +20,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from hopfield_id.studies.sweep import design_from_dict, expand, run_sweep
+from hopfield_id import design_from_dict, expand, run_sweep
 
 # The same tables as a SWEEP.toml file, as a dictionary.
 design = design_from_dict({

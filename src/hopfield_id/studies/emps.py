@@ -37,8 +37,8 @@ from .diagnostics import diagnose_regression
 from .emps_idim import emps_regression, emps_validation_error
 from .validation import fit_metrics
 
-__all__ = ["BETA_SWEEP", "BOX_LOWER", "BOX_UPPER", "EDGES", "IDENTIFIABILITY_WINDOW_S",
-           "TARGETS", "estimators", "excitation", "run_emps"]
+__all__ = ["BETA_SWEEP", "BOX_LOWER", "BOX_UPPER", "EDGES", "EMPS_PARAMETERS",
+           "IDENTIFIABILITY_WINDOW_S", "TARGETS", "estimators", "excitation", "run_emps"]
 
 BOX_LOWER = np.array([50.0, 50.0, 0.0, -20.0])
 BOX_UPPER = np.array([150.0, 400.0, 50.0, 20.0])
