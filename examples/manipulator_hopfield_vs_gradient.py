@@ -14,7 +14,6 @@ them per segment between the parameter changes. ``hopfield-id compare manipulato
 # The scenario and the comparison
 # -------------------------------
 import matplotlib.pyplot as plt
-import pandas as pd
 
 from hopfield_id import compare, get_scenario
 
@@ -30,7 +29,7 @@ print("main settings:", result.chosen)
 # the scenario's events (see :func:`hopfield_id.studies.comparison.score`).
 # ``rms_seg{i}_<parameter>`` is the RMS error in segment i, ``settling_s_ev{i}`` the time to
 # enter a ±5 % band after event i.
-metrics = pd.DataFrame(result.metrics).set_index("estimator").T
+metrics = result.to_pandas().set_index("estimator").T
 print(metrics.to_string(float_format=lambda v: f"{v:.4g}"))
 
 # %%

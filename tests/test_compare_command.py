@@ -90,9 +90,9 @@ def test_compare_nonlip_command(tmp_path: Path) -> None:
                                        ref.estimates[theirs].theta[:, j - 1],
                                        rtol=1e-9, atol=1e-9)
         # Prediction error of a signal estimator: predicted minus measured derivative.
-        np.testing.assert_allclose(ts[f"{ours}.output.xdot"] - ts["xdot"],
+        np.testing.assert_allclose(ts[f"{ours}.predicted.xdot"] - ts["xdot"],
                                    ts[f"{ours}.prediction_error.xdot"], rtol=1e-6, atol=1e-8)
-        np.testing.assert_allclose(ts[f"{ours}.output.xdot"], ref.outputs[theirs][:, 0],
+        np.testing.assert_allclose(ts[f"{ours}.predicted.xdot"], ref.outputs[theirs][:, 0],
                                    rtol=1e-9, atol=1e-9)
 
 

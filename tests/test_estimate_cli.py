@@ -398,7 +398,7 @@ def test_every_estimator_runs_end_to_end_from_a_csv(method: str, tmp_path: Path)
     assert ident["record"]["rank"] == 3 and ident["record"]["identified"]
     assert set(ident["estimators"][method]["std"]) == set(TRUE)
     table = pd.read_csv(out / "estimates.csv")
-    assert {"t", "theta1", "xddot.predicted", "xddot.prediction_error"} <= set(table.columns)
+    assert {"t", "theta1", "predicted.xddot", "prediction_error.xddot"} <= set(table.columns)
 
 
 def write_nonlip_csv(path: Path, N: int = 8000, *, theta: tuple[float, float] = (-1.5, 0.8),

@@ -107,8 +107,8 @@ def test_compare_quick_table(tmp_path: Path, scenario: str) -> None:
 
     s = get_scenario(scenario, quick=True)
     result = compare(s, list(default_estimators(s)), timing_repeats=0)
-    rows = [{k: v for k, v in r.items() if k != "us_per_update"} for r in result.metrics
-            if r["estimator"] in names]
+    rows = [{k: v for k, v in r.row().items() if k != "us_per_update"}
+            for r in result.metrics if r.estimator in names]
     _close(golden, json.loads(json.dumps(rows, default=float)), scenario)
 
 

@@ -100,7 +100,7 @@ def test_estimate_and_example_tables_are_named(tmp_path: Path) -> None:
                  "--method", "rls", "--forgetting-factor", "1", "--no-progress",
                  "--out", str(tmp_path / "est")]) == 0
     _assert_named(list(pd.read_csv(tmp_path / "est" / "estimates.csv").columns),
-                  {"t", *MSD, "qddot.predicted", "qddot.prediction_error"})
+                  {"t", *MSD, "predicted.qddot", "prediction_error.qddot"})
     s = json.loads((tmp_path / "est" / "summary.json").read_text())
     assert s["final"]["b"] == pytest.approx(1.5, rel=1e-6)
     assert set(s["identifiability"]["estimators"]["rls"]["saturation_fraction"]) == set(MSD)

@@ -27,7 +27,7 @@ def test_quick_reproduction_writes_everything(tmp_path):
     df = pd.read_csv(tmp_path / "timeseries.csv")
     expected = {"t", "x", "u", "xdot", "true.theta1", "true.theta2"}
     for est in ("hopfield_order2", "hopfield_exact", "gradient"):
-        expected |= {f"{est}.theta1", f"{est}.theta2", f"{est}.output.xdot",
+        expected |= {f"{est}.theta1", f"{est}.theta2", f"{est}.predicted.xdot",
                      f"{est}.prediction_error.xdot"}
     assert expected <= set(df.columns)
     doc = json.loads((tmp_path / "metrics.json").read_text())

@@ -358,7 +358,7 @@ def test_compare_runs_the_panda_scenario() -> None:
     rec = result.record
     assert rec.model is scenario.model and rec.theta.shape == (len(rec), 64)
     assert np.all(scenario.model.box.contains(rec.theta))
-    assert result.metrics[0]["estimator"] == "rls"
+    assert result.metrics[0].estimator == "rls"
     assert np.isfinite(result.runs["rls"].theta).all()
     assert scenario.describe()["events"] == [5.0]
     with pytest.raises(SettingError, match=r"estimator\(s\) ekf need a gray-box model's "

@@ -6,8 +6,6 @@ import argparse
 import sys
 from pathlib import Path
 
-import pandas as pd
-
 from ..errors import SettingError
 from ..estimators.registry import ESTIMATORS
 from ..report.compare import identifiability_text, write_outputs
@@ -89,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"compare {args.scenario}: wrote {out}/ (metrics.md, metrics.csv, timeseries.csv, "
           "config.json, summary.json, figures)")
     cols = ["estimator", "final_abs_error_max", "iae_prediction", "us_per_update"]
-    print(pd.DataFrame(result.metrics)[cols].to_string(index=False, float_format="%.4g"))
+    print(result.to_pandas()[cols].to_string(index=False, float_format="%.4g"))
     sys.stdout.flush()  # the table on stderr follows the summary, also in one pipe
     print(identifiability_text(result), file=sys.stderr)
     return 0

@@ -19,6 +19,7 @@ from typing import Any
 
 import numba
 import numpy as np
+import pandas as pd
 
 from ..errors import DataError, SettingError
 from . import _engine
@@ -87,6 +88,47 @@ class BatchRun:
             raise DataError(f"trajectory {b} became non-finite at sample {self.failed_at[b]}")
         return EstimatorRun(self.labels[b], self.theta[b], self.prediction_error[b],
                             self.final_state[b])
+
+    def to_pandas(
+        self,
+        time: np.ndarray | None = None,
+        *,
+        parameter_names: Sequence[str] | None = None,
+        output_names: Sequence[str] | None = None,
+    ) -> pd.DataFrame:
+        """The recorded rows, one per kept sample, in the names of
+        :meth:`EstimationResult.to_pandas
+        <hopfield_id.simulation.results.EstimationResult.to_pandas>` with the trajectory
+        as the prefix.
+
+        Columns: ``sample`` (:attr:`sample_index`), ``t`` (``time[sample]``, when the
+        record's ``time`` is given), then per trajectory ``<trajectory>.<parameter>`` and
+        ``<trajectory>.prediction_error.<output>``, where a trajectory is named by its
+        label, with ``[b]`` appended when labels repeat. Names default to ``theta[<j>]``
+        and the 0-based output index, as :meth:`EstimatorRun.to_pandas`.
+        """
+        B, _, n = self.theta.shape
+        m = self.prediction_error.shape[2]
+        pnames = (list(parameter_names) if parameter_names is not None
+                  else [f"theta[{j}]" for j in range(n)])
+        onames = (list(output_names) if output_names is not None
+                  else [str(i) for i in range(m)])
+        if len(pnames) != n or len(onames) != m:
+            raise SettingError(f"need {n} parameter names and {m} output names; got "
+                               f"{len(pnames)} and {len(onames)}")
+        unique = len(set(self.labels)) == B
+        data: dict[str, np.ndarray] = {"sample": self.sample_index}
+        if time is not None:
+            data["t"] = np.asarray(time)[self.sample_index]
+        for b, label in enumerate(self.labels):
+            name = label if unique else f"{label}[{b}]"
+            for j, p in enumerate(pnames):
+                data[f"{name}.{p}"] = self.theta[b, :, j]
+            for i, o in enumerate(onames):
+                data[f"{name}.prediction_error.{o}"] = self.prediction_error[b, :, i]
+        return pd.DataFrame(data)
+
+    to_dataframe = to_pandas
 
 
 def _batch_samples(A: Any, y: Any, n: int) -> tuple[np.ndarray, np.ndarray, bool]:

@@ -144,8 +144,8 @@ def _fmt(v: Any) -> str:
 
 
 def _metric_tables(result: ComparisonResult) -> list[tuple[str, list[str]]]:
-    """The metrics by kind: (title, columns of ``result.metrics``)."""
-    cols = [c for c in result.metrics[0] if c != "estimator"] if result.metrics else []
+    """The metrics by kind: (title, columns of ``result.to_pandas()``)."""
+    cols = [c for c in result.metrics[0].row() if c != "estimator"] if result.metrics else []
     kinds = [("RMS parameter error per segment", [c for c in cols if c.startswith("rms_seg")]),
              ("Settling and overshoot after each event",
               [c for c in cols if c.startswith(("settling_s_ev", "overshoot_pct_ev"))])]
@@ -168,7 +168,8 @@ def metrics_markdown(result: ComparisonResult, *, width: int = MARKDOWN_WIDTH) -
         [[name, f"{result.specs[name].main} = {result.chosen[name]:g}",
           result.specs[name].unit or "—"] for name in result.specs], width=width))
     for title, group in _metric_tables(result):
-        rows = [[row["estimator"], *(_fmt(row[c]) for c in group)] for row in result.metrics]
+        rows = [[row["estimator"], *(_fmt(row[c]) for c in group)]
+                for row in (m.row() for m in result.metrics)]
         lines += ["", f"## {title}", "", markdown_table(["estimator", *group], rows,
                                                           width=width)]
     lines += [
@@ -237,7 +238,7 @@ def timeseries_frame(result: ComparisonResult) -> pd.DataFrame:
     <hopfield_id.simulation.estimation.EstimationResult.to_dataframe>`: ``t``, the measured
     signals, ``true.<parameter>``, ``<estimator>.<parameter>``,
     ``<estimator>.prediction_error.<output>`` and, for the signal family,
-    ``<estimator>.output.<output>`` (the predicted derivative f(x, u, θ̂))."""
+    ``<estimator>.predicted.<output>`` (the predicted derivative f(x, u, θ̂))."""
     return result.estimation.to_dataframe()
 
 
@@ -287,7 +288,7 @@ def write_outputs(result: ComparisonResult, out: Path, *, seed: int, quick: bool
         {k: r.prediction_error for k, r in result.runs.items()}, events=s.events,
         title=f"{s.name}: a-priori prediction error",
         ylabel="|e| = |A θ̂ − y|" if s.model.is_affine else "|e| = |f(x, u, θ̂) − ẋ|"))
-    df = pd.DataFrame(result.metrics)
+    df = result.to_pandas()
     df.insert(1, "main_setting", [f"{result.specs[n].main}={result.chosen[n]:g}"
                                   for n in df["estimator"]])
     with open_output(out / "metrics.csv", "w", newline="", what="table") as f:

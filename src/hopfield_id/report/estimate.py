@@ -21,8 +21,20 @@ from .diagnostics import diagnostics_text
 from .tables import json_default, write_csv
 from .text_tables import text_table
 
-__all__ = ["estimates_frame", "fit_text", "plot_estimates", "plot_prediction",
-           "plot_residuals", "saturation_warning", "summary_text", "write_outputs"]
+__all__ = ["SUMMARY_SCHEMA", "estimates_frame", "fit_text", "plot_estimates",
+           "plot_prediction", "plot_residuals", "saturation_warning", "summary_schema",
+           "summary_text", "write_outputs"]
+
+#: The JSON Schema (draft 2020-12) of ``summary.json``, shipped in the package.
+SUMMARY_SCHEMA = "schemas/estimate_summary.schema.json"
+
+
+def summary_schema() -> dict[str, Any]:
+    """The JSON Schema of the ``summary.json`` that :func:`write_outputs` writes: the
+    keys, their types and meanings (see ``docs/getting-started.md``)."""
+    from importlib.resources import files
+
+    return dict(json.loads(files("hopfield_id.report").joinpath(SUMMARY_SCHEMA).read_text()))
 
 
 def _predicted(result: EstimationResult, label: str) -> tuple[np.ndarray, np.ndarray]:
@@ -37,20 +49,22 @@ def _predicted(result: EstimationResult, label: str) -> tuple[np.ndarray, np.nda
 
 
 def estimates_frame(result: EstimationResult, label: str) -> pd.DataFrame:
-    """``t``, one column per parameter, and per output ``<output>.measured`` (or
-    ``.filtered`` on the state-variable-filter path), ``<output>.predicted`` and
-    ``<output>.prediction_error``."""
+    """The table of ``estimates.csv``: the run's
+    :meth:`~hopfield_id.estimators.EstimatorRun.to_pandas` (``t``, one column per
+    parameter, ``prediction_error.<output>``) with ``measured.<output>`` (or
+    ``filtered.<output>`` on the state-variable-filter path) and ``predicted.<output>``,
+    in the names of :meth:`EstimationResult.to_pandas` without the estimator's prefix."""
     model = result.model
     run = result.estimates[label]
     measured, predicted = _predicted(result, label)
     kind = "filtered" if result.record.info.get("derivatives") == "svf" else "measured"
-    cols: dict[str, np.ndarray] = {"t": result.t}
-    cols.update({p: run.theta[:, j] for j, p in enumerate(model.parameter_names)})
-    for i, o in enumerate(output_names(model)):
-        cols[f"{o}.{kind}"] = measured[:, i]
-        cols[f"{o}.predicted"] = predicted[:, i]
-        cols[f"{o}.prediction_error"] = run.prediction_error[:, i]
-    return pd.DataFrame(cols)
+    names = output_names(model)
+    frame = run.to_pandas(result.t, parameter_names=model.parameter_names,
+                          output_names=names)
+    for i, o in enumerate(names):
+        frame[f"{kind}.{o}"] = measured[:, i]
+        frame[f"predicted.{o}"] = predicted[:, i]
+    return frame
 
 
 def plot_estimates(result: EstimationResult, label: str) -> Figure:

@@ -121,8 +121,10 @@ class EstimationResult:
         Columns: ``t``; the measured signals by name; ``true.<parameter>`` (simulated
         records); for each estimator ``<estimator>.<parameter>``,
         ``<estimator>.prediction_error.<output>`` (predicted minus measured) and, for the
-        signal family, ``<estimator>.output.<output>`` (the predicted output). Outputs are
-        named after the regressed measured derivative (``xddot``).
+        signal family, ``<estimator>.predicted.<output>`` (the predicted output). Outputs
+        are named after the regressed measured derivative (``xddot``). The names follow
+        the package's one scheme, ``[<estimator>.][<quantity>.]<name>`` (see
+        ``docs/conventions.md``), shared by ``estimates.csv`` and every ``to_pandas``.
         """
         model = self.model
         data: dict[str, np.ndarray] = {"t": self.t}
@@ -138,7 +140,7 @@ class EstimationResult:
                 data[f"{name}.{p}"] = run.theta[:, j]
             for i, o in enumerate(onames):
                 if name in self.outputs:
-                    data[f"{name}.output.{o}"] = self.outputs[name][:, i]
+                    data[f"{name}.predicted.{o}"] = self.outputs[name][:, i]
                 data[f"{name}.prediction_error.{o}"] = run.prediction_error[:, i]
         return pd.DataFrame(data)
 

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from ..data.record import Record
 from ..errors import DataError, SettingError
@@ -52,8 +53,9 @@ from . import metrics as mx
 from .diagnostics import Diagnostics, diagnose
 from .scenarios import Scenario
 
-__all__ = ["DEFAULT_ESTIMATORS", "DEFAULT_SIGNAL_ESTIMATORS", "ComparisonResult", "compare",
-           "default_estimators", "estimators_for", "objective", "score"]
+__all__ = ["DEFAULT_ESTIMATORS", "DEFAULT_SIGNAL_ESTIMATORS", "ComparisonResult",
+           "EstimatorScore", "compare", "default_estimators", "estimators_for", "objective",
+           "score"]
 
 #: Estimators compared when none are named, on a model affine in its parameters: the
 #: recommended estimator first, then the paper's network and the baselines
@@ -123,6 +125,61 @@ def objective(run: EstimatorRun, rec: Record, scenario: Scenario) -> float:
 
 
 @dataclass(frozen=True)
+class EstimatorScore:
+    """One estimator's metrics on a comparison's record (see :func:`score`).
+
+    Attributes
+    ----------
+    estimator : str
+        The estimator's name.
+    parameter_names : tuple of str
+    rms : tuple of tuple of float
+        ``rms[i][j]``: RMS error of parameter ``j`` over segment ``i`` (segment 0 starts
+        at t = 0, segment i at event i).
+    settling_s : tuple of float
+        Per event (event 0 is the start): seconds until every estimate stays within
+        ±5 % of its true value to the end of the segment (nan: not settled).
+    overshoot_pct : tuple of float
+        Per event: largest overshoot past the new value, in % of the distance to go.
+    iae_prediction : float
+        :math:`\\int \\sum_i |e_i| \\, dt` of the prediction error.
+    saturation_fraction : float
+        Share of samples with any estimate within 2 % (of the box width) of the box.
+    final_abs_error_max : float
+        Largest absolute error of the last estimate.
+    us_per_update : float
+        Microseconds per sample (best of the timing repeats).
+    """
+
+    estimator: str
+    parameter_names: tuple[str, ...]
+    rms: tuple[tuple[float, ...], ...]
+    settling_s: tuple[float, ...]
+    overshoot_pct: tuple[float, ...]
+    iae_prediction: float
+    saturation_fraction: float
+    final_abs_error_max: float
+    us_per_update: float
+
+    def row(self) -> dict[str, Any]:
+        """The flat row of ``metrics.csv``: ``estimator``, ``rms_seg{i}_{parameter}``,
+        ``settling_s_ev{i}`` and ``overshoot_pct_ev{i}`` per event, then the scalars."""
+        row: dict[str, Any] = {"estimator": self.estimator}
+        for i, values in enumerate(self.rms):
+            for p, v in zip(self.parameter_names, values, strict=True):
+                row[f"rms_seg{i}_{p}"] = v
+        for i, (settling, overshoot) in enumerate(zip(self.settling_s, self.overshoot_pct,
+                                                      strict=True)):
+            row[f"settling_s_ev{i}"] = settling
+            row[f"overshoot_pct_ev{i}"] = overshoot
+        row.update(iae_prediction=self.iae_prediction,
+                   saturation_fraction=self.saturation_fraction,
+                   final_abs_error_max=self.final_abs_error_max,
+                   us_per_update=self.us_per_update)
+        return row
+
+
+@dataclass(frozen=True)
 class ComparisonResult:
     """Outcome of :func:`compare`.
 
@@ -140,8 +197,8 @@ class ComparisonResult:
     tuning : dict of str to dict
         Grid and objective values when tuned.
     us_per_update : dict of str to float
-    metrics : list of dict
-        One row per estimator (see :func:`score`).
+    metrics : tuple of EstimatorScore
+        One per estimator, in the order compared (:meth:`to_pandas` is their table).
     diagnostics : Diagnostics or None
         Identifiability of the evaluation record and each estimator's uncertainty and
         saturation (:func:`hopfield_id.studies.diagnostics.diagnose`).
@@ -164,8 +221,24 @@ class ComparisonResult:
     chosen: dict[str, float]
     tuning: dict[str, dict[str, Any]]
     us_per_update: dict[str, float]
-    metrics: list[dict[str, Any]]
+    metrics: tuple[EstimatorScore, ...]
     diagnostics: Diagnostics | None = None
+
+    def score_of(self, name: str) -> EstimatorScore:
+        """The metrics of estimator ``name``."""
+        for m in self.metrics:
+            if m.estimator == name:
+                return m
+        raise SettingError(f"no estimator {name!r} in this comparison; compared: "
+                           f"{', '.join(m.estimator for m in self.metrics)}")
+
+    def to_pandas(self) -> pd.DataFrame:
+        """The metrics, one row per estimator: the columns of ``metrics.csv``
+        (:meth:`EstimatorScore.row`). The runs over time are
+        ``self.estimation.to_pandas()``."""
+        return pd.DataFrame([m.row() for m in self.metrics])
+
+    to_dataframe = to_pandas
 
 
 def _time_run(est: Any, rec: Record, repeats: int, bar: Any) -> tuple[EstimatorRun, float]:
@@ -261,7 +334,7 @@ def _compare(scenario: Scenario, names: Sequence[str], registry: dict[str, Estim
         ests[name] = est
         run, cost[name] = _time_run(est, rec, timing_repeats, bar)
         runs[name] = run.with_names(pnames, onames)
-    rows = [score(name, runs[name], rec, scenario, cost[name]) for name in names]
+    rows = tuple(score(name, runs[name], rec, scenario, cost[name]) for name in names)
     specs = {name: registry[name] for name in names}
     bar.set_note("identifiability and uncertainty")
     diagnostics = diagnose(rec, runs, ests)
@@ -281,33 +354,24 @@ def _input_period(scenario: Scenario) -> float:
 
 
 def score(name: str, run: EstimatorRun, rec: Record, scenario: Scenario,
-          us_per_update: float) -> dict[str, Any]:
-    """One metrics row.
-
-    Columns: ``rms_seg{i}_{param}`` RMS error per segment (segment 0 starts at t = 0,
-    segment i at event i); ``settling_s_ev{i}`` time after event i (event 0 is the start)
-    until every estimate stays within ±5 % of its true value to the end of the segment
-    (nan: not settled);
-    ``overshoot_pct_ev{i}`` largest overshoot past the new value in
-    % of the distance to go; ``iae_prediction`` :math:`\\int\\sum|e|dt`;
-    ``saturation_fraction`` share of samples with any estimate within 2 % (of the box
-    width) of the scenario's box; ``us_per_update``.
-    """
+          us_per_update: float) -> EstimatorScore:
+    """The metrics of ``run`` on ``rec`` (see :class:`EstimatorScore`)."""
     t = rec.t
     bounds = mx.segment_bounds(t, scenario.events)
     rms = mx.segment_rms(run.theta, rec.theta, t, scenario.events)
-    row: dict[str, Any] = {"estimator": name}
     floor = mx.band_scale(rec.theta)
-    for i in range(len(bounds)):
-        for j, p in enumerate(scenario.parameter_names):
-            row[f"rms_seg{i}_{p}"] = float(rms[i, j])
-    for i, (a, b) in enumerate(bounds):
-        row[f"settling_s_ev{i}"] = mx.settling_time(run.theta, rec.theta, t, a, b,
-                                                    band=0.05, floor=floor)
-        row[f"overshoot_pct_ev{i}"] = 100.0 * mx.overshoot(run.theta, rec.theta, a, b)
-    row["iae_prediction"] = mx.integral_abs_error(run.prediction_error, scenario.sample_period)
-    row["saturation_fraction"] = mx.saturation_fraction(run.theta, scenario.lower,
-                                                        scenario.upper)
-    row["final_abs_error_max"] = float(np.max(np.abs(run.theta[-1] - rec.theta[-1])))
-    row["us_per_update"] = us_per_update
-    return row
+    settling = tuple(float(mx.settling_time(run.theta, rec.theta, t, a, b, band=0.05,
+                                            floor=floor)) for a, b in bounds)
+    overshoot = tuple(float(100.0 * mx.overshoot(run.theta, rec.theta, a, b))
+                      for a, b in bounds)
+    return EstimatorScore(
+        estimator=name,
+        parameter_names=tuple(scenario.parameter_names),
+        rms=tuple(tuple(float(v) for v in rms[i]) for i in range(len(bounds))),
+        settling_s=settling,
+        overshoot_pct=overshoot,
+        iae_prediction=mx.integral_abs_error(run.prediction_error, scenario.sample_period),
+        saturation_fraction=mx.saturation_fraction(run.theta, scenario.lower,
+                                                   scenario.upper),
+        final_abs_error_max=float(np.max(np.abs(run.theta[-1] - rec.theta[-1]))),
+        us_per_update=us_per_update)
