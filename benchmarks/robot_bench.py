@@ -46,7 +46,7 @@ from hopfield_id.studies.robot_example import (  # noqa: E402
     design_estimators,
     estimator_names,
 )
-from hopfield_id.studies.robot_models import robot_record  # noqa: E402
+from hopfield_id.simulation.robot_record import robot_record  # noqa: E402
 from hopfield_id.studies.robot_scenarios import PandaSetup  # noqa: E402
 
 SAMPLE_PERIOD = 1e-3

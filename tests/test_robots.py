@@ -26,9 +26,9 @@ from hopfield_id.robots import (  # noqa: E402
     RobotModel,
     example_robot_urdf,
 )
-from hopfield_id.robots.dynamics import (  # noqa: E402
-    ComputedTorque,
-    MeasurementNoise,
+from hopfield_id.control import ComputedTorque  # noqa: E402
+from hopfield_id.simulation.measure import MeasurementNoise  # noqa: E402
+from hopfield_id.simulation.robot_plant import (  # noqa: E402
     PayloadChange,
     RobotPlant,
     simulate_robot,
@@ -349,7 +349,8 @@ def test_two_joint_robot_estimated_to_one_percent(arm2_path: Path) -> None:
     traj = ex.trajectory
     q0 = traj.evaluate(0.0)[0]
     rec = simulate_robot(plant, t_end=4.0, sample_period=1e-3, substeps=1, q0=q0,
-                   controller=ComputedTorque(model, traj, kp=400.0, kd=40.0))
+                   controller=ComputedTorque(model, traj, kp=400.0, kd=40.0,
+                                             theta=model.theta_full_nominal))
     reg = model.linear_regression()
     assert (reg.m, reg.n, reg.signals) == (2, 12, model.signals)
     samples = reg.samples(rec.signals())

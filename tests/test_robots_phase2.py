@@ -22,21 +22,17 @@ from hopfield_id.cli import main  # noqa: E402
 from hopfield_id.data.derivatives import StateVariableFilter  # noqa: E402
 from hopfield_id.errors import DataError, ModelFileError, SettingError  # noqa: E402
 from hopfield_id.estimators import RecursiveLeastSquares  # noqa: E402
-from hopfield_id.robots import (  # noqa: E402
-    ComputedTorque,
-    RobotModel,
-    RobotPlant,
-    optimise_excitation,
-    simulate_robot,
-)
+from hopfield_id.control import ComputedTorque  # noqa: E402
+from hopfield_id.robots import RobotModel, optimise_excitation  # noqa: E402
 from hopfield_id.simulation import OnlineEstimator, replay  # noqa: E402
-from hopfield_id.studies.robot_models import (  # noqa: E402
+from hopfield_id.data.robot_files import (  # noqa: E402
     is_robot_reference,
     load_robot_file,
     resolve_robot,
-    robot_record,
     robot_spec_from_toml_text,
 )
+from hopfield_id.simulation.robot_plant import RobotPlant, simulate_robot  # noqa: E402
+from hopfield_id.simulation.robot_record import robot_record  # noqa: E402
 
 TS = 1e-3
 
@@ -53,7 +49,8 @@ def _run(model: RobotModel, plant: RobotPlant, t_end: float = 4.0):
     traj = ex.trajectory
     return simulate_robot(plant, t_end=t_end, sample_period=TS, substeps=1,
                           q0=traj.evaluate(0.0)[0],
-                          controller=ComputedTorque(model, traj, kp=400.0, kd=40.0))
+                          controller=ComputedTorque(model, traj, kp=400.0, kd=40.0,
+                                                    theta=model.theta_full_nominal))
 
 
 @pytest.fixture(scope="module")

@@ -254,17 +254,22 @@ _LAZY: dict[str, str] = {
 #: Names of the optional robots extra (Pinocchio), imported on first use so that the
 #: package imports without it.
 OPTIONAL_NAMES: dict[str, str] = {
-    "RobotComputedTorque": "hopfield_id.robots:ComputedTorque",
+    # One ComputedTorque serves gray-box models and robots; the old robot name stays.
+    "RobotComputedTorque": "hopfield_id.control.computed_torque:ComputedTorque",
     **{name: f"hopfield_id.robots:{name}"
-       for name in ("ExcitationResult", "FourierTrajectory", "JointLimits", "MeasurementNoise",
-                    "PayloadBounds", "PayloadChange", "RobotModel", "RobotPlant",
-                    "RobotRecord", "example_robot_names", "example_robot_urdf",
-                    "optimise_excitation", "simulate_robot")},
+       for name in ("ExcitationResult", "FourierTrajectory", "JointLimits", "PayloadBounds",
+                    "RobotModel", "example_robot_names", "example_robot_urdf",
+                    "optimise_excitation")},
+    "MeasurementNoise": "hopfield_id.simulation.measure:MeasurementNoise",
+    **{name: f"hopfield_id.simulation.robot_plant:{name}"
+       for name in ("PayloadChange", "RobotPlant", "simulate_robot")},
     # Robots on the one interface (the modules import without Pinocchio, their functions
     # need it).
-    **{name: f"hopfield_id.studies.robot_models:{name}"
+    **{name: f"hopfield_id.simulation.robot_record:{name}"
+       for name in ("RobotRecord", "robot_record")},
+    **{name: f"hopfield_id.data.robot_files:{name}"
        for name in ("RobotFile", "RobotSpec", "load_robot_file", "resolve_robot",
-                    "robot_record", "robot_record_from_file")},
+                    "robot_record_from_file")},
     **{name: f"hopfield_id.studies.robot_scenarios:{name}"
        for name in ("PandaSetup", "RobotScenario")},
     "run_panda": "hopfield_id.studies.robot_example:run_panda",

@@ -1,8 +1,8 @@
 """``hopfield-id estimate MODEL DATA``: online estimates from a recording.
 
 Parses the arguments, resolves the model (a robot through
-:func:`hopfield_id.studies.robot_models.resolve_robot`), builds the record
-(:func:`hopfield_id.studies.robot_models.model_record_from_file`)
+:func:`hopfield_id.data.robot_files.resolve_robot`), builds the record
+(:func:`hopfield_id.data.robot_files.model_record_from_file`)
 and the estimator (:data:`hopfield_id.estimators.registry.ESTIMATORS`), replays it
 (:func:`hopfield_id.simulation.estimation`), diagnoses identifiability and uncertainty
 (:func:`hopfield_id.studies.diagnostics.diagnose`), validates on ``--validate`` records
@@ -196,7 +196,7 @@ def _load_model(args: argparse.Namespace) -> tuple[Any, dict[str, str]]:
     """The model and its channel map (the model file's ``[channels]``, then ``--map``)."""
     from ..model.builtin import resolve_model
     from ..model.modelfile import load_model_file
-    from ..studies.robot_models import is_robot_reference, resolve_robot
+    from ..data.robot_files import is_robot_reference, resolve_robot
 
     channels: dict[str, str] = {}
     if is_robot_reference(args.model):
@@ -259,7 +259,7 @@ def _record(args: argparse.Namespace, model: Any, channels: dict[str, str], path
     """The record of ``path`` with the command's data options."""
     from ..data.assemble import DerivativeSettings
     from ..errors import DataError
-    from ..studies.robot_models import model_record_from_file
+    from ..data.robot_files import model_record_from_file
 
     derivatives = DerivativeSettings(
         method=args.derivatives, cutoff_hz=args.cutoff,

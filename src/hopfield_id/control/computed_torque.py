@@ -35,6 +35,19 @@ the true gain :math:`\theta_3` the closed loop is
 * :math:`\hat\theta_3 < 0`: the feedback changes sign; the error grows exponentially
   (positive feedback) and the loop is lost.
 
+**Robots.** On a :class:`~hopfield_id.robots.RobotModel` the same law is computed through the
+model's own regressor, with no inverse: :math:`\hat M\ddot q_r + \hat h =
+Y(q, \dot q, \ddot q_r)\,\bar\theta` with :math:`\ddot q_r = \ddot q_d + K_d(\dot q_d -
+\dot q) + K_p(q_d - q)` and :math:`\bar\theta` the full parameters (the URDF's
+inertial parameters and friction; from a base estimate :math:`\hat\theta`,
+:math:`\bar\theta` = :meth:`RobotModel.full_from_base
+<hopfield_id.robots.RobotModel.full_from_base>` :math:`(\hat\theta)`, for which
+:math:`Y\bar\theta = Y_b\hat\theta`). The Coulomb columns are taken at the *desired*
+velocity, the usual friction feed-forward: with :math:`\mathrm{sign}(\dot q)` a joint at
+rest would get no Coulomb compensation and stay stuck until the PD term alone exceeds
+:math:`F_c` (errors of :math:`F_c/(M_{jj}K_p)`, 0.2 rad on the Panda's wrist). The gains
+may be one per joint (``kp``, ``kd``).
+
 An estimator whose estimate stays in a box with :math:`\hat\theta_3 \ge \ell_3 > 0`
 bounds the loop gain by :math:`\theta_3/\ell_3`; an unbounded estimator gives no such
 guarantee. This controller does not clip or guard the estimate on purpose: guarding it
@@ -43,6 +56,7 @@ is the estimator's job, and the adaptive-control study measures which estimators
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -54,6 +68,7 @@ from ..errors import SettingError
 from ..estimators.base import positive_float
 from ..model.graybox import GrayBoxModel
 from ..simulation.closed_loop import AbstractController, ModelSignalNames
+from ..simulation.measure import joint_vector
 from .structure import MechanicalStructure
 
 __all__ = ["ComputedTorque", "pd_gains"]
@@ -79,16 +94,23 @@ def _reference_checked(reference: Any, r: int) -> Any:
     return reference
 
 
-@dataclass(frozen=True, kw_only=True, eq=False)
+def _is_robot(model: Any) -> bool:
+    """Whether ``model`` is a :class:`~hopfield_id.robots.RobotModel` (read without
+    importing the robots extra, which needs Pinocchio)."""
+    return not isinstance(model, GrayBoxModel) and callable(
+        getattr(model, "full_regressor", None))
+
+
+@dataclass(frozen=True, eq=False)
 class ComputedTorque(ModelSignalNames, AbstractController):
     r"""Computed-torque tracking (module docs) on the loop's estimate, fixed parameters or
     a known schedule.
 
     Parameters
     ----------
-    model : GrayBoxModel
+    model : GrayBoxModel or RobotModel
         A mechanical model (position/velocity pairs, accelerations affine in the inputs,
-        fully actuated).
+        fully actuated), or a robot (states ``q1..qN, qd1..qN``, inputs ``tau1..tauN``).
     trajectory : object with ``evaluate(t) -> (q_d, qdot_d, qddot_d)``
         The reference, e.g. :class:`~hopfield_id.control.MultisineReference`; one value
         per position (a robot's ``FourierTrajectory`` has the same method).
@@ -97,35 +119,54 @@ class ComputedTorque(ModelSignalNames, AbstractController):
         :math:`\omega T_s \ll 1` (a digital loop adds about half a sample of delay).
     damping : float
         :math:`\zeta` (1: critically damped).
-    theta : None, array_like (n,) or callable
+    theta : None, array_like or callable
         None: certainty equivalence, :math:`\hat\theta` is the loop's estimate (an
         estimator is required). An array: a fixed controller on these parameters (e.g.
         the nominal values: the lower bar). A callable ``theta(t)``: the controller knows
-        the parameters over time (e.g. the true schedule: the upper bar).
+        the parameters over time (e.g. the true schedule: the upper bar). For a robot the
+        array or schedule gives the *full* parameters (``model.n_full``, e.g.
+        ``model.theta_full_nominal``); the loop's estimate is in base parameters.
     label : str, optional
         Default ``"ce"``, ``"fixed"`` or ``"scheduled"``.
+    kp, kd : float or array_like (N,), optional
+        Instead of ``bandwidth`` and ``damping``: the gains :math:`K_p` (1/s²) and
+        :math:`K_d` (1/s), > 0; one per joint for a robot.
     """
 
-    model: GrayBoxModel
+    model: Any
     trajectory: Any
-    bandwidth: float
-    damping: float
+    _: dataclasses.KW_ONLY
+    bandwidth: float | None = None
+    damping: float | None = None
     theta: Any = None
     label: str | None = None  # type: ignore[assignment]
+    kp: Any = None
+    kd: Any = None
 
     def __post_init__(self) -> None:
-        structure = MechanicalStructure.of(self.model)
+        robot = _is_robot(self.model)
+        object.__setattr__(self, "_robot", robot)
+        if robot:
+            N = self.model.n_joints
+            structure = None
+            positions = self.model.signals[:N]
+            coulomb = self.model.friction_columns("coulomb")
+            # A model without Coulomb friction has nothing to feed forward.
+            object.__setattr__(self, "_coulomb", coulomb if coulomb.size else None)
+            object.__setattr__(self, "_rows", np.arange(N))
+        else:
+            structure = MechanicalStructure.of(self.model)
+            positions = structure.positions
+            object.__setattr__(self, "_one", len(structure.positions) == 1)
+            object.__setattr__(self, "_ij", (int(structure.position_index[0]),
+                                             int(structure.velocity_index[0])))
         object.__setattr__(self, "_structure", structure)
-        object.__setattr__(self, "_one", len(structure.positions) == 1)
-        object.__setattr__(self, "_ij", (int(structure.position_index[0]),
-                                         int(structure.velocity_index[0])))
-        _reference_checked(self.trajectory, len(structure.positions))
-        kp, kd = pd_gains(self.bandwidth, self.damping)
-        object.__setattr__(self, "bandwidth", float(self.bandwidth))
-        object.__setattr__(self, "damping", float(self.damping))
+        object.__setattr__(self, "_positions", tuple(positions))
+        _reference_checked(self.trajectory, len(positions))
+        kp, kd = self._gains_checked(len(positions))
         object.__setattr__(self, "_kp", kp)
         object.__setattr__(self, "_kd", kd)
-        n = self.model.n_parameters
+        n = self.model.n_full if robot else self.model.n_parameters
         fixed: np.ndarray | None = None
         schedule: Callable[[float], Any] | None = None
         if self.theta is None:
@@ -139,8 +180,9 @@ class ComputedTorque(ModelSignalNames, AbstractController):
         else:
             fixed = np.asarray(self.theta, dtype=float).reshape(-1)
             if fixed.shape != (n,) or not np.all(np.isfinite(fixed)):
-                raise SettingError(f"theta must be {n} finite values "
-                                   f"({', '.join(self.model.parameter_names)}); got "
+                what = ("the robot's full parameters" if robot
+                        else ", ".join(self.model.parameter_names))
+                raise SettingError(f"theta must be {n} finite values ({what}); got "
                                    f"{np.asarray(self.theta).tolist()}")
             fixed.flags.writeable = False
             object.__setattr__(self, "theta", fixed)
@@ -152,21 +194,59 @@ class ComputedTorque(ModelSignalNames, AbstractController):
         elif not isinstance(self.label, str) or not self.label:
             raise SettingError(f"label must be a non-empty string, got {self.label!r}")
 
+    def _gains_checked(self, r: int) -> tuple[Any, Any]:
+        """:math:`(K_p, K_d)` from exactly one of (bandwidth, damping) and (kp, kd)."""
+        by_band = self.bandwidth is not None or self.damping is not None
+        by_gain = self.kp is not None or self.kd is not None
+        if by_band == by_gain or (by_band and (self.bandwidth is None or self.damping is None)) \
+                or (by_gain and (self.kp is None or self.kd is None)):
+            raise SettingError("give the gains as bandwidth= and damping=, or as kp= and kd=")
+        if by_band:
+            kp, kd = pd_gains(self.bandwidth, self.damping)  # type: ignore[arg-type]
+            object.__setattr__(self, "bandwidth", float(self.bandwidth))  # type: ignore[arg-type]
+            object.__setattr__(self, "damping", float(self.damping))  # type: ignore[arg-type]
+            if self._robot:  # type: ignore[attr-defined]
+                return joint_vector(kp, r, "kp"), joint_vector(kd, r, "kd")
+            return kp, kd
+        if not self._robot:  # type: ignore[attr-defined]
+            return positive_float(self.kp, "kp"), positive_float(self.kd, "kd")
+        kp, kd = joint_vector(self.kp, r, "kp"), joint_vector(self.kd, r, "kd")
+        if np.any(kp <= 0) or np.any(kd <= 0):
+            raise SettingError(f"kp and kd must be > 0, got kp={kp}, kd={kd}")
+        object.__setattr__(self, "kp", kp)
+        object.__setattr__(self, "kd", kd)
+        return kp, kd
+
     # -- the interface ------------------------------------------------------------------
     @property
-    def structure(self) -> MechanicalStructure:
-        """Positions, velocities and the affine input structure of the model."""
+    def structure(self) -> MechanicalStructure | None:
+        """Positions, velocities and the affine input structure of the model (None for a
+        robot, whose law goes through its regressor)."""
         return self._structure  # type: ignore[attr-defined,no-any-return]
 
     @property
-    def gains(self) -> tuple[float, float]:
-        """:math:`(K_p, K_d)` in 1/s² and 1/s."""
+    def state_names(self) -> tuple[str, ...]:
+        """The model's states (``q1..qN, qd1..qN`` for a robot)."""
+        if self._robot:  # type: ignore[attr-defined]
+            return tuple(self.model.signals[: 2 * self.model.n_joints])
+        return tuple(self.model.states)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """The model's inputs (``tau1..tauN`` for a robot)."""
+        if self._robot:  # type: ignore[attr-defined]
+            return tuple(self.model.signals[3 * self.model.n_joints:])
+        return tuple(self.model.inputs)
+
+    @property
+    def gains(self) -> tuple[Any, Any]:
+        """:math:`(K_p, K_d)` in 1/s² and 1/s (arrays, one per joint, for a robot)."""
         return self._kp, self._kd  # type: ignore[attr-defined]
 
     @property
     def tracked(self) -> tuple[str, ...]:
         """The positions."""
-        return self.structure.positions
+        return self._positions  # type: ignore[attr-defined,no-any-return]
 
     @property
     def needs_estimate(self) -> bool:
@@ -182,8 +262,10 @@ class ComputedTorque(ModelSignalNames, AbstractController):
         return np.empty(0)
 
     def parameters_at(self, t: float, theta_hat: np.ndarray | None) -> np.ndarray:
-        """The parameters the law uses at ``t``."""
+        """The parameters the law uses at ``t`` (a robot's full parameters)."""
         if theta_hat is not None and self._fixed is None and self._schedule is None:  # type: ignore[attr-defined]
+            if self._robot:  # type: ignore[attr-defined]
+                return self.model.full_from_base(theta_hat)  # type: ignore[no-any-return]
             return theta_hat
         if self._fixed is not None:  # type: ignore[attr-defined]
             return self._fixed  # type: ignore[attr-defined,no-any-return]
@@ -196,7 +278,11 @@ class ComputedTorque(ModelSignalNames, AbstractController):
     def command(self, state: np.ndarray, t: float, x: np.ndarray,
                 theta_hat: np.ndarray | None, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """:math:`u = \\hat M(\\ddot q_d - K_d\\dot e - K_p e) + \\hat h` (module docs)."""
+        if self._robot:  # type: ignore[attr-defined]
+            N = self.model.n_joints
+            return self.torque(t, x[:N], x[N:], self.parameters_at(t, theta_hat)), state
         st = self.structure
+        assert st is not None
         q_d, qd_d, qdd_d = self.trajectory.evaluate(t)
         theta = self.parameters_at(t, theta_hat)
         kp, kd = self._kp, self._kd  # type: ignore[attr-defined]
@@ -217,9 +303,27 @@ class ComputedTorque(ModelSignalNames, AbstractController):
                 u = np.full(G.shape[0], math.nan)
         return u, state
 
+    def torque(self, t: float, q: np.ndarray, qd: np.ndarray,
+               theta_full: np.ndarray) -> np.ndarray:
+        r"""A robot's torque :math:`Y(q, \dot q, \ddot q_r)\,\bar\theta` with the full
+        parameters ``theta_full`` (n_full,) and the Coulomb columns at the desired velocity
+        (module docs): the per-sample path of a certainty-equivalence loop whose estimate
+        changes every sample (``model.full_from_base(theta_hat)``)."""
+        if not self._robot:  # type: ignore[attr-defined]
+            raise SettingError("torque(t, q, qd, theta_full) is the law of a RobotModel; "
+                               "use command() for a gray-box model")
+        q_d, qd_d, qdd_d = self.trajectory.evaluate(t)
+        qdd_r = qdd_d + self._kd * (qd_d - qd) + self._kp * (q_d - q)  # type: ignore[attr-defined]
+        Y = self.model.full_regressor(q, qd, qdd_r)
+        if self._coulomb is not None:  # type: ignore[attr-defined]
+            Y[self._rows, self._coulomb] = np.sign(qd_d)  # type: ignore[attr-defined]
+        return Y @ theta_full  # type: ignore[no-any-return]
+
     def describe(self) -> dict[str, Any]:
         """Settings, JSON-serialisable."""
         kp, kd = self.gains
+        if self._robot:  # type: ignore[attr-defined]
+            kp, kd = kp.tolist(), kd.tolist()
         th: Any = None
         if self._fixed is not None:  # type: ignore[attr-defined]
             th = self._fixed.tolist()  # type: ignore[attr-defined]

@@ -2,7 +2,7 @@ r"""Smooth references with analytic derivatives, for tracking controllers.
 
 A reference is anything with ``evaluate(t) -> (q_d, qdot_d, qddot_d)``, arrays of shape
 ``(r,)`` for a scalar ``t`` (the protocol of
-:class:`hopfield_id.robots.dynamics.JointTrajectory`, so a robot's
+:class:`hopfield_id.robots.JointTrajectory`, so a robot's
 :class:`~hopfield_id.robots.trajectories.FourierTrajectory` is one too).
 """
 

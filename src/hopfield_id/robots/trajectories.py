@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import scipy.optimize
@@ -30,7 +30,13 @@ import scipy.optimize
 from ..errors import SettingError
 from .model import JointLimits, RobotModel
 
-__all__ = ["ExcitationResult", "FourierTrajectory", "optimise_excitation"]
+__all__ = ["ExcitationResult", "FourierTrajectory", "JointTrajectory", "optimise_excitation"]
+
+
+class JointTrajectory(Protocol):
+    """Anything with ``evaluate(t) -> (q, qd, qdd)``, arrays of shape (N,) for a scalar t."""
+
+    def evaluate(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,7 @@ estimate (issue 15, item 5). The outputs are :mod:`hopfield_id.report.robot_clos
 
 **The loop.** At each sample :math:`t_k = kT_s` the digital controller reads the exact
 joint state :math:`(q_k, \dot q_k)` (as every controller of
-:func:`~hopfield_id.robots.simulate_robot` does) and
+:func:`~hopfield_id.simulation.robot_plant.simulate_robot` does) and
 
 1. forms the regression row of the *last* sample interval (below) and updates the
    estimator's :class:`~hopfield_id.estimators._stream.Stream` with it;
@@ -16,12 +16,12 @@ joint state :math:`(q_k, \dot q_k)` (as every controller of
        \tau_k = Y(q_k, \dot q_k, \ddot q_{r,k})\,\bar\theta_k, \qquad
        \ddot q_{r,k} = \ddot q_d + K_d(\dot q_d - \dot q_k) + K_p(q_d - q_k),
 
-   through :meth:`ComputedTorque.torque <hopfield_id.robots.ComputedTorque.torque>` (the
+   through :meth:`ComputedTorque.torque <hopfield_id.control.ComputedTorque.torque>` (the
    Coulomb columns at the desired velocity), where :math:`\bar\theta_k` =
    :meth:`RobotModel.full_from_base <hopfield_id.robots.RobotModel.full_from_base>`
    :math:`(\hat\theta_k)` is the model's own embedding of the base estimate
    (:math:`Y\bar\theta = Y_b\hat\theta`);
-3. :func:`~hopfield_id.robots.simulate_robot` holds :math:`\tau_k` over
+3. :func:`~hopfield_id.simulation.robot_plant.simulate_robot` holds :math:`\tau_k` over
    :math:`[t_k, t_{k+1})` (zero-order hold) and integrates the true robot (RK4 with friction
    events, the payload attached at :math:`t_c`). Nothing else is integrated here: the
    controller is an object passed as simulate_robot's ``controller`` hook, owning the
@@ -45,7 +45,7 @@ seeded; the state is exact, as in the open-loop example). The row becomes availa
 :math:`t_k`, i.e. the data lag the torque by one sample (half a sample on average).
 A joint whose velocity is 0 at either end of the interval or changes sign within it
 (a reversal or stiction: Coulomb friction is not :math:`F_c\,\mathrm{sign}(\dot q)` over
-it) gets a zero row, as :func:`~hopfield_id.studies.robot_models.robot_record` zeroes stuck
+it) gets a zero row, as :func:`~hopfield_id.simulation.robot_record.robot_record` zeroes stuck
 joints. Filtered offline derivatives (``butterworth``, ``savgol``) are zero-phase, i.e.
 non-causal, and cannot be used in a loop.
 
@@ -96,7 +96,7 @@ import pandas as pd
 from ..errors import DataError, SettingError
 from ..progress import tracking
 from .robot_example import design_estimators, payload_mass_track
-from .robot_models import robot_record
+from ..simulation.robot_record import robot_record
 from .robot_scenarios import PandaSetup
 
 __all__ = [
@@ -192,9 +192,10 @@ class _LoggedLoop:
 
     def __init__(self, model: Any, trajectory: Any, *, kp: float, kd: float, samples: int,
                  error_bound: float) -> None:
-        from ..robots import ComputedTorque
+        from ..control.computed_torque import ComputedTorque
 
         self.model = model
+        # Certainty-equivalence mode: the parameters come with each call of torque().
         self.law = ComputedTorque(model, trajectory, kp=kp, kd=kd)
         self.trajectory = trajectory
         self.error_bound = float(error_bound)
@@ -707,7 +708,7 @@ def run_loop(setup: PandaClosedLoop, name: str, *, estimators: dict[str, Any] | 
     SettingError
         An unknown controller, or a ``ce_*`` controller without its estimator and scale.
     """
-    from ..robots import simulate_robot
+    from ..simulation.robot_plant import simulate_robot
 
     if name not in CONTROLLERS:
         raise SettingError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")

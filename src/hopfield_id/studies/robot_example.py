@@ -8,7 +8,7 @@ and every estimator of :data:`ESTIMATORS_COMPARED` is replayed over both records
 separate validation run.
 
 **Regression.** Joint :math:`j`'s equation is divided by :math:`s_j`, its RMS measured
-torque over the record (:func:`~hopfield_id.studies.robot_models.robot_record`,
+torque over the record (:func:`~hopfield_id.simulation.robot_record.robot_record`,
 ``torque_scale``): with noise of 1 % of each joint's RMS torque this is the weighting of the
 best linear unbiased estimate, and it puts the wrist's equations (RMS torque 2 N m) on the
 scale of the shoulder's (27 N m). Rows of joints stuck by stiction are zero-weighted.
@@ -71,7 +71,7 @@ from ..estimators.registry import ESTIMATORS, Problem
 from ..progress import tracking
 from ..simulation.estimation import replay
 from .diagnostics import Diagnostics, diagnose
-from .robot_models import robot_record
+from ..simulation.robot_record import robot_record
 from .robot_scenarios import PandaSetup, start_inside
 
 __all__ = [

@@ -1,7 +1,7 @@
 r"""Robot scenarios for ``compare``, and the Panda setup they share with ``example panda``.
 
 :class:`PandaSetup` holds every choice of the Franka Panda experiment (issue 14): the
-model (:data:`~hopfield_id.studies.robot_models.ROBOTS` ``["panda"]``: 7 arm joints, fingers
+model (:data:`~hopfield_id.data.robot_files.ROBOTS` ``["panda"]``: 7 arm joints, fingers
 locked, viscous, Coulomb and offset friction, a payload slot of 3 kg within 0.2 m), the true
 robot, the exciting trajectory, the controller, the payload grasped mid-run, the torque
 noise and the validation trajectory. None of the values is measured on a real Panda; each is
@@ -38,8 +38,8 @@ a stated choice:
 integrated by :func:`~hopfield_id.simulation.simulate_plant`; a robot scenario has the same
 attributes and methods that ``compare`` and its report use (``problem()``, ``record(seed,
 input_shift=...)``, ``describe()``, ``events``, the box, ...) but its record comes from
-:func:`~hopfield_id.robots.simulate_robot` through
-:func:`~hopfield_id.studies.robot_models.robot_record`, with the torques scaled per joint by
+:func:`~hopfield_id.simulation.robot_plant.simulate_robot` through
+:func:`~hopfield_id.simulation.robot_record.robot_record`, with the torques scaled per joint by
 their RMS (``torque_scale="rms"``: prediction errors are then relative to each joint's
 torque). A tuning record (``input_shift``) starts the trajectory later, from its state there.
 """
@@ -55,17 +55,14 @@ import numpy as np
 
 from ..data.record import Record
 from ..estimators.registry import Problem
-from .robot_models import ROBOTS, RobotSpec, robot_record
+from ..data.robot_files import ROBOTS, RobotSpec
+from ..simulation.robot_record import robot_record
 
 if TYPE_CHECKING:  # the robots layer needs Pinocchio, an optional extra: imported on use
-    from ..robots import (
-        ExcitationResult,
-        MeasurementNoise,
-        PayloadChange,
-        RobotModel,
-        RobotPlant,
-        RobotRecord,
-    )
+    from ..robots import ExcitationResult, RobotModel
+    from ..simulation.measure import MeasurementNoise
+    from ..simulation.robot_plant import PayloadChange, RobotPlant
+    from ..simulation.robot_record import RobotRecord
 
 __all__ = ["ROBOT_SCENARIOS", "PandaSetup", "RobotScenario", "ShiftedTrajectory",
            "panda_scenario", "start_inside"]
@@ -162,14 +159,14 @@ class PandaSetup:
 
     def plant(self) -> RobotPlant:
         """The true robot."""
-        from ..robots import RobotPlant
+        from ..simulation.robot_plant import RobotPlant
 
         return RobotPlant(self.model(), links=self.true_links(), viscous=self.viscous,
                           coulomb=self.coulomb, offset=self.offset)
 
     def payload(self, time: float | None = None) -> PayloadChange:
         """The payload, grasped at ``time`` (default :attr:`payload_time`)."""
-        from ..robots import PayloadChange
+        from ..simulation.robot_plant import PayloadChange
 
         a, b, c = self.payload_size
         m = self.payload_mass
@@ -190,7 +187,7 @@ class PandaSetup:
 
     def noise(self, seed: int) -> MeasurementNoise:
         """The torque noise, drawn from ``seed``."""
-        from ..robots import MeasurementNoise
+        from ..simulation.measure import MeasurementNoise
 
         return MeasurementNoise(seed=seed, torque_relative=self.torque_noise)
 
@@ -222,7 +219,8 @@ def _excitation(robot: RobotSpec, harmonics: int, period: float, seed: int,
 
 @functools.lru_cache(maxsize=4)
 def _simulate(setup: PandaSetup, which: str, shift: float) -> RobotRecord:
-    from ..robots import ComputedTorque, simulate_robot
+    from ..control.computed_torque import ComputedTorque
+    from ..simulation.robot_plant import simulate_robot
 
     model = setup.model()
     if which == "estimation":
@@ -236,7 +234,8 @@ def _simulate(setup: PandaSetup, which: str, shift: float) -> RobotRecord:
     q0, qd0, _ = traj.evaluate(0.0)
     return simulate_robot(setup.plant(), t_end=t_end, sample_period=setup.sample_period,
                           substeps=1, q0=q0, qd0=qd0,
-                          controller=ComputedTorque(model, traj, kp=setup.kp, kd=setup.kd),
+                          controller=ComputedTorque(model, traj, kp=setup.kp, kd=setup.kd,
+                                                    theta=model.theta_full_nominal),
                           payload=payload)
 
 

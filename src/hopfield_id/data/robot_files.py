@@ -1,30 +1,19 @@
-r"""Robots on the one interface: records, robot files and named robots.
+r"""Robot files and named robots, and recorded robot data, read as records of a robot model.
 
 A :class:`~hopfield_id.robots.RobotModel` has the regression interface of a gray-box model
 (``parameters``, ``box``, ``signals``, ``linear_regression().samples(Z)``), so the package's
 regression estimators, :func:`~hopfield_id.simulation.replay`,
 :func:`~hopfield_id.studies.diagnostics.diagnose`, :func:`~hopfield_id.studies.validation.validate`
-and :class:`~hopfield_id.simulation.OnlineEstimator` take it as they are. This module supplies
-the three pieces that are robot specific:
+and :class:`~hopfield_id.simulation.OnlineEstimator` take it as they are. This module reads
+what is robot specific:
 
-* :func:`robot_record` — the measured :class:`~hopfield_id.data.record.Record` of a simulated
-  run (:class:`~hopfield_id.robots.RobotRecord`): regression samples, the truth in base
-  parameters, and the samples flagged inconsistent *zero-weighted* (see below);
 * robot files (:func:`load_robot_file`) and named robots (``robot:panda``), resolved by
   :func:`resolve_robot`, which is what ``hopfield-id estimate`` calls for a robot;
 * :func:`robot_record_from_file` — a recorded CSV/Parquet/MAT file of joint positions,
   velocities, accelerations and torques as a record of a robot model.
 
-**Inconsistent samples.** Where a joint with Coulomb friction is at exactly zero velocity
-(stuck, or starting from rest), its friction torque is the stiction force the simulator
-solved for, not :math:`F_c\,\mathrm{sign}(0) = 0`, so that joint's equation
-:math:`\tau_j = Y_j\theta` does not hold; the other joints' equations of the same sample do
-(tested to 1e-12). :func:`robot_record` therefore zeroes the row :math:`(A_{kj}, y_{kj})` of
-each stuck joint rather than dropping the sample: a zero row carries no information (every
-estimator's update is then driven by the other rows only, as for the filter start-up
-samples of :func:`~hopfield_id.data.assemble.record_from_file`), the time axis stays the
-regular grid the continuous-time estimators integrate over, and the other joints' rows of
-the sample are kept.
+The record of a *simulated* run is :func:`hopfield_id.simulation.robot_plant.robot_record`;
+both weight the joints' equations the same way (:func:`torque_scale_of`, :func:`weighted`).
 
 **Robot files** are TOML with a ``[robot]`` table (unknown keys are refused with the file and
 line, and a suggestion)::
@@ -86,10 +75,10 @@ from ..model.graybox import GrayBoxModel, RegressionSamples
 from ..model.tomlfile import MAX_FILE_BYTES, load_toml, parse_toml, read_toml_text
 
 if TYPE_CHECKING:  # the robots layer needs Pinocchio, an optional extra: imported on use
-    from ..robots import RobotModel, RobotRecord
+    from ..robots import RobotModel
 
 __all__ = ["ROBOTS", "ROBOT_PREFIX", "RobotFile", "RobotSpec", "is_robot_reference",
-           "load_robot_file", "model_record_from_file", "resolve_robot", "robot_record",
+           "load_robot_file", "model_record_from_file", "resolve_robot",
            "robot_record_from_file", "robot_spec_from_toml_text"]
 
 #: Prefix of a named robot on the command line (``robot:panda``).
@@ -235,7 +224,9 @@ class RobotFile:
 
 
 # -- records -------------------------------------------------------------------------------
-def _torque_scale(value: Any, tau: np.ndarray, n: int) -> np.ndarray | None:
+def torque_scale_of(value: Any, tau: np.ndarray, n: int) -> np.ndarray | None:
+    """The per-joint equation scale :math:`s_j` of ``torque_scale`` (None, ``"rms"`` of the
+    torques ``tau`` (S, n), or n positive numbers), checked."""
     if value is None:
         return None
     if isinstance(value, str):
@@ -257,75 +248,12 @@ def _torque_scale(value: Any, tau: np.ndarray, n: int) -> np.ndarray | None:
     return scale
 
 
-def _weighted(samples: RegressionSamples, scale: np.ndarray | None) -> RegressionSamples:
+def weighted(samples: RegressionSamples, scale: np.ndarray | None) -> RegressionSamples:
+    r"""Joint :math:`j`'s rows divided by :math:`s_j`: :math:`(A_{kj}/s_j, y_{kj}/s_j)`."""
     if scale is None:
         return samples
     return RegressionSamples(A=np.ascontiguousarray(samples.A / scale[None, :, None]),
                              y=np.ascontiguousarray(samples.y / scale[None, :]))
-
-
-def robot_record(run: RobotRecord, model: RobotModel, *, measured: bool = True,
-                 torque_scale: Any = None) -> Record:
-    r"""The measured record of a simulated robot run, for :func:`~hopfield_id.simulation.replay`.
-
-    Parameters
-    ----------
-    run : RobotRecord
-        From :func:`~hopfield_id.robots.simulate_robot` (or ``run.with_noise(...)``).
-    model : RobotModel
-        The model the run was simulated with (its signals must be the run's).
-    measured : bool
-        Use the measured (noisy, quantised) positions and torques (default), or the exact
-        ones.
-    torque_scale : None, "rms" or array_like (N,)
-        Divide joint :math:`j`'s equation by :math:`s_j`:
-        :math:`\tau_j/s_j = (Y_j/s_j)\,\theta`. ``"rms"`` takes each joint's RMS measured
-        torque over the record. The estimate is unchanged for exact data; with noise of a
-        standard deviation proportional to :math:`s_j` (e.g. "1 % of each joint's RMS
-        torque") it is the weighting of the best linear unbiased estimate, and gradient-type
-        estimators then see every joint at the same scale instead of the shoulder's torques
-        dwarfing the wrist's. Prediction errors are then in units of :math:`s_j`.
-
-    Returns
-    -------
-    Record
-        ``signals`` in the model's order, ``regression`` with the rows of stuck joints set to
-        zero (module docs), ``theta`` the true base parameters at every sample, ``info`` with
-        ``zero_weighted_rows``, ``stuck_samples`` and ``torque_scale``.
-
-    Raises
-    ------
-    SettingError
-        ``run`` belongs to another model, or a bad ``torque_scale``.
-    """
-    if tuple(run.signal_names) != tuple(model.signals):
-        raise SettingError(
-            f"run was simulated with signals {', '.join(run.signal_names[:3])}, ...; the model "
-            f"{model.name!r} has {', '.join(model.signals[:3])}, ...: use the model of the "
-            "RobotPlant that produced it")
-    if run.t.size < 2:
-        raise DataError("a robot record needs at least two samples (the sample period is "
-                        "their spacing)")
-    Z = run.signals(measured=measured)
-    tau = run.tau_measured if measured else run.tau
-    scale = _torque_scale(torque_scale, tau, model.n_joints)
-    samples = model.linear_regression().samples(Z)
-    # A stuck joint's equation does not hold (its friction is the stiction force); the other
-    # joints' equations of the same sample do. Zero rows carry no information.
-    stuck = np.asarray(run.stuck, dtype=bool)
-    samples.A[stuck] = 0.0
-    samples.y[stuck] = 0.0
-    samples = _weighted(samples, scale)
-    info: dict[str, Any] = {
-        "source": "simulate_robot",
-        "measured": measured,
-        "zero_weighted_rows": int(stuck.sum()),
-        "stuck_samples": int(stuck.any(axis=1).sum()),
-        "torque_scale": None if scale is None else scale.tolist(),
-    }
-    return Record(model=model, t=np.array(run.t), signals=Z,
-                  sample_period=float(run.t[1] - run.t[0]), regression=samples,
-                  theta=model.to_base(run.theta_full), info=info)
 
 
 def robot_record_from_file(
@@ -438,8 +366,8 @@ def robot_record_from_file(
             Z[:, N + j], Z[:, 2 * N + j] = out[1], out[2]
             if settings.filter_all:
                 Z[:, j], Z[:, 3 * N + j] = out[0], tau
-    scale = _torque_scale(torque_scale, Z[:, 3 * N:], N)
-    samples = _weighted(model.linear_regression().samples(Z), scale)
+    scale = torque_scale_of(torque_scale, Z[:, 3 * N:], N)
+    samples = weighted(model.linear_regression().samples(Z), scale)
     info["torque_scale"] = None if scale is None else scale.tolist()
     return Record(model=model, t=np.array(rec.time), signals=Z, sample_period=ts,
                   regression=samples, info=info)

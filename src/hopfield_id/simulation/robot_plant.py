@@ -1,4 +1,13 @@
-r"""Forward simulation of a robot with friction, a payload change and measurement noise.
+r"""The robot plant: a :class:`~hopfield_id.robots.RobotModel` with true parameters, friction
+and a payload change, integrated and sampled.
+
+:class:`RobotPlant` is an :class:`~hopfield_id.simulation.closed_loop.AbstractPlant`: bound
+to the sample times of a run (:meth:`RobotPlant.sample`) it records a sample and advances
+the state one sample with the torque held, as :func:`simulate_closed_loop
+<hopfield_id.simulation.closed_loop.simulate_closed_loop>` asks of every plant.
+:func:`simulate_robot` is the open-loop driver over the same sampled plant (a torque law
+of time, or a digital controller held between samples); its measurement is
+:class:`~hopfield_id.simulation.measure.MeasurementNoise`.
 
 The plant is
 
@@ -41,33 +50,35 @@ of error against step) where semi-implicit Euler is first order, at four ABA cal
 
 **Torques.** Either an open-loop law ``torque(t)``, evaluated at every RK4 stage, or a
 feedback ``controller(t, q, qd)``, evaluated at the sample instants and held until the next
-one (a digital controller with a zero-order hold). The controller sees the exact state; the
-measurement noise is a model of the recorded signals.
+one (a digital controller with a zero-order hold): a callable, or an
+:class:`~hopfield_id.simulation.closed_loop.AbstractController` such as
+:class:`hopfield_id.control.ComputedTorque` on fixed parameters. The controller sees the
+exact state; the measurement noise (:class:`~hopfield_id.simulation.measure.MeasurementNoise`)
+is a model of the recorded signals.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
-import pandas as pd
 import scipy.optimize
 
 from ..errors import DataError, SettingError
-from ._pinocchio import require_pinocchio
-from .model import RobotModel
+from ..robots._pinocchio import require_pinocchio
+from ..robots.model import RobotModel
+from .closed_loop import AbstractController, AbstractPlant, AbstractSampledPlant
+from .measure import MeasurementNoise, joint_vector
+from .plant import sample_times
+from .robot_record import RobotRecord
 
 pin = require_pinocchio()
 
 __all__ = [
-    "ComputedTorque",
-    "JointTrajectory",
-    "MeasurementNoise",
     "PayloadChange",
     "RobotPlant",
     "RobotRecord",
@@ -78,20 +89,6 @@ __all__ = [
 # accepted within one step before the simulation is declared Zeno-like.
 _EVENT_XTOL = 1e-13
 _MAX_EVENTS_PER_STEP = 16
-
-
-def _joint_vector(value: Any, n: int, name: str, *, nonnegative: bool = False) -> np.ndarray:
-    try:
-        a = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
-    except (TypeError, ValueError):
-        raise SettingError(
-            f"{name} must be a number or an array of {n} numbers (one per joint), got {value!r}"
-        ) from None
-    if not np.all(np.isfinite(a)) or (nonnegative and np.any(a < 0)):
-        raise SettingError(
-            f"{name} must be finite{' and >= 0' if nonnegative else ''}, got {a}"
-        )
-    return a
 
 
 @dataclass(frozen=True)
@@ -148,8 +145,12 @@ class PayloadChange:
         return np.asarray(self.spatial_inertia().toDynamicParameters(), dtype=float)
 
 
-class RobotPlant:
+
+class RobotPlant(AbstractPlant):
     """The simulated robot: a :class:`RobotModel`'s kinematics with true parameters.
+
+    States are the joint positions and velocities (``q1..qN, qd1..qN``), inputs the joint
+    torques (``tau1..tauN``); measured signals are the model's ``signals``.
 
     Parameters
     ----------
@@ -161,6 +162,11 @@ class RobotPlant:
     viscous, coulomb, offset : float or array_like (N,), optional
         True friction; default the URDF's ``damping``, ``friction`` and 0. A kind the model
         does not carry must be left at None (the truth would not be representable).
+    substeps : int, optional
+        RK4 steps per sample period of :meth:`sample` (the closed loop's plant); required
+        there, :func:`simulate_robot` takes its own.
+    payload : PayloadChange, optional
+        The payload :meth:`sample` attaches (:func:`simulate_robot` takes its own).
     """
 
     def __init__(
@@ -171,6 +177,8 @@ class RobotPlant:
         viscous: Any = None,
         coulomb: Any = None,
         offset: Any = None,
+        substeps: int | None = None,
+        payload: PayloadChange | None = None,
     ) -> None:
         if not isinstance(model, RobotModel):
             raise SettingError(f"model must be a RobotModel, got {type(model).__name__}")
@@ -188,7 +196,7 @@ class RobotPlant:
                 values[kind] = np.zeros(N)
             else:
                 default = model.friction_nominal[kind]
-                values[kind] = _joint_vector(default if v is None else v, N, kind,
+                values[kind] = joint_vector(default if v is None else v, N, kind,
                                              nonnegative=kind != "offset")
         self.viscous, self.coulomb, self.offset = (values[k] for k in
                                                    ("viscous", "coulomb", "offset"))
@@ -200,6 +208,47 @@ class RobotPlant:
         for i in range(N):
             self._before.inertias[i + 1] = pin.Inertia.FromDynamicParameters(self.links[i])
         self._has_coulomb = self.coulomb > 0
+        if substeps is not None:
+            _check_substeps(substeps)
+        if payload is not None and not isinstance(payload, PayloadChange):
+            raise SettingError(f"payload must be a PayloadChange, got {type(payload).__name__}")
+        self.substeps = substeps
+        self.payload = payload
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """``q1..qN, qd1..qN``, the order of the state ``x``."""
+        return self.model.signals[: 2 * self.model.n_joints]
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """``tau1..tauN``."""
+        return self.model.signals[3 * self.model.n_joints:]
+
+    def sample(self, t: np.ndarray) -> AbstractSampledPlant:
+        """Bind the plant to the regular sample times ``t`` (``t_k = k T_s``), with
+        :attr:`substeps` and :attr:`payload`."""
+        if self.substeps is None:
+            raise SettingError("RobotPlant.sample needs the plant's substeps; give "
+                               "RobotPlant(..., substeps=<RK4 steps per sample>)")
+        t = np.asarray(t, dtype=float)
+        if t.ndim != 1 or t.size < 2 or t[0] != 0.0:
+            raise SettingError("sample times must be a 1-D regular grid k * T_s from 0")
+        Ts = float(t[1] - t[0])
+        if not np.array_equal(t, np.arange(t.size) * Ts):
+            raise SettingError("sample times must be a regular grid k * T_s from 0")
+        return _SampledRobot(self, Ts, t.size, self.substeps, self.payload)
+
+    def regression_sample(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(Y_b(q, qd, qdd), tau)`` of one measured row ``z`` (the model's regression)."""
+        reg = self.model.linear_regression().samples(np.asarray(z, dtype=float)[None, :])
+        return reg.A[0], reg.y[0]
+
+    def describe(self) -> dict[str, Any]:
+        """Settings, JSON-serialisable."""
+        return {"plant": "RobotPlant", "model": self.model.name, "substeps": self.substeps,
+                "integrator": "classical RK4 with Coulomb friction events",
+                "payload_time": None if self.payload is None else self.payload.time}
 
     def theta_full(self, payload: PayloadChange | None = None) -> np.ndarray:
         """True full parameter vector in the model's layout (with ``payload`` attached)."""
@@ -212,209 +261,6 @@ class RobotPlant:
         last = m.njoints - 1
         m.inertias[last] = m.inertias[last] + payload.spatial_inertia()
         return m
-
-
-class JointTrajectory(Protocol):
-    """Anything with ``evaluate(t) -> (q, qd, qdd)``, arrays of shape (N,) for a scalar t."""
-
-    def evaluate(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
-
-
-class ComputedTorque:
-    r"""Computed-torque control with PD feedback, through the model's own regressor.
-
-    .. math::
-
-        \tau = \hat M(q)\ddot q_r + \hat C(q, \dot q)\dot q + \hat g(q)
-              + \hat F_v\dot q + \hat F_c\,\mathrm{sign}(\dot q_d) + \hat o, \qquad
-        \ddot q_r = \ddot q_d + K_d(\dot q_d - \dot q) + K_p(q_d - q),
-
-    computed as :math:`Y(q, \dot q, \ddot q_r)\,\hat\theta` with the Coulomb columns taken
-    at the *desired* velocity. That is the usual friction feed-forward: with
-    :math:`\mathrm{sign}(\dot q)` a joint at rest would get no Coulomb compensation and stay
-    stuck until the PD term alone exceeds :math:`F_c` (errors of :math:`F_c/(M_{jj}K_p)`,
-    0.2 rad on the Panda's wrist). While every joint slides in the desired direction and
-    :math:`\hat\theta = \theta`, the tracking error obeys
-    :math:`\ddot e + K_d\dot e + K_p e = 0`.
-
-    Parameters
-    ----------
-    model : RobotModel
-    trajectory : JointTrajectory
-        Desired motion, e.g. a :class:`~hopfield_id.robots.trajectories.FourierTrajectory`.
-    kp, kd : float or array_like (N,)
-        Gains, > 0 (1/s² and 1/s); :math:`k_d = 2\sqrt{k_p}` is critically damped.
-    theta_full : array_like (n_full,), optional
-        The controller's parameters :math:`\hat\theta` (default: the model's nominal, i.e.
-        the URDF without payload).
-    """
-
-    def __init__(self, model: RobotModel, trajectory: JointTrajectory, *, kp: Any, kd: Any,
-                 theta_full: Any = None) -> None:
-        if not isinstance(model, RobotModel):
-            raise SettingError(f"model must be a RobotModel, got {type(model).__name__}")
-        if not callable(getattr(trajectory, "evaluate", None)):
-            raise SettingError("trajectory must have a method evaluate(t) -> (q, qd, qdd)")
-        self.model = model
-        self.trajectory = trajectory
-        N = model.n_joints
-        self.kp = _joint_vector(kp, N, "kp")
-        self.kd = _joint_vector(kd, N, "kd")
-        if np.any(self.kp <= 0) or np.any(self.kd <= 0):
-            raise SettingError(f"kp and kd must be > 0, got kp={self.kp}, kd={self.kd}")
-        self._coulomb = model.friction_columns("coulomb")
-        if self._coulomb.size == 0:
-            self._coulomb = None  # the model has no Coulomb friction to feed forward
-        th = model.theta_full_nominal if theta_full is None else theta_full
-        self.theta_full = np.asarray(th, dtype=float).reshape(-1)
-        if self.theta_full.shape != (model.n_full,):
-            raise SettingError(
-                f"theta_full must have {model.n_full} entries, got {self.theta_full.shape}")
-
-    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Torque at time ``t`` and state ``(q, qd)``."""
-        return self.torque(t, q, qd, self.theta_full)
-
-    def torque(self, t: float, q: np.ndarray, qd: np.ndarray,
-               theta_full: np.ndarray) -> np.ndarray:
-        """The torque with parameters ``theta_full`` (n_full,) instead of the fixed ones:
-        the per-sample path of a certainty-equivalence controller, whose parameters are an
-        estimate that changes every sample (e.g. ``model.full_from_base(theta_hat)``)."""
-        q_d, qd_d, qdd_d = self.trajectory.evaluate(t)
-        qdd_r = qdd_d + self.kd * (qd_d - qd) + self.kp * (q_d - q)
-        Y = self.model.full_regressor(q, qd, qdd_r)
-        if self._coulomb is not None:
-            Y[np.arange(self.model.n_joints), self._coulomb] = np.sign(qd_d)
-        return Y @ theta_full
-
-
-@dataclass(frozen=True)
-class MeasurementNoise:
-    """Measurement noise on the recorded joint torques and positions.
-
-    Torques: :math:`\\tilde\\tau = Q_{\\Delta_\\tau}(\\tau + \\sigma_\\tau\\varepsilon)`,
-    positions likewise, with :math:`\\varepsilon` standard normal (independent per sample and
-    joint) and :math:`Q_\\Delta(x) = \\Delta\\,\\mathrm{round}(x/\\Delta)` a mid-tread
-    quantiser (an encoder count, a current-sensor LSB).
-
-    Attributes
-    ----------
-    seed : int
-        Seed of the noise (required: no hidden randomness).
-    torque_std : float or array_like (N,)
-        :math:`\\sigma_\\tau` in N m (or N), absolute.
-    torque_relative : float
-        Alternatively :math:`\\sigma_{\\tau,j}` as a fraction of joint :math:`j`'s RMS torque
-        over the record (0.01 is "1 % torque noise"); at most one of the two may be set.
-    position_std : float or array_like (N,)
-        :math:`\\sigma_q` in rad (or m).
-    torque_quantum, position_quantum : float, optional
-        Quantisation steps :math:`\\Delta`, or None.
-    """
-
-    seed: int
-    torque_std: Any = 0.0
-    torque_relative: float = 0.0
-    position_std: Any = 0.0
-    torque_quantum: float | None = None
-    position_quantum: float | None = None
-
-    def __post_init__(self) -> None:
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
-            raise SettingError(f"MeasurementNoise.seed must be an integer, got {self.seed!r}")
-        if not (isinstance(self.torque_relative, (int, float))
-                and 0 <= self.torque_relative < math.inf):
-            raise SettingError(
-                f"MeasurementNoise.torque_relative must be >= 0, got {self.torque_relative!r}")
-        if self.torque_relative > 0 and np.any(np.asarray(self.torque_std) != 0):
-            raise SettingError("give torque_std or torque_relative, not both")
-        for field in ("torque_quantum", "position_quantum"):
-            v = getattr(self, field)
-            if v is not None and not (isinstance(v, (int, float)) and 0 < v < math.inf):
-                raise SettingError(f"MeasurementNoise.{field} must be None or > 0, got {v!r}")
-
-    def apply(self, q: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Measured ``(q, tau)`` from exact arrays of shape (S, N)."""
-        rng = np.random.default_rng(self.seed)
-        N = q.shape[1]
-        if self.torque_relative > 0:
-            s_tau = self.torque_relative * np.sqrt(np.mean(tau**2, axis=0))
-        else:
-            s_tau = _joint_vector(self.torque_std, N, "torque_std", nonnegative=True)
-        s_q = _joint_vector(self.position_std, N, "position_std", nonnegative=True)
-        # Both draws always happen, so the torque noise does not depend on position_std.
-        e_tau = rng.standard_normal(tau.shape)
-        e_q = rng.standard_normal(q.shape)
-        tau_m = tau + s_tau * e_tau
-        q_m = q + s_q * e_q
-        if self.torque_quantum is not None:
-            tau_m = self.torque_quantum * np.round(tau_m / self.torque_quantum)
-        if self.position_quantum is not None:
-            q_m = self.position_quantum * np.round(q_m / self.position_quantum)
-        return q_m, tau_m
-
-
-@dataclass(frozen=True)
-class RobotRecord:
-    """A simulated run sampled at a fixed period.
-
-    Attributes
-    ----------
-    t : ndarray (S,)
-    q, qd, qdd, tau : ndarray (S, N)
-        Exact positions, velocities, accelerations (from the dynamics at the sample, not
-        differentiated) and applied torques.
-    q_measured, tau_measured : ndarray (S, N)
-        With the measurement noise and quantisation (equal to ``q``, ``tau`` without noise).
-    stuck : ndarray (S, N) of bool
-        Joints with Coulomb friction at exactly zero velocity at the sample (held by
-        stiction, or starting from rest): their friction torque is not
-        :math:`F_c\\,\\mathrm{sign}(\\dot q) = 0`, so the sample's torque is not
-        :math:`Y\\theta`. Every other sample satisfies it exactly.
-    theta_full : ndarray (S, n_full)
-        The plant's full parameters at each sample (the payload from its time on).
-    signal_names : tuple of str
-        Column names of :meth:`signals` (the model's ``signals``).
-    """
-
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    tau: np.ndarray
-    q_measured: np.ndarray
-    tau_measured: np.ndarray
-    stuck: np.ndarray
-    theta_full: np.ndarray
-    signal_names: tuple[str, ...]
-
-    @property
-    def consistent(self) -> np.ndarray:
-        """Rows (S,) where no joint is flagged stuck: there :math:`\tau_k = Y_k\theta`
-        holds exactly (before measurement noise), the samples to regress on."""
-        return ~self.stuck.any(axis=1)
-
-    def with_noise(self, noise: MeasurementNoise | None) -> RobotRecord:
-        """The same run measured through ``noise`` instead (None: noise free). The exact
-        signals are not changed, so one simulation serves several noise levels; the result
-        equals simulating again with ``noise=noise``."""
-        if noise is not None and not isinstance(noise, MeasurementNoise):
-            raise SettingError(f"noise must be a MeasurementNoise or None, got {noise!r}")
-        q_m, tau_m = (self.q, self.tau) if noise is None else noise.apply(self.q, self.tau)
-        return dataclasses.replace(self, q_measured=q_m, tau_measured=tau_m)
-
-    def signals(self, *, measured: bool = True) -> np.ndarray:
-        """Sample matrix (S, 4N) for ``model.linear_regression().samples``: positions,
-        velocities, accelerations, torques (measured ones when ``measured``)."""
-        q = self.q_measured if measured else self.q
-        tau = self.tau_measured if measured else self.tau
-        return np.concatenate((q, self.qd, self.qdd, tau), axis=1)
-
-    def to_dataframe(self, *, measured: bool = True) -> pd.DataFrame:
-        """Time and signals as a table."""
-        df = pd.DataFrame(self.signals(measured=measured), columns=list(self.signal_names))
-        df.insert(0, "t", self.t)
-        return df
 
 
 class _Integrator:
@@ -571,6 +417,110 @@ class _Integrator:
         )
 
 
+def _check_substeps(substeps: Any) -> int:
+    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
+        raise SettingError(f"substeps must be an integer >= 1, got {substeps!r}")
+    return int(substeps)
+
+
+def _as_torque(value: Any, t: float, N: int) -> np.ndarray:
+    a = np.asarray(value, dtype=float)
+    if a.shape != (N,) or not np.all(np.isfinite(a)):
+        raise DataError(f"the torque at t = {t:.6g} s must be {N} finite numbers, got {a}")
+    return a
+
+
+class _SampledRobot(AbstractSampledPlant):
+    """A :class:`RobotPlant` bound to the samples ``k T_s``, ``k < S``: the friction modes
+    and the payload's attachment advance with the run (one object per run)."""
+
+    def __init__(self, plant: RobotPlant, Ts: float, S: int, substeps: int,
+                 payload: PayloadChange | None) -> None:
+        model = plant.model
+        self.N = model.n_joints
+        self.Ts, self.S, self.substeps, self.payload = Ts, S, substeps, payload
+        self.h = Ts / substeps
+        self.integ = _Integrator(plant)
+        self.after = None if payload is None else plant._with_payload(payload)
+        self.theta_before = plant.theta_full()
+        self.theta_after = None if payload is None else plant.theta_full(payload)
+        self.attached = payload is not None and payload.time <= 0.0
+        if self.attached:
+            self.integ.set_model(self.after)
+        # The modes are set at k = 0: the initial mode depends on the first torque.
+        self.s = self.stuck = np.zeros(0)
+        t = np.arange(S) * Ts
+        on = np.zeros(S, dtype=bool) if payload is None else t >= payload.time
+        before = model.to_base(self.theta_before)
+        after = before if self.theta_after is None else model.to_base(self.theta_after)
+        self.theta = np.where(on[:, None], after[None, :], before[None, :])
+
+    def record(self, k: int, q: np.ndarray, qd: np.ndarray,
+               law: Callable[[float], np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Torque, acceleration and stuck flags at sample ``k`` (``qd`` may be set to an
+        exact 0 where a joint starts at rest)."""
+        t = k * self.Ts
+        integ = self.integ
+        if k == 0:
+            # A joint starting at rest sticks or not depending on the first torque.
+            self.s, self.stuck = integ.initial_mode(t, q, qd, law)
+        tau_k = law(t)
+        qdd_k, _ = integ.accel(q, qd, tau_k, self.s, self.stuck)
+        # At zero velocity the Coulomb torque is not F_c sign(0) = 0 (stuck, or starting to
+        # slide from rest): such samples are flagged.
+        return tau_k, qdd_k, self.stuck | (integ.coulomb & (qd == 0.0))
+
+    def theta_full_now(self) -> np.ndarray:
+        """The plant's full parameters now (the payload once attached)."""
+        return self.theta_after if self.attached else self.theta_before  # type: ignore[return-value]
+
+    def step(self, k: int, q: np.ndarray, qd: np.ndarray,
+             law: Callable[[float], np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """The state at sample ``k + 1`` from sample ``k`` under ``law``."""
+        t, Ts, h, substeps = k * self.Ts, self.Ts, self.h, self.substeps
+        payload, integ, s, stuck = self.payload, self.integ, self.s, self.stuck
+        for i in range(substeps):
+            t0 = t + i * h
+            t1 = t + (i + 1) * h if i + 1 < substeps else (k + 1) * Ts
+            if payload is not None and not self.attached and t0 < payload.time < t1:
+                q, qd = integ.step(t0, q, qd, payload.time - t0, law, s, stuck)
+                integ.set_model(self.after)
+                self.attached = True
+                q, qd = integ.step(payload.time, q, qd, t1 - payload.time, law, s, stuck)
+            else:
+                q, qd = integ.step(t0, q, qd, t1 - t0, law, s, stuck)
+                if payload is not None and not self.attached and payload.time <= t1:
+                    integ.set_model(self.after)
+                    self.attached = True
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            raise DataError(
+                f"the simulation diverged before t = {(k + 1) * Ts:.6g} s; check the "
+                "torque law or reduce the step"
+            )
+        return q, qd
+
+    def _held(self, k: int, u: np.ndarray) -> Callable[[float], np.ndarray]:
+        held = _as_torque(u, k * self.Ts, self.N)
+
+        def law(_t: float) -> np.ndarray:
+            return held
+        return law
+
+    def signals(self, k: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``q, qd, qdd, tau`` at sample ``k`` for the state ``x = (q, qd)`` and torque
+        ``u``."""
+        N = self.N
+        q, qd = x[:N].copy(), x[N:].copy()
+        tau, qdd, _ = self.record(k, q, qd, self._held(k, u))
+        return np.concatenate((q, qd, qdd, tau))
+
+    def advance(self, k: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The state at sample ``k + 1`` with ``u`` held."""
+        N = self.N
+        q, qd = self.step(k, x[:N].copy(), x[N:].copy(), self._held(k, u))
+        return np.concatenate((q, qd))
+
+
 def simulate_robot(
     plant: RobotPlant,
     *,
@@ -580,7 +530,7 @@ def simulate_robot(
     q0: Any,
     qd0: Any = None,
     torque: Callable[[float], Any] | None = None,
-    controller: Callable[[float, np.ndarray, np.ndarray], Any] | None = None,
+    controller: Callable[[float, np.ndarray, np.ndarray], Any] | AbstractController | None = None,
     payload: PayloadChange | None = None,
     noise: MeasurementNoise | None = None,
 ) -> RobotRecord:
@@ -599,9 +549,12 @@ def simulate_robot(
         Initial state (``qd0`` default zero).
     torque : callable ``t -> tau``, optional
         Open-loop torque, evaluated at every RK4 stage.
-    controller : callable ``(t, q, qd) -> tau``, optional
-        Feedback law, evaluated at the sample instants and held (zero-order hold). Exactly
-        one of ``torque`` and ``controller`` must be given.
+    controller : callable ``(t, q, qd) -> tau`` or AbstractController, optional
+        Feedback law, evaluated at the sample instants and held (zero-order hold); an
+        :class:`~hopfield_id.simulation.closed_loop.AbstractController` (e.g.
+        :class:`hopfield_id.control.ComputedTorque` on fixed parameters) is asked for its
+        ``command`` on the exact state ``(q, qd)``. Exactly one of ``torque`` and
+        ``controller`` must be given.
     payload : PayloadChange, optional
         Payload attached at ``payload.time`` (the step containing it is split there).
     noise : MeasurementNoise, optional
@@ -626,77 +579,40 @@ def simulate_robot(
     T = float(t_end)
     if not Ts <= T < math.inf:
         raise SettingError(f"t_end must be finite and >= sample_period, got {t_end!r}")
-    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
-        raise SettingError(f"substeps must be an integer >= 1, got {substeps!r}")
+    substeps = _check_substeps(substeps)
     if (torque is None) == (controller is None):
         raise SettingError("give exactly one of torque=(t -> tau) and controller=(t, q, qd -> tau)")
     if payload is not None and not isinstance(payload, PayloadChange):
         raise SettingError(f"payload must be a PayloadChange, got {type(payload).__name__}")
     if noise is not None and not isinstance(noise, MeasurementNoise):
         raise SettingError(f"noise must be a MeasurementNoise, got {type(noise).__name__}")
-    q = _joint_vector(q0, N, "q0")
-    qd = _joint_vector(0.0 if qd0 is None else qd0, N, "qd0")
-    S = math.floor(T / Ts + 1e-9) + 1
-    h = Ts / int(substeps)
+    q = joint_vector(q0, N, "q0")
+    qd = joint_vector(0.0 if qd0 is None else qd0, N, "qd0")
+    S = sample_times(T, Ts).size
+    feedback = controller
+    if isinstance(controller, AbstractController):
+        feedback = _feedback_of(controller, plant, Ts)
 
-    def as_torque(value: Any, t: float) -> np.ndarray:
-        a = np.asarray(value, dtype=float)
-        if a.shape != (N,) or not np.all(np.isfinite(a)):
-            raise DataError(f"the torque at t = {t:.6g} s must be {N} finite numbers, got {a}")
-        return a
-
-    integ = _Integrator(plant)
-    after = None if payload is None else plant._with_payload(payload)
-    theta_before = plant.theta_full()
-    theta_after = None if payload is None else plant.theta_full(payload)
-    attached = payload is not None and payload.time <= 0.0
-    if attached:
-        integ.set_model(after)
-
+    sampled = _SampledRobot(plant, Ts, S, substeps, payload)
     out = {k: np.empty((S, N)) for k in ("q", "qd", "qdd", "tau")}
     stuck_rec = np.zeros((S, N), dtype=bool)
     theta_rec = np.empty((S, model.n_full))
-    s = stuck = np.zeros(0)  # set at k = 0: the initial mode depends on the first torque
     for k in range(S):
         t = k * Ts
-        if controller is not None:
-            held = as_torque(controller(t, q.copy(), qd.copy()), t)
+        if feedback is not None:
+            held = _as_torque(feedback(t, q.copy(), qd.copy()), t, N)
 
             def law(_t: float, held: np.ndarray = held) -> np.ndarray:
                 return held
         else:
             def law(_t: float) -> np.ndarray:
-                return as_torque(torque(_t), _t)
-        if k == 0:
-            # A joint starting at rest sticks or not depending on the first torque.
-            s, stuck = integ.initial_mode(t, q, qd, law)
-        tau_k = law(t)
-        qdd_k, _ = integ.accel(q, qd, tau_k, s, stuck)
+                return _as_torque(torque(_t), _t, N)  # type: ignore[misc]
+        tau_k, qdd_k, stuck_rec[k] = sampled.record(k, q, qd, law)
         out["q"][k], out["qd"][k], out["qdd"][k], out["tau"][k] = q, qd, qdd_k, tau_k
-        # At zero velocity the Coulomb torque is not F_c sign(0) = 0 (stuck, or starting to
-        # slide from rest): such samples are flagged.
-        stuck_rec[k] = stuck | (integ.coulomb & (qd == 0.0))
-        theta_rec[k] = theta_after if attached else theta_before
+        theta_rec[k] = sampled.theta_full_now()
         if k == S - 1:
             break
-        for i in range(int(substeps)):
-            t0 = t + i * h
-            t1 = t + (i + 1) * h if i + 1 < substeps else (k + 1) * Ts
-            if payload is not None and not attached and t0 < payload.time < t1:
-                q, qd = integ.step(t0, q, qd, payload.time - t0, law, s, stuck)
-                integ.set_model(after)
-                attached = True
-                q, qd = integ.step(payload.time, q, qd, t1 - payload.time, law, s, stuck)
-            else:
-                q, qd = integ.step(t0, q, qd, t1 - t0, law, s, stuck)
-                if payload is not None and not attached and payload.time <= t1:
-                    integ.set_model(after)
-                    attached = True
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-            raise DataError(
-                f"the simulation diverged before t = {(k + 1) * Ts:.6g} s; check the "
-                "torque law or reduce the step"
-            )
+        q, qd = sampled.step(k, q, qd, law)
     q_m, tau_m = (out["q"], out["tau"]) if noise is None else noise.apply(out["q"], out["tau"])
     return RobotRecord(
         t=np.arange(S) * Ts,
@@ -704,3 +620,23 @@ def simulate_robot(
         q_measured=q_m, tau_measured=tau_m, stuck=stuck_rec, theta_full=theta_rec,
         signal_names=model.signals,
     )
+
+
+def _feedback_of(controller: AbstractController, plant: RobotPlant,
+                 Ts: float) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
+    """``(t, q, qd) -> tau`` of a static controller on fixed parameters (a controller with
+    state or one that needs an estimate runs in :func:`simulate_closed_loop`)."""
+    if tuple(controller.state_names) != plant.state_names or tuple(
+            controller.input_names) != plant.input_names:
+        raise SettingError(f"controller {controller.label!r} reads states "
+                           f"{controller.state_names} and writes inputs "
+                           f"{controller.input_names}; the plant has states "
+                           f"{plant.state_names} and inputs {plant.input_names}")
+    if controller.needs_estimate or controller.init().size:
+        raise SettingError(f"controller {controller.label!r} needs an estimate or has a "
+                           "state: run it in simulate_closed_loop")
+    state = controller.init()
+
+    def feedback(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        return controller.command(state, t, np.concatenate((q, qd)), None, Ts)[0]
+    return feedback
