@@ -41,12 +41,12 @@ from _timing import best_of, machine  # noqa: E402
 
 from hopfield_id.estimators.registry import ESTIMATORS  # noqa: E402
 from hopfield_id.report.tables import json_default  # noqa: E402
+from hopfield_id.simulation.robot_record import robot_record  # noqa: E402
 from hopfield_id.studies.robot_example import (  # noqa: E402
     TARGETS,
     design_estimators,
     estimator_names,
 )
-from hopfield_id.simulation.robot_record import robot_record  # noqa: E402
 from hopfield_id.studies.robot_scenarios import PandaSetup  # noqa: E402
 
 SAMPLE_PERIOD = 1e-3

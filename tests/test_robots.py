@@ -18,6 +18,7 @@ except importlib.metadata.PackageNotFoundError:
     pytest.skip("example-robot-data is not installed", allow_module_level=True)
 
 from _robot_urdfs import ARM2_URDF  # noqa: E402
+from hopfield_id.control import ComputedTorque  # noqa: E402
 from hopfield_id.errors import DataError, ModelError, SettingError  # noqa: E402
 from hopfield_id.estimators import RecursiveLeastSquares  # noqa: E402
 from hopfield_id.robots import (  # noqa: E402
@@ -26,14 +27,13 @@ from hopfield_id.robots import (  # noqa: E402
     RobotModel,
     example_robot_urdf,
 )
-from hopfield_id.control import ComputedTorque  # noqa: E402
+from hopfield_id.robots.trajectories import FourierTrajectory, optimise_excitation  # noqa: E402
 from hopfield_id.simulation.measure import MeasurementNoise  # noqa: E402
 from hopfield_id.simulation.robot_plant import (  # noqa: E402
     PayloadChange,
     RobotPlant,
     simulate_robot,
 )
-from hopfield_id.robots.trajectories import FourierTrajectory, optimise_excitation  # noqa: E402
 
 PANDA_ARM = [f"panda_joint{i}" for i in range(1, 8)]
 

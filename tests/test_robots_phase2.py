@@ -19,18 +19,18 @@ except importlib.metadata.PackageNotFoundError:
 
 from _robot_urdfs import ARM2_URDF  # noqa: E402
 from hopfield_id.cli import main  # noqa: E402
-from hopfield_id.data.derivatives import StateVariableFilter  # noqa: E402
-from hopfield_id.errors import DataError, ModelFileError, SettingError  # noqa: E402
-from hopfield_id.estimators import RecursiveLeastSquares  # noqa: E402
 from hopfield_id.control import ComputedTorque  # noqa: E402
-from hopfield_id.robots import RobotModel, optimise_excitation  # noqa: E402
-from hopfield_id.simulation import OnlineEstimator, replay  # noqa: E402
+from hopfield_id.data.derivatives import StateVariableFilter  # noqa: E402
 from hopfield_id.data.robot_files import (  # noqa: E402
     is_robot_reference,
     load_robot_file,
     resolve_robot,
     robot_spec_from_toml_text,
 )
+from hopfield_id.errors import DataError, ModelFileError, SettingError  # noqa: E402
+from hopfield_id.estimators import RecursiveLeastSquares  # noqa: E402
+from hopfield_id.robots import RobotModel, optimise_excitation  # noqa: E402
+from hopfield_id.simulation import OnlineEstimator, replay  # noqa: E402
 from hopfield_id.simulation.robot_plant import RobotPlant, simulate_robot  # noqa: E402
 from hopfield_id.simulation.robot_record import robot_record  # noqa: E402
 

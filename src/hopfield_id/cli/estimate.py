@@ -194,9 +194,9 @@ def _parse_map(items: list[str]) -> dict[str, str]:
 
 def _load_model(args: argparse.Namespace) -> tuple[Any, dict[str, str]]:
     """The model and its channel map (the model file's ``[channels]``, then ``--map``)."""
+    from ..data.robot_files import is_robot_reference, resolve_robot
     from ..model.builtin import resolve_model
     from ..model.modelfile import load_model_file
-    from ..data.robot_files import is_robot_reference, resolve_robot
 
     channels: dict[str, str] = {}
     if is_robot_reference(args.model):
@@ -258,8 +258,8 @@ def make_estimator(args: argparse.Namespace, model: Any, sample_period: float) -
 def _record(args: argparse.Namespace, model: Any, channels: dict[str, str], path: Path) -> Any:
     """The record of ``path`` with the command's data options."""
     from ..data.assemble import DerivativeSettings
-    from ..errors import DataError
     from ..data.robot_files import model_record_from_file
+    from ..errors import DataError
 
     derivatives = DerivativeSettings(
         method=args.derivatives, cutoff_hz=args.cutoff,

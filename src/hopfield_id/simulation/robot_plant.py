@@ -240,9 +240,9 @@ class RobotPlant(AbstractPlant):
         return _SampledRobot(self, Ts, t.size, self.substeps, self.payload)
 
     def regression_sample(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(Y_b(q, qd, qdd), tau)`` of one measured row ``z`` (the model's regression)."""
-        reg = self.model.linear_regression().samples(np.asarray(z, dtype=float)[None, :])
-        return reg.A[0], reg.y[0]
+        """``(Y_b(q, qd, qdd), tau)`` of one measured row ``z = (q, qd, qdd, tau)``."""
+        N = self.model.n_joints
+        return self.model.regressor(z[:N], z[N:2 * N], z[2 * N:3 * N]), z[3 * N:].copy()
 
     def describe(self) -> dict[str, Any]:
         """Settings, JSON-serialisable."""
@@ -634,7 +634,8 @@ def _feedback_of(controller: AbstractController, plant: RobotPlant,
                            f"{plant.state_names} and inputs {plant.input_names}")
     if controller.needs_estimate or controller.init().size:
         raise SettingError(f"controller {controller.label!r} needs an estimate or has a "
-                           "state: run it in simulate_closed_loop")
+                           "state: run it in simulate_closed_loop, or give it fixed "
+                           "parameters (e.g. theta=model.theta_full_nominal)")
     state = controller.init()
 
     def feedback(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:

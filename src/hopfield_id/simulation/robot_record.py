@@ -94,7 +94,8 @@ def robot_record(run: RobotRecord, model: Any, *, measured: bool = True,
     Parameters
     ----------
     run : RobotRecord
-        From :func:`~hopfield_id.simulation.robot_plant.simulate_robot` (or ``run.with_noise(...)``).
+        From :func:`~hopfield_id.simulation.robot_plant.simulate_robot` (or
+        ``run.with_noise(...)``).
     model : RobotModel
         The model the run was simulated with (its signals must be the run's).
     measured : bool
@@ -113,9 +114,9 @@ def robot_record(run: RobotRecord, model: Any, *, measured: bool = True,
     -------
     Record
         ``signals`` in the model's order, ``regression`` with the rows of stuck joints set to
-        zero (a stuck joint's friction is the stiction force, so its equation
-        does not hold; the other joints' of the sample do), ``theta`` the true base parameters at every sample, ``info`` with
-        ``zero_weighted_rows``, ``stuck_samples`` and ``torque_scale``.
+        zero (a stuck joint's friction is the stiction force, so its equation does not
+        hold; the other joints' of the sample do), ``theta`` the true base parameters at
+        every sample, ``info`` with ``zero_weighted_rows``, ``stuck_samples`` and ``torque_scale``.
 
     Raises
     ------

@@ -2,9 +2,10 @@ r"""``hopfield-id example panda --closed-loop``: certainty-equivalence computed 
 Franka Panda with a payload grasped mid-run, the controller using the *current* online
 estimate (issue 15, item 5). The outputs are :mod:`hopfield_id.report.robot_closed_loop`.
 
-**The loop.** At each sample :math:`t_k = kT_s` the digital controller reads the exact
-joint state :math:`(q_k, \dot q_k)` (as every controller of
-:func:`~hopfield_id.simulation.robot_plant.simulate_robot` does) and
+**The loop** is :func:`~hopfield_id.simulation.closed_loop.simulate_closed_loop` on the
+true robot, :class:`~hopfield_id.simulation.robot_plant.RobotPlant` (RK4 with friction
+events, the payload attached at :math:`t_c`). At each sample :math:`t_k = kT_s` the digital
+controller reads the exact joint state :math:`(q_k, \dot q_k)` and
 
 1. forms the regression row of the *last* sample interval (below) and updates the
    estimator's :class:`~hopfield_id.estimators._stream.Stream` with it;
@@ -21,11 +22,11 @@ joint state :math:`(q_k, \dot q_k)` (as every controller of
    :meth:`RobotModel.full_from_base <hopfield_id.robots.RobotModel.full_from_base>`
    :math:`(\hat\theta_k)` is the model's own embedding of the base estimate
    (:math:`Y\bar\theta = Y_b\hat\theta`);
-3. :func:`~hopfield_id.simulation.robot_plant.simulate_robot` holds :math:`\tau_k` over
-   :math:`[t_k, t_{k+1})` (zero-order hold) and integrates the true robot (RK4 with friction
-   events, the payload attached at :math:`t_c`). Nothing else is integrated here: the
-   controller is an object passed as simulate_robot's ``controller`` hook, owning the
-   estimator stream and logging what it saw.
+3. the loop holds :math:`\tau_k` over :math:`[t_k, t_{k+1})` (zero-order hold) and the
+   plant integrates the true robot. Nothing else is integrated here: the controller is an
+   :class:`~hopfield_id.simulation.closed_loop.AbstractController` owning the estimator
+   stream (its rows are the midpoint rows below, not the loop's exact-acceleration rows,
+   so the loop itself runs no estimator) and logging what it saw.
 
 **Acceleration, honestly.** The controller never sees :math:`\ddot q`. Over the interval
 :math:`[t_{k-1}, t_k]` the torque :math:`\tau_{k-1}` was held exactly, so the equation of
@@ -95,8 +96,10 @@ import pandas as pd
 
 from ..errors import DataError, SettingError
 from ..progress import tracking
-from .robot_example import design_estimators, payload_mass_track
+from ..simulation.closed_loop import AbstractController, simulate_closed_loop
+from ..simulation.measure import draw_noise
 from ..simulation.robot_record import robot_record
+from .robot_example import design_estimators, payload_mass_track
 from .robot_scenarios import PandaSetup
 
 __all__ = [
@@ -187,11 +190,14 @@ class _Lost(Exception):
     """Raised inside the simulation by a controller whose tracking error left the bound."""
 
 
-class _LoggedLoop:
-    """What both controllers share: the computed-torque law, the log and the abort."""
+class _LoggedLoop(AbstractController):
+    """What both controllers share: the computed-torque law, the log and the abort. A
+    controller of :func:`~hopfield_id.simulation.closed_loop.simulate_closed_loop` whose
+    state is this object (its estimator stream and log) rather than the array the loop
+    passes: one object per run."""
 
     def __init__(self, model: Any, trajectory: Any, *, kp: float, kd: float, samples: int,
-                 error_bound: float) -> None:
+                 error_bound: float, label: str = "") -> None:
         from ..control.computed_torque import ComputedTorque
 
         self.model = model
@@ -199,12 +205,47 @@ class _LoggedLoop:
         self.law = ComputedTorque(model, trajectory, kp=kp, kd=kd)
         self.trajectory = trajectory
         self.error_bound = float(error_bound)
+        self.label = label or type(self).__name__
         N = model.n_joints
         self.k = 0
         self.log = {name: np.full((samples, N), np.nan)
                     for name in ("q", "qd", "q_ref", "qd_ref", "tau")}
         self.t = np.full(samples, np.nan)
         self.control_seconds = 0.0
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """``q1..qN, qd1..qN``."""
+        return self.law.state_names
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """``tau1..tauN``."""
+        return self.law.input_names
+
+    @property
+    def tracked(self) -> tuple[str, ...]:
+        """The joint positions."""
+        return self.law.tracked
+
+    @property
+    def needs_estimate(self) -> bool:
+        """False: a certainty-equivalence controller here owns its estimator."""
+        return False
+
+    def reference(self, t: float | np.ndarray) -> np.ndarray:
+        """Desired joint positions at ``t``."""
+        return np.asarray(self.trajectory.evaluate(t)[0], dtype=float)
+
+    def init(self) -> np.ndarray:
+        """Empty: the controller's state is the object itself."""
+        return np.empty(0)
+
+    def command(self, state: np.ndarray, t: float, x: np.ndarray,
+                theta_hat: np.ndarray | None, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The torque at ``t`` from the exact state ``x = (q, qd)`` (:meth:`__call__`)."""
+        N = self.model.n_joints
+        return self(t, x[:N].copy(), x[N:].copy()), state
 
     def _parameters(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         raise NotImplementedError
@@ -249,19 +290,21 @@ class FixedParameters(_LoggedLoop):
         Parameters from ``switch_time`` on (the truth with the payload, for the upper bar).
     switch_time : float
         When they take over (s).
+    label : str, optional
+        Name in the loop's results (default the class name).
     """
 
     def __init__(self, model: Any, trajectory: Any, *, kp: float, kd: float, theta_full: Any,
                  samples: int, error_bound: float, theta_after: Any = None,
-                 switch_time: float = math.inf) -> None:
+                 switch_time: float = math.inf, label: str = "") -> None:
         super().__init__(model, trajectory, kp=kp, kd=kd, samples=samples,
-                         error_bound=error_bound)
+                         error_bound=error_bound, label=label)
         self.before = np.asarray(theta_full, dtype=float)
         self.after = self.before if theta_after is None else np.asarray(theta_after, float)
         self.switch_time = float(switch_time)
 
     def _parameters(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        # A sample at the grasp instant already sees the payload (simulate_robot attaches
+        # A sample at the grasp instant already sees the payload (the plant attaches
         # it at the end of the step that reaches it), hence >=, with a rounding margin.
         return self.after if t >= self.switch_time - 1e-9 else self.before
 
@@ -326,6 +369,8 @@ class CertaintyEquivalence(_LoggedLoop):
         The estimator's start state (default its ``init()``, i.e. its ``theta0``).
     inertia_margin : float or None
         :math:`\mu \in [0, 1)` of the guard (default :data:`INERTIA_MARGIN`); None: no guard.
+    label : str, optional
+        Name in the loop's results (default the class name).
 
     Raises
     ------
@@ -336,9 +381,9 @@ class CertaintyEquivalence(_LoggedLoop):
     def __init__(self, model: Any, trajectory: Any, *, kp: float, kd: float, estimator: Any,
                  sample_period: float, torque_scale: Any, noise_std: Any, seed: int,
                  samples: int, error_bound: float, state: Any = None,
-                 inertia_margin: float | None = INERTIA_MARGIN) -> None:
+                 inertia_margin: float | None = INERTIA_MARGIN, label: str = "") -> None:
         super().__init__(model, trajectory, kp=kp, kd=kd, samples=samples,
-                         error_bound=error_bound)
+                         error_bound=error_bound, label=label)
         if inertia_margin is not None and not 0.0 <= float(inertia_margin) < 1.0:
             raise SettingError(f"inertia_margin must be in [0, 1) or None, got "
                                f"{inertia_margin!r}")
@@ -347,7 +392,11 @@ class CertaintyEquivalence(_LoggedLoop):
         self.ts = float(sample_period)
         self.inv_scale = 1.0 / np.asarray(torque_scale, dtype=float)
         self.noise_std = np.asarray(noise_std, dtype=float)
-        self.rng = np.random.default_rng(seed)
+        joints = [str(j) for j in range(model.n_joints)]
+        # The torque sensor's noise, one row per interval (row k - 1 at sample k), drawn as
+        # every measurement is (draw_noise, sample by sample).
+        self.noise = draw_noise(joints, samples, dict(zip(joints, self.noise_std, strict=True)),
+                                seed, by="sample")
         self.check_sign = "coulomb" in model.friction
         self.theta = np.full((samples, model.n_parameters), np.nan)
         self.estimate = np.full((samples, model.n_parameters), np.nan)
@@ -390,7 +439,7 @@ class CertaintyEquivalence(_LoggedLoop):
         if self._prev is not None:
             q0, v0, tau0 = self._prev
             A = self.model.regressor(0.5 * (q0 + q), 0.5 * (v0 + qd), (qd - v0) / self.ts)
-            y = tau0 + self.noise_std * self.rng.standard_normal(tau0.shape[0])
+            y = tau0 + self.noise[self.k - 1]
             A *= self.inv_scale[:, None]
             y *= self.inv_scale
             if self.check_sign:
@@ -708,8 +757,6 @@ def run_loop(setup: PandaClosedLoop, name: str, *, estimators: dict[str, Any] | 
     SettingError
         An unknown controller, or a ``ce_*`` controller without its estimator and scale.
     """
-    from ..simulation.robot_plant import simulate_robot
-
     if name not in CONTROLLERS:
         raise SettingError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
     cfg = setup.panda
@@ -718,7 +765,8 @@ def run_loop(setup: PandaClosedLoop, name: str, *, estimators: dict[str, Any] | 
     payload = cfg.payload()
     traj = cfg.excitation().trajectory
     S = math.floor(cfg.t_end / cfg.sample_period + 1e-9) + 1
-    common = {"kp": cfg.kp, "kd": cfg.kd, "samples": S, "error_bound": setup.error_bound}
+    common = {"kp": cfg.kp, "kd": cfg.kd, "samples": S, "error_bound": setup.error_bound,
+              "label": name}
     controller: _LoggedLoop
     if name == "fixed_nominal":
         controller = FixedParameters(model, traj, theta_full=model.theta_full_nominal,
@@ -745,9 +793,9 @@ def run_loop(setup: PandaClosedLoop, name: str, *, estimators: dict[str, Any] | 
     status, message = "completed", f"ran to t = {cfg.t_end:g} s"
     t0 = time.perf_counter()
     try:
-        simulate_robot(plant, t_end=cfg.t_end, sample_period=cfg.sample_period,
-                       substeps=setup.substeps, q0=q0, qd0=qd0, controller=controller,
-                       payload=payload)
+        simulate_closed_loop(cfg.plant(substeps=setup.substeps, payload=payload), controller,
+                             x0=np.concatenate((q0, qd0)), t_end=cfg.t_end,
+                             sample_period=cfg.sample_period)
     except _Lost as exc:
         status, message = "lost", str(exc)
     except DataError as exc:

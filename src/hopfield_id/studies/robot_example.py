@@ -70,8 +70,8 @@ from ..estimators import Gradient, Hopfield, KalmanFilter, RecursiveLeastSquares
 from ..estimators.registry import ESTIMATORS, Problem
 from ..progress import tracking
 from ..simulation.estimation import replay
-from .diagnostics import Diagnostics, diagnose
 from ..simulation.robot_record import robot_record
+from .diagnostics import Diagnostics, diagnose
 from .robot_scenarios import PandaSetup, start_inside
 
 __all__ = [

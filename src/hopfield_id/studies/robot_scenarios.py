@@ -54,8 +54,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..data.record import Record
-from ..estimators.registry import Problem
 from ..data.robot_files import ROBOTS, RobotSpec
+from ..estimators.registry import Problem
 from ..simulation.robot_record import robot_record
 
 if TYPE_CHECKING:  # the robots layer needs Pinocchio, an optional extra: imported on use
@@ -157,12 +157,14 @@ class PandaSetup:
             out.append(pin.Inertia(mass, com, inertia).toDynamicParameters())
         return np.array(out)
 
-    def plant(self) -> RobotPlant:
-        """The true robot."""
+    def plant(self, *, substeps: int | None = None,
+              payload: PayloadChange | None = None) -> RobotPlant:
+        """The true robot (with the closed loop's ``substeps`` and ``payload``, if given)."""
         from ..simulation.robot_plant import RobotPlant
 
         return RobotPlant(self.model(), links=self.true_links(), viscous=self.viscous,
-                          coulomb=self.coulomb, offset=self.offset)
+                          coulomb=self.coulomb, offset=self.offset, substeps=substeps,
+                          payload=payload)
 
     def payload(self, time: float | None = None) -> PayloadChange:
         """The payload, grasped at ``time`` (default :attr:`payload_time`)."""

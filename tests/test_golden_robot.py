@@ -1,0 +1,77 @@
+"""Golden outputs of the robot wing: ``example panda``, ``example panda --closed-loop`` and
+``compare panda``, all ``--quick``.
+
+The files ``tests/golden/panda_*.json`` were written by the code at commit f158387, before
+the robot plant, its noise, its controller and its file reader moved into the one pipeline
+(``simulation/``, ``control/``, ``data/``). The computations are the same floating-point
+operations in the same order, so every number must be *equal*, not merely close; measured
+when the move was made: a relative difference of 0 on every golden number. Timings
+(``*_us``, ``us_per_sample``) depend on the machine and are left out of the files, which
+are compared key by key over the golden keys.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+pytest.importorskip("pinocchio")
+
+from hopfield_id.cli import main  # noqa: E402
+
+GOLDEN = Path(__file__).parent / "golden"
+#: Keys holding a timing of this machine, not a computed result.
+TIMING = ("regressor_plus_replay_us", "regressor_us_per_sample", "us_per_sample",
+          "us_per_sample_replay")
+
+
+def without_timings(value: Any) -> Any:
+    """``value`` with every timing key (:data:`TIMING`) removed, at any depth."""
+    if isinstance(value, dict):
+        return {k: without_timings(v) for k, v in value.items() if k not in TIMING}
+    if isinstance(value, list):
+        return [without_timings(v) for v in value]
+    return value
+
+
+def _equal(golden: Any, now: Any, where: str) -> None:
+    if isinstance(golden, dict):
+        assert isinstance(now, dict), where
+        missing = set(golden) - set(now)
+        assert not missing, f"{where}: keys missing now: {sorted(missing)}"
+        for k in golden:
+            _equal(golden[k], now[k], f"{where}.{k}")
+        return
+    if isinstance(golden, list):
+        assert isinstance(now, list) and len(golden) == len(now), where
+        for i, (a, b) in enumerate(zip(golden, now, strict=True)):
+            _equal(a, b, f"{where}[{i}]")
+        return
+    if isinstance(golden, float) and math.isnan(golden):
+        assert isinstance(now, float) and math.isnan(now), f"{where}: golden nan, now {now!r}"
+        return
+    assert golden == now, f"{where}: {golden!r} != {now!r}"
+
+
+def _check(args: list[str], out: Path, written: str, golden: str) -> None:
+    assert main([*args, "--quick", "--no-progress", "--out", str(out)]) == 0
+    now = json.loads((out / written).read_text())
+    _equal(json.loads((GOLDEN / golden).read_text()), without_timings(now), golden)
+
+
+def test_example_panda_summary(tmp_path: Path) -> None:
+    _check(["example", "panda"], tmp_path, "summary.json", "panda_example_quick.json")
+
+
+def test_example_panda_closed_loop_metrics(tmp_path: Path) -> None:
+    _check(["example", "panda", "--closed-loop"], tmp_path, "metrics.json",
+           "panda_closed_loop_quick.json")
+
+
+@pytest.mark.slow
+def test_compare_panda_summary(tmp_path: Path) -> None:
+    _check(["compare", "panda"], tmp_path, "summary.json", "panda_compare_quick.json")
