@@ -21,7 +21,7 @@ import pytest
 
 pytest.importorskip("pinocchio")
 
-from hopfield_id.cli import main  # noqa: E402
+from hopfield_id.cli import main
 
 GOLDEN = Path(__file__).parent / "golden"
 #: Keys holding a timing of this machine, not a computed result.
