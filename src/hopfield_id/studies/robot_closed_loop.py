@@ -399,7 +399,7 @@ class CertaintyEquivalence(_LoggedLoop):
                                 seed, by="sample")
         self.check_sign = "coulomb" in model.friction
         self.theta = np.full((samples, model.n_parameters), np.nan)
-        self.estimate = np.full((samples, model.n_parameters), np.nan)
+        self.estimates = np.full((samples, model.n_parameters), np.nan)
         self.zero_rows = 0
         self.held = 0
         self.fallback = 0
@@ -458,7 +458,7 @@ class CertaintyEquivalence(_LoggedLoop):
         estimate = np.array(self.stream.theta, dtype=float)
         self.estimator_seconds += time.perf_counter() - e0
         theta = estimate if self.margin is None else self._guarded(t, q, estimate)
-        self.estimate[self.k] = estimate
+        self.estimates[self.k] = estimate
         self.theta[self.k] = theta
         return self.model.full_from_base(theta)  # type: ignore[no-any-return]
 
@@ -823,7 +823,7 @@ def run_loop(setup: PandaClosedLoop, name: str, *, estimators: dict[str, Any] | 
         assert isinstance(controller, CertaintyEquivalence)
         est_label = est_name
         theta = controller.theta[:k]
-        estimate = controller.estimate[:k]
+        estimate = controller.estimates[:k]
         us["estimator"] = 1e6 * controller.estimator_seconds / max(k, 1)
         zero_rows = controller.zero_rows
         if controller.margin is not None:
