@@ -28,7 +28,8 @@ from hopfield_id.robots import (  # noqa: E402
     example_robot_urdf,
 )
 from hopfield_id.robots.trajectories import FourierTrajectory, optimise_excitation  # noqa: E402
-from hopfield_id.simulation.measure import MeasurementNoise  # noqa: E402
+from hopfield_id.simulation.closed_loop import simulate_closed_loop  # noqa: E402
+from hopfield_id.simulation.measure import MeasurementNoise, draw_noise  # noqa: E402
 from hopfield_id.simulation.robot_plant import (  # noqa: E402
     PayloadChange,
     RobotPlant,
@@ -319,6 +320,56 @@ def test_payload_change_mid_step_and_noise(arm2: RobotModel) -> None:
     q_m, tau_m = noise.apply(rec.q, rec.tau)
     np.testing.assert_array_equal(tau_m, rec.tau_measured)
     np.testing.assert_array_equal(q_m, rec.q_measured)
+
+
+def test_measurement_noise_is_draw_noise_by_sample(arm2: RobotModel) -> None:
+    """MeasurementNoise is the project's draw_noise: torques then positions drawn sample by
+    sample from one generator, scaled per joint, then quantised."""
+    rng = np.random.default_rng(3)
+    q, tau = rng.normal(size=(50, 2)), rng.normal(size=(50, 2))
+    noise = MeasurementNoise(seed=5, torque_std=[0.1, 0.2], position_std=1e-3,
+                             torque_quantum=1e-3)
+    q_m, tau_m = noise.apply(q, tau)
+    g = np.random.default_rng(5)
+    e_tau, e_q = g.standard_normal((50, 2)), g.standard_normal((50, 2))
+    np.testing.assert_array_equal(tau_m, 1e-3 * np.round((tau + [0.1, 0.2] * e_tau) / 1e-3))
+    np.testing.assert_array_equal(q_m, q + 1e-3 * e_q)
+    by_rows = draw_noise(["a", "b", "c"], 4, {"c": 2.0, "a": 0.5}, 9, by="sample")
+    e = np.random.default_rng(9).standard_normal((4, 2))
+    np.testing.assert_array_equal(by_rows, np.column_stack([0.5 * e[:, 1], np.zeros(4),
+                                                            2.0 * e[:, 0]]))
+
+
+def test_robot_plant_runs_in_simulate_closed_loop(arm2: RobotModel) -> None:
+    """RobotPlant is an AbstractPlant: simulate_closed_loop with a fixed computed-torque
+    controller gives simulate_robot's run bit for bit (payload attached mid-step), and the
+    one ComputedTorque's certainty-equivalence mode is its fixed mode on full_from_base."""
+    traj = FourierTrajectory(base_frequency=2 * np.pi / 2.0, q0=np.array([0.2, -0.3]),
+                             a=np.array([[0.4, -0.2], [0.3, 0.1]]),
+                             b=np.array([[0.1, 0.2], [-0.3, 0.2]]))
+    pay = PayloadChange(time=0.3037, mass=0.6, com=[0.03, 0.0, 0.02],
+                        inertia=np.diag([5e-4, 6e-4, 4e-4]))
+    fixed = ComputedTorque(arm2, traj, kp=400.0, kd=40.0, theta=arm2.theta_full_nominal)
+    plant = RobotPlant(arm2, viscous=[0.12, 0.06], coulomb=[0.25, 0.15], offset=0.05,
+                       substeps=2, payload=pay)
+    q0, qd0, _ = traj.evaluate(0.0)
+    rec = simulate_robot(plant, t_end=0.6, sample_period=1e-3, substeps=2, q0=q0, qd0=qd0,
+                         controller=fixed, payload=pay)
+    loop = simulate_closed_loop(plant, fixed, x0=np.concatenate((q0, qd0)), t_end=0.6,
+                                sample_period=1e-3)
+    assert loop.status == "completed"
+    np.testing.assert_array_equal(loop.states, np.hstack((rec.q, rec.qd)))
+    np.testing.assert_array_equal(loop.inputs, rec.tau)
+    np.testing.assert_array_equal(loop.record.signals, rec.signals())
+    np.testing.assert_array_equal(loop.record.theta, arm2.to_base(rec.theta_full))
+    ce = ComputedTorque(arm2, traj, kp=400.0, kd=40.0)
+    theta_b = arm2.to_base(plant.theta_full(pay))
+    x = np.concatenate((q0 + 0.01, qd0 - 0.02))
+    same = ComputedTorque(arm2, traj, kp=400.0, kd=40.0, theta=arm2.full_from_base(theta_b))
+    np.testing.assert_array_equal(ce.command(np.empty(0), 0.1, x, theta_b, 1e-3)[0],
+                                  same.command(np.empty(0), 0.1, x, None, 1e-3)[0])
+    with pytest.raises(SettingError, match=r"theta=model\.theta_full_nominal"):
+        simulate_robot(plant, t_end=0.1, sample_period=1e-3, substeps=1, q0=q0, controller=ce)
 
 
 # -- trajectories and estimation ------------------------------------------------------------------
