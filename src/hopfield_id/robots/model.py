@@ -953,7 +953,7 @@ class RobotModel(ParameterReadouts):
         Since :math:`K` is the identity on the kept columns, :math:`K\theta = \theta_b`
         and :math:`Y(q, \dot q, \ddot q)\,\theta = Y_b(q, \dot q, \ddot q)\,\theta_b` for
         every state: what a controller written on the full regressor (e.g.
-        :class:`~hopfield_id.robots.ComputedTorque`) needs to run on a base-parameter
+        :class:`~hopfield_id.control.ComputedTorque`) needs to run on a base-parameter
         estimate. It is not a physical parameter set (the dropped parameters are 0).
         """
         tb = np.asarray(theta_base, dtype=float)

@@ -4,7 +4,13 @@
 * :func:`measure` adds the seeded measurement noise (a :class:`~hopfield_id.data.Record`);
 * :func:`replay` runs estimators of either family over a record
   (:class:`EstimationResult`); :func:`cosimulate` chains the three;
-* :class:`OnlineEstimator` consumes one measurement at a time, with checkpoints.
+* :class:`OnlineEstimator` consumes one measurement at a time, with checkpoints;
+* :func:`~hopfield_id.simulation.closed_loop.simulate_closed_loop` runs plant, measurement,
+  estimator and controller one sample at a time on any
+  :class:`~hopfield_id.simulation.closed_loop.AbstractPlant`, among them the robot plant
+  :class:`~hopfield_id.simulation.robot_plant.RobotPlant` (needs the ``robots`` extra, so it
+  is imported from its module; :func:`~hopfield_id.simulation.robot_plant.simulate_robot`
+  is its open-loop driver).
 """
 
 from .estimation import cosimulate, replay
