@@ -12,6 +12,7 @@ are compared key by key over the golden keys.
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 from pathlib import Path
@@ -73,5 +74,16 @@ def test_example_panda_closed_loop_metrics(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_compare_panda_summary(tmp_path: Path) -> None:
-    _check(["compare", "panda"], tmp_path, "summary.json", "panda_compare_quick.json")
+def test_compare_panda_table_and_identifiability(tmp_path: Path) -> None:
+    # 13 min of CPU: kept out of the default run. The table is compared as written
+    # (metrics.csv, 6 significant digits, without the timing column us_per_update), the
+    # record's identifiability at full precision (its information matrix left out of the
+    # file for size: its eigenvalues, condition number and excitation are compared).
+    assert main(["compare", "panda", "--quick", "--no-progress", "--out", str(tmp_path)]) == 0
+    golden = json.loads((GOLDEN / "panda_compare_quick.json").read_text())
+    with (tmp_path / "metrics.csv").open(newline="") as f:
+        rows = [{k: v for k, v in r.items() if k != "us_per_update"} for r in csv.DictReader(f)]
+    _equal(golden["metrics_csv"], rows, "metrics.csv")
+    now = json.loads((tmp_path / "summary.json").read_text())
+    _equal(golden["identifiability_record"], now["identifiability"]["record"],
+           "identifiability.record")
