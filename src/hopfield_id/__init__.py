@@ -102,16 +102,18 @@ _PUBLIC: dict[str, tuple[str, ...]] = {
 #: hopfield_id import *`` does too.
 _OPTIONAL: dict[str, tuple[str, ...]] = {
     "hopfield_id.robots": (
-        "RobotComputedTorque=ComputedTorque", "ExcitationResult", "FourierTrajectory",
-        "JointLimits", "MeasurementNoise", "PayloadBounds", "PayloadChange", "RobotModel",
-        "RobotPlant", "RobotRecord", "example_robot_names", "example_robot_urdf",
-        "optimise_excitation", "simulate_robot",
+        "ExcitationResult", "FourierTrajectory", "JointLimits", "PayloadBounds", "RobotModel",
+        "example_robot_names", "example_robot_urdf", "optimise_excitation",
     ),
+    # One ComputedTorque serves gray-box models and robots; the old robot name stays.
+    "hopfield_id.control.computed_torque": ("RobotComputedTorque=ComputedTorque",),
+    "hopfield_id.simulation.measure": ("MeasurementNoise",),
+    "hopfield_id.simulation.robot_plant": ("PayloadChange", "RobotPlant", "simulate_robot"),
     # Robots on the one interface (the modules import without Pinocchio, their functions
     # need it).
-    "hopfield_id.studies.robot_models": (
-        "RobotFile", "RobotSpec", "load_robot_file", "resolve_robot", "robot_record",
-        "robot_record_from_file",
+    "hopfield_id.simulation.robot_record": ("RobotRecord", "robot_record"),
+    "hopfield_id.data.robot_files": (
+        "RobotFile", "RobotSpec", "load_robot_file", "resolve_robot", "robot_record_from_file",
     ),
     "hopfield_id.studies.robot_scenarios": ("PandaSetup", "RobotScenario"),
     "hopfield_id.studies.robot_example": ("run_panda",),
