@@ -12,7 +12,14 @@ from ..model.parameters import ParameterBox
 from . import _engine
 from .base import AbstractEstimator, integer_setting, parameter_vector, positive_float, setting
 
-__all__ = ["Hopfield"]
+__all__ = ["MAX_SUBSTEPS", "MIN_STEP_TOLERANCE", "Hopfield"]
+
+#: Most integration sub-steps per sample (``substeps`` and ``max_substeps``): the work
+#: of one sample is at most this many Rosenbrock-Euler steps.
+MAX_SUBSTEPS = 4_096
+#: Smallest ``step_tolerance``; below it every sample would take ``max_substeps``
+#: sub-steps for no measurable accuracy.
+MIN_STEP_TOLERANCE = 1e-12
 
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
@@ -55,11 +62,12 @@ class Hopfield(AbstractEstimator):
         Minimum integration sub-steps per sample (>= 1).
     step_tolerance : float
         Largest change of :math:`\mu_j/\beta` in one sub-step before the sample is split
-        further (> 0; ``inf`` disables the refinement). The default 0.02 keeps the
+        further (>= :data:`MIN_STEP_TOLERANCE`; ``inf`` disables the refinement). The
+        default 0.02 keeps the
         trajectory within 5e-5 of a 256-sub-step reference on the Section 5.1 experiment
         for every β from 0.005 to 5 with on average 1.001 sub-steps per sample.
     max_substeps : int
-        Cap on the refined sub-step count (>= substeps).
+        Cap on the refined sub-step count (from ``substeps`` to :data:`MAX_SUBSTEPS`).
     label : str, optional
         Name used in results.
     """
@@ -82,16 +90,21 @@ class Hopfield(AbstractEstimator):
         n = self._set_bounded_start(self.lower, self.upper, self.theta0)
         self._set("beta", positive_float(self.beta, "beta"))
         substeps = integer_setting(self.substeps, "substeps", 1)
+        # Sub-steps are the work per sample: bounded, so a run's time is too.
+        if substeps > MAX_SUBSTEPS:
+            raise SettingError(f"substeps must be at most {MAX_SUBSTEPS}, got {substeps}")
         self._set("substeps", substeps)
         tol = float(self.step_tolerance)
-        if not tol > 0 or np.isnan(tol):
-            raise SettingError(f"step_tolerance must be > 0 (inf disables it), got {tol!r}")
+        if not tol >= MIN_STEP_TOLERANCE or np.isnan(tol):
+            raise SettingError(
+                f"step_tolerance must be >= {MIN_STEP_TOLERANCE} (inf disables it), "
+                f"got {tol!r}")
         self._set("step_tolerance", tol)
         if isinstance(self.max_substeps, bool) or int(self.max_substeps) != self.max_substeps \
-                or self.max_substeps < substeps:
+                or not substeps <= self.max_substeps <= MAX_SUBSTEPS:
             raise SettingError(
-                f"max_substeps must be an integer >= substeps = {substeps}, "
-                f"got {self.max_substeps!r}"
+                f"max_substeps must be an integer from substeps = {substeps} to "
+                f"{MAX_SUBSTEPS}, got {self.max_substeps!r}"
             )
         self._set("max_substeps", int(self.max_substeps))
         return n

@@ -26,7 +26,7 @@ import os
 import sys
 import tempfile
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -40,7 +40,24 @@ from .._numba_cache import note_once, private_directory, trusted_directory
 from .._safe_write import write_text
 from ..errors import ModelError
 
-__all__ = ["CompiledExpressions", "cache_directory", "compile_expressions"]
+__all__ = [
+    "MAX_COMPILED_ROW_NODES",
+    "MAX_SCALAR_NODES",
+    "CompiledExpressions",
+    "cache_directory",
+    "compile_expressions",
+    "expression_nodes",
+]
+
+#: Most nodes (SymPy tree nodes, summed over the non-zero expressions) for which ``row``
+#: and ``rows`` are Numba-compiled; larger expression lists get NumPy ``row``/``rows``
+#: built on ``vectorized``. Numba's compile time grows with the generated statements
+#: (about 10 ms per node, and faster than linearly), NumPy's costs no compilation.
+MAX_COMPILED_ROW_NODES = 400
+#: Most nodes for which the Numba ``scalar`` function (used inside compiled loops:
+#: co-simulation, closed loops, filters) may be compiled; beyond it, reading ``scalar``
+#: raises a :class:`~hopfield_id.errors.ModelError` instead of compiling for minutes.
+MAX_SCALAR_NODES = 2_000
 
 _MODULES: dict[str, ModuleType] = {}
 
@@ -179,7 +196,19 @@ def _rename(args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Expr]) -> list[s
 _ZERO_LOOP = 32
 
 
-def _source(n_args: int, exprs: Sequence[sympy.Expr]) -> str:
+def expression_nodes(exprs: Sequence[sympy.Basic], limit: int) -> int:
+    """Nodes of the SymPy trees of ``exprs`` (shared sub-trees counted again), or
+    ``limit + 1`` as soon as the count passes ``limit``: the measure of generated code."""
+    count = 0
+    for e in exprs:
+        for _ in sympy.preorder_traversal(e):
+            count += 1
+            if count > limit:
+                return limit + 1
+    return count
+
+
+def _source(n_args: int, exprs: Sequence[sympy.Expr], numba_rows: bool = True) -> str:
     scalar = _ScalarPrinter({"fully_qualified_modules": True, "standard": "python3"})
     vector = _VectorPrinter({"fully_qualified_modules": True})
     zeros = sum(1 for e in exprs if e == 0)
@@ -218,16 +247,33 @@ def _source(n_args: int, exprs: Sequence[sympy.Expr]) -> str:
     if sparse:
         lines += [f"    for _k in range({len(exprs)}):", "        out[_k] = 0.0"]
     lines += body
-    lines += [
-        "    return",
-        "",
-        "",
-        "@numba.njit(cache=True, fastmath=False, error_model=\"numpy\")",
-        "def rows(Z, out):",
-        "    for _i in range(Z.shape[0]):",
-        "        row(Z[_i], out[_i])",
-        "    return",
-    ]
+    lines += ["    return"]
+    if numba_rows:
+        lines += [
+            "",
+            "",
+            "@numba.njit(cache=True, fastmath=False, error_model=\"numpy\")",
+            "def rows(Z, out):",
+            "    for _i in range(Z.shape[0]):",
+            "        row(Z[_i], out[_i])",
+            "    return",
+        ]
+    else:
+        # Too large for Numba to compile in bounded time: ``row`` and ``rows`` are the
+        # vectorised function, so a record and a streamed sample still agree bit for
+        # bit; NumPy's division rule without its warnings, as the compiled ``row`` has.
+        lines += [
+            "",
+            "",
+            "def numpy_rows(Z, out):",
+            "    with numpy.errstate(all=\"ignore\"):",
+            "        out[...] = vectorized(Z)",
+            "",
+            "",
+            "def numpy_row(z, out):",
+            "    with numpy.errstate(all=\"ignore\"):",
+            "        out[...] = vectorized(z.reshape(1, -1))[0]",
+        ]
     lines += ["", "", "def vectorized(Z):", "    N = Z.shape[0]"]
     for k in range(n_args):
         lines.append(f"    _z{k} = Z[:, {k}]")
@@ -315,20 +361,46 @@ class CompiledExpressions:
         ``out[k]``.
     vectorized : callable
         ``vectorized(Z)`` returns an ``(N, K)`` array for an ``(N, len(arguments))`` input.
-    row : numba dispatcher
+    row : numba dispatcher or function
         ``row(z, out)``: ``scalar`` with NumPy's error model (a division by zero gives an
-        infinity or a NaN instead of raising).
-    rows : numba dispatcher
+        infinity or a NaN instead of raising); above :data:`MAX_COMPILED_ROW_NODES`
+        nodes, ``vectorized`` on one row, so that no compilation is needed.
+    rows : numba dispatcher or function
         ``rows(Z, out)`` writes ``row`` of each row of a C-contiguous float64 ``Z`` to the
         same row of ``out`` (``(N, K)``, C-contiguous), bit for bit what ``row`` gives.
+    compiled_scalar : numba dispatcher
+        ``scalar`` without the size check.
+    nodes : int
+        Nodes of the expressions' SymPy trees (zeros excluded), capped at
+        ``MAX_SCALAR_NODES + 1``: the size of the generated code.
     """
 
     arguments: tuple[str, ...]
     expressions: tuple[sympy.Expr, ...]
-    scalar: Any
+    compiled_scalar: Any = field(repr=False)
     vectorized: Any
     row: Any
     rows: Any
+    nodes: int = 0
+
+    @property
+    def scalar(self) -> Any:
+        """The Numba ``scalar(z, out)`` (see the class docstring).
+
+        Raises
+        ------
+        ModelError
+            The expressions have more than :data:`MAX_SCALAR_NODES` nodes: Numba would
+            compile them for minutes.
+        """
+        if self.nodes > MAX_SCALAR_NODES:
+            raise ModelError(
+                f"the model's expressions have more than {MAX_SCALAR_NODES} operations, "
+                "too many to compile for a simulation loop (at most "
+                f"{MAX_SCALAR_NODES}); regression samples (estimate, samples()) still "
+                "work, or write the model with fewer terms"
+            )
+        return self.compiled_scalar
 
     def __call__(self, Z: np.ndarray) -> np.ndarray:
         """Evaluate on rows of ``Z`` (vectorised NumPy path)."""
@@ -367,8 +439,10 @@ def compile_expressions(
     if missing:
         names = ", ".join(sorted(str(s) for s in missing))
         raise ValueError(f"expressions use symbols that are not arguments: {names}")
+    nodes = expression_nodes([e for e in exprs if e != 0], MAX_SCALAR_NODES)
+    numba_rows = nodes <= MAX_COMPILED_ROW_NODES
     try:
-        module = load_generated(_source(len(args), _rename(args, exprs)))
+        module = load_generated(_source(len(args), _rename(args, exprs), numba_rows))
     except (RecursionError, MemoryError, SyntaxError) as exc:
         # A sum of thousands of terms is a left-deep chain that Python's compiler
         # refuses ("maximum recursion depth exceeded during compilation").
@@ -380,8 +454,9 @@ def compile_expressions(
     return CompiledExpressions(
         arguments=tuple(str(a) for a in args),
         expressions=tuple(exprs),
-        scalar=module.scalar,
+        compiled_scalar=module.scalar,
         vectorized=module.vectorized,
-        row=module.row,
-        rows=module.rows,
+        row=module.row if numba_rows else module.numpy_row,
+        rows=module.rows if numba_rows else module.numpy_rows,
+        nodes=nodes,
     )

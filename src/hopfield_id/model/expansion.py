@@ -37,12 +37,14 @@ from dataclasses import dataclass
 import sympy
 
 from ..errors import SettingError
-from .graybox import GrayBoxModel
+from .graybox import GrayBoxModel, _expanded_terms
 
 __all__ = [
     "DEFAULT_MAX_TERMS",
+    "MAX_EXPANDED_WEIGHT_TERMS",
     "ExpansionTooLargeError",
     "TaylorEnergy",
+    "bounded_expand",
     "count_energy_terms",
     "exact_residuals",
     "multi_indices",
@@ -51,11 +53,33 @@ __all__ = [
 ]
 
 DEFAULT_MAX_TERMS = 1000
+#: Most terms one ``sympy.expand`` of a weight, coefficient or energy may produce,
+#: predicted from the expression's structure before expanding (``(x + u + 1)**1000``
+#: would make half a million, and ``expand`` would run for hours).
+MAX_EXPANDED_WEIGHT_TERMS = 5_000
 """Largest number of monomials of :math:`V_r` built without being asked explicitly."""
 
 
 class ExpansionTooLargeError(SettingError):
     """A Taylor expansion would produce more weight terms than allowed."""
+
+
+def bounded_expand(expr: sympy.Expr, what: str) -> sympy.Expr:
+    """``sympy.expand(expr)``, refused before any expanding when it would produce more
+    than :data:`MAX_EXPANDED_WEIGHT_TERMS` terms.
+
+    Raises
+    ------
+    ExpansionTooLargeError
+        Naming ``what`` was being expanded and the limit.
+    """
+    if _expanded_terms(expr, MAX_EXPANDED_WEIGHT_TERMS) is None:
+        raise ExpansionTooLargeError(
+            f"expanding {what} would give more than {MAX_EXPANDED_WEIGHT_TERMS} terms "
+            "(a high power of a sum in an equation?); use the exact variant "
+            "(variant='exact', --variant exact), or write the equation with smaller powers"
+        )
+    return sympy.expand(expr)
 
 
 def multi_indices(n: int, max_degree: int, min_degree: int = 0) -> list[tuple[int, ...]]:
@@ -129,7 +153,7 @@ def taylor_residuals(
             if d == 0:
                 continue
             fact = math.prod(math.factorial(a) for a in alpha)
-            coeff = sympy.expand(d.xreplace(point) / fact)
+            coeff = bounded_expand(d.xreplace(point) / fact, "a Taylor coefficient")
             if coeff != 0:
                 poly[alpha] = coeff
         out.append(poly)
@@ -241,7 +265,7 @@ def taylor_energy(
     table: dict[tuple[int, ...], sympy.Expr] = {}
     for alpha in multi_indices(n, 2 * order, 1):
         if alpha in coeffs:
-            c = sympy.expand(scale * coeffs[alpha])
+            c = bounded_expand(scale * coeffs[alpha], "an energy coefficient")
             if c != 0:
                 table[alpha] = c
     return TaylorEnergy(model=model, order=order, kappa=kappa, residuals=residuals,

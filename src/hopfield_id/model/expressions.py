@@ -444,6 +444,28 @@ def _same_chain(a: ast.operator, b: ast.operator) -> bool:
     )
 
 
+def syntax_nodes(text: str) -> int:
+    """Syntax-tree nodes of an expression text, counted as :data:`MAX_NODES` counts them,
+    at most ``MAX_NODES + 1``; 0 for text that does not parse (:func:`parse_expression`
+    reports it). Cheap: the tree is built, nothing of SymPy runs."""
+    if not isinstance(text, str) or len(text) > MAX_LENGTH or "\x00" in text:
+        return 0
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            tree = ast.parse(text.strip(), mode="eval")
+    except (SyntaxError, RecursionError, MemoryError, ValueError):
+        return 0
+    count = 0
+    stack: list[ast.AST] = [tree.body]
+    while stack and count <= MAX_NODES:
+        node = stack.pop()
+        if isinstance(node, (ast.expr, ast.keyword)):
+            count += 1
+        stack.extend(ast.iter_child_nodes(node))
+    return count
+
+
 def _check_size(root: ast.AST, where: _Source) -> None:
     # Iterative on purpose: the conversion recurses, so depth must be known to be safe
     # before it starts.

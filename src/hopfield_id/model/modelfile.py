@@ -72,7 +72,13 @@ from typing import Any
 import sympy
 
 from ..errors import ExpressionError, ModelError, ModelFileError
-from .expressions import MAX_EXACT_DIGITS, name_problem, parse_expression, substitute
+from .expressions import (
+    MAX_EXACT_DIGITS,
+    name_problem,
+    parse_expression,
+    substitute,
+    syntax_nodes,
+)
 from .graybox import GrayBoxModel, default_derivative_name
 from .parameters import Parameter
 from .tomlfile import (
@@ -86,6 +92,7 @@ from .tomlfile import (
 
 __all__ = [
     "MAX_FILE_BYTES",
+    "MAX_MODEL_NODES",
     "MAX_NESTING",
     "ModelFile",
     "ModelFileError",
@@ -214,10 +221,17 @@ def _describe(value: Any) -> str:
     return kinds.get(type(value), type(value).__name__)
 
 
+#: Most syntax-tree nodes of all the equations and outputs of one model file together.
+#: SymPy builds, analyses and prints each node (about 1 ms apiece, more for a function of
+#: a numeric multiple such as ``sin(3*x)``), so this bounds the whole build.
+MAX_MODEL_NODES = 2_000
+
+
 class _Loader:
     def __init__(self, document: TomlDocument) -> None:
         self.source = document.source
         self.scanner = document.keys
+        self.nodes = 0  # syntax-tree nodes of the expressions parsed so far
 
     def error(self, reason: str, *path: str, value: bool = False) -> ModelFileError:
         location = self.scanner.find(*path) if path else None
@@ -460,6 +474,14 @@ class _Loader:
         text = self.string(value, table, key)
         start = self.scanner.string_start(table, key)
         line, offset = start if start is not None else (None, 0)
+        # Counted before SymPy sees the text, so the refusal costs no symbolic work.
+        self.nodes += syntax_nodes(text)
+        if self.nodes > MAX_MODEL_NODES:
+            raise self.error(
+                f"[{table}] {key}: the equations and outputs have more than "
+                f"{MAX_MODEL_NODES} syntax-tree nodes in all (the model-file limit); "
+                "split the model or write it with fewer terms",
+                table, key)
         try:
             expr = parse_expression(
                 text, names=names, source=self.source, line=line, column_offset=offset

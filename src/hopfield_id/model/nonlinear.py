@@ -14,9 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 import sympy
 
+from ..errors import ModelError
 from .codegen import CompiledExpressions, compile_expressions
 from .expansion import DEFAULT_MAX_TERMS, exact_residuals, point_symbols, taylor_energy
-from .graybox import GrayBoxModel
+from .graybox import MAX_REGRESSOR_ENTRIES, GrayBoxModel
 
 __all__ = ["CompiledTaylorEnergy", "ModelFunctions", "compiled_taylor_energy",
            "model_functions"]
@@ -56,6 +57,14 @@ def model_functions(model: GrayBoxModel) -> ModelFunctions:
     thetas = model.parameter_symbols
     args = [*model.signal_symbols, *thetas]
     e = exact_residuals(model)
+    # The Hessians are m n^2 derivatives: bounded like the regressor before any is taken.
+    second = len(e) * len(thetas) ** 2
+    if second > MAX_REGRESSOR_ENTRIES:
+        raise ModelError(
+            f"model {model.name!r}: {len(e)} residuals x {len(thetas)}^2 parameters make "
+            f"{second} second derivatives; at most {MAX_REGRESSOR_ENTRIES} are supported "
+            "for a model that is not affine in its parameters"
+        )
     J = [sympy.diff(ei, t) for ei in e for t in thetas]
     H = [sympy.diff(ei, a, b) for ei in e for a in thetas for b in thetas]
     out = ModelFunctions(

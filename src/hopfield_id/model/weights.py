@@ -36,6 +36,7 @@ from ..errors import SettingError
 from .expansion import (
     DEFAULT_MAX_TERMS,
     TaylorEnergy,
+    bounded_expand,
     deviation_symbols,
     exact_residuals,
     point_symbols,
@@ -169,7 +170,7 @@ def _weights_from_polynomial(
     bias: dict[int, sympy.Expr] = {}
     weights: dict[tuple[int, ...], sympy.Expr] = {}
     for alpha, v in coeffs.items():
-        v = sympy.expand(v)
+        v = bounded_expand(v, "a weight")
         if v == 0:
             continue
         deg = sum(alpha)
@@ -177,7 +178,8 @@ def _weights_from_polynomial(
             bias[alpha.index(1)] = v
         else:
             M = tuple(k for k, a in enumerate(alpha) for _ in range(a))
-            weights[M] = sympy.expand(-math.prod(math.factorial(a) for a in alpha) * v)
+            weights[M] = bounded_expand(-math.prod(math.factorial(a) for a in alpha) * v,
+                                        "a weight")
     weights = dict(sorted(weights.items(), key=lambda kv: (len(kv[0]), kv[0])))
     return bias, weights
 
@@ -224,7 +226,8 @@ def network_weights(
     point = {p: _nice(float(v)) for p, v in zip(point_symbols(model), theta0, strict=True)}
     delta = deviation_symbols(model)
     if not scaled:
-        coeffs = {a: sympy.expand(c.xreplace(point)) for a, c in energy.coefficients.items()}
+        coeffs = {a: bounded_expand(c.xreplace(point), "a weight")
+                  for a, c in energy.coefficients.items()}
         states = delta
         coordinates = "deviation"
     else:
@@ -238,7 +241,8 @@ def network_weights(
             dj: _nice(float(dd)) * sj + _nice(float(cc)) - point[pj]
             for dj, sj, dd, cc, pj in zip(delta, states, d, c, point_symbols(model), strict=True)
         }
-        V = sympy.expand(energy.polynomial().xreplace(point).xreplace(subs))
+        V = bounded_expand(energy.polynomial().xreplace(point).xreplace(subs),
+                           "the energy in hypercube coordinates")
         poly = sympy.Poly(V, *states)
         coeffs = {tuple(m): co for m, co in poly.terms() if sum(m) > 0}
         coordinates = "hypercube"
