@@ -319,8 +319,11 @@ def write_outputs(design: Design, result: SweepResult) -> list[Path]:
                                      if math.isfinite(result.runs_per_second) else None),
              "table": f"runs.{table_format()}", "lost_run_ids": list(result.missing[:50])}
     summary = sm.summarise(result.table, result.runs, extra=extra)
-    paths = write_figures(result.table, design.axes, out)
-    if design.report == "beta-study":
+    # No run completed (no worker, a lost scheduler): the summary still says so, and
+    # there is nothing to draw.
+    empty = len(result.table) == 0 or "status" not in result.table
+    paths = [] if empty else write_figures(result.table, design.axes, out)
+    if design.report == "beta-study" and not empty:
         s = scenario_from_spec(design.scenario)
         study = bs.beta_study(result.table, mean_square_half_width(s.lower, s.upper))
         write_text(out / "beta_study.json", json.dumps(_json(study), indent=2))

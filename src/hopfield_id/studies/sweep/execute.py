@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import socket
 import sys
 import time
 import uuid
@@ -475,14 +476,38 @@ def _client(scheduler: Any, workers: int | None) -> tuple[Any, Any, int | None]:
                                dashboard_address=":0")
         threads = max(1, (os.cpu_count() or 1) // n)
         return Client(cluster), cluster, threads
+    unanswered = (f"no Dask scheduler answered at {scheduler} within "
+                  f"{CONNECT_TIMEOUT:g} s")
+    fix = (f"start one there (`dask scheduler`, then `dask worker {scheduler}`), or use "
+           "--scheduler dask for a local cluster; then run again with --resume")
+    why = _probe(scheduler, CONNECT_TIMEOUT)
+    if why is not None:
+        raise SettingError(f"{unanswered} ({why}); {fix}")
     try:
         return Client(scheduler, timeout=CONNECT_TIMEOUT), None, None
     except (OSError, TimeoutError) as exc:
-        raise SettingError(
-            f"no Dask scheduler answered at {scheduler} within {CONNECT_TIMEOUT:g} s "
-            f"({type(exc).__name__}); start one there (`dask scheduler`, then "
-            f"`dask worker {scheduler}`), or use --scheduler dask for a local cluster"
-        ) from exc
+        raise SettingError(f"{unanswered} ({type(exc).__name__}); {fix}") from exc
+
+
+def _probe(address: str, timeout: float) -> str | None:
+    """Why ``tcp://host:port`` is not a scheduler that answers within ``timeout`` s, or
+    None. A Dask scheduler sends its handshake as soon as it accepts a connection; a
+    listener that accepts and stays silent would keep ``distributed.Client`` waiting
+    past its own time-out, so the first byte is awaited here, with a deadline."""
+    host, _, port = address[len("tcp://"):].rpartition(":")
+    host = host.strip("[]")
+    deadline = time.monotonic() + timeout
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout) as sock:
+            sock.settimeout(max(deadline - time.monotonic(), 0.001))
+            first = sock.recv(1)
+    except TimeoutError:
+        return "it accepted the connection but sent nothing"
+    except OSError as exc:
+        return f"{type(exc).__name__}: {exc.strerror or exc}"
+    if not first:
+        return "it closed the connection without a handshake"
+    return None
 
 
 def _worker_count(client: Any) -> int:
@@ -495,10 +520,14 @@ def _worker_count(client: Any) -> int:
 def _run_dask(design: Design, out: Path, plan: list[list[Run]], scheduler: Any,
               workers: int | None, bar: Progress, on_chunk: Callable | None,
               worker_timeout: float) -> int:
+    from distributed.client import ClosedClientError
+
     client, cluster, threads = _client(scheduler, workers)
     owns_client = isinstance(scheduler, str)  # a Client passed in stays open
-    n = 0
-    done_chunks = 0
+    tally = _Tally()
+    # What a scheduler that goes away raises from submit, done, result or
+    # scheduler_info: the sweep stops with the runs computed so far, which are saved.
+    lost_scheduler = (ClosedClientError, OSError, TimeoutError)
 
     def submit(chunk: list[Run], attempt: int) -> Any:
         task = ChunkTask(design.scenario, tuple(chunk), threads, design.features)
@@ -509,57 +538,87 @@ def _run_dask(design: Design, out: Path, plan: list[list[Run]], scheduler: Any,
     # never completes a future, and the loop must notice that and stop.
     pending: dict[str, tuple[Any, list[Run], int]] = {}
     try:
-        for chunk in plan:
-            fut = submit(chunk, 0)
-            pending[fut.key] = (fut, chunk, 0)
-        idle_since: float | None = None
-        last_look = -math.inf
-        while pending:
-            finished = [k for k, (f, _, _) in pending.items() if f.done()]
-            if not finished:
-                now = time.monotonic()
-                if now - last_look >= 1.0:
-                    last_look = now
-                    if _worker_count(client):
-                        idle_since = None
-                    elif idle_since is None:
-                        idle_since = now
-                    elif now - idle_since >= worker_timeout:
-                        lost = sum(len(c) for _, c, _ in pending.values())
-                        print(f"sweep: no Dask worker for {worker_timeout:g} s; stopping "
-                              f"with {len(pending)} chunks ({lost} runs) not computed. "
-                              "Start workers and run again with --resume",
-                              file=sys.stderr)
-                        for f, _, _ in pending.values():
-                            f.cancel()
-                        break
-                time.sleep(_POLL)
-                continue
-            for key in finished:
-                fut, chunk, attempt = pending.pop(key)
-                cid = chunk_id(chunk)
-                try:
-                    rows = fut.result()
-                except Exception as exc:  # the task itself never raises: the worker was lost
-                    fut.release()
-                    if attempt < RESUBMITS:
-                        new = submit(chunk, attempt + 1)
-                        pending[new.key] = (new, chunk, attempt + 1)
-                    else:
-                        print(f"sweep: chunk {cid} lost after {attempt + 1} attempts "
-                              f"({type(exc).__name__}: {exc}); its {len(chunk)} runs are "
-                              "missing, run again with --resume", file=sys.stderr)
-                    continue
-                fut.release()
-                _write_part(out, cid, rows, design_hash(design))
-                n += len(rows)
-                done_chunks += 1
-                bar.update(len(rows))
-                if on_chunk is not None:
-                    on_chunk(done_chunks, rows)
+        try:
+            _dask_loop(client, plan, pending, submit, design, out, bar, on_chunk,
+                       worker_timeout, tally)
+        except lost_scheduler as exc:
+            lost = sum(len(c) for _, c, _ in pending.values())
+            print(f"sweep: the Dask scheduler was lost ({type(exc).__name__}: "
+                  f"{str(exc)[:200]}); stopping with {lost} runs not computed (the runs "
+                  "computed so far are saved). Restart it and run again with --resume",
+                  file=sys.stderr)
     finally:
-        if owns_client:
-            client.close()
-        if cluster is not None:
-            cluster.close()
-    return n
+        try:
+            if owns_client:
+                client.close()
+            if cluster is not None:
+                cluster.close()
+        except lost_scheduler:  # closing a client of a scheduler that is gone
+            pass
+    return tally.runs
+
+
+@dataclass
+class _Tally:
+    """Runs written and chunks done by a Dask sweep, kept when its loop is cut short."""
+
+    runs: int = 0
+    chunks: int = 0
+
+
+def _dask_loop(client: Any, plan: list[list[Run]],
+               pending: dict[str, tuple[Any, list[Run], int]], submit: Callable,
+               design: Design, out: Path, bar: Progress, on_chunk: Callable | None,
+               worker_timeout: float, tally: _Tally) -> None:
+    """Submit every chunk, then collect the results as they finish, counting them in
+    ``tally``."""
+    for chunk in plan:
+        fut = submit(chunk, 0)
+        pending[fut.key] = (fut, chunk, 0)
+    idle_since: float | None = None
+    last_look = -math.inf
+    while pending:
+        finished = [k for k, (f, _, _) in pending.items() if f.done()]
+        if not finished:
+            now = time.monotonic()
+            if now - last_look >= 1.0:
+                last_look = now
+                if getattr(client, "status", "running") in ("closed", "closing", "failed"):
+                    raise OSError(f"the client is {client.status}")
+                if _worker_count(client):
+                    idle_since = None
+                elif idle_since is None:
+                    idle_since = now
+                elif now - idle_since >= worker_timeout:
+                    lost = sum(len(c) for _, c, _ in pending.values())
+                    print(f"sweep: no Dask worker for {worker_timeout:g} s; stopping "
+                          f"with {len(pending)} chunks ({lost} runs) not computed. "
+                          "Start workers and run again with --resume",
+                          file=sys.stderr)
+                    for f, _, _ in pending.values():
+                        f.cancel()
+                    break
+            time.sleep(_POLL)
+            continue
+        for key in finished:
+            fut, chunk, attempt = pending.pop(key)
+            cid = chunk_id(chunk)
+            try:
+                rows = fut.result()
+            except Exception as exc:  # the task itself never raises: the worker was lost
+                fut.release()
+                if attempt < RESUBMITS:
+                    new = submit(chunk, attempt + 1)
+                    pending[new.key] = (new, chunk, attempt + 1)
+                else:
+                    print(f"sweep: chunk {cid} lost after {attempt + 1} attempts "
+                          f"({type(exc).__name__}: {exc}); its {len(chunk)} runs are "
+                          "missing, run again with --resume", file=sys.stderr)
+                continue
+            fut.release()
+            _write_part(out, cid, rows, design_hash(design))
+            tally.runs += len(rows)
+            tally.chunks += 1
+            bar.update(len(rows))
+            if on_chunk is not None:
+                on_chunk(tally.chunks, rows)

@@ -19,7 +19,8 @@ POINT = ["estimator", "settings", "snr_db", "start"]
 def design_points(table: pd.DataFrame) -> pd.DataFrame:
     """One row per design point (estimator, settings, noise, start): statistics of
     ``param_error`` over the seeds of the completed runs."""
-    ok = table[table["status"] == "ok"]
+    # A sweep that completed nothing has a table without columns.
+    ok = table[table["status"] == "ok"] if "status" in table else table.iloc[:0]
     if ok.empty:
         return pd.DataFrame(columns=[*POINT, "seeds", "median", "q25", "q75", "mean"])
     g = ok.groupby(POINT, sort=False, dropna=False)[METRIC]
