@@ -15,6 +15,7 @@ import math
 import os
 import socket
 import sys
+import threading
 import time
 import uuid
 from collections.abc import Callable, Sequence
@@ -35,8 +36,9 @@ __all__ = ["SweepResult", "check_scheduler", "completed_ids", "consolidate", "ru
            "table_format", "verify_results"]
 
 RESUBMITS = 2  # extra submissions of a chunk whose task Dask gave up on
-#: Seconds to wait for a ``tcp://`` scheduler to answer.
-CONNECT_TIMEOUT = 10.0
+#: Seconds to wait for a ``tcp://`` scheduler to answer (its handshake and the client's
+#: connection together), so that the command fails within 10 s of its start.
+CONNECT_TIMEOUT = 6.0
 #: Default seconds a Dask sweep waits with no worker before it stops (the runs not
 #: computed are reported missing).
 WORKER_TIMEOUT = 60.0
@@ -480,13 +482,31 @@ def _client(scheduler: Any, workers: int | None) -> tuple[Any, Any, int | None]:
                   f"{CONNECT_TIMEOUT:g} s")
     fix = (f"start one there (`dask scheduler`, then `dask worker {scheduler}`), or use "
            "--scheduler dask for a local cluster; then run again with --resume")
+    deadline = time.monotonic() + CONNECT_TIMEOUT
     why = _probe(scheduler, CONNECT_TIMEOUT)
     if why is not None:
         raise SettingError(f"{unanswered} ({why}); {fix}")
-    try:
-        return Client(scheduler, timeout=CONNECT_TIMEOUT), None, None
-    except (OSError, TimeoutError) as exc:
-        raise SettingError(f"{unanswered} ({type(exc).__name__}); {fix}") from exc
+    # Client's own time-out covers the connection, not a peer that starts a handshake
+    # and stalls: the client is made on a helper thread and given up after the deadline.
+    made: list[Any] = []
+    failed: list[BaseException] = []
+
+    def connect() -> None:
+        try:
+            made.append(Client(scheduler, timeout=CONNECT_TIMEOUT))
+        except BaseException as exc:  # reported on the calling thread
+            failed.append(exc)
+
+    helper = threading.Thread(target=connect, name="hopfield-id dask connect", daemon=True)
+    helper.start()
+    helper.join(max(deadline - time.monotonic(), 1.0))
+    if made:
+        return made[0], None, None
+    if failed and isinstance(failed[0], KeyboardInterrupt):
+        raise failed[0]
+    # Whatever the peer sent made no client (a bogus frame length gives a MemoryError).
+    what = type(failed[0]).__name__ if failed else "no handshake"
+    raise SettingError(f"{unanswered} ({what}); {fix}")
 
 
 def _probe(address: str, timeout: float) -> str | None:
@@ -576,6 +596,7 @@ def _dask_loop(client: Any, plan: list[list[Run]],
         fut = submit(chunk, 0)
         pending[fut.key] = (fut, chunk, 0)
     idle_since: float | None = None
+    away_since: float | None = None
     last_look = -math.inf
     while pending:
         finished = [k for k, (f, _, _) in pending.items() if f.done()]
@@ -583,8 +604,17 @@ def _dask_loop(client: Any, plan: list[list[Run]],
             now = time.monotonic()
             if now - last_look >= 1.0:
                 last_look = now
-                if getattr(client, "status", "running") in ("closed", "closing", "failed"):
-                    raise OSError(f"the client is {client.status}")
+                status = getattr(client, "status", "running")
+                if status in ("closed", "closing", "failed"):
+                    raise OSError(f"the client is {status}")
+                # A client that lost its scheduler tries to reconnect for its own
+                # (30 s) time-out; the sweep gives it CONNECT_TIMEOUT.
+                if status == "running":
+                    away_since = None
+                elif away_since is None:
+                    away_since = now
+                elif now - away_since >= CONNECT_TIMEOUT:
+                    raise OSError(f"no answer from the scheduler for {CONNECT_TIMEOUT:g} s")
                 if _worker_count(client):
                     idle_since = None
                 elif idle_since is None:
