@@ -47,6 +47,11 @@ from ..errors import DataError, ModelError, SettingError
 from ..model import Parameter, ParameterBox, RegressionSamples
 from ..model.parameters import ParameterReadouts
 from ._pinocchio import require_pinocchio
+from .urdf_checks import MAX_URDF_JOINTS, check_urdf
+
+#: Most numbers of the identification matrix (``identification_states`` x joints x
+#: parameters, 8 bytes each: 160 MB).
+MAX_IDENTIFICATION_ENTRIES = 20_000_000
 
 pin = require_pinocchio()
 
@@ -334,6 +339,10 @@ class RobotModel(ParameterReadouts):
         self.payload = payload
         self.name = str(name if name is not None else pinocchio_model.name)
         self._pm = pinocchio_model
+        if pinocchio_model.njoints - 1 > MAX_URDF_JOINTS:
+            raise ModelError(
+                f"the robot has {pinocchio_model.njoints - 1} movable joints, more than the "
+                f"{MAX_URDF_JOINTS} supported; lock some with from_urdf(..., joints=[...])")
         self._pd = pinocchio_model.createData()
         self._describe_joints()
         self.friction_bounds = self._check_friction_bounds(friction_bounds)
@@ -345,6 +354,15 @@ class RobotModel(ParameterReadouts):
             raise SettingError(
                 f"identification_states must be a positive integer, got {identification_states!r}"
             )
+        # The identification matrix holds states x joints x parameters numbers.
+        entries = int(identification_states) * self.n_joints * self.n_full
+        if entries > MAX_IDENTIFICATION_ENTRIES:
+            raise SettingError(
+                f"identification_states = {identification_states} makes a "
+                f"{int(identification_states) * self.n_joints} x {self.n_full} "
+                f"identification matrix ({entries:.3g} numbers), more than the "
+                f"{MAX_IDENTIFICATION_ENTRIES:.0e} supported; use at most "
+                f"{MAX_IDENTIFICATION_ENTRIES // (self.n_joints * self.n_full)} states")
         self.identification_states = int(identification_states)
         self.seed = int(seed)
         self._reduce()
@@ -395,6 +413,9 @@ class RobotModel(ParameterReadouts):
         path = Path(path)
         if not path.is_file():
             raise ModelError(f"URDF file {str(path)!r} does not exist")
+        # Loops, NaN values, mimic joints and sizes are refused before the native parser
+        # sees them (it crashes, zeroes or ignores them).
+        summary = check_urdf(path)
         try:
             full = pin.buildModelFromUrdf(str(path))
         except (RuntimeError, ValueError) as exc:
@@ -419,6 +440,13 @@ class RobotModel(ParameterReadouts):
                 keep.add(j)
             if not keep:
                 raise ModelError("joints must name at least one joint to keep")
+        mimic = [j for j in summary.mimic if j in keep]
+        if mimic:
+            raise ModelError(
+                f"joint {mimic[0]!r} of {path.name} is a mimic joint, which is not supported "
+                "(its motion is another joint's); lock it with from_urdf(..., joints=[...] "
+                "without it)"
+            )
         q_ref = pin.neutral(full)
         locked_configuration = dict(locked_configuration or {})
         for jname, value in locked_configuration.items():
