@@ -88,7 +88,9 @@ def _rnea(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> 
 @pytest.mark.parametrize(
     ("robot", "variant", "joints"),
     [
-        ("panda", None, None),  # 9 joints: 7 revolute, 2 prismatic fingers (one unaligned)
+        # 8 joints: 7 revolute and a prismatic finger (the other finger is a mimic joint,
+        # refused unless locked)
+        ("panda", None, [*PANDA_ARM, "panda_finger_joint1"]),
         ("panda", None, PANDA_ARM),  # fingers locked: their bodies merged into link 7
         ("double_pendulum", "double_pendulum_continuous", None),  # unbounded revolute joints
         ("ur", "ur5_robot", None),

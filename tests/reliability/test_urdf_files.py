@@ -18,8 +18,8 @@ from ._guard import MEMORY_LIMIT, TIME_LIMIT, run_guarded
 
 pytest.importorskip("pinocchio")
 
-from hopfield_id.robots import RobotModel  # noqa: E402
-from hopfield_id.robots.urdf_checks import MAX_URDF_JOINTS, check_urdf  # noqa: E402
+from hopfield_id.robots import RobotModel
+from hopfield_id.robots.urdf_checks import MAX_URDF_JOINTS, check_urdf
 
 INERTIA = 'ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"'
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import csv
 import difflib
+import errno
 import math
 import pathlib
 import re
@@ -42,6 +43,9 @@ __all__ = ["MAX_COLUMNS", "PERIOD_RTOL", "SAMPLING_RTOL", "Recording", "column_n
 
 #: Most columns a CSV file may have (the header is checked before the file is parsed).
 MAX_COLUMNS = 10_000
+#: Largest data file read, in bytes: its numbers must fit in memory several times over
+#: (the file, pandas' frame, the float arrays); a larger file is refused before reading.
+MAX_FILE_BYTES = 1 << 30
 #: Default largest deviation of one time step from the median step, relative: realistic
 #: logger jitter passes, a dropped or duplicated sample (100 %) does not.
 SAMPLING_RTOL = 0.05
@@ -338,7 +342,25 @@ def _csv_layout_problem(lines: list[str], n_columns: int) -> str | None:
     return None
 
 
+def _check_file_size(path: pathlib.Path) -> None:
+    try:
+        size = path.stat().st_size
+    except OSError:
+        return  # the reader reports a file it cannot open
+    if size > MAX_FILE_BYTES:
+        raise DataError(
+            f"{path}: the file has {size / 2**30:.1f} GiB, more than the "
+            f"{MAX_FILE_BYTES >> 30} GiB supported; split the record or keep fewer columns"
+        )
+
+
+def _out_of_memory(path: pathlib.Path) -> DataError:
+    return DataError(f"{path}: the file's numbers do not fit in memory; split the record "
+                     "or keep fewer columns")
+
+
 def _read_csv(path: pathlib.Path) -> tuple[dict[str, object], dict[str, float]]:
+    _check_file_size(path)
     import pandas as pd
 
     head = _csv_head(path)
@@ -359,6 +381,12 @@ def _read_csv(path: pathlib.Path) -> tuple[dict[str, object], dict[str, float]]:
             )
     try:
         frame = pd.read_csv(path)
+    except MemoryError:
+        raise _out_of_memory(path) from None
+    except OSError as exc:
+        if exc.errno == errno.ENOMEM:  # pandas' C reader reports it so
+            raise _out_of_memory(path) from None
+        raise
     except pd.errors.EmptyDataError:
         raise DataError(f"{path}: file is empty") from None
     except (pd.errors.ParserError, UnicodeDecodeError) as exc:
@@ -395,6 +423,7 @@ def _split_frame(frame: pd.DataFrame, source: str) -> tuple[dict[str, object], d
 
 
 def _read_parquet(path: pathlib.Path) -> tuple[dict[str, object], dict[str, float]]:
+    _check_file_size(path)
     try:
         import pyarrow  # noqa: F401  (pandas needs it as the parquet engine)
     except ImportError:
@@ -406,6 +435,8 @@ def _read_parquet(path: pathlib.Path) -> tuple[dict[str, object], dict[str, floa
 
     try:
         frame = pd.read_parquet(path, engine="pyarrow")
+    except MemoryError:
+        raise _out_of_memory(path) from None
     except (OSError, ValueError) as exc:
         raise DataError(f"{path}: cannot read as Parquet ({exc})") from None
     return _split_frame(frame, str(path))
@@ -414,10 +445,13 @@ def _read_parquet(path: pathlib.Path) -> tuple[dict[str, object], dict[str, floa
 def _read_mat(
     path: pathlib.Path, wanted: set[str] | None
 ) -> tuple[dict[str, object], dict[str, float]]:
+    _check_file_size(path)
     import scipy.io
 
     try:
         contents = scipy.io.loadmat(path)
+    except MemoryError:
+        raise _out_of_memory(path) from None
     except NotImplementedError:
         raise DataError(
             f"{path}: MATLAB v7.3 (HDF5) files are not supported; save with -v7 or convert"
