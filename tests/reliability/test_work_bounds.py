@@ -107,13 +107,14 @@ def test_a_file_beyond_the_node_budget_is_refused_before_sympy() -> None:
 
 
 def _scalar_of_a_large_model() -> str:
-    # Each equation expands into 455 monomials (C(15, 3)): beyond the loop's node limit.
-    text = _file(["x", "w"], 1, {"x": "p0*(x + u + x*u + 1)**12",
-                                 "w": "p0*(w + u + w*u + 1)**12"})
+    # -x**k is 4 syntax-tree nodes and 5 SymPy nodes (Mul(-1, Pow(x, k))): beyond the
+    # loop's node limit within the file's budget.
+    powers = range(2, 451)
+    text = _file(["x"], 1, {"x": "p0*(u - " + " - ".join(f"x**{k}" for k in powers) + ")"})
     regression = model_from_toml_text(text, source="s.toml").linear_regression()
-    assert regression.signals[:3] == ("x", "w", "u")
-    samples = regression.samples(np.array([[0.1, -0.1, 0.2, 0.0, 0.0]]))
-    np.testing.assert_allclose(samples.A[0, :, 0], [1.32**12, 1.08**12], rtol=RTOL)
+    samples = regression.samples(np.array([[0.5, 0.2, 0.0]]))
+    expected = 0.2 - sum(0.5**k for k in powers)
+    np.testing.assert_allclose(samples.A[0, 0, 0], expected, rtol=RTOL)
     assert regression.compiled.nodes > MAX_SCALAR_NODES
     regression.compiled.scalar  # noqa: B018 - the access is the refusal
     return "compiled"
@@ -134,6 +135,7 @@ MSD = _file(["q", "qdot"], 3, {"q": "qdot"}).replace(
 POWERS = {
     "(q+F+qdot+1)**1000": "k*(q+F+qdot+1)**1000",
     "(q+F+qdot+1)**60, times c": "k*(q+F+qdot+1)**60*c",
+    "order-r products of six sums": "k*c*b*(q+F)*(qdot+1)*(q+2)*(F+3)*(qdot+q)",
     "a product of two 300-term sums": "k*(" + " + ".join(f"{j}*q**{j % 7}*F**{j % 5}" for j in
                                              range(1, 40)) + ")**2",
 }
@@ -145,7 +147,7 @@ def _weights(equation: str, order: int) -> int:
     return len(network_weights(model, order=order).weights)
 
 
-@pytest.mark.parametrize("order", [1, 2])
+@pytest.mark.parametrize("order", [1, 2, 3])
 @pytest.mark.parametrize("power", list(POWERS))
 def test_weights_of_a_high_power_are_refused_before_expanding(power: str, order: int) -> None:
     outcome = run_guarded(_weights, POWERS[power], order)
@@ -155,6 +157,23 @@ def test_weights_of_a_high_power_are_refused_before_expanding(power: str, order:
     assert outcome.kind == "raised" and outcome.error_type is ExpansionTooLargeError, \
         outcome.describe()
     assert "more than" in outcome.message and "exact variant" in outcome.message
+    assert outcome.seconds <= TIME_LIMIT and outcome.peak_bytes <= MEMORY_LIMIT
+
+
+def _expanding_equations() -> tuple[int, float]:
+    # Forty equations of 990 terms each once expanded: they share one expansion budget.
+    text = _file([f"x{i}" for i in range(40)], 1,
+                 {f"x{i}": f"p0*(x{i} + u + 1)**43" for i in range(40)})
+    regression = model_from_toml_text(text, source="e.toml").linear_regression()
+    Z = np.full((2, len(regression.signals)), 0.01)
+    return regression.m, float(regression.samples(Z).A[0, 5, 0])
+
+
+def test_many_equations_that_expand_share_one_budget() -> None:
+    outcome = run_guarded(_expanding_equations)
+    assert outcome.kind == "returned", outcome.describe()
+    assert outcome.value[0] == 40
+    np.testing.assert_allclose(outcome.value[1], 1.02**43, rtol=RTOL)
     assert outcome.seconds <= TIME_LIMIT and outcome.peak_bytes <= MEMORY_LIMIT
 
 

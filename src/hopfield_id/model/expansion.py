@@ -42,6 +42,8 @@ from .graybox import GrayBoxModel, _expanded_terms
 __all__ = [
     "DEFAULT_MAX_TERMS",
     "MAX_EXPANDED_WEIGHT_TERMS",
+    "MAX_TOTAL_WEIGHT_TERMS",
+    "ExpansionBudget",
     "ExpansionTooLargeError",
     "TaylorEnergy",
     "bounded_expand",
@@ -56,7 +58,9 @@ DEFAULT_MAX_TERMS = 1000
 #: Most terms one ``sympy.expand`` of a weight, coefficient or energy may produce,
 #: predicted from the expression's structure before expanding (``(x + u + 1)**1000``
 #: would make half a million, and ``expand`` would run for hours).
-MAX_EXPANDED_WEIGHT_TERMS = 5_000
+MAX_EXPANDED_WEIGHT_TERMS = 2_000
+#: Most terms all the expansions of one weights or energy computation make together.
+MAX_TOTAL_WEIGHT_TERMS = 3_000
 """Largest number of monomials of :math:`V_r` built without being asked explicitly."""
 
 
@@ -64,22 +68,47 @@ class ExpansionTooLargeError(SettingError):
     """A Taylor expansion would produce more weight terms than allowed."""
 
 
-def bounded_expand(expr: sympy.Expr, what: str) -> sympy.Expr:
-    """``sympy.expand(expr)``, refused before any expanding when it would produce more
-    than :data:`MAX_EXPANDED_WEIGHT_TERMS` terms.
+class ExpansionBudget:
+    """The terms the expansions of one symbolic computation may still make.
 
-    Raises
-    ------
-    ExpansionTooLargeError
-        Naming ``what`` was being expanded and the limit.
+    Each ``expand`` is predicted from the expression's structure before it runs and
+    refused above :data:`MAX_EXPANDED_WEIGHT_TERMS`; the predictions of all of them
+    together are refused above :data:`MAX_TOTAL_WEIGHT_TERMS`, since many expansions just
+    under the first bound would still run for minutes.
     """
-    if _expanded_terms(expr, MAX_EXPANDED_WEIGHT_TERMS) is None:
-        raise ExpansionTooLargeError(
-            f"expanding {what} would give more than {MAX_EXPANDED_WEIGHT_TERMS} terms "
-            "(a high power of a sum in an equation?); use the exact variant "
-            "(variant='exact', --variant exact), or write the equation with smaller powers"
-        )
-    return sympy.expand(expr)
+
+    def __init__(self, total: int = 0) -> None:
+        self.remaining = total or MAX_TOTAL_WEIGHT_TERMS
+
+    def expand(self, expr: sympy.Expr, what: str) -> sympy.Expr:
+        """``sympy.expand(expr)`` within the budget.
+
+        Raises
+        ------
+        ExpansionTooLargeError
+            Naming ``what`` was being expanded and the limit.
+        """
+        limit = min(MAX_EXPANDED_WEIGHT_TERMS, self.remaining)
+        predicted = _expanded_terms(expr, limit)
+        if predicted is None:
+            total = limit < MAX_EXPANDED_WEIGHT_TERMS
+            raise ExpansionTooLargeError(
+                f"expanding {what} would give more than "
+                + (f"the {MAX_TOTAL_WEIGHT_TERMS} terms all expansions may make together"
+                   if total else f"{MAX_EXPANDED_WEIGHT_TERMS} terms")
+                + " (a high power of a sum in an equation?); use the exact variant "
+                "(variant='exact', --variant exact), a lower order, or write the equation "
+                "with smaller powers"
+            )
+        self.remaining -= predicted
+        return sympy.expand(expr)
+
+
+def bounded_expand(expr: sympy.Expr, what: str,
+                   budget: ExpansionBudget | None = None) -> sympy.Expr:
+    """``sympy.expand(expr)`` within ``budget`` (default a fresh one): see
+    :class:`ExpansionBudget`."""
+    return (budget if budget is not None else ExpansionBudget()).expand(expr, what)
 
 
 def multi_indices(n: int, max_degree: int, min_degree: int = 0) -> list[tuple[int, ...]]:
@@ -126,7 +155,7 @@ def exact_residuals(model: GrayBoxModel) -> list[sympy.Expr]:
 
 
 def taylor_residuals(
-    model: GrayBoxModel, order: int
+    model: GrayBoxModel, order: int, budget: ExpansionBudget | None = None
 ) -> list[dict[tuple[int, ...], sympy.Expr]]:
     r"""Taylor polynomial of each residual in :math:`\delta`, around a symbolic :math:`\theta_0`.
 
@@ -139,6 +168,7 @@ def taylor_residuals(
     """
     thetas = model.parameter_symbols
     point = dict(zip(thetas, point_symbols(model), strict=True))
+    budget = budget if budget is not None else ExpansionBudget()
     out = []
     for e in _regressed_residuals(model):
         cache: dict[tuple[int, ...], sympy.Expr] = {(0,) * len(thetas): e}
@@ -153,7 +183,7 @@ def taylor_residuals(
             if d == 0:
                 continue
             fact = math.prod(math.factorial(a) for a in alpha)
-            coeff = bounded_expand(d.xreplace(point) / fact, "a Taylor coefficient")
+            coeff = budget.expand(d.xreplace(point) / fact, "a Taylor coefficient")
             if coeff != 0:
                 poly[alpha] = coeff
         out.append(poly)
@@ -220,7 +250,8 @@ def check_kappa(kappa: float) -> float:
 
 
 def taylor_energy(
-    model: GrayBoxModel, order: int, *, kappa: float, max_terms: int = DEFAULT_MAX_TERMS
+    model: GrayBoxModel, order: int, *, kappa: float, max_terms: int = DEFAULT_MAX_TERMS,
+    budget: ExpansionBudget | None = None,
 ) -> TaylorEnergy:
     """Build :class:`TaylorEnergy` for ``model`` at Taylor order ``order``.
 
@@ -233,6 +264,8 @@ def taylor_energy(
         1 or 1/2.
     max_terms : int
         Refuse when :func:`count_energy_terms` exceeds this.
+    budget : ExpansionBudget, optional
+        Shared with the caller's own expansions (default a fresh one).
 
     Raises
     ------
@@ -252,7 +285,8 @@ def taylor_energy(
             "use a lower order, the exact variant (variant='exact', no weight tensors), "
             "or raise max_terms deliberately"
         )
-    residuals = taylor_residuals(model, order)
+    budget = budget if budget is not None else ExpansionBudget()
+    residuals = taylor_residuals(model, order, budget)
     coeffs: dict[tuple[int, ...], sympy.Expr] = {}
     for poly in residuals:
         items = list(poly.items())
@@ -265,7 +299,7 @@ def taylor_energy(
     table: dict[tuple[int, ...], sympy.Expr] = {}
     for alpha in multi_indices(n, 2 * order, 1):
         if alpha in coeffs:
-            c = bounded_expand(scale * coeffs[alpha], "an energy coefficient")
+            c = budget.expand(scale * coeffs[alpha], "an energy coefficient")
             if c != 0:
                 table[alpha] = c
     return TaylorEnergy(model=model, order=order, kappa=kappa, residuals=residuals,

@@ -68,6 +68,10 @@ MAX_EQUATION_SIZE = 20_000
 #: Most terms ``sympy.expand`` may produce for one regressed equation; larger equations
 #: are analysed without expanding them.
 MAX_EXPANDED_TERMS = 1_000
+#: Most terms the expansions of all the regressed equations of a model make together;
+#: equations beyond it are analysed as written (each term costs SymPy about 10 ms of
+#: expanding and differentiating).
+MAX_MODEL_EXPANDED_TERMS = 300
 
 
 def default_derivative_name(state: str) -> str:
@@ -338,10 +342,18 @@ class GrayBoxModel(ParameterReadouts):
     @cached_property
     def _structure(self) -> dict[str, _Dependence]:
         """How each regressed equation depends on the parameters (bounded analysis)."""
-        return {
-            s: _dependence(self.name, s, expr, self.parameter_symbols)
-            for s, expr in self.regression_equations.items()
-        }
+        # The expansions of all the equations share one budget: forty equations of
+        # 990 terms each would otherwise cost minutes of expanding and printing.
+        remaining = MAX_MODEL_EXPANDED_TERMS
+        out = {}
+        for s, expr in self.regression_equations.items():
+            limit = min(MAX_EXPANDED_TERMS, remaining)
+            predicted = _expanded_terms(expr, limit) if limit > 0 else None
+            out[s] = _dependence(self.name, s, expr, self.parameter_symbols,
+                                 limit if predicted is not None else 0)
+            if predicted is not None:
+                remaining -= predicted
+        return out
 
     def nonlinear_parameters(self) -> list[tuple[str, str, str]]:
         """Where parameters enter regressed equations non-affinely.
@@ -708,12 +720,14 @@ def affine_in(expr: sympy.Basic, p: sympy.Symbol) -> bool:
 
 
 def _dependence(
-    model: str, state: str, expr: sympy.Expr, parameters: tuple[sympy.Symbol, ...]
+    model: str, state: str, expr: sympy.Expr, parameters: tuple[sympy.Symbol, ...],
+    limit: int = MAX_EXPANDED_TERMS,
 ) -> _Dependence:
-    """Coefficients and offset of ``expr`` in the parameters, within the bounds."""
+    """Coefficients and offset of ``expr`` in the parameters, within the bounds
+    (``expand`` only when it makes at most ``limit`` terms)."""
     params = frozenset(parameters)
     try:
-        if _expanded_terms(expr, MAX_EXPANDED_TERMS) is not None:
+        if limit > 0 and _expanded_terms(expr, limit) is not None:
             # Small enough: expanded, the form the regression always had.
             expr = sympy.expand(expr)
         terms = sympy.Add.make_args(expr)

@@ -35,8 +35,8 @@ import sympy
 from ..errors import SettingError
 from .expansion import (
     DEFAULT_MAX_TERMS,
+    ExpansionBudget,
     TaylorEnergy,
-    bounded_expand,
     deviation_symbols,
     exact_residuals,
     point_symbols,
@@ -165,12 +165,12 @@ class NetworkWeights:
 
 
 def _weights_from_polynomial(
-    coeffs: Mapping[tuple[int, ...], sympy.Expr],
+    coeffs: Mapping[tuple[int, ...], sympy.Expr], budget: ExpansionBudget,
 ) -> tuple[dict[int, sympy.Expr], dict[tuple[int, ...], sympy.Expr]]:
     bias: dict[int, sympy.Expr] = {}
     weights: dict[tuple[int, ...], sympy.Expr] = {}
     for alpha, v in coeffs.items():
-        v = bounded_expand(v, "a weight")
+        v = budget.expand(v, "a weight")
         if v == 0:
             continue
         deg = sum(alpha)
@@ -178,8 +178,8 @@ def _weights_from_polynomial(
             bias[alpha.index(1)] = v
         else:
             M = tuple(k for k, a in enumerate(alpha) for _ in range(a))
-            weights[M] = bounded_expand(-math.prod(math.factorial(a) for a in alpha) * v,
-                                        "a weight")
+            weights[M] = budget.expand(-math.prod(math.factorial(a) for a in alpha) * v,
+                                       "a weight")
     weights = dict(sorted(weights.items(), key=lambda kv: (len(kv[0]), kv[0])))
     return bias, weights
 
@@ -215,8 +215,10 @@ def network_weights(
     energy : TaylorEnergy, optional
         Reuse an already built expansion.
     """
+    budget = ExpansionBudget()
     if energy is None:
-        energy = taylor_energy(model, order, kappa=kappa, max_terms=max_terms)
+        energy = taylor_energy(model, order, kappa=kappa, max_terms=max_terms,
+                               budget=budget)
     theta0 = model.theta_nominal if expansion_point is None else np.asarray(
         expansion_point, dtype=float)
     if not np.all(np.isfinite(theta0)):
@@ -226,7 +228,7 @@ def network_weights(
     point = {p: _nice(float(v)) for p, v in zip(point_symbols(model), theta0, strict=True)}
     delta = deviation_symbols(model)
     if not scaled:
-        coeffs = {a: bounded_expand(c.xreplace(point), "a weight")
+        coeffs = {a: budget.expand(c.xreplace(point), "a weight")
                   for a, c in energy.coefficients.items()}
         states = delta
         coordinates = "deviation"
@@ -241,12 +243,12 @@ def network_weights(
             dj: _nice(float(dd)) * sj + _nice(float(cc)) - point[pj]
             for dj, sj, dd, cc, pj in zip(delta, states, d, c, point_symbols(model), strict=True)
         }
-        V = bounded_expand(energy.polynomial().xreplace(point).xreplace(subs),
-                           "the energy in hypercube coordinates")
+        V = budget.expand(energy.polynomial().xreplace(point).xreplace(subs),
+                          "the energy in hypercube coordinates")
         poly = sympy.Poly(V, *states)
         coeffs = {tuple(m): co for m, co in poly.terms() if sum(m) > 0}
         coordinates = "hypercube"
-    bias, weights = _weights_from_polynomial(coeffs)
+    bias, weights = _weights_from_polynomial(coeffs, budget)
     return NetworkWeights(
         parameters=model.parameter_names,
         signals=model.signals,
