@@ -97,6 +97,23 @@ REFUSED: dict[str, tuple[str, str]] = {
     "malformed XML": (_robot(*TWO)[:-10], r"not well-formed XML at line 1"),
     "another root element": ("<sdf/>", r"the root element is <sdf>, not <robot>"),
     "a duplicate link": (_robot(*TWO, _link("a")), r"link 'a' is defined twice"),
+    "a closing fixed joint": (_robot(*TWO, _joint("close", "base", "b", kind="fixed")),
+                              r"link 'b' is the child of joints 'j2' and 'close'"),
+    "an axis of length 1e-300": (_robot('<link name="base"/>', _link("a"),
+                                        _joint("j1", "base", "a", axis="1e-300 0 0")),
+                                 r"an axis needs three numbers, not all zero"),
+    "a mass of 1_000 (Python syntax)": (
+        _robot('<link name="base"/>', _link("a", mass="1_000"), _joint("j1", "base", "a")),
+        r"'1_000' is not a number"),
+    "a hex float": (
+        _robot('<link name="base"/>', _link("a", mass="0x1p3"), _joint("j1", "base", "a")),
+        r"'0x1p3' is not a number"),
+    "Infinity": (
+        _robot('<link name="base"/>', _link("a", mass="Infinity"), _joint("j1", "base", "a")),
+        r"value='Infinity' is not finite"),
+    "an external entity": (
+        _robot(*TWO, head='<!DOCTYPE r [<!ENTITY x SYSTEM "file:///etc/passwd">]>'),
+        r"DOCTYPE and ENTITY declarations are not accepted"),
     "a 1000-joint chain": (_chain(1000), rf"1000 movable joints of 1000, more than the "
                                          rf"{MAX_URDF_JOINTS} movable"),
 }
@@ -174,6 +191,6 @@ def test_every_shipped_example_robot_but_the_inconsistent_ones_passes() -> None:
         except ModelError as exc:
             refused.append(str(exc).split(":")[0])
     # tiago's antenna and romeo_laas_small's body have inertias with a negative
-    # eigenvalue, tiago_dual more movable joints than supported.
+    # eigenvalue.
     assert set(refused) <= {"URDF tiago.urdf", "URDF tiago_no_hand.urdf",
                             "URDF tiago_dual.urdf", "URDF romeo_laas_small.urdf"}, refused

@@ -71,6 +71,8 @@ _NUMERIC: dict[str, tuple[str, ...]] = {
 }
 _BOUNDED = {"origin", "axis", "mass", "inertia"}
 _DECLARATION = re.compile(rb"<!\s*(DOCTYPE|ENTITY)", re.IGNORECASE)
+_DECIMAL = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+_SPECIAL = re.compile(r"[+-]?(nan|inf|infinity)", re.IGNORECASE)
 
 
 @dataclass(frozen=True)
@@ -99,11 +101,13 @@ def _refuse(path: Path, reason: str) -> ModelError:
 def _numbers(path: Path, where: str, attr: str, text: str, bounded: bool) -> list[float]:
     values = []
     for token in text.split():
-        try:
-            v = float(token)
-        except ValueError:
-            raise _refuse(path, f"{where} {attr}={text!r}: {token!r} is not a number"
-                          ) from None
+        # Only the decimal syntax the URDF parser reads: Python's float() also takes
+        # "1_000", hex floats and "infinity", which the native parser reads differently.
+        if _SPECIAL.fullmatch(token):
+            raise _refuse(path, f"{where} {attr}={text!r} is not finite; give a number")
+        if not _DECIMAL.fullmatch(token):
+            raise _refuse(path, f"{where} {attr}={text!r}: {token!r} is not a number")
+        v = float(token)
         if not math.isfinite(v):
             raise _refuse(path, f"{where} {attr}={text!r} is not finite; give a number")
         if bounded and abs(v) > MAX_URDF_MAGNITUDE:
@@ -233,9 +237,10 @@ def check_urdf(path: str | Path) -> UrdfSummary:
         if axis is not None and joint.get("type") not in ("fixed", "floating"):
             xyz = _numbers(path, f"joint {name!r} <axis>", "xyz", axis.get("xyz", "1 0 0"),
                            True)
-            if len(xyz) != 3 or not any(xyz):
+            if len(xyz) != 3 or math.hypot(*xyz) < 1e-6:
                 raise _refuse(path, f"joint {name!r} <axis> xyz={axis.get('xyz')!r}: an "
-                              "axis needs three numbers, not all zero")
+                              "axis needs three numbers, not all zero (a length of at "
+                              "least 1e-6)")
         if joint.find("mimic") is not None:
             mimic.append(name)
     parent_link = {j.get("name"): j.find("parent").get("link")  # type: ignore[union-attr]
