@@ -13,7 +13,9 @@ from __future__ import annotations
 import json
 import math
 import os
+import socket
 import sys
+import threading
 import time
 import uuid
 from collections.abc import Callable, Sequence
@@ -34,8 +36,9 @@ __all__ = ["SweepResult", "check_scheduler", "completed_ids", "consolidate", "ru
            "table_format", "verify_results"]
 
 RESUBMITS = 2  # extra submissions of a chunk whose task Dask gave up on
-#: Seconds to wait for a ``tcp://`` scheduler to answer.
-CONNECT_TIMEOUT = 10.0
+#: Seconds to wait for a ``tcp://`` scheduler to answer (its handshake and the client's
+#: connection together), so that the command fails within 10 s of its start.
+CONNECT_TIMEOUT = 6.0
 #: Default seconds a Dask sweep waits with no worker before it stops (the runs not
 #: computed are reported missing).
 WORKER_TIMEOUT = 60.0
@@ -483,14 +486,56 @@ def _client(scheduler: Any, workers: int | None) -> tuple[Any, Any, int | None]:
                                dashboard_address=":0")
         threads = max(1, (os.cpu_count() or 1) // n)
         return Client(cluster), cluster, threads
+    unanswered = (f"no Dask scheduler answered at {scheduler} within "
+                  f"{CONNECT_TIMEOUT:g} s")
+    fix = (f"start one there (`dask scheduler`, then `dask worker {scheduler}`), or use "
+           "--scheduler dask for a local cluster; then run again with --resume")
+    deadline = time.monotonic() + CONNECT_TIMEOUT
+    why = _probe(scheduler, CONNECT_TIMEOUT)
+    if why is not None:
+        raise SettingError(f"{unanswered} ({why}); {fix}")
+    # Client's own time-out covers the connection, not a peer that starts a handshake
+    # and stalls: the client is made on a helper thread and given up after the deadline.
+    made: list[Any] = []
+    failed: list[BaseException] = []
+
+    def connect() -> None:
+        try:
+            made.append(Client(scheduler, timeout=CONNECT_TIMEOUT))
+        except BaseException as exc:  # reported on the calling thread
+            failed.append(exc)
+
+    helper = threading.Thread(target=connect, name="hopfield-id dask connect", daemon=True)
+    helper.start()
+    helper.join(max(deadline - time.monotonic(), 1.0))
+    if made:
+        return made[0], None, None
+    if failed and isinstance(failed[0], KeyboardInterrupt):
+        raise failed[0]
+    # Whatever the peer sent made no client (a bogus frame length gives a MemoryError).
+    what = type(failed[0]).__name__ if failed else "no handshake"
+    raise SettingError(f"{unanswered} ({what}); {fix}")
+
+
+def _probe(address: str, timeout: float) -> str | None:
+    """Why ``tcp://host:port`` is not a scheduler that answers within ``timeout`` s, or
+    None. A Dask scheduler sends its handshake as soon as it accepts a connection; a
+    listener that accepts and stays silent would keep ``distributed.Client`` waiting
+    past its own time-out, so the first byte is awaited here, with a deadline."""
+    host, _, port = address[len("tcp://"):].rpartition(":")
+    host = host.strip("[]")
+    deadline = time.monotonic() + timeout
     try:
-        return Client(scheduler, timeout=CONNECT_TIMEOUT), None, None
-    except (OSError, TimeoutError) as exc:
-        raise SettingError(
-            f"no Dask scheduler answered at {scheduler} within {CONNECT_TIMEOUT:g} s "
-            f"({type(exc).__name__}); start one there (`dask scheduler`, then "
-            f"`dask worker {scheduler}`), or use --scheduler dask for a local cluster"
-        ) from exc
+        with socket.create_connection((host, int(port)), timeout=timeout) as sock:
+            sock.settimeout(max(deadline - time.monotonic(), 0.001))
+            first = sock.recv(1)
+    except TimeoutError:
+        return "it accepted the connection but sent nothing"
+    except OSError as exc:
+        return f"{type(exc).__name__}: {exc.strerror or exc}"
+    if not first:
+        return "it closed the connection without a handshake"
+    return None
 
 
 def _worker_count(client: Any) -> int:
@@ -503,10 +548,14 @@ def _worker_count(client: Any) -> int:
 def _run_dask(design: Design, out: Path, plan: list[list[Run]], scheduler: Any,
               workers: int | None, bar: Progress, on_chunk: Callable | None,
               worker_timeout: float) -> int:
+    from distributed.client import ClosedClientError
+
     client, cluster, threads = _client(scheduler, workers)
     owns_client = isinstance(scheduler, str)  # a Client passed in stays open
-    n = 0
-    done_chunks = 0
+    tally = _Tally()
+    # What a scheduler that goes away raises from submit, done, result or
+    # scheduler_info: the sweep stops with the runs computed so far, which are saved.
+    lost_scheduler = (ClosedClientError, OSError, TimeoutError)
 
     def submit(chunk: list[Run], attempt: int) -> Any:
         task = ChunkTask(design.scenario, tuple(chunk), threads, design.features)
@@ -517,57 +566,97 @@ def _run_dask(design: Design, out: Path, plan: list[list[Run]], scheduler: Any,
     # never completes a future, and the loop must notice that and stop.
     pending: dict[str, tuple[Any, list[Run], int]] = {}
     try:
-        for chunk in plan:
-            fut = submit(chunk, 0)
-            pending[fut.key] = (fut, chunk, 0)
-        idle_since: float | None = None
-        last_look = -math.inf
-        while pending:
-            finished = [k for k, (f, _, _) in pending.items() if f.done()]
-            if not finished:
-                now = time.monotonic()
-                if now - last_look >= 1.0:
-                    last_look = now
-                    if _worker_count(client):
-                        idle_since = None
-                    elif idle_since is None:
-                        idle_since = now
-                    elif now - idle_since >= worker_timeout:
-                        lost = sum(len(c) for _, c, _ in pending.values())
-                        print(f"sweep: no Dask worker for {worker_timeout:g} s; stopping "
-                              f"with {len(pending)} chunks ({lost} runs) not computed. "
-                              "Start workers and run again with --resume",
-                              file=sys.stderr)
-                        for f, _, _ in pending.values():
-                            f.cancel()
-                        break
-                time.sleep(_POLL)
-                continue
-            for key in finished:
-                fut, chunk, attempt = pending.pop(key)
-                cid = chunk_id(chunk)
-                try:
-                    rows = fut.result()
-                except Exception as exc:  # the task itself never raises: the worker was lost
-                    fut.release()
-                    if attempt < RESUBMITS:
-                        new = submit(chunk, attempt + 1)
-                        pending[new.key] = (new, chunk, attempt + 1)
-                    else:
-                        print(f"sweep: chunk {cid} lost after {attempt + 1} attempts "
-                              f"({type(exc).__name__}: {exc}); its {len(chunk)} runs are "
-                              "missing, run again with --resume", file=sys.stderr)
-                    continue
-                fut.release()
-                _write_part(out, cid, rows, design_hash(design))
-                n += len(rows)
-                done_chunks += 1
-                bar.update(len(rows))
-                if on_chunk is not None:
-                    on_chunk(done_chunks, rows)
+        try:
+            _dask_loop(client, plan, pending, submit, design, out, bar, on_chunk,
+                       worker_timeout, tally)
+        except lost_scheduler as exc:
+            lost = sum(len(c) for _, c, _ in pending.values())
+            print(f"sweep: the Dask scheduler was lost ({type(exc).__name__}: "
+                  f"{str(exc)[:200]}); stopping with {lost} runs not computed (the runs "
+                  "computed so far are saved). Restart it and run again with --resume",
+                  file=sys.stderr)
     finally:
-        if owns_client:
-            client.close()
-        if cluster is not None:
-            cluster.close()
-    return n
+        try:
+            if owns_client:
+                client.close()
+            if cluster is not None:
+                cluster.close()
+        except lost_scheduler:  # closing a client of a scheduler that is gone
+            pass
+    return tally.runs
+
+
+@dataclass
+class _Tally:
+    """Runs written and chunks done by a Dask sweep, kept when its loop is cut short."""
+
+    runs: int = 0
+    chunks: int = 0
+
+
+def _dask_loop(client: Any, plan: list[list[Run]],
+               pending: dict[str, tuple[Any, list[Run], int]], submit: Callable,
+               design: Design, out: Path, bar: Progress, on_chunk: Callable | None,
+               worker_timeout: float, tally: _Tally) -> None:
+    """Submit every chunk, then collect the results as they finish, counting them in
+    ``tally``."""
+    for chunk in plan:
+        fut = submit(chunk, 0)
+        pending[fut.key] = (fut, chunk, 0)
+    idle_since: float | None = None
+    away_since: float | None = None
+    last_look = -math.inf
+    while pending:
+        finished = [k for k, (f, _, _) in pending.items() if f.done()]
+        if not finished:
+            now = time.monotonic()
+            if now - last_look >= 1.0:
+                last_look = now
+                status = getattr(client, "status", "running")
+                if status in ("closed", "closing", "failed"):
+                    raise OSError(f"the client is {status}")
+                # A client that lost its scheduler tries to reconnect for its own
+                # (30 s) time-out; the sweep gives it CONNECT_TIMEOUT.
+                if status == "running":
+                    away_since = None
+                elif away_since is None:
+                    away_since = now
+                elif now - away_since >= CONNECT_TIMEOUT:
+                    raise OSError(f"no answer from the scheduler for {CONNECT_TIMEOUT:g} s")
+                if _worker_count(client):
+                    idle_since = None
+                elif idle_since is None:
+                    idle_since = now
+                elif now - idle_since >= worker_timeout:
+                    lost = sum(len(c) for _, c, _ in pending.values())
+                    print(f"sweep: no Dask worker for {worker_timeout:g} s; stopping "
+                          f"with {len(pending)} chunks ({lost} runs) not computed. "
+                          "Start workers and run again with --resume",
+                          file=sys.stderr)
+                    for f, _, _ in pending.values():
+                        f.cancel()
+                    break
+            time.sleep(_POLL)
+            continue
+        for key in finished:
+            fut, chunk, attempt = pending.pop(key)
+            cid = chunk_id(chunk)
+            try:
+                rows = fut.result()
+            except Exception as exc:  # the task itself never raises: the worker was lost
+                fut.release()
+                if attempt < RESUBMITS:
+                    new = submit(chunk, attempt + 1)
+                    pending[new.key] = (new, chunk, attempt + 1)
+                else:
+                    print(f"sweep: chunk {cid} lost after {attempt + 1} attempts "
+                          f"({type(exc).__name__}: {exc}); its {len(chunk)} runs are "
+                          "missing, run again with --resume", file=sys.stderr)
+                continue
+            fut.release()
+            _write_part(out, cid, rows, design_hash(design))
+            tally.runs += len(rows)
+            tally.chunks += 1
+            bar.update(len(rows))
+            if on_chunk is not None:
+                on_chunk(tally.chunks, rows)
