@@ -36,13 +36,14 @@ def test_compare_writes_every_output(tmp_path: Path) -> None:
                 "config.json"}
     assert expected <= names
     metrics = pd.read_csv(tmp_path / "metrics.csv")
-    assert list(metrics["estimator"]) == ["hopfield", "gradient", "rls", "kf"]
+    # "kf" is an alias of "kalman": accepted, and results use the entry's name.
+    assert list(metrics["estimator"]) == ["hopfield", "gradient", "rls", "kalman"]
     for col in ("rms_seg0_theta1", "rms_seg1_theta3", "settling_s_ev1", "overshoot_pct_ev1",
                 "iae_prediction", "saturation_fraction", "us_per_update"):
         assert col in metrics.columns
     cfg = json.loads((tmp_path / "config.json").read_text())
     assert cfg["tuned"] is True
-    for name in ("hopfield", "gradient", "rls", "kf"):
+    for name in ("hopfield", "gradient", "rls", "kalman"):
         entry = cfg["estimators"][name]
         # The chosen value is on the grid and is the one the estimator was built with.
         assert entry["main_value"] in entry["grid"]

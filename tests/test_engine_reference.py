@@ -224,9 +224,8 @@ ELSEWHERE = set(ENGINE_REFERENCES)
 
 
 def engine_kinds() -> dict[str, int]:
-    """Every estimator code the engine defines (module-level upper-case ints)."""
-    return {k: v for k, v in vars(_engine).items()
-            if k.isupper() and isinstance(v, int) and k != "UNKNOWN_KIND"}
+    """Every kernel of the engine by upper-case name, with its code (its row)."""
+    return {k.name.upper(): _engine.code_of(k) for k in _engine.KERNELS}
 
 
 def test_every_engine_kind_has_a_reference():

@@ -12,7 +12,7 @@ import pytest
 
 from hopfield_id.cli import estimate
 from hopfield_id.errors import DataError, SettingError
-from hopfield_id.estimators.registry import ESTIMATORS
+from hopfield_id.estimators.registry import ALIASES, ESTIMATORS
 
 # RLS without forgetting: the estimator these checks use unless they test another.
 RLS = ["--method", "rls", "--forgetting-factor", "1.0"]
@@ -57,7 +57,7 @@ def call(argv: list[str]) -> int:
         ("rls", ["--forgetting-factor", "1.0"], 0.05),
         # a plain gradient law converges slowly on this 8 s record (the regressor rotates slowly)
         ("gradient", ["--gain", "1"], 0.15),
-        ("kf", ["--process-noise", "1e-6", "--measurement-noise", "1.0"], 0.05),
+        ("kalman", ["--process-noise", "1e-6", "--measurement-noise", "1.0"], 0.05),
     ],
 )
 def test_methods_write_outputs_and_converge(
@@ -363,11 +363,12 @@ EVERY_METHOD = {
     "hopfield": (["--beta", "2"], 0.05),
     "gradient": (["--gain", "1"], 0.15),
     "rls": (["--forgetting-factor", "1.0"], 1e-4),
-    "kf": (["--process-noise", "1e-8", "--measurement-noise", "1"], 1e-3),
+    "kalman": (["--process-noise", "1e-8", "--measurement-noise", "1"], 1e-3),
     "nlms": (["--adaptation-gain", "0.5", "--normalization-bias", "1e-3"], 0.15),
     "sliding_window": (["--window-length", "2000"], 1e-6),
-    "cls": (["--forgetting-rate", "0.1"], 1e-4),
-    "bgf": (["--max-forgetting-rate", "0.1", "--gain-bound", "1e5"], 1e-4),
+    "continuous_ls": (["--forgetting-rate", "0.1"], 1e-4),
+    "bounded_gain_forgetting": (["--max-forgetting-rate", "0.1", "--gain-bound", "1e5"],
+                                1e-4),
     "filtered_hopfield": (["--beta", "0.01", "--forgetting-rate", "1",
                            "--normalization-bias", "1"], 1e-3),
     "ekf": (["--process-noise", "1e-8", "--measurement-noise", "1"], 1e-3),
@@ -376,6 +377,17 @@ EVERY_METHOD = {
     "highorder_hopfield_moving": (["--beta", "0.1"], 0.15),
     "nonlinear_gradient": (["--gain", "10"], 0.3),
 }
+
+
+@pytest.mark.parametrize("alias", sorted(ALIASES))
+def test_aliases_are_accepted_and_results_use_the_entry_name(alias: str,
+                                                              tmp_path: Path) -> None:
+    name = ALIASES[alias]
+    data = write_csv(tmp_path / "rec.csv", N=500)
+    out = tmp_path / "out"
+    opts, _ = EVERY_METHOD[name]
+    assert call(["manipulator", str(data), "--method", alias, *opts, "--out", str(out)]) == 0
+    assert json.loads((out / "summary.json").read_text())["method"] == name
 
 
 def test_the_table_covers_the_registry() -> None:

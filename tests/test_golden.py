@@ -29,6 +29,7 @@ import pandas as pd
 import pytest
 
 from hopfield_id.cli import main
+from hopfield_id.estimators.registry import ALIASES
 
 GOLDEN = Path(__file__).parent / "golden"
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,9 +93,11 @@ def test_compare_quick_table(tmp_path: Path, scenario: str) -> None:
     assert main(["compare", scenario, "--quick", "--out", str(tmp_path)]) == 0
     now = pd.read_csv(tmp_path / "metrics.csv")
     golden = _golden(f"compare_{scenario}_quick.json")
-    if scenario == "nonlip":
-        golden = [{**row, "estimator": RENAMED.get(row["estimator"], row["estimator"])}
-                  for row in golden]
+    # The golden files name three regression estimators by their aliases (ALIASES);
+    # their computations are unchanged.
+    renamed = RENAMED if scenario == "nonlip" else dict(ALIASES)
+    golden = [{**row, "estimator": renamed.get(row["estimator"], row["estimator"])}
+              for row in golden]
     # metrics.csv is written with 6 significant digits; the full-precision table is the
     # library's, compared below. Issue 13 added the recommended estimator to the default
     # set of an affine model, in front: the golden rows are those of the others, which must

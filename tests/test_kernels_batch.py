@@ -16,7 +16,7 @@ import numba
 import numpy as np
 import pytest
 
-from hopfield_id.estimators import Gradient, Hopfield, _engine
+from hopfield_id.estimators import Gradient, Hopfield, RecursiveLeastSquares, _engine
 from hopfield_id.estimators import _kernels as K
 from hopfield_id.estimators import _kernels_batch as KB
 from hopfield_id.estimators.batch import run_batch
@@ -94,7 +94,7 @@ def _refined_samples(est: Hopfield, A: np.ndarray, y: np.ndarray, dt: float) -> 
         phi = K.phi_gain(lam, dt / est.substeps)
         r = np.max(np.abs(a)) * phi * abs(e0) / est.beta
         count += est.substeps > 1 or r > est.step_tolerance
-        assert _engine.step(_engine.HOPFIELD, est._hp, z, A[k], y[k], dt) == 0
+        assert _engine.step(Hopfield.kind, est._hp, z, A[k], y[k], dt) == 0
         assert z.shape == (n,)
     return count
 
@@ -149,7 +149,7 @@ def test_hopfield_lanes_equal_single_runs(threads: int, every: int):
     states[4, 1] = np.inf  # the state fails at sample 0
     A[9, 123, 0, 2] = np.nan  # the sample is refused at 123
     y[11, 200, 0] = -np.inf
-    assert _engine._lanes_for(_engine.HOPFIELD, A) is not None
+    assert _engine._lanes_for(Hopfield.kind, A) is not None
     previous = numba.get_num_threads()
     numba.set_num_threads(threads)
     try:
@@ -207,6 +207,6 @@ def test_shared_record_uses_the_lanes_without_copies():
 
 def test_other_kinds_outputs_and_small_batches_keep_the_per_trajectory_kernels():
     B = KB.LANES
-    assert _engine._lanes_for(_engine.HOPFIELD, np.zeros((B, 5, 2, 3))) is None  # m = 2
-    assert _engine._lanes_for(_engine.RLS, np.zeros((B, 5, 1, 3))) is None
-    assert _engine._lanes_for(_engine.GRADIENT, np.zeros((2, 5, 1, 3))) is None
+    assert _engine._lanes_for(Hopfield.kind, np.zeros((B, 5, 2, 3))) is None  # m = 2
+    assert _engine._lanes_for(RecursiveLeastSquares.kind, np.zeros((B, 5, 1, 3))) is None
+    assert _engine._lanes_for(Gradient.kind, np.zeros((2, 5, 1, 3))) is None

@@ -364,7 +364,7 @@ def test_value_types_and_a_warmup_without_filter_keep_the_batch_rows() -> None:
     ints = OnlineEstimator(model, est)
     first = ints.update(0.0, {"x": 1, "xdot": 0, "u": 2, "xddot": -3})
     np.testing.assert_array_equal(first, est.run(samples.A[:1], samples.y[:1], TS).theta[0])
-    np.testing.assert_array_equal(ints._last_row, [1.0, 0.0, 2.0, -3.0])
+    np.testing.assert_array_equal(ints._now.last_row, [1.0, 0.0, 2.0, -3.0])
 
 
 # -- adversarial findings: hold time, refused samples, non-real values, overflowing steps ----
@@ -480,7 +480,7 @@ def test_overflowing_values_complex_strings_and_arrays_are_bad_values() -> None:
         hold = OnlineEstimator(model, hopfield(), bad_samples="hold")
         hold.update(0.0, good)
         hold.update(1e-3, {**good, name: value})
-        assert hold.samples == 2 and hold._last_row[hold._index[name]] == good[name]
+        assert hold.samples == 2 and hold._now.last_row[hold._index[name]] == good[name]
     # Arrays and sequences: the same rules per value.
     online = OnlineEstimator(model, hopfield())
     with pytest.raises(DataError, match="'x': a complex"):
@@ -495,7 +495,7 @@ def test_overflowing_values_complex_strings_and_arrays_are_bad_values() -> None:
 
     online.update(0.0, {"x": Fraction(1, 2), "xdot": Decimal("0.25"), "u": np.float32(1.5),
                         "xddot": np.array(2)})
-    np.testing.assert_array_equal(online._last_row, [0.5, 0.25, 1.5, 2.0])
+    np.testing.assert_array_equal(online._now.last_row, [0.5, 0.25, 1.5, 2.0])
 
 
 def test_time_stamps_must_be_real_and_an_overflowing_step_is_a_data_error() -> None:

@@ -40,7 +40,7 @@ def _setting_flags() -> dict[str, tuple[Any, str, list[str]]]:
     """Every user setting of every estimator: name -> (type, help, methods using it)."""
     flags: dict[str, tuple[Any, str, list[str]]] = {}
     for name, entry in ESTIMATORS.items():
-        fields = {f.name: f for f in entry.cls.settings()}  # type: ignore[attr-defined]
+        fields = {f.name: f for f in entry.cls.settings()}
         for setting in entry.user_settings:
             if setting in _NOT_FLAGS:
                 continue
@@ -89,7 +89,7 @@ def required_flags(name: str) -> tuple[str, ...]:
     """The flags ``--method name`` cannot do without: settings with no default in the
     class or the registry's command-line defaults."""
     entry = ESTIMATORS[name]
-    fields = {f.name: f for f in entry.cls.settings()}  # type: ignore[attr-defined]
+    fields = {f.name: f for f in entry.cls.settings()}
     return tuple(_flag(s) for s in entry.user_settings
                  if fields[s].default is dataclasses.MISSING and s not in entry.cli_defaults
                  and s not in _NOT_FLAGS)
@@ -122,7 +122,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="built-in model name, .toml model file, robot file (.toml with a "
                         "[robot] table, see docs/robots.md) or a named robot (robot:panda)")
     p.add_argument("data", metavar="DATA", type=Path, help=".csv, .parquet or .mat recording")
-    p.add_argument("--method", choices=list(ESTIMATORS), default=DEFAULT_METHOD,
+    p.add_argument("--method", choices=ESTIMATORS.accepted_names(), default=DEFAULT_METHOD,
                    help=f"estimator (default {DEFAULT_METHOD}: bounded, no setting to "
                         "choose; --memory SECONDS makes it forget); the settings that "
                         "decide the result have no default: " + "; ".join(

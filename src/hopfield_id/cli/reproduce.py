@@ -38,7 +38,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="also run the experiment's study of open questions (nonlip only)")
     p.add_argument("--variant", default=None,
                    help="starting settings: paper (default, the paper's network) or "
-                        "wide-box (the defaults before issue 12)")
+                        "wide-box (a wider box, not centred on the nominal values)")
     p.add_argument("--beta", type=float, default=None,
                    help="slope beta of the network (default: the variant's)")
     p.add_argument("--input-amplitude", type=float, default=None,

@@ -11,7 +11,7 @@ Regression family (fed :math:`(A_k, y_k)`): :class:`Hopfield`, :class:`Gradient`
 """
 
 from ._stream import Stream
-from .base import AbstractEstimator, AbstractSignalEstimator, EstimatorRun
+from .base import AbstractEstimator, AbstractSignalEstimator, EstimatorRun, StateView
 from .batch import BatchRun, run_batch
 from .continuous_ls import BoundedGainLS, ContinuousLS
 from .ekf import ExtendedKalmanFilter
@@ -45,6 +45,7 @@ __all__ = [
     "ProjectedRLS",
     "RecursiveLeastSquares",
     "SlidingWindowLS",
+    "StateView",
     "Stream",
     "recommended_estimator",
     "run_batch",

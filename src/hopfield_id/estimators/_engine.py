@@ -1,55 +1,52 @@
-"""The compiled loops of every regression estimator, compiled one estimator kind at a time.
+"""The compiled loops of every regression estimator, compiled one kernel at a time.
 
-Each estimator class names its compiled step by an integer ``kind``. The functions of
-this module (:func:`step`, :func:`readout`, :func:`step_one_output`, :func:`run`,
-:func:`run_every`, :func:`run_batch`, :func:`run_batch_every`) take that ``kind`` first
-and call the entry points compiled for it. Those are built on first use by
-:func:`_compile`, closures in which ``kind`` is a constant, so Numba prunes the other
-kinds' branches before typing and compiles (and caches on disk, one entry per kind) only
-the kernels of the estimator in use: the first Hopfield run compiles the Hopfield
-kernels, not the least-squares family. Numba's cache cannot store functions that close
-over other jitted functions (their pickled identity changes from run to run), but an
-integer constant is fine, so the chain below is written as ``inline="always"`` helpers
-that take ``kind`` and are inlined into each closure.
+An estimator's compiled functions are one :class:`Kernel`: its step, its read-out and,
+for first-order laws, a fused step for one output and a vectorised batch. The kernels of
+this package are the rows of :data:`KERNELS`; an estimator's integer ``kind`` is its
+kernel's row there (:func:`code_of`, set on the class from its ``kernel``), the one
+switch the compiled code needs. The functions of this module (:func:`step`,
+:func:`readout`, :func:`step_one_output`, :func:`run`, :func:`run_every`,
+:func:`run_batch`, :func:`run_batch_every`) take that ``kind`` first and call the entry
+points compiled for it.
 
-Compiled code that has a run-time ``kind`` (the compiled co-simulation of
-:mod:`hopfield_id.simulation.compiled` steps several estimators in one loop) calls
-:func:`step` and :func:`readout` as well: inside a jitted function they resolve, through
-``numba.extending.overload``, to a dispatch over every kind.
+The entry points are built on first use by :func:`_compile`: closures in which ``kind``
+is a constant. Numba types a constant integer as a literal, so the dispatch functions
+(:func:`kernel_step`, :func:`kernel_readout`, :func:`kernel_one_output_step`,
+:func:`kernel_one_output_at`, resolved through ``numba.extending.overload``) pick the
+kernel's functions while typing: only the kernel in use is compiled, and cached on disk
+under a key that includes ``kind``. (Numba's cache cannot store functions that close over
+other jitted functions, whose pickled identity changes from run to run; an integer is
+fine.)
 
-:func:`run_batch` and :func:`run_batch_every` send the Hopfield network and the gradient
-law with one output to the vectorised batches of
-:mod:`hopfield_id.estimators._kernels_batch` (several trajectories per instruction, the
-same results bit for bit) where that module reproduces the C library's ``expm1``; every
-other case replays trajectory by trajectory in parallel threads.
+A :class:`Kernel` that is not a row of :data:`KERNELS` (an estimator defined outside
+this package) gets a code of its own in this process and entry points that are compiled
+without the disk cache, whose keys would not tell two such kernels apart across runs.
 
-How to add a kernel
--------------------
-1. Write ``<name>_step(hp, z, A, y, h) -> status`` (update ``z`` in place from one held
-   sample; return ``_kernels.OK`` or ``_kernels.NONFINITE``, leaving ``z`` unchanged when
-   the sample is not finite, or another status of ``_kernels`` with its own message in
-   ``_refusals.py``, e.g. ``WRONG_OUTPUTS``) and, unless the estimate is ``z[:n]``, a
-   ``<name>_readout(hp, z, theta)``, in a ``_kernels*.py`` file (a new file matching that
-   pattern is covered by the cache invalidation below).
-2. Give the estimator a new upper-case integer code below and add it to ``KINDS``
-   (``tests/test_engine_reference.py`` finds the codes and demands a NumPy reference
-   for each).
-3. Add one ``if kind == <CODE>:`` branch to :func:`_step` and one to :func:`_readout`.
-4. Set ``kind: ClassVar[int] = _engine.<CODE>`` on the estimator class, add a reference
-   implementation to the table of ``tests/test_engine_reference.py`` and run it.
-5. Only for a kernel with a vectorised batch: add the block loop to
-   ``_kernels_batch.py`` and the kind to ``_LANES`` below, with a test that the batch
-   equals :func:`run` bit for bit.
+Compiled code with a run-time ``kind`` (the compiled co-simulation of
+:mod:`hopfield_id.simulation._fused` steps several estimators in one loop) calls
+:func:`step` and :func:`readout` as well: inside a jitted function they dispatch over
+every row of :data:`KERNELS`.
+
+:func:`run_batch` and :func:`run_batch_every` send a kernel with a vectorised batch
+(``Kernel.lanes``, several trajectories per instruction, the same results bit for bit)
+one-output records where :mod:`hopfield_id.estimators._kernels_batch` reproduces the C
+library's ``expm1``; every other case replays trajectory by trajectory in parallel
+threads.
+
+Adding an estimator is described once, in :mod:`hopfield_id.estimators.registry`.
 """
 
 from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from typing import NamedTuple
+from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
+from numba import types
+from numba.core.errors import TypingError
 from numba.extending import overload
 
 from .._numba_cache import invalidate_with_siblings
@@ -63,80 +60,313 @@ from . import _kernels_recommended as KR
 # Cached functions here may inline code of any estimators/_*.py (see _numba_cache).
 invalidate_with_siblings(__file__)
 
-GRADIENT = 0
-HOPFIELD = 1
-RLS = 2
-KALMAN = 3
-NLMS = 4
-SLIDING_WINDOW = 5
-CONTINUOUS_LS = 6
-FILTERED_HOPFIELD = 7
-RECOMMENDED = 8
-PROJECTED_RLS = 9
-
 UNKNOWN_KIND = -1
+#: First code given to a kernel outside :data:`KERNELS`.
+EXTENSION_CODES = 1000
 
-KINDS = (GRADIENT, HOPFIELD, RLS, KALMAN, NLMS, SLIDING_WINDOW, CONTINUOUS_LS,
-         FILTERED_HOPFIELD, RECOMMENDED, PROJECTED_RLS)
+_OPTIONS: dict[str, Any] = {"fastmath": False, "nogil": True}
+_jit = numba.njit(cache=True, **_OPTIONS)
+_inline = numba.njit(cache=True, inline="always", **_OPTIONS)
+_pjit = numba.njit(cache=True, parallel=True, **_OPTIONS)
+_jit_uncached = numba.njit(**_OPTIONS)
+_pjit_uncached = numba.njit(parallel=True, **_OPTIONS)
 
-_jit = numba.njit(cache=True, fastmath=False, nogil=True)
-_inline = numba.njit(cache=True, fastmath=False, nogil=True, inline="always")
-_pjit = numba.njit(cache=True, fastmath=False, parallel=True, nogil=True)
+
+@dataclass(frozen=True, eq=False)
+class Kernel:
+    """The compiled functions of one regression estimator.
+
+    Attributes
+    ----------
+    name : str
+        Name of the kernel (unique among :data:`KERNELS`).
+    step : callable
+        ``step(hp, z, A, y, h) -> status``: advance state ``z`` in place by one sample
+        ``(A, y)`` of shapes ``(m, n)``, ``(m,)`` held for ``h``; return ``_kernels.OK``,
+        ``_kernels.NONFINITE`` (``z`` unchanged when the sample is not finite) or another
+        status of ``_kernels`` with its message in ``_refusals.py``.
+    readout : callable
+        ``readout(hp, z, theta)``: write the estimate held in ``z`` to ``theta``.
+    one_output_step : callable, optional
+        ``(hp, z, As, ys, h, scratch) -> status``: :attr:`step` for one output
+        (``As`` (1, 1, n), ``ys`` (1, 1), ``scratch`` (1, n) free to overwrite), the same
+        operations without the general case; with :attr:`one_output_at`.
+    one_output_at : callable, optional
+        ``(hp, z, As, ys, k, h, thetas, errors, row) -> status``: record the estimate
+        before sample ``k`` at ``thetas[row]`` and its prediction error at
+        ``errors[row]``, then step, for records with one output (see :func:`run`).
+    lanes : callable, optional
+        A vectorised :func:`run_batch_every` for one output (``_kernels_batch``).
+    """
+
+    name: str
+    step: Callable[..., int]
+    readout: Callable[..., None]
+    one_output_step: Callable[..., int] | None = None
+    one_output_at: Callable[..., int] | None = None
+    lanes: Callable[..., None] | None = None
+
+    def __post_init__(self) -> None:
+        if (self.one_output_step is None) != (self.one_output_at is None):
+            raise ValueError(f"kernel {self.name!r}: give one_output_step and "
+                             "one_output_at together, or neither")
+
+    @property
+    def fused(self) -> bool:
+        """Whether the kernel has its own one-output step."""
+        return self.one_output_at is not None
 
 
-# -- the generic chain, inlined into every kind's entry points --------------------------
+# -- the fused one-output steps of the first-order laws ------------------------------------
+# They read the sample by index and record while stepping (no per-sample views or array
+# calls), with the results of the general step and record.
 
 
 @_inline
-def _step(kind: int, hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray,
-          h: float) -> int:
-    """Advance state ``z`` of estimator ``kind`` by one sample held for ``h``."""
-    if kind == GRADIENT:
-        return K.gradient_step(hp, z, A, y, h)
-    if kind == HOPFIELD:
-        return K.hopfield_step(hp, z, A, y, h)
-    if kind == RLS:
-        return LS.rls_step(hp, z, A, y, h)
-    if kind == KALMAN:
-        return LS.kalman_step(hp, z, A, y, h)
-    if kind == NLMS:
-        return LS.nlms_step(hp, z, A, y, h)
-    if kind == SLIDING_WINDOW:
-        return LS.window_step(hp, z, A, y, h)
-    if kind == CONTINUOUS_LS:
-        return LS.continuous_ls_step(hp, z, A, y, h)
-    if kind == FILTERED_HOPFIELD:
-        return KF.filtered_hopfield_step(hp, z, A, y, h)
-    if kind == RECOMMENDED:
-        return KR.recommended_step(hp, z, A, y, h)
-    if kind == PROJECTED_RLS:
-        return KP.projected_rls_step(hp, z, A, y, h)
-    return UNKNOWN_KIND
+def _hopfield_one_step(hp: np.ndarray, z: np.ndarray, As: np.ndarray, ys: np.ndarray,
+                       h: float, scratch: np.ndarray) -> int:
+    return K.hopfield_m1_step_at(hp, z, As, ys, 0, h, scratch, ys, 0, False)
 
 
 @_inline
-def _readout(kind: int, hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None:
-    """Write the parameter estimate held in state ``z`` to ``theta``."""
-    if kind == GRADIENT:
-        K.gradient_readout(hp, z, theta)
-    elif kind == HOPFIELD:
-        K.hopfield_readout(hp, z, theta)
-    elif kind == RLS:
-        LS.theta_readout(hp, z, theta)
-    elif kind == KALMAN:
-        LS.theta_readout(hp, z, theta)
-    elif kind == NLMS:
-        LS.theta_readout(hp, z, theta)
-    elif kind == SLIDING_WINDOW:
-        LS.theta_readout(hp, z, theta)
-    elif kind == CONTINUOUS_LS:
-        LS.theta_readout(hp, z, theta)
-    elif kind == FILTERED_HOPFIELD:
-        KF.filtered_hopfield_readout(hp, z, theta)
-    elif kind == RECOMMENDED:
-        KR.recommended_readout(hp, z, theta)
-    elif kind == PROJECTED_RLS:
-        KP.projected_rls_readout(hp, z, theta)
+def _hopfield_one_at(hp: np.ndarray, z: np.ndarray, As: np.ndarray, ys: np.ndarray,
+                     k: int, h: float, thetas: np.ndarray, errors: np.ndarray,
+                     row: int) -> int:
+    return K.hopfield_m1_step_at(hp, z, As, ys, k, h, thetas, errors, row, True)
+
+
+@_inline
+def _gradient_one_step(hp: np.ndarray, z: np.ndarray, As: np.ndarray, ys: np.ndarray,
+                       h: float, scratch: np.ndarray) -> int:
+    return K.gradient_m1_step_at(hp, z, As, ys, 0, h, scratch, ys, 0)
+
+
+#: The kernels of this package; a kernel's row is its ``kind``.
+KERNELS: tuple[Kernel, ...] = (
+    Kernel("gradient", K.gradient_step, K.gradient_readout, _gradient_one_step,
+           K.gradient_m1_step_at, KB.gradient_lanes),
+    Kernel("hopfield", K.hopfield_step, K.hopfield_readout, _hopfield_one_step,
+           _hopfield_one_at, KB.hopfield_lanes),
+    Kernel("rls", LS.rls_step, LS.theta_readout),
+    Kernel("kalman", LS.kalman_step, LS.theta_readout),
+    Kernel("nlms", LS.nlms_step, LS.theta_readout),
+    Kernel("sliding_window", LS.window_step, LS.theta_readout),
+    Kernel("continuous_ls", LS.continuous_ls_step, LS.theta_readout),
+    Kernel("filtered_hopfield", KF.filtered_hopfield_step, KF.filtered_hopfield_readout),
+    Kernel("recommended", KR.recommended_step, KR.recommended_readout),
+    Kernel("projected_rls", KP.projected_rls_step, KP.projected_rls_readout),
+)
+
+_BY_NAME = {k.name: k for k in KERNELS}
+_CODES = {id(k): i for i, k in enumerate(KERNELS)}
+_EXTENSIONS: list[Kernel] = []
+_EXTENSIONS_LOCK = threading.Lock()
+
+
+def kernel(name: str) -> Kernel:
+    """The row of :data:`KERNELS` called ``name``."""
+    return _BY_NAME[name]
+
+
+def code_of(kern: Kernel) -> int:
+    """The ``kind`` of ``kern``: its row in :data:`KERNELS`, else a code of its own in
+    this process (from :data:`EXTENSION_CODES` on)."""
+    code = _CODES.get(id(kern))
+    if code is None:
+        with _EXTENSIONS_LOCK:
+            code = _CODES.get(id(kern))
+            if code is None:
+                _EXTENSIONS.append(kern)
+                code = EXTENSION_CODES + len(_EXTENSIONS) - 1
+                _CODES[id(kern)] = code
+    return code
+
+
+def kernel_of(kind: int) -> Kernel:
+    """The kernel whose code is ``kind`` (see :func:`code_of`)."""
+    kind = int(kind)
+    if 0 <= kind < len(KERNELS):
+        return KERNELS[kind]
+    if 0 <= kind - EXTENSION_CODES < len(_EXTENSIONS):
+        return _EXTENSIONS[kind - EXTENSION_CODES]
+    raise ValueError(f"unknown estimator kind {kind!r}; the engine has the codes "
+                     f"0-{len(KERNELS) - 1} of KERNELS and those code_of gave")
+
+
+def is_cached(kind: int) -> bool:
+    """Whether the entry points of ``kind`` are cached on disk (rows of :data:`KERNELS`)."""
+    return 0 <= int(kind) < len(KERNELS)
+
+
+def jit_options(kind: int) -> tuple[Callable[..., Any], Callable[..., Any]]:
+    """The decorators (serial, parallel) that compile entry points of ``kind``."""
+    return (_jit, _pjit) if is_cached(kind) else (_jit_uncached, _pjit_uncached)
+
+
+# -- the dispatch: a kernel's functions chosen while typing ---------------------------------
+
+
+def kernel_step(kind: int, hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray,
+                h: float) -> int:
+    """The step of kernel ``kind`` (compiled code only)."""
+    raise NotImplementedError("kernel_step is called from compiled code only")
+
+
+def kernel_readout(kind: int, hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None:
+    """The read-out of kernel ``kind`` (compiled code only)."""
+    raise NotImplementedError("kernel_readout is called from compiled code only")
+
+
+def kernel_one_output_step(kind: int, hp: np.ndarray, z: np.ndarray, As: np.ndarray,
+                           ys: np.ndarray, h: float, scratch: np.ndarray) -> int:
+    """The one-output step of kernel ``kind`` (its fused one, else its step; compiled
+    code only, ``kind`` a constant)."""
+    raise NotImplementedError("kernel_one_output_step is called from compiled code only")
+
+
+def kernel_one_output_at(kind: int, hp: np.ndarray, z: np.ndarray, As: np.ndarray,
+                         ys: np.ndarray, k: int, h: float, thetas: np.ndarray,
+                         errors: np.ndarray, row: int) -> int:
+    """Record and step for one output (the fused form of kernel ``kind``, else its
+    read-out and step; compiled code only, ``kind`` a constant)."""
+    raise NotImplementedError("kernel_one_output_at is called from compiled code only")
+
+
+def _step_from(kind: int, first: int, hp: np.ndarray, z: np.ndarray, A: np.ndarray,
+               y: np.ndarray, h: float) -> int:
+    raise NotImplementedError
+
+
+def _readout_from(kind: int, first: int, hp: np.ndarray, z: np.ndarray,
+                  theta: np.ndarray) -> None:
+    raise NotImplementedError
+
+
+def _literal_kernel(kind: Any, what: str) -> Kernel:
+    if not isinstance(kind, types.IntegerLiteral):
+        raise TypingError(f"{what} needs a constant kind, got {kind}")
+    return kernel_of(kind.literal_value)
+
+
+# Numba demands the typing functions' signatures equal the implementations' (annotations
+# included): both are annotated Any.
+
+
+@overload(kernel_step, prefer_literal=True, inline="always", jit_options=_OPTIONS)
+def _kernel_step(kind: Any, hp: Any, z: Any, A: Any, y: Any, h: Any) -> Any:
+    if isinstance(kind, types.IntegerLiteral):
+        f = kernel_of(kind.literal_value).step
+
+        def impl(kind: Any, hp: Any, z: Any, A: Any, y: Any, h: Any) -> Any:
+            return f(hp, z, A, y, h)
+
+        return impl
+
+    def run_time(kind: Any, hp: Any, z: Any, A: Any, y: Any, h: Any) -> Any:
+        return _step_from(kind, 0, hp, z, A, y, h)
+
+    return run_time
+
+
+@overload(kernel_readout, prefer_literal=True, inline="always", jit_options=_OPTIONS)
+def _kernel_readout(kind: Any, hp: Any, z: Any, theta: Any) -> Any:
+    if isinstance(kind, types.IntegerLiteral):
+        f = kernel_of(kind.literal_value).readout
+
+        def impl(kind: Any, hp: Any, z: Any, theta: Any) -> Any:
+            f(hp, z, theta)
+
+        return impl
+
+    def run_time(kind: Any, hp: Any, z: Any, theta: Any) -> Any:
+        _readout_from(kind, 0, hp, z, theta)
+
+    return run_time
+
+
+# The run-time dispatch: one comparison per row of KERNELS, unrolled while typing (each
+# overload handles row ``first`` and passes the rest on with the next literal).
+
+
+@overload(_step_from, prefer_literal=True, inline="always", jit_options=_OPTIONS)
+def _step_from_row(kind: Any, first: Any, hp: Any, z: Any, A: Any, y: Any, h: Any) -> Any:
+    row = first.literal_value
+    if row >= len(KERNELS):
+        def none(kind: Any, first: Any, hp: Any, z: Any, A: Any, y: Any, h: Any) -> Any:
+            return UNKNOWN_KIND
+
+        return none
+    f = KERNELS[row].step
+    after = row + 1
+
+    def impl(kind: Any, first: Any, hp: Any, z: Any, A: Any, y: Any, h: Any) -> Any:
+        if kind == row:
+            return f(hp, z, A, y, h)
+        return _step_from(kind, after, hp, z, A, y, h)
+
+    return impl
+
+
+@overload(_readout_from, prefer_literal=True, inline="always", jit_options=_OPTIONS)
+def _readout_from_row(kind: Any, first: Any, hp: Any, z: Any, theta: Any) -> Any:
+    row = first.literal_value
+    if row >= len(KERNELS):
+        def none(kind: Any, first: Any, hp: Any, z: Any, theta: Any) -> Any:
+            pass
+
+        return none
+    f = KERNELS[row].readout
+    after = row + 1
+
+    def impl(kind: Any, first: Any, hp: Any, z: Any, theta: Any) -> Any:
+        if kind == row:
+            f(hp, z, theta)
+        else:
+            _readout_from(kind, after, hp, z, theta)
+
+    return impl
+
+
+@overload(kernel_one_output_step, prefer_literal=True, inline="always",
+          jit_options=_OPTIONS)
+def _kernel_one_output_step(kind: Any, hp: Any, z: Any, As: Any, ys: Any, h: Any,
+                            scratch: Any) -> Any:
+    kern = _literal_kernel(kind, "kernel_one_output_step")
+    one = kern.one_output_step
+    if one is not None:
+        def fused(kind: Any, hp: Any, z: Any, As: Any, ys: Any, h: Any,
+                  scratch: Any) -> Any:
+            return one(hp, z, As, ys, h, scratch)
+
+        return fused
+    f = kern.step
+
+    def general(kind: Any, hp: Any, z: Any, As: Any, ys: Any, h: Any, scratch: Any) -> Any:
+        return f(hp, z, As[0], ys[0], h)
+
+    return general
+
+
+@overload(kernel_one_output_at, prefer_literal=True, inline="always", jit_options=_OPTIONS)
+def _kernel_one_output_at(kind: Any, hp: Any, z: Any, As: Any, ys: Any, k: Any, h: Any,
+                          thetas: Any, errors: Any, row: Any) -> Any:
+    kern = _literal_kernel(kind, "kernel_one_output_at")
+    at = kern.one_output_at
+    if at is not None:
+        def fused(kind: Any, hp: Any, z: Any, As: Any, ys: Any, k: Any, h: Any,
+                  thetas: Any, errors: Any, row: Any) -> Any:
+            return at(hp, z, As, ys, k, h, thetas, errors, row)
+
+        return fused
+
+    def general(kind: Any, hp: Any, z: Any, As: Any, ys: Any, k: Any, h: Any,
+                thetas: Any, errors: Any, row: Any) -> Any:
+        return _any_at(kind, hp, z, As, ys, k, h, thetas, errors, row)
+
+    return general
+
+
+# -- the generic loops, inlined into every kind's entry points ----------------------------
 
 
 @_inline
@@ -145,18 +375,11 @@ def _step_one_output(kind: int, hp: np.ndarray, z: np.ndarray, a: np.ndarray, y0
     n = a.shape[0]
     As = np.empty((1, 1, n))
     ys = np.empty((1, 1))
+    scratch = np.empty((1, n))
     for j in range(n):
         As[0, 0, j] = a[j]
     ys[0, 0] = y0
-    # One output of a first-order law: its fused kernel, which is what K.hopfield_step
-    # and K.gradient_step run for m = 1 (the same operations), without compiling their
-    # m > 1 branches. thetas/errors take scratch rows.
-    if kind == HOPFIELD:
-        return K.hopfield_m1_step_at(hp, z, As, ys, 0, h, ys, ys, 0, False)
-    if kind == GRADIENT:
-        row = np.empty((1, n))
-        return K.gradient_m1_step_at(hp, z, As, ys, 0, h, row, ys, 0)
-    return _step(kind, hp, z, As[0], ys[0], h)
+    return kernel_one_output_step(kind, hp, z, As, ys, h, scratch)
 
 
 @_inline
@@ -176,37 +399,21 @@ def _any_at(
     step."""
     m = As.shape[1]
     n = As.shape[2]
-    _readout(kind, hp, z, thetas[row])
+    kernel_readout(kind, hp, z, thetas[row])
     for i in range(m):
         acc = -ys[k, i]
         for j in range(n):
             acc += As[k, i, j] * thetas[row, j]
         errors[row, i] = acc
-    return _step(kind, hp, z, As[k], ys[k], h)
-
-
-# The first-order laws with one output use their fused kernels, which read the sample by
-# index and record while stepping (no per-sample views or array calls), with the same
-# results as _any_at. The entry points choose the sample step in their own body, where
-# Numba prunes the other choices before it inlines anything: a choice made inside the
-# shared loops would first inline every candidate (seconds of compile time each) and
-# prune only afterwards.
+    return kernel_step(kind, hp, z, As[k], ys[k], h)
 
 
 @_inline
-def _hopfield_m1_at(kind: int, hp: np.ndarray, z: np.ndarray, As: np.ndarray,
-                    ys: np.ndarray, k: int, h: float, thetas: np.ndarray,
-                    errors: np.ndarray, row: int) -> int:
-    """:func:`_any_at` for the Hopfield network with one output."""
-    return K.hopfield_m1_step_at(hp, z, As, ys, k, h, thetas, errors, row, True)
-
-
-@_inline
-def _gradient_m1_at(kind: int, hp: np.ndarray, z: np.ndarray, As: np.ndarray,
-                    ys: np.ndarray, k: int, h: float, thetas: np.ndarray,
-                    errors: np.ndarray, row: int) -> int:
-    """:func:`_any_at` for the gradient law with one output."""
-    return K.gradient_m1_step_at(hp, z, As, ys, k, h, thetas, errors, row)
+def _one_output_at(kind: int, hp: np.ndarray, z: np.ndarray, As: np.ndarray,
+                   ys: np.ndarray, k: int, h: float, thetas: np.ndarray,
+                   errors: np.ndarray, row: int) -> int:
+    """:func:`_any_at` for one output, by the kernel's fused step when it has one."""
+    return kernel_one_output_at(kind, hp, z, As, ys, k, h, thetas, errors, row)
 
 
 @_inline
@@ -251,7 +458,7 @@ def _run_every(kind: int, step_at: Callable[..., int], hp: np.ndarray, z: np.nda
 class _Entries(NamedTuple):
     """The jitted entry points of one estimator kind (arguments as the module-level
     functions of the same name, without ``kind``). ``run_m1`` and ``run_every_m1`` take
-    records with one output only; for kinds without a fused one-output kernel they are
+    records with one output only; for kernels without a fused one-output step they are
     ``run`` and ``run_every``."""
 
     step: Callable[..., int]
@@ -268,82 +475,73 @@ class _Entries(NamedTuple):
 def _compile(kind: int) -> _Entries:
     """Entry points in which ``kind`` is a closure constant (see the module docstring).
 
-    Numba compiles each on its first call and caches it on disk under a key that
-    includes ``kind``.
+    Numba compiles each on its first call and, for the rows of :data:`KERNELS`, caches it
+    on disk under a key that includes ``kind``.
     """
+    jit, pjit = jit_options(kind)
+    fused = kernel_of(kind).fused
 
-    @_jit
-    def step(hp, z, A, y, h):  # type: ignore[no-untyped-def]
-        return _step(kind, hp, z, A, y, h)
+    @jit
+    def step(hp: Any, z: Any, A: Any, y: Any, h: Any) -> Any:
+        return kernel_step(kind, hp, z, A, y, h)
 
-    @_jit
-    def readout(hp, z, theta):  # type: ignore[no-untyped-def]
-        _readout(kind, hp, z, theta)
+    @jit
+    def readout(hp: Any, z: Any, theta: Any) -> Any:
+        kernel_readout(kind, hp, z, theta)
 
-    @_jit
-    def step_one_output(hp, z, a, y0, h):  # type: ignore[no-untyped-def]
+    @jit
+    def step_one_output(hp: Any, z: Any, a: Any, y0: Any, h: Any) -> Any:
         return _step_one_output(kind, hp, z, a, y0, h)
 
-    @_jit
-    def run(hp, z, As, ys, dts, thetas, errors):  # type: ignore[no-untyped-def]
+    @jit
+    def run(hp: Any, z: Any, As: Any, ys: Any, dts: Any, thetas: Any, errors: Any) -> Any:
         return _run(kind, _any_at, hp, z, As, ys, dts, thetas, errors)
 
-    @_jit
-    def run_m1(hp, z, As, ys, dts, thetas, errors):  # type: ignore[no-untyped-def]
-        if kind == HOPFIELD:
-            return _run(kind, _hopfield_m1_at, hp, z, As, ys, dts, thetas, errors)
-        return _run(kind, _gradient_m1_at, hp, z, As, ys, dts, thetas, errors)
+    @jit
+    def run_m1(hp: Any, z: Any, As: Any, ys: Any, dts: Any, thetas: Any,
+               errors: Any) -> Any:
+        return _run(kind, _one_output_at, hp, z, As, ys, dts, thetas, errors)
 
-    @_jit
-    def run_every(hp, z, As, ys, dts, every, thetas, errors,  # type: ignore[no-untyped-def]
-                  sq_errors):
+    @jit
+    def run_every(hp: Any, z: Any, As: Any, ys: Any, dts: Any, every: Any, thetas: Any,
+                  errors: Any, sq_errors: Any) -> Any:
         return _run_every(kind, _any_at, hp, z, As, ys, dts, every, thetas, errors,
                           sq_errors)
 
-    @_jit
-    def run_every_m1(hp, z, As, ys, dts, every, thetas,  # type: ignore[no-untyped-def]
-                     errors, sq_errors):
-        if kind == HOPFIELD:
-            return _run_every(kind, _hopfield_m1_at, hp, z, As, ys, dts, every, thetas,
-                              errors, sq_errors)
-        return _run_every(kind, _gradient_m1_at, hp, z, As, ys, dts, every, thetas,
-                          errors, sq_errors)
+    @jit
+    def run_every_m1(hp: Any, z: Any, As: Any, ys: Any, dts: Any, every: Any,
+                     thetas: Any, errors: Any, sq_errors: Any) -> Any:
+        return _run_every(kind, _one_output_at, hp, z, As, ys, dts, every, thetas, errors,
+                          sq_errors)
 
     # The batches compile both paths (they are for sweeps, where the compile time is
     # spread over many runs).
-    @_pjit
-    def run_batch(hp, z, As, ys, dts, thetas, errors,  # type: ignore[no-untyped-def]
-                  failed_at):
+    @pjit
+    def run_batch(hp: Any, z: Any, As: Any, ys: Any, dts: Any, thetas: Any, errors: Any,
+                  failed_at: Any) -> Any:
         one = As.shape[2] == 1
         for b in numba.prange(z.shape[0]):
-            if kind == HOPFIELD and one:
-                f = _run(kind, _hopfield_m1_at, hp[b], z[b], As[b], ys[b], dts, thetas[b],
-                         errors[b])
-            elif kind == GRADIENT and one:
-                f = _run(kind, _gradient_m1_at, hp[b], z[b], As[b], ys[b], dts, thetas[b],
+            if fused and one:
+                f = _run(kind, _one_output_at, hp[b], z[b], As[b], ys[b], dts, thetas[b],
                          errors[b])
             else:
                 f = _run(kind, _any_at, hp[b], z[b], As[b], ys[b], dts, thetas[b],
                          errors[b])
             failed_at[b] = f
 
-    @_pjit
-    def run_batch_every(hp, z, As, ys, dts, every,  # type: ignore[no-untyped-def]
-                        thetas, errors, sq_errors, failed_at):
+    @pjit
+    def run_batch_every(hp: Any, z: Any, As: Any, ys: Any, dts: Any, every: Any,
+                        thetas: Any, errors: Any, sq_errors: Any, failed_at: Any) -> Any:
         one = As.shape[2] == 1
         for b in numba.prange(z.shape[0]):
-            if kind == HOPFIELD and one:
-                f = _run_every(kind, _hopfield_m1_at, hp[b], z[b], As[b], ys[b], dts,
-                               every, thetas[b], errors[b], sq_errors[b])
-            elif kind == GRADIENT and one:
-                f = _run_every(kind, _gradient_m1_at, hp[b], z[b], As[b], ys[b], dts,
+            if fused and one:
+                f = _run_every(kind, _one_output_at, hp[b], z[b], As[b], ys[b], dts,
                                every, thetas[b], errors[b], sq_errors[b])
             else:
                 f = _run_every(kind, _any_at, hp[b], z[b], As[b], ys[b], dts, every,
                                thetas[b], errors[b], sq_errors[b])
             failed_at[b] = f
 
-    fused = kind in (HOPFIELD, GRADIENT)
     return _Entries(step, readout, step_one_output, run, run_m1 if fused else run,
                     run_every, run_every_m1 if fused else run_every, run_batch,
                     run_batch_every)
@@ -355,8 +553,7 @@ class _PerKind(dict[int, _Entries]):
     _lock = threading.Lock()
 
     def __missing__(self, kind: int) -> _Entries:
-        if kind not in KINDS:
-            raise ValueError(f"unknown estimator kind {kind!r}; the engine has {KINDS}")
+        kernel_of(kind)  # refuses an unknown code
         with self._lock:
             entries = self.get(kind)
             if entries is None:
@@ -366,10 +563,6 @@ class _PerKind(dict[int, _Entries]):
 
 
 _ENTRIES = _PerKind()
-
-# The kinds with a vectorised batch for one output (see _kernels_batch).
-_LANES: dict[int, Callable[..., None]] = {HOPFIELD: KB.hopfield_lanes,
-                                          GRADIENT: KB.gradient_lanes}
 
 
 # -- the interface --------------------------------------------------------------------
@@ -423,12 +616,12 @@ def run_every(kind: int, hp: np.ndarray, z: np.ndarray, As: np.ndarray, ys: np.n
 
 
 def _lanes_for(kind: int, As: np.ndarray) -> Callable[..., None] | None:
-    """The vectorised batch of ``kind`` when it applies to ``As`` (else None).
+    """The vectorised batch of kernel ``kind`` when it applies to ``As`` (else None).
 
     A block costs about as much as eight scalar trajectories whatever its occupancy, so
     batches of fewer than ``LANES / 2`` trajectories stay scalar.
     """
-    lanes = _LANES.get(kind)
+    lanes = kernel_of(kind).lanes
     if (lanes is None or As.ndim != 4 or As.shape[2] != 1 or As.shape[0] < KB.LANES // 2
             or not KB.lanes_match_libm()):
         return None
@@ -465,19 +658,17 @@ def run_batch_every(kind: int, hp: np.ndarray, z: np.ndarray, As: np.ndarray,
 # -- inside compiled code: a dispatch over every kind -------------------------------------
 
 
-# Numba demands the typing function's signature equal the implementation's, annotations
-# included: neither is annotated.
-@overload(step, jit_options={"fastmath": False, "nogil": True})
-def _step_in_jit(kind, hp, z, A, y, h):  # type: ignore[no-untyped-def]
-    def impl(kind, hp, z, A, y, h):  # type: ignore[no-untyped-def]
-        return _step(kind, hp, z, A, y, h)
+@overload(step, jit_options=_OPTIONS)
+def _step_in_jit(kind: Any, hp: Any, z: Any, A: Any, y: Any, h: Any) -> Any:
+    def impl(kind: Any, hp: Any, z: Any, A: Any, y: Any, h: Any) -> Any:
+        return kernel_step(kind, hp, z, A, y, h)
 
     return impl
 
 
-@overload(readout, jit_options={"fastmath": False, "nogil": True})
-def _readout_in_jit(kind, hp, z, theta):  # type: ignore[no-untyped-def]
-    def impl(kind, hp, z, theta):  # type: ignore[no-untyped-def]
-        _readout(kind, hp, z, theta)
+@overload(readout, jit_options=_OPTIONS)
+def _readout_in_jit(kind: Any, hp: Any, z: Any, theta: Any) -> Any:
+    def impl(kind: Any, hp: Any, z: Any, theta: Any) -> Any:
+        kernel_readout(kind, hp, z, theta)
 
     return impl

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import struct
+from typing import Any
 
 import numba
 import numpy as np
@@ -74,11 +75,11 @@ _pjit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy",
 
 
 @intrinsic
-def _fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]
+def _fma(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
     """``a*b + c`` rounded once (``llvm.fma``; a vector FMA inside vectorised loops)."""
     sig = types.float64(types.float64, types.float64, types.float64)
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         d = llvm_ir.DoubleType()
         fn = builder.module.declare_intrinsic("llvm.fma", [d], llvm_ir.FunctionType(d, [d] * 3))
         return builder.call(fn, args)
@@ -87,44 +88,44 @@ def _fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]
 
 
 @intrinsic
-def _bits(typingctx, x):  # type: ignore[no-untyped-def]
+def _bits(typingctx: Any, x: Any) -> Any:
     """The IEEE-754 bit pattern of a float64 as an int64."""
     sig = types.int64(types.float64)
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         return builder.bitcast(args[0], llvm_ir.IntType(64))
 
     return sig, codegen
 
 
 @intrinsic
-def _from_bits(typingctx, i):  # type: ignore[no-untyped-def]
+def _from_bits(typingctx: Any, i: Any) -> Any:
     """The float64 whose bit pattern is the int64 ``i``."""
     sig = types.float64(types.int64)
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         return builder.bitcast(args[0], llvm_ir.DoubleType())
 
     return sig, codegen
 
 
 @intrinsic
-def _select(typingctx, cond, a, b):  # type: ignore[no-untyped-def]
+def _select(typingctx: Any, cond: Any, a: Any, b: Any) -> Any:
     """``a if cond else b`` as one ``select`` (no branch, both sides evaluated)."""
     sig = types.float64(types.boolean, types.float64, types.float64)
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         return builder.select(*args)
 
     return sig, codegen
 
 
 @intrinsic
-def _iselect(typingctx, cond, a, b):  # type: ignore[no-untyped-def]
+def _iselect(typingctx: Any, cond: Any, a: Any, b: Any) -> Any:
     """Integer :func:`_select`."""
     sig = types.int64(types.boolean, types.int64, types.int64)
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         return builder.select(*args)
 
     return sig, codegen

@@ -6,7 +6,7 @@ must be and what was received.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -121,18 +121,25 @@ def covariance_and_bound(
 class CovarianceInState:
     """For estimators whose state is ``[theta (n), P (n*n), ...]``."""
 
+    if TYPE_CHECKING:  # provided by the estimator classes this is mixed into
+        n: int
+        initial_covariance: Any
+        covariance_bound: float | None
+
+        def _set(self, name: str, value: Any) -> None: ...
+
     def _set_covariance_settings(self, n: int) -> None:
         """Validate and store ``initial_covariance`` and ``covariance_bound`` (least-squares
         estimators with a trace bound)."""
-        P0, bound = covariance_and_bound(self.initial_covariance,  # type: ignore[attr-defined]
-                                         self.covariance_bound, n)  # type: ignore[attr-defined]
-        self._set("initial_covariance", P0)  # type: ignore[attr-defined]
-        self._set("covariance_bound",  # type: ignore[attr-defined]
-                  None if self.covariance_bound is None else bound)  # type: ignore[attr-defined]
+        P0, bound = covariance_and_bound(self.initial_covariance,
+                                         self.covariance_bound, n)
+        self._set("initial_covariance", P0)
+        self._set("covariance_bound",
+                  None if self.covariance_bound is None else bound)
 
     @property
     def _packed_bound(self) -> float:
-        bound = self.covariance_bound  # type: ignore[attr-defined]
+        bound = self.covariance_bound
         return float("inf") if bound is None else float(bound)
 
 

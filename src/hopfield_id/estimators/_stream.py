@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
@@ -55,11 +55,11 @@ def _commit(status: int, z: np.ndarray, work: np.ndarray) -> int:
 
 
 @intrinsic
-def _address(typingctx, arr, offset):  # type: ignore[no-untyped-def]
+def _address(typingctx: Any, arr: Any, offset: Any) -> Any:
     """Pointer to ``arr[offset]`` (a 1-D C-contiguous float64 array)."""
     sig = types.CPointer(types.float64)(arr, offset)
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         ary = context.make_array(signature.args[0])(context, builder, args[0])
         return builder.gep(ary.data, [args[1]])
 
@@ -67,7 +67,7 @@ def _address(typingctx, arr, offset):  # type: ignore[no-untyped-def]
 
 
 @_inline
-def _borrow(mem, offset, shape):  # type: ignore[no-untyped-def]
+def _borrow(mem: Any, offset: Any, shape: Any) -> Any:
     """``mem[offset:]`` as an array of ``shape`` that holds no reference to ``mem``.
 
     A slice or reshape of ``mem`` would count a reference (an atomic increment and
@@ -79,7 +79,7 @@ def _borrow(mem, offset, shape):  # type: ignore[no-untyped-def]
 
 
 @_inline
-def _views(mem, n):  # type: ignore[no-untyped-def]
+def _views(mem: Any, n: Any) -> Any:
     H = int(mem[0])
     S = int(mem[1])
     o = 2 + H + 2 * S
@@ -88,14 +88,23 @@ def _views(mem, n):  # type: ignore[no-untyped-def]
             _borrow(mem, o + n + 1, (1, n)))
 
 
-def _compile(kind: int) -> tuple[Callable[..., int], Callable[..., int],
-                                 Callable[..., np.ndarray], Callable[..., int]]:
+class _Steps(NamedTuple):
+    """The compiled calls of a stream of one kind (arguments: the buffer first)."""
+
+    one_output: Callable[..., int]
+    general: Callable[..., int]
+    theta_of: Callable[..., np.ndarray]
+    one_output_theta: Callable[..., int]
+
+
+def _compile(kind: int) -> _Steps:
     """The one-output step, the general step, the readout and the one-output step with
     the readout into the buffer of ``kind``, ``kind`` a closure constant
     (as in :func:`hopfield_id.estimators._engine._compile`)."""
+    jit, _ = _engine.jit_options(kind)
 
-    @_jit
-    def one_output(mem, a, y0, h):  # type: ignore[no-untyped-def]
+    @jit
+    def one_output(mem: Any, a: Any, y0: Any, h: Any) -> Any:
         n = a.shape[0]
         hp, z, work, As, ys, row = _views(mem, n)
         for j in range(z.shape[0]):
@@ -103,48 +112,40 @@ def _compile(kind: int) -> tuple[Callable[..., int], Callable[..., int],
         for j in range(n):
             As[0, 0, j] = a[j]
         ys[0, 0] = y0
-        # What _engine.run replays for one output: the fused kernels of the first-order
-        # laws (same operations as their step functions), the step of any other kind.
-        if kind == _engine.HOPFIELD:
-            status = K.hopfield_m1_step_at(hp, work, As, ys, 0, h, row, ys, 0, False)
-        elif kind == _engine.GRADIENT:
-            status = K.gradient_m1_step_at(hp, work, As, ys, 0, h, row, ys, 0)
-        else:
-            status = _engine._step(kind, hp, work, As[0], ys[0], h)
+        # What _engine.run replays for one output (the kernel's fused step if it has one).
+        status = _engine.kernel_one_output_step(kind, hp, work, As, ys, h, row)
         return _commit(status, z, work)
 
-    @_jit
-    def general(mem, A, y, h):  # type: ignore[no-untyped-def]
+    @jit
+    def general(mem: Any, A: Any, y: Any, h: Any) -> Any:
         hp, z, work, _, _, _ = _views(mem, A.shape[1])
         for j in range(z.shape[0]):
             work[j] = z[j]
-        return _commit(_engine._step(kind, hp, work, A, y, h), z, work)
+        return _commit(_engine.kernel_step(kind, hp, work, A, y, h), z, work)
 
-    @_jit
-    def theta_of(mem, n):  # type: ignore[no-untyped-def]
+    @jit
+    def theta_of(mem: Any, n: Any) -> Any:
         # The readout of _engine.readout, on the buffer: one array through the
         # dispatcher instead of three, and no Python-level wrapper (0.95 -> 0.4 us).
         hp, z, _, _, _, _ = _views(mem, n)
         out = np.empty(n)
-        _engine._readout(kind, hp, z, out)
+        _engine.kernel_readout(kind, hp, z, out)
         return out
 
-    @_jit
-    def one_output_theta(mem, a, y0, h):  # type: ignore[no-untyped-def]
+    @jit
+    def one_output_theta(mem: Any, a: Any, y0: Any, h: Any) -> Any:
         # The step and the readout of the new estimate into the buffer's last n floats,
         # in one dispatch: a second call (theta_of) and the array it boxes cost more than
         # the step itself (OnlineEstimator.update returns the estimate every sample).
         status = one_output(mem, a, y0, h)
         n = a.shape[0]
         hp, z, _, _, _, _ = _views(mem, n)
-        _engine._readout(kind, hp, z, _borrow(mem, mem.shape[0] - n, n))
+        _engine.kernel_readout(kind, hp, z, _borrow(mem, mem.shape[0] - n, n))
         return status
 
-    return one_output, general, theta_of, one_output_theta
+    return _Steps(one_output, general, theta_of, one_output_theta)
 
 
-_Steps = tuple[Callable[..., int], Callable[..., int], Callable[..., np.ndarray],
-               Callable[..., int]]
 _COMPILED: dict[int, _Steps] = {}
 _LOCK = threading.Lock()
 
@@ -152,13 +153,10 @@ _LOCK = threading.Lock()
 def _steps(kind: int) -> _Steps:
     steps = _COMPILED.get(kind)
     if steps is None:
-        if kind not in _engine.KINDS:
-            raise ValueError(f"unknown estimator kind {kind!r}")
+        _engine.kernel_of(kind)  # refuses an unknown code
         with _LOCK:
             steps = _COMPILED.setdefault(int(kind), _compile(int(kind)))
     return steps
-
-
 
 
 class Stream:
@@ -188,7 +186,7 @@ class Stream:
     True
     """
 
-    __slots__ = ("_estimate", "_estimator", "_general", "_kind", "_mem", "_n", "_one",
+    __slots__ = ("_estimate", "_estimator", "_general", "_mem", "_n", "_one",
                  "_one_theta", "_state", "_theta")
 
     # The estimator is typed Any: base imports this module (its ``stream()``), so naming
@@ -203,7 +201,6 @@ class Stream:
         mem[2:2 + H] = hp
         mem[2 + H:2 + H + S] = z
         self._estimator = estimator
-        self._kind = estimator.kind
         self._n = n
         self._mem = mem
         self._state = mem[2 + H:2 + H + S]  # a view: update() moves it in place
@@ -255,19 +252,31 @@ class Stream:
         self._update_any(A, y, dt)
         return self.theta
 
-    def unchecked_update_theta(self) -> tuple[Callable[..., int], np.ndarray, np.ndarray]:
-        """The compiled call of :meth:`update_theta`'s fast path, for a caller that makes
-        its samples itself: ``step(mem, a, y, dt)`` with ``a`` a float64 row of length n,
-        ``y`` a float and ``dt`` finite and > 0 (untested), returning 0 when the sample
-        was taken (the new estimate is then in ``estimate``; copy it) or a refusal
-        status, the state unchanged (call :meth:`update_theta` for the error).
+    def update_row(self, a: np.ndarray, y: float, dt: float) -> np.ndarray:
+        """:meth:`update_theta` for one output, a row ``a`` (float64, shape ``(n,)``) and a
+        float ``y``: the samples a caller that builds them itself knows to be such (an
+        :class:`~hopfield_id.simulation.OnlineEstimator`), so only the row's length (the
+        compiled step trusts it) and the hold time are tested.
 
         Returns
         -------
-        tuple
-            ``(step, mem, estimate)``.
+        ndarray, shape (n,)
+            The new estimate (a new array).
+
+        Raises
+        ------
+        DataError
+            The estimator refused the sample (the state is left unchanged), or the shapes
+            do not fit.
+        SettingError
+            ``dt`` is not finite and > 0.
         """
-        return self._one_theta, self._mem, self._estimate
+        if len(a) == self._n and 0.0 < dt < _INF:
+            if self._one_theta(self._mem, a, y, dt) == 0:
+                return self._estimate.copy()
+        # Refused (the state unchanged) or off the tested path: the checked call gives
+        # the estimator's reason.
+        return self.update_theta(a, y, dt)
 
     def _update_any(self, A: Any, y: Any, dt: Any) -> None:
         """:meth:`update` for inputs off the fast path: converted and checked as by

@@ -13,19 +13,7 @@ Two families, told apart by the class attribute :attr:`AbstractEstimator.family`
   measured signals (states, inputs, measured derivatives) per step, for models whose
   parameters enter nonlinearly.
 
-Adding an estimator (the checklist):
-
-1. write its compiled step and read-out (``estimators/_kernels*.py`` for the regression
-   family, give it a ``kind`` code in :mod:`._engine` and one branch in ``step`` and
-   ``readout``; the signal family generates per-model loops in :mod:`._signal_kernels`);
-2. write a final ``@dataclass(frozen=True, kw_only=True, eq=False, repr=False)`` subclass
-   with ``name``, ``kind`` (regression family), every setting declared once with
-   :func:`setting`, and the three hooks ``_validate`` (check and normalise the settings,
-   return the number of parameters), ``_pack`` (the packed float vector the step reads)
-   and ``init``;
-3. add one :class:`~hopfield_id.estimators.registry.EstimatorEntry` to
-   :data:`~hopfield_id.estimators.registry.ESTIMATORS` (main setting, comparison default
-   and tuning grid) and a row to the estimator table of ``tests/test_estimator_table.py``.
+Adding an estimator: see the checklist in :mod:`hopfield_id.estimators.registry`.
 
 ``hyperparameters()``, ``label`` and ``repr`` are derived from the declared settings;
 nothing is repeated by hand.
@@ -40,7 +28,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
-from typing import TYPE_CHECKING, Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -69,6 +57,7 @@ __all__ = [
     "AbstractSignalEstimator",
     "EstimatorRun",
     "Family",
+    "StateView",
     "check_samples",
     "check_signals",
     "engine_source_files",
@@ -111,6 +100,24 @@ def setting(
     return dataclasses.field(default=default, metadata=meta, kw_only=not positional)
 
 
+def internal_field(default: Any) -> Any:
+    """Declare a field an estimator derives from its settings while it is built (not an
+    argument, not a setting): the box, the packed settings, sizes. ``default`` is the
+    value before ``__post_init__`` sets it (an array default is shared, read-only)."""
+    meta = {"hyperparameter": False, "internal": True}
+    if isinstance(default, np.ndarray):
+        return dataclasses.field(default_factory=lambda: default, init=False, repr=False,
+                                 compare=False, metadata=meta)
+    return dataclasses.field(default=default, init=False, repr=False, compare=False,
+                             metadata=meta)
+
+
+_NO_FLOATS = np.zeros(0)
+_NO_FLOATS.flags.writeable = False
+_NO_INTS = np.zeros((0, 0), dtype=np.int64)
+_NO_INTS.flags.writeable = False
+
+
 def engine_source_files() -> list[Path]:
     """The files of the compiled engine: generated code that calls it depends on them."""
     return sorted(Path(_engine.__file__).parent.glob("_*.py"))
@@ -122,6 +129,23 @@ def _jsonable(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()
     return value
+
+
+class StateView(NamedTuple):
+    """The parts of an estimator's flat state a user reads, by name
+    (:meth:`AbstractEstimator.state_view`).
+
+    Attributes
+    ----------
+    theta : ndarray, shape (n,)
+        The parameter estimate the state holds.
+    covariance : ndarray, shape (n, n), or None
+        The covariance the state holds (the least-squares family, the Kalman filters),
+        else None.
+    """
+
+    theta: np.ndarray
+    covariance: np.ndarray | None
 
 
 @dataclass(frozen=True)
@@ -328,32 +352,41 @@ class _EstimatorCore(abc.ABC):
     label: str | None = setting(default=None, doc="name used in results",
                                 hyperparameter=False)
 
+    #: Number of parameters (from ``_validate``).
+    n: int = internal_field(0)
+    #: The box the estimates never leave (bounded estimators), else None.
+    _box: ParameterBox | None = internal_field(None)
+    #: The packed settings the compiled step reads (read-only).
+    _hp: np.ndarray = internal_field(_NO_FLOATS)
+    #: Length of the state made by ``init``: the compiled steps trust it (no bounds
+    #: checks), so every state handed to them is checked against it.
+    _state_size: int = internal_field(0)
+
     # -- construction -------------------------------------------------------------------
     def __post_init__(self) -> None:
-        object.__setattr__(self, "_box", None)
         self._check_number_settings()
-        n = self._validate()
-        object.__setattr__(self, "n", int(n))
+        self._set("n", int(self._validate()))
         if self.label is None:
-            object.__setattr__(self, "label", type(self).name)
+            self._set("label", type(self).name)
         elif not isinstance(self.label, str) or not self.label:
             raise SettingError(f"label must be a non-empty string, got {self.label!r}")
         hp = np.ascontiguousarray(self._pack(), dtype=float)
         hp.flags.writeable = False
-        object.__setattr__(self, "_hp", hp)
+        self._set("_hp", hp)
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if isinstance(value, np.ndarray):
                 value.flags.writeable = False
-        # The compiled steps trust the state's length (no bounds checks): remember it.
-        object.__setattr__(self, "_state_size", int(np.asarray(self.init()).size))
+        self._set("_state_size", int(np.asarray(self.init()).size))
 
     def _check_number_settings(self) -> None:
         """Refuse text and booleans for every setting declared as a number (``float``,
         ``int``, optionally ``None``): ``float("10")`` and ``float(True)`` would accept
         them, and a setting read from a file as text is a mistake to report, not to
         guess."""
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+        for f in _fields(self):
+            if f.metadata.get("internal"):
+                continue
             kind = str(f.type).replace(" ", "")
             if kind not in _NUMBER_TYPES:
                 continue
@@ -370,12 +403,15 @@ class _EstimatorCore(abc.ABC):
                                    "as text or a boolean")
 
     def _set(self, name: str, value: Any) -> None:
-        """Store a normalised setting (used by ``_validate`` only)."""
+        """Store a normalised setting or a declared internal field while the estimator is
+        built (``__post_init__`` and ``_validate`` only: the instance is frozen after)."""
+        if name not in self.__dataclass_fields__:
+            raise AttributeError(f"{type(self).__name__} declares no field {name!r}")
         object.__setattr__(self, name, value)
 
     def _set_box(self, box: ParameterBox) -> None:
         """Declare the box the estimates never leave (used by ``_validate`` only)."""
-        object.__setattr__(self, "_box", box)
+        self._set("_box", box)
 
     def least_squares_weights(self, state: np.ndarray, samples: int, sample_period: float
                               ) -> np.ndarray:
@@ -425,29 +461,25 @@ class _EstimatorCore(abc.ABC):
         """Initial state whose estimate is ``theta0`` (full parameter values)."""
 
     # -- derived ------------------------------------------------------------------------
-    n: ClassVar[int]  # set per instance in __post_init__; declared for type checkers
-
     @property
     def box(self) -> ParameterBox | None:
         """The box the estimates never leave, or None for an unbounded estimator."""
-        return self._box  # type: ignore[attr-defined,no-any-return]
+        return self._box
 
     @property
     def state_size(self) -> int:
         """Length of this estimator's state vector (as made by ``init``)."""
-        return self._state_size  # type: ignore[attr-defined,no-any-return]
+        return self._state_size
 
     @property
     def batch_key(self) -> tuple[Any, ...]:
         """Estimators with equal keys can share one compiled batch call."""
-        return (type(self), self.n, self.state_size,
-                self._hp.shape)  # type: ignore[attr-defined]
+        return (type(self), self.n, self.state_size, self._hp.shape)
 
     @classmethod
     def settings(cls) -> tuple[dataclasses.Field[Any], ...]:
         """The declared settings (dataclass fields), in declaration order."""
-        return tuple(f for f in dataclasses.fields(cls)  # type: ignore[arg-type]
-                     if f.metadata.get("hyperparameter", True))
+        return tuple(f for f in _fields(cls) if f.metadata.get("hyperparameter", True))
 
     def hyperparameters(self) -> dict[str, Any]:
         """Every setting, JSON-serialisable, derived from the declared fields."""
@@ -462,13 +494,13 @@ class _EstimatorCore(abc.ABC):
 
     def replace(self, **changes: Any) -> Any:
         """A new estimator with some settings changed (validated again)."""
-        names = {f.name for f in dataclasses.fields(self)}  # type: ignore[arg-type]
+        names = {f.name for f in _fields(self) if f.init}
         unknown = sorted(set(changes) - names)
         if unknown:
             known = ", ".join(f.name for f in self.settings())
             raise SettingError(f"{type(self).__name__} has no setting "
                                f"{', '.join(unknown)}; its settings are {known}")
-        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
+        return dataclasses.replace(self, **changes)
 
     def _checked_state(self, state: Any) -> np.ndarray:
         if type(state) is not np.ndarray or state.dtype != _F64:
@@ -479,6 +511,18 @@ class _EstimatorCore(abc.ABC):
                 f"init(); got shape {state.shape}"
             )
         return state
+
+    def state_view(self, state: np.ndarray) -> StateView:
+        """The estimate and, when the state holds one, the covariance, of ``state`` (a
+        state of :meth:`init`, ``update``, ``run``'s ``final_state`` or a stream's)."""
+        state = self._checked_state(state)
+        covariance = getattr(self, "covariance", None)
+        return StateView(self.theta(state),
+                         None if covariance is None else np.asarray(covariance(state)))
+
+    @abc.abstractmethod
+    def theta(self, state: np.ndarray) -> np.ndarray:
+        """Parameter estimate held in ``state``."""
 
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.hyperparameters().items()
@@ -492,14 +536,23 @@ class AbstractEstimator(_EstimatorCore):
     :math:`(A_k, y_k)` (see the module docs)."""
 
     family: ClassVar[Family] = "regression"
-    #: Code of the compiled step in :mod:`._engine`.
+    #: The compiled functions (a row of :data:`._engine.KERNELS`, or a
+    #: :class:`._engine.Kernel` of an estimator defined elsewhere).
+    kernel: ClassVar[_engine.Kernel]
+    #: The kernel's code in the engine, derived from :attr:`kernel` (the switch of the
+    #: compiled code).
     kind: ClassVar[int]
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "kernel" in cls.__dict__:
+            cls.kind = _engine.code_of(cls.kernel)
 
     @property
     def engine_arguments(self) -> tuple[int, np.ndarray]:
         """``(kind, packed settings)``: what the compiled engine reads, for compiled
         drivers that call it inside their own loop (read-only array)."""
-        return self.kind, self._hp  # type: ignore[attr-defined]
+        return self.kind, self._hp
 
     def stream(self, state: np.ndarray | None = None) -> Stream:
         """This estimator with its state (``init()`` when None) in one preallocated
@@ -511,7 +564,7 @@ class AbstractEstimator(_EstimatorCore):
     def theta(self, state: np.ndarray) -> np.ndarray:
         """Parameter estimate held in ``state``."""
         out = np.empty(self.n)
-        _engine.readout(self.kind, self._hp, self._checked_state(state), out)  # type: ignore[attr-defined]
+        _engine.readout(self.kind, self._hp, self._checked_state(state), out)
         return out
 
     def update(self, state: np.ndarray, A: Any, y: Any, dt: float) -> np.ndarray:
@@ -528,7 +581,7 @@ class AbstractEstimator(_EstimatorCore):
         """
         if not 0.0 < dt < math.inf:
             raise SettingError(f"dt must be finite and > 0, got {dt!r}")
-        hp = self._hp  # type: ignore[attr-defined]
+        hp = self._hp
         # The per-sample path is called in control loops: conversions are skipped when
         # the inputs already are float64 arrays (each costs about 0.1-0.3 us), and one
         # output given as a row and a scalar goes to a compiled entry that needs no 2-D
@@ -541,7 +594,7 @@ class AbstractEstimator(_EstimatorCore):
             and isinstance(y, float)
             and type(state) is np.ndarray
             and state.dtype == _F64
-            and state.shape == (self._state_size,)  # type: ignore[attr-defined]
+            and state.shape == (self._state_size,)
         ):
             new = state.copy()
             status = _engine.step_one_output(self.kind, hp, new, A, y, float(dt))
@@ -613,14 +666,14 @@ class AbstractEstimator(_EstimatorCore):
         N, m, n = A.shape
         thetas = np.empty((N, n))
         errors = np.empty((N, m))
-        failed = _engine.run(self.kind, self._hp, z, A, y, dts, thetas, errors)  # type: ignore[attr-defined]
+        failed = _engine.run(self.kind, self._hp, z, A, y, dts, thetas, errors)
         if failed >= 0:
             for arr, what in ((A, "A"), (y, "y")):
                 if not np.all(np.isfinite(arr[failed])):
                     raise _nonfinite_sample_error(what, failed)
             # A finite sample was refused: ask the step once more (on a copy) why.
             probe = z.copy()
-            status = _engine.step(self.kind, self._hp, probe, A[failed], y[failed],  # type: ignore[attr-defined]
+            status = _engine.step(self.kind, self._hp, probe, A[failed], y[failed],
                                   float(dts[failed]))
             if status == WRONG_OUTPUTS:
                 raise wrong_outputs_error(
@@ -642,7 +695,7 @@ class AbstractEstimator(_EstimatorCore):
         if 0.0 < float(np.max(np.abs(a))) < UNDERFLOW:
             return underflow_run_error(str(self.label), failed, float(np.max(np.abs(a))))
         if largest > 1.0:
-            kind, hp = self.kind, self._hp  # type: ignore[attr-defined]
+            kind, hp = self.kind, self._hp
             as_given = _engine.step(kind, hp, start.copy(), a, y, dt)
             scaled = _engine.step(kind, hp, start.copy(), a / largest, y / largest, dt)
             if as_given != OK and scaled == OK:
@@ -675,6 +728,18 @@ class AbstractSignalEstimator(_EstimatorCore):
 
     model: GrayBoxModel = setting(positional=True, hyperparameter=False,
                                   doc="the model the estimator is generated for")
+    #: The loops generated for the model (:func:`._signal_kernels.loop_module`).
+    _module: ModuleType | None = internal_field(None)
+    #: The integer table the loops read (the Taylor energy's exponents; empty when
+    #: unused).
+    _expo: np.ndarray = internal_field(_NO_INTS)
+
+    @property
+    def _loops(self) -> ModuleType:
+        module = self._module
+        if module is None:
+            raise RuntimeError(f"{type(self).__name__}._validate generated no loops")
+        return module
 
     @property
     def signals(self) -> tuple[str, ...]:
@@ -694,7 +759,7 @@ class AbstractSignalEstimator(_EstimatorCore):
     def theta(self, state: np.ndarray) -> np.ndarray:
         """Parameter estimate held in ``state``."""
         out = np.empty(self.n)
-        self._module.readout(self._hp, self._checked_state(state), out)  # type: ignore[attr-defined]
+        self._loops.readout(self._hp, self._checked_state(state), out)
         return out
 
     def update(self, state: np.ndarray, z: Any, dt: float) -> np.ndarray:
@@ -717,10 +782,8 @@ class AbstractSignalEstimator(_EstimatorCore):
             )
         if not (np.isfinite(dt) and dt > 0):
             raise SettingError(f"dt must be finite and > 0, got {dt!r}")
-        module: ModuleType = self._module  # type: ignore[attr-defined]
-        new, status = module.update_copy(
-            self._hp, self._expo, self._checked_state(state), z, float(dt)  # type: ignore[attr-defined]
-        )
+        new, status = self._loops.update_copy(
+            self._hp, self._expo, self._checked_state(state), z, float(dt))
         if status != 0:
             raise nonfinite_update_error()
         return new
@@ -753,10 +816,15 @@ class AbstractSignalEstimator(_EstimatorCore):
         N = Z.shape[0]
         thetas = np.empty((N, self.n))
         errors = np.empty((N, self.m))
-        failed = self._module.run(self._hp, self._expo, z, Z, dts, thetas, errors)  # type: ignore[attr-defined]
+        failed = self._loops.run(self._hp, self._expo, z, Z, dts, thetas, errors)
         if failed >= 0:
             raise DataError(f"{self.label}: the state became non-finite at sample {failed}")
         return EstimatorRun(str(self.label), thetas, errors, z)
+
+
+def _fields(obj: Any) -> tuple[dataclasses.Field[Any], ...]:
+    """The dataclass fields of an estimator or estimator class."""
+    return dataclasses.fields(obj)
 
 
 def positive_float(value: Any, name: str, *, allow_zero: bool = False) -> float:

@@ -68,9 +68,9 @@ class ContinuousLS(CovarianceInState, AbstractEstimator):
     label : str, optional
     """
 
-    name: ClassVar[str] = "cls"
+    name: ClassVar[str] = "continuous_ls"
     covariance_meaning: ClassVar[Literal["least_squares"]] = "least_squares"
-    kind: ClassVar[int] = _engine.CONTINUOUS_LS
+    kernel: ClassVar[_engine.Kernel] = _engine.kernel("continuous_ls")
     notes: ClassVar[dict[str, str]] = {"integration": "exact zero-order-hold solution"}
 
     forgetting_rate: float = setting(doc="forgetting rate lambda >= 0", unit="1/s")
@@ -131,9 +131,9 @@ class BoundedGainLS(CovarianceInState, AbstractEstimator):
     label : str, optional
     """
 
-    name: ClassVar[str] = "bgf"
+    name: ClassVar[str] = "bounded_gain_forgetting"
     covariance_meaning: ClassVar[Literal["least_squares"]] = "least_squares"
-    kind: ClassVar[int] = _engine.CONTINUOUS_LS
+    kernel: ClassVar[_engine.Kernel] = _engine.kernel("continuous_ls")
     notes: ClassVar[dict[str, str]] = {
         "integration": "exact zero-order-hold solution, rate frozen per sample"}
 

@@ -102,9 +102,9 @@ class ExtendedKalmanFilter(AbstractSignalEstimator):
                   _covariance(self.initial_covariance, n, "initial_covariance", strict=True))
         self._set("theta0", parameter_vector(
             model.theta_nominal if self.theta0 is None else self.theta0, n, "theta0"))
-        object.__setattr__(self, "_module", _signal_kernels.loop_module(
+        self._set("_module", _signal_kernels.loop_module(
             "ekf", model_functions(model)))
-        object.__setattr__(self, "_expo", np.zeros((0, n), dtype=np.int64))
+        self._set("_expo", np.zeros((0, n), dtype=np.int64))
         return n
 
     def _pack(self) -> np.ndarray:

@@ -60,7 +60,7 @@ class FilteredHopfield(AbstractEstimator):
     """
 
     name: ClassVar[str] = "filtered_hopfield"
-    kind: ClassVar[int] = _engine.FILTERED_HOPFIELD
+    kernel: ClassVar[_engine.Kernel] = _engine.kernel("filtered_hopfield")
     notes: ClassVar[dict[str, str]] = {
         "integration": "exact filters, exponential Rosenbrock-Euler network"}
 

@@ -37,7 +37,7 @@ class Gradient(AbstractEstimator):
     """
 
     name: ClassVar[str] = "gradient"
-    kind: ClassVar[int] = _engine.GRADIENT
+    kernel: ClassVar[_engine.Kernel] = _engine.kernel("gradient")
     notes: ClassVar[dict[str, str]] = {"integration": "exact zero-order-hold solution"}
 
     gain: Any = setting(doc="gradient gain k (scalar or one per parameter)", unit="1/s",

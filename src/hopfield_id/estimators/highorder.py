@@ -39,6 +39,7 @@ from ._numerics import poly_gradient_hessian
 from .base import (
     AbstractSignalEstimator,
     integer_setting,
+    internal_field,
     parameter_vector,
     positive_float,
     setting,
@@ -103,6 +104,8 @@ class HighOrderHopfield(AbstractSignalEstimator):
     theta0: Any = setting(default=None, doc="default initial estimate (default nominal)")
     substeps: int = setting(default=4, doc="integration sub-steps per sample")
     max_terms: int = setting(default=DEFAULT_MAX_TERMS, doc="size guard of the expansion")
+    #: The compiled Taylor energy (taylor variant), else None.
+    _energy: CompiledTaylorEnergy | None = internal_field(None)
 
     def _validate(self) -> int:
         model = self.model
@@ -136,15 +139,15 @@ class HighOrderHopfield(AbstractSignalEstimator):
         if variant == "taylor":
             energy = compiled_taylor_energy(model, self.order, kappa=self.lyapunov_scale,
                                             max_terms=self.max_terms)
-            object.__setattr__(self, "_energy", energy)
-            object.__setattr__(self, "_module", _signal_kernels.loop_module(
+            self._set("_energy", energy)
+            self._set("_module", _signal_kernels.loop_module(
                 "hopfield_taylor", fns, energy.coefficients))
-            object.__setattr__(self, "_expo", energy.exponents)
+            self._set("_expo", energy.exponents)
         else:
-            object.__setattr__(self, "_energy", None)
-            object.__setattr__(self, "_module", _signal_kernels.loop_module(
+            self._set("_energy", None)
+            self._set("_module", _signal_kernels.loop_module(
                 "hopfield_exact", fns))
-            object.__setattr__(self, "_expo", np.zeros((0, n), dtype=np.int64))
+            self._set("_expo", np.zeros((0, n), dtype=np.int64))
         if self.label is None:
             self._set("label", "hopfield_exact" if variant == "exact" else
                       f"hopfield_order{self.order}" + ("_moving" if expansion == "moving"
@@ -170,7 +173,7 @@ class HighOrderHopfield(AbstractSignalEstimator):
     @property
     def energy(self) -> CompiledTaylorEnergy | None:
         """The compiled Taylor energy (None for the exact variant)."""
-        return self._energy  # type: ignore[attr-defined,no-any-return]
+        return self._energy
 
     def init(self, theta0: Any = None) -> np.ndarray:
         r"""State :math:`\mu = \beta\,\mathrm{artanh}(D^{-1}(\theta_0 - c))`."""
@@ -198,7 +201,7 @@ class HighOrderHopfield(AbstractSignalEstimator):
             raise SettingError("the exact variant has no Taylor coefficients")
         point = self.expansion_point if theta0 is None else np.asarray(theta0, dtype=float)
         arg = np.concatenate([np.asarray(z, dtype=float), point])
-        out = np.empty(self._expo.shape[0])  # type: ignore[attr-defined]
+        out = np.empty(self._expo.shape[0])
         self.energy.coefficients.scalar(arg, out)
         return out
 
@@ -215,7 +218,7 @@ class HighOrderHopfield(AbstractSignalEstimator):
         point = self.expansion_point if theta0 is None else np.asarray(theta0, dtype=float)
         delta = theta - point
         coef = self.energy_coefficients(z, point)
-        expo = self._expo  # type: ignore[attr-defined]
+        expo = self._expo
         return float(sum(c * np.prod(delta ** a) for c, a in zip(coef, expo, strict=True)))
 
     def net(self, s: Any, z: Any, theta0: Any = None) -> np.ndarray:
@@ -232,7 +235,7 @@ class HighOrderHopfield(AbstractSignalEstimator):
             Jf = buf[self.m:].reshape(self.m, self.n)
             return -2.0 * self.lyapunov_scale * d * (Jf.T @ e)
         point = self.expansion_point if theta0 is None else np.asarray(theta0, dtype=float)
-        expo = self._expo  # type: ignore[attr-defined]
+        expo = self._expo
         coef = self.energy_coefficients(z, point) * np.prod(d ** expo, axis=1)
         sigma = s - box.to_unit(point)
         grad = np.empty(self.n)
@@ -280,9 +283,9 @@ class NonlinearGradient(AbstractSignalEstimator):
             model.theta_nominal if self.theta0 is None else self.theta0, n, "theta0"))
         if self.label is None:
             self._set("label", "gradient")
-        object.__setattr__(self, "_module", _signal_kernels.loop_module(
+        self._set("_module", _signal_kernels.loop_module(
             "gradient", model_functions(model)))
-        object.__setattr__(self, "_expo", np.zeros((0, n), dtype=np.int64))
+        self._set("_expo", np.zeros((0, n), dtype=np.int64))
         return n
 
     def _pack(self) -> np.ndarray:

@@ -65,7 +65,7 @@ class Hopfield(AbstractEstimator):
     """
 
     name: ClassVar[str] = "hopfield"
-    kind: ClassVar[int] = _engine.HOPFIELD
+    kernel: ClassVar[_engine.Kernel] = _engine.kernel("hopfield")
     notes: ClassVar[dict[str, str]] = {
         "integration": "exponential Rosenbrock-Euler, adaptive sub-steps"}
 

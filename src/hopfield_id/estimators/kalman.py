@@ -60,9 +60,9 @@ class KalmanFilter(CovarianceInState, AbstractEstimator):
     label : str, optional
     """
 
-    name: ClassVar[str] = "kf"
+    name: ClassVar[str] = "kalman"
     covariance_meaning: ClassVar[Literal["filter_covariance"]] = "filter_covariance"
-    kind: ClassVar[int] = _engine.KALMAN
+    kernel: ClassVar[_engine.Kernel] = _engine.kernel("kalman")
 
     process_noise: Any = setting(doc="random-walk covariance R1 per sample",
                                  to_json=matrix_setting)

@@ -46,7 +46,7 @@ class NormalizedGradient(AbstractEstimator):
     """
 
     name: ClassVar[str] = "nlms"
-    kind: ClassVar[int] = _engine.NLMS
+    kernel: ClassVar[_engine.Kernel] = _engine.kernel("nlms")
 
     adaptation_gain: float = setting(doc="step gamma in (0, 2), dimensionless")
     normalization_bias: float = setting(doc="bias b > 0 of the normalisation b + |A|^2")

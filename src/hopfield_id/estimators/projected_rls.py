@@ -72,7 +72,7 @@ class ProjectedRLS(CovarianceInState, AbstractEstimator):
 
     name: ClassVar[str] = "projected_rls"
     covariance_meaning: ClassVar[Literal["least_squares"]] = "least_squares"
-    kind: ClassVar[int] = _engine.PROJECTED_RLS
+    kernel: ClassVar[_engine.Kernel] = _engine.kernel("projected_rls")
     notes: ClassVar[dict[str, Any]] = {
         "windup": "trace bound; saturated coordinates left out of the update"}
 

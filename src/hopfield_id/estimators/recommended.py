@@ -143,7 +143,7 @@ class BoxLeastSquares(AbstractEstimator):
     """
 
     name: ClassVar[str] = "recommended"
-    kind: ClassVar[int] = _engine.RECOMMENDED
+    kernel: ClassVar[_engine.Kernel] = _engine.kernel("recommended")
     covariance_meaning: ClassVar[Literal["least_squares"]] = "least_squares"
     notes: ClassVar[dict[str, Any]] = {
         "derived": {

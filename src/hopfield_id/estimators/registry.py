@@ -21,14 +21,55 @@ The comparison defaults are deliberately plain: ``P0 = 10 I`` says "a few units 
 uncertainty" for parameters of order 1-10, and a trace bound of ``1e4`` caps windup three
 orders of magnitude above it. Grids hold values about a factor 3 apart: they choose the
 order of magnitude, which is what decides a comparison, not the last digit.
+
+Short aliases (:data:`ALIASES`: ``kf`` for ``kalman``, ``cls`` for ``continuous_ls``,
+``bgf`` for ``bounded_gain_forgetting``) are accepted wherever an estimator is named;
+results use the entry's name.
+
+Adding an estimator
+-------------------
+This is the one checklist; every other piece is derived from what it lists.
+
+1. **The kernel** (regression family): ``step(hp, z, A, y, h) -> status`` (advance the
+   state ``z`` in place by one sample held for ``h``; return ``_kernels.OK``, or
+   ``_kernels.NONFINITE`` with ``z`` unchanged when the sample is not finite, or another
+   status of ``_kernels`` with its message in ``_refusals.py``) and
+   ``readout(hp, z, theta)``, jitted, in an ``estimators/_kernels*.py`` file (covered by
+   the cache invalidation), plus one row ``Kernel(name, step, readout)`` in
+   :data:`hopfield_id.estimators._engine.KERNELS`: the row's index is the compiled
+   switch's code (``kind``), and a fused one-output step and a vectorised batch are
+   optional fields of the row. The signal family generates its loops per model
+   (:mod:`._signal_kernels`) instead: its class sets ``_module`` and ``_expo``.
+2. **The class**: a final ``@dataclass(frozen=True, kw_only=True, eq=False, repr=False)``
+   subclass of :class:`~hopfield_id.estimators.base.AbstractEstimator` with ``name``,
+   ``kernel = _engine.kernel("<name>")`` (``kind`` is derived from it), every setting
+   declared once with :func:`~hopfield_id.estimators.base.setting`, every value it derives
+   while it is built declared with :func:`~hopfield_id.estimators.base.internal_field`,
+   and the hooks ``_validate`` (check and normalise the settings with ``_set``, return the
+   number of parameters), ``_pack`` (the float vector the step reads) and ``init``.
+3. **The entry**: one :class:`EstimatorEntry` in :data:`ESTIMATORS` (main setting,
+   comparison default, tuning grid). ``estimate``, ``compare``, sweeps,
+   :class:`~hopfield_id.estimators.Stream` and
+   :class:`~hopfield_id.simulation.OnlineEstimator` then run it.
+4. **What the tests and docs demand of a package estimator**: the class exported from
+   :mod:`hopfield_id.estimators` and :mod:`hopfield_id`; a page
+   ``docs/estimators/<name>.md``; a NumPy reference of the kernel in
+   ``tests/test_engine_reference.py``; a row in ``tests/test_estimator_table.py`` and in
+   ``EVERY_METHOD`` of ``tests/test_estimate_cli.py``.
+
+An estimator defined outside the package needs steps 1-3 only, in one place: a
+:class:`~hopfield_id.estimators._engine.Kernel` of its own jitted functions (not a row of
+``KERNELS``: it is compiled without the disk cache), its class and its entry
+(``tests/test_toy_estimator.py`` is an example).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -48,14 +89,16 @@ from .recommended import BoxLeastSquares, outputs_of
 from .rls import RecursiveLeastSquares
 from .sliding_window import SlidingWindowLS
 
-__all__ = ["ESTIMATORS", "MEMORY_GRID", "P0", "PROBLEM_SETTINGS", "RATE_GRID", "TRACE_BOUND",
-           "EstimatorEntry", "Problem", "entries_for", "get_entry"]
+__all__ = ["ALIASES", "ESTIMATORS", "MEMORY_GRID", "P0", "PROBLEM_SETTINGS", "RATE_GRID",
+           "TRACE_BOUND", "EstimatorEntry", "EstimatorRegistry", "Problem", "entries_for",
+           "get_entry"]
 
 #: Initial covariance of the least-squares family in comparisons.
 P0 = 10.0
 #: Trace bound of RLS and continuous LS in comparisons.
 TRACE_BOUND = 1e4
-#: Grid of the forgetting rates of ``cls`` and ``bgf`` [1/s] (memories of 3 ms to 30 s).
+#: Grid of the forgetting rates of ``continuous_ls`` and ``bounded_gain_forgetting`` [1/s]
+#: (memories of 3 ms to 30 s).
 RATE_GRID = (0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0)
 #: Grid of the memory of ``recommended`` [s]; inf is no forgetting (its default).
 MEMORY_GRID = (0.3, 1.0, 3.0, 10.0, 30.0, math.inf)
@@ -137,7 +180,7 @@ class EstimatorEntry:
     """
 
     name: str
-    cls: type
+    cls: type[AbstractEstimator] | type[AbstractSignalEstimator]
     main: str
     default: float
     grid: tuple[float, ...]
@@ -150,7 +193,7 @@ class EstimatorEntry:
     @property
     def family(self) -> Family:
         """``"regression"`` or ``"signals"`` (the class's family)."""
-        return self.cls.family  # type: ignore[attr-defined,no-any-return]
+        return self.cls.family
 
     @property
     def bounded(self) -> bool:
@@ -160,7 +203,7 @@ class EstimatorEntry:
     @property
     def setting_names(self) -> tuple[str, ...]:
         """The class's declared settings."""
-        return tuple(f.name for f in self.cls.settings())  # type: ignore[attr-defined]
+        return tuple(f.name for f in self.cls.settings())
 
     @property
     def user_settings(self) -> tuple[str, ...]:
@@ -215,7 +258,7 @@ class EstimatorEntry:
                                f"{', '.join(unknown)}; its settings are "
                                f"{', '.join(sorted(allowed))}")
         kwargs = {**self.cli_defaults, **settings}
-        required = [f.name for f in self.cls.settings()  # type: ignore[attr-defined]
+        required = [f.name for f in self.cls.settings()
                     if f.default is dataclasses.MISSING and f.name in allowed
                     and f.name not in kwargs]
         if required:
@@ -243,9 +286,56 @@ class EstimatorEntry:
 
 _RLS_CLI = {"initial_covariance": 1e4, "covariance_bound": None}
 
-ESTIMATORS: dict[str, EstimatorEntry] = {
-    e.name: e
-    for e in [
+class EstimatorRegistry(Mapping[str, EstimatorEntry]):
+    """The entries by name; an alias (:data:`ALIASES`) finds its entry too.
+
+    Iteration, ``len``, ``keys()`` and ``items()`` give every entry once, under its name;
+    lookups and ``in`` accept the aliases as well.
+    """
+
+    def __init__(self, entries: Sequence[EstimatorEntry], aliases: Mapping[str, str]
+                 ) -> None:
+        self._entries = {e.name: e for e in entries}
+        if len(self._entries) != len(entries):
+            raise ValueError("two registry entries share a name")
+        clash = sorted(set(aliases) & set(self._entries))
+        unknown = sorted(set(aliases.values()) - set(self._entries))
+        if clash or unknown:
+            raise ValueError(f"aliases {clash} name entries, or alias targets {unknown} "
+                             "are no entries")
+        self._aliases = dict(aliases)
+
+    def canonical(self, name: str) -> str:
+        """The entry name ``name`` stands for (itself unless it is an alias)."""
+        return self._aliases.get(name, name)
+
+    def accepted_names(self) -> tuple[str, ...]:
+        """Every name a lookup accepts: the entries', then the aliases."""
+        return (*self._entries, *self._aliases)
+
+    def __getitem__(self, name: str) -> EstimatorEntry:
+        return self._entries[self._aliases.get(name, name)]
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._entries or name in self._aliases
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._entries)
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+
+#: Short aliases of entries, accepted wherever an estimator is named (the library, the
+#: CLI, ``compare``, sweeps); results use the entry's own name.
+ALIASES: Mapping[str, str] = MappingProxyType({
+    "cls": "continuous_ls",
+    "bgf": "bounded_gain_forgetting",
+    "kf": "kalman",
+})
+
+ESTIMATORS: EstimatorRegistry = EstimatorRegistry(
+    [
         EstimatorEntry(
             "recommended", BoxLeastSquares, "memory", math.inf, MEMORY_GRID,
             "s (inf: no forgetting)",
@@ -269,7 +359,7 @@ ESTIMATORS: dict[str, EstimatorEntry] = {
             study={"initial_covariance": P0, "covariance_bound": TRACE_BOUND},
             cli_defaults=_RLS_CLI),
         EstimatorEntry(
-            "kf", KalmanFilter, "process_noise", 1e-6, _EKF_GRID,
+            "kalman", KalmanFilter, "process_noise", 1e-6, _EKF_GRID,
             "per sample, x measurement_noise = 1", "Kalman filter, random-walk parameters",
             study={"measurement_noise": 1.0, "initial_covariance": P0},
             cli_defaults={"initial_covariance": 1e4}),
@@ -282,12 +372,12 @@ ESTIMATORS: dict[str, EstimatorEntry] = {
             (0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0), "s (converted to samples)",
             "least squares over a sliding window"),
         EstimatorEntry(
-            "cls", ContinuousLS, "forgetting_rate", 1.0, RATE_GRID, "1/s",
+            "continuous_ls", ContinuousLS, "forgetting_rate", 1.0, RATE_GRID, "1/s",
             "continuous-time least squares, exponential forgetting",
             study={"initial_covariance": P0, "covariance_bound": TRACE_BOUND},
             cli_defaults=_RLS_CLI),
         EstimatorEntry(
-            "bgf", BoundedGainLS, "max_forgetting_rate", 1.0, RATE_GRID, "1/s",
+            "bounded_gain_forgetting", BoundedGainLS, "max_forgetting_rate", 1.0, RATE_GRID, "1/s",
             "continuous-time least squares, bounded-gain forgetting",
             study={"gain_bound": 100.0 * P0, "initial_covariance": P0},
             cli_defaults={"initial_covariance": 1e4}),
@@ -319,8 +409,9 @@ ESTIMATORS: dict[str, EstimatorEntry] = {
             (0.3, 1.0, 3.0, 10.0, 30.0, 100.0),
             "1/s per squared box half width (gain_j = g d_j^2)",
             "gradient law on the exact error of a nonlinear model"),
-    ]
-}
+    ],
+    ALIASES,
+)
 
 
 def get_entry(name: str) -> EstimatorEntry:
@@ -329,7 +420,9 @@ def get_entry(name: str) -> EstimatorEntry:
         return ESTIMATORS[name]
     except KeyError:
         raise SettingError(f"unknown estimator {name!r}; choose one of "
-                           f"{', '.join(ESTIMATORS)}") from None
+                           f"{', '.join(ESTIMATORS)} (or an alias: "
+                           f"{', '.join(f'{a} for {e}' for a, e in ALIASES.items())})"
+                           ) from None
 
 
 def entries_for(affine: bool) -> dict[str, EstimatorEntry]:

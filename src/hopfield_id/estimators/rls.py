@@ -77,7 +77,7 @@ class RecursiveLeastSquares(CovarianceInState, AbstractEstimator):
 
     name: ClassVar[str] = "rls"
     covariance_meaning: ClassVar[Literal["least_squares"]] = "least_squares"
-    kind: ClassVar[int] = _engine.RLS
+    kernel: ClassVar[_engine.Kernel] = _engine.kernel("rls")
 
     forgetting_factor: float = setting(doc="forgetting factor lambda in (0, 1]")
     initial_covariance: Any = setting(doc="initial covariance P0 (scalar, diagonal or matrix)",

@@ -53,7 +53,7 @@ class SlidingWindowLS(AbstractEstimator):
 
     name: ClassVar[str] = "sliding_window"
     covariance_meaning: ClassVar[Literal["least_squares"]] = "least_squares"
-    kind: ClassVar[int] = _engine.SLIDING_WINDOW
+    kernel: ClassVar[_engine.Kernel] = _engine.kernel("sliding_window")
 
     window_length: int = setting(doc="window length L in samples (>= n)", unit="samples")
     theta0: Any = setting(doc="estimate until the window determines it")

@@ -146,7 +146,8 @@ class _VectorPrinter(NumPyPrinter):
         return f"numpy.heaviside({arg}, 0.5)"
 
     # NumPyPrinter prints functools.reduce(numpy.maximum, [...]) without importing
-    # functools (issue 11); the same left fold as the scalar printer, written out.
+    # functools (the generated module would not run); the same left fold as the scalar
+    # printer, written out.
     def _print_Max(self, expr: sympy.Expr) -> str:
         return _fold("numpy.maximum", [self._print(a) for a in expr.args])
 

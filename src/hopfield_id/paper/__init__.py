@@ -35,7 +35,7 @@ EXPERIMENTS: dict[str, str] = {
     "adaptive": "hopfield_id.paper.adaptive_report",
 }
 #: Experiments ``reproduce all`` skips: they run only when named (``adaptive``, the
-#: estimator in a closed loop of issue 15, is not a section of the paper).
+#: estimator in a closed loop, is not a section of the paper).
 EXPLICIT_ONLY: frozenset[str] = frozenset({"adaptive"})
 #: Experiments with a claims map, the only ones a ``scheduler`` or ``workers`` applies to.
 MAPPED: frozenset[str] = frozenset({"manipulator", "nonlip"})

@@ -57,10 +57,9 @@ __all__ = [
     "run_case",
 ]
 
-#: Registry name of the recommended bounded estimator (issue 13) once it exists: setting
-#: it adds the pair ``ce+<name>`` to every case, built by its registry entry with the
-#: comparison default, like the others. Nothing else needs to change.
-RECOMMENDED_ESTIMATOR: str | None = "recommended"
+#: Registry name of the recommended bounded estimator: the pair ``ce+<name>`` of every
+#: case, built by its registry entry with the comparison default, like the others.
+RECOMMENDED_ESTIMATOR: str = "recommended"
 
 Estimator = AbstractEstimator | AbstractSignalEstimator
 
@@ -180,10 +179,9 @@ def build_loops(cfg: AdaptiveConfig, case: AdaptiveCase
         "gradient_k10": ESTIMATORS["gradient"].build(problem, k10, label="gradient_k10"),
         "gradient_k100": ESTIMATORS["gradient"].build(problem, k100, label="gradient_k100"),
         "rls": ESTIMATORS["rls"].build(problem),
-        "kf": ESTIMATORS["kf"].build(problem),
+        "kf": ESTIMATORS["kalman"].build(problem, label="kf"),
+        RECOMMENDED_ESTIMATOR: ESTIMATORS[RECOMMENDED_ESTIMATOR].build(problem),
     }
-    if RECOMMENDED_ESTIMATOR is not None:
-        estimators[RECOMMENDED_ESTIMATOR] = ESTIMATORS[RECOMMENDED_ESTIMATOR].build(problem)
     ref = cfg.reference()
     gains = {"bandwidth": cfg.bandwidth, "damping": cfg.damping}
     ce = ComputedTorque(model=model, trajectory=ref, **gains)

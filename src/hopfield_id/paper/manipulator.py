@@ -14,7 +14,7 @@ Eq. 8 (whose state is the deviation from nominal, so the box is θn ± 1 and the
 10 and 100. Every other value is chosen in :class:`ManipulatorConfig` (the plant's part in
 :class:`~hopfield_id.studies.scenarios.ManipulatorSetup`); ``docs/manipulator.md`` explains
 why. :data:`VARIANTS` names the settings a run can start from: ``paper`` (the default)
-and ``wide-box`` (the default before issue 12).
+and ``wide-box`` (a physically signed box not centred on the nominal values).
 """
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ PAPER_UPPER = tuple(float(v) for v in _NOMINAL + 1.0)
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "paper": ("the paper's network: box θn ± 1 (Eq. 8, s = θ − θn), θ̂(0) = θn, β with "
               "small-signal gain √(10·100)", {}),
-    "wide-box": ("the default before issue 12: a physically signed box [-14, -5] x [-3, 1] "
+    "wide-box": ("a physically signed box [-14, -5] x [-3, 1] "
                  "x [0, 2] not centred on θn (centre gains differ by 20x), β = 1",
                  {"lower": ManipulatorSetup.lower, "upper": ManipulatorSetup.upper,
                   "beta": 1.0}),

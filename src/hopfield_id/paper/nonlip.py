@@ -6,7 +6,7 @@ estimated by the high-order Hopfield network built from its Taylor expansion of 
 at θ = 0 (the paper's choice: nominal 0, box (−1, 1)², Eq. 12-13), with an initial
 parameter error and a sudden change of both parameters at t = 20 s. The paper gives no
 values for the rest; :class:`NonlipConfig` holds every choice, :data:`VARIANTS` names the
-starting settings (``paper``, the default, and ``wide-box``, the default before issue 12)
+starting settings (``paper``, the default, and ``wide-box``, the model file's own box)
 and ``docs/high-order.md`` explains them. Compared estimators: ``hopfield_order2``
 (paper), ``hopfield_exact`` (no truncation), ``gradient`` (the nonlinear gradient law with
 the gain matched to the network at the centre of the box, :math:`k_j = \kappa d_j^2/\beta`)
@@ -102,7 +102,7 @@ class NonlipConfig(NonlipSetup):
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "paper": ("the paper's network: nominal θ = 0, box (-1, 1)^2, Taylor order 2 at 0 "
               "(Eq. 12-13, V = |e|^2), β with centre gain √(10·100)", {}),
-    "wide-box": ("the default before issue 12: the model file's nominal (-1, 0.5) and box "
+    "wide-box": ("the model file's nominal (-1, 0.5) and box "
                  "[-3, 0.5] x [-1, 2], expansion at that nominal, V = |e|^2/2, β = 0.1, "
                  "θ2 moving 0.8 from nominal (truncation error large by construction)",
                  {"theta_before": _WIDE.theta_before, "theta_after": _WIDE.theta_after,

@@ -44,7 +44,7 @@ import numpy as np
 import scipy.linalg
 
 from ..errors import DataError, ModelError, SettingError
-from ..model import Parameter, ParameterBox, RegressionSamples
+from ..model import Parameter, RegressionSamples
 from ..model.parameters import ParameterReadouts
 from ._pinocchio import require_pinocchio
 
@@ -919,11 +919,6 @@ class RobotModel(ParameterReadouts):
     # parameter_names, n_parameters, theta_nominal and box come from ParameterReadouts: the
     # parameters are the base parameters (names: the kept full parameter, suffix ``R`` if
     # regrouped; nominal K theta_n; box: the interval image of the full box).
-
-    @property
-    def full_box(self) -> ParameterBox:
-        """Box of the full parameters (lower bounds may equal nominal values, e.g. payload 0)."""
-        return ParameterBox(lower=self.full_lower, upper=self.full_upper)
 
     @cached_property
     def signals(self) -> tuple[str, ...]:

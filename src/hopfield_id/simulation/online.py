@@ -54,6 +54,7 @@ import operator
 import os
 import zipfile
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
@@ -62,6 +63,7 @@ from .._safe_write import open_output, remove_stale_temporaries
 from ..data.assemble import FilteredRegression
 from ..data.derivatives import StateVariableFilter
 from ..errors import DataError, SettingError
+from ..estimators import Stream
 from ..estimators.base import AbstractEstimator
 from ..model.graybox import GrayBoxModel, LinearRegression
 
@@ -112,6 +114,61 @@ class RegressionModel(Protocol):
     def linear_regression(self) -> Any: ...
 
     def regression_description(self) -> dict[str, Any]: ...
+
+
+@dataclass(slots=True)
+class _Progress:
+    """What an :class:`OnlineEstimator` has consumed: everything :meth:`~OnlineEstimator.update`
+    changes (the settings stay on the estimator itself); a new one on reset.
+
+    Attributes
+    ----------
+    stream : Stream
+        The estimator's state in one preallocated buffer, updated in place
+        (bit-identical to ``AbstractEstimator.update``, without its per-call state checks
+        and copies).
+    filter_state, filter_input : ndarray or None
+        The filter state at the last time stamp and the filter input of that sample,
+        which is held until the next time stamp (exact for any step length).
+    t_last : float
+        The last time stamp (NaN before the first sample).
+    count : int
+        Samples taken.
+    pending : tuple of ndarray or None
+        The last sample ``(A, y)``, waiting for the next time stamp: sample k is held over
+        ``[t_k, t_{k+1}]``, as in ``AbstractEstimator.run``, so it is integrated when
+        ``t_{k+1}`` arrives and the estimate returned at ``t_k`` is the one available at
+        ``t_k``.
+    before : tuple of ndarray or None
+        The sample used before the pending one (what ``"hold"`` integrates in place of a
+        pending sample the estimator refuses).
+    free : int
+        The buffer of the regression slots the next sample is written to: never the
+        pending one's.
+    pending_row : tuple of ndarray or None
+        The pending sample's row ``A[0]`` and ``y`` when it is in a one-output slot (None
+        after a reset or a load: the general path reads :attr:`pending`).
+    last_row : ndarray or None
+        The last signal row (what ``"hold"`` fills bad values from).
+    predicted : tuple of ndarray or None
+        The last used sample ``(A, y)``: its prediction is computed when asked for (most
+        control loops never read it), with the estimate update returned with it.
+    prediction : ndarray or None
+        That prediction, once computed.
+    """
+
+    stream: Stream
+    filter_state: np.ndarray | None = None
+    filter_input: np.ndarray | None = None
+    t_last: float = math.nan
+    count: int = 0
+    pending: tuple[np.ndarray, np.ndarray] | None = None
+    before: tuple[np.ndarray, np.ndarray] | None = None
+    free: int = 0
+    pending_row: tuple[np.ndarray, np.ndarray] | None = None
+    last_row: np.ndarray | None = None
+    predicted: tuple[np.ndarray, np.ndarray] | None = None
+    prediction: np.ndarray | None = None
 
 
 class OnlineEstimator:
@@ -241,12 +298,10 @@ class OnlineEstimator:
                 and 0.0 < float(sample_period) < math.inf):
             raise SettingError(f"sample_period must be a finite number > 0, got "
                                f"{sample_period!r}")
-        self._explicit_period = None if sample_period is None else float(sample_period)
-        # An estimator that is built for a period (the recommended one) states it too; it is
-        # part of the estimator's settings, hence already of the checkpoint fingerprint.
+        # An estimator that is built for a period (the recommended one) states it too.
         own = getattr(estimator, "sample_period", None)
         self.sample_period: float | None = (
-            self._explicit_period if sample_period is not None
+            float(sample_period) if sample_period is not None
             else float(signal_filter.sample_period) if signal_filter is not None
             else float(own) if isinstance(own, numbers.Real) and own > 0 else None)
         # 0.0: no nominal period (update tests it for truth, the cheapest test).
@@ -306,56 +361,21 @@ class OnlineEstimator:
     # -- state --------------------------------------------------------------------------------
     def reset(self) -> None:
         """Back to the initial estimate, before any sample."""
-        # The estimator's state lives in its stream (one preallocated buffer, updated in
-        # place: bit-identical to AbstractEstimator.update, without its per-call state
-        # checks and copies).
-        self._bind(self.estimator.stream(self.estimator.init(self._theta0)))
-        # The filter state at the last time stamp and the filter input of that sample,
-        # which is held until the next time stamp (exact for any step length).
-        self._filter_state: np.ndarray | None = None
-        self._filter_input: np.ndarray | None = None
-        self._t_last = math.nan
-        self._count = 0
-        # The last sample, waiting for the next time stamp: sample k is held over
-        # [t_k, t_{k+1}], as in AbstractEstimator.run, so it is integrated when t_{k+1}
-        # arrives and the estimate returned at t_k is the one available at t_k.
-        self._pending: tuple[np.ndarray, np.ndarray] | None = None
-        # The sample used before the pending one (what "hold" integrates in place of a
-        # pending sample the estimator refuses); None when there is none.
-        self._before: tuple[np.ndarray, np.ndarray] | None = None
-        # The buffer of _slots the next sample is written to: never the pending one; and
-        # the pending sample's row A[0] and y when it is a one-output slot (None after a
-        # reset or a load: the general path reads _pending).
-        self._free = 0
-        self._pending_row: tuple[np.ndarray, np.ndarray] | None = None
-        self._last_row: np.ndarray | None = None
-        # The last used sample (A, y): its prediction is computed when asked for (most
-        # control loops never read it), with the estimate update returned with it.
-        self._predicted: tuple[np.ndarray, np.ndarray] | None = None
-        self._prediction: np.ndarray | None = None
+        self._now = _Progress(self.estimator.stream(self.estimator.init(self._theta0)))
 
     @property
     def _state(self) -> np.ndarray:
         """A copy of the estimator's state (what checkpoints store)."""
-        return self._stream.state
+        return self._now.stream.state
 
     @_state.setter
     def _state(self, state: np.ndarray) -> None:
-        self._bind(self.estimator.stream(state))
-
-    def _bind(self, stream: Any) -> None:
-        """Use ``stream`` for the estimator's state, and keep its fused one-output step:
-        the samples update gives it are a float64 row of length n from a buffer made
-        here and a float64 output, so Stream.update_theta's tests of them (a tenth of the
-        per-sample budget) would only repeat what is known; the hold time is tested in
-        update."""
-        self._stream = stream
-        self._step_theta = stream.unchecked_update_theta()
+        self._now.stream = self.estimator.stream(state)
 
     @property
     def theta(self) -> np.ndarray:
         """Current estimate (full parameter values, in the model's parameter order)."""
-        return self._stream.theta
+        return self._now.stream.theta
 
     @property
     def estimate(self) -> dict[str, float]:
@@ -366,9 +386,9 @@ class OnlineEstimator:
         """:math:`A_k\\hat\\theta_k` of the last used sample, computed once."""
         # The state has not moved since that sample was taken (only update moves it, and
         # update replaces _predicted), so this is the estimate update returned with it.
-        if self._prediction is None and self._predicted is not None:
-            self._prediction = self._predicted[0] @ self.theta
-        return self._prediction
+        if self._now.prediction is None and self._now.predicted is not None:
+            self._now.prediction = self._now.predicted[0] @ self.theta
+        return self._now.prediction
 
     @property
     def prediction(self) -> np.ndarray | None:
@@ -382,9 +402,9 @@ class OnlineEstimator:
         """A-priori prediction error of the last sample, predicted minus measured
         (:math:`A_k\\hat\\theta_k - y_k`), or None."""
         prediction = self._predict()
-        if prediction is None or self._predicted is None:
+        if prediction is None or self._now.predicted is None:
             return None
-        return prediction - self._predicted[1]
+        return prediction - self._now.predicted[1]
 
     @property
     def covariance(self) -> np.ndarray | None:
@@ -396,12 +416,12 @@ class OnlineEstimator:
     @property
     def samples(self) -> int:
         """Number of samples consumed."""
-        return self._count
+        return self._now.count
 
     @property
     def time(self) -> float:
         """Time of the last sample (NaN before the first)."""
-        return self._t_last
+        return self._now.t_last
 
     # -- streaming ----------------------------------------------------------------------------
     def _row(self, t: float, measurements: Mapping[str, float] | np.ndarray | Sequence[float]
@@ -464,48 +484,48 @@ class OnlineEstimator:
             raise DataError(
                 f"time stamp t must be a real number (int, float, a NumPy real scalar or "
                 f"0-d array, a Fraction), got {type(t).__name__} {t!r} at sample "
-                f"{self._count}" + (" (convert a Decimal with float(t))"
+                f"{self._now.count}" + (" (convert a Decimal with float(t))"
                                     if type(t).__name__ == "Decimal" else ""))
         try:
             t = float(t)
         except (TypeError, ValueError, OverflowError):
             raise DataError(f"time stamp t must be a real number, got {t!r}") from None
         if not math.isfinite(t):
-            raise DataError(f"time t = {t} is not finite (sample {self._count})")
-        if self._count and not t > self._t_last:
+            raise DataError(f"time t = {t} is not finite (sample {self._now.count})")
+        if self._now.count and not t > self._now.t_last:
             raise DataError(
-                f"time must be strictly increasing: t = {t!r} at sample {self._count} is not "
-                f"after the previous t = {self._t_last!r}"
+                f"time must be strictly increasing: t = {t!r} at sample {self._now.count} is not "
+                f"after the previous t = {self._now.t_last!r}"
             )
         return t
 
     def _step_overflows(self, t: float) -> DataError:
         """The error for two time stamps so far apart that their difference overflows."""
         return DataError(
-            f"time stamps t = {self._t_last!r} then t = {t!r} (sample {self._count}): the "
+            f"time stamps t = {self._now.t_last!r} then t = {t!r} (sample {self._now.count}): the "
             "step between them overflows to inf; the estimator state is unchanged")
 
     def _refused(self, t: float, dt: float, exc: DataError) -> str | None:
         """Apply the bad-sample policy to the pending sample, which the estimator refused
         over ``[t_last, t]`` (state unchanged); return the message to raise, if any, once
         the sample at ``t`` is taken."""
-        t_refused = self._t_last
-        before = self._before
+        t_refused = self._now.t_last
+        before = self._now.before
         why = f"the estimator refused the sample at t = {t_refused!r} ({exc})"
         if self.bad_samples == "hold" and before is not None:
             A_b, y_b = before
             try:
                 if A_b.shape[0] == 1:
-                    self._stream.update_theta(A_b[0], y_b[0], dt)
+                    self._now.stream.update_theta(A_b[0], y_b[0], dt)
                 else:
-                    self._stream.update(A_b, y_b, dt)
+                    self._now.stream.update(A_b, y_b, dt)
             except DataError as again:
                 why += f"; the previous sample held in its place was refused too ({again})"
             else:
                 why = ""
         # The pending sample is dropped; the one before it stays the last used one, copied
         # out of the buffers that are reused.
-        self._pending = None if before is None else (before[0].copy(), before[1].copy())
+        self._now.pending = None if before is None else (before[0].copy(), before[1].copy())
         if not why:
             return None
         if self.bad_samples == "skip":
@@ -550,16 +570,17 @@ class OnlineEstimator:
             with nothing to hold) when the estimator refuses the previous sample: that one
             is dropped and this one taken.
         """
+        now = self._now
         # The common time stamp (a float, finite, after the previous one) with the
         # cheapest tests; _check_time converts anything else and gives the precise error.
         if not (type(t) is float and -math.inf < t < math.inf
-                and (t > self._t_last or not self._count)):
+                and (t > now.t_last or not now.count)):
             t = self._check_time(t)
-        dt = t - self._t_last if self._count else math.nan
+        dt = t - now.t_last if now.count else math.nan
         if dt == math.inf:
             raise self._step_overflows(t)
         ts = self._nominal
-        if ts and dt != ts and abs(dt - ts) <= _STAMP_ROUNDING * max(-t, t, abs(self._t_last)):
+        if ts and dt != ts and abs(dt - ts) <= _STAMP_ROUNDING * max(-t, t, abs(now.t_last)):
             dt = ts  # the nominal period, up to the rounding of the time stamps
         # The common sample, inline (a method call is a twentieth of the per-sample
         # budget): a dict holding every channel, real values (their sum a float, an int or
@@ -593,20 +614,20 @@ class OnlineEstimator:
                     f"channel(s) {', '.join(map(repr, bad))} at t = {t!r} not finite or not a "
                     f"number ({why}); the estimator state is unchanged (bad_samples='skip' "
                     "or 'hold' go on instead)")
-            if self.bad_samples == "skip" or self._last_row is None:
+            if self.bad_samples == "skip" or now.last_row is None:
                 if self.bad_samples == "hold":
                     raise DataError(f"channel(s) {', '.join(map(repr, bad))} at t = {t!r} "
                                     "bad on the first sample: nothing to hold")
                 return self.theta
             for name in bad:
                 j = self._index[name]
-                row[j] = self._last_row[j]
+                row[j] = now.last_row[j]
         if self._filtered is not None:
             A, y, filter_state, filter_input = self._filtered_sample(row, dt)
         elif self._row_fn is not None:
             # What LinearRegression.samples computes for this one row (its record checks
             # are the row's, done above), by the same compiled function.
-            free = self._free
+            free = now.free
             out, A, y, a0 = self._slots[free]
             self._row_fn(row, out)
         else:
@@ -614,45 +635,41 @@ class OnlineEstimator:
             A, y = samples.A[0], samples.y[0]
         theta = None
         refusal = None
-        pending_row = self._pending_row
-        if pending_row is not None:  # dt > 0 and finite: the times increase, tested above
-            step, mem, estimate = self._step_theta
-            if step(mem, pending_row[0], pending_row[1][0], dt) != 0:
-                # Refused, the state unchanged: update_theta gives the estimator's reason.
-                try:
-                    self._stream.update_theta(pending_row[0], pending_row[1][0], dt)
-                except DataError as exc:
-                    refusal = self._refused(t, dt, exc)
-            theta = estimate.copy()
-        elif self._pending is not None:
-            A_p, y_p = self._pending
+        pending_row = now.pending_row
+        if pending_row is not None:  # a float64 row of length n from a buffer made here
+            try:
+                theta = now.stream.update_row(pending_row[0], pending_row[1][0], dt)
+            except DataError as exc:  # refused, the state unchanged
+                refusal = self._refused(t, dt, exc)
+        elif now.pending is not None:
+            A_p, y_p = now.pending
             try:
                 if A_p.shape[0] == 1:  # the stream's one-output path: a row and a float
-                    theta = self._stream.update_theta(A_p[0], y_p[0], dt)
+                    theta = now.stream.update_theta(A_p[0], y_p[0], dt)
                 else:
-                    self._stream.update(A_p, y_p, dt)
+                    now.stream.update(A_p, y_p, dt)
             except DataError as exc:
                 refusal = self._refused(t, dt, exc)
         # With a filter, samples before the end of its start-up transient are not used.
-        if self._count >= self.warmup:
-            self._before = self._pending
-            self._pending = (A, y)
-            self._predicted = (A, y)
-            self._prediction = None
+        if now.count >= self.warmup:
+            now.before = now.pending
+            now.pending = (A, y)
+            now.predicted = (A, y)
+            now.prediction = None
             if self._row_fn is not None:
-                self._free = (1, 2, 0)[free]
-                self._pending_row = None if a0 is None else (a0, y)
+                now.free = (1, 2, 0)[free]
+                now.pending_row = None if a0 is None else (a0, y)
         else:
-            self._pending = None
-            self._pending_row = None
+            now.pending = None
+            now.pending_row = None
         if self._filtered is not None:
-            self._filter_state, self._filter_input = filter_state, filter_input
-        self._last_row = row
-        self._t_last = t
-        self._count += 1
+            now.filter_state, now.filter_input = filter_state, filter_input
+        now.last_row = row
+        now.t_last = t
+        now.count += 1
         if refusal is not None:
             raise DataError(refusal)
-        return self._stream.theta if theta is None else theta
+        return now.stream.theta if theta is None else theta
 
     def _filtered_sample(self, row: np.ndarray, dt: float
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -664,11 +681,11 @@ class OnlineEstimator:
         assert filtered is not None
         svf = filtered.svf
         values = filtered.filter_inputs(row[None, :])[0]
-        if self._filter_state is None:
+        if self._now.filter_state is None:
             state = svf.init(values.size, values)
         else:
-            assert self._filter_input is not None
-            state = svf.advance(self._filter_state, self._filter_input, dt)
+            assert self._now.filter_input is not None
+            state = svf.advance(self._now.filter_state, self._now.filter_input, dt)
         ahead = svf.advance(state, values, svf.sample_period)
         samples = filtered.from_outputs(svf.outputs(ahead)[None])
         return samples.A[0], samples.y[0], state, values
@@ -684,7 +701,6 @@ class OnlineEstimator:
             "parameters": list(self.model.parameter_names),
         }
         if isinstance(self.model, GrayBoxModel):
-            # Unchanged from format v3, so gray-box checkpoints written before stay loadable.
             model_spec.update(A=str(reg.A_symbolic), y=str(reg.y_symbolic))
         else:
             model_spec["description"] = self.model.regression_description()
@@ -701,18 +717,13 @@ class OnlineEstimator:
             "theta0": None if self._theta0 is None else [float(v).hex() for v in self._theta0],
             "warmup": self.warmup,
             "bad_samples": self.bad_samples,
+            "sample_period": None if self.sample_period is None else self.sample_period.hex(),
         }
-        if self._explicit_period is not None and (
-                self.signal_filter is None
-                or self._explicit_period != self.signal_filter.sample_period):
-            # Only a period other than the filter's enters the fingerprint, so checkpoints
-            # written before this option existed stay loadable.
-            spec["sample_period"] = self._explicit_period.hex()
         text = json.dumps(spec, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()
 
     def _arrays(self) -> dict[str, np.ndarray]:
-        fs, fi = self._filter_state, self._filter_input
+        fs, fi = self._now.filter_state, self._now.filter_input
         none2, none1 = np.zeros((0, 0)), np.zeros(0)
         return {
             "format": np.array(_FORMAT),
@@ -721,13 +732,13 @@ class OnlineEstimator:
             "has_filter_state": np.array(fs is not None),
             "filter_state": none2 if fs is None else fs,
             "filter_input": none1 if fi is None else fi,
-            "t_last": np.array(self._t_last),
-            "count": np.array(self._count, dtype=np.int64),
-            "has_pending": np.array(self._pending is not None),
-            "pending_A": none2 if self._pending is None else self._pending[0],
-            "pending_y": none1 if self._pending is None else self._pending[1],
-            "has_last_row": np.array(self._last_row is not None),
-            "last_row": none1 if self._last_row is None else self._last_row,
+            "t_last": np.array(self._now.t_last),
+            "count": np.array(self._now.count, dtype=np.int64),
+            "has_pending": np.array(self._now.pending is not None),
+            "pending_A": none2 if self._now.pending is None else self._now.pending[0],
+            "pending_y": none1 if self._now.pending is None else self._now.pending[1],
+            "has_last_row": np.array(self._now.last_row is not None),
+            "last_row": none1 if self._now.last_row is None else self._now.last_row,
         }
 
     def save(self, path: str | os.PathLike[str]) -> None:
@@ -814,15 +825,15 @@ class OnlineEstimator:
         _check_checkpoint_values(where, arrays, online)
         online._state = np.array(arrays["estimator_state"], dtype=float)
         if bool(arrays["has_filter_state"]):
-            online._filter_state = np.array(arrays["filter_state"], dtype=float)
-            online._filter_input = np.array(arrays["filter_input"], dtype=float)
-        online._t_last = float(arrays["t_last"])
-        online._count = int(arrays["count"])
+            online._now.filter_state = np.array(arrays["filter_state"], dtype=float)
+            online._now.filter_input = np.array(arrays["filter_input"], dtype=float)
+        online._now.t_last = float(arrays["t_last"])
+        online._now.count = int(arrays["count"])
         if bool(arrays["has_pending"]):
-            online._pending = (np.array(arrays["pending_A"], dtype=float),
+            online._now.pending = (np.array(arrays["pending_A"], dtype=float),
                                np.array(arrays["pending_y"], dtype=float))
         if bool(arrays["has_last_row"]):
-            online._last_row = np.array(arrays["last_row"], dtype=float)
+            online._now.last_row = np.array(arrays["last_row"], dtype=float)
         return online
 
 

@@ -58,8 +58,9 @@ __all__ = ["DEFAULT_ESTIMATORS", "DEFAULT_SIGNAL_ESTIMATORS", "ComparisonResult"
 #: Estimators compared when none are named, on a model affine in its parameters: the
 #: recommended estimator first, then the paper's network and the baselines
 #: (``projected_rls`` is available by name).
-DEFAULT_ESTIMATORS = ("recommended", "hopfield", "gradient", "rls", "kf", "nlms",
-                      "sliding_window", "cls", "bgf", "filtered_hopfield")
+DEFAULT_ESTIMATORS = ("recommended", "hopfield", "gradient", "rls", "kalman", "nlms",
+                      "sliding_window", "continuous_ls", "bounded_gain_forgetting",
+                      "filtered_hopfield")
 #: The same on a model not linear in its parameters (``nonlip``): the signal family.
 DEFAULT_SIGNAL_ESTIMATORS = ("highorder_hopfield", "highorder_hopfield_exact",
                              "highorder_hopfield_moving", "nonlinear_gradient", "ekf")
@@ -202,7 +203,8 @@ def compare(
     ----------
     scenario : Scenario
     names : sequence of str
-        Keys of :func:`estimators_for` ``(scenario)``.
+        Keys of :func:`estimators_for` ``(scenario)``, or their aliases
+        (:data:`~hopfield_id.estimators.registry.ALIASES`; results use the keys).
     tune : bool
         Choose each main hyperparameter on a separate record first.
     seed : int
@@ -214,6 +216,7 @@ def compare(
         ``True`` for a bar with an ETA on a terminal and a line every 5 s in a log.
     """
     check_seed(seed)
+    names = [ESTIMATORS.canonical(n) for n in names]
     registry = _check_names(scenario, names)
     # one unit per replay, and one for the diagnostics (about a replay's cost)
     replays = len(names) * (1 + timing_repeats) + 1 + (

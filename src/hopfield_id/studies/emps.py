@@ -1,4 +1,4 @@
-"""Online estimation of the EMPS parameters (issue 6 §4), with the evidence behind the result.
+"""Online estimation of the EMPS parameters, with the evidence behind the result.
 
 Regression (Janot, Gautier and Brunot, 2019):
 :math:`g_\\tau v_{ir} = M\\ddot q + F_v\\dot q + F_c\\operatorname{sign}(\\dot q) + \\text{offset}`,
@@ -19,7 +19,7 @@ Choices (documented in ``docs/emps.md``; none uses the published values):
   :math:`\\beta = \\lambda_{min} T / 5` so that the slowest mode settles (five time constants)
   within the record of length :math:`T`.
 * RLS: no forgetting (the parameters are constant), :math:`P_0 = 10^4 I`.
-* Recommended (:class:`~hopfield_id.estimators.BoxLeastSquares`, issue 13): the same box
+* Recommended (:class:`~hopfield_id.estimators.BoxLeastSquares`): the same box
   and start, the record's sample period, its default memory (none: least squares since
   the last detected change); nothing else to choose.
 """

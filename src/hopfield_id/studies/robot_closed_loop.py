@@ -1,6 +1,6 @@
 r"""``hopfield-id example panda --closed-loop``: certainty-equivalence computed torque on the
 Franka Panda with a payload grasped mid-run, the controller using the *current* online
-estimate (issue 15, item 5). The outputs are :mod:`hopfield_id.report.robot_closed_loop`.
+estimate. The outputs are :mod:`hopfield_id.report.robot_closed_loop`.
 
 **The loop.** At each sample :math:`t_k = kT_s` the digital controller reads the exact
 joint state :math:`(q_k, \dot q_k)` (as every controller of

@@ -1,5 +1,5 @@
 r"""``hopfield-id example panda``: every base parameter and friction of a Franka Panda online,
-with a payload grasped mid-run (issue 14). The outputs are :mod:`hopfield_id.report.robots`.
+with a payload grasped mid-run. The outputs are :mod:`hopfield_id.report.robots`.
 
 The experiment is :class:`~hopfield_id.studies.robot_scenarios.PandaSetup` (its docs list
 every choice). One simulated run is measured twice, noise free and with 1 % torque noise,
@@ -43,7 +43,7 @@ both records). :math:`T_s` is the sample period, :math:`d` the box half widths,
   :math:`P_0 = \mathrm{diag}(d^2)`, :math:`R_1 = \mathrm{diag}((0.1\,d)^2)\,T_s/T_w` (within
   :math:`T_w` each parameter may drift by a tenth of its box half width, one standard
   deviation).
-* **recommended** (issue 13), when the registry has it: its comparison settings.
+* **recommended**: its comparison settings.
 
 **Metrics.** Validation: the final estimate predicts the validation run's torques at the
 samples where no joint is stuck (the model cannot predict a stiction torque); per joint,
@@ -85,9 +85,9 @@ __all__ = [
     "run_panda",
 ]
 
-#: The estimators of ``example panda``, in the order of the report: the bounded estimator
-#: recommended by issue 13 (included when the registry has it), the paper's Hopfield network,
-#: RLS, the Kalman filter and the paper's gradient law.
+#: The estimators of ``example panda``, in the order of the report: the recommended bounded
+#: estimator, the paper's Hopfield network, RLS, the Kalman filter and the paper's gradient
+#: law.
 ESTIMATORS_COMPARED: tuple[str, ...] = ("recommended", "hopfield", "rls", "kf", "gradient")
 
 #: The issue's targets: validation torque error per joint (relative, noise free), the same

@@ -1,6 +1,6 @@
 r"""Robot scenarios for ``compare``, and the Panda setup they share with ``example panda``.
 
-:class:`PandaSetup` holds every choice of the Franka Panda experiment (issue 14): the
+:class:`PandaSetup` holds every choice of the Franka Panda experiment: the
 model (:data:`~hopfield_id.studies.robot_models.ROBOTS` ``["panda"]``: 7 arm joints, fingers
 locked, viscous, Coulomb and offset friction, a payload slot of 3 kg within 0.2 m), the true
 robot, the exciting trajectory, the controller, the payload grasped mid-run, the torque
