@@ -86,11 +86,11 @@ nav:
       - gradient: estimators/gradient.md
       - rls: estimators/rls.md
       - projected_rls: estimators/projected_rls.md
-      - kf: estimators/kf.md
+      - kalman: estimators/kalman.md
       - nlms: estimators/nlms.md
       - sliding_window: estimators/sliding_window.md
-      - cls: estimators/cls.md
-      - bgf: estimators/bgf.md
+      - continuous_ls: estimators/continuous_ls.md
+      - bounded_gain_forgetting: estimators/bounded_gain_forgetting.md
       - filtered_hopfield: estimators/filtered_hopfield.md
       - highorder_hopfield: estimators/highorder_hopfield.md
       - nonlinear_gradient: estimators/nonlinear_gradient.md
