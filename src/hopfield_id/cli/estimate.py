@@ -24,7 +24,7 @@ from typing import Any
 from ..data.assemble import TIME_UNITS
 from ..data.recordings import SAMPLING_RTOL
 from ..errors import BoxWarning, SettingError
-from ..estimators.registry import ESTIMATORS, PROBLEM_SETTINGS
+from ..estimators.registry import ALIASES, ESTIMATORS, PROBLEM_SETTINGS
 from ._out import add_output_arguments, output_dir
 
 NAME = "estimate"
@@ -122,9 +122,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="built-in model name, .toml model file, robot file (.toml with a "
                         "[robot] table, see docs/robots.md) or a named robot (robot:panda)")
     p.add_argument("data", metavar="DATA", type=Path, help=".csv, .parquet or .mat recording")
-    p.add_argument("--method", choices=ESTIMATORS.accepted_names(), default=DEFAULT_METHOD,
+    p.add_argument("--method", type=ESTIMATORS.canonical, choices=list(ESTIMATORS),
+                   default=DEFAULT_METHOD,
                    help=f"estimator (default {DEFAULT_METHOD}: bounded, no setting to "
-                        "choose; --memory SECONDS makes it forget); the settings that "
+                        "choose; --memory SECONDS makes it forget; aliases: " + ", ".join(
+                            f"{a} for {e}" for a, e in ALIASES.items()) + "); the settings that "
                         "decide the result have no default: " + "; ".join(
                             f"{n}: {', '.join(required_flags(n)) or '(none)'}"
                             for n in ESTIMATORS))

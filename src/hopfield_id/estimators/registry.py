@@ -309,10 +309,6 @@ class EstimatorRegistry(Mapping[str, EstimatorEntry]):
         """The entry name ``name`` stands for (itself unless it is an alias)."""
         return self._aliases.get(name, name)
 
-    def accepted_names(self) -> tuple[str, ...]:
-        """Every name a lookup accepts: the entries', then the aliases."""
-        return (*self._entries, *self._aliases)
-
     def __getitem__(self, name: str) -> EstimatorEntry:
         return self._entries[self._aliases.get(name, name)]
 
