@@ -116,7 +116,7 @@ def test_regression_estimators_on_nonlip_raise_listing_available() -> None:
     with pytest.raises(SettingError, match="not linear in its parameters") as info:
         compare(s, ["hopfield", "rls", "kf"])
     msg = str(info.value)
-    assert "rls, kf" in msg
+    assert "rls, kalman" in msg  # "kf" is an alias: the message names the entry
     for name in DEFAULT_SIGNAL_ESTIMATORS:
         assert name in msg
     with pytest.raises(SettingError, match="unknown estimator"):

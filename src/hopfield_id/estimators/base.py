@@ -551,7 +551,19 @@ class AbstractEstimator(_EstimatorCore):
     @property
     def engine_arguments(self) -> tuple[int, np.ndarray]:
         """``(kind, packed settings)``: what the compiled engine reads, for compiled
-        drivers that call it inside their own loop (read-only array)."""
+        drivers that call it inside their own loop (read-only array).
+
+        Raises
+        ------
+        SettingError
+            The estimator's kernel is not a row of the engine's table: a compiled loop
+            with a run-time ``kind`` dispatches over those rows only.
+        """
+        if not _engine.is_cached(self.kind):
+            raise SettingError(f"{type(self).__name__} {self.label!r} has a kernel of its "
+                               "own; compiled loops that step several estimators dispatch "
+                               "over the package's kernels only (run it with run, update "
+                               "or a stream)")
         return self.kind, self._hp
 
     def stream(self, state: np.ndarray | None = None) -> Stream:

@@ -29,7 +29,6 @@ import numpy as np
 
 from ..data.record import Record
 from ..errors import DataError, SettingError
-from ..estimators._engine import is_cached
 from ..estimators.base import AbstractEstimator, EstimatorRun, engine_source_files
 from ..model import codegen
 from ..model.graybox import GrayBoxModel
@@ -189,10 +188,6 @@ def fused_cosimulate(
                                "loop runs regression estimators only")
         if est.n != n:
             raise SettingError(f"estimator {name!r} has {est.n} parameters; the model has {n}")
-        if not is_cached(est.kind):
-            raise SettingError(f"estimator {name!r} has a kernel of its own; the fused loop "
-                               "dispatches over the package's kernels only (omit "
-                               "fused_substeps to run it)")
 
     N = t.size
     ns = len(model.states)
