@@ -50,7 +50,7 @@ def test_compare_writes_every_output(tmp_path: Path) -> None:
         assert entry["settings"][entry["main_hyperparameter"]] == entry["main_value"]
         assert entry["tuning"]["tuning_seed"] == 1
     ts = pd.read_csv(tmp_path / "timeseries.csv")
-    assert {"t", "true.theta1", "rls.theta2", "kf.prediction_error.xddot"} <= set(ts.columns)
+    assert {"t", "true.theta1", "rls.theta2", "kalman.prediction_error.xddot"} <= set(ts.columns)
 
 
 def test_compare_nonlip_command(tmp_path: Path) -> None:
