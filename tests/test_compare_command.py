@@ -36,20 +36,21 @@ def test_compare_writes_every_output(tmp_path: Path) -> None:
                 "config.json"}
     assert expected <= names
     metrics = pd.read_csv(tmp_path / "metrics.csv")
-    assert list(metrics["estimator"]) == ["hopfield", "gradient", "rls", "kf"]
+    # "kf" is an alias of "kalman": accepted, and results use the entry's name.
+    assert list(metrics["estimator"]) == ["hopfield", "gradient", "rls", "kalman"]
     for col in ("rms_seg0_theta1", "rms_seg1_theta3", "settling_s_ev1", "overshoot_pct_ev1",
                 "iae_prediction", "saturation_fraction", "us_per_update"):
         assert col in metrics.columns
     cfg = json.loads((tmp_path / "config.json").read_text())
     assert cfg["tuned"] is True
-    for name in ("hopfield", "gradient", "rls", "kf"):
+    for name in ("hopfield", "gradient", "rls", "kalman"):
         entry = cfg["estimators"][name]
         # The chosen value is on the grid and is the one the estimator was built with.
         assert entry["main_value"] in entry["grid"]
         assert entry["settings"][entry["main_hyperparameter"]] == entry["main_value"]
         assert entry["tuning"]["tuning_seed"] == 1
     ts = pd.read_csv(tmp_path / "timeseries.csv")
-    assert {"t", "true.theta1", "rls.theta2", "kf.prediction_error.xddot"} <= set(ts.columns)
+    assert {"t", "true.theta1", "rls.theta2", "kalman.prediction_error.xddot"} <= set(ts.columns)
 
 
 def test_compare_nonlip_command(tmp_path: Path) -> None:
@@ -115,7 +116,7 @@ def test_regression_estimators_on_nonlip_raise_listing_available() -> None:
     with pytest.raises(SettingError, match="not linear in its parameters") as info:
         compare(s, ["hopfield", "rls", "kf"])
     msg = str(info.value)
-    assert "rls, kf" in msg
+    assert "rls, kalman" in msg  # "kf" is an alias: the message names the entry
     for name in DEFAULT_SIGNAL_ESTIMATORS:
         assert name in msg
     with pytest.raises(SettingError, match="unknown estimator"):

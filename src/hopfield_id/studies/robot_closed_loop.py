@@ -1,6 +1,6 @@
 r"""``hopfield-id example panda --closed-loop``: certainty-equivalence computed torque on the
 Franka Panda with a payload grasped mid-run, the controller using the *current* online
-estimate (issue 15, item 5). The outputs are :mod:`hopfield_id.report.robot_closed_loop`.
+estimate. The outputs are :mod:`hopfield_id.report.robot_closed_loop`.
 
 **The loop** is :func:`~hopfield_id.simulation.closed_loop.simulate_closed_loop` on the
 true robot, :class:`~hopfield_id.simulation.robot_plant.RobotPlant` (RK4 with friction
