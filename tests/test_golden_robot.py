@@ -81,6 +81,12 @@ def test_compare_panda_table_and_identifiability(tmp_path: Path) -> None:
     # file for size: its eigenvalues, condition number and excitation are compared).
     assert main(["compare", "panda", "--quick", "--no-progress", "--out", str(tmp_path)]) == 0
     golden = json.loads((GOLDEN / "panda_compare_quick.json").read_text())
+    # The file names three estimators by their aliases (ALIASES: kf, cls, bgf); the rows
+    # now carry the entries' names.
+    from hopfield_id.estimators.registry import ALIASES
+
+    golden["metrics_csv"] = [{k: ALIASES.get(v, v) if isinstance(v, str) else v
+                              for k, v in r.items()} for r in golden["metrics_csv"]]
     with (tmp_path / "metrics.csv").open(newline="") as f:
         rows = [{k: v for k, v in r.items() if k != "us_per_update"} for r in csv.DictReader(f)]
     _equal(golden["metrics_csv"], rows, "metrics.csv")
