@@ -3,6 +3,7 @@ site_description: Online gray-box parameter estimation with Hopfield neural netw
 docs_dir: docs
 exclude_docs: |
   hooks.py
+  javascripts/vendor/mathjax/README.md
 strict: true
 validation:
   omitted_files: warn
@@ -34,7 +35,8 @@ markdown_extensions:
 
 extra_javascript:
   - javascripts/mathjax.js
-  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+  # shipped with the site (docs/javascripts/vendor/mathjax), so pages render offline
+  - javascripts/vendor/mathjax/tex-svg-full.js
 
 # Tables generated from the code at build time (estimator settings from the registry).
 hooks:

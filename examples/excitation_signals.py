@@ -5,7 +5,7 @@ Excitation signals: multisine, PRBS and chirp
 Online estimates are only as good as the excitation. ``hopfield_id.signals`` offers the
 signals MATLAB's ``idinput`` and ``chirp`` offer: a Schroeder-phased multisine (low crest
 factor), a maximal-length pseudo-random binary sequence (PRBS) and a linear or
-logarithmic chirp. Each is a :class:`~hopfield_id.signals.Signal`: a function of time
+logarithmic chirp. Each is a [`Signal`][hopfield_id.signals.Signal]: a function of time
 usable as a plant input or in a scenario file.
 """
 

@@ -12,7 +12,7 @@ network and with recursive least squares. The inverse mass drops at 20 s.
 # The model file
 # --------------
 # A model file declares states, inputs, parameters with their box and the equations.
-# It is parsed safely (never run as Python) into a :class:`~hopfield_id.model.GrayBoxModel`.
+# It is parsed safely (never run as Python) into a [`GrayBoxModel`][hopfield_id.model.GrayBoxModel].
 from pathlib import Path
 
 import matplotlib.pyplot as plt

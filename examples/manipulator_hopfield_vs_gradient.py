@@ -27,7 +27,7 @@ print("main settings:", result.chosen)
 # Metrics
 # -------
 # One column per estimator: errors are divided by the box half width, per segment between
-# the scenario's events (see :func:`hopfield_id.studies.comparison.score`).
+# the scenario's events (see [`hopfield_id.studies.comparison.score`][]).
 # ``rms_seg{i}_<parameter>`` is the RMS error in segment i, ``settling_s_ev{i}`` the time to
 # enter a ±5 % band after event i.
 metrics = pd.DataFrame(result.metrics).set_index("estimator").T

@@ -81,6 +81,100 @@ def test_example_ran_and_drew_its_figure(built_site: Path, script: Path) -> None
     assert re.search(rf"mkd_glr_{script.stem}_001\.png", text)
 
 
+#: Pages opened in headless Chromium: the home page, the pages with the most maths and the
+#: API pages with the most docstrings (each takes a few seconds).
+RENDERED_PAGES = ("index", "getting-started", "tutorial", "robots", "high-order",
+                  "api/estimators", "api/studies", "api/model")
+#: Raw text a page shows when the maths or the docstring markup was not rendered.
+RAW_TEX = ("\\(", "\\)", "\\[", "$$", ":math:")
+RAW_ROLES = re.compile(r":(class|func|meth|mod|attr|data|obj|exc|math):(`|<code>)")
+MATH_ELEMENT = re.compile(r'<(span|div) class="arithmatex">(?P<inner>.{0,40})', re.S)
+
+
+def _chromium() -> str:
+    found = shutil.which("chromium") or shutil.which("chromium-browser")
+    if found is None:
+        if os.environ.get("CI"):
+            pytest.fail("chromium is not installed (.ci/run installs the Debian package)")
+        pytest.skip("chromium is not installed (apt-get install chromium)")
+    return found
+
+
+def _rendered_dom(chromium: str, page: Path) -> str:
+    """The page's DOM after its scripts ran, with no network (file:// and a dead proxy)."""
+    proc = subprocess.run(
+        [chromium, "--headless", "--disable-gpu", "--no-sandbox", "--no-first-run",
+         "--proxy-server=127.0.0.1:9", "--virtual-time-budget=15000",
+         "--dump-dom", page.as_uri()],
+        capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return proc.stdout
+
+
+def _text_outside_code(html: str) -> str:
+    return re.sub(r"<(pre|code|script|style)\b.*?</\1>", "", html, flags=re.S)
+
+
+def test_site_ships_its_maths_renderer(built_site: Path) -> None:
+    config = (built_site / "mkdocs.yml").read_text(encoding="utf-8")
+    assert "http://" not in config.split("extra_javascript:")[1].split("hooks:")[0]
+    assert "https://" not in config.split("extra_javascript:")[1].split("hooks:")[0]
+    vendor = built_site / "site" / "javascripts" / "vendor" / "mathjax"
+    assert (vendor / "tex-svg-full.js").stat().st_size > 1_000_000
+    assert "Apache License" in (vendor / "LICENSE").read_text(encoding="utf-8")
+
+
+@pytest.mark.parametrize("name", RENDERED_PAGES)
+def test_page_renders_offline(built_site: Path, name: str) -> None:
+    """No raw TeX or docstring role text is left once the page's scripts ran offline."""
+    page = built_site / "site" / name / "index.html"
+    if name == "index":
+        page = built_site / "site" / "index.html"
+    source = page.read_text(encoding="utf-8")
+    dom = _rendered_dom(_chromium(), page)
+    assert "</html>" in dom
+    text = _text_outside_code(dom)
+    for raw in RAW_TEX:
+        assert raw not in text, (name, raw, text[max(0, text.find(raw) - 200):][:400])
+    roles = RAW_ROLES.findall(dom)
+    assert not roles, (name, roles[:10])
+    # every piece of maths became MathJax output
+    expected = len(MATH_ELEMENT.findall(source))
+    rendered = [m["inner"] for m in MATH_ELEMENT.finditer(dom)]
+    assert all(inner.lstrip().startswith("<mjx-container") for inner in rendered), (
+        name, [r for r in rendered if not r.lstrip().startswith("<mjx-container")][:5])
+    assert len(rendered) >= expected
+    if name in ("getting-started", "high-order", "api/model"):
+        assert expected > 0 and dom.count("<mjx-container") >= expected
+
+
+def test_api_pages_have_no_raw_roles(built_site: Path) -> None:
+    """Docstring roles and directives became cross-references, maths and code on every API page."""
+    found = {}
+    for page in sorted((built_site / "site" / "api").rglob("index.html")):
+        html = page.read_text(encoding="utf-8")
+        hits = RAW_ROLES.findall(html) + re.findall(r"\.\. (?:math|code-block)::", html)
+        if hits:
+            found[page.parent.name] = len(hits)
+    assert not found, found
+
+
+def test_recommended_estimator_example_runs() -> None:
+    """The docstring example of ``recommended_estimator`` (a real model file) runs as shown."""
+    import doctest
+
+    from hopfield_id.estimators import recommended
+
+    finder = doctest.DocTestFinder()
+    runner = doctest.DocTestRunner(optionflags=doctest.NORMALIZE_WHITESPACE)
+    tests = [t for t in finder.find(recommended.recommended_estimator,
+                                    globs=vars(recommended)) if t.examples]
+    assert tests and "model_from_toml_text" in tests[0].examples[1].source
+    for test in tests:
+        runner.run(test)
+    assert runner.summarize(verbose=False).failed == 0
+
+
 def test_examples_follow_the_gallery_format() -> None:
     assert len(EXAMPLES) >= 7
     for script in EXAMPLES:

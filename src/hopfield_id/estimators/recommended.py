@@ -356,18 +356,32 @@ def recommended_estimator(model: Any, *, sample_period: float,
 
     Examples
     --------
+    A mass-spring-damper model file (as ``examples/msd.toml``), a simulated record of it,
+    and the estimate of (k, c, b) from the record's regression samples:
+
     >>> import numpy as np
-    >>> from hopfield_id.model.parameters import ParameterBox
-    >>> class Model:
-    ...     box = ParameterBox(lower=[0.0, -1.0], upper=[4.0, 1.0])
-    ...     theta_nominal = np.array([2.0, 0.0])
-    ...     n_parameters = 2
-    >>> est = recommended_estimator(Model(), sample_period=0.01)
-    >>> t = np.arange(2000) * 0.01
-    >>> A = np.stack([np.sin(t), np.cos(3 * t)], axis=-1)
-    >>> run = est.run(A, A @ [3.0, -0.5], 0.01)
-    >>> np.round(est.theta(run.final_state), 6)
-    array([ 3. , -0.5])
+    >>> from hopfield_id import (Multisine, PiecewiseConstant, measure, model_from_toml_text,
+    ...                          simulate_plant)
+    >>> model = model_from_toml_text('''
+    ... name = "msd"
+    ... states = ["q", "qdot"]
+    ... inputs = ["F"]
+    ... [parameters]
+    ... k = {nominal = 4.0, lower = 1.0, upper = 10.0}
+    ... c = {nominal = 0.5, lower = 0.0, upper = 2.0}
+    ... b = {nominal = 1.0, lower = 0.2, upper = 3.0}
+    ... [equations]
+    ... q = "qdot"
+    ... qdot = "-k*q - c*qdot + b*F"
+    ... ''')
+    >>> plant = simulate_plant(model, theta=PiecewiseConstant((), ((5.0, 0.8, 1.5),)),
+    ...                        inputs={"F": Multisine((0.2, 0.5, 1.1, 2.3), 2.0)},
+    ...                        x0=[0.0, 0.0], t_end=20.0, sample_period=0.01)
+    >>> record = measure(plant, snr_db=None)
+    >>> est = recommended_estimator(model, sample_period=record.sample_period)
+    >>> run = est.run(record.A, record.y, record.sample_period)
+    >>> np.round(est.theta(run.final_state), 3)
+    array([5. , 0.8, 1.5])
     """
     box = model.box
     theta0 = np.asarray(model.theta_nominal, dtype=float)
