@@ -20,6 +20,7 @@ API and with ``hopfield-id estimate``, and reads the diagnostics.
 # experiment). ``sign`` is one of the functions a model file may use; the model stays
 # affine in the parameters, so every estimator applies.
 import json
+import sys
 import tempfile
 from pathlib import Path
 
@@ -72,7 +73,10 @@ description = "Coulomb friction over inertia"
 [equations]
 w = "Kt_J*i - b_J*w - Fc_J*sign(w)"
 """
-work = Path(tempfile.mkdtemp(prefix="dc_motor_"))
+# The files go to the folder given on the command line (``python dc_motor_csv.py FOLDER``),
+# else to a new temporary folder.
+work = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="dc_motor_"))
+work.mkdir(parents=True, exist_ok=True)
 model_path = work / "dc_motor.toml"
 model_path.write_text(MODEL)
 model = load_model_file(model_path).model
@@ -95,6 +99,7 @@ csv_path = work / "motor.csv"
 pd.DataFrame({"t": measured.t, "i": measured.signal("i"),
               "w": measured.signal("w")}).to_csv(csv_path, index=False)
 print(pd.read_csv(csv_path).head())
+print("wrote", model_path.name, "and", csv_path.name, "in", work.name)
 
 # %%
 # 3. Estimate with the Python API
