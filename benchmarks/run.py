@@ -244,6 +244,19 @@ def _online(cfg: M.ManipulatorConfig, Z: np.ndarray, repeats: int) -> dict[str, 
         for k in range(K):
             o.update(times[k], rows[k])
 
+    # The derivative-free path: the measured acceleration is not given, and the regression
+    # entries are passed through a state-variable filter per sample.
+    from hopfield_id.data.derivatives import StateVariableFilter
+
+    svf = StateVariableFilter(order=2, cutoff=50.0, sample_period=dt)
+    measured = [s for s in reg.signals if s in model.states or s in model.inputs]
+    rows_no_derivative = [{k: r[k] for k in measured} for r in rows]
+
+    def online_filtered() -> None:
+        o = OnlineEstimator(model, est, signal_filter=svf)
+        for k in range(K):
+            o.update(times[k], rows_no_derivative[k])
+
     def update() -> None:
         state = est.init()
         for k in range(K):
@@ -253,12 +266,15 @@ def _online(cfg: M.ManipulatorConfig, Z: np.ndarray, repeats: int) -> dict[str, 
         for k in range(K):
             row_fn(z_rows[k], out_row)
 
-    fns = {"online": online, "update": update, "regressor": regressor}
+    fns = {"online": online, "online_filtered": online_filtered, "update": update,
+           "regressor": regressor}
     for fn in fns.values():
         fn()
     t = best_interleaved(fns, max(3, repeats))
     us = {k: v / K * 1e6 for k, v in t.items()}
-    return {"online_update_us": us["online"], "online_bare_update_us": us["update"],
+    return {"online_update_us": us["online"], "online_filtered_update_us": us["online_filtered"],
+            "online_filtered_over_online": us["online_filtered"] / us["online"],
+            "online_bare_update_us": us["update"],
             "online_regressor_us": us["regressor"],
             "online_over_update": us["online"] / us["update"],
             "online_over_regressor_plus_update": us["online"] / (us["update"]
@@ -869,7 +885,8 @@ def print_table(res: dict[str, Any]) -> None:
     for k in ("hopfield_us", "hopfield_fixed_4_us", "gradient_us", "rls_us",
               "padasip_rls_us", "filterpy_kf_us", "padasip_rls_over_hopfield",
               "hopfield_stream_us", "padasip_rls_over_hopfield_stream",
-              "online_update_us", "online_bare_update_us", "online_regressor_us",
+              "online_update_us", "online_filtered_update_us",
+              "online_filtered_over_online", "online_bare_update_us", "online_regressor_us",
               "online_over_update", "online_over_regressor_plus_update"):
         print(f"| B2 | {k} | {f(r2.get(k))} |")
     for part, v in r2["hopfield_update_breakdown_us"].items():
