@@ -155,7 +155,8 @@ def _run_in_order(name: str, tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("name", [
-    pytest.param(name, marks=[pytest.mark.slow] if kind == "slow" else [])
+    pytest.param(name, marks=[pytest.mark.slow, pytest.mark.timeout(2 * PAGE_TIMEOUT)]
+                 if kind == "slow" else [])
     for name, kind in PAGES.items()])
 def test_page_can_be_followed_literally(name: str, tmp_path: Path) -> None:
     _run_in_order(name, tmp_path)
