@@ -15,49 +15,60 @@ NAME = "example"
 EXAMPLES = ("emps", "panda")
 
 
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    """Register the sub-command."""
-    p = subparsers.add_parser(
-        NAME,
-        help="worked examples (emps: real measurements; panda: a 7-joint robot)",
-        description=(
-            "emps: online estimates (the recommended estimator, the Hopfield network, RLS) "
-            "of M, Fv, Fc and offset of the EMPS "
-            "benchmark (Janot, Gautier and Brunot, 2019) from DATA_EMPS.mat, validated on "
-            "DATA_EMPS_PULSES.mat, compared with the published IDIM-LS values. Writes "
-            "summary.json, report.md, estimates.csv and estimates.png. "
-            "panda: the Franka Panda of example-robot-data (7 arm joints, fingers locked; "
-            "needs the robots extra): every base parameter and friction online with the "
-            "recommended estimator, the Hopfield network, RLS, the Kalman filter and the "
-            "gradient law on an optimised exciting trajectory, a "
-            "2 kg payload grasped mid-run, noise free and at 1 %% torque noise; checks the "
-            "validation torque error per joint and the payload mass recovered from the "
-            "base parameters against their targets. Writes summary.json, report.md, "
-            "parameter_errors.png, payload_mass.png, validation_torques.png and "
-            "validation_torques_noise.png. Both print the identifiability and uncertainty "
-            "table (rank and conditioning of the box-scaled information, standard "
-            "deviations, saturation) on standard error. panda --closed-loop: the "
-            "controller uses the current online estimate (see --closed-loop); default "
-            "output ./results/panda_closed_loop."
-        ),
-    )
-    p.add_argument("example", choices=EXAMPLES, help="which example")
+_EMPS = (
+    "Online estimates (the recommended estimator, the Hopfield network, RLS) of M, Fv, Fc "
+    "and offset of the EMPS benchmark (Janot, Gautier and Brunot, 2019) from DATA_EMPS.mat, "
+    "validated on DATA_EMPS_PULSES.mat and compared with the published IDIM-LS values. "
+    "Writes summary.json, report.md, estimates.csv and estimates.png, and prints the "
+    "identifiability and uncertainty table (rank and conditioning of the box-scaled "
+    "information, standard deviations, saturation) on standard error.")
+_PANDA = (
+    "The Franka Panda of example-robot-data (7 arm joints, fingers locked; needs the robots "
+    "extra): every base parameter and friction online with the recommended estimator, the "
+    "Hopfield network, RLS, the Kalman filter and the gradient law on an optimised exciting "
+    "trajectory, a 2 kg payload grasped mid-run, noise free and at 1 % torque noise. Checks "
+    "the validation torque error per joint and the payload mass recovered from the base "
+    "parameters against their targets. Writes summary.json, report.md, parameter_errors.png, "
+    "payload_mass.png, validation_torques.png and validation_torques_noise.png, and prints "
+    "the identifiability and uncertainty table on standard error. With --closed-loop the "
+    "controller uses the current online estimate instead (default output "
+    "./results/panda_closed_loop).")
+
+
+def _common(p: argparse.ArgumentParser, quick: str) -> None:
     add_output_arguments(p, "./results/<example>")
-    p.add_argument("--quick", action="store_true",
-                   help="emps: skip the evidence of summary['diagnostics'] (windowed LS, beta "
-                        "sweep); the identifiability and uncertainty table is always made. "
-                        "panda: 12 s at 500 Hz with the payload at 5 s (a check, not the "
-                        "result), also with --closed-loop")
-    p.add_argument("--closed-loop", action="store_true",
-                   help="panda only: certainty-equivalence computed torque with the current "
-                        "online estimate (the recommended estimator, RLS, the Hopfield "
-                        "network; warm and cold starts; with and without the inertia guard) "
-                        "against fixed nominal and fixed true parameters, the payload "
-                        "grasped mid-run. Writes metrics.json, report.md, tracking_error.png "
-                        "and payload_mass.png")
+    p.add_argument("--quick", action="store_true", help=quick)
     p.add_argument("--no-progress", action="store_true",
                    help="no progress on standard error (default: a bar with an ETA on a "
                         "terminal, a line every 5 s otherwise)")
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Register the sub-command, with one sub-command (and its own help) per example."""
+    p = subparsers.add_parser(
+        NAME,
+        help="worked examples (emps: real measurements; panda: a 7-joint robot)",
+        description="Worked examples. Run 'hopfield-id example EXAMPLE --help' for the "
+                    "options and outputs of one.",
+    )
+    examples = p.add_subparsers(dest="example", metavar="EXAMPLE", required=True)
+    emps = examples.add_parser("emps", help="real measurements: the EMPS benchmark",
+                               description=_EMPS)
+    _common(emps, "skip the evidence of summary['diagnostics'] (windowed LS, beta sweep); "
+                  "the identifiability and uncertainty table is always made")
+    # accepted so that the mistake gets a sentence naming the right example
+    emps.add_argument("--closed-loop", action="store_true", help=argparse.SUPPRESS)
+    panda = examples.add_parser("panda", help="a simulated 7-joint robot with a payload",
+                                description=_PANDA)
+    _common(panda, "12 s at 500 Hz with the payload at 5 s (a check, not the result), "
+                   "also with --closed-loop")
+    panda.add_argument("--closed-loop", action="store_true",
+                       help="certainty-equivalence computed torque with the current online "
+                            "estimate (the recommended estimator, RLS, the Hopfield network; "
+                            "warm and cold starts; with and without the inertia guard) "
+                            "against fixed nominal and fixed true parameters, the payload "
+                            "grasped mid-run. Writes metrics.json, report.md, "
+                            "tracking_error.png and payload_mass.png")
 
 
 def run(args: argparse.Namespace) -> int:
