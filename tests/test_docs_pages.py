@@ -87,7 +87,11 @@ def _fresh_folder(tmp_path: Path) -> tuple[Path, dict[str, str]]:
                     ignore=shutil.ignore_patterns("__pycache__", "*.py"))
     bin_dir = tmp_path / "bin"
     bin_dir.mkdir()
-    (bin_dir / "python").symlink_to(sys.executable)
+    # a wrapper, not a symbolic link: a virtual environment's interpreter finds its
+    # packages from the path it is started by
+    python = bin_dir / "python"
+    python.write_text(f'#!/bin/sh\nexec "{sys.executable}" "$@"\n', encoding="utf-8")
+    python.chmod(0o755)
     cli = bin_dir / "hopfield-id"
     cli.write_text(f"#!{sys.executable}\nimport sys\nfrom hopfield_id.cli import main\n"
                    "sys.exit(main())\n", encoding="utf-8")
