@@ -54,6 +54,17 @@ def test_outputs_and_verdict(quick_all: Path) -> None:
     for k in NONLIP_WORDS:
         row = next(r for r in summary.splitlines() if r.startswith(f"| 5.2 {k} |"))
         assert f"| {'yes' if n['claims'][k] else 'no'} |" in row
+    # the plain verdict first, with the count of the claims that hold at the run's settings
+    held = sum(m["claims"].values()) + sum(n["claims"].values())
+    total = len(m["claims"]) + len(n["claims"])
+    assert summary.startswith(f"# Verdict: at the paper's settings {held} of {total} claims "
+                              "hold\n")
+    assert f"At the paper's settings {held} of {total} of the paper's claims hold" in summary
+    # one sentence per claim, with its numbers named by what they measure, not by key
+    assert summary.count("\n- **5.") == total
+    for key in ("k10_theta1_rise", "hopfield_theta1_tv", "theta2_rms_after",
+                "k100_theta1_max_before", "prediction_ratio", "theta2_max_final"):
+        assert key not in summary, key
     for name in ("manipulator", "nonlip"):
         report = (quick_all / name / "report.md").read_text()
         assert "## Claims map" in report and "hold together" in report

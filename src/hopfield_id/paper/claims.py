@@ -36,6 +36,7 @@ __all__ = [
     "FINAL_WINDOW",
     "MANIPULATOR_CRITERIA",
     "MANIPULATOR_WORDS",
+    "METRIC_MEANINGS",
     "NONLIP_CRITERIA",
     "NONLIP_WORDS",
     "OSCILLATION_PATH",
@@ -123,6 +124,45 @@ NONLIP_CRITERIA = {
     "theta2_degrades": "RMS θ2 error over the last third after the change ≥ 2 × before",
     "theta2_converges": "max abs θ2 error over the last 5 s ≤ 5 % of the θ2 jump",
     "output_indistinguishable": "RMS prediction error ≤ 2 % of the RMS of ẋ",
+}
+
+
+#: What each number a claim reports measures, in words, for reports that quote it.
+METRIC_MEANINGS = {
+    "band": "the settling band δ (5 % of θ1's initial error)",
+    "hopfield_theta1_settling": "the time the network's θ̂1 settles within δ [s]",
+    "k10_theta1_settling": "the time k = 10's θ̂1 settles within δ [s]",
+    "hopfield_theta1_max_before": "the network's largest θ1 error in the 5 s before the "
+                                  "change",
+    "k10_theta1_max_before": "k = 10's largest θ1 error in the 5 s before the change",
+    "k100_theta1_max_before": "k = 100's largest θ1 error in the 5 s before the change",
+    "hopfield_theta1_tv_before": "the distance the network's θ̂1 travelled before the change",
+    "hopfield_theta1_near_bound": "the share of samples the network's θ̂1 spent at a bound",
+    "hopfield_theta1_tv": "the distance the network's θ̂1 travelled after the 5 s transient",
+    "k100_theta1_tv": "the distance k = 100's θ̂1 travelled after the 5 s transient",
+    "hopfield_theta1_rise": "how much the change raised the network's largest θ1 error",
+    "k10_theta1_rise": "how much the change raised k = 10's largest θ1 error",
+    "k100_theta1_rise": "how much the change raised k = 100's largest θ1 error",
+    "hopfield_iae": "the network's integrated absolute prediction error ∫|e|dt",
+    "k10_iae": "k = 10's integrated absolute prediction error ∫|e|dt",
+    "k100_iae": "k = 100's integrated absolute prediction error ∫|e|dt",
+    "k10_mean_abs_e_before": "k = 10's mean absolute prediction error before the change",
+    "k10_mean_abs_e_after": "k = 10's mean absolute prediction error after the change",
+    "theta1_relative_rms": "θ̂1's RMS error relative to θ1 in the last third of a segment",
+    "measured_theta1_relative_rms": "θ̂1's RMS error relative to θ1 in the last third of a "
+                                    "segment",
+    "theta1_tolerance": "the tolerance on θ̂1's relative RMS error",
+    "theta2_rms_before": "θ̂2's RMS error in the last third before the change",
+    "theta2_rms_after": "θ̂2's RMS error in the last third after the change",
+    "measured_theta2_rms_before": "θ̂2's RMS error in the last third before the change",
+    "measured_theta2_rms_after": "θ̂2's RMS error in the last third after the change",
+    "degradation_factor": "the factor by which θ̂2's error must grow",
+    "theta2_max_final": "θ̂2's largest error in the last 5 s",
+    "measured_theta2_max_final": "θ̂2's largest error in the last 5 s",
+    "theta2_band": "the convergence band (5 % of the θ2 jump)",
+    "prediction_ratio": "the RMS prediction error as a fraction of the RMS of ẋ",
+    "measured_prediction_ratio": "the RMS prediction error as a fraction of the RMS of ẋ",
+    "output_tolerance": "the tolerance on the relative prediction error",
 }
 
 
@@ -384,7 +424,8 @@ def nonlip_claims(features: Mapping[str, float], crit: NonlipCriteria, *,
         if exact_checks is not None and exact_checks[key].holds:
             return ("truncation bias", number, value,
                     text + " while the exact network at the same β passes ("
-                    + ", ".join(f"{k} {_f(v)}" for k, v in exact_checks[key].metrics.items()
+                    + ", ".join(f"{METRIC_MEANINGS.get(k, k)} {_f(v)}"
+                                for k, v in exact_checks[key].metrics.items()
                                 if k.startswith("measured")) + ")")
         return (_slow_or_oscillating(f, p, path), number, value,
                 text + f" (θ̂{p[-1]} varies by {_f(f[f'{p}_tv_after'])} after the change "

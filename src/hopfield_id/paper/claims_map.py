@@ -24,7 +24,7 @@ import pandas as pd
 
 from ..errors import OutputPathError, SettingError
 from ..studies.sweep import design_from_dict, run_sweep
-from .claims import ClaimCheck
+from .claims import METRIC_MEANINGS, ClaimCheck
 
 __all__ = ["Axes", "MapCell", "MapSummary", "binding_text", "failed_check", "failure_text",
            "map_table", "nearest", "region_text", "run_map_sweep", "summarise_map"]
@@ -217,7 +217,8 @@ def summarise_map(cells: Sequence[MapCell], claims: Sequence[str],
                 names[f[0]] = f[1]
         why = "; ".join(
             f"{label} ({len(v)} cells"
-            + (f", {names[label]} {np.nanmin(v):.3g}–{np.nanmax(v):.3g}"
+            + (f"; {METRIC_MEANINGS.get(names[label], names[label])}: "
+               f"{np.nanmin(v):.3g}–{np.nanmax(v):.3g}"
                if names[label] and np.isfinite(v).any() else "") + ")"
             for label, v in sorted(counts.items(), key=lambda kv: -len(kv[1])))
         out.append(MapSummary(k, run_checks[k].holds, where, why or "—"))
