@@ -18,6 +18,7 @@ from .._safe_write import save_figure, write_text
 from ..simulation.results import EstimationResult, output_names
 from ..studies.diagnostics import BoxBoundWarning, Diagnostics
 from .diagnostics import diagnostics_text
+from .figures import parameter_axis_label
 from .tables import json_default, write_csv
 from .text_tables import text_table
 
@@ -63,9 +64,9 @@ def plot_estimates(result: EstimationResult, label: str) -> Figure:
     box = model.box
     for j, ax in enumerate(axes):
         ax.plot(result.t, theta[:, j], lw=1, label=label)
-        ax.axhline(box.lower[j], color="gray", ls=":", lw=0.8, label="bounds")
+        ax.axhline(box.lower[j], color="gray", ls=":", lw=0.8, label="box bounds")
         ax.axhline(box.upper[j], color="gray", ls=":", lw=0.8)
-        ax.set_ylabel(model.parameter_names[j])
+        ax.set_ylabel(parameter_axis_label(model, j))
     axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(f"{model.name}: {label} estimates")

@@ -14,7 +14,17 @@ from matplotlib.figure import Figure
 
 from ..simulation.results import EstimationResult
 
-__all__ = ["plot_parameter_error", "plot_parameters", "plot_prediction_error_integral"]
+__all__ = ["parameter_axis_label", "plot_parameter_error", "plot_parameters",
+           "plot_prediction_error_integral"]
+
+
+def parameter_axis_label(model: object, j: int) -> str:
+    """``name [unit]`` of parameter ``j`` of ``model`` (the name alone when the model gives
+    no unit)."""
+    name = model.parameter_names[j]
+    parameters = getattr(model, "parameters", None)
+    unit = getattr(parameters[j], "unit", "") if parameters is not None else ""
+    return f"{name} [{unit}]" if unit else name
 
 
 def _names(result: EstimationResult, names: Sequence[str] | None) -> list[str]:
@@ -88,11 +98,13 @@ def plot_parameters(
         for name in _names(result, names):
             ax.plot(result.t, result.estimates[name].theta[:, j], lw=1, label=name)
         if bounds is not None:
-            for b in (bounds[0][j], bounds[1][j]):
-                ax.axhline(b, color="gray", ls="--", lw=0.8)
-        for tc in change_times:
-            ax.axvline(tc, color="k", ls=":", lw=0.8)
-        ax.set_ylabel(model.parameter_names[j])
+            for i, b in enumerate((bounds[0][j], bounds[1][j])):
+                ax.axhline(b, color="gray", ls="--", lw=0.8,
+                           label="box bound" if i == 0 else None)
+        for i, tc in enumerate(change_times):
+            ax.axvline(tc, color="k", ls=":", lw=0.8,
+                       label="parameter change" if i == 0 else None)
+        ax.set_ylabel(parameter_axis_label(model, j))
         ax.grid(alpha=0.3)
     axes[0].legend(ncol=1, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     axes[-1].set_xlabel("t [s]")

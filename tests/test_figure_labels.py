@@ -1,0 +1,49 @@
+"""Parameter axes carry the model file's units; box and event lines are in the legends."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from hopfield_id import (
+    Hopfield,
+    Multisine,
+    PiecewiseConstant,
+    load_model,
+    measure,
+    replay,
+    simulate_plant,
+)
+from hopfield_id.report.estimate import plot_estimates
+from hopfield_id.report.figures import parameter_axis_label, plot_parameters
+
+MSD = Path(__file__).resolve().parents[1] / "examples" / "msd.toml"
+
+
+def _result():
+    model = load_model(MSD)
+    truth = PiecewiseConstant((1.0,), ((5.0, 0.8, 1.5), (6.0, 0.8, 1.5)))
+    plant = simulate_plant(model, theta=truth, inputs={"F": Multisine((0.5, 1.1), 2.0)},
+                           x0=[0.0, 0.0], t_end=2.0, sample_period=0.01)
+    net = Hopfield(beta=1.0, lower=model.box.lower, upper=model.box.upper,
+                   theta0=model.theta_nominal)
+    return model, replay({"hopfield": net}, measure(plant, snr_db=None))
+
+
+def test_axis_label_has_the_unit_of_the_model_file() -> None:
+    model = load_model(MSD)
+    assert parameter_axis_label(model, 0) == "k [N/(m kg)]"
+    assert parameter_axis_label(model, 1) == "c [1/s]"
+
+
+def test_estimate_figures_label_units_boxes_and_changes() -> None:
+    model, result = _result()
+    fig = plot_estimates(result, "hopfield")
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert labels == ["k [N/(m kg)]", "c [1/s]", "b [1/kg]"]
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "box bounds" in legend
+    fig = plot_parameters(result, None, bounds=(model.box.lower, model.box.upper),
+                          change_times=(1.0,))
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert {"true", "hopfield", "box bound", "parameter change"} <= set(legend)
+    assert fig.axes[2].get_ylabel() == "b [1/kg]"
