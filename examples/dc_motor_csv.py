@@ -168,7 +168,8 @@ for j, ax in enumerate(axes[1:]):
         ax.plot(result.t, run.theta[:, j], label=name)
     ax.set_ylabel(model.parameter_names[j])
     ax.set_ylim(model.box.lower[j], model.box.upper[j])
-axes[1].legend(loc="lower right")
+# one legend below the panels, where it covers no data
+fig.legend(*axes[1].get_legend_handles_labels(), loc="outside lower center", ncol=4)
 axes[-1].set_xlabel("t [s]")
 fig.suptitle("DC motor from a CSV file: speed and estimates")
 print("RLS final:", np.round(result.estimates["rls"].theta[-1], 3))

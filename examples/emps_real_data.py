@@ -43,6 +43,7 @@ for j, (ax, p) in enumerate(zip(axes, EMPS_PARAMETERS, strict=True)):
         ax.plot(out["time"], run.theta[:, j], label=name)
     ax.axhline(summary["reference"][p], color="k", ls="--", label="published IDIM-LS")
     ax.set_ylabel(p)
-axes[0].legend(loc="lower right")
+# one legend below the panels, where it covers no data
+fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=4)
 axes[-1].set_xlabel("t [s]")
 fig.suptitle("EMPS: online estimates on real measurements")

@@ -71,7 +71,8 @@ for j, (ax, p) in enumerate(zip(axes, model.parameter_names, strict=True)):
         ax.plot(result.t, run.theta[:, j], label=name)
     ax.axhspan(model.box.lower[j], model.box.upper[j], color="0.9", zorder=0)
     ax.set_ylabel(p)
-axes[0].legend(loc="upper right")
+# one legend below the panels, where it covers no data
+fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=4)
 axes[-1].set_xlabel("t [s]")
 fig.suptitle("msd.toml: Hopfield network and RLS (grey: the box)")
 

@@ -44,6 +44,7 @@ for j, (ax, p) in enumerate(zip(axes, names, strict=True)):
     for name, run in est.estimates.items():
         ax.plot(est.t, run.theta[:, j], label=name)
     ax.set_ylabel(p)
-axes[0].legend(loc="upper right")
+# one legend below the panels, where it covers no data
+fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=4)
 axes[-1].set_xlabel("t [s]")
 fig.suptitle("manipulator (quick): Hopfield network and gradient law")
