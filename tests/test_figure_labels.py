@@ -47,3 +47,29 @@ def test_estimate_figures_label_units_boxes_and_changes() -> None:
     legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert {"true", "hopfield", "box bound", "parameter change"} <= set(legend)
     assert fig.axes[2].get_ylabel() == "b [1/kg]"
+
+
+def test_many_parameters_get_one_summary_figure() -> None:
+    from hopfield_id import model_from_toml_text
+    from hopfield_id.report.estimate import MAX_PANELS, parameter_group
+
+    n = MAX_PANELS + 2
+    params = "\n".join(f"a{i} = {{nominal = 1.0, lower = 0.0, upper = 3.0}}"
+                       for i in range(1, n + 1))
+    rhs = " + ".join(f"a{i}*sin({i}*u)" for i in range(1, n + 1))
+    model = model_from_toml_text(f'name = "many"\nstates = ["x"]\ninputs = ["u"]\n'
+                                 f'[parameters]\n{params}\n[equations]\nx = "{rhs} - x"\n')
+    plant = simulate_plant(model, theta=PiecewiseConstant((), ((1.5,) * n,)),
+                           inputs={"u": Multisine((0.3, 0.7, 1.3), 2.0)}, x0=[0.0],
+                           t_end=1.0, sample_period=0.01)
+    net = Hopfield(beta=1.0, lower=model.box.lower, upper=model.box.upper,
+                   theta0=model.theta_nominal)
+    result = replay({"hopfield": net}, measure(plant, snr_db=None))
+    fig = plot_estimates(result, "hopfield")
+    assert len(fig.axes) == 2                      # not one panel per parameter
+    bars = fig.axes[1]
+    ticks = [t.get_text() for t in bars.get_xticklabels()]
+    assert sorted(ticks) == sorted(model.parameter_names)
+    assert len(bars.patches) == n
+    assert [parameter_group(p) for p in ("Izz1R", "mx12", "fv3", "m_p", "k")] == [
+        "1", "12", "3", "payload", "other"]

@@ -7,6 +7,7 @@ Figures are :class:`matplotlib.figure.Figure` objects (no pyplot state, never ``
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -54,11 +55,67 @@ def estimates_frame(result: EstimationResult, label: str) -> pd.DataFrame:
     return pd.DataFrame(cols)
 
 
+#: Above this many parameters the estimates are summarised in one figure, not a panel each.
+MAX_PANELS = 12
+
+
+def parameter_group(name: str) -> str:
+    """The link or joint a parameter belongs to, from its name: the number it ends with
+    (after an optional ``R`` for a regrouped base parameter), ``payload`` for a ``_p``
+    parameter, else ``other``."""
+    if name.endswith("_p"):
+        return "payload"
+    m = re.search(r"(\d+)R?$", name)
+    return m.group(1) if m else "other"
+
+
+def _plot_estimate_summary(result: EstimationResult, label: str) -> Figure:
+    """Every estimate in box coordinates over time, and the final one per parameter grouped
+    by link or joint: readable whatever the number of parameters."""
+    model = result.model
+    theta = result.estimates[label].theta
+    lower, upper = np.asarray(model.box.lower), np.asarray(model.box.upper)
+    scaled = 2.0 * (theta - lower) / (upper - lower) - 1.0
+    names = list(model.parameter_names)
+    groups = [parameter_group(p) for p in names]
+    fig = Figure(figsize=(12, 8), layout="constrained")
+    top, bottom = fig.subplots(2, 1, height_ratios=(1, 1.3))
+    top.plot(result.t, scaled, lw=0.6, alpha=0.7)
+    for b in (-1.0, 1.0):
+        top.axhline(b, color="gray", ls=":", lw=0.8, label="box bounds" if b < 0 else None)
+    top.set_ylim(-1.1, 1.1)
+    top.set_ylabel("estimate in box coordinates\n(-1 lower bound, +1 upper)")
+    top.set_xlabel("t [s]")
+    top.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    order = sorted(range(len(names)), key=lambda j: (groups[j] == "payload",
+                                                     groups[j] == "other",
+                                                     int(groups[j]) if groups[j].isdigit()
+                                                     else 0, j))
+    palette = [f"C{i % 10}" for i in range(10)]
+    kinds = sorted(set(groups), key=lambda g: (not g.isdigit(), int(g) if g.isdigit() else 0))
+    colour = {g: palette[i % 10] for i, g in enumerate(kinds)}
+    x = np.arange(len(order))
+    bottom.bar(x, scaled[-1, order], color=[colour[groups[j]] for j in order])
+    for g in kinds:
+        bottom.bar([], [], color=colour[g], label=f"link/joint {g}" if g.isdigit() else g)
+    bottom.set_xticks(x, [names[j] for j in order], rotation=90, fontsize=7)
+    bottom.set_ylim(-1.1, 1.1)
+    bottom.axhline(0.0, color="k", lw=0.5)
+    bottom.set_ylabel("final estimate in box coordinates")
+    bottom.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.suptitle(f"{model.name}: {label} estimates of {len(names)} parameters")
+    return fig
+
+
 def plot_estimates(result: EstimationResult, label: str) -> Figure:
-    """Estimates over time with the model's bounds."""
+    """Estimates over time with the model's bounds: one panel per parameter, or above
+    :data:`MAX_PANELS` parameters one summary figure (every estimate in box coordinates,
+    and the final ones grouped by link or joint)."""
     model = result.model
     theta = result.estimates[label].theta
     n = theta.shape[1]
+    if n > MAX_PANELS:
+        return _plot_estimate_summary(result, label)
     fig = Figure(figsize=(9, 2.2 * n + 0.8), layout="constrained")
     axes = np.atleast_1d(fig.subplots(n, 1, sharex=True))
     box = model.box
