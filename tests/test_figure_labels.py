@@ -73,3 +73,11 @@ def test_many_parameters_get_one_summary_figure() -> None:
     assert len(bars.patches) == n
     assert [parameter_group(p) for p in ("Izz1R", "mx12", "fv3", "m_p", "k")] == [
         "1", "12", "3", "payload", "other"]
+
+
+def test_sweep_tick_labels_are_honest() -> None:
+    from hopfield_id.report.sweep import tick_labels
+
+    assert tick_labels([0.99, 0.999, 0.9999, 1.0]) == ["0.99", "0.999", "0.9999", "1"]
+    assert tick_labels([1e-3, 3.16e-3, 0.01]) == ["0.001", "0.00316", "0.01"]
+    assert tick_labels([12345.0, 12346.0]) == ["12345", "12346"]

@@ -99,16 +99,30 @@ def heatmaps(table: pd.DataFrame, design_axes: dict[str, list[str]]) -> Figure |
         grid = sub.groupby([y, x])[METRIC].median().unstack()
         im = ax.imshow(np.log10(grid.to_numpy(float)), aspect="auto", origin="lower",
                        cmap="viridis")
-        ax.set_xticks(range(grid.shape[1]), [f"{c:.3g}" for c in grid.columns],
+        ax.set_xticks(range(grid.shape[1]), tick_labels(grid.columns),
                       rotation=60, fontsize=7)
         ax.set_yticks(range(grid.shape[0]),
-                      [_snr_label(r) if y == "snr_db" else f"{r:.3g}" for r in grid.index],
+                      [_snr_label(r) for r in grid.index] if y == "snr_db"
+                      else tick_labels(grid.index),
                       fontsize=7)
         ax.set_xlabel(x)
         ax.set_ylabel(y)
         ax.set_title(f"{est}: log10 median param_error")
         fig.colorbar(im, ax=ax)
     return fig
+
+
+def tick_labels(values: Any) -> list[str]:
+    """Labels for the tick values: three significant digits, more where fewer would show a
+    value that is not on the grid (0.9999 is "0.9999", never "1") or merge two values."""
+    vals = [float(v) for v in values]
+    for digits in range(3, 17):
+        labels = [f"{v:.{digits}g}" for v in vals]
+        exact = all(float(t) == v or math.isclose(float(t), v, rel_tol=1e-12, abs_tol=0.0)
+                    for t, v in zip(labels, vals, strict=True))
+        if exact and len(set(labels)) == len(set(vals)):
+            return labels
+    return [repr(v) for v in vals]
 
 
 def seed_distributions(table: pd.DataFrame,
@@ -127,7 +141,7 @@ def seed_distributions(table: pd.DataFrame,
         sub = ok[(ok["estimator"] == est) & (ok["snr_db"] == snr)]
         vals = sorted(sub[x].unique())
         ax.boxplot([sub.loc[sub[x] == v, METRIC].to_numpy() for v in vals],
-                   tick_labels=[f"{v:.3g}" for v in vals])
+                   tick_labels=tick_labels(vals))
         ax.set_yscale("log")
         ax.tick_params(axis="x", rotation=60, labelsize=7)
         ax.set_xlabel(x)
