@@ -144,7 +144,7 @@ def test_page_renders_offline(built_site: Path, name: str) -> None:
     assert all(inner.lstrip().startswith("<mjx-container") for inner in rendered), (
         name, [r for r in rendered if not r.lstrip().startswith("<mjx-container")][:5])
     assert len(rendered) >= expected
-    if name in ("getting-started", "high-order", "api/model"):
+    if name in ("getting-started", "tutorial", "api/model"):
         assert expected > 0 and dom.count("<mjx-container") >= expected
 
 
