@@ -12,7 +12,7 @@ network and with recursive least squares. The inverse mass drops at 20 s.
 # The model file
 # --------------
 # A model file declares states, inputs, parameters with their box and the equations.
-# It is parsed safely (never run as Python) into a :class:`~hopfield_id.model.GrayBoxModel`.
+# It is parsed safely (never run as Python) into a [`GrayBoxModel`][hopfield_id.model.GrayBoxModel].
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -71,7 +71,8 @@ for j, (ax, p) in enumerate(zip(axes, model.parameter_names, strict=True)):
         ax.plot(result.t, run.theta[:, j], label=name)
     ax.axhspan(model.box.lower[j], model.box.upper[j], color="0.9", zorder=0)
     ax.set_ylabel(p)
-axes[0].legend(loc="upper right")
+# one legend below the panels, where it covers no data
+fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=4)
 axes[-1].set_xlabel("t [s]")
 fig.suptitle("msd.toml: Hopfield network and RLS (grey: the box)")
 

@@ -26,7 +26,7 @@ print("main settings:", result.chosen)
 # Metrics
 # -------
 # One column per estimator: errors are divided by the box half width, per segment between
-# the scenario's events (see :func:`hopfield_id.studies.comparison.score`).
+# the scenario's events (see [`hopfield_id.studies.comparison.score`][]).
 # ``rms_seg{i}_<parameter>`` is the RMS error in segment i, ``settling_s_ev{i}`` the time to
 # enter a ±5 % band after event i.
 metrics = result.to_pandas().set_index("estimator").T
@@ -43,6 +43,7 @@ for j, (ax, p) in enumerate(zip(axes, names, strict=True)):
     for name, run in est.estimates.items():
         ax.plot(est.t, run.theta[:, j], label=name)
     ax.set_ylabel(p)
-axes[0].legend(loc="upper right")
+# one legend below the panels, where it covers no data
+fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=4)
 axes[-1].set_xlabel("t [s]")
 fig.suptitle("manipulator (quick): Hopfield network and gradient law")

@@ -25,6 +25,7 @@ pytest.importorskip("pinocchio")
 from hopfield_id.cli import main
 
 GOLDEN = Path(__file__).parent / "golden"
+_ALIASES = {"kf": "kalman", "cls": "continuous_ls", "bgf": "bounded_gain_forgetting"}
 #: Keys holding a timing of this machine, not a computed result.
 TIMING = ("regressor_plus_replay_us", "regressor_us_per_sample", "us_per_sample",
           "us_per_sample_replay")
@@ -55,6 +56,8 @@ def _equal(golden: Any, now: Any, where: str) -> None:
     if isinstance(golden, float) and math.isnan(golden):
         assert isinstance(now, float) and math.isnan(now), f"{where}: golden nan, now {now!r}"
         return
+    if isinstance(golden, str) and golden in _ALIASES:
+        golden = _ALIASES[golden]  # an estimator's short name, now its entry's name
     assert golden == now, f"{where}: {golden!r} != {now!r}"
 
 
