@@ -1,0 +1,429 @@
+r"""Measured joint logs of a robot arm: positions, velocities and torques with their own clock.
+
+A robot records :math:`(t_k, q_k, \dot q_k, \tau_k)` per joint, usually at about a fixed
+rate but with jitter, gaps and rows read twice. :class:`JointLog` keeps the record as it
+was taken (time stamps included, irregular or not) and derives what identification needs:
+
+* :meth:`JointLog.accelerations` -- :math:`\ddot q` from the logged velocity by a zero-phase
+  Butterworth low-pass and a central difference, on a uniform grid laid over the record's
+  own time stamps;
+* :meth:`JointLog.without_stale_rows` -- the record without rows that repeat the previous
+  row exactly (a logger re-reading a state it already had);
+* :meth:`JointLog.split` -- the identification / validation split by row count.
+
+Readers:
+
+* :func:`read_joint_text_log` -- the one-value-per-line text files of Gaz et al. (2019):
+  ``*_time.txt``, ``*_positions.txt``, ``*_velocity.txt``, ``*_torques.txt``;
+* :func:`read_joint_csv` -- a CSV with a time column and one column per joint and signal;
+* :func:`read_joint_bag` -- a ROS 2 bag of ``sensor_msgs/msg/JointState`` (read with the
+  ``rosbags`` package, no ROS installation needed); :func:`write_joint_bag` writes one.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from ..errors import DataError, SettingError
+from .derivatives import butterworth_derivatives
+
+__all__ = [
+    "MAX_LOG_BYTES",
+    "JointLog",
+    "read_joint_bag",
+    "read_joint_csv",
+    "read_joint_text_log",
+    "write_joint_bag",
+]
+
+#: Largest log file read (bytes): about 10⁷ samples of a 7-joint arm in text form. A bigger
+#: file is refused before it is parsed, so a wrong path cannot exhaust memory.
+MAX_LOG_BYTES = 2 * 1024**3
+
+SIGNALS = ("q", "dq", "tau")
+
+
+def _frozen(values: object, what: str, source: str, shape: tuple[int, ...]) -> np.ndarray:
+    try:
+        array = np.array(values, dtype=float)
+    except (TypeError, ValueError):
+        raise DataError(f"{source}: {what} must be numbers") from None
+    if array.shape != shape:
+        raise DataError(f"{source}: {what} has shape {array.shape}, expected {shape}")
+    bad = ~np.isfinite(array)
+    if bad.any():
+        k = int(np.argwhere(bad)[0][0])
+        raise DataError(f"{source}: {what} is not finite at row {k}")
+    array.flags.writeable = False
+    return array
+
+
+@dataclass(frozen=True)
+class JointLog:
+    r"""A measured joint record: time stamps, positions, velocities and torques.
+
+    Parameters
+    ----------
+    time : array_like, shape (N,)
+        Time stamps :math:`t_k` in seconds, finite and non-decreasing (irregular steps are
+        the record's own; equal stamps are kept, e.g. a state read twice).
+    q, dq, tau : array_like, shape (N, n)
+        Joint positions [rad or m], velocities [rad/s or m/s] and torques [N m or N], in
+        the sign convention :math:`\tau = M(q)\ddot q + c(q,\dot q) + g(q) + \tau_f(\dot q)`.
+    joint_names : sequence of str
+        The ``n`` joint names, in the order of the columns.
+    source : str
+        Where the record came from (for messages).
+
+    Notes
+    -----
+    Arrays are copied and made read-only.
+    """
+
+    time: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    tau: np.ndarray
+    joint_names: tuple[str, ...]
+    source: str = "joint log"
+
+    def __post_init__(self) -> None:
+        source = str(self.source)
+        object.__setattr__(self, "source", source)
+        names = tuple(str(n) for n in self.joint_names)
+        if not names or len(set(names)) != len(names):
+            raise DataError(f"{source}: joint_names must be distinct names, got {names}")
+        object.__setattr__(self, "joint_names", names)
+        t = np.asarray(self.time, dtype=float).reshape(-1)
+        n_rows, n = t.size, len(names)
+        if n_rows < 2:
+            raise DataError(f"{source}: a joint log needs at least 2 rows, got {n_rows}")
+        object.__setattr__(self, "time", _frozen(t, "time", source, (n_rows,)))
+        for name in SIGNALS:
+            object.__setattr__(self, name, _frozen(getattr(self, name), name, source,
+                                                   (n_rows, n)))
+        steps = np.diff(self.time)
+        if np.any(steps < 0):
+            k = int(np.flatnonzero(steps < 0)[0]) + 1
+            raise DataError(
+                f"{source}: time stamps go backwards at row {k} ({self.time[k]:.9g} s after "
+                f"{self.time[k - 1]:.9g} s); sort the log by time first"
+            )
+        if self.time[-1] <= self.time[0]:
+            raise DataError(f"{source}: the time stamps do not advance")
+
+    # -- shape -----------------------------------------------------------------------------
+    @property
+    def n_samples(self) -> int:
+        """Number of rows :math:`N`."""
+        return int(self.time.size)
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints :math:`n`."""
+        return len(self.joint_names)
+
+    def __len__(self) -> int:
+        return self.n_samples
+
+    def sample_steps(self) -> dict[str, float]:
+        """Statistics of the time steps [s]: ``min``, ``median``, ``mean``, ``max``, ``std``."""
+        d = np.diff(self.time)
+        return {"min": float(d.min()), "median": float(np.median(d)), "mean": float(d.mean()),
+                "max": float(d.max()), "std": float(d.std())}
+
+    # -- derived signals ----------------------------------------------------------------------
+    def stale_rows(self) -> np.ndarray:
+        """Boolean mask of rows equal to the previous row in every joint's q, q̇ and τ."""
+        same = np.ones(self.n_samples - 1, dtype=bool)
+        for name in SIGNALS:
+            x = getattr(self, name)
+            same &= np.all(x[1:] == x[:-1], axis=1)
+        return np.concatenate(([False], same))
+
+    def without_stale_rows(self) -> JointLog:
+        """The log without the rows that :meth:`stale_rows` marks."""
+        return self.rows(~self.stale_rows())
+
+    def rows(self, index: np.ndarray | slice) -> JointLog:
+        """The log restricted to ``index`` (a slice, integer indices or a boolean mask)."""
+        return JointLog(self.time[index], self.q[index], self.dq[index], self.tau[index],
+                        self.joint_names, self.source)
+
+    def split(self, fraction: float) -> tuple[JointLog, JointLog]:
+        """The first ``fraction`` of the rows and the rest (identification, validation)."""
+        if isinstance(fraction, bool) or not isinstance(fraction, (int, float)) or not (
+                0 < fraction < 1):
+            raise SettingError(f"fraction must be a number in (0, 1), got {fraction!r}")
+        k = int(fraction * self.n_samples)
+        if k < 2 or self.n_samples - k < 2:
+            raise SettingError(
+                f"fraction={fraction} leaves fewer than 2 rows on one side of {self.n_samples}")
+        return self.rows(slice(0, k)), self.rows(slice(k, None))
+
+    def accelerations(self, *, cutoff: float = 10.0, order: int = 4,
+                      grid_step: float | None = None) -> np.ndarray:
+        r"""Joint accelerations :math:`\ddot q` from the logged velocity.
+
+        The velocity is interpolated linearly onto a uniform grid of step
+        :math:`h` over :math:`[t_0, t_{N-1}]` (default :math:`h` the median logged step, so
+        the filter's cut-off means what it says despite jitter), low-passed by a zero-phase
+        Butterworth filter of ``order`` and cut-off ``cutoff`` (forward and backward,
+        :func:`hopfield_id.data.butterworth_derivatives`), differentiated by central
+        differences on the grid and interpolated back to the logged stamps:
+
+        .. math:: \ddot q(t_k) = \mathcal I_{t_k}\Big[\frac{\bar v_{i+1} - \bar v_{i-1}}{2h}\Big],
+           \qquad \bar v = \mathrm{filtfilt}\big(B, \mathcal I_{\text{grid}}[\dot q]\big).
+
+        Parameters
+        ----------
+        cutoff : float, default 10.0
+            Cut-off in hertz. On the Panda record of Gaz et al. (2019) 5–10 Hz give the
+            lowest validation torque error; 2 Hz and 20 Hz are worse (``docs/real-robot.md``).
+        order : int, default 4
+            Butterworth order.
+        grid_step : float, optional
+            Grid step :math:`h` in seconds (default: the median logged step).
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, n)
+        """
+        h = float(np.median(np.diff(self.time))) if grid_step is None else grid_step
+        if isinstance(h, bool) or not math.isfinite(h) or h <= 0:
+            raise SettingError(f"grid_step must be a positive number of seconds, got {h!r}")
+        span = self.time[-1] - self.time[0]
+        count = int(math.floor(span / h)) + 1
+        if count > 50 * self.n_samples + 1000:
+            raise SettingError(
+                f"grid_step={h:g} s makes {count} grid points for {self.n_samples} rows; "
+                "give a grid_step near the logged step")
+        grid = self.time[0] + h * np.arange(count)
+        v = np.column_stack([np.interp(grid, self.time, self.dq[:, j])
+                             for j in range(self.n_joints)])
+        _, a_grid = butterworth_derivatives(v, h, cutoff=cutoff, order=order,
+                                            n_derivatives=1, axis=0)
+        return np.column_stack([np.interp(self.time, grid, a_grid[:, j])
+                                for j in range(self.n_joints)])
+
+    def to_pandas(self) -> pd.DataFrame:
+        """One row per sample: ``t``, then ``q_<joint>``, ``dq_<joint>``, ``tau_<joint>``."""
+        data: dict[str, np.ndarray] = {"t": self.time}
+        for name in SIGNALS:
+            x = getattr(self, name)
+            for j, joint in enumerate(self.joint_names):
+                data[f"{name}_{joint}"] = x[:, j]
+        return pd.DataFrame(data)
+
+
+def _check_file(path: pathlib.Path, what: str) -> pathlib.Path:
+    if not path.is_file():
+        raise DataError(f"{what}: {str(path)!r} is not a file")
+    size = path.stat().st_size
+    if size > MAX_LOG_BYTES:
+        raise DataError(f"{what}: {str(path)!r} is {size} bytes, above the limit of "
+                        f"{MAX_LOG_BYTES} bytes for a joint log")
+    return path
+
+
+def _loadtxt(path: pathlib.Path) -> np.ndarray:
+    try:
+        return np.loadtxt(path, dtype=float, ndmin=1)
+    except ValueError as exc:
+        raise DataError(f"{str(path)!r}: not one number per line ({exc})") from None
+
+
+def read_joint_text_log(folder: str | pathlib.Path, *, prefix: str = "exciting_traj",
+                        joint_names: Sequence[str] | None = None) -> JointLog:
+    """Read the text layout of Gaz et al. (2019): one value per line, sample-major.
+
+    The folder holds ``<prefix>_time.txt`` (N lines) and ``<prefix>_positions.txt``,
+    ``<prefix>_velocity.txt``, ``<prefix>_torques.txt`` (N·n lines each: row k is lines
+    n·k+1 … n·k+n, joints 1…n).
+
+    Parameters
+    ----------
+    folder : str or Path
+        The folder of the four files.
+    prefix : str, default "exciting_traj"
+        Their common prefix.
+    joint_names : sequence of str, optional
+        Names of the n joints (default ``joint1`` … ``jointn``).
+
+    Returns
+    -------
+    JointLog
+    """
+    folder = pathlib.Path(folder)
+    if not folder.is_dir():
+        raise DataError(f"folder: {str(folder)!r} is not a folder")
+    files = {k: _check_file(folder / f"{prefix}_{k}.txt", "read_joint_text_log")
+             for k in ("time", "positions", "velocity", "torques")}
+    t = _loadtxt(files["time"])
+    values = {k: _loadtxt(files[k]) for k in ("positions", "velocity", "torques")}
+    n_rows = t.size
+    sizes = {v.size for v in values.values()}
+    if len(sizes) != 1 or next(iter(sizes)) % n_rows:
+        raise DataError(
+            f"{str(folder)!r}: the signal files hold {sorted(sizes)} values, not one common "
+            f"multiple of the {n_rows} time stamps")
+    n = next(iter(sizes)) // n_rows
+    names = tuple(joint_names) if joint_names is not None else tuple(
+        f"joint{j + 1}" for j in range(n))
+    if len(names) != n:
+        raise SettingError(f"joint_names has {len(names)} names, the files hold {n} joints")
+    return JointLog(t, values["positions"].reshape(n_rows, n),
+                    values["velocity"].reshape(n_rows, n),
+                    values["torques"].reshape(n_rows, n), names, str(folder))
+
+
+def read_joint_csv(path: str | pathlib.Path, *, time: str = "t") -> JointLog:
+    """Read a CSV with a time column and columns ``q_<joint>``, ``dq_<joint>``, ``tau_<joint>``.
+
+    The layout is the one :meth:`JointLog.to_pandas` writes: the joints are the names after
+    ``q_``, in column order, and each needs its ``dq_`` and ``tau_`` column.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file.
+    time : str, default "t"
+        Name of the time column, in seconds.
+    """
+    path = _check_file(pathlib.Path(path), "read_joint_csv")
+    try:
+        frame = pd.read_csv(path)
+    except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise DataError(f"{str(path)!r}: not a CSV file ({exc})") from None
+    columns = [str(c) for c in frame.columns]
+    if time not in columns:
+        raise DataError(f"{str(path)!r}: no time column {time!r}; columns: {', '.join(columns)}")
+    joints = [c[2:] for c in columns if c.startswith("q_")]
+    if not joints:
+        raise DataError(f"{str(path)!r}: no q_<joint> column; columns: {', '.join(columns)}")
+    missing = [f"{s}_{j}" for j in joints for s in ("dq", "tau") if f"{s}_{j}" not in columns]
+    if missing:
+        raise DataError(f"{str(path)!r}: missing column(s) {', '.join(missing)}")
+    try:
+        arrays = {s: frame[[f"{s}_{j}" for j in joints]].to_numpy(dtype=float)
+                  for s in SIGNALS}
+        t = frame[time].to_numpy(dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise DataError(f"{str(path)!r}: non-numeric values ({exc})") from None
+    return JointLog(t, arrays["q"], arrays["dq"], arrays["tau"], tuple(joints), str(path))
+
+
+def _typestore():  # noqa: ANN202 - rosbags' typestore type is private
+    try:
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError:
+        raise SettingError(
+            "reading ROS 2 bags needs the rosbags package: pip install 'hopfield-id[robots]'"
+        ) from None
+    return get_typestore(Stores.ROS2_HUMBLE)
+
+
+def read_joint_bag(path: str | pathlib.Path, *, topic: str | None = None,
+                   joints: Sequence[str] | None = None) -> JointLog:
+    """Read ``sensor_msgs/msg/JointState`` messages from a ROS 2 bag.
+
+    Time is the message header's stamp (the time the state was measured), or the bag's
+    receive time where the header stamp is zero. Joints are matched by name in every
+    message, so messages may list them in any order; messages that lack a requested joint
+    or one of position, velocity and effort for it are refused.
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag folder (with ``metadata.yaml``) or its storage file.
+    topic : str, optional
+        The JointState topic (default: the only one in the bag).
+    joints : sequence of str, optional
+        Joint names to keep, in this order (default: the names of the first message).
+    """
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise DataError(f"read_joint_bag: {str(path)!r} does not exist")
+    store = _typestore()
+    from rosbags.highlevel import AnyReader, AnyReaderError
+
+    kind = "sensor_msgs/msg/JointState"
+    rows: list[tuple[float, list[float], list[float], list[float]]] = []
+    names: tuple[str, ...] | None = tuple(joints) if joints is not None else None
+    try:
+        with AnyReader([path], default_typestore=store) as reader:
+            conns = [c for c in reader.connections if c.msgtype == kind]
+            topics = sorted({c.topic for c in conns})
+            if topic is None:
+                if len(topics) != 1:
+                    raise DataError(
+                        f"{str(path)!r}: {len(topics)} {kind} topics ({', '.join(topics)}); "
+                        "give topic=")
+                topic = topics[0]
+            elif topic not in topics:
+                raise DataError(f"{str(path)!r}: no {kind} topic {topic!r}; topics: "
+                                f"{', '.join(topics) or 'none'}")
+            chosen = [c for c in conns if c.topic == topic]
+            for conn, stamp, raw in reader.messages(connections=chosen):
+                msg = reader.deserialize(raw, conn.msgtype)
+                t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+                t = t if t > 0 else 1e-9 * stamp
+                if names is None:
+                    names = tuple(msg.name)
+                where = {n: i for i, n in enumerate(msg.name)}
+                try:
+                    idx = [where[n] for n in names]
+                except KeyError as exc:
+                    raise DataError(f"{str(path)!r}: a message at t = {t:.9g} s has no joint "
+                                    f"{exc.args[0]!r}") from None
+                parts = []
+                for field_name in ("position", "velocity", "effort"):
+                    values = np.asarray(getattr(msg, field_name), dtype=float)
+                    if values.size != len(msg.name):
+                        raise DataError(
+                            f"{str(path)!r}: a message at t = {t:.9g} s has {values.size} "
+                            f"{field_name} values for {len(msg.name)} joints")
+                    parts.append(values[idx].tolist())
+                rows.append((t, *parts))
+    except AnyReaderError as exc:
+        raise DataError(f"{str(path)!r}: not a readable ROS 2 bag ({exc})") from None
+    if not rows or names is None:
+        raise DataError(f"{str(path)!r}: no {kind} message on {topic!r}")
+    rows.sort(key=lambda r: r[0])
+    t = np.array([r[0] for r in rows])
+    return JointLog(t, np.array([r[1] for r in rows]), np.array([r[2] for r in rows]),
+                    np.array([r[3] for r in rows]), names, str(path))
+
+
+def write_joint_bag(log: JointLog, path: str | pathlib.Path, *,
+                    topic: str = "/joint_states") -> pathlib.Path:
+    """Write ``log`` as ``sensor_msgs/msg/JointState`` messages to a new ROS 2 bag folder.
+
+    Header stamps and receive times are the log's time stamps (rounded to nanoseconds).
+    The folder must not exist yet.
+    """
+    path = pathlib.Path(path)
+    if path.exists():
+        raise DataError(f"write_joint_bag: {str(path)!r} exists; give a new folder")
+    store = _typestore()
+    from rosbags.rosbag2 import Writer
+
+    JointState = store.types["sensor_msgs/msg/JointState"]
+    Header = store.types["std_msgs/msg/Header"]
+    Time = store.types["builtin_interfaces/msg/Time"]
+    with Writer(path, version=8) as writer:
+        conn = writer.add_connection(topic, JointState.__msgtype__, typestore=store)
+        for k in range(log.n_samples):
+            ns = int(round(log.time[k] * 1e9))
+            msg = JointState(
+                header=Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id=""),
+                name=list(log.joint_names), position=log.q[k].copy(),
+                velocity=log.dq[k].copy(), effort=log.tau[k].copy())
+            writer.write(conn, ns, store.serialize_cdr(msg, JointState.__msgtype__))
+    return path

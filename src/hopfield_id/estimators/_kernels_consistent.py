@@ -1,0 +1,244 @@
+r"""Compiled pieces of the physically consistent estimator (:mod:`.consistent`).
+
+The estimate minimises, over full link parameters and friction,
+
+.. math::
+
+    F(\theta) = \tfrac12\theta^\top H\theta - g^\top\theta
+      + \gamma\sum_b \big[-\log\det J_b(\theta) + \operatorname{tr}(J_b^{0\,-1}J_b(\theta))\big]
+      + \gamma\sum_{j\in\mathcal B} D_{\phi}(\theta_j \,\|\, \theta^0_j),
+
+with :math:`H = \sum_k \lambda^{N-k}A_k^\top W A_k`, :math:`g = \sum_k \lambda^{N-k}A_k^\top W y_k`,
+:math:`J_b` the 4 × 4 pseudo-inertia of body :math:`b` (linear in its 10 parameters),
+:math:`J_b^0` its prior, and :math:`D_\phi` the Bregman divergence of the log barrier
+:math:`\phi(x) = -\log(x-\ell) - \log(u-x)` of a bounded coordinate. Both regularisers are
+Bregman divergences of barriers of the feasible set, centred at the prior: they vanish with
+zero gradient at the prior and are infinite outside the set, so every iterate of a damped
+Newton method that starts inside stays inside (:math:`J_b \succ 0`, :math:`\ell < \theta_j < u`).
+The log-det divergence is the entropic prior of Lee, Wensing and Park (2020).
+
+Pseudo-inertia of :math:`\pi = (m, h_x, h_y, h_z, I_{xx}, I_{xy}, I_{yy}, I_{xz}, I_{yz}, I_{zz})`
+(Pinocchio's order, inertia about the body frame's origin):
+:math:`J = \begin{bmatrix}\tfrac12\operatorname{tr}(I)\mathbf 1 - I & h\\ h^\top & m\end{bmatrix}`.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+__all__ = ["pseudo_inertia_basis", "accumulate", "newton_solve", "objective"]
+
+_jit = nb.njit(cache=True, fastmath=False, nogil=True)
+
+#: Relative size of the Newton decrement, against :math:`1 + |F|`, below which it is the
+#: rounding of :math:`F` (about 500 units in the last place) and the solve stops.
+ROUNDING = 1e-13
+#: Relative decrement below which a feasible full Newton step is accepted as it is.
+QUADRATIC = 1e-8
+
+
+def pseudo_inertia_basis() -> np.ndarray:
+    """``E`` of shape (10, 4, 4) with :math:`J(\\pi) = \\sum_k \\pi_k E_k`."""
+    E = np.zeros((10, 4, 4))
+    E[0, 3, 3] = 1.0
+    for k, i in ((1, 0), (2, 1), (3, 2)):
+        E[k, i, 3] = E[k, 3, i] = 1.0
+    # diagonal of ½tr(I)·1 − I
+    E[4, 0, 0], E[4, 1, 1], E[4, 2, 2] = -0.5, 0.5, 0.5
+    E[6, 0, 0], E[6, 1, 1], E[6, 2, 2] = 0.5, -0.5, 0.5
+    E[9, 0, 0], E[9, 1, 1], E[9, 2, 2] = 0.5, 0.5, -0.5
+    for k, (i, j) in ((5, (0, 1)), (7, (0, 2)), (8, (1, 2))):
+        E[k, i, j] = E[k, j, i] = -1.0
+    return E
+
+
+@_jit
+def _pseudo(theta: np.ndarray, idx: np.ndarray, E: np.ndarray) -> np.ndarray:
+    J = np.zeros((4, 4))
+    for k in range(10):
+        v = theta[idx[k]]
+        if v != 0.0:
+            J += v * E[k]
+    return J
+
+
+@_jit
+def _chol4(J: np.ndarray) -> tuple[bool, np.ndarray]:
+    # Cholesky of a 4 × 4 matrix, False if not positive definite.
+    L = np.zeros((4, 4))
+    for i in range(4):
+        for j in range(i + 1):
+            s = J[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                if not s > 0.0:
+                    return False, L
+                L[i, i] = np.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    return True, L
+
+
+@_jit
+def accumulate(H: np.ndarray, g: np.ndarray, A: np.ndarray, y: np.ndarray, w: np.ndarray,
+               forget: float) -> None:
+    """:math:`H \\leftarrow \\lambda H + A^\\top W A`, :math:`g \\leftarrow \\lambda g + A^\\top W y`."""
+    m, n = A.shape
+    if forget != 1.0:
+        H *= forget
+        g *= forget
+    Aw = np.empty((m, n))
+    for i in range(m):
+        for j in range(n):
+            Aw[i, j] = w[i] * A[i, j]
+    H += Aw.T @ A
+    g += Aw.T @ y
+
+
+@_jit
+def objective(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.ndarray,
+              E: np.ndarray, J0inv: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+              phi0: np.ndarray, dphi0: np.ndarray, prior: np.ndarray, weight: float) -> float:
+    """:math:`F(\\theta)` up to a constant, ``inf`` outside the feasible set."""
+    f = 0.5 * (theta @ (H @ theta)) - g @ theta
+    for b in range(bodies.shape[0]):
+        J = _pseudo(theta, bodies[b], E)
+        ok, L = _chol4(J)
+        if not ok:
+            return np.inf
+        logdet = 0.0
+        for i in range(4):
+            logdet += 2.0 * np.log(L[i, i])
+        f += weight * (-logdet + np.sum(J0inv[b] * J))
+    for j in range(theta.size):
+        lo, hi = lower[j], upper[j]
+        if lo == -np.inf and hi == np.inf:
+            continue
+        x = theta[j]
+        if not (lo < x < hi):
+            return np.inf
+        phi = 0.0
+        if lo > -np.inf:
+            phi -= np.log(x - lo)
+        if hi < np.inf:
+            phi -= np.log(hi - x)
+        f += weight * (phi - phi0[j] - dphi0[j] * (x - prior[j]))
+    return f
+
+
+@_jit
+def _solve_cholesky(L: np.ndarray, b: np.ndarray, z: np.ndarray, x: np.ndarray) -> None:
+    # L z = b, then L^T x = z (L lower triangular).
+    n = b.size
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * z[k]
+        z[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = z[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+
+
+@_jit
+def _inverse4(L: np.ndarray) -> np.ndarray:
+    # (L L^T)^{-1} from the Cholesky factor of a 4 × 4 matrix.
+    Li = np.zeros((4, 4))
+    for j in range(4):
+        Li[j, j] = 1.0 / L[j, j]
+        for i in range(j + 1, 4):
+            s = 0.0
+            for k in range(j, i):
+                s -= L[i, k] * Li[k, j]
+            Li[i, j] = s / L[i, i]
+    return Li.T @ Li
+
+
+@_jit
+def newton_solve(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.ndarray,
+                 E: np.ndarray, J0inv: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                 phi0: np.ndarray, dphi0: np.ndarray, prior: np.ndarray, weight: float,
+                 tol: float, max_iter: int) -> tuple[int, float]:
+    """Damped Newton on :math:`F` from a feasible ``theta`` (updated in place).
+
+    Stops when half the squared Newton decrement,
+    :math:`\\tfrac12\\Delta^\\top\\nabla^2F\\,\\Delta`, which estimates
+    :math:`F(\\theta) - \\min F` near the optimum, is at most ``tol``. Returns the
+    iteration count and the last half decrement (``inf`` if ``theta`` is not feasible).
+    """
+    n = theta.size
+    n_b = bodies.shape[0]
+    dec = np.inf
+    grad = np.empty(n)
+    hess = np.empty((n, n))
+    z = np.empty(n)
+    step = np.empty(n)
+    trial = np.empty(n)
+    P = np.empty((10, 4, 4))
+    f0 = objective(theta, H, g, bodies, E, J0inv, lower, upper, phi0, dphi0, prior, weight)
+    if f0 == np.inf:
+        return 0, dec
+    for it in range(max_iter):
+        grad[:] = H @ theta - g
+        hess[:, :] = H
+        for b in range(n_b):
+            idx = bodies[b]
+            ok, Lj = _chol4(_pseudo(theta, idx, E))
+            Jinv = _inverse4(Lj)
+            for k in range(10):
+                P[k] = Jinv @ E[k]
+            for k in range(10):
+                tk = P[k, 0, 0] + P[k, 1, 1] + P[k, 2, 2] + P[k, 3, 3]
+                grad[idx[k]] += weight * (np.sum(J0inv[b] * E[k]) - tk)
+                for m in range(k, 10):
+                    s = 0.0
+                    for i in range(4):
+                        for j in range(4):
+                            s += P[k, i, j] * P[m, j, i]
+                    hess[idx[k], idx[m]] += weight * s
+                    if m != k:
+                        hess[idx[m], idx[k]] += weight * s
+        for j in range(n):
+            lo, hi = lower[j], upper[j]
+            if lo == -np.inf and hi == np.inf:
+                continue
+            x = theta[j]
+            d1, d2 = 0.0, 0.0
+            if lo > -np.inf:
+                d1 -= 1.0 / (x - lo)
+                d2 += 1.0 / (x - lo) ** 2
+            if hi < np.inf:
+                d1 += 1.0 / (hi - x)
+                d2 += 1.0 / (hi - x) ** 2
+            grad[j] += weight * (d1 - dphi0[j])
+            hess[j, j] += weight * d2
+        L = np.linalg.cholesky(hess)
+        for i in range(n):
+            grad[i] = -grad[i]
+        _solve_cholesky(L, grad, z, step)
+        dec = 0.5 * (z @ z)
+        # Below ROUNDING·|F| the decrement is rounding noise of F itself.
+        if dec <= tol or dec <= ROUNDING * (1.0 + abs(f0)):
+            return it, dec
+        # In the quadratic region a feasible full step is taken without the sufficient-
+        # decrease test, whose difference of F is lost in rounding there.
+        quadratic = dec <= QUADRATIC * (1.0 + abs(f0))
+        slope = -(grad @ step)
+        alpha = 1.0
+        while True:
+            for i in range(n):
+                trial[i] = theta[i] + alpha * step[i]
+            f1 = objective(trial, H, g, bodies, E, J0inv, lower, upper, phi0, dphi0, prior,
+                           weight)
+            if f1 <= f0 + 0.25 * alpha * slope or (quadratic and f1 < np.inf):
+                break
+            alpha *= 0.5
+            if alpha < 1e-12:
+                return it, dec
+        theta[:] = trial
+        f0 = f1
+    return max_iter, dec
