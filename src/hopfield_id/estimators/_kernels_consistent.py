@@ -24,10 +24,18 @@ Pseudo-inertia of :math:`\pi = (m, h_x, h_y, h_z, I_{xx}, I_{xy}, I_{yy}, I_{xz}
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
 
-__all__ = ["pseudo_inertia_basis", "accumulate", "newton_solve", "objective"]
+from .._numba_cache import invalidate_with_siblings
+
+# Cached functions here may inline code of any estimators/_*.py (see _numba_cache).
+invalidate_with_siblings(__file__)
+
+__all__ = ["accumulate", "newton_solve", "objective", "pseudo_inertia_basis", "run_samples",
+           "step_sample"]
 
 _jit = nb.njit(cache=True, fastmath=False, nogil=True)
 
@@ -241,4 +249,67 @@ def newton_solve(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.nda
                 return it, dec
         theta[:] = trial
         f0 = f1
+        # F/weight is self-concordant (a convex quadratic plus log barriers), so after a
+        # full step at the scaled decrement lam < 1 the next one is at most
+        # (lam/(1-lam))^2 (Nesterov and Nemirovskii): when that leaves F within its
+        # rounding of the minimum, the verifying iteration is not needed.
+        lam = np.sqrt(2.0 * dec / weight)
+        if alpha == 1.0 and lam < 0.25:
+            nxt = (lam / (1.0 - lam)) ** 2
+            if 0.5 * weight * nxt * nxt <= max(tol, ROUNDING * (1.0 + abs(f0))):
+                return it + 1, 0.5 * weight * nxt * nxt
     return max_iter, dec
+
+
+#: Newton iterations allowed per solve; a solve that needs more keeps its last (feasible)
+#: iterate and is counted in the estimator's ``solver_report``.
+MAX_NEWTON = 50
+
+# State layout after theta (n), H (n*n), g (n):
+_SAMPLES, _SINCE, _ITERATIONS, _UNCONVERGED, _DECREMENT, _SOLVES = range(6)
+_TAIL = 6
+
+
+@_jit
+def step_sample(z: np.ndarray, n: int, A: np.ndarray, y: np.ndarray, w: np.ndarray,
+          forget: float, bodies: np.ndarray, E: np.ndarray, J0inv: np.ndarray,
+          lower: np.ndarray, upper: np.ndarray, phi0: np.ndarray, dphi0: np.ndarray,
+          prior: np.ndarray, weight: float, solve_every: int, err: np.ndarray) -> None:
+    theta = z[:n]
+    H = z[n:n + n * n].reshape((n, n))
+    g = z[n + n * n:2 * n + n * n]
+    tail = z[2 * n + n * n:]
+    err[:] = A @ theta - y
+    accumulate(H, g, A, y, w, forget)
+    tail[_SAMPLES] += 1.0
+    tail[_SINCE] += 1.0
+    if tail[_SINCE] >= solve_every:
+        tail[_SINCE] = 0.0
+        it, dec = newton_solve(theta, H, g, bodies, E, J0inv, lower, upper, phi0, dphi0,
+                                  prior, weight, 0.0, MAX_NEWTON)
+        tail[_ITERATIONS] += it
+        tail[_SOLVES] += 1.0
+        tail[_DECREMENT] = dec
+        if it >= MAX_NEWTON:
+            tail[_UNCONVERGED] += 1.0
+
+
+@_jit
+def run_samples(z: np.ndarray, n: int, A: np.ndarray, Y: np.ndarray, w: np.ndarray,
+         forget: np.ndarray, bodies: np.ndarray, E: np.ndarray, J0inv: np.ndarray,
+         lower: np.ndarray, upper: np.ndarray, phi0: np.ndarray, dphi0: np.ndarray,
+         prior: np.ndarray, weight: float, solve_every: int, thetas: np.ndarray,
+         errors: np.ndarray) -> int:
+    for k in range(A.shape[0]):
+        for i in range(A.shape[1]):
+            if not math.isfinite(Y[k, i]):
+                return k
+            for j in range(n):
+                if not math.isfinite(A[k, i, j]):
+                    return k
+        thetas[k] = z[:n]
+        step_sample(z, n, A[k], Y[k], w, forget[k], bodies, E, J0inv, lower, upper, phi0, dphi0,
+              prior, weight, solve_every, errors[k])
+    return -1
+
+

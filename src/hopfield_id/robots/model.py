@@ -383,6 +383,7 @@ class RobotModel(ParameterReadouts):
         identification_states: int | None = None,
         seed: int = 0,
         name: str | None = None,
+        without: Sequence[str] = (),
     ) -> RobotModel:
         """Load a fixed-base robot from a URDF file.
 
@@ -403,6 +404,10 @@ class RobotModel(ParameterReadouts):
             configuration, 0); must lie within the joint's limits.
         friction, payload, friction_bounds, identification_states, seed, name
             As for :class:`RobotModel`.
+        without : sequence of str, optional
+            Links to remove with everything attached below them, before the model is
+            built: e.g. ``("panda_hand",)`` for a Panda arm that carries no hand (the
+            URDF's hand would otherwise be merged into link 7 with its mass).
 
         Raises
         ------
@@ -417,7 +422,10 @@ class RobotModel(ParameterReadouts):
         # sees them (it crashes, zeroes or ignores them).
         summary = check_urdf(path)
         try:
-            full = pin.buildModelFromUrdf(str(path))
+            if without:
+                full = pin.buildModelFromXML(_urdf_without(path, without))
+            else:
+                full = pin.buildModelFromUrdf(str(path))
         except (RuntimeError, ValueError) as exc:
             raise ModelError(f"could not read URDF {str(path)!r}: {exc}") from exc
         movable = [full.names[i] for i in range(1, full.njoints)]
@@ -1087,6 +1095,44 @@ class RobotModel(ParameterReadouts):
             f"base={self.rank}, friction={self.friction}, payload={self.payload})"
         )
 
+
+
+def _urdf_without(path: Path, links: Sequence[str]) -> str:
+    """The URDF text of ``path`` without ``links`` and the subtrees below them."""
+    import xml.etree.ElementTree as ET
+
+    if isinstance(links, str):
+        raise SettingError(f"without must be a sequence of link names, got {links!r}")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise ModelError(f"could not read URDF {str(path)!r}: {exc}") from None
+    names = {link.get("name") for link in root.findall("link")}
+    unknown = [name for name in links if name not in names]
+    if unknown:
+        close = difflib.get_close_matches(str(unknown[0]), sorted(n for n in names if n), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ModelError(f"without: {unknown[0]!r} is not a link of {path.name}{hint}")
+    children: dict[str, list[str]] = {}
+    for joint in root.findall("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is not None and child is not None:
+            children.setdefault(str(parent.get("link")), []).append(str(child.get("link")))
+    drop: set[str] = set()
+    todo = list(links)
+    while todo:
+        link = todo.pop()
+        if link not in drop:
+            drop.add(link)
+            todo.extend(children.get(link, []))
+    for link in list(root.findall("link")):
+        if link.get("name") in drop:
+            root.remove(link)
+    for joint in list(root.findall("joint")):
+        child = joint.find("child")
+        if child is not None and child.get("link") in drop:
+            root.remove(joint)
+    return ET.tostring(root, encoding="unicode")
 
 def _friction_kinds(friction: Sequence[str]) -> tuple[str, ...]:
     if isinstance(friction, str):

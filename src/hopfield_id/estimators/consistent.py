@@ -1,0 +1,333 @@
+r"""Physically consistent least squares: every estimate is a set of realisable bodies.
+
+:class:`PhysicallyConsistentLS` estimates the *full* inertial parameters of a set of rigid
+bodies (10 per body, Pinocchio's order
+:math:`\pi = (m, h_x, h_y, h_z, I_{xx}, I_{xy}, I_{yy}, I_{xz}, I_{yz}, I_{zz})`, inertia about
+the body frame's origin) and any further bounded coordinates (friction), online. Its
+estimate after :math:`N` samples is the minimiser of
+
+.. math::
+
+    F_N(\theta) = \tfrac12\sum_{k\le N}\lambda^{N-k}\,\|W^{1/2}(y_k - A_k\theta)\|^2
+      + \gamma\sum_b D_{\log\det}\big(J_b(\theta)\,\|\,J_b(\theta^0)\big)
+      + \gamma\sum_{j\ \text{bounded}} D_{\phi}(\theta_j\,\|\,\theta^0_j),
+
+* :math:`J_b` the 4 × 4 pseudo-inertia of body :math:`b` (Wensing, Kim and Slotine, 2017):
+  :math:`J_b \succeq 0` exactly when the body is physically realisable (a non-negative
+  mass distribution), which implies mass :math:`\ge 0` and the triangle inequalities of
+  the principal moments;
+* :math:`D_{\log\det}(J\|J^0) = -\log\det(J^{0\,-1}J) + \operatorname{tr}(J^{0\,-1}J) - 4`, the
+  Bregman divergence of :math:`-\log\det` (the entropic prior of Lee, Wensing and Park,
+  2020), and :math:`D_\phi` that of the log barrier
+  :math:`\phi(x) = -\log(x - \ell) - \log(u - x)` of a bounded coordinate;
+* :math:`\theta^0` the prior (for a robot: the URDF's links), :math:`\gamma` its weight, in
+  the units of the squared weighted outputs (one sample's :math:`\|W^{1/2}y\|^2` is
+  :math:`\gamma` = one sample's worth of prior at a relative deviation of order one).
+
+Both divergences are zero with zero gradient at the prior and infinite outside the
+feasible set, so :math:`F_N` is strictly convex with its minimiser strictly inside:
+:math:`J_b \succ 0` and :math:`\ell < \theta_j < u` at every estimate, not only in the limit.
+Directions the data determine are decided by the data (their curvature grows as
+:math:`N`), the others by the prior, which keeps the unidentifiable combinations of a
+robot's links at physically meaningful values.
+
+**Computation.** The information :math:`H = \sum\lambda^{N-k}A_k^\top WA_k` and
+:math:`g = \sum\lambda^{N-k}A_k^\top Wy_k` are accumulated at every sample
+(:math:`O(mn^2)`); every ``solve_every`` samples, a damped Newton method started from the
+previous estimate minimises :math:`F_N` to its rounding level (the Newton decrement, which
+estimates :math:`F_N(\hat\theta) - \min F_N`, below :math:`10^{-13}(1 + |F_N|)`), at
+:math:`O(n^3)` per iteration. Between solves the estimate is held, so it is the exact
+minimiser for the information of up to ``solve_every - 1`` samples earlier.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..errors import DataError, SettingError
+from . import _kernels_consistent as _k
+from ._kernels_consistent import (_DECREMENT, _ITERATIONS, _SAMPLES, _SOLVES, _TAIL,
+                                  _UNCONVERGED, MAX_NEWTON, run_samples, step_sample)
+from .base import EstimatorRun
+
+__all__ = ["PhysicallyConsistentLS"]
+
+def _vector(value: Any, n: int, name: str) -> np.ndarray:
+    try:
+        out = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise SettingError(f"{name} must be {n} numbers") from None
+    if out.shape != (n,):
+        raise SettingError(f"{name} must have {n} entries, got {out.size}")
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class PhysicallyConsistentLS:
+    r"""Online least squares whose every estimate is a set of physically realisable bodies.
+
+    Parameters
+    ----------
+    bodies : array_like of int, shape (n_b, 10)
+        For each body, the indices in :math:`\theta` of its 10 inertial parameters in
+        Pinocchio's order (module docs).
+    prior : array_like, shape (n,)
+        :math:`\theta^0`: every body's pseudo-inertia must be positive definite there and
+        every bounded coordinate strictly inside its bounds.
+    prior_weight : float
+        :math:`\gamma > 0`, in the units of the squared weighted outputs.
+    lower, upper : array_like, shape (n,), optional
+        Bounds of the coordinates outside the bodies (``±inf`` where unbounded; default all
+        unbounded). Body coordinates must be left unbounded: their feasible set is
+        :math:`J_b \succeq 0`.
+    output_weights : array_like, shape (m,), optional
+        :math:`W` (diagonal), default ones.
+    memory : float, optional
+        Forgetting time constant in seconds, :math:`\lambda = e^{-\Delta t/T}` per sample;
+        default None, no forgetting.
+    solve_every : int, default 10
+        Samples between Newton solves (the information is accumulated at every sample).
+    """
+
+    bodies: Any
+    prior: Any
+    prior_weight: float
+    lower: Any = None
+    upper: Any = None
+    output_weights: Any = None
+    memory: float | None = None
+    solve_every: int = 10
+    _arrays: dict[str, Any] = field(init=False, repr=False, default_factory=dict)
+
+    def __post_init__(self) -> None:
+        try:
+            bodies = np.array(self.bodies, dtype=np.int64)
+        except (TypeError, ValueError):
+            raise SettingError("bodies must be integer indices, shape (n_b, 10)") from None
+        if bodies.ndim != 2 or bodies.shape[1] != 10 or bodies.shape[0] < 1:
+            raise SettingError(f"bodies must have shape (n_b, 10), got {bodies.shape}")
+        prior = np.array(self.prior, dtype=float).reshape(-1)
+        n = prior.size
+        if not np.all(np.isfinite(prior)):
+            raise SettingError("prior must be finite")
+        if bodies.min() < 0 or bodies.max() >= n or np.unique(bodies).size != bodies.size:
+            raise SettingError(f"bodies must be distinct indices in [0, {n})")
+        lower = np.full(n, -np.inf) if self.lower is None else _vector(self.lower, n, "lower")
+        upper = np.full(n, np.inf) if self.upper is None else _vector(self.upper, n, "upper")
+        if np.any(np.isnan(lower)) or np.any(np.isnan(upper)):
+            raise SettingError("lower and upper must not be NaN (use ±inf for no bound)")
+        in_body = np.zeros(n, dtype=bool)
+        in_body[bodies.ravel()] = True
+        if np.any(np.isfinite(lower[in_body])) or np.any(np.isfinite(upper[in_body])):
+            raise SettingError(
+                "lower/upper must be ±inf on body coordinates: their feasible set is the "
+                "pseudo-inertia's positive semidefinite cone")
+        outside = ~((lower < prior) & (prior < upper))
+        if outside.any():
+            j = int(np.flatnonzero(outside)[0])
+            raise SettingError(
+                f"prior[{j}] = {prior[j]:g} is not strictly inside its bounds "
+                f"({lower[j]:g}, {upper[j]:g})")
+        E = _k.pseudo_inertia_basis()
+        J0inv = np.empty((bodies.shape[0], 4, 4))
+        for b, idx in enumerate(bodies):
+            J0 = np.einsum("k,kij->ij", prior[idx], E)
+            if np.linalg.eigvalsh(J0).min() <= 0:
+                raise SettingError(
+                    f"prior: body {b}'s pseudo-inertia is not positive definite (minimum "
+                    f"eigenvalue {np.linalg.eigvalsh(J0).min():.3g}); a prior must be a "
+                    "physically realisable body with a mass distribution of full extent")
+            J0inv[b] = np.linalg.inv(J0)
+        phi0, dphi0 = np.zeros(n), np.zeros(n)
+        for j in np.flatnonzero(np.isfinite(lower) | np.isfinite(upper)):
+            x = prior[j]
+            if np.isfinite(lower[j]):
+                phi0[j] -= math.log(x - lower[j])
+                dphi0[j] -= 1.0 / (x - lower[j])
+            if np.isfinite(upper[j]):
+                phi0[j] -= math.log(upper[j] - x)
+                dphi0[j] += 1.0 / (upper[j] - x)
+        weight = self.prior_weight
+        if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not (
+                math.isfinite(weight) and weight > 0):
+            raise SettingError(f"prior_weight must be a positive number, got {weight!r}")
+        if self.memory is not None and (isinstance(self.memory, bool) or not isinstance(
+                self.memory, (int, float)) or not (math.isfinite(self.memory)
+                                                   and self.memory > 0)):
+            raise SettingError(f"memory must be a positive number of seconds or None, "
+                               f"got {self.memory!r}")
+        k = self.solve_every
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+            raise SettingError(f"solve_every must be a positive integer, got {k!r}")
+        for key, value in dict(bodies=bodies, prior=prior, lower=lower, upper=upper, E=E,
+                               J0inv=J0inv, phi0=phi0, dphi0=dphi0).items():
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+            self._arrays[key] = value
+        self._arrays["n"] = n
+
+    @classmethod
+    def for_robot(cls, model: Any, *, prior_weight: float,
+                  output_weights: Any = None, memory: float | None = None,
+                  solve_every: int = 10) -> PhysicallyConsistentLS:
+        """The estimator of a :class:`~hopfield_id.robots.RobotModel`'s full parameters.
+
+        Bodies are the model's links (their URDF values are the prior), friction columns
+        are bounded by the model's ``friction_bounds`` where given, else viscous and
+        Coulomb friction by :math:`[0, \\infty)` and the offset not at all. The friction
+        prior is the model's nominal value where it is strictly inside its bounds, else
+        the middle of finite bounds, else 1 (in the parameter's unit). Feed it the
+        *full* regressor (``model.regressors(q, qd, qdd, full=True)``) and read base
+        parameters with ``model.to_base(theta)``.
+        """
+        if getattr(model, "payload", None) is not None:
+            raise SettingError(
+                "for_robot: a payload slot has no realisable prior (zero mass); build the "
+                "RobotModel without payload=, the payload then joins the last link")
+        n_links = int(model.n_joints)
+        n = int(model.n_full)
+        bodies = np.arange(10 * n_links).reshape(n_links, 10)
+        prior = np.array(model.theta_full_nominal, dtype=float)
+        lower, upper = np.full(n, -np.inf), np.full(n, np.inf)
+        for kind in model.friction:
+            cols = model.friction_columns(kind)
+            if kind in model.friction_bounds:
+                lo, hi = model.friction_bounds[kind]
+            elif kind == "offset":
+                lo, hi = np.full(n_links, -np.inf), np.full(n_links, np.inf)
+            else:
+                lo, hi = np.zeros(n_links), np.full(n_links, np.inf)
+            lower[cols], upper[cols] = lo, hi
+            x = prior[cols]
+            inside = (lo < x) & (x < hi)
+            finite = np.isfinite(lo) & np.isfinite(hi)
+            fallback = np.where(finite, 0.5 * (np.where(finite, lo, 0) + np.where(finite, hi, 0)),
+                                np.where(np.isfinite(lo), lo + 1.0, np.where(np.isfinite(hi),
+                                                                              hi - 1.0, 0.0)))
+            prior[cols] = np.where(inside, x, fallback)
+        return cls(bodies=bodies, prior=prior, prior_weight=prior_weight, lower=lower,
+                   upper=upper, output_weights=output_weights, memory=memory,
+                   solve_every=solve_every)
+
+    # -- sizes and state -------------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        """Number of parameters."""
+        return int(self._arrays["n"])
+
+    @property
+    def label(self) -> str:
+        """Name in tables."""
+        return "consistent"
+
+    def init(self, theta0: Any = None) -> np.ndarray:
+        """Start state: no information, estimate ``theta0`` (default the prior; it must be
+        feasible)."""
+        n = self.n
+        z = np.zeros(2 * n + n * n + _TAIL)
+        z[:n] = self._arrays["prior"] if theta0 is None else self._feasible(theta0)
+        return z
+
+    def _feasible(self, theta: Any) -> np.ndarray:
+        theta = _vector(theta, self.n, "theta0")
+        a = self._arrays
+        if not np.isfinite(_k.objective(theta, np.zeros((self.n, self.n)), np.zeros(self.n),
+                                        a["bodies"], a["E"], a["J0inv"], a["lower"],
+                                        a["upper"], a["phi0"], a["dphi0"], a["prior"], 1.0)):
+            raise SettingError("theta0 must be feasible: every body's pseudo-inertia positive "
+                               "definite and every bounded coordinate strictly inside")
+        return theta
+
+    def theta(self, state: np.ndarray) -> np.ndarray:
+        """The estimate held in ``state``."""
+        return np.array(state[: self.n])
+
+    def information(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:math:`(H, g)` accumulated in ``state`` (the prior not included)."""
+        n = self.n
+        return (state[n:n + n * n].reshape(n, n).copy(), state[n + n * n:2 * n + n * n].copy())
+
+    def solver_report(self, state: np.ndarray) -> dict[str, float]:
+        """Samples, solves, mean Newton iterations per solve, unconverged solves and the last
+        half Newton decrement."""
+        tail = state[2 * self.n + self.n * self.n:]
+        solves = max(tail[_SOLVES], 1.0)
+        return {"samples": float(tail[_SAMPLES]), "solves": float(tail[_SOLVES]),
+                "iterations_per_solve": float(tail[_ITERATIONS] / solves),
+                "unconverged_solves": float(tail[_UNCONVERGED]),
+                "last_decrement": float(tail[_DECREMENT])}
+
+    def solve(self, state: np.ndarray) -> np.ndarray:
+        """Minimise :math:`F_N` for the information in ``state`` now (in place), whatever
+        ``solve_every`` says; returns ``state``."""
+        a, n = self._arrays, self.n
+        theta = state[:n]
+        H, g = state[n:n + n * n].reshape(n, n), state[n + n * n:2 * n + n * n]
+        _k.newton_solve(theta, H, g, a["bodies"], a["E"], a["J0inv"], a["lower"], a["upper"],
+                        a["phi0"], a["dphi0"], a["prior"], float(self.prior_weight), 0.0,
+                        MAX_NEWTON)
+        return state
+
+    def _weights(self, m: int) -> np.ndarray:
+        if self.output_weights is None:
+            return np.ones(m)
+        w = _vector(self.output_weights, m, "output_weights")
+        if not np.all(np.isfinite(w) & (w >= 0)):
+            raise SettingError("output_weights must be finite and >= 0")
+        return w
+
+    def _forget(self, dt: np.ndarray) -> np.ndarray:
+        if self.memory is None:
+            return np.ones_like(dt)
+        return np.exp(-dt / float(self.memory))
+
+    def _checked(self, A: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
+        A = np.ascontiguousarray(A, dtype=float)
+        y = np.ascontiguousarray(y, dtype=float)
+        if A.ndim != 3 or A.shape[2] != self.n or y.shape != A.shape[:2]:
+            raise DataError(f"A must have shape (N, m, {self.n}) and y (N, m); got "
+                            f"{A.shape} and {y.shape}")
+        return A, y
+
+    # -- stepping ----------------------------------------------------------------------
+    def update(self, state: np.ndarray, A: Any, y: Any, dt: float) -> np.ndarray:
+        """One sample (``A`` (m, n), ``y`` (m,)); returns the a-priori prediction error
+        :math:`A\\hat\\theta - y` and advances ``state`` in place."""
+        A3, y2 = self._checked(np.asarray(A, dtype=float)[None], np.asarray(y, dtype=float)[None])
+        if not (np.all(np.isfinite(A3)) and np.all(np.isfinite(y2))):
+            raise DataError("update: A and y must be finite")
+        a = self._arrays
+        err = np.empty(A3.shape[1])
+        step_sample(state, self.n, A3[0], y2[0], self._weights(A3.shape[1]),
+              float(self._forget(np.array([float(dt)]))[0]), a["bodies"], a["E"],
+              a["J0inv"], a["lower"], a["upper"], a["phi0"], a["dphi0"], a["prior"],
+              float(self.prior_weight), int(self.solve_every), err)
+        return err
+
+    def run(self, A: Any, y: Any, dt: Any, *, state: np.ndarray | None = None
+            ) -> EstimatorRun:
+        """Replay a record (``A`` (N, m, n), ``y`` (N, m), ``dt`` a number or (N,)); the
+        same compiled step as :meth:`update`."""
+        A, y = self._checked(A, y)
+        N, m, n = A.shape
+        dts = np.broadcast_to(np.asarray(dt, dtype=float), (N,)).copy()
+        z = self.init() if state is None else np.array(state, dtype=float)
+        thetas, errors = np.empty((N, n)), np.empty((N, m))
+        a = self._arrays
+        failed = run_samples(z, n, A, y, self._weights(m), self._forget(dts), a["bodies"], a["E"],
+                      a["J0inv"], a["lower"], a["upper"], a["phi0"], a["dphi0"], a["prior"],
+                      float(self.prior_weight), int(self.solve_every), thetas, errors)
+        if failed >= 0:
+            raise DataError(f"sample {failed} is not finite (A or y); clean the record first")
+        return EstimatorRun(self.label, thetas, errors, z)
+
+    def pseudo_inertia_eigenvalues(self, theta: Any) -> np.ndarray:
+        """Smallest eigenvalue of each body's pseudo-inertia at ``theta``, shape (n_b,)."""
+        theta = _vector(theta, self.n, "theta")
+        a = self._arrays
+        return np.array([np.linalg.eigvalsh(np.einsum("k,kij->ij", theta[idx], a["E"])).min()
+                         for idx in a["bodies"]])
