@@ -1,5 +1,5 @@
-"""``hopfield-id example``: worked examples: the EMPS benchmark (real data) and the Franka
-Panda (a simulated 7-joint robot with a payload)."""
+"""``hopfield-id example``: worked examples: the EMPS benchmark (real data), the Franka
+Panda (a simulated 7-joint robot with a payload) and the measured Franka Panda."""
 
 from __future__ import annotations
 
@@ -12,7 +12,9 @@ from ..errors import SettingError
 from ._out import add_output_arguments, output_dir
 
 NAME = "example"
-EXAMPLES = ("emps", "panda")
+EXAMPLES = ("emps", "panda", "panda-real")
+#: Where ``panda-real`` looks for the record without --data: the repository's copy.
+DEFAULT_PANDA_DATA = Path("data") / "panda_gaz2019"
 
 
 _EMPS = (
@@ -33,6 +35,17 @@ _PANDA = (
     "the identifiability and uncertainty table on standard error. With --closed-loop the "
     "controller uses the current online estimate instead (default output "
     "./results/panda_closed_loop).")
+
+
+_PANDA_REAL = (
+    "The measured Franka Panda of Gaz et al. (2019): 7 joints, 20 544 rows at about 1 kHz "
+    "(the files are GPL-3.0 and not installed with the package: give their folder with "
+    "--data; default ./data/panda_gaz2019 of a repository checkout; needs the robots "
+    "extra). The recommended estimator, the physically consistent estimator, RLS and the "
+    "Hopfield network identify online on the first 70 % of the rows; the last 30 % "
+    "validate, against batch least squares, the URDF and the authors' published model. "
+    "Writes summary.json, report.md, validation_errors.csv and validation_torques.png "
+    "(default output ./results/panda_real).")
 
 
 def _common(p: argparse.ArgumentParser, quick: str) -> None:
@@ -69,11 +82,19 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                             "against fixed nominal and fixed true parameters, the payload "
                             "grasped mid-run. Writes metrics.json, report.md, "
                             "tracking_error.png and payload_mass.png")
+    real = examples.add_parser("panda-real", help="the measured Franka Panda (real data)",
+                               description=_PANDA_REAL)
+    add_output_arguments(real, "./results/panda_real")
+    real.add_argument("--data", type=Path, default=DEFAULT_PANDA_DATA,
+                      help="the folder of the record (exciting_traj_*.txt, "
+                           "bounds_gM_friction.csv); default ./data/panda_gaz2019")
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the example, print the comparison table, and the identifiability and
     uncertainty table on standard error."""
+    if args.example == "panda-real":
+        return _panda_real(args)
     if args.closed_loop and args.example != "panda":
         raise SettingError(f"--closed-loop is an option of 'example panda', not of "
                            f"'example {args.example}'")
@@ -118,4 +139,23 @@ def _panda_closed_loop(args: argparse.Namespace) -> int:
     print(loop_report.metrics_table(summary))
     print(f"{args.example} --closed-loop: wrote {out}/ (metrics.json, report.md, "
           "tracking_error.png, payload_mass.png)")
+    return 0
+
+
+def _panda_real(args: argparse.Namespace) -> int:
+    from ..report import real_robot as real_report
+    from ..studies.real_robot import run_panda_real
+
+    folder = Path(args.data)
+    if not (folder / "exciting_traj_time.txt").is_file():
+        raise SettingError(
+            f"--data: {str(folder)!r} does not hold the Panda record (exciting_traj_time.txt "
+            "and the other files of Gaz et al. 2019); give --data FOLDER, e.g. the "
+            "data/panda_gaz2019 folder of a repository checkout")
+    out = output_dir(args, Path("results") / "panda_real")  # checked before any work
+    result = run_panda_real(folder)
+    real_report.write_outputs(result, out)
+    print(real_report.results_table(result))
+    print(f"{args.example}: wrote {out}/ (summary.json, report.md, validation_errors.csv, "
+          "validation_torques.png)")
     return 0

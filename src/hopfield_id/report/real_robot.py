@@ -1,0 +1,141 @@
+"""Outputs of ``hopfield-id example panda-real``: ``summary.json``, ``report.md``,
+``validation_errors.csv`` and ``validation_torques.png`` (the computation is
+:func:`hopfield_id.studies.real_robot.run_panda_real`)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from .._safe_write import save_figure, write_text
+from ..studies.real_robot import RealRobotResult
+from .tables import json_default
+from .text_tables import markdown_table
+
+__all__ = ["plot_validation_torques", "report_markdown", "results_table", "summary_of",
+           "write_outputs"]
+
+#: What each row of the table is, in words.
+ROW_MEANING = {
+    "recommended": "recommended estimator (box least squares, base parameters), online",
+    "consistent": "physically consistent estimator (full links, J ⪰ 0), online",
+    "rls": "recursive least squares, online",
+    "hopfield": "the paper's Hopfield network, online",
+    "batch_ls": "batch least squares, unconstrained (the floor)",
+    "batch_box_ls": "batch least squares in the box",
+    "urdf_nominal": "URDF link parameters, no friction",
+    "published": "the authors' published model (Gaz et al. 2019), quoted",
+}
+
+
+def summary_of(result: RealRobotResult) -> dict[str, Any]:
+    """The JSON summary: errors per joint, costs, feasibility and record facts."""
+    return {
+        "validation_error_percent": {k: [float(x) for x in v]
+                                     for k, v in result.validation_error.items()},
+        "cost_us_per_sample": dict(result.cost_us),
+        "feasibility": dict(result.feasibility),
+        "info": result.info,
+    }
+
+
+def results_table(result: RealRobotResult) -> str:
+    """The validation table in Markdown: one row per estimate or reference."""
+    frame = result.to_pandas()
+    header = ["row", *[f"j{j}" for j in range(1, 8)], "worst / batch LS", "µs / sample"]
+    rows = []
+    for name, r in frame.iterrows():
+        cost = r["cost_us_per_sample"]
+        rows.append([str(name), *[f"{r[f'j{j}']:.2f}" for j in range(1, 8)],
+                     f"{r['worst_ratio_to_batch_ls']:.2f}",
+                     "" if not math.isfinite(cost) else f"{cost:.1f}"])
+    return markdown_table(header, rows, width=140)
+
+
+def plot_validation_torques(result: RealRobotResult,
+                            rows: tuple[str, ...] = ("consistent", "batch_ls", "published")
+                            ) -> Figure:
+    """Measured against predicted validation torque, one panel per joint."""
+    fig = Figure(figsize=(10, 14))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(7, 1, sharex=True)
+    t = result.t_validation
+    for j, ax in enumerate(axes):
+        ax.plot(t, result.tau_validation[:, j], color="k", lw=0.8, label="measured")
+        for name in rows:
+            if name in result.predictions:
+                ax.plot(t, result.predictions[name][:, j], lw=0.8, label=name)
+        ax.set_ylabel(f"τ{j + 1} [N m]")
+    axes[0].legend(loc="upper right", fontsize=8, ncol=4)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle("Measured Franka Panda, validation rows (last 30 %)")
+    fig.tight_layout()
+    return fig
+
+
+def report_markdown(result: RealRobotResult) -> str:
+    """``report.md``: the table, what each row is, and the facts behind it."""
+    info, feas = result.info, result.feasibility
+    lines = ["# The measured Franka Panda (Gaz et al. 2019), identified online", "",
+             "Relative RMS torque error [%] per joint on the last 30 % of the rows "
+             "(validation); the online estimators saw the first 70 % once, in time order.",
+             "", results_table(result), "", "Rows:", ""]
+    lines += [f"* `{k}`: {v}" for k, v in ROW_MEANING.items()
+              if k in result.validation_error]
+    lines += ["", "Facts:", "",
+              f"* {info['rows']} rows ({info['identification_rows']} identify), "
+              f"{info['stale_rows']} stale repeats; time steps "
+              f"{1e3 * info['time_steps_s']['min']:.2f}–{1e3 * info['time_steps_s']['max']:.2f}"
+              f" ms (median {1e3 * info['time_steps_s']['median']:.2f} ms)",
+              f"* {info['base_parameters']} base parameters ({info['full_parameters']} full); "
+              f"condition number of the scaled base regressor {info['condition_number']:.0f} "
+              f"({info['condition_number_unit_columns']:.0f} with unit-norm columns)",
+              f"* URDF link frames against the authors' modified-DH frames: largest "
+              f"deviation {info['dh_frame_deviation']:.1e}",
+              f"* batch LS's mass matrix: smallest eigenvalue "
+              f"{info['batch_ls_mass_matrix_min_eigenvalue']:.4f} over the logged states "
+              "(negative: not a physical robot)"]
+    if feas:
+        lines += [
+            f"* consistent estimator: smallest pseudo-inertia eigenvalue along the whole run "
+            f"{feas['pseudo_inertia_min_eigenvalue_along_run']:.2e}; smallest eigenvalue of "
+            f"its M(q) over every logged state {feas['mass_matrix_min_eigenvalue_logged_states']:.4f}",
+            f"* consistent estimator: {info['consistent']['solves']:.0f} solves, "
+            f"{info['consistent']['iterations_per_solve']:.2f} Newton iterations per solve, "
+            f"{info['consistent']['unconverged_solves']:.0f} unconverged; prior weight "
+            f"{info['consistent']['prior_weight']:.3g}"]
+    if info.get("batch_ls_outside_box"):
+        lines.append("* batch LS outside the box in: "
+                     + ", ".join(info["batch_ls_outside_box"]))
+    return "\n".join(lines) + "\n"
+
+
+def _finite(obj: Any) -> Any:
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return str(obj)
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _finite(obj.tolist())
+    return obj
+
+
+def write_outputs(result: RealRobotResult, out_dir: Path | str) -> dict[str, Any]:
+    """Write summary.json, report.md, validation_errors.csv and validation_torques.png."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summary_of(result)
+    write_text(out / "summary.json", json.dumps(_finite(summary), indent=2,
+                                                 default=json_default) + "\n")
+    write_text(out / "validation_errors.csv", result.to_pandas().to_csv())
+    save_figure(plot_validation_torques(result), out / "validation_torques.png", dpi=90)
+    write_text(out / "report.md", report_markdown(result))
+    return summary
