@@ -97,6 +97,7 @@ nav:
       - highorder_hopfield: estimators/highorder_hopfield.md
       - nonlinear_gradient: estimators/nonlinear_gradient.md
       - ekf: estimators/ekf.md
+      - consistent: estimators/consistent.md
       - Classical baselines compared: baselines.md
   - Paper reproduction:
       - reproduction.md
@@ -104,6 +105,7 @@ nav:
       - Section 5.2, high-order networks: high-order.md
   - Real data (EMPS): emps.md
   - Robots from URDF: robots.md
+  - Real robot data: real-robot.md
   - Adaptive control: adaptive.md
   - Sweeps on Dask: sweeps.md
   - Performance: performance.md

@@ -222,7 +222,8 @@ class RealRobotResult:
 
 def run_panda_real(folder: str | Path, *, cutoff: float = CUTOFF_HZ,
                    estimators: tuple[str, ...] = ("recommended", "consistent", "rls",
-                                                  "hopfield")) -> RealRobotResult:
+                                                  "hopfield"),
+                   delay_check: bool = True) -> RealRobotResult:
     """Identify the measured Panda online and validate (module docs).
 
     Parameters
@@ -233,6 +234,9 @@ def run_panda_real(folder: str | Path, *, cutoff: float = CUTOFF_HZ,
         Cut-off of the acceleration filter [Hz].
     estimators : tuple of str
         Which online estimators to run.
+    delay_check : bool
+        Also run the consistent estimator solved at every sample, and report how far the
+        held estimate of the lower solve rate is from it (``info["consistent_delay"]``).
     """
     folder = Path(folder)
     log: JointLog = read_joint_text_log(folder, joint_names=JOINTS)
@@ -288,6 +292,20 @@ def run_panda_real(folder: str | Path, *, cutoff: float = CUTOFF_HZ,
             info["consistent"] = {"prior_weight": weight, "solve_every": SOLVE_EVERY,
                                   **est.solver_report(run.final_state)}
             info["consistent_base_parameters"] = model.to_base(theta).tolist()
+            if delay_check:
+                # The price of solving every SOLVE_EVERY samples: the same run solved at
+                # every sample, compared along the run in predicted identification torque.
+                each = PhysicallyConsistentLS.for_robot(model, prior_weight=weight,
+                                                        solve_every=1)
+                exact = each.run(Af, y, dt)
+                gap = np.einsum("kij,kj->ki", Af, run.theta - exact.theta)
+                info["consistent_delay"] = {
+                    "max_prediction_gap_scaled": float(np.max(np.abs(gap[1000:]))),
+                    "rms_prediction_gap_scaled": float(np.sqrt(np.mean(gap[1000:] ** 2))),
+                    "validation_error_solved_every_sample": _relative_rms(
+                        np.einsum("kij,j->ki", Yf[n_id:], each.theta(exact.final_state)),
+                        tau[n_id:]).tolist(),
+                }
         elif name == "rls":
             est = RecursiveLeastSquares(forgetting_factor=1.0,
                                         initial_covariance=d**2 / RLS_SIGMA**2,

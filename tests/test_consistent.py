@@ -1,0 +1,134 @@
+"""The physically consistent estimator: its objective's minimiser against a reference
+conic solver, feasibility at every sample, and one step shared by update and run."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hopfield_id.errors import SettingError
+from hopfield_id.estimators import _kernels_consistent as kc
+from hopfield_id.estimators.consistent import PhysicallyConsistentLS
+
+pin = pytest.importorskip("pinocchio")
+
+
+def _body(rng: np.random.Generator) -> np.ndarray:
+    """A realisable body: six point masses plus a small sphere-like inertia."""
+    pts = rng.normal(size=(6, 3)) * rng.uniform(0.05, 0.3)
+    ms = rng.uniform(0.1, 2.0, 6)
+    inertia = sum(mi * ((p @ p) * np.eye(3) - np.outer(p, p)) for mi, p in zip(ms, pts,
+                                                                               strict=True))
+    com = (ms[:, None] * pts).sum(0) / ms.sum()
+    about_com = inertia - ms.sum() * ((com @ com) * np.eye(3) - np.outer(com, com))
+    return pin.Inertia(ms.sum(), com, about_com + 1e-3 * np.eye(3)).toDynamicParameters()
+
+
+def _problem(seed: int, n_samples: int = 200, m: int = 1):
+    """Two bodies and three bounded coordinates; the truth has a negative mass and a
+    negative viscous friction, so the constraints decide the answer."""
+    rng = np.random.default_rng(seed)
+    prior = np.concatenate([_body(rng), _body(rng), [1.0, 1.0, 0.0]])
+    n = prior.size
+    lower = np.full(n, -np.inf)
+    upper = np.full(n, np.inf)
+    lower[20:], upper[20:] = [0.0, 0.0, -5.0], [10.0, 10.0, 5.0]
+    truth = prior.copy()
+    truth[0], truth[20] = -0.3, -0.5
+    A = rng.normal(size=(n_samples, m, n))
+    y = A @ truth + 0.01 * rng.normal(size=(n_samples, m))
+    est = PhysicallyConsistentLS(bodies=np.arange(20).reshape(2, 10), prior=prior,
+                                 prior_weight=0.5, lower=lower, upper=upper, solve_every=1)
+    return est, A, y
+
+
+def test_pseudo_inertia_basis_is_pinocchios() -> None:
+    E = kc.pseudo_inertia_basis()
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        pi = _body(rng)
+        np.testing.assert_allclose(np.einsum("k,kij->ij", pi, E),
+                                   pin.PseudoInertia.FromDynamicParameters(pi).toMatrix(),
+                                   atol=1e-14)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_estimate_is_the_minimiser_of_its_objective(seed: int) -> None:
+    cp = pytest.importorskip("cvxpy")
+    est, A, y = _problem(seed)
+    run = est.run(A, y, 0.01)
+    theta = est.theta(run.final_state)
+    H, g = est.information(run.final_state)
+    x = cp.Variable(est.n)
+    E = kc.pseudo_inertia_basis()
+    prior = np.asarray(est.prior)
+    objective = 0.5 * cp.quad_form(x, cp.psd_wrap(H)) - g @ x
+    for idx in np.arange(20).reshape(2, 10):
+        J = sum(x[idx[k]] * E[k] for k in range(10))
+        J0inv = np.linalg.inv(np.einsum("k,kij->ij", prior[idx], E))
+        objective += 0.5 * (-cp.log_det(J) + cp.trace(J0inv @ J))
+    lo, hi = np.asarray(est.lower), np.asarray(est.upper)
+    for j in range(20, 23):
+        d0 = -1 / (prior[j] - lo[j]) + 1 / (hi[j] - prior[j])
+        objective += 0.5 * (-cp.log(x[j] - lo[j]) - cp.log(hi[j] - x[j]) - d0 * x[j])
+    cp.Problem(cp.Minimize(objective)).solve(solver="SCS", eps=1e-11, max_iters=200000)
+    assert np.max(np.abs(theta - x.value)) <= 1e-6 * np.max(np.abs(theta))
+    # the constraints were active: the unconstrained truth is not realisable
+    assert est.pseudo_inertia_eigenvalues(theta).min() > 0
+    assert 0 < theta[20] < 0.1
+
+
+def test_every_estimate_along_a_run_is_feasible() -> None:
+    est, A, y = _problem(4, n_samples=400, m=2)
+    est = PhysicallyConsistentLS(bodies=est.bodies, prior=est.prior, prior_weight=1e-3,
+                                 lower=est.lower, upper=est.upper, solve_every=3)
+    run = est.run(A[:399], y[:399], 0.01)  # the last sample ends a solve
+    eig = np.array([est.pseudo_inertia_eigenvalues(th).min() for th in run.theta])
+    assert eig.min() > 0
+    assert np.all((run.theta[:, 20:22] > 0) & (run.theta[:, 20:22] < 10))
+    report = est.solver_report(run.final_state)
+    assert report["solves"] == 399 // 3
+    # A solve that runs out of iterations keeps a feasible iterate and goes on at the next
+    # solve (warm start); at the end the estimate is converged.
+    assert report["unconverged_solves"] <= 0.02 * report["solves"]
+    converged = est.solve(run.final_state.copy())
+    np.testing.assert_allclose(est.theta(converged), est.theta(run.final_state), rtol=1e-9,
+                               atol=1e-12)
+
+
+def test_update_and_run_share_one_step() -> None:
+    est, A, y = _problem(5, n_samples=60)
+    run = est.run(A, y, 0.01)
+    z = est.init()
+    for k in range(A.shape[0]):
+        err = est.update(z, A[k], y[k], 0.01)
+        np.testing.assert_array_equal(err, run.prediction_error[k])
+    np.testing.assert_array_equal(z, run.final_state)
+
+
+def test_forgetting_weights_the_information() -> None:
+    est, A, y = _problem(6, n_samples=30)
+    forgetting = PhysicallyConsistentLS(bodies=est.bodies, prior=est.prior, prior_weight=0.5,
+                                        lower=est.lower, upper=est.upper, memory=0.1)
+    H, _ = forgetting.information(forgetting.run(A, y, 0.01).final_state)
+    q = np.exp(-0.01 / 0.1)
+    expected = sum(q ** (29 - k) * A[k].T @ A[k] for k in range(30))
+    np.testing.assert_allclose(H, expected, rtol=1e-12)
+
+
+def test_bad_settings_are_refused_by_name() -> None:
+    est, _, _ = _problem(7)
+    bad = np.array(est.prior)
+    bad[0] = -1.0
+    with pytest.raises(SettingError, match="body 0's pseudo-inertia is not positive"):
+        PhysicallyConsistentLS(bodies=est.bodies, prior=bad, prior_weight=1.0)
+    with pytest.raises(SettingError, match="prior_weight"):
+        PhysicallyConsistentLS(bodies=est.bodies, prior=est.prior, prior_weight=0.0)
+    lower = np.array(est.lower)
+    lower[0] = 0.0
+    with pytest.raises(SettingError, match="±inf on body coordinates"):
+        PhysicallyConsistentLS(bodies=est.bodies, prior=est.prior, prior_weight=1.0,
+                               lower=lower)
+    with pytest.raises(SettingError, match="solve_every"):
+        PhysicallyConsistentLS(bodies=est.bodies, prior=est.prior, prior_weight=1.0,
+                               solve_every=0)
