@@ -11,8 +11,8 @@ import pytest
 
 pytest.importorskip("pinocchio")
 
-from hopfield_id.cli import main  # noqa: E402
-from hopfield_id.studies import real_robot  # noqa: E402
+from hopfield_id.cli import main
+from hopfield_id.studies import real_robot
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "panda_gaz2019"
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="the repository's Panda record")

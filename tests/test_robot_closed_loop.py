@@ -249,3 +249,14 @@ def test_closed_loop_misuse_is_one_line(capsys: pytest.CaptureFixture[str],
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err
     assert "--closed-loop is an option of 'example panda'" in err
+
+
+def test_consistent_estimator_keeps_the_loop_without_a_guard() -> None:
+    """Every estimate of the physically consistent estimator is a realisable robot, so its
+    mass matrix is positive definite along the whole run, grasp included, with no guard."""
+    result = run_panda_closed_loop(setup=short(), controllers=(
+        "ce_consistent_cold_unguarded",))
+    m = result.metrics["ce_consistent_cold_unguarded"]
+    assert m["status"] == "completed"
+    assert m["guard"] is None
+    assert m["inertia_ratio_min_estimate"] > 0

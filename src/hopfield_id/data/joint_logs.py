@@ -199,7 +199,7 @@ class JointLog:
         if isinstance(h, bool) or not math.isfinite(h) or h <= 0:
             raise SettingError(f"grid_step must be a positive number of seconds, got {h!r}")
         span = self.time[-1] - self.time[0]
-        count = int(math.floor(span / h)) + 1
+        count = math.floor(span / h) + 1
         if count > 50 * self.n_samples + 1000:
             raise SettingError(
                 f"grid_step={h:g} s makes {count} grid points for {self.n_samples} rows; "
@@ -319,7 +319,7 @@ def read_joint_csv(path: str | pathlib.Path, *, time: str = "t") -> JointLog:
     return JointLog(t, arrays["q"], arrays["dq"], arrays["tau"], tuple(joints), str(path))
 
 
-def _typestore():  # noqa: ANN202 - rosbags' typestore type is private
+def _typestore():
     try:
         from rosbags.typesys import Stores, get_typestore
     except ImportError:
@@ -420,7 +420,7 @@ def write_joint_bag(log: JointLog, path: str | pathlib.Path, *,
     with Writer(path, version=8) as writer:
         conn = writer.add_connection(topic, JointState.__msgtype__, typestore=store)
         for k in range(log.n_samples):
-            ns = int(round(log.time[k] * 1e9))
+            ns = round(log.time[k] * 1e9)
             msg = JointState(
                 header=Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id=""),
                 name=list(log.joint_names), position=log.q[k].copy(),

@@ -6,7 +6,8 @@ The estimate minimises, over full link parameters and friction,
 
     F(\theta) = \tfrac12\theta^\top H\theta - g^\top\theta
       + \gamma\sum_b \big[-\log\det J_b(\theta) + \operatorname{tr}(J_b^{0\,-1}J_b(\theta))\big]
-      + \gamma\sum_{j\in\mathcal B} D_{\phi}(\theta_j \,\|\, \theta^0_j),
+      + \gamma\sum_{j\in\mathcal B} D_{\phi}(\theta_j \,\|\, \theta^0_j)
+      + \tfrac\gamma2\sum_{j\in\mathcal F}(\theta_j - \theta^0_j)^2,
 
 with :math:`H = \sum_k \lambda^{N-k}A_k^\top W A_k`, :math:`g = \sum_k \lambda^{N-k}A_k^\top W y_k`,
 :math:`J_b` the 4 × 4 pseudo-inertia of body :math:`b` (linear in its 10 parameters),
@@ -15,6 +16,9 @@ with :math:`H = \sum_k \lambda^{N-k}A_k^\top W A_k`, :math:`g = \sum_k \lambda^{
 Bregman divergences of barriers of the feasible set, centred at the prior: they vanish with
 zero gradient at the prior and are infinite outside the set, so every iterate of a damped
 Newton method that starts inside stays inside (:math:`J_b \succ 0`, :math:`\ell < \theta_j < u`).
+The coordinates :math:`\mathcal F` that are neither in a body nor bounded (a friction
+offset) get the quadratic prior of the same weight, so that :math:`F` is strictly convex
+in every direction, excited or not.
 The log-det divergence is the entropic prior of Lee, Wensing and Park (2020).
 
 Pseudo-inertia of :math:`\pi = (m, h_x, h_y, h_z, I_{xx}, I_{xy}, I_{yy}, I_{xz}, I_{yz}, I_{zz})`
@@ -92,7 +96,8 @@ def _chol4(J: np.ndarray) -> tuple[bool, np.ndarray]:
 @_jit
 def accumulate(H: np.ndarray, g: np.ndarray, A: np.ndarray, y: np.ndarray, w: np.ndarray,
                forget: float) -> None:
-    """:math:`H \\leftarrow \\lambda H + A^\\top W A`, :math:`g \\leftarrow \\lambda g + A^\\top W y`."""
+    """:math:`H \\leftarrow \\lambda H + A^\\top W A`,
+    :math:`g \\leftarrow \\lambda g + A^\\top W y`."""
     m, n = A.shape
     if forget != 1.0:
         H *= forget
@@ -108,7 +113,8 @@ def accumulate(H: np.ndarray, g: np.ndarray, A: np.ndarray, y: np.ndarray, w: np
 @_jit
 def objective(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.ndarray,
               E: np.ndarray, J0inv: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-              phi0: np.ndarray, dphi0: np.ndarray, prior: np.ndarray, weight: float) -> float:
+              phi0: np.ndarray, dphi0: np.ndarray, prior: np.ndarray, free: np.ndarray,
+              weight: float) -> float:
     """:math:`F(\\theta)` up to a constant, ``inf`` outside the feasible set."""
     f = 0.5 * (theta @ (H @ theta)) - g @ theta
     for b in range(bodies.shape[0]):
@@ -123,6 +129,8 @@ def objective(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.ndarra
     for j in range(theta.size):
         lo, hi = lower[j], upper[j]
         if lo == -np.inf and hi == np.inf:
+            if free[j]:
+                f += 0.5 * weight * (theta[j] - prior[j]) ** 2
             continue
         x = theta[j]
         if not (lo < x < hi):
@@ -167,10 +175,48 @@ def _inverse4(L: np.ndarray) -> np.ndarray:
 
 
 @_jit
+def _cholesky_into(M: np.ndarray, L: np.ndarray, shift: float) -> bool:
+    # Lower Cholesky factor of M + shift·I into L; False if not positive definite.
+    n = M.shape[0]
+    for j in range(n):
+        s = M[j, j] + shift
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return False
+        d = np.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            t = M[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / d
+    return True
+
+
+@_jit
+def _shifted_cholesky(M: np.ndarray, L: np.ndarray) -> np.ndarray:
+    """Cholesky factor of the Newton matrix, shifted by the smallest multiple of the
+    identity (from 1e-14 of its largest diagonal, times 10) that makes it numerically
+    positive definite. The matrix is positive definite in exact arithmetic; the shift only
+    guards rounding when the data's information dwarfs the prior's, and it changes the
+    path of Newton's method, not the minimiser it converges to."""
+    if _cholesky_into(M, L, 0.0):
+        return L
+    top = 0.0
+    for i in range(M.shape[0]):
+        top = max(top, abs(M[i, i]))
+    shift = 1e-14 * top
+    while not _cholesky_into(M, L, shift):
+        shift *= 10.0
+    return L
+
+
+@_jit
 def newton_solve(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.ndarray,
                  E: np.ndarray, J0inv: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                 phi0: np.ndarray, dphi0: np.ndarray, prior: np.ndarray, weight: float,
-                 tol: float, max_iter: int) -> tuple[int, float]:
+                 phi0: np.ndarray, dphi0: np.ndarray, prior: np.ndarray, free: np.ndarray,
+                 weight: float, tol: float, max_iter: int) -> tuple[int, float]:
     """Damped Newton on :math:`F` from a feasible ``theta`` (updated in place).
 
     Stops when half the squared Newton decrement,
@@ -187,7 +233,8 @@ def newton_solve(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.nda
     step = np.empty(n)
     trial = np.empty(n)
     P = np.empty((10, 4, 4))
-    f0 = objective(theta, H, g, bodies, E, J0inv, lower, upper, phi0, dphi0, prior, weight)
+    work = np.empty((n, n))
+    f0 = objective(theta, H, g, bodies, E, J0inv, lower, upper, phi0, dphi0, prior, free, weight)
     if f0 == np.inf:
         return 0, dec
     for it in range(max_iter):
@@ -195,7 +242,7 @@ def newton_solve(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.nda
         hess[:, :] = H
         for b in range(n_b):
             idx = bodies[b]
-            ok, Lj = _chol4(_pseudo(theta, idx, E))
+            _, Lj = _chol4(_pseudo(theta, idx, E))  # feasible: the factor exists
             Jinv = _inverse4(Lj)
             for k in range(10):
                 P[k] = Jinv @ E[k]
@@ -213,6 +260,9 @@ def newton_solve(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.nda
         for j in range(n):
             lo, hi = lower[j], upper[j]
             if lo == -np.inf and hi == np.inf:
+                if free[j]:
+                    grad[j] += weight * (theta[j] - prior[j])
+                    hess[j, j] += weight
                 continue
             x = theta[j]
             d1, d2 = 0.0, 0.0
@@ -224,7 +274,7 @@ def newton_solve(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.nda
                 d2 += 1.0 / (hi - x) ** 2
             grad[j] += weight * (d1 - dphi0[j])
             hess[j, j] += weight * d2
-        L = np.linalg.cholesky(hess)
+        L = _shifted_cholesky(hess, work)
         for i in range(n):
             grad[i] = -grad[i]
         _solve_cholesky(L, grad, z, step)
@@ -241,7 +291,7 @@ def newton_solve(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.nda
             for i in range(n):
                 trial[i] = theta[i] + alpha * step[i]
             f1 = objective(trial, H, g, bodies, E, J0inv, lower, upper, phi0, dphi0, prior,
-                           weight)
+                           free, weight)
             if f1 <= f0 + 0.25 * alpha * slope or (quadratic and f1 < np.inf):
                 break
             alpha *= 0.5
@@ -272,9 +322,10 @@ _TAIL = 6
 
 @_jit
 def step_sample(z: np.ndarray, n: int, A: np.ndarray, y: np.ndarray, w: np.ndarray,
-          forget: float, bodies: np.ndarray, E: np.ndarray, J0inv: np.ndarray,
-          lower: np.ndarray, upper: np.ndarray, phi0: np.ndarray, dphi0: np.ndarray,
-          prior: np.ndarray, weight: float, solve_every: int, err: np.ndarray) -> None:
+                forget: float, bodies: np.ndarray, E: np.ndarray, J0inv: np.ndarray,
+                lower: np.ndarray, upper: np.ndarray, phi0: np.ndarray, dphi0: np.ndarray,
+                prior: np.ndarray, free: np.ndarray, weight: float, solve_every: int,
+                err: np.ndarray) -> None:
     theta = z[:n]
     H = z[n:n + n * n].reshape((n, n))
     g = z[n + n * n:2 * n + n * n]
@@ -286,7 +337,7 @@ def step_sample(z: np.ndarray, n: int, A: np.ndarray, y: np.ndarray, w: np.ndarr
     if tail[_SINCE] >= solve_every:
         tail[_SINCE] = 0.0
         it, dec = newton_solve(theta, H, g, bodies, E, J0inv, lower, upper, phi0, dphi0,
-                                  prior, weight, 0.0, MAX_NEWTON)
+                                  prior, free, weight, 0.0, MAX_NEWTON)
         tail[_ITERATIONS] += it
         tail[_SOLVES] += 1.0
         tail[_DECREMENT] = dec
@@ -296,10 +347,10 @@ def step_sample(z: np.ndarray, n: int, A: np.ndarray, y: np.ndarray, w: np.ndarr
 
 @_jit
 def run_samples(z: np.ndarray, n: int, A: np.ndarray, Y: np.ndarray, w: np.ndarray,
-         forget: np.ndarray, bodies: np.ndarray, E: np.ndarray, J0inv: np.ndarray,
-         lower: np.ndarray, upper: np.ndarray, phi0: np.ndarray, dphi0: np.ndarray,
-         prior: np.ndarray, weight: float, solve_every: int, thetas: np.ndarray,
-         errors: np.ndarray) -> int:
+                forget: np.ndarray, bodies: np.ndarray, E: np.ndarray, J0inv: np.ndarray,
+                lower: np.ndarray, upper: np.ndarray, phi0: np.ndarray, dphi0: np.ndarray,
+                prior: np.ndarray, free: np.ndarray, weight: float, solve_every: int,
+                thetas: np.ndarray, errors: np.ndarray) -> int:
     for k in range(A.shape[0]):
         for i in range(A.shape[1]):
             if not math.isfinite(Y[k, i]):
@@ -309,7 +360,7 @@ def run_samples(z: np.ndarray, n: int, A: np.ndarray, Y: np.ndarray, w: np.ndarr
                     return k
         thetas[k] = z[:n]
         step_sample(z, n, A[k], Y[k], w, forget[k], bodies, E, J0inv, lower, upper, phi0, dphi0,
-              prior, weight, solve_every, errors[k])
+              prior, free, weight, solve_every, errors[k])
     return -1
 
 

@@ -10,7 +10,8 @@ estimate after :math:`N` samples is the minimiser of
 
     F_N(\theta) = \tfrac12\sum_{k\le N}\lambda^{N-k}\,\|W^{1/2}(y_k - A_k\theta)\|^2
       + \gamma\sum_b D_{\log\det}\big(J_b(\theta)\,\|\,J_b(\theta^0)\big)
-      + \gamma\sum_{j\ \text{bounded}} D_{\phi}(\theta_j\,\|\,\theta^0_j),
+      + \gamma\sum_{j\ \text{bounded}} D_{\phi}(\theta_j\,\|\,\theta^0_j)
+      + \tfrac\gamma2\sum_{j\ \text{free}}(\theta_j - \theta^0_j)^2,
 
 * :math:`J_b` the 4 × 4 pseudo-inertia of body :math:`b` (Wensing, Kim and Slotine, 2017):
   :math:`J_b \succeq 0` exactly when the body is physically realisable (a non-negative
@@ -50,8 +51,17 @@ import numpy as np
 
 from ..errors import DataError, SettingError
 from . import _kernels_consistent as _k
-from ._kernels_consistent import (_DECREMENT, _ITERATIONS, _SAMPLES, _SOLVES, _TAIL,
-                                  _UNCONVERGED, MAX_NEWTON, run_samples, step_sample)
+from ._kernels_consistent import (
+    _DECREMENT,
+    _ITERATIONS,
+    _SAMPLES,
+    _SOLVES,
+    _TAIL,
+    _UNCONVERGED,
+    MAX_NEWTON,
+    run_samples,
+    step_sample,
+)
 from .base import EstimatorRun
 
 __all__ = ["PhysicallyConsistentLS"]
@@ -163,8 +173,9 @@ class PhysicallyConsistentLS:
         k = self.solve_every
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
             raise SettingError(f"solve_every must be a positive integer, got {k!r}")
+        free = ~in_body & np.isinf(lower) & np.isinf(upper)
         for key, value in dict(bodies=bodies, prior=prior, lower=lower, upper=upper, E=E,
-                               J0inv=J0inv, phi0=phi0, dphi0=dphi0).items():
+                               J0inv=J0inv, phi0=phi0, dphi0=dphi0, free=free).items():
             if isinstance(value, np.ndarray):
                 value.flags.writeable = False
             self._arrays[key] = value
@@ -181,17 +192,18 @@ class PhysicallyConsistentLS:
         Coulomb friction by :math:`[0, \\infty)` and the offset not at all. The friction
         prior is the model's nominal value where it is strictly inside its bounds, else
         the middle of finite bounds, else 1 (in the parameter's unit). Feed it the
-        *full* regressor (``model.regressors(q, qd, qdd, full=True)``) and read base
-        parameters with ``model.to_base(theta)``.
+        *full* regressor (``model.regressors(q, qd, qdd, full=True)``, its first
+        ``estimator.n`` columns when the model has a payload slot, whose parameters then
+        join the last link) and read base parameters with ``model.to_base(theta)`` (with
+        10 zeros appended for a payload slot).
         """
-        if getattr(model, "payload", None) is not None:
-            raise SettingError(
-                "for_robot: a payload slot has no realisable prior (zero mass); build the "
-                "RobotModel without payload=, the payload then joins the last link")
         n_links = int(model.n_joints)
-        n = int(model.n_full)
+        # A payload slot has no realisable prior (zero mass); its columns equal the last
+        # link's, so the estimator leaves them out and the payload joins the last link:
+        # feed the first n columns of the full regressor (``n_estimated``).
+        n = int(model.n_full) - (10 if getattr(model, "payload", None) is not None else 0)
         bodies = np.arange(10 * n_links).reshape(n_links, 10)
-        prior = np.array(model.theta_full_nominal, dtype=float)
+        prior = np.array(model.theta_full_nominal, dtype=float)[:n]
         lower, upper = np.full(n, -np.inf), np.full(n, np.inf)
         for kind in model.friction:
             cols = model.friction_columns(kind)
@@ -237,7 +249,8 @@ class PhysicallyConsistentLS:
         a = self._arrays
         if not np.isfinite(_k.objective(theta, np.zeros((self.n, self.n)), np.zeros(self.n),
                                         a["bodies"], a["E"], a["J0inv"], a["lower"],
-                                        a["upper"], a["phi0"], a["dphi0"], a["prior"], 1.0)):
+                                        a["upper"], a["phi0"], a["dphi0"], a["prior"],
+                                        a["free"], 1.0)):
             raise SettingError("theta0 must be feasible: every body's pseudo-inertia positive "
                                "definite and every bounded coordinate strictly inside")
         return theta
@@ -268,8 +281,8 @@ class PhysicallyConsistentLS:
         theta = state[:n]
         H, g = state[n:n + n * n].reshape(n, n), state[n + n * n:2 * n + n * n]
         _k.newton_solve(theta, H, g, a["bodies"], a["E"], a["J0inv"], a["lower"], a["upper"],
-                        a["phi0"], a["dphi0"], a["prior"], float(self.prior_weight), 0.0,
-                        MAX_NEWTON)
+                        a["phi0"], a["dphi0"], a["prior"], a["free"], float(self.prior_weight),
+                        0.0, MAX_NEWTON)
         return state
 
     def _weights(self, m: int) -> np.ndarray:
@@ -305,7 +318,7 @@ class PhysicallyConsistentLS:
         step_sample(state, self.n, A3[0], y2[0], self._weights(A3.shape[1]),
               float(self._forget(np.array([float(dt)]))[0]), a["bodies"], a["E"],
               a["J0inv"], a["lower"], a["upper"], a["phi0"], a["dphi0"], a["prior"],
-              float(self.prior_weight), int(self.solve_every), err)
+              a["free"], float(self.prior_weight), int(self.solve_every), err)
         return err
 
     def run(self, A: Any, y: Any, dt: Any, *, state: np.ndarray | None = None
@@ -320,7 +333,8 @@ class PhysicallyConsistentLS:
         a = self._arrays
         failed = run_samples(z, n, A, y, self._weights(m), self._forget(dts), a["bodies"], a["E"],
                       a["J0inv"], a["lower"], a["upper"], a["phi0"], a["dphi0"], a["prior"],
-                      float(self.prior_weight), int(self.solve_every), thetas, errors)
+                      a["free"], float(self.prior_weight), int(self.solve_every), thetas,
+                      errors)
         if failed >= 0:
             raise DataError(f"sample {failed} is not finite (A or y); clean the record first")
         return EstimatorRun(self.label, thetas, errors, z)

@@ -105,7 +105,8 @@ def report_markdown(result: RealRobotResult) -> str:
         lines += [
             f"* consistent estimator: smallest pseudo-inertia eigenvalue along the whole run "
             f"{feas['pseudo_inertia_min_eigenvalue_along_run']:.2e}; smallest eigenvalue of "
-            f"its M(q) over every logged state {feas['mass_matrix_min_eigenvalue_logged_states']:.4f}",
+            "its M(q) over every logged state "
+            f"{feas['mass_matrix_min_eigenvalue_logged_states']:.4f}",
             f"* consistent estimator: {info['consistent']['solves']:.0f} solves, "
             f"{info['consistent']['iterations_per_solve']:.2f} Newton iterations per solve, "
             f"{info['consistent']['unconverged_solves']:.0f} unconverged; prior weight "

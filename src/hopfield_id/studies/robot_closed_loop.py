@@ -95,6 +95,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import DataError, SettingError
+from ..estimators.consistent import PhysicallyConsistentLS
 from ..progress import tracking
 from ..simulation.closed_loop import AbstractController, simulate_closed_loop
 from ..simulation.measure import draw_noise
@@ -106,6 +107,7 @@ __all__ = [
     "CONTROLLERS",
     "INERTIA_MARGIN",
     "CertaintyEquivalence",
+    "ConsistentEquivalence",
     "FixedParameters",
     "LoopRun",
     "PandaClosedLoop",
@@ -119,8 +121,12 @@ __all__ = [
 
 #: The estimators in the loop, by the controller's stem: the recommended bounded estimator,
 #: RLS, the Hopfield network.
-_ESTIMATOR_OF = {"ce_recommended": "recommended", "ce_rls": "rls", "ce_hopfield": "hopfield"}
-_CE = tuple(f"{stem}{cold}" for cold in ("", "_cold") for stem in _ESTIMATOR_OF)
+_ESTIMATOR_OF = {"ce_recommended": "recommended", "ce_rls": "rls", "ce_hopfield": "hopfield",
+                 "ce_consistent": "consistent"}
+_CE = tuple(f"{stem}{cold}" for cold in ("", "_cold") for stem in _ESTIMATOR_OF
+            if stem != "ce_consistent")
+#: The physically consistent estimator's controllers: no guard (every estimate is a robot).
+_CONSISTENT = ("ce_consistent_unguarded", "ce_consistent_cold_unguarded")
 
 def _estimator_of(name: str) -> str:
     """Registry name of the estimator of controller ``name`` (``""`` for a fixed one)."""
@@ -134,7 +140,13 @@ def _estimator_of(name: str) -> str:
 #: identification before the grasp) and ``_cold`` (from the box start), each with the
 #: inertia guard (:class:`CertaintyEquivalence`) and ``_unguarded`` without it.
 CONTROLLERS: tuple[str, ...] = ("fixed_nominal", "fixed_true", *_CE,
-                                 *(f"{c}_unguarded" for c in _CE))
+                                 *(f"{c}_unguarded" for c in _CE), *_CONSISTENT)
+
+#: Memory of the physically consistent estimator in the loop [s]: the RLS memory of the
+#: estimator design (a fifth of the 5 s window in which the payload must be found).
+CONSISTENT_MEMORY = 1.0
+#: Its prior weight as a fraction of the mean squared scaled torque vector of a sample.
+CONSISTENT_PRIOR_FRACTION = 1e-4
 
 #: Default margin :math:`\mu` of the inertia guard (:class:`CertaintyEquivalence`): an
 #: estimate is used only if :math:`\hat M(q) \succeq \mu M_0(q)`, a tenth of the URDF's
@@ -469,6 +481,54 @@ class CertaintyEquivalence(_LoggedLoop):
         return tau
 
 
+class ConsistentEquivalence(CertaintyEquivalence):
+    r"""Computed torque with the physically consistent estimator's current estimate.
+
+    As :class:`CertaintyEquivalence` without a guard, but the estimator
+    (:class:`~hopfield_id.estimators.consistent.PhysicallyConsistentLS`) is fed the midpoint
+    rows of the *full* regressor (its first ``estimator.n`` columns: the payload joins the
+    last link) and the torque is computed with its full estimate, a realisable robot at
+    every sample, so :math:`\hat M(q) \succ 0` at every :math:`q`."""
+
+    def __init__(self, model: Any, trajectory: Any, *, estimator: Any, state: Any = None,
+                 **rest: Any) -> None:
+        super().__init__(model, trajectory, estimator=_NoStream(), inertia_margin=None,
+                         **rest)
+        self.consistent = estimator
+        self.z = estimator.init() if state is None else np.array(state, dtype=float)
+        self._pad = np.zeros(model.n_full - estimator.n)
+
+    def _parameters(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        e0 = time.perf_counter()
+        n = self.consistent.n
+        if self._prev is not None:
+            q0, v0, tau0 = self._prev
+            A = self.model.full_regressor(0.5 * (q0 + q), 0.5 * (v0 + qd),
+                                          (qd - v0) / self.ts)[:, :n]
+            y = (tau0 + self.noise[self.k - 1]) * self.inv_scale
+            A = A * self.inv_scale[:, None]
+            if self.check_sign:
+                bad = (v0 == 0.0) | (qd == 0.0) | (np.sign(v0) != np.sign(qd))
+                if bad.any():
+                    A[bad] = 0.0
+                    y[bad] = 0.0
+                    self.zero_rows += int(bad.sum())
+            self.consistent.update(self.z, A, y, self.ts)
+        full = np.concatenate((self.z[:n], self._pad))
+        self.estimator_seconds += time.perf_counter() - e0
+        base = self.model.to_base(full)
+        self.estimates[self.k] = base
+        self.theta[self.k] = base
+        return full
+
+
+class _NoStream:
+    """Stands in for a stream-making estimator: the consistent controller steps its own."""
+
+    def stream(self, state: Any) -> None:
+        return None
+
+
 @dataclass(frozen=True)
 class LoopRun:
     """One closed-loop run: what the controller saw and did at each sample.
@@ -784,11 +844,13 @@ def run_loop(setup: PandaClosedLoop, name: str, *, estimators: dict[str, Any] | 
             raise SettingError(f"controller {name!r} needs estimators[{est_name!r}], "
                                f"torque_scale{'' if cold else f' and states[{est_name!r}]'}")
         scale = np.asarray(torque_scale, dtype=float)
-        controller = CertaintyEquivalence(
+        kind = ConsistentEquivalence if est_name == "consistent" else CertaintyEquivalence
+        controller = kind(
             model, traj, estimator=estimators[est_name], sample_period=cfg.sample_period,
             torque_scale=scale, noise_std=cfg.torque_noise * scale, seed=setup.noise_seed,
             state=None if cold else states[est_name],  # type: ignore[index]
-            inertia_margin=setup.inertia_margin if guarded else None, **common)
+            **({} if est_name == "consistent" else
+               {"inertia_margin": setup.inertia_margin if guarded else None}), **common)
     q0, qd0, _ = traj.evaluate(0.0)
     status, message = "completed", f"ran to t = {cfg.t_end:g} s"
     t0 = time.perf_counter()
@@ -907,6 +969,21 @@ def _grasp_rows(run: LoopRun, model: Any, scale: np.ndarray, ts: float, tc: floa
         "near_grasp_above_noise": int(np.sum(near > noise))}
 
 
+def _full_rows(record: Any, model: Any, scale: np.ndarray) -> np.ndarray:
+    """The record's rows in the full regressor (first ``n_full - 10`` columns when the
+    model has a payload slot), scaled per joint, zero where the base rows are zero."""
+    names = list(model.signals)
+    N = model.n_joints
+    Z = record.signals
+    cols = [[names.index(f"{p}{j}") for j in range(1, N + 1)] for p in ("q", "qd", "qdd")]
+    Y = np.asarray(model.regressors(Z[:, cols[0]], Z[:, cols[1]], Z[:, cols[2]], full=True))
+    n = model.n_full - (10 if model.payload is not None else 0)
+    A = Y[:, :, :n] / scale[None, :, None]
+    zero = ~np.any(record.regression.A != 0, axis=2)
+    A[zero] = 0.0
+    return np.ascontiguousarray(A)
+
+
 def run_panda_closed_loop(*, quick: bool = False, setup: PandaClosedLoop | None = None,
                           controllers: tuple[str, ...] = CONTROLLERS,
                           progress: Any = None) -> PandaClosedLoopResult:
@@ -944,17 +1021,34 @@ def run_panda_closed_loop(*, quick: bool = False, setup: PandaClosedLoop | None 
         scale = np.sqrt(np.mean(noisy.tau_measured**2, axis=0))
         names = tuple(dict.fromkeys(e for e in map(_estimator_of, controllers) if e))
         record = robot_record(noisy, model, torque_scale=scale)
-        estimators, numbers = (design_estimators(record, p, names=names) if names
-                               else ({}, {}))
+        estimators, numbers = (design_estimators(
+            record, p, names=tuple(n for n in names if n != "consistent")) if names
+            else ({}, {}))
+        full_rows = None
+        if "consistent" in names:
+            full_rows = _full_rows(record, model, scale)
+            weight = CONSISTENT_PRIOR_FRACTION * float(np.mean(np.sum(
+                record.regression.y ** 2, axis=1)))
+            estimators["consistent"] = PhysicallyConsistentLS.for_robot(
+                model, prior_weight=weight, memory=CONSISTENT_MEMORY)
+            numbers["consistent"] = {"prior_weight": weight, "memory_s": CONSISTENT_MEMORY,
+                                     "solve_every": estimators["consistent"].solve_every}
         # Warm starts: each estimator run over the open-loop record up to the grasp, i.e.
         # the robot identified without the payload before the loop is closed.
         assert record.regression is not None
         kc = int(np.searchsorted(record.t, p.payload_time - 1e-12))
-        states = {n: e.run(record.regression.A[:kc], record.regression.y[:kc],
-                           record.sample_period).final_state for n, e in estimators.items()}
+        states = {n: e.run(full_rows[:kc] if n == "consistent" else record.regression.A[:kc],
+                           record.regression.y[:kc], record.sample_period).final_state
+                  for n, e in estimators.items()}
         d = model.box.half_width
         theta_pre = model.to_base(p.plant().theta_full())
-        warm = {n: float(np.sqrt(np.mean(((e.theta(states[n]) - theta_pre) / d) ** 2)))
+        def base_of(n: str, e: Any) -> np.ndarray:
+            th = e.theta(states[n])
+            if n == "consistent":
+                th = model.to_base(np.concatenate((th, np.zeros(model.n_full - th.size))))
+            return th
+
+        warm = {n: float(np.sqrt(np.mean(((base_of(n, e) - theta_pre) / d) ** 2)))
                 for n, e in estimators.items()}
         residual = _row_residual(design_run, model, scale, p.sample_period)
         bar.update(1)
