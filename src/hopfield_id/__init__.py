@@ -41,12 +41,18 @@ _PUBLIC: dict[str, tuple[str, ...]] = {
     "hopfield_id.data.assemble": (
         "DerivativeSettings", "record_from_file", "record_from_recording",
     ),
+    "hopfield_id.data.joint_logs": (
+        "JointLog", "read_joint_bag", "read_joint_csv", "read_joint_text_log", "write_joint_bag",
+    ),
     "hopfield_id.estimators": (
         "AbstractEstimator", "AbstractSignalEstimator", "BatchRun", "BoundedGainLS",
         "BoxLeastSquares", "ContinuousLS", "EstimatorRun", "ExtendedKalmanFilter",
         "FilteredHopfield", "Gradient", "HighOrderHopfield", "Hopfield", "KalmanFilter",
         "NonlinearGradient", "NormalizedGradient", "ProjectedRLS", "recommended_estimator",
         "RecursiveLeastSquares", "run_batch", "SlidingWindowLS",
+    ),
+    "hopfield_id.estimators.consistent": (
+        "PhysicallyConsistentLS",
     ),
     "hopfield_id.estimators._stream": (
         "Stream",
