@@ -5,7 +5,8 @@ neural networks", Revista Investigación Operacional (about 2004).
 
 The package is layered along the pipeline, each layer importing only the ones before it:
 ``model`` (gray-box models, model files, compiled regressions) → ``data`` (recordings,
-derivatives, the measured :class:`Record`) → ``estimators`` (frozen settings + explicit
+derivatives, the measured [`Record`][hopfield_id.data.Record]) → ``estimators`` (frozen settings +
+explicit
 state, one compiled step) → ``simulation`` (``simulate_plant -> measure -> replay``,
 batches, streaming) → ``studies`` (scenarios, comparisons, sweeps, real-data examples) →
 ``report`` (figures and tables) → ``paper`` (the reproductions) → ``cli``. Everything a

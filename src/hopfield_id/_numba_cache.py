@@ -3,7 +3,7 @@
 Numba keys a cached function on the source file that defines it, not on the files of
 the functions it calls. A loop in ``_engine.py`` that inlines kernels from
 ``_kernels.py`` would therefore keep running stale machine code after ``_kernels.py``
-changes (an upgrade, an edit). :func:`invalidate_if_changed` stores a digest of every
+changes (an upgrade, an edit). `invalidate_if_changed` stores a digest of every
 file a cached module depends on, plus the Numba version, next to that module's cache
 entries, and deletes those entries when the digest differs, before anything is loaded
 from them.
@@ -16,7 +16,7 @@ user-wide ``~/.cache/numba/<dir>_<hash>`` (``$XDG_CACHE_HOME`` honoured).
 
 When none of those can be written (a read-only install and an unwritable home), the
 package's own functions are cached in a private folder of the user,
-``$TMPDIR/hopfield_id-<uid>/numba`` (:func:`private_directory`: created with mode 0700
+``$TMPDIR/hopfield_id-<uid>/numba`` (`private_directory`: created with mode 0700
 and used only if it is a real folder owned by this user that nobody else can write, since
 Numba's cache index is a pickle and loading it runs code). Without such a folder they run
 uncached, with a one-line note on standard error, instead of failing at import with
@@ -116,7 +116,7 @@ def _ours(py_file: str) -> bool:
 
 class PrivateCacheLocator(_SourceFileBackedLocatorMixin, _CacheLocator):
     """Numba cache locator of last resort for this package's files: the private folder
-    ``$TMPDIR/hopfield_id-<uid>/numba`` (see :func:`private_directory`)."""
+    ``$TMPDIR/hopfield_id-<uid>/numba`` (see `private_directory`)."""
 
     def __init__(self, py_func: Any, py_file: str) -> None:
         self._py_file = py_file
@@ -252,7 +252,7 @@ def invalidate_if_changed(module_file: str, dependencies: Iterable[str]) -> bool
 
 
 def invalidate_with_siblings(module_file: str, pattern: str = "_*.py") -> bool:
-    """:func:`invalidate_if_changed` with every file next to ``module_file`` that matches
+    """`invalidate_if_changed` with every file next to ``module_file`` that matches
     ``pattern`` as a dependency.
 
     The one rule of the compiled estimators: each of their cached modules depends on all

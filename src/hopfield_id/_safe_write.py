@@ -1,10 +1,11 @@
 """One way to write an output file: never through a symbolic link, never half a file.
 
 Every file the package writes (tables, JSON, reports, figures, checkpoints, sweep parts,
-generated modules) goes through :func:`open_output` or one of its shorthands. The data
+generated modules) goes through `open_output` or one of its shorthands. The data
 go to a fresh temporary file in the destination folder (a random name created with
 ``O_EXCL | O_NOFOLLOW``, so nobody can plant a link at it in advance) that is renamed
-over the destination once complete. Refused, with an :class:`OutputPathError` naming the
+over the destination once complete. Refused, with an
+[`OutputPathError`][hopfield_id.errors.OutputPathError] naming the
 path: a destination that is a symbolic link (whose target someone else chose), a folder
 or a special file (device, FIFO, socket), and a symbolic link among the folders between
 ``root`` and the destination (folders planted inside an output folder are not followed;
@@ -137,7 +138,8 @@ def _check_path_components(folder: Path, root: Path | None, create: bool) -> Non
 
 def make_output_dirs(folder: str | Path, *, root: str | Path) -> Path:
     """Create ``folder`` and the folders between ``root`` and it, refusing a link or a
-    file planted among them (:class:`OutputPathError`); ``root`` is created as given."""
+    file planted among them ([`OutputPathError`][hopfield_id.errors.OutputPathError]); ``root`` is
+    created as given."""
     folder = Path(folder)
     if _DIR_FD:
         os.close(_open_dir(folder, Path(root), create=True))
@@ -249,21 +251,21 @@ def open_output(path: str | Path, mode: str = "w", *, root: str | Path | None = 
 
 def write_text(path: str | Path, text: str, *, root: str | Path | None = None,
                what: str = "output file") -> None:
-    """Write ``text`` (UTF-8) to ``path`` through :func:`open_output`."""
+    """Write ``text`` (UTF-8) to ``path`` through `open_output`."""
     with open_output(path, "w", root=root, what=what) as f:
         f.write(text)
 
 
 def write_bytes(path: str | Path, data: bytes, *, root: str | Path | None = None,
                 durable: bool = False, what: str = "output file") -> None:
-    """Write ``data`` to ``path`` through :func:`open_output`."""
+    """Write ``data`` to ``path`` through `open_output`."""
     with open_output(path, "wb", root=root, durable=durable, what=what) as f:
         f.write(data)
 
 
 def save_figure(fig: Any, path: str | Path, *, root: str | Path | None = None,
                 **kwargs: Any) -> None:
-    """``fig.savefig`` into a file object from :func:`open_output` (the format from the
+    """``fig.savefig`` into a file object from `open_output` (the format from the
     suffix of ``path``, ``png`` without one)."""
     path = Path(path)
     kwargs.setdefault("format", path.suffix.lstrip(".").lower() or "png")
@@ -272,7 +274,7 @@ def save_figure(fig: Any, path: str | Path, *, root: str | Path | None = None,
 
 
 def remove_stale_temporaries(path: str | Path) -> None:
-    """Remove the temporary files :func:`open_output` left for ``path`` in processes that
+    """Remove the temporary files `open_output` left for ``path`` in processes that
     were killed mid-write (``.<name>.<pid>-<hex>.tmp`` whose process no longer runs).
 
     Only regular files are removed (a link of that name is removed, never followed).

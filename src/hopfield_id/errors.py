@@ -1,6 +1,7 @@
 """Exception and warning types raised by hopfield-id.
 
-Every error raised on bad input derives from :class:`HopfieldIDError` and from the
+Every error raised on bad input derives from [`HopfieldIDError`][hopfield_id.errors.HopfieldIDError]
+and from the
 built-in type a user would expect (``ValueError`` for bad values), so callers can catch
 either. Messages name the offending argument, what was expected and what was received.
 """
@@ -46,7 +47,7 @@ class Arg:
 
     The library spells ``Arg("resample", "linear", verb=True)`` as
     ``pass resample='linear'``; the command line spells the same part
-    ``give --resample linear`` (see :class:`Spelling`). Several values are
+    ``give --resample linear`` (see [`Spelling`][hopfield_id.errors.Spelling]). Several values are
     alternatives: ``nan_policy='drop' or 'hold'``.
 
     Attributes
@@ -95,7 +96,8 @@ def python_spelling(part: Arg) -> str:
 class HopfieldIDError(Exception):
     """Base class of every error raised deliberately by hopfield-id.
 
-    The message is given in parts: text, and :class:`Arg` parts naming the arguments
+    The message is given in parts: text, and [`Arg`][hopfield_id.errors.Arg] parts naming the
+    arguments
     the error concerns, so that each interface can say them in its own terms
     (``str(error)`` is the Python spelling; the command line writes flags).
 
@@ -104,7 +106,8 @@ class HopfieldIDError(Exception):
     *parts : str or Arg
         The message, in order.
     argument : str, optional
-        The library parameter the error is about; default: the first :class:`Arg` part's.
+        The library parameter the error is about; default: the first [`Arg`][hopfield_id.errors.Arg]
+        part's.
 
     Attributes
     ----------
@@ -220,7 +223,8 @@ class BoxWarning(UserWarning):
     """A parameter is outside the box a bounded estimator can represent.
 
     Raised when a known true parameter leaves an estimator's box (simulated records), and
-    by the diagnostics (:func:`hopfield_id.diagnose`) when an estimator's final estimate
+    by the diagnostics ([`hopfield_id.diagnose`][hopfield_id.studies.diagnostics.diagnose]) when an
+    estimator's final estimate
     sits at a bound of its own box while the record's unconstrained least-squares optimum
     lies beyond it. The message names the estimator, the parameter and the bound.
     """
@@ -232,7 +236,8 @@ class IdentifiabilityWarning(UserWarning):
     Raised at model build time when a parameter appears in no regressed equation (its
     estimate can only stay at the initial value) or when regressor columns are identical
     or exactly proportional (only a combination of those parameters is identifiable),
-    and by the diagnostics of a record (:func:`hopfield_id.diagnose`) when a parameter is
+    and by the diagnostics of a record
+    ([`hopfield_id.diagnose`][hopfield_id.studies.diagnostics.diagnose]) when a parameter is
     not excited or two columns are collinear beyond the stated thresholds. The message
     names the parameters.
     """

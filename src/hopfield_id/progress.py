@@ -1,8 +1,9 @@
 """Progress of long computations: a bar with an ETA on a terminal, plain lines in a log.
 
 One helper for every long command (``compare``, ``compare --tune``, ``example``, and the
-hook :func:`advance` for code that does not hold the tracker, such as the paper's
-reproductions). On a terminal (``stream.isatty()``) a :mod:`tqdm` bar shows the count, the
+hook [`advance`][hopfield_id.progress.advance] for code that does not hold the tracker, such as the
+paper's
+reproductions). On a terminal (``stream.isatty()``) a `tqdm` bar shows the count, the
 rate and the ETA; otherwise one plain line is written every ``interval`` seconds,
 
 ``compare manipulator: 12/40 replays (30%), elapsed 6.1 s, ETA 14.2 s [tuning rls]``,
@@ -13,7 +14,8 @@ step runs long (a first compilation, say), so nothing runs silently for more tha
 on average; units may be weighted (samples replayed, not replays) to make that true.
 
 A tracker used as a context manager becomes the *current* one: library code deeper down
-reports through :func:`advance`, :func:`expect` and :func:`note` without receiving it,
+reports through [`advance`][hopfield_id.progress.advance], [`expect`][hopfield_id.progress.expect]
+and [`note`][hopfield_id.progress.note] without receiving it,
 and those calls do nothing when no tracker is active.
 
 Example
@@ -61,7 +63,8 @@ class Progress:
     Parameters
     ----------
     total : float
-        Units expected (may grow later with :meth:`expect`); 0 if unknown yet.
+        Units expected (may grow later with [`expect`][hopfield_id.progress.Progress.expect]); 0 if
+        unknown yet.
     label : str
         What is running (prefix of every line, the bar's description).
     unit : str
@@ -252,7 +255,8 @@ def tracking(progress: bool | TextIO | Progress | None, total: float, label: str
     """The tracker a function's ``progress`` argument asks for, as a context.
 
     ``True``: a new tracker on stderr; a text stream: a new tracker on it (both closed at
-    the end of the block); a :class:`Progress`: that one, with ``total`` more units
+    the end of the block); a [`Progress`][hopfield_id.progress.Progress]: that one, with ``total``
+    more units
     expected; ``False`` or None: the current tracker if one is active and counts the same
     ``unit`` (the caller's work is part of it), else a silent one (a caller counting
     replays must not receive samples). The tracker is current inside the block.

@@ -1,10 +1,12 @@
 """Excitation signals and parameter schedules.
 
-Every signal is a frozen :class:`Signal`: ``signal(t)`` accepts a scalar or an array of
+Every signal is a frozen [`Signal`][hopfield_id.signals.Signal]: ``signal(t)`` accepts a scalar or
+an array of
 times and returns values of the same shape (a vector signal, such as a parameter
-schedule, adds a trailing axis). Each declares its :attr:`~Signal.breakpoints`, the times
+schedule, adds a trailing axis). Each declares its
+[`breakpoints`][hopfield_id.signals.Signal.breakpoints], the times
 where it is not smooth, so a plant integrator restarts there instead of stepping across a
-jump, and :meth:`~Signal.describe`, its settings for configs.
+jump, and [`describe`][hopfield_id.signals.Signal.describe], its settings for configs.
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ class Signal(abc.ABC):
 
 
 def breakpoints_of(signal: Any) -> tuple[float, ...]:
-    """Breakpoints of a :class:`Signal`; a plain callable declares none."""
+    """Breakpoints of a [`Signal`][hopfield_id.signals.Signal]; a plain callable declares none."""
     return signal.breakpoints if isinstance(signal, Signal) else ()
 
 
@@ -71,10 +73,12 @@ def _describe(signal: Any) -> Any:
 def schroeder_phases(powers: Sequence[float], phi1: float = 0.0) -> np.ndarray:
     r"""Schroeder (1970) low-crest-factor phases, his eq. 11.
 
-    .. math::  \varphi_n = \varphi_1 - 2\pi \sum_{l=1}^{n-1} (n - l)\, p_l ,
+    $$
+    \varphi_n = \varphi_1 - 2\pi \sum_{l=1}^{n-1} (n - l)\, p_l ,
+    $$
 
-    where :math:`p_l` are the relative powers of the harmonics (normalised to sum to one).
-    For equal powers this is :math:`\varphi_k = \varphi_1 - \pi k(k-1)/N`.
+    where $p_l$ are the relative powers of the harmonics (normalised to sum to one).
+    For equal powers this is $\varphi_k = \varphi_1 - \pi k(k-1)/N$.
 
     Parameters
     ----------
@@ -109,7 +113,7 @@ def crest_factor(x: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class Multisine(Signal):
-    r"""Sum of cosines with Schroeder phases, :math:`u(t) = \sum_k a_k\cos(2\pi f_k t + \varphi_k)`.
+    r"""Sum of cosines with Schroeder phases, $u(t) = \sum_k a_k\cos(2\pi f_k t + \varphi_k)$.
 
     Parameters
     ----------
@@ -117,7 +121,7 @@ class Multisine(Signal):
         Frequencies in Hz (> 0).
     amplitudes : sequence of float or float
         Amplitude of each component; a scalar means all equal. Relative powers for the
-        phases are :math:`a_k^2`.
+        phases are $a_k^2$.
     offset : float
         Constant added to the sum.
     """
@@ -162,7 +166,7 @@ class Multisine(Signal):
 
 @dataclass(frozen=True)
 class Sine(Signal):
-    """:math:`a\\sin(2\\pi f t + \\varphi) + c`."""
+    """$a\\sin(2\\pi f t + \\varphi) + c$."""
 
     frequency: float
     amplitude: float = 1.0
@@ -419,18 +423,18 @@ PRBS_TAPS: dict[int, tuple[int, ...]] = {
 def maximal_length_sequence(order: int) -> np.ndarray:
     r"""One period of the maximal-length binary sequence of a shift register.
 
-    The Fibonacci register :math:`s \in \{0,1\}^n`, started at all ones, outputs its last
-    bit and shifts in :math:`\bigoplus_{t \in T} s_t` with the taps :math:`T` of
-    :data:`PRBS_TAPS`. For a primitive feedback polynomial the state visits all
-    :math:`2^n - 1` non-zero states before repeating, so one period holds
-    :math:`2^{n-1}` ones and :math:`2^{n-1} - 1` zeros and, mapped to :math:`\pm 1`, has the
-    two-valued periodic autocorrelation :math:`R(0) = 1`, :math:`R(k) = -1/(2^n - 1)`
+    The Fibonacci register $s \in \{0,1\}^n$, started at all ones, outputs its last
+    bit and shifts in $\bigoplus_{t \in T} s_t$ with the taps $T$ of
+    `PRBS_TAPS`. For a primitive feedback polynomial the state visits all
+    $2^n - 1$ non-zero states before repeating, so one period holds
+    $2^{n-1}$ ones and $2^{n-1} - 1$ zeros and, mapped to $\pm 1$, has the
+    two-valued periodic autocorrelation $R(0) = 1$, $R(k) = -1/(2^n - 1)$
     otherwise (a flat spectrum).
 
     Parameters
     ----------
     order : int
-        Register length n, a key of :data:`PRBS_TAPS` (2-20).
+        Register length n, a key of `PRBS_TAPS` (2-20).
 
     Returns
     -------
@@ -461,30 +465,33 @@ def maximal_length_sequence(order: int) -> np.ndarray:
 class PRBS(Signal):
     r"""A pseudo-random binary sequence (maximal-length), as MATLAB's ``idinput(..., 'prbs')``.
 
-    .. math::  u(t) = c + a\,(2 b_{\lfloor t / T_c \rfloor \bmod P} - 1), \qquad
-               0 \le t < \text{periods}\cdot P\,T_c ,
+    $$
+    u(t) = c + a\,(2 b_{\lfloor t / T_c \rfloor \bmod P} - 1), \qquad
+    0 \le t < \text{periods}\cdot P\,T_c ,
+    $$
 
-    with :math:`b` one period (:math:`P = 2^n - 1` bits) of
-    :func:`maximal_length_sequence`, and :math:`u = c` outside that interval (a finite
+    with $b$ one period ($P = 2^n - 1$ bits) of
+    [`maximal_length_sequence`][hopfield_id.signals.maximal_length_sequence], and $u = c$ outside
+    that interval (a finite
     test signal, like ``idinput``'s N samples; its breakpoints are then finite). The
     power spectrum of the held sequence is a line spectrum at multiples of
-    :math:`1/(P T_c)`, all lines of equal power times the hold's envelope
-    :math:`\operatorname{sinc}^2(f T_c)`: within 1 dB of flat up to :math:`0.26/T_c`,
-    3 dB down at :math:`0.44/T_c`, zero at the clock frequency :math:`1/T_c`. Its crest
-    factor is 1. Choose :math:`T_c` so that :math:`0.44/T_c` covers the plant's band
+    $1/(P T_c)$, all lines of equal power times the hold's envelope
+    $\operatorname{sinc}^2(f T_c)$: within 1 dB of flat up to $0.26/T_c$,
+    3 dB down at $0.44/T_c$, zero at the clock frequency $1/T_c$. Its crest
+    factor is 1. Choose $T_c$ so that $0.44/T_c$ covers the plant's band
     (``idinput``'s band ``[0, B]`` in fractions of the Nyquist frequency means
-    :math:`T_c = T_s / B`).
+    $T_c = T_s / B$).
 
     Parameters
     ----------
     order : int
-        Register length n (2-20): the period is :math:`2^n - 1` clock periods.
+        Register length n (2-20): the period is $2^n - 1$ clock periods.
     clock_period : float
         Seconds each bit is held (> 0).
     amplitude : float
-        Half the distance between the two levels :math:`c \pm a`.
+        Half the distance between the two levels $c \pm a$.
     offset : float
-        The mid level :math:`c`.
+        The mid level $c$.
     periods : int
         Repetitions of the sequence (>= 1); after them the signal is ``offset``.
     """
@@ -514,7 +521,7 @@ class PRBS(Signal):
 
     @property
     def period_length(self) -> int:
-        """Bits per period, :math:`2^n - 1`."""
+        """Bits per period, $2^n - 1$."""
         return (1 << self.order) - 1
 
     @property
@@ -553,19 +560,19 @@ class PRBS(Signal):
 
 @dataclass(frozen=True)
 class Chirp(Signal):
-    r"""A swept sine, :math:`u(t) = c + a\cos(\varphi(t) + \varphi_0)` with instantaneous
-    frequency :math:`f(t) = \varphi'(t)/2\pi` sweeping from ``f0`` to ``f1`` over
-    :math:`[0, T]`.
+    r"""A swept sine, $u(t) = c + a\cos(\varphi(t) + \varphi_0)$ with instantaneous
+    frequency $f(t) = \varphi'(t)/2\pi$ sweeping from ``f0`` to ``f1`` over
+    $[0, T]$.
 
-    * ``linear``: :math:`f(t) = f_0 + (f_1 - f_0)\,t/T`,
-      :math:`\varphi(t) = 2\pi(f_0 t + (f_1 - f_0) t^2 / 2T)`;
-    * ``logarithmic``: :math:`f(t) = f_0 k^{t/T}`, :math:`k = f_1/f_0`,
-      :math:`\varphi(t) = 2\pi f_0 T (k^{t/T} - 1)/\ln k` (the same time per octave).
+    * ``linear``: $f(t) = f_0 + (f_1 - f_0)\,t/T$,
+      $\varphi(t) = 2\pi(f_0 t + (f_1 - f_0) t^2 / 2T)$;
+    * ``logarithmic``: $f(t) = f_0 k^{t/T}$, $k = f_1/f_0$,
+      $\varphi(t) = 2\pi f_0 T (k^{t/T} - 1)/\ln k$ (the same time per octave).
 
     Before 0 the frequency is ``f0`` and after ``T`` it stays ``f1`` (the phase continues
-    smoothly, so the signal is continuously differentiable; :math:`0` and :math:`T` are its
-    breakpoints). A linear sweep spreads its power almost evenly over :math:`[f_0, f_1]`;
-    its crest factor is :math:`\sqrt 2`, like any sinusoid.
+    smoothly, so the signal is continuously differentiable; $0$ and $T$ are its
+    breakpoints). A linear sweep spreads its power almost evenly over $[f_0, f_1]$;
+    its crest factor is $\sqrt 2$, like any sinusoid.
 
     Parameters
     ----------
@@ -574,7 +581,7 @@ class Chirp(Signal):
     duration : float
         Sweep time T in seconds (> 0).
     amplitude, offset, phase : float
-        :math:`a`, :math:`c` and :math:`\varphi_0` (radians).
+        $a$, $c$ and $\varphi_0$ (radians).
     method : {"linear", "logarithmic"}
     """
 
@@ -604,14 +611,14 @@ class Chirp(Signal):
         return (0.0, float(self.duration))
 
     def instantaneous_frequency(self, t: np.ndarray | float) -> np.ndarray:
-        """:math:`f(t)` in Hz."""
+        """$f(t)$ in Hz."""
         tc = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
         if self.method == "linear":
             return self.f0 + (self.f1 - self.f0) * tc / self.duration
         return self.f0 * (self.f1 / self.f0) ** (tc / self.duration)
 
     def sweep_phase(self, t: np.ndarray | float) -> np.ndarray:
-        r""":math:`\varphi(t)` in radians (without :math:`\varphi_0`)."""
+        r"""$\varphi(t)$ in radians (without $\varphi_0$)."""
         t = np.asarray(t, dtype=float)
         T = self.duration
         tc = np.clip(t, 0.0, T)

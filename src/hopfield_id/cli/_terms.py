@@ -1,6 +1,6 @@
 """Errors said in the command line's terms.
 
-The library's errors name the arguments they concern as :class:`~hopfield_id.errors.Arg`
+The library's errors name the arguments they concern as [`Arg`][hopfield_id.errors.Arg]
 parts (``pass resample='linear'`` in Python). On the command line the same part is the
 flag that sets that argument (``give --resample linear``). The flag of each argument is
 read from the command's parser (an option's ``dest`` is the library's parameter name),
@@ -35,7 +35,7 @@ def _value(value: object) -> str:
 
 @dataclasses.dataclass(frozen=True)
 class FlagSpelling:
-    """Writes an :class:`~hopfield_id.errors.Arg` as the flag that sets it.
+    """Writes an [`Arg`][hopfield_id.errors.Arg] as the flag that sets it.
 
     ``give --flag value or other`` for a flag with a value, ``pass --switch`` for a switch;
     an argument the command has no flag for stays as Python writes it.

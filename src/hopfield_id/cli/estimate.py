@@ -1,13 +1,13 @@
 """``hopfield-id estimate MODEL DATA``: online estimates from a recording.
 
 Parses the arguments, resolves the model (a robot through
-:func:`hopfield_id.data.robot_files.resolve_robot`), builds the record
-(:func:`hopfield_id.data.robot_files.model_record_from_file`)
-and the estimator (:data:`hopfield_id.estimators.registry.ESTIMATORS`), replays it
-(:func:`hopfield_id.simulation.estimation`), diagnoses identifiability and uncertainty
-(:func:`hopfield_id.studies.diagnostics.diagnose`), validates on ``--validate`` records
-(:func:`hopfield_id.studies.validation.validate`) and writes the outputs
-(:func:`hopfield_id.report.estimate.write_outputs`).
+[`hopfield_id.data.robot_files.resolve_robot`][]), builds the record
+([`hopfield_id.data.robot_files.model_record_from_file`][])
+and the estimator ([`hopfield_id.estimators.registry.ESTIMATORS`][]), replays it
+(`hopfield_id.simulation.estimation`), diagnoses identifiability and uncertainty
+([`hopfield_id.studies.diagnostics.diagnose`][]), validates on ``--validate`` records
+([`hopfield_id.studies.validation.validate`][]) and writes the outputs
+(`hopfield_id.report.estimate.write_outputs`).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from ._out import add_output_arguments, output_dir
 from ._terms import Flag, FlagSpelling
 
 NAME = "estimate"
-#: Library arguments set by an option of another name (see :mod:`hopfield_id.cli._terms`).
+#: Library arguments set by an option of another name (see ``hopfield_id.cli._terms``).
 ARGUMENT_DESTS = {"derivatives.method": "derivatives", "cutoff_hz": "cutoff"}
 #: The method run when ``--method`` is not given.
 DEFAULT_METHOD = "recommended"
@@ -257,7 +257,7 @@ def check_flags(args: argparse.Namespace, model: Any) -> dict[str, Any]:
 
 def make_estimator(args: argparse.Namespace, model: Any, sample_period: float) -> Any:
     """The estimator chosen by ``--method`` for ``model``, from its flags (see
-    :func:`check_flags`), on the model's box from its nominal values, for samples
+    `check_flags`), on the model's box from its nominal values, for samples
     ``sample_period`` seconds apart (the record's). ``--method recommended`` is then what
     ``recommended_estimator(model, sample_period=sample_period, memory=args.memory)``
     builds."""

@@ -12,7 +12,7 @@ in the paper's coordinates (deviations from the expansion point, unscaled) unles
 ``--scaled`` asks for the hypercube coordinates the network runs in. The exact variant has
 no weight tensors; ``--variant exact`` prints ``{"parameters", "signals",
 "lyapunov_scale", "variant": "exact", "lyapunov": "<V>", "net": {"<param>": "<expr>"}}``
-in the deviations :math:`\\delta` (symbols ``delta_<param>``) around the nominal point.
+in the deviations $\\delta$ (symbols ``delta_<param>``) around the nominal point.
 """
 
 from __future__ import annotations

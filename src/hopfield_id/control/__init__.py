@@ -1,16 +1,20 @@
 """Controllers for the closed loop, and python-control interoperability.
 
 The layer after ``simulation``: controllers implement
-:class:`~hopfield_id.simulation.closed_loop.AbstractController` and run in
-:func:`~hopfield_id.simulation.simulate_closed_loop`.
+[`AbstractController`][hopfield_id.simulation.closed_loop.AbstractController] and run in
+`simulate_closed_loop`.
 
-* :class:`ComputedTorque` — computed torque on a gray-box model: certainty equivalence on
+* [`ComputedTorque`][hopfield_id.control.ComputedTorque] — computed torque on a gray-box model:
+  certainty equivalence on
   the loop's estimate (``theta=None``), fixed parameters (the lower bar), or a known
   schedule;
-* :class:`SlotineLi` — the direct adaptive controller of Slotine & Li (1987) with its own
+* [`SlotineLi`][hopfield_id.control.SlotineLi] — the direct adaptive controller of Slotine & Li
+  (1987) with its own
   adaptation law (the classical anchor);
-* :class:`MultisineReference` — smooth references with exact derivatives;
-* :func:`estimator_system`, :func:`controller_system` — discrete-time
+* [`MultisineReference`][hopfield_id.control.MultisineReference] — smooth references with exact
+  derivatives;
+* [`estimator_system`][hopfield_id.control.estimator_system],
+  [`controller_system`][hopfield_id.control.controller_system] — discrete-time
   ``control.NonlinearIOSystem`` objects for python-control diagrams (optional extra
   ``control``).
 """

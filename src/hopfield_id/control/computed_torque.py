@@ -1,55 +1,55 @@
 r"""Computed-torque tracking on a gray-box model: certainty equivalence or fixed parameters.
 
-For a mechanical model :math:`\ddot q = \varphi(q, \dot q, \theta) + G(q, \dot q,
-\theta)\,u` (:class:`~hopfield_id.control.structure.MechanicalStructure`), the law
+For a mechanical model $\ddot q = \varphi(q, \dot q, \theta) + G(q, \dot q,
+\theta)\,u$ ([`MechanicalStructure`][hopfield_id.control.MechanicalStructure]), the law
 
-.. math::
+$$
+u = \hat M\,(\ddot q_d - K_d\dot e - K_p e) + \hat h, \qquad
+\hat M = G(q, \dot q, \hat\theta)^{-1}, \quad \hat h = -\hat M\varphi(q, \dot q,
+\hat\theta), \qquad e = q - q_d,
+$$
 
-    u = \hat M\,(\ddot q_d - K_d\dot e - K_p e) + \hat h, \qquad
-    \hat M = G(q, \dot q, \hat\theta)^{-1}, \quad \hat h = -\hat M\varphi(q, \dot q,
-    \hat\theta), \qquad e = q - q_d,
-
-is the computed torque :math:`u = \hat M(q)(\ddot q_d - K_d\dot e - K_p e) + \hat h(q,
-\dot q)` written with the model's own parameters. When :math:`\hat\theta = \theta`
+is the computed torque $u = \hat M(q)(\ddot q_d - K_d\dot e - K_p e) + \hat h(q,
+\dot q)$ written with the model's own parameters. When $\hat\theta = \theta$
 (and the input were applied continuously), the error obeys
-:math:`\ddot e + K_d\dot e + K_p e = 0`; with :math:`K_p = \omega^2`,
-:math:`K_d = 2\zeta\omega` its poles have natural frequency :math:`\omega` (the
-*bandwidth*, rad/s) and damping ratio :math:`\zeta`.
+$\ddot e + K_d\dot e + K_p e = 0$; with $K_p = \omega^2$,
+$K_d = 2\zeta\omega$ its poles have natural frequency $\omega$ (the
+*bandwidth*, rad/s) and damping ratio $\zeta$.
 
-**The single-link manipulator.** With :math:`\theta = (-g/l, -v/(ml^2), 1/(ml^2))`,
-:math:`G = \hat\theta_3` and :math:`\varphi = \hat\theta_1\sin q + \hat\theta_2\dot q`, so
-:math:`\hat M = 1/\hat\theta_3 = \widehat{ml^2}` and
-:math:`\hat h = -(\hat\theta_1\sin q + \hat\theta_2\dot q)/\hat\theta_3
-= \widehat{mgl}\sin q + \hat v\dot q`.
+**The single-link manipulator.** With $\theta = (-g/l, -v/(ml^2), 1/(ml^2))$,
+$G = \hat\theta_3$ and $\varphi = \hat\theta_1\sin q + \hat\theta_2\dot q$, so
+$\hat M = 1/\hat\theta_3 = \widehat{ml^2}$ and
+$\hat h = -(\hat\theta_1\sin q + \hat\theta_2\dot q)/\hat\theta_3
+= \widehat{mgl}\sin q + \hat v\dot q$.
 
-**When** :math:`\hat\theta_3 \to 0`. The law divides by the estimated input gain. With
-the true gain :math:`\theta_3` the closed loop is
-:math:`\ddot e = (\theta_3/\hat\theta_3)(-K_d\dot e - K_p e) + \text{(model error)}`:
+**When** $\hat\theta_3 \to 0$. The law divides by the estimated input gain. With
+the true gain $\theta_3$ the closed loop is
+$\ddot e = (\theta_3/\hat\theta_3)(-K_d\dot e - K_p e) + \text{(model error)}$:
 
-* :math:`\hat\theta_3 \downarrow 0`: the loop gain :math:`\theta_3/\hat\theta_3` grows
-  without bound; the torque explodes and, sampled at :math:`T_s`, the loop is unstable
-  once :math:`(\theta_3/\hat\theta_3) K_d T_s` is of order 2 (the discrete poles leave
+* $\hat\theta_3 \downarrow 0$: the loop gain $\theta_3/\hat\theta_3$ grows
+  without bound; the torque explodes and, sampled at $T_s$, the loop is unstable
+  once $(\theta_3/\hat\theta_3) K_d T_s$ is of order 2 (the discrete poles leave
   the unit circle);
-* :math:`\hat\theta_3 = 0`: the law is undefined (a non-finite input; the closed-loop
+* $\hat\theta_3 = 0$: the law is undefined (a non-finite input; the closed-loop
   simulator stops with status ``"diverged"``);
-* :math:`\hat\theta_3 < 0`: the feedback changes sign; the error grows exponentially
+* $\hat\theta_3 < 0$: the feedback changes sign; the error grows exponentially
   (positive feedback) and the loop is lost.
 
-**Robots.** On a :class:`~hopfield_id.robots.RobotModel` the same law is computed through the
-model's own regressor, with no inverse: :math:`\hat M\ddot q_r + \hat h =
-Y(q, \dot q, \ddot q_r)\,\bar\theta` with :math:`\ddot q_r = \ddot q_d + K_d(\dot q_d -
-\dot q) + K_p(q_d - q)` and :math:`\bar\theta` the full parameters (the URDF's
-inertial parameters and friction; from a base estimate :math:`\hat\theta`,
-:math:`\bar\theta` = :meth:`RobotModel.full_from_base
-<hopfield_id.robots.RobotModel.full_from_base>` :math:`(\hat\theta)`, for which
-:math:`Y\bar\theta = Y_b\hat\theta`). The Coulomb columns are taken at the *desired*
-velocity, the usual friction feed-forward: with :math:`\mathrm{sign}(\dot q)` a joint at
+**Robots.** On a [`RobotModel`][hopfield_id.robots.RobotModel] the same law is computed through the
+model's own regressor, with no inverse: $\hat M\ddot q_r + \hat h =
+Y(q, \dot q, \ddot q_r)\,\bar\theta$ with $\ddot q_r = \ddot q_d + K_d(\dot q_d -
+\dot q) + K_p(q_d - q)$ and $\bar\theta$ the full parameters (the URDF's
+inertial parameters and friction; from a base estimate $\hat\theta$,
+$\bar\theta$ = [`RobotModel.full_from_base`][hopfield_id.robots.RobotModel.full_from_base]
+$(\hat\theta)$, for which
+$Y\bar\theta = Y_b\hat\theta$). The Coulomb columns are taken at the *desired*
+velocity, the usual friction feed-forward: with $\mathrm{sign}(\dot q)$ a joint at
 rest would get no Coulomb compensation and stay stuck until the PD term alone exceeds
-:math:`F_c` (errors of :math:`F_c/(M_{jj}K_p)`, 0.2 rad on the Panda's wrist). The gains
+$F_c$ (errors of $F_c/(M_{jj}K_p)$, 0.2 rad on the Panda's wrist). The gains
 may be one per joint (``kp``, ``kd``).
 
-An estimator whose estimate stays in a box with :math:`\hat\theta_3 \ge \ell_3 > 0`
-bounds the loop gain by :math:`\theta_3/\ell_3`; an unbounded estimator gives no such
+An estimator whose estimate stays in a box with $\hat\theta_3 \ge \ell_3 > 0$
+bounds the loop gain by $\theta_3/\ell_3$; an unbounded estimator gives no such
 guarantee. This controller does not clip or guard the estimate on purpose: guarding it
 is the estimator's job, and the adaptive-control study measures which estimators do.
 """
@@ -75,8 +75,8 @@ __all__ = ["ComputedTorque", "pd_gains"]
 
 
 def pd_gains(bandwidth: float, damping: float) -> tuple[float, float]:
-    r""":math:`(K_p, K_d) = (\omega^2, 2\zeta\omega)` for natural frequency
-    ``bandwidth`` :math:`\omega` (rad/s) and damping ratio ``damping`` :math:`\zeta`."""
+    r"""$(K_p, K_d) = (\omega^2, 2\zeta\omega)$ for natural frequency
+    ``bandwidth`` $\omega$ (rad/s) and damping ratio ``damping`` $\zeta$."""
     w = positive_float(bandwidth, "bandwidth")
     z = positive_float(damping, "damping")
     return w * w, 2.0 * z * w
@@ -95,7 +95,7 @@ def _reference_checked(reference: Any, r: int) -> Any:
 
 
 def _is_robot(model: Any) -> bool:
-    """Whether ``model`` is a :class:`~hopfield_id.robots.RobotModel` (read without
+    """Whether ``model`` is a [`RobotModel`][hopfield_id.robots.RobotModel] (read without
     importing the robots extra, which needs Pinocchio)."""
     return not isinstance(model, GrayBoxModel) and callable(
         getattr(model, "full_regressor", None))
@@ -112,15 +112,16 @@ class ComputedTorque(ModelSignalNames, AbstractController):
         A mechanical model (position/velocity pairs, accelerations affine in the inputs,
         fully actuated), or a robot (states ``q1..qN, qd1..qN``, inputs ``tau1..tauN``).
     trajectory : object with ``evaluate(t) -> (q_d, qdot_d, qddot_d)``
-        The reference, e.g. :class:`~hopfield_id.control.MultisineReference`; one value
+        The reference, e.g. [`MultisineReference`][hopfield_id.control.MultisineReference]; one
+        value
         per position (a robot's ``FourierTrajectory`` has the same method).
     bandwidth : float
-        :math:`\omega` (rad/s), natural frequency of the nominal error dynamics. Keep
-        :math:`\omega T_s \ll 1` (a digital loop adds about half a sample of delay).
+        $\omega$ (rad/s), natural frequency of the nominal error dynamics. Keep
+        $\omega T_s \ll 1$ (a digital loop adds about half a sample of delay).
     damping : float
-        :math:`\zeta` (1: critically damped).
+        $\zeta$ (1: critically damped).
     theta : None, array_like or callable
-        None: certainty equivalence, :math:`\hat\theta` is the loop's estimate (an
+        None: certainty equivalence, $\hat\theta$ is the loop's estimate (an
         estimator is required). An array: a fixed controller on these parameters (e.g.
         the nominal values: the lower bar). A callable ``theta(t)``: the controller knows
         the parameters over time (e.g. the true schedule: the upper bar). For a robot the
@@ -129,8 +130,8 @@ class ComputedTorque(ModelSignalNames, AbstractController):
     label : str, optional
         Default ``"ce"``, ``"fixed"`` or ``"scheduled"``.
     kp, kd : float or array_like (N,), optional
-        Instead of ``bandwidth`` and ``damping``: the gains :math:`K_p` (1/s²) and
-        :math:`K_d` (1/s), > 0; one per joint for a robot.
+        Instead of ``bandwidth`` and ``damping``: the gains $K_p$ (1/s²) and
+        $K_d$ (1/s), > 0; one per joint for a robot.
     """
 
     model: Any
@@ -195,7 +196,7 @@ class ComputedTorque(ModelSignalNames, AbstractController):
             raise SettingError(f"label must be a non-empty string, got {self.label!r}")
 
     def _gains_checked(self, r: int) -> tuple[Any, Any]:
-        """:math:`(K_p, K_d)` from exactly one of (bandwidth, damping) and (kp, kd)."""
+        """$(K_p, K_d)$ from exactly one of (bandwidth, damping) and (kp, kd)."""
         by_band = self.bandwidth is not None or self.damping is not None
         by_gain = self.kp is not None or self.kd is not None
         if by_band == by_gain or (by_band and (self.bandwidth is None or self.damping is None)) \
@@ -240,7 +241,7 @@ class ComputedTorque(ModelSignalNames, AbstractController):
 
     @property
     def gains(self) -> tuple[Any, Any]:
-        """:math:`(K_p, K_d)` in 1/s² and 1/s (arrays, one per joint, for a robot)."""
+        """$(K_p, K_d)$ in 1/s² and 1/s (arrays, one per joint, for a robot)."""
         return self._kp, self._kd  # type: ignore[attr-defined]
 
     @property
@@ -277,7 +278,7 @@ class ComputedTorque(ModelSignalNames, AbstractController):
 
     def command(self, state: np.ndarray, t: float, x: np.ndarray,
                 theta_hat: np.ndarray | None, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """:math:`u = \\hat M(\\ddot q_d - K_d\\dot e - K_p e) + \\hat h` (module docs)."""
+        """$u = \\hat M(\\ddot q_d - K_d\\dot e - K_p e) + \\hat h$ (module docs)."""
         if self._robot:  # type: ignore[attr-defined]
             N = self.model.n_joints
             return self.torque(t, x[:N], x[N:], self.parameters_at(t, theta_hat)), state
@@ -305,7 +306,7 @@ class ComputedTorque(ModelSignalNames, AbstractController):
 
     def torque(self, t: float, q: np.ndarray, qd: np.ndarray,
                theta_full: np.ndarray) -> np.ndarray:
-        r"""A robot's torque :math:`Y(q, \dot q, \ddot q_r)\,\bar\theta` with the full
+        r"""A robot's torque $Y(q, \dot q, \ddot q_r)\,\bar\theta$ with the full
         parameters ``theta_full`` (n_full,) and the Coulomb columns at the desired velocity
         (module docs): the per-sample path of a certainty-equivalence loop whose estimate
         changes every sample (``model.full_from_base(theta_hat)``)."""

@@ -2,19 +2,20 @@ r"""python-control interoperability: estimators and controllers as discrete-time
 
 `python-control <https://python-control.readthedocs.io>`_ (PyPI ``control``, optional
 extra ``control``) builds block diagrams of input/output systems. Here an estimator of
-this package becomes a discrete-time :class:`control.NonlinearIOSystem` with sample
-period :math:`T_s`:
+this package becomes a discrete-time `control.NonlinearIOSystem` with sample
+period $T_s$:
 
 * inputs: the model's measured signals (``model.signals``, e.g. ``x, xdot, u, xddot``);
 * state: the estimator's state vector (as made by ``init()``);
 * outputs: the estimate, named after the model's parameters;
-* update :math:`z_{k+1} = \text{update}(z_k, A(s_k), y(s_k), T_s)` and output
-  :math:`\hat\theta_k = \text{theta}(z_k)`, with :math:`(A, y)` from the model's compiled
+* update $z_{k+1} = \text{update}(z_k, A(s_k), y(s_k), T_s)$ and output
+  $\hat\theta_k = \text{theta}(z_k)$, with $(A, y)$ from the model's compiled
   regression (signal-family estimators get the signals themselves).
 
-That is exactly the step :func:`~hopfield_id.simulation.simulate_closed_loop` takes, so a
-diagram simulated by :func:`control.input_output_response` gives the same estimates
-(``tests/test_control_pycontrol.py`` checks it to 1e-9). :func:`controller_system` wraps a
+That is exactly the step `simulate_closed_loop` takes, so a
+diagram simulated by `control.input_output_response` gives the same estimates
+(``tests/test_control_pycontrol.py`` checks it to 1e-9).
+[`controller_system`][hopfield_id.control.controller_system] wraps a
 controller of this package the same way. See ``docs/adaptive.md`` for the diagram.
 """
 
@@ -50,7 +51,7 @@ def _period(sample_period: float) -> float:
 
 def estimator_system(estimator: AbstractEstimator | AbstractSignalEstimator, model: Any,
                      sample_period: float, *, name: str | None = None) -> Any:
-    """The estimator as a discrete-time :class:`control.NonlinearIOSystem` (module docs).
+    """The estimator as a discrete-time `control.NonlinearIOSystem` (module docs).
 
     Parameters
     ----------
@@ -59,7 +60,7 @@ def estimator_system(estimator: AbstractEstimator | AbstractSignalEstimator, mod
     model : GrayBoxModel or a model with the same regression interface
         Whose measured signals are the inputs and whose parameters name the outputs.
     sample_period : float
-        :math:`T_s` (s): the system's ``dt`` and the hold time of every sample.
+        $T_s$ (s): the system's ``dt`` and the hold time of every sample.
     name : str, optional
         System name (default the estimator's label).
 
@@ -102,23 +103,23 @@ def estimator_system(estimator: AbstractEstimator | AbstractSignalEstimator, mod
 def controller_system(controller: AbstractController, sample_period: float, *,
                       parameter_names: Sequence[str] | None = None,
                       name: str | None = None) -> Any:
-    r"""A controller of this package as a discrete-time :class:`control.NonlinearIOSystem`.
+    r"""A controller of this package as a discrete-time `control.NonlinearIOSystem`.
 
     Inputs: the measured states (``controller.state_names``), then, for a
     certainty-equivalence law, the estimate (``parameter_names``, to be connected to an
-    :func:`estimator_system`'s outputs); outputs: the plant inputs
+    [`estimator_system`][hopfield_id.control.estimator_system]'s outputs); outputs: the plant inputs
     (``controller.input_names``); state: the controller's state (empty for a static law).
-    The output at sample :math:`k` is ``command(state_k, t_k, x_k, theta_k, T_s)[0]`` and
+    The output at sample $k$ is ``command(state_k, t_k, x_k, theta_k, T_s)[0]`` and
     the update its second value. A non-finite command (an undefined law, e.g.
-    :math:`\hat\theta_3 = 0` in computed torque) is output as 0: python-control's
+    $\hat\theta_3 = 0$ in computed torque) is output as 0: python-control's
     fixed-point solution of the diagram starts from zero inputs and cannot carry a NaN;
-    :func:`~hopfield_id.simulation.simulate_closed_loop` stops and reports it instead.
+    `simulate_closed_loop` stops and reports it instead.
 
     Parameters
     ----------
     controller : AbstractController
     sample_period : float
-        :math:`T_s` (s).
+        $T_s$ (s).
     parameter_names : sequence of str, optional
         Names of the estimate inputs; required when ``controller.needs_estimate``.
     name : str, optional

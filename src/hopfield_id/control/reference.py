@@ -2,8 +2,8 @@ r"""Smooth references with analytic derivatives, for tracking controllers.
 
 A reference is anything with ``evaluate(t) -> (q_d, qdot_d, qddot_d)``, arrays of shape
 ``(r,)`` for a scalar ``t`` (the protocol of
-:class:`hopfield_id.robots.JointTrajectory`, so a robot's
-:class:`~hopfield_id.robots.trajectories.FourierTrajectory` is one too).
+[`hopfield_id.robots.JointTrajectory`][], so a robot's
+[`FourierTrajectory`][hopfield_id.robots.FourierTrajectory] is one too).
 """
 
 from __future__ import annotations
@@ -23,24 +23,24 @@ __all__ = ["MultisineReference"]
 class MultisineReference:
     r"""A sum of sines per tracked coordinate,
 
-    .. math::
+    $$
+    q_{d,i}(t) = c_i + \sum_{l=1}^{L} a_{il}\sin(2\pi f_l t + \varphi_{il}),
+    $$
 
-        q_{d,i}(t) = c_i + \sum_{l=1}^{L} a_{il}\sin(2\pi f_l t + \varphi_{il}),
-
-    with :math:`\dot q_d` and :math:`\ddot q_d` exact. Smooth, so a plant with enough
-    actuation can follow it; with :math:`L` distinct frequencies it is persistently
-    exciting of order :math:`2L`.
+    with $\dot q_d$ and $\ddot q_d$ exact. Smooth, so a plant with enough
+    actuation can follow it; with $L$ distinct frequencies it is persistently
+    exciting of order $2L$.
 
     Parameters
     ----------
     frequencies_hz : sequence of float
-        :math:`f_l > 0` (Hz).
+        $f_l > 0$ (Hz).
     amplitudes : float, sequence (L,) or array (r, L)
-        :math:`a_{il}` (units of the tracked state); a vector means one coordinate.
+        $a_{il}$ (units of the tracked state); a vector means one coordinate.
     phases : float, sequence (L,) or array (r, L)
-        :math:`\varphi_{il}` (rad).
+        $\varphi_{il}$ (rad).
     offset : float or sequence (r,)
-        :math:`c_i`.
+        $c_i$.
     """
 
     frequencies_hz: Any
@@ -99,7 +99,7 @@ class MultisineReference:
 
     @property
     def size(self) -> int:
-        """Number :math:`r` of tracked coordinates."""
+        """Number $r$ of tracked coordinates."""
         return int(self.amplitudes.shape[0])
 
     def evaluate(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -116,7 +116,7 @@ class MultisineReference:
                 add(self._aw * c, axis=-1), add(self._aw2 * s, axis=-1))  # type: ignore[attr-defined]
 
     def peak(self) -> tuple[float, float, float]:
-        """Upper bounds of :math:`|q_d - c|`, :math:`|\\dot q_d|`, :math:`|\\ddot q_d|`."""
+        """Upper bounds of $|q_d - c|$, $|\\dot q_d|$, $|\\ddot q_d|$."""
         w: np.ndarray = self._w  # type: ignore[attr-defined]
         a = np.abs(self.amplitudes)
         return (float(np.max(a.sum(axis=1))), float(np.max((a * w).sum(axis=1))),

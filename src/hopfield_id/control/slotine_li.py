@@ -5,41 +5,43 @@ Robotics Research 6(3), 1987, 49-59 (also Slotine & Li, *Applied Nonlinear Contr
 1991, §9.2). For a one-degree-of-freedom mechanical model written in the paper's
 forward form
 
-.. math::  \ddot q = b(q, \dot q) + \sum_{j \ne u}\theta_j A_j(q, \dot q) + c\,\theta_u u
+$$
+\ddot q = b(q, \dot q) + \sum_{j \ne u}\theta_j A_j(q, \dot q) + c\,\theta_u u
+$$
 
-(the manipulator: :math:`A = (\sin q, \dot q)`, :math:`\theta_u = \theta_3`, :math:`c = 1`,
-:math:`b = 0`), the inverse dynamics are linear in the *physical* parameters
+(the manipulator: $A = (\sin q, \dot q)$, $\theta_u = \theta_3$, $c = 1$,
+$b = 0$), the inverse dynamics are linear in the *physical* parameters
 
-.. math::
+$$
+u = a_u(\ddot q - b) + \sum_{j \ne u} a_j A_j, \qquad
+a_u = \frac{1}{c\,\theta_u} = M, \quad a_j = -\frac{\theta_j}{c\,\theta_u}
+$$
 
-    u = a_u(\ddot q - b) + \sum_{j \ne u} a_j A_j, \qquad
-    a_u = \frac{1}{c\,\theta_u} = M, \quad a_j = -\frac{\theta_j}{c\,\theta_u}
+(for the manipulator $a = (mgl, v, ml^2)$ up to order). With
+$e = q - q_d$, the sliding variable $s = \dot e + \Lambda e$, the reference
+velocity $\dot q_r = \dot q_d - \Lambda e$ and $\ddot q_r = \ddot q_d -
+\Lambda\dot e$, the law and its adaptation are
 
-(for the manipulator :math:`a = (mgl, v, ml^2)` up to order). With
-:math:`e = q - q_d`, the sliding variable :math:`s = \dot e + \Lambda e`, the reference
-velocity :math:`\dot q_r = \dot q_d - \Lambda e` and :math:`\ddot q_r = \ddot q_d -
-\Lambda\dot e`, the law and its adaptation are
+$$
+u = Y\hat a - K_D s, \quad Y = (A_j(q, \dot q)\ (j \ne u),\ \ddot q_r - b), \qquad
+\dot{\hat a} = -\Gamma Y^\top s .
+$$
 
-.. math::
-
-    u = Y\hat a - K_D s, \quad Y = (A_j(q, \dot q)\ (j \ne u),\ \ddot q_r - b), \qquad
-    \dot{\hat a} = -\Gamma Y^\top s .
-
-Then :math:`M\dot s = Y\tilde a - K_D s` with :math:`\tilde a = \hat a - a`, and
-:math:`V = \tfrac12 M s^2 + \tfrac12\tilde a^\top\Gamma^{-1}\tilde a` has
-:math:`\dot V = -K_D s^2 \le 0`: :math:`s \to 0`, hence :math:`e \to 0`, whatever the
+Then $M\dot s = Y\tilde a - K_D s$ with $\tilde a = \hat a - a$, and
+$V = \tfrac12 M s^2 + \tfrac12\tilde a^\top\Gamma^{-1}\tilde a$ has
+$\dot V = -K_D s^2 \le 0$: $s \to 0$, hence $e \to 0$, whatever the
 parameter error, and the law never divides by an estimate. The parameters converge only
 under persistent excitation. Sampled with a zero-order hold, the adaptation advances
-:math:`\hat a_{k+1} = \hat a_k - T_s\Gamma Y_k^\top s_k` (its exact solution with
-:math:`Y, s` held) and :math:`V` is non-increasing up to terms that vanish with
-:math:`T_s` (measured in the tests).
+$\hat a_{k+1} = \hat a_k - T_s\Gamma Y_k^\top s_k$ (its exact solution with
+$Y, s$ held) and $V$ is non-increasing up to terms that vanish with
+$T_s$ (measured in the tests).
 
-**Gains in physical terms.** With :math:`\hat a = a` the error obeys
-:math:`\dot e = -\Lambda e + s`, :math:`M\dot s = -K_D s`: poles :math:`-\Lambda` and
-:math:`-K_D/M`. Matching :math:`p^2 + 2\zeta\omega p + \omega^2` (:math:`\zeta \ge 1`, the
-poles are real) gives :math:`\Lambda = \omega(\zeta - \sqrt{\zeta^2 - 1})` and
-:math:`K_D = M_0\,\omega(\zeta + \sqrt{\zeta^2 - 1})`, :math:`M_0` the initial inertia
-estimate; :math:`\zeta = 1` puts both poles at :math:`-\omega`, like computed torque with
+**Gains in physical terms.** With $\hat a = a$ the error obeys
+$\dot e = -\Lambda e + s$, $M\dot s = -K_D s$: poles $-\Lambda$ and
+$-K_D/M$. Matching $p^2 + 2\zeta\omega p + \omega^2$ ($\zeta \ge 1$, the
+poles are real) gives $\Lambda = \omega(\zeta - \sqrt{\zeta^2 - 1})$ and
+$K_D = M_0\,\omega(\zeta + \sqrt{\zeta^2 - 1})$, $M_0$ the initial inertia
+estimate; $\zeta = 1$ puts both poles at $-\omega$, like computed torque with
 the same bandwidth.
 """
 
@@ -63,8 +65,8 @@ __all__ = ["SlotineLi", "sliding_gains"]
 
 
 def sliding_gains(bandwidth: float, damping: float, inertia: float) -> tuple[float, float]:
-    r""":math:`(\Lambda, K_D)` of the module docs for natural frequency ``bandwidth``
-    (rad/s), damping ratio ``damping`` (>= 1) and inertia ``inertia`` :math:`M_0`."""
+    r"""$(\Lambda, K_D)$ of the module docs for natural frequency ``bandwidth``
+    (rad/s), damping ratio ``damping`` (>= 1) and inertia ``inertia`` $M_0$."""
     w = positive_float(bandwidth, "bandwidth")
     z = positive_float(damping, "damping")
     if z < 1.0:
@@ -83,22 +85,22 @@ class SlotineLi(ModelSignalNames, AbstractController):
     ----------
     model : GrayBoxModel
         One position/velocity pair, one input, entering through one parameter
-        :math:`\theta_u` as :math:`c\,\theta_u u` (:math:`c` a constant); the other
+        $\theta_u$ as $c\,\theta_u u$ ($c$ a constant); the other
         regressors and the known part must not depend on the input.
     trajectory : object with ``evaluate(t) -> (q_d, qdot_d, qddot_d)``
         The reference (arrays of shape (1,)).
     bandwidth : float
-        :math:`\omega` (rad/s).
+        $\omega$ (rad/s).
     damping : float
-        :math:`\zeta \ge 1`.
+        $\zeta \ge 1$.
     adaptation_gain : float or array_like (n,)
-        Diagonal of :math:`\Gamma`, one entry per physical parameter :math:`a_j`, in the
-        order of the model's parameters (slot :math:`u` is the inertia :math:`a_u`).
-        Units: :math:`[a_j]^2` per (N·m·rad/s·s) for a torque input, i.e. how fast
-        :math:`\hat a_j` moves per unit of :math:`Y_j s`.
+        Diagonal of $\Gamma$, one entry per physical parameter $a_j$, in the
+        order of the model's parameters (slot $u$ is the inertia $a_u$).
+        Units: $[a_j]^2$ per (N·m·rad/s·s) for a torque input, i.e. how fast
+        $\hat a_j$ moves per unit of $Y_j s$.
     theta0 : array_like (n,)
-        Initial estimate in the model's parameters (converted to :math:`\hat a(0)`;
-        :math:`\theta_{0,u} \ne 0`).
+        Initial estimate in the model's parameters (converted to $\hat a(0)$;
+        $\theta_{0,u} \ne 0$).
     label : str, optional
         Default ``"slotine_li"``.
     """
@@ -186,11 +188,11 @@ class SlotineLi(ModelSignalNames, AbstractController):
 
     @property
     def gains(self) -> tuple[float, float]:
-        """:math:`(\\Lambda, K_D)` (1/s and N·m·s/rad for a torque input)."""
+        """$(\\Lambda, K_D)$ (1/s and N·m·s/rad for a torque input)."""
         return self._lambda, self._kd  # type: ignore[attr-defined]
 
     def physical_parameters(self, theta: Any) -> np.ndarray:
-        """:math:`a` of the module docs for model parameters ``theta``."""
+        """$a$ of the module docs for model parameters ``theta``."""
         th = parameter_vector(theta, self.model.n_parameters, "theta")
         return self._physical(th, self._slot, self._c)  # type: ignore[attr-defined]
 
@@ -199,12 +201,12 @@ class SlotineLi(ModelSignalNames, AbstractController):
         return np.asarray(self.trajectory.evaluate(t)[0], dtype=float)
 
     def init(self) -> np.ndarray:
-        """:math:`\\hat a(0)` from ``theta0``."""
+        """$\\hat a(0)$ from ``theta0``."""
         return self._a0.copy()  # type: ignore[attr-defined,no-any-return]
 
     def estimate(self, state: np.ndarray) -> np.ndarray:
-        """The estimate in the model's parameters: :math:`\\theta_u = 1/(c\\hat a_u)`,
-        :math:`\\theta_j = -\\hat a_j/\\hat a_u` (a division for read-out only)."""
+        """The estimate in the model's parameters: $\\theta_u = 1/(c\\hat a_u)$,
+        $\\theta_j = -\\hat a_j/\\hat a_u$ (a division for read-out only)."""
         ju, c = self._slot, self._c  # type: ignore[attr-defined]
         a = np.asarray(state, dtype=float)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -213,7 +215,7 @@ class SlotineLi(ModelSignalNames, AbstractController):
         return th
 
     def regressor(self, t: float, x: np.ndarray) -> tuple[np.ndarray, float]:
-        """:math:`(Y, s)` at time ``t`` and measured state ``x``."""
+        """$(Y, s)$ at time ``t`` and measured state ``x``."""
         st = self._structure  # type: ignore[attr-defined]
         q_d, qd_d, qdd_d = self.trajectory.evaluate(t)
         e = float(x[st.position_index[0]] - q_d[0])
@@ -236,8 +238,8 @@ class SlotineLi(ModelSignalNames, AbstractController):
 
     def command(self, state: np.ndarray, t: float, x: np.ndarray,
                 theta_hat: np.ndarray | None, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """:math:`u = Y\\hat a - K_D s`; :math:`\\hat a \\leftarrow \\hat a - T_s\\Gamma
-        Y^\\top s`."""
+        """$u = Y\\hat a - K_D s$; $\\hat a \\leftarrow \\hat a - T_s\\Gamma
+        Y^\\top s$."""
         Y, s = self.regressor(t, x)
         a = np.asarray(state, dtype=float)
         u = float(Y @ a) - self._kd * s  # type: ignore[attr-defined]
@@ -245,7 +247,7 @@ class SlotineLi(ModelSignalNames, AbstractController):
         return np.array([u]), new
 
     def lyapunov(self, state: np.ndarray, t: float, x: np.ndarray, theta: Any) -> float:
-        """:math:`V = \\tfrac12 M s^2 + \\tfrac12\\tilde a^\\top\\Gamma^{-1}\\tilde a` with the
+        """$V = \\tfrac12 M s^2 + \\tfrac12\\tilde a^\\top\\Gamma^{-1}\\tilde a$ with the
         true parameters ``theta`` (model coordinates) and the exact state ``x``."""
         a_true = self.physical_parameters(theta)
         _, s = self.regressor(t, np.asarray(x, dtype=float))

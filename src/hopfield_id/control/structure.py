@@ -1,14 +1,16 @@
 r"""The mechanical structure a tracking controller needs from a gray-box model.
 
 A model is *mechanical* here when its states come in position/velocity pairs
-:math:`(q_i, v_i)` with :math:`\dot q_i = v_i`, and the accelerations are affine in the
+$(q_i, v_i)$ with $\dot q_i = v_i$, and the accelerations are affine in the
 inputs:
 
-.. math::  \dot v = \varphi(q, v, \theta) + G(q, v, \theta)\,u .
+$$
+\dot v = \varphi(q, v, \theta) + G(q, v, \theta)\,u .
+$$
 
 Both facts are read from the model's equations with SymPy once, when a controller is
 built; nothing symbolic runs in the loop. The single-link manipulator of Section 5.1 is
-mechanical with :math:`\varphi = \theta_1\sin q + \theta_2 v` and :math:`G = \theta_3`.
+mechanical with $\varphi = \theta_1\sin q + \theta_2 v$ and $G = \theta_3$.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ class MechanicalStructure:
     ----------
     model : GrayBoxModel
     positions, velocities : tuple of str
-        Paired state names, :math:`\\dot q_i = v_i`, in the order of the model's states.
+        Paired state names, $\\dot q_i = v_i$, in the order of the model's states.
     position_index, velocity_index : ndarray of int
         Their indices in the state vector.
     """
@@ -84,10 +86,10 @@ class MechanicalStructure:
                    velocity_index=np.array([idx[s] for s in velocities], dtype=np.int64))
 
     def affine_terms(self, x: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        r""":math:`\varphi(x, \theta)` (shape (p,)) and :math:`G(x, \theta)` (shape (p, p))
-        from the model's compiled right-hand side: :math:`\varphi = f(x, 0)`, column
-        :math:`j` of :math:`G` is :math:`f(x, e_j) - f(x, 0)` (exact, the acceleration
-        being affine in :math:`u`)."""
+        r"""$\varphi(x, \theta)$ (shape (p,)) and $G(x, \theta)$ (shape (p, p))
+        from the model's compiled right-hand side: $\varphi = f(x, 0)$, column
+        $j$ of $G$ is $f(x, e_j) - f(x, 0)$ (exact, the acceleration
+        being affine in $u$)."""
         ns, ni = self._sizes  # type: ignore[attr-defined]
         rhs = self._rhs  # type: ignore[attr-defined]
         arg = np.zeros(ns + ni + theta.shape[0])
@@ -105,7 +107,8 @@ class MechanicalStructure:
         return phi, G
 
     def affine_terms_1dof(self, x: np.ndarray, theta: np.ndarray) -> tuple[float, float]:
-        """:meth:`affine_terms` for one position/velocity pair and one input, as floats
+        """[`affine_terms`][hopfield_id.control.MechanicalStructure.affine_terms] for one
+        position/velocity pair and one input, as floats
         (the per-sample path of a single-joint controller)."""
         arg, f, ns = self._arg, self._f, self._sizes[0]  # type: ignore[attr-defined]
         rhs = self._rhs  # type: ignore[attr-defined]

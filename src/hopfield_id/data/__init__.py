@@ -1,9 +1,11 @@
 """Data: bundled benchmark files, recordings, derivatives and the measured record.
 
-* :func:`data_path` — the bundled files (EMPS, cascaded tanks; citations in ``SOURCE.md``);
-* :func:`load_recording` / :class:`Recording` — CSV, Parquet and MAT files, validated;
-* :mod:`.derivatives` — Butterworth, Savitzky-Golay and the state-variable filter;
-* :class:`Record` — the measured record every estimator is replayed on.
+* [`data_path`][hopfield_id.data.data_path] — the bundled files (EMPS, cascaded tanks; citations in
+  ``SOURCE.md``);
+* [`load_recording`][hopfield_id.data.load_recording] / [`Recording`][hopfield_id.data.Recording] —
+  CSV, Parquet and MAT files, validated;
+* `derivatives` — Butterworth, Savitzky-Golay and the state-variable filter;
+* [`Record`][hopfield_id.data.Record] — the measured record every estimator is replayed on.
 """
 
 from .bundled import data_path

@@ -1,16 +1,16 @@
-"""From a recorded data file to the measured :class:`~hopfield_id.data.record.Record` of a model.
+"""From a recorded data file to the measured [`Record`][hopfield_id.data.Record] of a model.
 
 The measured record is the same object a simulated plant gives
-(:func:`hopfield_id.simulation.measure`), so real data go through the same replay.
+(`hopfield_id.simulation.measure`), so real data go through the same replay.
 Columns are mapped to model signals (``channels``: model signal -> file column, then
 identical names). Derivatives of the regressed states that are not in the file are
-obtained by one of :class:`DerivativeSettings`' methods:
+obtained by one of [`DerivativeSettings`][hopfield_id.data.assemble.DerivativeSettings]' methods:
 
 * ``butterworth`` — zero-phase Butterworth low-pass + central differences (offline);
 * ``savgol`` — Savitzky-Golay (offline);
 * ``svf`` — a causal state-variable filter applied to *both sides* of the regression
-  (:class:`FilteredRegression`, the same maths as the streaming
-  :class:`~hopfield_id.simulation.OnlineEstimator`); the default when a derivative is
+  (`FilteredRegression`, the same maths as the streaming
+  [`OnlineEstimator`][hopfield_id.simulation.OnlineEstimator]); the default when a derivative is
   missing.
 """
 
@@ -61,7 +61,7 @@ class DerivativeSettings:
         Butterworth order.
     svf_cutoff : float, optional
         State-variable-filter pole in rad/s (default ``0.05 / Ts``: the filtered regression
-        is exact up to :math:`O((\\omega T_s)^2)`, a 0.13 % bias at 0.13, 3 % at 0.63).
+        is exact up to $O((\\omega T_s)^2)$, a 0.13 % bias at 0.13, 3 % at 0.63).
     svf_order : int
         State-variable-filter order (>= 2 for first derivatives).
     window : int, optional
@@ -85,14 +85,14 @@ class DerivativeSettings:
 
 
 class FilteredRegression:
-    r"""The derivative-free regression :math:`F[A]\,\theta = sF[x] - F[b]`.
+    r"""The derivative-free regression $F[A]\,\theta = sF[x] - F[b]$.
 
-    Every regressor column :math:`A_{ij}(x, u)`, the known part :math:`b_i(x, u)` and
-    each regressed state :math:`x_i` go through the *same* linear time-invariant filter
-    :math:`F` (a :class:`~hopfield_id.data.derivatives.StateVariableFilter`), so the
+    Every regressor column $A_{ij}(x, u)$, the known part $b_i(x, u)$ and
+    each regressed state $x_i$ go through the *same* linear time-invariant filter
+    $F$ (a [`StateVariableFilter`][hopfield_id.data.StateVariableFilter]), so the
     regression holds exactly up to the filter's start-up transient, with no measured
-    derivative. One implementation for whole records (:meth:`samples`) and for streaming
-    (:meth:`filter_inputs` then :meth:`from_outputs`, one sample at a time).
+    derivative. One implementation for whole records (`samples`) and for streaming
+    (`filter_inputs` then `from_outputs`, one sample at a time).
 
     Raises
     ------
@@ -137,13 +137,13 @@ class FilteredRegression:
     @property
     def warmup(self) -> int:
         """Samples until the start-up transient has decayed: five time constants per pole,
-        :math:`\\lceil 5k/(\\omega T_s)\\rceil`."""
+        $\\lceil 5k/(\\omega T_s)\\rceil$."""
         svf = self.svf
         return math.ceil(5 * svf.order / (svf.cutoff * svf.sample_period))
 
     def filter_inputs(self, Z: np.ndarray) -> np.ndarray:
         """The columns fed to the filter for signal rows ``Z`` (N, p): the regressed states,
-        the entries of :math:`A` and :math:`-b`, shape (N, m + m n + m)."""
+        the entries of $A$ and $-b$, shape (N, m + m n + m)."""
         raw = np.array(Z, dtype=float, copy=True)
         raw[:, self._zero] = 0.0
         out = self.regression.compiled(raw)
@@ -210,9 +210,10 @@ def record_from_file(
     channels : mapping of str to str, optional
         Model signal -> file column, for signals whose column has another name.
     time, sample_period, nan_policy, sampling_rtol, resample
-        See :func:`~hopfield_id.data.recordings.load_recording`.
+        See [`load_recording`][hopfield_id.data.load_recording].
     derivatives : DerivativeSettings, optional
-        How missing derivatives are obtained (default: see :class:`DerivativeSettings`).
+        How missing derivatives are obtained (default: see
+        [`DerivativeSettings`][hopfield_id.data.assemble.DerivativeSettings]).
     time_unit : {"s", "ms", "us", "min", "h"}
         Unit of the time column (and of ``sample_period``); converted to seconds, the unit
         of every model. When the file also has a measured derivative of a state, the two
@@ -256,7 +257,8 @@ def record_from_recording(
     channels: Mapping[str, str] | None = None,
     derivatives: DerivativeSettings | None = None,
 ) -> Record:
-    """:func:`record_from_file` for an already loaded :class:`~hopfield_id.data.Recording`
+    """[`record_from_file`][hopfield_id.data.assemble.record_from_file] for an already loaded
+    [`Recording`][hopfield_id.data.Recording]
     (its channels play the file's columns)."""
     settings = derivatives or DerivativeSettings()
     names = list(recording.channels)
@@ -489,7 +491,7 @@ def _scale_of(t: np.ndarray, x: np.ndarray, xd: np.ndarray, n: int
 def _check_time_scale(model: GrayBoxModel, rec: Any, column: Mapping[str, str],
                       path: str | Path, time_unit: str) -> None:
     """Where the file measures a state and its derivative, the least-squares scale between
-    their increments (:func:`_time_scale`) must be about 1: a factor near 1000 means the time
+    their increments (`_time_scale`) must be about 1: a factor near 1000 means the time
     column is in milliseconds, not in ``time_unit``."""
     for s in model.states:
         d = model.derivative_names[s]

@@ -1,4 +1,4 @@
-"""Measured benchmark data shipped with hopfield-id (:func:`data_path`).
+"""Measured benchmark data shipped with hopfield-id ([`data_path`][hopfield_id.data.data_path]).
 
 The files and their citations are listed in ``SOURCE.md`` next to this module:
 

@@ -2,17 +2,20 @@
 
 Gray-box models are usually written with time derivatives of measured signals,
 
-.. math::
+$$
+y(t) = A\\bigl(q(t), \\dot q(t), \\ddot q(t), \\dots\\bigr)\\,\\theta ,
+$$
 
-    y(t) = A\\bigl(q(t), \\dot q(t), \\ddot q(t), \\dots\\bigr)\\,\\theta ,
-
-while only samples :math:`q[k] = q(kT_s)` plus noise are measured. This module offers three
+while only samples $q[k] = q(kT_s)$ plus noise are measured. This module offers three
 ways to get the derivatives:
 
-* :func:`butterworth_derivatives` -- zero-phase Butterworth low-pass then central differences
+* [`butterworth_derivatives`][hopfield_id.data.butterworth_derivatives] -- zero-phase Butterworth
+  low-pass then central differences
   (the recipe of the EMPS benchmark; offline, non-causal);
-* :func:`savgol_derivatives` -- Savitzky--Golay local polynomial fits (offline, non-causal);
-* :class:`StateVariableFilter` -- a causal linear filter whose state *is* the filtered signal
+* [`savgol_derivatives`][hopfield_id.data.savgol_derivatives] -- Savitzky--Golay local polynomial
+  fits (offline, non-causal);
+* [`StateVariableFilter`][hopfield_id.data.StateVariableFilter] -- a causal linear filter whose
+  state *is* the filtered signal
   and its filtered derivatives, computed without any numerical differentiation; this is what
   an online estimator should use.
 
@@ -74,17 +77,17 @@ def butterworth_derivatives(
 ) -> tuple[np.ndarray, ...]:
     """Zero-phase Butterworth low-pass followed by repeated central differences.
 
-    The signal is filtered forward and backward (:func:`scipy.signal.filtfilt`) with a
+    The signal is filtered forward and backward (`scipy.signal.filtfilt`) with a
     Butterworth low-pass of ``order`` and cut-off ``cutoff``, which gives the squared magnitude
-    :math:`|H(j\\omega)|^2` with no phase lag, and then differentiated ``n_derivatives`` times
+    $|H(j\\omega)|^2$ with no phase lag, and then differentiated ``n_derivatives`` times
     by second-order central differences
 
-    .. math::
+    $$
+    \\dot x[k] \\approx \\frac{x[k+1] - x[k-1]}{2T_s},
+    $$
 
-        \\dot x[k] \\approx \\frac{x[k+1] - x[k-1]}{2T_s},
-
-    with one-sided differences :math:`(x[1]-x[0])/T_s` and :math:`(x[N-1]-x[N-2])/T_s` at the
-    two ends. This is exactly MATLAB ``diffcent`` (and :func:`numpy.gradient` with
+    with one-sided differences $(x[1]-x[0])/T_s$ and $(x[N-1]-x[N-2])/T_s$ at the
+    two ends. This is exactly MATLAB ``diffcent`` (and `numpy.gradient` with
     ``edge_order=1``), as used by the EMPS benchmark scripts (Janot, Gautier and Brunot, 2019):
     the low-pass removes the noise that differencing would amplify, the pair is the
     "band-pass filtering" of the inverse-dynamic identification literature.
@@ -94,10 +97,10 @@ def butterworth_derivatives(
     x : array_like, shape (..., N)
         Samples, time along ``axis``; must be finite.
     sample_period : float
-        :math:`T_s` in seconds.
+        $T_s$ in seconds.
     cutoff : float
-        Cut-off frequency in **hertz** (gain :math:`1/\\sqrt2` of one pass), below the Nyquist
-        frequency :math:`1/(2T_s)`. A common rule is five times the bandwidth of the dynamics.
+        Cut-off frequency in **hertz** (gain $1/\\sqrt2$ of one pass), below the Nyquist
+        frequency $1/(2T_s)$. A common rule is five times the bandwidth of the dynamics.
     order : int, default 4
         Butterworth order.
     n_derivatives : int, default 2
@@ -115,10 +118,10 @@ def butterworth_derivatives(
     -----
     *Edge samples.* ``filtfilt`` is padded as MATLAB's ``filtfilt`` does (odd reflection of
     ``3 * order`` samples, start-up from the steady state), which shortens but does not
-    remove the start-up transients at both ends; after :math:`n` differentiations the first
-    and last :math:`n` samples also use one-sided differences. Drop about
-    :math:`5 f_s / f_c` samples at each end; the EMPS recipe (100 Hz at 1 kHz) drops the first
-    49. Interior samples have a truncation error of :math:`O(T_s^2)` per derivative.
+    remove the start-up transients at both ends; after $n$ differentiations the first
+    and last $n$ samples also use one-sided differences. Drop about
+    $5 f_s / f_c$ samples at each end; the EMPS recipe (100 Hz at 1 kHz) drops the first
+    49. Interior samples have a truncation error of $O(T_s^2)$ per derivative.
 
     Examples
     --------
@@ -163,24 +166,24 @@ def savgol_derivatives(
 ) -> tuple[np.ndarray, ...]:
     """Smoothed signal and derivatives from Savitzky--Golay local polynomial fits.
 
-    At every sample a polynomial :math:`p_k(\\tau)` of degree ``polyorder`` is fitted by least
-    squares to the ``window`` samples centred on :math:`k`, and
+    At every sample a polynomial $p_k(\\tau)$ of degree ``polyorder`` is fitted by least
+    squares to the ``window`` samples centred on $k$, and
 
-    .. math::
+    $$
+    x^{(j)}_f[k] = p_k^{(j)}(0), \\qquad j = 0, \\dots, n,
+    $$
 
-        x^{(j)}_f[k] = p_k^{(j)}(0), \\qquad j = 0, \\dots, n,
-
-    computed by :func:`scipy.signal.savgol_filter` with ``deriv=j`` and ``delta=sample_period``.
+    computed by `scipy.signal.savgol_filter` with ``deriv=j`` and ``delta=sample_period``.
 
     Parameters
     ----------
     x : array_like, shape (..., N)
         Samples, time along ``axis``; must be finite.
     sample_period : float
-        :math:`T_s` in seconds.
+        $T_s$ in seconds.
     window : int
-        Window length in samples, odd, greater than ``polyorder`` and at most :math:`N`.
-        The smoothing bandwidth is roughly :math:`(\\text{polyorder}+1)/(\\text{window}\\,T_s)`.
+        Window length in samples, odd, greater than ``polyorder`` and at most $N$.
+        The smoothing bandwidth is roughly $(\\text{polyorder}+1)/(\\text{window}\\,T_s)$.
     polyorder : int
         Degree of the local polynomial, at least ``n_derivatives``.
     n_derivatives : int, default 2
@@ -226,7 +229,7 @@ def savgol_derivatives(
 
 
 def _discretise(order: int, omega: float, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretisation :math:`(\\Phi, \\Gamma)` over a step ``h``."""
+    """Exact zero-order-hold discretisation $(\\Phi, \\Gamma)$ over a step ``h``."""
     # Scaled states z_j = xi_j / omega**j: dz/dt = omega * (N z + e_{k-1} x) with N the
     # companion matrix of (s + 1)**k, which is well conditioned for any omega.
     k = order
@@ -244,65 +247,67 @@ def _discretise(order: int, omega: float, h: float) -> tuple[np.ndarray, np.ndar
 class StateVariableFilter:
     """Causal state-variable filter giving a signal and its derivatives without differencing.
 
-    The continuous-time prototype is the :math:`k`-fold real pole
+    The continuous-time prototype is the $k$-fold real pole
 
-    .. math::
+    $$
+    F(s) = \\frac{\\omega^k}{(s + \\omega)^k},
+    $$
 
-        F(s) = \\frac{\\omega^k}{(s + \\omega)^k},
+    with unit DC gain $F(0) = 1$. The filters $s^j F(s)$, $j = 0, \\dots,
+    k-1$, are proper, so a realisation of $F$ whose state is
 
-    with unit DC gain :math:`F(0) = 1`. The filters :math:`s^j F(s)`, :math:`j = 0, \\dots,
-    k-1`, are proper, so a realisation of :math:`F` whose state is
+    $$
+    \\xi(t) = \\bigl(F[x],\\; sF[x],\\; \\dots,\\; s^{k-1}F[x]\\bigr)(t)
+    $$
 
-    .. math::
+    gives the filtered signal and its first $k-1$ filtered derivatives from the signal
+    alone. The state obeys $\\dot\\xi_j = \\xi_{j+1}$ for $j < k-1$ and
+    $\\dot\\xi_{k-1} = \\omega^k x - \\sum_{j<k} \\binom{k}{j}\\omega^{k-j}\\xi_j$.
+    Internally the states are scaled by $\\omega^{-j}$ (so the matrices do not contain
+    $\\omega^k$) and the system is discretised exactly for a zero-order-hold input,
 
-        \\xi(t) = \\bigl(F[x],\\; sF[x],\\; \\dots,\\; s^{k-1}F[x]\\bigr)(t)
+    $$
+    z[n+1] = \\Phi z[n] + \\Gamma x[n], \\qquad \\Phi = e^{A T_s},\\quad
+    \\Gamma = \\int_0^{T_s} e^{A\\tau} B\\,d\\tau ,
+    $$
 
-    gives the filtered signal and its first :math:`k-1` filtered derivatives from the signal
-    alone. The state obeys :math:`\\dot\\xi_j = \\xi_{j+1}` for :math:`j < k-1` and
-    :math:`\\dot\\xi_{k-1} = \\omega^k x - \\sum_{j<k} \\binom{k}{j}\\omega^{k-j}\\xi_j`.
-    Internally the states are scaled by :math:`\\omega^{-j}` (so the matrices do not contain
-    :math:`\\omega^k`) and the system is discretised exactly for a zero-order-hold input,
-
-    .. math::
-
-        z[n+1] = \\Phi z[n] + \\Gamma x[n], \\qquad \\Phi = e^{A T_s},\\quad
-        \\Gamma = \\int_0^{T_s} e^{A\\tau} B\\,d\\tau ,
-
-    via the matrix exponential of the augmented matrix :math:`[[A, B], [0, 0]]\\,T_s`.
+    via the matrix exponential of the augmented matrix $[[A, B], [0, 0]]\\,T_s$.
 
     **Why filtered regressors are exact.** If a model is linear in constant parameters,
-    :math:`y(t) = A(t)\\,\\theta` with columns of :math:`A` built from :math:`q, \\dot q,
-    \\ddot q, \\dots`, then, because :math:`F` is linear and time-invariant and :math:`\\theta`
+    $y(t) = A(t)\\,\\theta$ with columns of $A$ built from $q, \\dot q,
+    \\ddot q, \\dots$, then, because $F$ is linear and time-invariant and $\\theta$
     does not depend on time,
 
-    .. math::
+    $$
+    F[y] = F[A]\\,\\theta, \\qquad F[\\dot q] = sF[q], \\quad F[\\ddot q] = s^2 F[q],
+    $$
 
-        F[y] = F[A]\\,\\theta, \\qquad F[\\dot q] = sF[q], \\quad F[\\ddot q] = s^2 F[q],
-
-    up to a transient from the initial state that decays like :math:`e^{-\\omega t}`. So an
-    online estimator can regress :math:`F[y]` on :math:`F[A]`, whose derivative columns are
+    up to a transient from the initial state that decays like $e^{-\\omega t}$. So an
+    online estimator can regress $F[y]$ on $F[A]$, whose derivative columns are
     read from this filter's state, instead of on noisy numerical derivatives. This holds
     exactly for the discrete filter too as long as every signal (``y`` and each column) is
-    filtered by the *same* filter; the ZOH discretisation only adds an :math:`O(T_s)` error
+    filtered by the *same* filter; the ZOH discretisation only adds an $O(T_s)$ error
     to the derivative relations, the same for all channels to leading order (a delay of about
-    :math:`T_s/2`), so the regression error is :math:`O(T_s^2)`.
+    $T_s/2$), so the regression error is $O(T_s^2)$.
 
     Parameters
     ----------
     order : int
-        Filter order :math:`k \\ge 1`. To get derivatives up to order :math:`n`, use
-        :math:`k \\ge n + 1`.
+        Filter order $k \\ge 1$. To get derivatives up to order $n$, use
+        $k \\ge n + 1$.
     cutoff : float
-        Pole :math:`\\omega` in **rad/s** (the -3 dB frequency of :math:`F` is
-        :math:`\\omega\\sqrt{2^{1/k} - 1}`). Choose it above the bandwidth of the dynamics and
-        below the noise; the filter's settling time is a few :math:`k/\\omega`.
+        Pole $\\omega$ in **rad/s** (the -3 dB frequency of $F$ is
+        $\\omega\\sqrt{2^{1/k} - 1}$). Choose it above the bandwidth of the dynamics and
+        below the noise; the filter's settling time is a few $k/\\omega$.
     sample_period : float
-        :math:`T_s` in seconds.
+        $T_s$ in seconds.
 
     Notes
     -----
-    The filter has explicit state and no hidden mutation: :meth:`init` creates a state,
-    :meth:`update` maps ``(state, values)`` to ``(new_state, outputs)``, and :meth:`filter`
+    The filter has explicit state and no hidden mutation:
+    [`init`][hopfield_id.data.StateVariableFilter.init] creates a state,
+    [`update`][hopfield_id.data.StateVariableFilter.update] maps ``(state, values)`` to
+    ``(new_state, outputs)``, and [`filter`][hopfield_id.data.StateVariableFilter.filter]
     runs the very same step over a whole signal, so batch and streaming results are equal.
 
     Examples
@@ -340,7 +345,7 @@ class StateVariableFilter:
 
     @property
     def transition(self) -> tuple[np.ndarray, np.ndarray]:
-        """Discrete matrices :math:`(\\Phi, \\Gamma)` acting on the scaled state."""
+        """Discrete matrices $(\\Phi, \\Gamma)$ acting on the scaled state."""
         return self._phi, self._gamma
 
     def init(self, n_channels: int, initial: ArrayLike | None = None) -> np.ndarray:
@@ -349,7 +354,7 @@ class StateVariableFilter:
         Parameters
         ----------
         n_channels : int
-            Number of signals filtered in parallel (e.g. :math:`y` and every regressor
+            Number of signals filtered in parallel (e.g. $y$ and every regressor
             column).
         initial : array_like, shape (n_channels,), optional
             Start as if each input had been constant at this value forever (filtered value
@@ -358,7 +363,7 @@ class StateVariableFilter:
         Returns
         -------
         numpy.ndarray, shape (n_channels, order)
-            The state: row :math:`c` holds :math:`\\xi_j/\\omega^j` of channel :math:`c`.
+            The state: row $c$ holds $\\xi_j/\\omega^j$ of channel $c$.
         """
         n_channels = _int_at_least(n_channels, "n_channels", 1)
         state = np.zeros((n_channels, self.order))
@@ -378,7 +383,8 @@ class StateVariableFilter:
     def advance(self, state: np.ndarray, values: ArrayLike, h: float) -> np.ndarray:
         """The state after ``values`` held for ``h`` seconds (exact zero-order hold).
 
-        For ``h`` equal to the sample period this is the state :meth:`update` returns, bit
+        For ``h`` equal to the sample period this is the state
+        [`update`][hopfield_id.data.StateVariableFilter.update] returns, bit
         for bit; any other ``h`` (a dropped sample, timestamp jitter) is discretised
         exactly for that step, so an irregular stream is filtered without error.
         """
@@ -391,7 +397,7 @@ class StateVariableFilter:
         return state @ phi.T + values[:, None] * gamma
 
     def outputs(self, state: np.ndarray) -> np.ndarray:
-        """Filtered values and derivatives :math:`s^jF[x_c]` held in a state."""
+        """Filtered values and derivatives $s^jF[x_c]$ held in a state."""
         return np.asarray(state) * self._scale
 
     def update(self, state: np.ndarray, values: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -400,15 +406,16 @@ class StateVariableFilter:
         Parameters
         ----------
         state : numpy.ndarray, shape (n_channels, order)
-            State from :meth:`init` or a previous :meth:`update`; not modified.
+            State from [`init`][hopfield_id.data.StateVariableFilter.init] or a previous
+            [`update`][hopfield_id.data.StateVariableFilter.update]; not modified.
         values : array_like, shape (n_channels,)
-            Input samples :math:`x_c[n]`, held constant over :math:`[nT_s, (n+1)T_s)`.
+            Input samples $x_c[n]$, held constant over $[nT_s, (n+1)T_s)$.
 
         Returns
         -------
         new_state : numpy.ndarray, shape (n_channels, order)
         outputs : numpy.ndarray, shape (n_channels, order)
-            ``outputs[c, j]`` is :math:`s^jF[x_c]` at the end of the hold interval, i.e. the
+            ``outputs[c, j]`` is $s^jF[x_c]$ at the end of the hold interval, i.e. the
             filtered value (``j = 0``) and filtered derivatives ``j = 1 .. order-1``.
         """
         state = np.asarray(state, dtype=float)
@@ -427,19 +434,21 @@ class StateVariableFilter:
         return self._step(state, values)
 
     def filter(self, signal: ArrayLike, initial: ArrayLike | None = None) -> np.ndarray:
-        """Filter a whole signal with the same step as :meth:`update`.
+        """Filter a whole signal with the same step as
+        [`update`][hopfield_id.data.StateVariableFilter.update].
 
         Parameters
         ----------
         signal : array_like, shape (N,) or (N, n_channels)
             Samples, one row per time step.
         initial : array_like, shape (n_channels,), optional
-            As in :meth:`init`.
+            As in [`init`][hopfield_id.data.StateVariableFilter.init].
 
         Returns
         -------
         numpy.ndarray, shape (N, order) or (N, n_channels, order)
-            ``outputs`` of every :meth:`update`, stacked along the first axis.
+            ``outputs`` of every [`update`][hopfield_id.data.StateVariableFilter.update], stacked
+            along the first axis.
         """
         array = np.asarray(signal, dtype=float)
         if array.ndim not in (1, 2) or array.shape[0] == 0:

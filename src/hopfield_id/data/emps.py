@@ -3,17 +3,17 @@
 The Electro-Mechanical Positioning System (Janot, Gautier and Brunot, "Data Set and Reference
 Models of EMPS", 2019 Workshop on Nonlinear System Identification Benchmarks) is a prismatic
 axis driven in closed loop at 1 kHz. Its inverse dynamic model is linear in
-:math:`\\theta = (M, F_v, F_c, \\text{offset})`,
+$\\theta = (M, F_v, F_c, \\text{offset})$,
 
-.. math::
+$$
+\\tau = g_\\tau\\, v_{ir} = M\\,\\ddot q + F_v\\,\\dot q + F_c \\operatorname{sign}(\\dot q)
++ \\text{offset},
+$$
 
-    \\tau = g_\\tau\\, v_{ir} = M\\,\\ddot q + F_v\\,\\dot q + F_c \\operatorname{sign}(\\dot q)
-    + \\text{offset},
-
-with :math:`q` the measured motor position ``qm`` and :math:`v_{ir}` the drive voltage.
+with $q$ the measured motor position ``qm`` and $v_{ir}$ the drive voltage.
 The model is the built-in ``emps`` model file (``get_model("emps")``), whose output
 equation is this inverse dynamics; the published recipe on it,
-:func:`hopfield_id.studies.emps_idim.emps_idim_ls`, is the offline reference an online
+`hopfield_id.studies.emps_idim.emps_idim_ls`, is the offline reference an online
 estimator should approach, and reproduces the published values.
 """
 
@@ -29,9 +29,9 @@ __all__ = ["EMPS_CHANNELS", "EMPS_PARAMETERS", "EMPS_PUBLISHED", "RECIPE_BUTTERW
            "RECIPE_BUTTERWORTH_ORDER", "RECIPE_EDGES", "load_emps"]
 
 EMPS_PARAMETERS: tuple[str, ...] = ("M", "Fv", "Fc", "offset")
-#: Model signal -> channel of :func:`load_emps` (as the model file's ``[channels]``).
+#: Model signal -> channel of ``load_emps`` (as the model file's ``[channels]``).
 EMPS_CHANNELS: dict[str, str] = {"q": "qm", "tau": "force"}
-"""Names of :math:`\\theta`, in the column order of the observation matrix."""
+"""Names of $\\theta$, in the column order of the observation matrix."""
 
 EMPS_PUBLISHED: dict[str, float] = {
     "M": 95.1089,
@@ -68,7 +68,7 @@ def load_emps(name: str = "DATA_EMPS") -> Recording:
     -------
     Recording
         Channels ``qm`` (motor position, m), ``qg`` (reference position, m), ``vir`` (drive
-        voltage, V), ``force`` :math:`= g_\\tau v_{ir}` (N) and, in the PULSES record,
+        voltage, V), ``force`` $= g_\\tau v_{ir}$ (N) and, in the PULSES record,
         ``pulses`` (the 0/5 pulse train). Constants ``gtau`` (N/V), ``kp``, ``kv``.
 
     Notes

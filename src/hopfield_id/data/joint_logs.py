@@ -1,23 +1,31 @@
 r"""Measured joint logs of a robot arm: positions, velocities and torques with their own clock.
 
-A robot records :math:`(t_k, q_k, \dot q_k, \tau_k)` per joint, usually at about a fixed
-rate but with jitter, gaps and rows read twice. :class:`JointLog` keeps the record as it
+A robot records $(t_k, q_k, \dot q_k, \tau_k)$ per joint, usually at about a fixed
+rate but with jitter, gaps and rows read twice. [`JointLog`][hopfield_id.data.joint_logs.JointLog]
+keeps the record as it
 was taken (time stamps included, irregular or not) and derives what identification needs:
 
-* :meth:`JointLog.accelerations` -- :math:`\ddot q` from the logged velocity by a zero-phase
+* [`JointLog.accelerations`][hopfield_id.data.joint_logs.JointLog.accelerations] -- $\ddot q$ from
+  the logged velocity by a zero-phase
   Butterworth low-pass and a central difference, on a uniform grid laid over the record's
   own time stamps;
-* :meth:`JointLog.without_stale_rows` -- the record without rows that repeat the previous
+* [`JointLog.without_stale_rows`][hopfield_id.data.joint_logs.JointLog.without_stale_rows] -- the
+  record without rows that repeat the previous
   row exactly (a logger re-reading a state it already had);
-* :meth:`JointLog.split` -- the identification / validation split by row count.
+* [`JointLog.split`][hopfield_id.data.joint_logs.JointLog.split] -- the identification / validation
+  split by row count.
 
 Readers:
 
-* :func:`read_joint_text_log` -- the one-value-per-line text files of Gaz et al. (2019):
+* [`read_joint_text_log`][hopfield_id.data.joint_logs.read_joint_text_log] -- the one-value-per-line
+  text files of Gaz et al. (2019):
   ``*_time.txt``, ``*_positions.txt``, ``*_velocity.txt``, ``*_torques.txt``;
-* :func:`read_joint_csv` -- a CSV with a time column and one column per joint and signal;
-* :func:`read_joint_bag` -- a ROS 2 bag of ``sensor_msgs/msg/JointState`` (read with the
-  ``rosbags`` package, no ROS installation needed); :func:`write_joint_bag` writes one.
+* [`read_joint_csv`][hopfield_id.data.joint_logs.read_joint_csv] -- a CSV with a time column and one
+  column per joint and signal;
+* [`read_joint_bag`][hopfield_id.data.joint_logs.read_joint_bag] -- a ROS 2 bag of
+  ``sensor_msgs/msg/JointState`` (read with the
+  ``rosbags`` package, no ROS installation needed);
+  [`write_joint_bag`][hopfield_id.data.joint_logs.write_joint_bag] writes one.
 """
 
 from __future__ import annotations
@@ -71,11 +79,11 @@ class JointLog:
     Parameters
     ----------
     time : array_like, shape (N,)
-        Time stamps :math:`t_k` in seconds, finite and non-decreasing (irregular steps are
+        Time stamps $t_k$ in seconds, finite and non-decreasing (irregular steps are
         the record's own; equal stamps are kept, e.g. a state read twice).
     q, dq, tau : array_like, shape (N, n)
         Joint positions [rad or m], velocities [rad/s or m/s] and torques [N m or N], in
-        the sign convention :math:`\tau = M(q)\ddot q + c(q,\dot q) + g(q) + \tau_f(\dot q)`.
+        the sign convention $\tau = M(q)\ddot q + c(q,\dot q) + g(q) + \tau_f(\dot q)$.
     joint_names : sequence of str
         The ``n`` joint names, in the order of the columns.
     source : str
@@ -121,12 +129,12 @@ class JointLog:
     # -- shape -----------------------------------------------------------------------------
     @property
     def n_samples(self) -> int:
-        """Number of rows :math:`N`."""
+        """Number of rows $N$."""
         return int(self.time.size)
 
     @property
     def n_joints(self) -> int:
-        """Number of joints :math:`n`."""
+        """Number of joints $n$."""
         return len(self.joint_names)
 
     def __len__(self) -> int:
@@ -148,7 +156,8 @@ class JointLog:
         return np.concatenate(([False], same))
 
     def without_stale_rows(self) -> JointLog:
-        """The log without the rows that :meth:`stale_rows` marks."""
+        """The log without the rows that
+        [`stale_rows`][hopfield_id.data.joint_logs.JointLog.stale_rows] marks."""
         return self.rows(~self.stale_rows())
 
     def rows(self, index: np.ndarray | slice) -> JointLog:
@@ -169,17 +178,19 @@ class JointLog:
 
     def accelerations(self, *, cutoff: float = 10.0, order: int = 4,
                       grid_step: float | None = None) -> np.ndarray:
-        r"""Joint accelerations :math:`\ddot q` from the logged velocity.
+        r"""Joint accelerations $\ddot q$ from the logged velocity.
 
         The velocity is interpolated linearly onto a uniform grid of step
-        :math:`h` over :math:`[t_0, t_{N-1}]` (default :math:`h` the median logged step, so
+        $h$ over $[t_0, t_{N-1}]$ (default $h$ the median logged step, so
         the filter's cut-off means what it says despite jitter), low-passed by a zero-phase
         Butterworth filter of ``order`` and cut-off ``cutoff`` (forward and backward,
-        :func:`hopfield_id.data.butterworth_derivatives`), differentiated by central
+        [`hopfield_id.data.butterworth_derivatives`][]), differentiated by central
         differences on the grid and interpolated back to the logged stamps:
 
-        .. math:: \ddot q(t_k) = \mathcal I_{t_k}\Big[\frac{\bar v_{i+1} - \bar v_{i-1}}{2h}\Big],
-           \qquad \bar v = \mathrm{filtfilt}\big(B, \mathcal I_{\text{grid}}[\dot q]\big).
+        $$
+        \ddot q(t_k) = \mathcal I_{t_k}\Big[\frac{\bar v_{i+1} - \bar v_{i-1}}{2h}\Big],
+        \qquad \bar v = \mathrm{filtfilt}\big(B, \mathcal I_{\text{grid}}[\dot q]\big).
+        $$
 
         Parameters
         ----------
@@ -189,7 +200,7 @@ class JointLog:
         order : int, default 4
             Butterworth order.
         grid_step : float, optional
-            Grid step :math:`h` in seconds (default: the median logged step).
+            Grid step $h$ in seconds (default: the median logged step).
 
         Returns
         -------
@@ -286,7 +297,8 @@ def read_joint_text_log(folder: str | pathlib.Path, *, prefix: str = "exciting_t
 def read_joint_csv(path: str | pathlib.Path, *, time: str = "t") -> JointLog:
     """Read a CSV with a time column and columns ``q_<joint>``, ``dq_<joint>``, ``tau_<joint>``.
 
-    The layout is the one :meth:`JointLog.to_pandas` writes: the joints are the names after
+    The layout is the one [`JointLog.to_pandas`][hopfield_id.data.joint_logs.JointLog.to_pandas]
+    writes: the joints are the names after
     ``q_``, in column order, and each needs its ``dq_`` and ``tau_`` column.
 
     Parameters

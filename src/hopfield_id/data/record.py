@@ -1,10 +1,10 @@
 """The measured record: what the estimators are replayed on.
 
-A :class:`Record` holds the sampled signals of a model (states, inputs, measured
+A [`Record`][hopfield_id.data.Record] holds the sampled signals of a model (states, inputs, measured
 derivatives), its regression samples when the model is affine in its parameters, and,
 for simulated data, the true parameters. Both sources produce one:
-:func:`hopfield_id.simulation.measure` (a simulated plant plus noise) and
-:func:`hopfield_id.data.assemble.record_from_recording` (a data file), so every driver
+`hopfield_id.simulation.measure` (a simulated plant plus noise) and
+[`hopfield_id.data.assemble.record_from_recording`][] (a data file), so every driver
 replays the same kind of object.
 """
 
@@ -64,7 +64,7 @@ class Record:
 
     @property
     def signal_names(self) -> tuple[str, ...]:
-        """Column names of :attr:`signals`."""
+        """Column names of `signals`."""
         return tuple(self.model.signals)
 
     def signal(self, name: str) -> np.ndarray:

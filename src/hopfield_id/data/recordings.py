@@ -1,14 +1,15 @@
 """Measured recordings: loading, validation and renaming of sampled signals.
 
-A :class:`Recording` is a regularly sampled multichannel time series,
+A [`Recording`][hopfield_id.data.Recording] is a regularly sampled multichannel time series,
 
-.. math::
+$$
+t_k = t_0 + k\\,T_s,\\qquad x_c[k] = x_c(t_k),\\qquad k = 0,\\dots,N-1,
+$$
 
-    t_k = t_0 + k\\,T_s,\\qquad x_c[k] = x_c(t_k),\\qquad k = 0,\\dots,N-1,
-
-read from a CSV, Parquet or MATLAB file by :func:`load_recording`. The loader checks what the
+read from a CSV, Parquet or MATLAB file by [`load_recording`][hopfield_id.data.load_recording]. The
+loader checks what the
 estimators rely on (strictly increasing, regular time; finite values) and fails with a
-:class:`~hopfield_id.errors.DataError` that names the file, the channel and the first
+[`DataError`][hopfield_id.errors.DataError] that names the file, the channel and the first
 offending sample, instead of letting a NaN or a dropped sample surface later as a diverging
 estimate. Column names appear in messages with ``repr``, so that a stray space is visible.
 
@@ -16,7 +17,7 @@ CSV files are read with ``,`` as the separator and ``.`` as the decimal mark. Fi
 use ``;`` or tabs, or decimal commas, are recognised and refused with a message that says
 so (pandas would otherwise read them as one text column, or shift the columns by turning
 the extra fields into an index), as are duplicate column names (which pandas renames to
-``x.1``) and files with more than :data:`MAX_COLUMNS` columns.
+``x.1``) and files with more than `MAX_COLUMNS` columns.
 """
 
 from __future__ import annotations
@@ -78,9 +79,9 @@ class Recording:
     Parameters
     ----------
     time : numpy.ndarray, shape (N,)
-        Sample times :math:`t_k` in seconds, finite and strictly increasing.
+        Sample times $t_k$ in seconds, finite and strictly increasing.
     channels : dict of str to numpy.ndarray
-        Signals :math:`x_c[k]`, each 1-D of length :math:`N`, keyed by name.
+        Signals $x_c[k]$, each 1-D of length $N$, keyed by name.
     source : str
         Where the data came from (file path or a description); used in error messages.
     constants : dict of str to float, optional
@@ -91,7 +92,7 @@ class Recording:
     -----
     Arrays are copied and made read-only, so a recording can be shared between estimators
     without defensive copies. Construction checks shapes and the time axis but not the
-    regularity of sampling; :func:`load_recording` does that.
+    regularity of sampling; [`load_recording`][hopfield_id.data.load_recording] does that.
     """
 
     time: np.ndarray
@@ -146,7 +147,7 @@ class Recording:
 
     @property
     def n_samples(self) -> int:
-        """Number of samples :math:`N`."""
+        """Number of samples $N$."""
         return int(self.time.size)
 
     def __len__(self) -> int:
@@ -154,7 +155,7 @@ class Recording:
 
     @property
     def sample_period(self) -> float:
-        """Sample period :math:`T_s = (t_{N-1} - t_0)/(N-1)` in seconds.
+        """Sample period $T_s = (t_{N-1} - t_0)/(N-1)$ in seconds.
 
         The mean step is used rather than the median because time stamps stored in files are
         often rounded (EMPS steps jitter by 4e-8 s); rounding errors do not accumulate in the
@@ -201,7 +202,7 @@ class Recording:
         Parameters
         ----------
         mapping : mapping of str to str, or sequence of str
-            ``{file_column: model_signal}`` (the direction of :meth:`pandas.DataFrame.rename`),
+            ``{file_column: model_signal}`` (the direction of `pandas.DataFrame.rename`),
             e.g. ``{"qm": "q", "force": "u"}``; a sequence keeps the named channels unchanged.
             Channels not mentioned are dropped. Time and constants are kept.
 
@@ -231,9 +232,9 @@ class Recording:
         )
 
     def to_dataframe(self) -> pd.DataFrame:
-        """Return the channels as a :class:`pandas.DataFrame` indexed by time ``"t"``.
+        """Return the channels as a `pandas.DataFrame` indexed by time ``"t"``.
 
-        ``source`` and ``constants`` are kept in :attr:`pandas.DataFrame.attrs`.
+        ``source`` and ``constants`` are kept in `pandas.DataFrame.attrs`.
         """
         import pandas as pd
 
@@ -598,19 +599,20 @@ def load_recording(
     ----------
     path : str or pathlib.Path
         File to read; the suffix selects the reader (pandas for CSV and Parquet, the latter
-        with pyarrow; :func:`scipy.io.loadmat` for MAT-files, where ``(N, 1)`` columns are
-        squeezed and ``(1, 1)`` scalars go to :attr:`Recording.constants`). In tables, a
+        with pyarrow; `scipy.io.loadmat` for MAT-files, where ``(N, 1)`` columns are
+        squeezed and ``(1, 1)`` scalars go to `Recording.constants`). In tables, a
         column filled only in its first row (like ``Ts`` in the cascaded tanks benchmark) is a
         constant too, and an empty ``Unnamed: k`` column left by trailing commas is ignored.
     time : str or None, default ``"t"``
         Name of the time column. ``None``, or a name absent from the file, means the file has
-        no time axis: ``sample_period`` is then required and :math:`t_k = k\\,T_s`.
+        no time axis: ``sample_period`` is then required and $t_k = k\\,T_s$.
     sample_period : float, optional
-        :math:`T_s` in seconds. Required without a time column. With a time column it is
+        $T_s$ in seconds. Required without a time column. With a time column it is
         checked against the measured period, or used as the grid step when resampling.
     nan_policy : {"error", "drop", "hold"}, default ``"error"``
         What to do with non-finite values in time or the selected channels: raise a
-        :class:`DataError` naming the channel and the first bad index and time; drop every
+        [`DataError`][hopfield_id.errors.DataError] naming the channel and the first bad index and
+        time; drop every
         row with a non-finite value (time is then checked again, so a gap needs
         ``resample``); or hold the last finite value (zero-order hold; a leading non-finite
         value is an error, and time itself cannot be held).
@@ -618,11 +620,11 @@ def load_recording(
         Channels to keep (default: all). Other columns are not validated.
     resample : {"linear"}, optional
         If the sampling is irregular (or disagrees with ``sample_period``), interpolate every
-        channel linearly with :func:`numpy.interp` onto :math:`t_0 + k\\,T_s`, with
-        :math:`T_s` = ``sample_period`` or else the median step. Without it, irregular
+        channel linearly with `numpy.interp` onto $t_0 + k\\,T_s$, with
+        $T_s$ = ``sample_period`` or else the median step. Without it, irregular
         sampling is an error.
     sampling_rtol : float, default 0.05
-        Sampling is regular when :math:`\\max_k |\\Delta t_k - \\operatorname{median}\\Delta t|`
+        Sampling is regular when $\\max_k |\\Delta t_k - \\operatorname{median}\\Delta t|$
         is at most ``sampling_rtol`` times the median step. The default accepts the
         timestamp jitter of real loggers (EMPS: 4e-5 of the step; software loggers and
         timestamps printed to four decimals at 1 kHz: several per cent) while catching
@@ -630,7 +632,7 @@ def load_recording(
         synthetic grid. Jitter within the default moves estimates by about 2e-5
         (relative; manipulator, ±2.5 % uniform jitter, ``tests/test_estimate_cli.py``). With
         ``sample_period`` and a time column, the mean step must match ``sample_period``
-        within :data:`PERIOD_RTOL` (or ``sampling_rtol`` if smaller): a wrong period scales
+        within `PERIOD_RTOL` (or ``sampling_rtol`` if smaller): a wrong period scales
         every estimate.
 
     Returns

@@ -1,19 +1,26 @@
 r"""Robot files and named robots, and recorded robot data, read as records of a robot model.
 
-A :class:`~hopfield_id.robots.RobotModel` has the regression interface of a gray-box model
+A [`RobotModel`][hopfield_id.robots.RobotModel] has the regression interface of a gray-box model
 (``parameters``, ``box``, ``signals``, ``linear_regression().samples(Z)``), so the package's
-regression estimators, :func:`~hopfield_id.simulation.replay`,
-:func:`~hopfield_id.studies.diagnostics.diagnose`, :func:`~hopfield_id.studies.validation.validate`
-and :class:`~hopfield_id.simulation.OnlineEstimator` take it as they are. This module reads
+regression estimators, [`replay`][hopfield_id.simulation.replay],
+[`diagnose`][hopfield_id.studies.diagnostics.diagnose],
+[`validate`][hopfield_id.studies.validation.validate]
+and [`OnlineEstimator`][hopfield_id.simulation.OnlineEstimator] take it as they are. This module
+reads
 what is robot specific:
 
-* robot files (:func:`load_robot_file`) and named robots (``robot:panda``), resolved by
-  :func:`resolve_robot`, which is what ``hopfield-id estimate`` calls for a robot;
-* :func:`robot_record_from_file` — a recorded CSV/Parquet/MAT file of joint positions,
+* robot files ([`load_robot_file`][hopfield_id.data.robot_files.load_robot_file]) and named robots
+  (``robot:panda``), resolved by
+  [`resolve_robot`][hopfield_id.data.robot_files.resolve_robot], which is what ``hopfield-id
+  estimate`` calls for a robot;
+* [`robot_record_from_file`][hopfield_id.data.robot_files.robot_record_from_file] — a recorded
+  CSV/Parquet/MAT file of joint positions,
   velocities, accelerations and torques as a record of a robot model.
 
-The record of a *simulated* run is :func:`hopfield_id.simulation.robot_plant.robot_record`;
-both weight the joints' equations the same way (:func:`torque_scale_of`, :func:`weighted`).
+The record of a *simulated* run is `hopfield_id.simulation.robot_plant.robot_record`;
+both weight the joints' equations the same way
+([`torque_scale_of`][hopfield_id.data.robot_files.torque_scale_of],
+[`weighted`][hopfield_id.data.robot_files.weighted]).
 
 **Robot files** are TOML with a ``[robot]`` table (unknown keys are refused with the file and
 line, and a suggestion)::
@@ -42,7 +49,7 @@ line, and a suggestion)::
     [channels]                 # model signal = file column (optional)
     tau1 = "joint1_torque"
 
-``urdf`` is relative to the robot file. Named robots (:data:`ROBOTS`, ``robot:<name>`` on
+``urdf`` is relative to the robot file. Named robots (`ROBOTS`, ``robot:<name>`` on
 the command line) are the same specifications built in; ``robot:panda`` is the model of
 ``hopfield-id example panda``.
 """
@@ -90,16 +97,17 @@ _TOP_KEYS = ("robot", "channels")
 _PAYLOAD_KEYS = ("mass", "radius")
 _FRICTION_BOUND_KEYS = ("viscous", "coulomb", "offset")
 #: A line that opens the ``[robot]`` table or sets a ``robot`` key (for files that the
-#: TOML reader refuses, see :func:`is_robot_reference`).
+#: TOML reader refuses, see ``is_robot_reference``).
 _ROBOT_LINE = re.compile(r"^[ \t]*(\[[ \t]*robot[ \t]*[\].]|robot[ \t]*[.=])", re.MULTILINE)
 
 
 @dataclass(frozen=True)
 class RobotSpec:
     """What a robot model is built from: the settings of
-    :meth:`RobotModel.from_urdf <hopfield_id.robots.RobotModel.from_urdf>` and where the
+    [`RobotModel.from_urdf`][hopfield_id.robots.RobotModel.from_urdf] and where the
     URDF comes from. Hashable, so equal specifications share one built model
-    (:meth:`build` is cached: building the Panda's base parameters takes seconds).
+    ([`build`][hopfield_id.data.robot_files.RobotSpec.build] is cached: building the Panda's base
+    parameters takes seconds).
 
     Attributes
     ----------
@@ -118,7 +126,7 @@ class RobotSpec:
     friction_bounds : tuple of (kind, lower, upper)
         Friction boxes; bounds are floats or tuples of one float per joint.
     payload : tuple of (mass, radius), optional
-        A payload slot (:class:`~hopfield_id.robots.PayloadBounds`).
+        A payload slot ([`PayloadBounds`][hopfield_id.robots.PayloadBounds]).
     identification_states : int, optional
     seed : int
     name : str, optional
@@ -225,7 +233,7 @@ class RobotFile:
 
 # -- records -------------------------------------------------------------------------------
 def torque_scale_of(value: Any, tau: np.ndarray, n: int) -> np.ndarray | None:
-    """The per-joint equation scale :math:`s_j` of ``torque_scale`` (None, ``"rms"`` of the
+    """The per-joint equation scale $s_j$ of ``torque_scale`` (None, ``"rms"`` of the
     torques ``tau`` (S, n), or n positive numbers), checked."""
     if value is None:
         return None
@@ -249,7 +257,7 @@ def torque_scale_of(value: Any, tau: np.ndarray, n: int) -> np.ndarray | None:
 
 
 def weighted(samples: RegressionSamples, scale: np.ndarray | None) -> RegressionSamples:
-    r"""Joint :math:`j`'s rows divided by :math:`s_j`: :math:`(A_{kj}/s_j, y_{kj}/s_j)`."""
+    r"""Joint $j$'s rows divided by $s_j$: $(A_{kj}/s_j, y_{kj}/s_j)$."""
     if scale is None:
         return samples
     return RegressionSamples(A=np.ascontiguousarray(samples.A / scale[None, :, None]),
@@ -276,7 +284,8 @@ def robot_record_from_file(
     to them by ``channels``), and velocities ``qd1..qN`` and accelerations ``qdd1..qN``
     unless ``derivatives`` computes them from the positions: ``butterworth`` (zero-phase
     low-pass and central differences) or ``savgol``, and then, as for gray-box models
-    (:class:`~hopfield_id.data.assemble.DerivativeSettings`, ``filter_all``), the positions
+    ([`DerivativeSettings`][hopfield_id.data.assemble.DerivativeSettings], ``filter_all``), the
+    positions
     and torques go through the same low-pass so both sides of the regression are filtered
     alike. The derivative-free state-variable filter needs a symbolic regressor and is not
     available for robots.
@@ -286,11 +295,11 @@ def robot_record_from_file(
     model : RobotModel
     path : str or Path
     channels, time, sample_period, nan_policy, sampling_rtol, resample, time_unit
-        As for :func:`~hopfield_id.data.assemble.record_from_file`.
+        As for [`record_from_file`][hopfield_id.data.assemble.record_from_file].
     derivatives : DerivativeSettings, optional
         How to obtain missing velocities and accelerations (default: measured columns).
     torque_scale : None, "rms" or array_like (N,)
-        As for :func:`robot_record`.
+        As for [`robot_record`][hopfield_id.simulation.robot_record.robot_record].
 
     Raises
     ------
@@ -374,8 +383,11 @@ def robot_record_from_file(
 
 
 def model_record_from_file(model: Any, path: str | Path, **options: Any) -> Record:
-    """The record of any model in a data file: :func:`~hopfield_id.data.assemble.record_from_file`
-    for a gray-box model, :func:`robot_record_from_file` for a robot model (the same
+    """The record of any model in a data file:
+    [`record_from_file`][hopfield_id.data.assemble.record_from_file]
+    for a gray-box model,
+    [`robot_record_from_file`][hopfield_id.data.robot_files.robot_record_from_file] for a robot
+    model (the same
     keyword options; ``derivatives`` ``svf`` is for gray-box models only)."""
     if isinstance(model, GrayBoxModel):
         return record_from_file(model, path, **options)
@@ -456,7 +468,8 @@ def _bound(value: Any, what: str, source: str, line: int | None) -> Any:
 
 def robot_spec_from_toml_text(text: str, *, source: str = "<robot file>",
                               base_dir: Path | None = None) -> tuple[RobotSpec, dict[str, str]]:
-    """Parse a robot file's text (module docs) into a :class:`RobotSpec` and its channels.
+    """Parse a robot file's text (module docs) into a
+    [`RobotSpec`][hopfield_id.data.robot_files.RobotSpec] and its channels.
 
     Parameters
     ----------
@@ -642,7 +655,7 @@ def is_robot_reference(reference: str | Path) -> bool:
 
 
 def resolve_robot(reference: str | Path) -> RobotFile:
-    """The robot named by ``reference``: ``robot:<name>`` (:data:`ROBOTS`) or a robot file.
+    """The robot named by ``reference``: ``robot:<name>`` (`ROBOTS`) or a robot file.
 
     Raises
     ------

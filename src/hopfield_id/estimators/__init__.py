@@ -1,13 +1,22 @@
-"""Online parameter estimators on one interface (see :mod:`.base`).
+"""Online parameter estimators on one interface (see `base`).
 
-Regression family (fed :math:`(A_k, y_k)`): :class:`Hopfield`, :class:`Gradient`,
-:class:`RecursiveLeastSquares`, :class:`KalmanFilter`, :class:`NormalizedGradient`,
-:class:`SlidingWindowLS`, :class:`ContinuousLS`, :class:`BoundedGainLS`,
-:class:`FilteredHopfield`, the recommended :class:`BoxLeastSquares` (made by
-:func:`recommended_estimator`) and its competitor :class:`ProjectedRLS`. Signal family
+Regression family (fed $(A_k, y_k)$): [`Hopfield`][hopfield_id.estimators.Hopfield],
+[`Gradient`][hopfield_id.estimators.Gradient],
+[`RecursiveLeastSquares`][hopfield_id.estimators.RecursiveLeastSquares],
+[`KalmanFilter`][hopfield_id.estimators.KalmanFilter],
+[`NormalizedGradient`][hopfield_id.estimators.NormalizedGradient],
+[`SlidingWindowLS`][hopfield_id.estimators.SlidingWindowLS],
+[`ContinuousLS`][hopfield_id.estimators.ContinuousLS],
+[`BoundedGainLS`][hopfield_id.estimators.BoundedGainLS],
+[`FilteredHopfield`][hopfield_id.estimators.FilteredHopfield], the recommended
+[`BoxLeastSquares`][hopfield_id.estimators.BoxLeastSquares] (made by
+[`recommended_estimator`][hopfield_id.estimators.recommended_estimator]) and its competitor
+[`ProjectedRLS`][hopfield_id.estimators.ProjectedRLS]. Signal family
 (fed the measured signals, for models not affine in their parameters):
-:class:`HighOrderHopfield`, :class:`NonlinearGradient`, :class:`ExtendedKalmanFilter`.
-:data:`~.registry.ESTIMATORS` lists them by name.
+[`HighOrderHopfield`][hopfield_id.estimators.HighOrderHopfield],
+[`NonlinearGradient`][hopfield_id.estimators.NonlinearGradient],
+[`ExtendedKalmanFilter`][hopfield_id.estimators.ExtendedKalmanFilter].
+[`ESTIMATORS`][hopfield_id.estimators.registry.ESTIMATORS] lists them by name.
 """
 
 from ._stream import Stream

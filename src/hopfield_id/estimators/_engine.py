@@ -1,39 +1,41 @@
 """The compiled loops of every regression estimator, compiled one kernel at a time.
 
-An estimator's compiled functions are one :class:`Kernel`: its step, its read-out and,
+An estimator's compiled functions are one `Kernel`: its step, its read-out and,
 for first-order laws, a fused step for one output and a vectorised batch. The kernels of
-this package are the rows of :data:`KERNELS`; an estimator's integer ``kind`` is its
-kernel's row there (:func:`code_of`, set on the class from its ``kernel``), the one
-switch the compiled code needs. The functions of this module (:func:`step`,
-:func:`readout`, :func:`step_one_output`, :func:`run`, :func:`run_every`,
-:func:`run_batch`, :func:`run_batch_every`) take that ``kind`` first and call the entry
+this package are the rows of `KERNELS`; an estimator's integer ``kind`` is its
+kernel's row there (`code_of`, set on the class from its ``kernel``), the one
+switch the compiled code needs. The functions of this module (`step`,
+`readout`, `step_one_output`, `run`, `run_every`,
+[`run_batch`][hopfield_id.estimators.run_batch], `run_batch_every`) take that ``kind`` first and
+call the entry
 points compiled for it.
 
-The entry points are built on first use by :func:`_compile`: closures in which ``kind``
+The entry points are built on first use by `_compile`: closures in which ``kind``
 is a constant. Numba types a constant integer as a literal, so the dispatch functions
-(:func:`kernel_step`, :func:`kernel_readout`, :func:`kernel_one_output_step`,
-:func:`kernel_one_output_at`, resolved through ``numba.extending.overload``) pick the
+(`kernel_step`, `kernel_readout`, `kernel_one_output_step`,
+`kernel_one_output_at`, resolved through ``numba.extending.overload``) pick the
 kernel's functions while typing: only the kernel in use is compiled, and cached on disk
 under a key that includes ``kind``. (Numba's cache cannot store functions that close over
 other jitted functions, whose pickled identity changes from run to run; an integer is
 fine.)
 
-A :class:`Kernel` that is not a row of :data:`KERNELS` (an estimator defined outside
+A `Kernel` that is not a row of `KERNELS` (an estimator defined outside
 this package) gets a code of its own in this process and entry points that are compiled
 without the disk cache, whose keys would not tell two such kernels apart across runs.
 
 Compiled code with a run-time ``kind`` (the compiled co-simulation of
-:mod:`hopfield_id.simulation._fused` steps several estimators in one loop) calls
-:func:`step` and :func:`readout` as well: inside a jitted function they dispatch over
-every row of :data:`KERNELS`.
+`hopfield_id.simulation._fused` steps several estimators in one loop) calls
+`step` and `readout` as well: inside a jitted function they dispatch over
+every row of `KERNELS`.
 
-:func:`run_batch` and :func:`run_batch_every` send a kernel with a vectorised batch
+[`run_batch`][hopfield_id.estimators.run_batch] and `run_batch_every` send a kernel with a
+vectorised batch
 (``Kernel.lanes``, several trajectories per instruction, the same results bit for bit)
-one-output records where :mod:`hopfield_id.estimators._kernels_batch` reproduces the C
+one-output records where `hopfield_id.estimators._kernels_batch` reproduces the C
 library's ``expm1``; every other case replays trajectory by trajectory in parallel
 threads.
 
-Adding an estimator is described once, in :mod:`hopfield_id.estimators.registry`.
+Adding an estimator is described once, in [`hopfield_id.estimators.registry`][].
 """
 
 from __future__ import annotations
@@ -61,7 +63,7 @@ from . import _kernels_recommended as KR
 invalidate_with_siblings(__file__)
 
 UNKNOWN_KIND = -1
-#: First code given to a kernel outside :data:`KERNELS`.
+#: First code given to a kernel outside ``KERNELS``.
 EXTENSION_CODES = 1000
 
 _OPTIONS: dict[str, Any] = {"fastmath": False, "nogil": True}
@@ -79,7 +81,7 @@ class Kernel:
     Attributes
     ----------
     name : str
-        Name of the kernel (unique among :data:`KERNELS`).
+        Name of the kernel (unique among `KERNELS`).
     step : callable
         ``step(hp, z, A, y, h) -> status``: advance state ``z`` in place by one sample
         ``(A, y)`` of shapes ``(m, n)``, ``(m,)`` held for ``h``; return ``_kernels.OK``,
@@ -88,15 +90,15 @@ class Kernel:
     readout : callable
         ``readout(hp, z, theta)``: write the estimate held in ``z`` to ``theta``.
     one_output_step : callable, optional
-        ``(hp, z, As, ys, h, scratch) -> status``: :attr:`step` for one output
+        ``(hp, z, As, ys, h, scratch) -> status``: `step` for one output
         (``As`` (1, 1, n), ``ys`` (1, 1), ``scratch`` (1, n) free to overwrite), the same
-        operations without the general case; with :attr:`one_output_at`.
+        operations without the general case; with `one_output_at`.
     one_output_at : callable, optional
         ``(hp, z, As, ys, k, h, thetas, errors, row) -> status``: record the estimate
         before sample ``k`` at ``thetas[row]`` and its prediction error at
-        ``errors[row]``, then step, for records with one output (see :func:`run`).
+        ``errors[row]``, then step, for records with one output (see `run`).
     lanes : callable, optional
-        A vectorised :func:`run_batch_every` for one output (``_kernels_batch``).
+        A vectorised `run_batch_every` for one output (``_kernels_batch``).
     """
 
     name: str
@@ -164,13 +166,13 @@ _EXTENSIONS_LOCK = threading.Lock()
 
 
 def kernel(name: str) -> Kernel:
-    """The row of :data:`KERNELS` called ``name``."""
+    """The row of `KERNELS` called ``name``."""
     return _BY_NAME[name]
 
 
 def code_of(kern: Kernel) -> int:
-    """The ``kind`` of ``kern``: its row in :data:`KERNELS`, else a code of its own in
-    this process (from :data:`EXTENSION_CODES` on)."""
+    """The ``kind`` of ``kern``: its row in `KERNELS`, else a code of its own in
+    this process (from `EXTENSION_CODES` on)."""
     code = _CODES.get(id(kern))
     if code is None:
         with _EXTENSIONS_LOCK:
@@ -183,7 +185,7 @@ def code_of(kern: Kernel) -> int:
 
 
 def kernel_of(kind: int) -> Kernel:
-    """The kernel whose code is ``kind`` (see :func:`code_of`)."""
+    """The kernel whose code is ``kind`` (see `code_of`)."""
     kind = int(kind)
     if 0 <= kind < len(KERNELS):
         return KERNELS[kind]
@@ -194,7 +196,7 @@ def kernel_of(kind: int) -> Kernel:
 
 
 def is_cached(kind: int) -> bool:
-    """Whether the entry points of ``kind`` are cached on disk (rows of :data:`KERNELS`)."""
+    """Whether the entry points of ``kind`` are cached on disk (rows of `KERNELS`)."""
     return 0 <= int(kind) < len(KERNELS)
 
 
@@ -412,7 +414,7 @@ def _any_at(
 def _one_output_at(kind: int, hp: np.ndarray, z: np.ndarray, As: np.ndarray,
                    ys: np.ndarray, k: int, h: float, thetas: np.ndarray,
                    errors: np.ndarray, row: int) -> int:
-    """:func:`_any_at` for one output, by the kernel's fused step when it has one."""
+    """`_any_at` for one output, by the kernel's fused step when it has one."""
     return kernel_one_output_at(kind, hp, z, As, ys, k, h, thetas, errors, row)
 
 
@@ -475,7 +477,7 @@ class _Entries(NamedTuple):
 def _compile(kind: int) -> _Entries:
     """Entry points in which ``kind`` is a closure constant (see the module docstring).
 
-    Numba compiles each on its first call and, for the rows of :data:`KERNELS`, caches it
+    Numba compiles each on its first call and, for the rows of `KERNELS`, caches it
     on disk under a key that includes ``kind``.
     """
     jit, pjit = jit_options(kind)
@@ -582,7 +584,7 @@ def readout(kind: int, hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None
 
 def step_one_output(kind: int, hp: np.ndarray, z: np.ndarray, a: np.ndarray, y0: float,
                     h: float) -> int:
-    """:func:`step` for one output given as a regressor row ``a`` and a scalar ``y0``:
+    """`step` for one output given as a regressor row ``a`` and a scalar ``y0``:
     the per-sample API's common case, without building 2-D arrays in Python."""
     return _ENTRIES[kind].step_one_output(hp, z, a, y0, h)
 
@@ -603,7 +605,7 @@ def run(kind: int, hp: np.ndarray, z: np.ndarray, As: np.ndarray, ys: np.ndarray
 def run_every(kind: int, hp: np.ndarray, z: np.ndarray, As: np.ndarray, ys: np.ndarray,
               dts: np.ndarray, every: int, thetas: np.ndarray, errors: np.ndarray,
               sq_errors: np.ndarray) -> int:
-    """:func:`run` recording only every ``every``-th sample (row ``k // every`` holds
+    """`run` recording only every ``every``-th sample (row ``k // every`` holds
     sample ``k``), plus the sum over *all* samples of the squared prediction error of
     each output in ``sq_errors``. Long batches then need not hold their trajectories.
 
@@ -631,9 +633,9 @@ def _lanes_for(kind: int, As: np.ndarray) -> Callable[..., None] | None:
 def run_batch(kind: int, hp: np.ndarray, z: np.ndarray, As: np.ndarray, ys: np.ndarray,
               dts: np.ndarray, thetas: np.ndarray, errors: np.ndarray,
               failed_at: np.ndarray) -> None:
-    """:func:`run` over a leading batch axis of every array (``hp`` (B, H), ``z``
+    """`run` over a leading batch axis of every array (``hp`` (B, H), ``z``
     (B, S), ``As`` (B, N, m, n), ...), in parallel threads; ``failed_at[b]`` is what
-    :func:`run` returns for trajectory ``b``."""
+    `run` returns for trajectory ``b``."""
     lanes = _lanes_for(kind, As)
     if lanes is not None:
         sq = np.empty((z.shape[0], 1))
@@ -646,7 +648,7 @@ def run_batch_every(kind: int, hp: np.ndarray, z: np.ndarray, As: np.ndarray,
                     ys: np.ndarray, dts: np.ndarray, every: int, thetas: np.ndarray,
                     errors: np.ndarray, sq_errors: np.ndarray,
                     failed_at: np.ndarray) -> None:
-    """:func:`run_every` over a leading batch axis, in parallel threads."""
+    """`run_every` over a leading batch axis, in parallel threads."""
     lanes = _lanes_for(kind, As)
     if lanes is not None:
         lanes(hp, z, As, ys, dts, every, thetas, errors, sq_errors, failed_at)

@@ -3,23 +3,25 @@
 Every estimator step has the signature ``step(hp, z, A, y, h) -> status`` and updates its
 state vector ``z`` in place from one regression sample ``(A, y)`` held constant for a time
 ``h`` (zero-order hold). ``hp`` packs the frozen hyperparameters. ``status`` is 0 on
-success and :data:`NONFINITE` when the sample or the new state is not finite, or when a
+success and `NONFINITE` when the sample or the new state is not finite, or when a
 quantity the step needs (a gain, the prediction error) overflows: a step never drops a
 sample silently, the caller raises instead.
 
 Both continuous-time laws move the estimate along the row space of the held regressor,
-which gives an exact reduction to :math:`m` dimensions. Writing the estimate as
-:math:`\\vartheta = \\vartheta_0 + M A^\\top \\xi` (with :math:`M = 2K` for the gradient law
-and the state :math:`\\mu = \\mu_0 + D A^\\top \\xi` for the network), both become
+which gives an exact reduction to $m$ dimensions. Writing the estimate as
+$\\vartheta = \\vartheta_0 + M A^\\top \\xi$ (with $M = 2K$ for the gradient law
+and the state $\\mu = \\mu_0 + D A^\\top \\xi$ for the network), both become
 
-.. math::  \\dot\\xi = -e(\\xi), \\qquad \\xi(0) = 0 ,
+$$
+\\dot\\xi = -e(\\xi), \\qquad \\xi(0) = 0 ,
+$$
 
-with :math:`e` the prediction error. For the gradient law :math:`e` is affine in
-:math:`\\xi`, :math:`\\dot\\xi = -e_0 - G\\xi` with :math:`G = 2AKA^\\top`, and the solution
-after :math:`h` is exact:
-:math:`\\xi(h) = -Q\\,\\mathrm{diag}\\big((1 - e^{-h\\lambda_i})/\\lambda_i\\big)Q^\\top e_0`,
-:math:`G = Q\\Lambda Q^\\top`. For the network the same formula with the Jacobian
-:math:`G = A D\\,\\mathrm{diag}((1 - s_i^2)/\\beta)\\,D A^\\top` evaluated at the start of a
+with $e$ the prediction error. For the gradient law $e$ is affine in
+$\\xi$, $\\dot\\xi = -e_0 - G\\xi$ with $G = 2AKA^\\top$, and the solution
+after $h$ is exact:
+$\\xi(h) = -Q\\,\\mathrm{diag}\\big((1 - e^{-h\\lambda_i})/\\lambda_i\\big)Q^\\top e_0$,
+$G = Q\\Lambda Q^\\top$. For the network the same formula with the Jacobian
+$G = A D\\,\\mathrm{diag}((1 - s_i^2)/\\beta)\\,D A^\\top$ evaluated at the start of a
 sub-step is the exponential Rosenbrock-Euler method: second order, exact on the linear
 part and stable for any step, so stiff gains do not make the integrator oscillate.
 """
@@ -52,7 +54,7 @@ _jit_inline = numba.njit(cache=True, fastmath=False, nogil=True, inline="always"
 
 @_jit
 def phi_gain(lam: float, h: float) -> float:
-    """:math:`(1 - e^{-h\\lambda})/\\lambda`, continuous at :math:`\\lambda = 0`."""
+    """$(1 - e^{-h\\lambda})/\\lambda$, continuous at $\\lambda = 0$."""
     x = h * lam
     if x < 1e-8:
         return h * (1.0 - 0.5 * x)
@@ -61,7 +63,7 @@ def phi_gain(lam: float, h: float) -> float:
 
 @_jit_inline
 def fast_tanh(u: float) -> float:
-    """:math:`\\tanh u = \\mathrm{expm1}(2u)/(\\mathrm{expm1}(2u) + 2)`.
+    """$\\tanh u = \\mathrm{expm1}(2u)/(\\mathrm{expm1}(2u) + 2)$.
 
     Within 2.3e-16 of ``math.tanh`` (checked on 1e6 points) and about a quarter cheaper
     with glibc, which is a tenth of a first-order Hopfield step. Past |u| = 20 tanh is
@@ -111,7 +113,7 @@ def sample_is_finite(A: np.ndarray, y: np.ndarray) -> bool:
 def system_is_finite(G: np.ndarray, e: np.ndarray) -> bool:
     """Whether the m x m matrix and the right-hand side of an exponential step are finite.
 
-    Checked before :func:`exponential_solve`: the eigen-decomposition raises on inf/NaN,
+    Checked before `exponential_solve`: the eigen-decomposition raises on inf/NaN,
     and an overflowed gain would make the step a silent no-op (phi_gain(inf) = 0).
     """
     m = e.shape[0]
@@ -199,7 +201,7 @@ def gradient_m1_step_at(
     errors: np.ndarray,
     row: int,
 ) -> int:
-    """Replay form of :func:`gradient_step` for one output: records the estimate and its
+    """Replay form of `gradient_step` for one output: records the estimate and its
     prediction error at ``row``, then steps, reading sample ``k`` by index."""
     n = As.shape[2]
     y0 = ys[k, 0]
@@ -262,7 +264,7 @@ def _refined_substeps(hp: np.ndarray, n: int, r: float, nmin: int) -> int:
 
 @_jit
 def hopfield_readout(hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None:
-    """:math:`\\theta = c + D\\tanh(\\mu/\\beta)`."""
+    """$\\theta = c + D\\tanh(\\mu/\\beta)$."""
     n = theta.shape[0]
     # Multiplying by 1/beta, as the replay kernel does, keeps the two read-outs identical.
     inv_beta = 1.0 / hp[0]

@@ -1,8 +1,8 @@
 """Batches of first-order estimators with one output, the trajectory index innermost.
 
-:func:`hopfield_id.estimators._engine.run_batch` replays ``B`` trajectories. For the
+`hopfield_id.estimators._engine.run_batch` replays ``B`` trajectories. For the
 Hopfield network and the gradient law with one output (``m = 1``, the common study case)
-the loops below hold a block of :data:`LANES` trajectories as a structure of arrays
+the loops below hold a block of `LANES` trajectories as a structure of arrays
 (``Z[j, lane]``) and walk the parameters ``j`` outside and the lanes inside, so LLVM
 turns every lane loop into vector instructions: the three ``tanh`` and the ``expm1`` of
 a Hopfield step, the divisions and the multiply-adds of several trajectories run in one
@@ -12,9 +12,9 @@ The per-sample arithmetic is the one of ``_kernels.hopfield_m1_step_at`` and
 ``_kernels.gradient_m1_step_at``, operation for operation and in the same order (no
 ``fastmath``, no contraction of ``a*b + c``), so every trajectory is bit for bit what the
 scalar replay gives. The one function that cannot be vectorised as a library call,
-``math.expm1``, is replaced by :func:`expm1_fdlibm`: the fdlibm algorithm that glibc
+``math.expm1``, is replaced by `expm1_fdlibm`: the fdlibm algorithm that glibc
 uses, written with the same fused multiply-adds as glibc's FMA build and with selects
-instead of branches. :func:`lanes_match_libm` checks on every run that it reproduces the
+instead of branches. `lanes_match_libm` checks on every run that it reproduces the
 ``expm1`` of the C library the scalar kernels call, bit for bit on a probe of every
 branch; where it does not (another C library, a CPU without FMA), the engine keeps the
 per-trajectory kernels.
@@ -122,7 +122,7 @@ def _select(typingctx: Any, cond: Any, a: Any, b: Any) -> Any:
 
 @intrinsic
 def _iselect(typingctx: Any, cond: Any, a: Any, b: Any) -> Any:
-    """Integer :func:`_select`."""
+    """Integer `_select`."""
     sig = types.int64(types.boolean, types.int64, types.int64)
 
     def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
@@ -162,7 +162,7 @@ _K_CLAMP = 800.0
 
 @_lane
 def expm1_fdlibm(x: float) -> float:
-    """:math:`e^x - 1`, bit for bit glibc's (FMA build) for every ``x <= 709``.
+    """$e^x - 1$, bit for bit glibc's (FMA build) for every ``x <= 709``.
 
     Every branch of fdlibm is computed and the result picked by selects, so a loop of
     these vectorises. ``-inf`` gives -1 and NaN gives NaN, as in glibc; ``x > 709`` is
@@ -273,7 +273,7 @@ _LANES_EXACT: bool | None = None
 
 
 def lanes_match_libm() -> bool:
-    """Whether :func:`expm1_fdlibm` equals this process's ``math.expm1`` bit for bit
+    """Whether `expm1_fdlibm` equals this process's ``math.expm1`` bit for bit
     on every probe point (checked once per process; a C library update or another
     machine with the same cache can change the answer)."""
     global _LANES_EXACT
@@ -452,7 +452,7 @@ def hopfield_lanes(
     sq_errors: np.ndarray,
     failed_at: np.ndarray,
 ) -> None:
-    """A Hopfield batch with one output, :data:`LANES` trajectories per block in
+    """A Hopfield batch with one output, `LANES` trajectories per block in
     parallel threads. Same arrays and results as ``_engine.run_batch_every``."""
     B = z.shape[0]
     for b in range(B):
@@ -482,7 +482,7 @@ def _gradient_block(
     sq_errors: np.ndarray,
     failed_at: np.ndarray,
 ) -> None:
-    """:func:`_hopfield_block` for ``_kernels.gradient_m1_step_at`` (exact step: no
+    """`_hopfield_block` for ``_kernels.gradient_m1_step_at`` (exact step: no
     sub-steps, so no lane ever leaves the vector path except to fail)."""
     L = LANES
     N = As.shape[1]
@@ -578,7 +578,7 @@ def gradient_lanes(
     sq_errors: np.ndarray,
     failed_at: np.ndarray,
 ) -> None:
-    """:func:`hopfield_lanes` for the gradient law."""
+    """`hopfield_lanes` for the gradient law."""
     B = z.shape[0]
     for b in range(B):
         failed_at[b] = -1

@@ -1,29 +1,30 @@
-r"""Compiled pieces of the physically consistent estimator (:mod:`.consistent`).
+r"""Compiled pieces of the physically consistent estimator
+([`consistent`][hopfield_id.estimators.consistent]).
 
 The estimate minimises, over full link parameters and friction,
 
-.. math::
+$$
+F(\theta) = \tfrac12\theta^\top H\theta - g^\top\theta
+  + \gamma\sum_b \big[-\log\det J_b(\theta) + \operatorname{tr}(J_b^{0\,-1}J_b(\theta))\big]
+  + \gamma\sum_{j\in\mathcal B} D_{\phi}(\theta_j \,\|\, \theta^0_j)
+  + \tfrac\gamma2\sum_{j\in\mathcal F}(\theta_j - \theta^0_j)^2,
+$$
 
-    F(\theta) = \tfrac12\theta^\top H\theta - g^\top\theta
-      + \gamma\sum_b \big[-\log\det J_b(\theta) + \operatorname{tr}(J_b^{0\,-1}J_b(\theta))\big]
-      + \gamma\sum_{j\in\mathcal B} D_{\phi}(\theta_j \,\|\, \theta^0_j)
-      + \tfrac\gamma2\sum_{j\in\mathcal F}(\theta_j - \theta^0_j)^2,
-
-with :math:`H = \sum_k \lambda^{N-k}A_k^\top W A_k`, :math:`g = \sum_k \lambda^{N-k}A_k^\top W y_k`,
-:math:`J_b` the 4 × 4 pseudo-inertia of body :math:`b` (linear in its 10 parameters),
-:math:`J_b^0` its prior, and :math:`D_\phi` the Bregman divergence of the log barrier
-:math:`\phi(x) = -\log(x-\ell) - \log(u-x)` of a bounded coordinate. Both regularisers are
+with $H = \sum_k \lambda^{N-k}A_k^\top W A_k$, $g = \sum_k \lambda^{N-k}A_k^\top W y_k$,
+$J_b$ the 4 × 4 pseudo-inertia of body $b$ (linear in its 10 parameters),
+$J_b^0$ its prior, and $D_\phi$ the Bregman divergence of the log barrier
+$\phi(x) = -\log(x-\ell) - \log(u-x)$ of a bounded coordinate. Both regularisers are
 Bregman divergences of barriers of the feasible set, centred at the prior: they vanish with
 zero gradient at the prior and are infinite outside the set, so every iterate of a damped
-Newton method that starts inside stays inside (:math:`J_b \succ 0`, :math:`\ell < \theta_j < u`).
-The coordinates :math:`\mathcal F` that are neither in a body nor bounded (a friction
-offset) get the quadratic prior of the same weight, so that :math:`F` is strictly convex
+Newton method that starts inside stays inside ($J_b \succ 0$, $\ell < \theta_j < u$).
+The coordinates $\mathcal F$ that are neither in a body nor bounded (a friction
+offset) get the quadratic prior of the same weight, so that $F$ is strictly convex
 in every direction, excited or not.
 The log-det divergence is the entropic prior of Lee, Wensing and Park (2020).
 
-Pseudo-inertia of :math:`\pi = (m, h_x, h_y, h_z, I_{xx}, I_{xy}, I_{yy}, I_{xz}, I_{yz}, I_{zz})`
+Pseudo-inertia of $\pi = (m, h_x, h_y, h_z, I_{xx}, I_{xy}, I_{yy}, I_{xz}, I_{yz}, I_{zz})$
 (Pinocchio's order, inertia about the body frame's origin):
-:math:`J = \begin{bmatrix}\tfrac12\operatorname{tr}(I)\mathbf 1 - I & h\\ h^\top & m\end{bmatrix}`.
+$J = \begin{bmatrix}\tfrac12\operatorname{tr}(I)\mathbf 1 - I & h\\ h^\top & m\end{bmatrix}$.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ QUADRATIC = 1e-8
 
 
 def pseudo_inertia_basis() -> np.ndarray:
-    """``E`` of shape (10, 4, 4) with :math:`J(\\pi) = \\sum_k \\pi_k E_k`."""
+    """``E`` of shape (10, 4, 4) with $J(\\pi) = \\sum_k \\pi_k E_k$."""
     E = np.zeros((10, 4, 4))
     E[0, 3, 3] = 1.0
     for k, i in ((1, 0), (2, 1), (3, 2)):
@@ -96,8 +97,8 @@ def _chol4(J: np.ndarray) -> tuple[bool, np.ndarray]:
 @_jit
 def accumulate(H: np.ndarray, g: np.ndarray, A: np.ndarray, y: np.ndarray, w: np.ndarray,
                forget: float) -> None:
-    """:math:`H \\leftarrow \\lambda H + A^\\top W A`,
-    :math:`g \\leftarrow \\lambda g + A^\\top W y`."""
+    """$H \\leftarrow \\lambda H + A^\\top W A$,
+    $g \\leftarrow \\lambda g + A^\\top W y$."""
     m, n = A.shape
     if forget != 1.0:
         H *= forget
@@ -115,7 +116,7 @@ def objective(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.ndarra
               E: np.ndarray, J0inv: np.ndarray, lower: np.ndarray, upper: np.ndarray,
               phi0: np.ndarray, dphi0: np.ndarray, prior: np.ndarray, free: np.ndarray,
               weight: float) -> float:
-    """:math:`F(\\theta)` up to a constant, ``inf`` outside the feasible set."""
+    """$F(\\theta)$ up to a constant, ``inf`` outside the feasible set."""
     f = 0.5 * (theta @ (H @ theta)) - g @ theta
     for b in range(bodies.shape[0]):
         J = _pseudo(theta, bodies[b], E)
@@ -217,11 +218,11 @@ def newton_solve(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.nda
                  E: np.ndarray, J0inv: np.ndarray, lower: np.ndarray, upper: np.ndarray,
                  phi0: np.ndarray, dphi0: np.ndarray, prior: np.ndarray, free: np.ndarray,
                  weight: float, tol: float, max_iter: int) -> tuple[int, float]:
-    """Damped Newton on :math:`F` from a feasible ``theta`` (updated in place).
+    """Damped Newton on $F$ from a feasible ``theta`` (updated in place).
 
     Stops when half the squared Newton decrement,
-    :math:`\\tfrac12\\Delta^\\top\\nabla^2F\\,\\Delta`, which estimates
-    :math:`F(\\theta) - \\min F` near the optimum, is at most ``tol``. Returns the
+    $\\tfrac12\\Delta^\\top\\nabla^2F\\,\\Delta$, which estimates
+    $F(\\theta) - \\min F$ near the optimum, is at most ``tol``. Returns the
     iteration count and the last half decrement (``inf`` if ``theta`` is not feasible).
     """
     n = theta.size

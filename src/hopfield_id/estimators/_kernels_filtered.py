@@ -2,24 +2,24 @@
 
 The network sees low-pass filtered normal equations instead of the instantaneous sample:
 
-.. math::
+$$
+\\dot R = -\\lambda R + A^\\top A/m^2, \\qquad \\dot r = -\\lambda r + A^\\top y/m^2,
+\\qquad m^2 = b + \\|A\\|_F^2, \\\\
+\\dot\\mu = -D(R\\theta - r), \\qquad \\theta = c + D\\tanh(\\mu/\\beta),
+$$
 
-    \\dot R = -\\lambda R + A^\\top A/m^2, \\qquad \\dot r = -\\lambda r + A^\\top y/m^2,
-    \\qquad m^2 = b + \\|A\\|_F^2, \\\\
-    \\dot\\mu = -D(R\\theta - r), \\qquad \\theta = c + D\\tanh(\\mu/\\beta),
+i.e. $W = -DRD$, $I = D(Rc - r)$ in the Hopfield form
+$\\dot\\mu = Ws - I$.
 
-i.e. :math:`W = -DRD`, :math:`I = D(Rc - r)` in the Hopfield form
-:math:`\\dot\\mu = Ws - I`.
-
-Integration over a held sample. :math:`R, r` are linear with constant input and are
-advanced exactly. For :math:`\\mu` the trick of :mod:`._kernels` applies once :math:`R` is
-written as the normal matrix of a virtual regressor: with :math:`R = Q\\Lambda Q^\\top`,
-:math:`\\tilde A = \\Lambda^{1/2}Q^\\top` gives :math:`\\tilde A^\\top\\tilde A = R`, and
-:math:`r` lies in the range of :math:`R` (both are sums over the same regressor rows), so
-:math:`R\\theta - r = \\tilde A^\\top\\tilde e` with
-:math:`\\tilde e = \\Lambda^{-1/2}Q^\\top(R\\theta - r)`. The network then is the ordinary
-Hopfield network on the sample :math:`(\\tilde A, \\tilde y)` and each sub-step is the same
-exponential Rosenbrock-Euler step, with :math:`R, r` taken at the sub-step midpoint.
+Integration over a held sample. $R, r$ are linear with constant input and are
+advanced exactly. For $\\mu$ the trick of `_kernels` applies once $R$ is
+written as the normal matrix of a virtual regressor: with $R = Q\\Lambda Q^\\top$,
+$\\tilde A = \\Lambda^{1/2}Q^\\top$ gives $\\tilde A^\\top\\tilde A = R$, and
+$r$ lies in the range of $R$ (both are sums over the same regressor rows), so
+$R\\theta - r = \\tilde A^\\top\\tilde e$ with
+$\\tilde e = \\Lambda^{-1/2}Q^\\top(R\\theta - r)$. The network then is the ordinary
+Hopfield network on the sample $(\\tilde A, \\tilde y)$ and each sub-step is the same
+exponential Rosenbrock-Euler step, with $R, r$ taken at the sub-step midpoint.
 Directions with eigenvalue below ``1e-12`` of the largest carry no information and are
 dropped.
 """
@@ -46,7 +46,7 @@ _RCOND = 1e-12
 
 @_jit
 def filtered_hopfield_readout(hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None:
-    """:math:`\\theta = c + D\\tanh(\\mu/\\beta)`."""
+    """$\\theta = c + D\\tanh(\\mu/\\beta)$."""
     n = theta.shape[0]
     beta = hp[0]
     for j in range(n):

@@ -1,14 +1,14 @@
 """Compiled steps of the least-squares family and of the normalised gradient.
 
-Same contract as :mod:`hopfield_id.estimators._kernels`: ``step(hp, z, A, y, h) -> status``
+Same contract as `hopfield_id.estimators._kernels`: ``step(hp, z, A, y, h) -> status``
 updates the flat state ``z`` in place from one sample ``(A, y)`` held for ``h``.
 
 Matrices live in the state row-major and flattened (``P[i, j] = z[off + i*n + j]``) so a
 state is always a 1-D float vector that batches, checkpoints and ``numpy.save`` handle.
 
 A sample with several outputs (``m > 1``) is processed row by row. For the information
-form of least squares, :math:`P^{-1} \\leftarrow \\lambda P^{-1} + A^\\top W A` with
-diagonal :math:`W`, forgetting once and then adding one row at a time is algebraically
+form of least squares, $P^{-1} \\leftarrow \\lambda P^{-1} + A^\\top W A$ with
+diagonal $W$, forgetting once and then adding one row at a time is algebraically
 identical to the joint update, and each row needs only a scalar division (no m x m solve).
 """
 
@@ -42,7 +42,7 @@ def theta_readout(hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None:
         theta[j] = z[j]
 
 
-#: :func:`row_update` status: :math:`s \le 0`, P lost positive definiteness through
+#: ``row_update`` status: :math:`s \le 0`, P lost positive definiteness through
 #: rounding; nothing was changed (the caller resets P).
 P_INDEFINITE = -1
 
@@ -52,14 +52,14 @@ def row_update(z: np.ndarray, a: np.ndarray, yi: float, g: np.ndarray,
                inv_weight: float) -> int:
     r"""Add one row ``(a, yi)`` with weight ``1/inv_weight`` (``g``: work array of n).
 
-    With :math:`g = P a`, :math:`s = \rho + a^\top g` (:math:`\rho` = ``inv_weight``):
-    :math:`\hat\theta \mathrel{+}= g\,(y - a^\top\hat\theta)/s`,
-    :math:`P \mathrel{-}= g g^\top / s`. Only the upper triangle is computed and mirrored,
+    With $g = P a$, $s = \rho + a^\top g$ ($\rho$ = ``inv_weight``):
+    $\hat\theta \mathrel{+}= g\,(y - a^\top\hat\theta)/s$,
+    $P \mathrel{-}= g g^\top / s$. Only the upper triangle is computed and mirrored,
     so P stays exactly symmetric in floating point.
 
-    Returns :data:`NONFINITE` when :math:`s` overflows (huge data: the gain :math:`g/s`
+    Returns `NONFINITE` when $s$ overflows (huge data: the gain $g/s$
     would round to zero and the row would be dropped without a word),
-    :data:`P_INDEFINITE` when :math:`s \le 0`, else :data:`OK`.
+    `P_INDEFINITE` when $s \le 0$, else `OK`.
     """
     n = a.shape[0]
     s = inv_weight
@@ -89,7 +89,7 @@ def row_update(z: np.ndarray, a: np.ndarray, yi: float, g: np.ndarray,
 
 @_jit
 def _weighted_rows(z: np.ndarray, A: np.ndarray, y: np.ndarray, inv_weight: float) -> int:
-    """Add the rows of ``(A, y)`` with weight ``1/inv_weight``, one :func:`row_update`
+    """Add the rows of ``(A, y)`` with weight ``1/inv_weight``, one `row_update`
     each; a row that finds P indefinite ends the sample (the caller resets P)."""
     m, n = A.shape
     g = np.empty(n)
@@ -148,7 +148,7 @@ def _finite(z: np.ndarray) -> bool:
 
 @_jit
 def rls_step(hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: float) -> int:
-    """:math:`P \\leftarrow P/\\lambda`, then one unit-weight row update per output."""
+    """$P \\leftarrow P/\\lambda$, then one unit-weight row update per output."""
     if not sample_is_finite(A, y):
         return NONFINITE
     n = A.shape[1]
@@ -182,7 +182,7 @@ def kalman_step(hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: 
 
 @_jit
 def nlms_step(hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: float) -> int:
-    """:math:`\\hat\\theta \\mathrel{+}= \\gamma A^\\top e/(b + \\|A\\|_F^2)`."""
+    """$\\hat\\theta \\mathrel{+}= \\gamma A^\\top e/(b + \\|A\\|_F^2)$."""
     if not sample_is_finite(A, y):
         return NONFINITE
     m, n = A.shape
@@ -357,12 +357,12 @@ def window_step(hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: 
 def continuous_ls_step(
     hp: np.ndarray, z: np.ndarray, A: np.ndarray, y: np.ndarray, h: float
 ) -> int:
-    """Exact solution over a held sample of :math:`\\dot\\theta = PA^\\top(y - A\\theta)`,
-    :math:`\\tfrac{d}{dt}P^{-1} = -\\lambda P^{-1} + A^\\top A` for constant
-    :math:`\\lambda`: :math:`P^{-1}(h) = e^{-\\lambda h}P^{-1} + \\varphi A^\\top A` and
-    :math:`\\theta(h) = \\theta + \\varphi P(h)A^\\top(y - A\\theta)` with
-    :math:`\\varphi = (1 - e^{-\\lambda h})/\\lambda`, i.e. an RLS step with forgetting
-    factor :math:`e^{-\\lambda h}` and sample weight :math:`\\varphi`."""
+    """Exact solution over a held sample of $\\dot\\theta = PA^\\top(y - A\\theta)$,
+    $\\tfrac{d}{dt}P^{-1} = -\\lambda P^{-1} + A^\\top A$ for constant
+    $\\lambda$: $P^{-1}(h) = e^{-\\lambda h}P^{-1} + \\varphi A^\\top A$ and
+    $\\theta(h) = \\theta + \\varphi P(h)A^\\top(y - A\\theta)$ with
+    $\\varphi = (1 - e^{-\\lambda h})/\\lambda$, i.e. an RLS step with forgetting
+    factor $e^{-\\lambda h}$ and sample weight $\\varphi$."""
     if not sample_is_finite(A, y):
         return NONFINITE
     n = A.shape[1]

@@ -1,15 +1,15 @@
-"""Compiled step of :class:`~hopfield_id.estimators.projected_rls.ProjectedRLS`.
+"""Compiled step of [`ProjectedRLS`][hopfield_id.estimators.ProjectedRLS].
 
 Recursive least squares with forgetting (the arithmetic of
-:func:`hopfield_id.estimators._kernels_ls.rls_step`, operation for operation) whose
+`hopfield_id.estimators._kernels_ls.rls_step`, operation for operation) whose
 estimate is clipped onto the box after every output row, plus two windup guards:
 
 * the trace bound and covariance reset of the plain RLS (no excitation: P would grow as
-  :math:`\\lambda^{-k}`);
+  $\\lambda^{-k}$);
 * saturated coordinates are left out of the update. A coordinate is saturated when it
   sits on a bound and the unconstrained update would push it further out; the row is then
   processed with those regressor columns set to zero, i.e. as the measurement
-  :math:`y - a_S\\theta_S = a_F\\theta_F` of the free parameters with the pinned ones
+  $y - a_S\\theta_S = a_F\\theta_F$ of the free parameters with the pinned ones
   known. P loses no variance through the pinned columns, so the gain in a pinned
   direction is not used up on information the clipped estimate cannot hold.
 

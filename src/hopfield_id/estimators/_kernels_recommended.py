@@ -1,4 +1,5 @@
-"""Compiled step of the recommended estimator (:class:`~.recommended.BoxLeastSquares`).
+"""Compiled step of the recommended estimator
+([`BoxLeastSquares`][hopfield_id.estimators.BoxLeastSquares]).
 
 Box-constrained, exponentially forgetting, weighted least squares, solved exactly at
 every sample from a factorisation that is *updated*, never rebuilt in the steady state,
@@ -6,78 +7,78 @@ and a change test that restarts the information when the parameters jump. Every
 quantity is dimensionless or in seconds, so the step is unchanged when a parameter (with
 its box) or an output is expressed in other units.
 
-**Coordinates.** :math:`\\theta = c + D s`, :math:`s \\in [-1, 1]^n`. Output :math:`i` is
-weighted by :math:`w_i = 1/\\bar\\sigma_i^2`, its scale in force:
-:math:`\\tilde a_i = \\sqrt{w_i}\\, D A_i^\\top`, :math:`\\tilde y_i = \\sqrt{w_i}(y_i - A_i c)`.
-The running scale :math:`\\sigma_i^2` is the largest value so far of the time average of
-:math:`y_i^2 + \\|A_i D\\|^2` (each sample's contribution capped at ``scale_cap`` times
+**Coordinates.** $\\theta = c + D s$, $s \\in [-1, 1]^n$. Output $i$ is
+weighted by $w_i = 1/\\bar\\sigma_i^2$, its scale in force:
+$\\tilde a_i = \\sqrt{w_i}\\, D A_i^\\top$, $\\tilde y_i = \\sqrt{w_i}(y_i - A_i c)$.
+The running scale $\\sigma_i^2$ is the largest value so far of the time average of
+$y_i^2 + \\|A_i D\\|^2$ (each sample's contribution capped at ``scale_cap`` times
 the current value); the scale in force is renewed to it when it has grown by a factor
 ``renew`` (4: the RMS doubled), and the information is then recombined with the new
 weights (every past sample weighted by the scale now in force).
 
-**Objective** after sample :math:`k`, with :math:`\\lambda = e^{-h/T}` (:math:`T` the
+**Objective** after sample $k$, with $\\lambda = e^{-h/T}$ ($T$ the
 memory) and the information since the last detected change:
 
-.. math::
+$$
+J_k(s) = \\tfrac12 s^\\top H_k s - g_k^\\top s, \\quad
+H_k = \\sum_i w_i R_{i,k} + \\rho_k I, \\quad
+g_k = \\sum_i w_i r_{i,k} + \\rho_k a_k,
+$$
 
-    J_k(s) = \\tfrac12 s^\\top H_k s - g_k^\\top s, \\quad
-    H_k = \\sum_i w_i R_{i,k} + \\rho_k I, \\quad
-    g_k = \\sum_i w_i r_{i,k} + \\rho_k a_k,
-
-:math:`R_{i,k} = \\lambda R_{i,k-1} + h D A_i^\\top A_i D`,
-:math:`r_{i,k} = \\lambda r_{i,k-1} + h D A_i^\\top (y_i - A_i c)`: weighted least squares
-plus an isotropic prior of weight :math:`\\rho` anchored at :math:`a`. The prior follows
-the schedule :math:`\\rho^*_N = \\max(\\rho_f, \\rho_0 e^{-N/N_0})` after N samples
-(``prior``: :math:`\\rho_0` = one sample's information, times m; ``prior_floor``
-:math:`\\rho_f` = 1e-9 of it; ``prior_samples`` :math:`N_0` = n): it holds the first
+$R_{i,k} = \\lambda R_{i,k-1} + h D A_i^\\top A_i D$,
+$r_{i,k} = \\lambda r_{i,k-1} + h D A_i^\\top (y_i - A_i c)$: weighted least squares
+plus an isotropic prior of weight $\\rho$ anchored at $a$. The prior follows
+the schedule $\\rho^*_N = \\max(\\rho_f, \\rho_0 e^{-N/N_0})$ after N samples
+(``prior``: $\\rho_0$ = one sample's information, times m; ``prior_floor``
+$\\rho_f$ = 1e-9 of it; ``prior_samples`` $N_0$ = n): it holds the first
 samples near the start (no jump to the box's corners while fewer than n directions are
-seen), and it reaches its floor after :math:`21 N_0` samples. It
+seen), and it reaches its floor after $21 N_0$ samples. It
 forgets like the data and is reset to the schedule (downwards, or upwards anchored at the
 current estimate) whenever it is a factor 2 off, so
-:math:`\\rho^*/2 \\le \\rho \\le 2\\rho^*` at every sample. The estimate is the exact
-minimiser :math:`s_k = \\arg\\min_{[-1,1]^n} J_k`.
+$\\rho^*/2 \\le \\rho \\le 2\\rho^*$ at every sample. The estimate is the exact
+minimiser $s_k = \\arg\\min_{[-1,1]^n} J_k$.
 
-**Factorisation.** :math:`H = L \\operatorname{diag}(d) L^\\top`, :math:`L` unit lower
-triangular, stored as its transpose (row :math:`j` of ``U`` is column :math:`j` of
-:math:`L`). Forgetting scales :math:`d` (O(n)); each output adds a rank-one term by
+**Factorisation.** $H = L \\operatorname{diag}(d) L^\\top$, $L$ unit lower
+triangular, stored as its transpose (row $j$ of ``U`` is column $j$ of
+$L$). Forgetting scales $d$ (O(n)); each output adds a rank-one term by
 method C1 of Gill, Golub, Murray & Saunders (1974), 2 multiply-adds per entry, which
-also returns the leverage :math:`h\\tilde a^\\top H^{-1}\\tilde a` at no extra cost. The
-per-output :math:`R_i` are kept (upper triangles, under one lazy forgetting scale) only to
+also returns the leverage $h\\tilde a^\\top H^{-1}\\tilde a$ at no extra cost. The
+per-output $R_i$ are kept (upper triangles, under one lazy forgetting scale) only to
 recombine at a scale renewal or a prior top-up; those rebuild the factor in O(mn² + n³)
 and happen a bounded number of times (renewals: at most
-:math:`\\log_4` of the output's dynamic range; top-ups: once per :math:`T\\ln 2` seconds
+$\\log_4$ of the output's dynamic range; top-ups: once per $T\\ln 2$ seconds
 and after each restart). Per sample: O(mn²) for the updates, O(n²) for the unconstrained
-minimiser :math:`s_u = H^{-1}g` (two triangular solves), O(|B| n²) when :math:`|B|`
+minimiser $s_u = H^{-1}g$ (two triangular solves), O(|B| n²) when $|B|$
 parameters are held at a bound.
 
-**Box.** When :math:`s_u` lies in the box it is :math:`s_k`. Otherwise a primal
+**Box.** When $s_u$ lies in the box it is $s_k$. Otherwise a primal
 active-set method (Nocedal & Wright, Algorithm 16.3), warm-started at the previous
 working set, solves the equality-constrained problems through the Schur complement of
-the held set in :math:`H^{-1}`: :math:`s = s_u + V\\nu`, :math:`V = H^{-1}E_B`,
-:math:`(E_B^\\top V)\\nu = b_B - E_B^\\top s_u`; :math:`\\nu` are the multipliers
-(:math:`\\nabla J = E_B\\nu`), so the optimality check costs nothing more.
+the held set in $H^{-1}$: $s = s_u + V\\nu$, $V = H^{-1}E_B$,
+$(E_B^\\top V)\\nu = b_B - E_B^\\top s_u$; $\\nu$ are the multipliers
+($\\nabla J = E_B\\nu$), so the optimality check costs nothing more.
 
-**Change test.** A bank of exponential windows of :math:`L_j = L_0 4^j` samples
-(:math:`L_0` = ``window0``) accumulates the score of the *unconstrained* fit's a-priori
-residual :math:`e = \\tilde y - \\tilde a^\\top s_u` (so a box that excludes the truth
-raises no alarm): :math:`z_j = \\sum \\lambda_j^{k-l} h\\tilde a_l e_l`, with its null
-expectation :math:`E_j = \\sum \\lambda_j^{2(k-l)} h\\ell_l` (:math:`\\ell` the leverage).
-Every :math:`L_j/8` samples :math:`T_j = z_j^\\top H^{-1} z_j/(\\hat\\sigma^2 E_j)` is formed,
-:math:`\\hat\\sigma^2` the residual variance of the fit itself (:math:`(Y - g^\\top
-s_u)/(mW - nh)`, floored at ``floor``). Under white noise and a right model :math:`T` has
+**Change test.** A bank of exponential windows of $L_j = L_0 4^j$ samples
+($L_0$ = ``window0``) accumulates the score of the *unconstrained* fit's a-priori
+residual $e = \\tilde y - \\tilde a^\\top s_u$ (so a box that excludes the truth
+raises no alarm): $z_j = \\sum \\lambda_j^{k-l} h\\tilde a_l e_l$, with its null
+expectation $E_j = \\sum \\lambda_j^{2(k-l)} h\\ell_l$ ($\\ell$ the leverage).
+Every $L_j/8$ samples $T_j = z_j^\\top H^{-1} z_j/(\\hat\\sigma^2 E_j)$ is formed,
+$\\hat\\sigma^2$ the residual variance of the fit itself ($(Y - g^\\top
+s_u)/(mW - nh)$, floored at ``floor``). Under white noise and a right model $T$ has
 mean 1; coloured noise and model error scale it and change its spread, so each window
-learns the mean and second moment of its own :math:`T` (winsorised) and alarms when
-:math:`T` exceeds the scaled :math:`\\chi^2_k/k` quantile at ``z_alarm`` standard normal
-deviates (Wilson-Hilferty), :math:`k = 2\\mu^2/\\mathrm{var}` the effective degrees of
+learns the mean and second moment of its own $T$ (winsorised) and alarms when
+$T$ exceeds the scaled $\\chi^2_k/k$ quantile at ``z_alarm`` standard normal
+deviates (Wilson-Hilferty), $k = 2\\mu^2/\\mathrm{var}$ the effective degrees of
 freedom (Satterthwaite), on two evaluations in a row. A window is armed once the memory
 holds ``arm`` times its length. Residuals are clipped at ``clip`` standard deviations,
 and samples at a jump of a regressor (a switched term such as ``sign(v)`` at a reversal,
 whose measured sign chatters) and ``guard`` samples after it stay out of the test (they
-stay in the fit). An alarm multiplies all information by :math:`\\gamma = \\min(1,
-K h/W)`: the old information keeps the weight of ``keep`` samples, the shape of a prior
+stay in the fit). An alarm multiplies all information by $\\gamma = \\min(1,
+K h/W)$: the old information keeps the weight of ``keep`` samples, the shape of a prior
 that holds the unexcited directions, and the new data dominates after a few samples.
 
-Layouts (offsets from :func:`_offsets`):
+Layouts (offsets from `_offsets`):
 
 ``hp = [head (HP_HEAD), c (n), d (n), lower (n), upper (n)]``
 
@@ -167,7 +168,7 @@ def state_size(n: int, m: int) -> int:
 
 @_jit
 def recommended_readout(hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None:
-    """:math:`\\theta = c + D s`, clipped to the box against rounding."""
+    """$\\theta = c + D s$, clipped to the box against rounding."""
     n = theta.shape[0]
     o = HP_HEAD
     for j in range(n):
@@ -179,8 +180,8 @@ def recommended_readout(hp: np.ndarray, z: np.ndarray, theta: np.ndarray) -> Non
 
 @_jit
 def ldl_rank_one(U: np.ndarray, d: np.ndarray, x: np.ndarray) -> float:
-    """:math:`LDL^\\top \\leftarrow LDL^\\top + x x^\\top` in place (method C1); ``x`` is
-    overwritten. Returns :math:`x^\\top (LDL^\\top)^{-1} x` of the matrix before the
+    """$LDL^\\top \\leftarrow LDL^\\top + x x^\\top$ in place (method C1); ``x`` is
+    overwritten. Returns $x^\\top (LDL^\\top)^{-1} x$ of the matrix before the
     update."""
     n = d.shape[0]
     alpha = 1.0
@@ -205,7 +206,7 @@ def ldl_rank_one(U: np.ndarray, d: np.ndarray, x: np.ndarray) -> float:
 
 @_jit
 def ldl_solve(U: np.ndarray, d: np.ndarray, b: np.ndarray) -> None:
-    """:math:`b \\leftarrow (LDL^\\top)^{-1} b` in place."""
+    """$b \\leftarrow (LDL^\\top)^{-1} b$ in place."""
     n = d.shape[0]
     for j in range(n):
         bj = b[j]
@@ -225,7 +226,7 @@ def ldl_solve(U: np.ndarray, d: np.ndarray, b: np.ndarray) -> None:
 
 @_jit
 def ldl_quadratic(U: np.ndarray, d: np.ndarray, b: np.ndarray, work: np.ndarray) -> float:
-    """:math:`b^\\top (LDL^\\top)^{-1} b` (one forward substitution)."""
+    """$b^\\top (LDL^\\top)^{-1} b$ (one forward substitution)."""
     n = d.shape[0]
     for j in range(n):
         work[j] = b[j]
@@ -243,7 +244,7 @@ def ldl_quadratic(U: np.ndarray, d: np.ndarray, b: np.ndarray, work: np.ndarray)
 @_jit
 def ldl_factor(U: np.ndarray, d: np.ndarray) -> None:
     """Factor the symmetric matrix whose upper triangle is in ``U`` (in place) into
-    ``U`` (unit upper, :math:`L^\\top`) and ``d``. A pivot below 1e-15 of the largest
+    ``U`` (unit upper, $L^\\top$) and ``d``. A pivot below 1e-15 of the largest
     diagonal entry (rounding at that condition number) is raised to it."""
     n = d.shape[0]
     dmax = 0.0
@@ -336,13 +337,13 @@ def _solve_working_set(U: np.ndarray, d: np.ndarray, su: np.ndarray, ws: np.ndar
 @_jit
 def box_qp_factored(U: np.ndarray, d: np.ndarray, su: np.ndarray, s: np.ndarray,
                     ws: np.ndarray, max_iter: int) -> int:
-    """Minimise :math:`J(s) = \\tfrac12 s^\\top H s - g^\\top s` over :math:`[-1, 1]^n`,
-    :math:`H = LDL^\\top`, given its unconstrained minimiser ``su`` (so g is not needed).
+    """Minimise $J(s) = \\tfrac12 s^\\top H s - g^\\top s$ over $[-1, 1]^n$,
+    $H = LDL^\\top$, given its unconstrained minimiser ``su`` (so g is not needed).
 
     ``s`` (feasible on entry, the previous estimate) and ``ws`` (the working set: +1 or
     -1 for a coordinate held at that bound, 0 free; consistent with ``s``) are updated in
     place. Primal active-set method: each iteration solves the problem with the working
-    set held (:func:`_solve_working_set`); it steps towards that point as far as the box
+    set held (`_solve_working_set`); it steps towards that point as far as the box
     allows (adding the blocking bound) or, at it, releases the held bound whose
     multiplier has the wrong sign (at +1 the gradient must be <= 0). J never increases,
     so stopping at ``max_iter`` still leaves a feasible point no worse than the start.
@@ -414,7 +415,7 @@ def box_qp_factored(U: np.ndarray, d: np.ndarray, su: np.ndarray, s: np.ndarray,
 
 @_jit
 def _rebuild(hp: np.ndarray, z: np.ndarray, n: int, m: int) -> None:
-    """Factor :math:`H = \\Lambda\\sum_i w_i \\tilde R_i + \\rho I` afresh (after a scale
+    """Factor $H = \\Lambda\\sum_i w_i \\tilde R_i + \\rho I$ afresh (after a scale
     renewal or a prior top-up)."""
     (_, _, _, o_w, _, _, _, _, o_R, _, _, o_U, o_d, _, _) = _offsets(n, m)
     lazy = z[n + Z_LAZY]
@@ -443,7 +444,7 @@ def _rebuild(hp: np.ndarray, z: np.ndarray, n: int, m: int) -> None:
 
 @_jit
 def _prior_target(hp: np.ndarray, z: np.ndarray, n: int) -> float:
-    """:math:`\\rho^*_N = \\max(\\rho_f, \\rho_0 e^{-N/N_0})` after N samples."""
+    """$\\rho^*_N = \\max(\\rho_f, \\rho_0 e^{-N/N_0})$ after N samples."""
     return max(hp[HP_PRIOR_FLOOR],
                hp[HP_PRIOR] * math.exp(-z[n + Z_SAMPLES] / hp[HP_PRIOR_SAMPLES]))
 
@@ -470,8 +471,8 @@ def _keep_prior_on_schedule(hp: np.ndarray, z: np.ndarray, n: int, m: int, s: np
 
 @_jit
 def _gradient_rhs(z: np.ndarray, n: int, m: int, g: np.ndarray) -> float:
-    """:math:`g = \\Lambda\\sum_i w_i \\tilde r_i + \\rho a` into ``g``; returns
-    :math:`Y = \\Lambda\\sum_i w_i \\tilde y2_i + \\rho\\|a\\|^2`."""
+    """$g = \\Lambda\\sum_i w_i \\tilde r_i + \\rho a$ into ``g``; returns
+    $Y = \\Lambda\\sum_i w_i \\tilde y2_i + \\rho\\|a\\|^2$."""
     (o_anchor, _, _, o_w, _, _, o_y2, o_r, _, _, _, _, _, _, _) = _offsets(n, m)
     lazy = z[n + Z_LAZY]
     rho = z[n + Z_RHO]

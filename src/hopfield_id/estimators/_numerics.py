@@ -1,18 +1,18 @@
 r"""Model-independent compiled kernels of the signal-sample estimators.
 
 Exponential Rosenbrock-Euler
-    For :math:`\dot\mu = F(\mu)` with Jacobian :math:`J`, one step of length :math:`h` is
-    :math:`\mu_+ = \mu + h\,\varphi_1(hJ)\,F(\mu)` with
-    :math:`\varphi_1(z) = (e^z - 1)/z`. It is second order, exact for linear vector fields
-    and stable for any :math:`h` on stiff contracting directions, so large gains (small
-    :math:`\beta`) do not make the integrator oscillate. :math:`h\varphi_1(hJ)F` is the top
-    right column of :math:`\exp\begin{pmatrix} hJ & hF \\ 0 & 0\end{pmatrix}`, computed by
+    For $\dot\mu = F(\mu)$ with Jacobian $J$, one step of length $h$ is
+    $\mu_+ = \mu + h\,\varphi_1(hJ)\,F(\mu)$ with
+    $\varphi_1(z) = (e^z - 1)/z$. It is second order, exact for linear vector fields
+    and stable for any $h$ on stiff contracting directions, so large gains (small
+    $\beta$) do not make the integrator oscillate. $h\varphi_1(hJ)F$ is the top
+    right column of $\exp\begin{pmatrix} hJ & hF \\ 0 & 0\end{pmatrix}$, computed by
     scaling and squaring with a [6/6] Padé approximant (truncation below
-    :math:`10^{-16}` at the scaled norm :math:`\le 1/2`).
+    $10^{-16}$ at the scaled norm $\le 1/2$).
 
 Sparse polynomial energy
-    :math:`V(\sigma) = \sum_t c_t \sigma^{\alpha_t}`; :func:`poly_gradient_hessian` returns
-    :math:`\nabla V` and :math:`\nabla^2 V` at :math:`\sigma` from the coefficient vector
+    $V(\sigma) = \sum_t c_t \sigma^{\alpha_t}$; `poly_gradient_hessian` returns
+    $\nabla V$ and $\nabla^2 V$ at $\sigma$ from the coefficient vector
     and the exponent table.
 """
 
@@ -140,7 +140,7 @@ def phi1_step(J: np.ndarray, F: np.ndarray, h: float, out: np.ndarray) -> None:
 def poly_gradient_hessian(
     coef: np.ndarray, expo: np.ndarray, sigma: np.ndarray, grad: np.ndarray, hess: np.ndarray
 ) -> None:
-    """Gradient and Hessian of :math:`V(\\sigma) = \\sum_t c_t \\sigma^{\\alpha_t}`."""
+    """Gradient and Hessian of $V(\\sigma) = \\sum_t c_t \\sigma^{\\alpha_t}$."""
     T, n = expo.shape
     for i in range(n):
         grad[i] = 0.0

@@ -2,7 +2,7 @@
 
 A compiled step returns a status (``_kernels.OK``, ``NONFINITE``, ``WRONG_OUTPUTS``); every
 non-zero status leaves the caller's state as it was and is turned into one
-:class:`~hopfield_id.errors.DataError` here, so the three paths say the same thing.
+[`DataError`][hopfield_id.errors.DataError] here, so the three paths say the same thing.
 """
 
 from __future__ import annotations

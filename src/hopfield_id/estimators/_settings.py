@@ -1,6 +1,6 @@
 """Validation of the settings shared by the least-squares estimators.
 
-Each check raises :class:`~hopfield_id.errors.SettingError` naming the option, what it
+Each check raises [`SettingError`][hopfield_id.errors.SettingError] naming the option, what it
 must be and what was received.
 """
 
@@ -31,7 +31,7 @@ def estimate_size(theta0: Any) -> tuple[int, np.ndarray]:
 
 
 def checked_forgetting_factor(value: Any) -> float:
-    """A forgetting factor :math:`\\lambda \\in (0, 1]` per sample, as a float."""
+    """A forgetting factor $\\lambda \\in (0, 1]$ per sample, as a float."""
     try:
         lam = float(value)
     except (TypeError, ValueError) as exc:
@@ -42,7 +42,7 @@ def checked_forgetting_factor(value: Any) -> float:
 
 
 def exponential_weights(factor: float, samples: int) -> np.ndarray:
-    """:math:`w_k = q^{N-1-k}`, :math:`k = 0..N-1`: the weight of each of the last ``samples``
+    """$w_k = q^{N-1-k}$, $k = 0..N-1$: the weight of each of the last ``samples``
     samples under forgetting factor ``factor`` per sample (the last sample weighs 1)."""
     return np.power(float(factor), np.arange(int(samples) - 1, -1, -1, dtype=float))
 

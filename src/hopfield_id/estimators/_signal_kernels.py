@@ -5,9 +5,9 @@ argument or closes over one, and the estimators here call model-specific compile
 expressions (residual, Jacobian, Hessian, Taylor coefficients) inside their step. So for
 every model and estimator family a small module is generated whose ``step``,
 ``update_copy``, ``run`` and ``readout`` import those expression functions (compiled by
-:func:`hopfield_id.model.codegen.compile_expressions`) as globals, written to the cache directory
+`hopfield_id.model.codegen.compile_expressions`) as globals, written to the cache directory
 and imported from there; its name is a hash of its source, which includes a hash of
-:mod:`._numerics`, so a change to either recompiles. The streaming ``update`` and the batch
+`_numerics`, so a change to either recompiles. The streaming ``update`` and the batch
 ``run`` both call the generated ``step``: they cannot drift apart.
 """
 

@@ -1,12 +1,16 @@
 """A streaming estimator that owns its state: the per-sample path of control loops.
 
-:meth:`AbstractEstimator.update` is pure: it checks its arguments, copies the state and
+[`AbstractEstimator.update`][hopfield_id.estimators.AbstractEstimator.update] is pure: it checks its
+arguments, copies the state and
 returns a new one, so every call converts and validates the state and passes three
-arrays through Numba's dispatcher. :class:`Stream` does those things once. It holds the
+arrays through Numba's dispatcher. [`Stream`][hopfield_id.estimators._stream.Stream] does those
+things once. It holds the
 packed settings, the state and every scratch array in one preallocated buffer, and
-:meth:`Stream.update` mutates it: per call, the checks on the sample (the same as
+[`Stream.update`][hopfield_id.estimators._stream.Stream.update] mutates it: per call, the checks on
+the sample (the same as
 ``update``'s) and one compiled call with two arrays. The compiled step is the one
-:meth:`AbstractEstimator.run` replays, so a stream fed a record ends in the state
+[`AbstractEstimator.run`][hopfield_id.estimators.AbstractEstimator.run] replays, so a stream fed a
+record ends in the state
 ``run`` ends in, bit for bit.
 
 Layout of the buffer (float64):
@@ -100,7 +104,7 @@ class _Steps(NamedTuple):
 def _compile(kind: int) -> _Steps:
     """The one-output step, the general step, the readout and the one-output step with
     the readout into the buffer of ``kind``, ``kind`` a closure constant
-    (as in :func:`hopfield_id.estimators._engine._compile`)."""
+    (as in `hopfield_id.estimators._engine._compile`)."""
     jit, _ = _engine.jit_options(kind)
 
     @jit
@@ -164,7 +168,8 @@ class Stream:
 
     Build it with ``Stream(estimator)`` (or the estimator's ``stream()``); the settings
     are the estimator's, frozen. Inputs are checked as by
-    :meth:`AbstractEstimator.update`; the fast path is a float64 row of length ``n``
+    [`AbstractEstimator.update`][hopfield_id.estimators.AbstractEstimator.update]; the fast path is
+    a float64 row of length ``n``
     with a float output, anything else is converted and checked as ``update`` does.
 
     Parameters
@@ -238,7 +243,8 @@ class Stream:
         self._update_any(A, y, dt)
 
     def update_theta(self, A: Any, y: Any, dt: float) -> np.ndarray:
-        """:meth:`update`, then return :attr:`theta` (the new estimate, a new array).
+        """[`update`][hopfield_id.estimators._stream.Stream.update], then return
+        [`theta`][hopfield_id.estimators._stream.Stream.theta] (the new estimate, a new array).
 
         The same step and the same readout as ``update`` followed by ``theta``, bit for
         bit, in one compiled call on the fast path (a float64 row and a float output).
@@ -253,9 +259,10 @@ class Stream:
         return self.theta
 
     def update_row(self, a: np.ndarray, y: float, dt: float) -> np.ndarray:
-        """:meth:`update_theta` for one output, a row ``a`` (float64, shape ``(n,)``) and a
+        """[`update_theta`][hopfield_id.estimators._stream.Stream.update_theta] for one output, a
+        row ``a`` (float64, shape ``(n,)``) and a
         float ``y``: the samples a caller that builds them itself knows to be such (an
-        :class:`~hopfield_id.simulation.OnlineEstimator`), so only the row's length (the
+        [`OnlineEstimator`][hopfield_id.simulation.OnlineEstimator]), so only the row's length (the
         compiled step trusts it) and the hold time are tested.
 
         Returns
@@ -279,8 +286,9 @@ class Stream:
         return self.update_theta(a, y, dt)
 
     def _update_any(self, A: Any, y: Any, dt: Any) -> None:
-        """:meth:`update` for inputs off the fast path: converted and checked as by
-        :meth:`AbstractEstimator.update`."""
+        """[`update`][hopfield_id.estimators._stream.Stream.update] for inputs off the fast path:
+        converted and checked as by
+        [`AbstractEstimator.update`][hopfield_id.estimators.AbstractEstimator.update]."""
         if not 0.0 < dt < _INF:
             raise SettingError(f"dt must be finite and > 0, got {dt!r}")
         dt = float(dt)

@@ -1,19 +1,21 @@
 """The estimator interface: declared settings, an explicit state, one compiled step.
 
 An estimator is a frozen dataclass of *settings* (its hyperparameters, each declared
-once with :func:`setting`) plus an explicit 1-D float *state* created by ``init`` and
+once with `setting`) plus an explicit 1-D float *state* created by ``init`` and
 advanced by ``update`` (one sample) or ``run`` (a whole record). Both call the same
 compiled step, so streaming, replay and batches cannot drift apart.
 
-Two families, told apart by the class attribute :attr:`AbstractEstimator.family`:
+Two families, told apart by the class attribute `AbstractEstimator.family`:
 
-* ``"regression"`` (:class:`AbstractEstimator`) — fed regression samples
-  :math:`(A_k, y_k)` of a model affine in its parameters;
-* ``"signals"`` (:class:`AbstractSignalEstimator`) — fed one sample of the model's
+* ``"regression"`` ([`AbstractEstimator`][hopfield_id.estimators.AbstractEstimator]) — fed
+  regression samples
+  $(A_k, y_k)$ of a model affine in its parameters;
+* ``"signals"`` ([`AbstractSignalEstimator`][hopfield_id.estimators.AbstractSignalEstimator]) — fed
+  one sample of the model's
   measured signals (states, inputs, measured derivatives) per step, for models whose
   parameters enter nonlinearly.
 
-Adding an estimator: see the checklist in :mod:`hopfield_id.estimators.registry`.
+Adding an estimator: see the checklist in [`hopfield_id.estimators.registry`][].
 
 ``hyperparameters()``, ``label`` and ``repr`` are derived from the declared settings;
 nothing is repeated by hand.
@@ -133,7 +135,7 @@ def _jsonable(value: Any) -> Any:
 
 class StateView(NamedTuple):
     """The parts of an estimator's flat state a user reads, by name
-    (:meth:`AbstractEstimator.state_view`).
+    (`AbstractEstimator.state_view`).
 
     Attributes
     ----------
@@ -160,15 +162,15 @@ class EstimatorRun:
         Estimate available at each sample, before the sample is used.
     prediction_error : ndarray, shape (N, m)
         A-priori prediction error, predicted minus measured:
-        :math:`e_k = A_k\\hat\\theta_k - y_k` (regression family) or
-        :math:`f(x_k, u_k, \\hat\\theta_k) - \\dot x_k` (signal family). MATLAB's
+        $e_k = A_k\\hat\\theta_k - y_k$ (regression family) or
+        $f(x_k, u_k, \\hat\\theta_k) - \\dot x_k$ (signal family). MATLAB's
         ``EstimationError`` and padasip's ``e`` have the other sign: see
-        :attr:`estimation_error`.
+        [`estimation_error`][hopfield_id.estimators.EstimatorRun.estimation_error].
     final_state : ndarray
         State after the last sample; pass it to ``run`` to continue.
     parameter_names : tuple of str or None
         Names of the columns of ``theta``, when the run knows them (see
-        :meth:`with_names`); the tables use them.
+        [`with_names`][hopfield_id.estimators.EstimatorRun.with_names]); the tables use them.
     output_names : tuple of str or None
         Names of the columns of ``prediction_error``.
     """
@@ -182,7 +184,7 @@ class EstimatorRun:
 
     @property
     def estimation_error(self) -> np.ndarray:
-        """Measured minus predicted, :math:`y_k - A_k\\hat\\theta_k`: the sign of MATLAB's
+        """Measured minus predicted, $y_k - A_k\\hat\\theta_k$: the sign of MATLAB's
         ``EstimationError`` and of padasip's ``e`` (``-prediction_error``)."""
         return -self.prediction_error
 
@@ -207,7 +209,8 @@ class EstimatorRun:
 
         Columns are ``t`` (when ``time`` is given), one per parameter (its name) and
         ``prediction_error.<output>`` (predicted minus measured). Names are the arguments,
-        else the run's own (:meth:`with_names`; runs of the pipeline's drivers carry
+        else the run's own ([`with_names`][hopfield_id.estimators.EstimatorRun.with_names]; runs of
+        the pipeline's drivers carry
         them), else positional: ``theta[<j>]`` and the 0-based output index, which a run
         of bare arrays cannot avoid.
         """
@@ -266,7 +269,7 @@ def check_samples(A: Any, y: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Validate the shapes of a record of regression samples.
 
     Values are not scanned here: every compiled step refuses a non-finite sample and
-    reports its index (see :meth:`AbstractEstimator.run`).
+    reports its index (see [`AbstractEstimator.run`][hopfield_id.estimators.AbstractEstimator.run]).
 
     Parameters
     ----------
@@ -341,9 +344,9 @@ class _EstimatorCore(abc.ABC):
     notes: ClassVar[dict[str, Any]] = {}
     #: How the uncertainty diagnostics obtain the standard deviation of the final
     #: estimate: ``"least_squares"`` (the final estimate is, at least approximately, the
-    #: least-squares solution over the samples weighted by :meth:`least_squares_weights`:
+    #: least-squares solution over the samples weighted by ``least_squares_weights``:
     #: a heteroskedasticity-and-autocorrelation-consistent sandwich covariance from the
-    #: record, :func:`hopfield_id.studies.diagnostics.hac_covariance`),
+    #: record, ``hopfield_id.studies.diagnostics.hac_covariance``),
     #: ``"filter_covariance"`` (``covariance(state)`` is the covariance under the
     #: filter's noise model), or None (the estimate is no least-squares solution before
     #: convergence, so no standard deviation describes it).
@@ -415,9 +418,9 @@ class _EstimatorCore(abc.ABC):
 
     def least_squares_weights(self, state: np.ndarray, samples: int, sample_period: float
                               ) -> np.ndarray:
-        """Weights :math:`w_k \\ge 0` of the last ``samples`` samples in the least-squares
-        problem the final estimate solves, :math:`\\min_\\theta \\sum_k w_k
-        \\|y_k - A_k\\theta\\|^2` (the last sample last).
+        """Weights $w_k \\ge 0$ of the last ``samples`` samples in the least-squares
+        problem the final estimate solves, $\\min_\\theta \\sum_k w_k
+        \\|y_k - A_k\\theta\\|^2$ (the last sample last).
 
         Only meaningful when ``covariance_meaning == "least_squares"``. The default is
         infinite memory, every sample weighted 1; estimators that forget override it.
@@ -450,7 +453,7 @@ class _EstimatorCore(abc.ABC):
 
     @abc.abstractmethod
     def _validate(self) -> int:
-        """Check and normalise the settings (with :meth:`_set`); return ``n``."""
+        """Check and normalise the settings (with `_set`); return ``n``."""
 
     @abc.abstractmethod
     def _pack(self) -> np.ndarray:
@@ -514,7 +517,7 @@ class _EstimatorCore(abc.ABC):
 
     def state_view(self, state: np.ndarray) -> StateView:
         """The estimate and, when the state holds one, the covariance, of ``state`` (a
-        state of :meth:`init`, ``update``, ``run``'s ``final_state`` or a stream's)."""
+        state of `init`, ``update``, ``run``'s ``final_state`` or a stream's)."""
         state = self._checked_state(state)
         covariance = getattr(self, "covariance", None)
         return StateView(self.theta(state),
@@ -533,13 +536,13 @@ class _EstimatorCore(abc.ABC):
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class AbstractEstimator(_EstimatorCore):
     """Regression family: frozen settings plus an explicit state, stepped by
-    :math:`(A_k, y_k)` (see the module docs)."""
+    $(A_k, y_k)$ (see the module docs)."""
 
     family: ClassVar[Family] = "regression"
-    #: The compiled functions (a row of :data:`._engine.KERNELS`, or a
-    #: :class:`._engine.Kernel` of an estimator defined elsewhere).
+    #: The compiled functions (a row of ``_engine.KERNELS``, or a
+    #: ``_engine.Kernel`` of an estimator defined elsewhere).
     kernel: ClassVar[_engine.Kernel]
-    #: The kernel's code in the engine, derived from :attr:`kernel` (the switch of the
+    #: The kernel's code in the engine, derived from ``kernel`` (the switch of the
     #: compiled code).
     kind: ClassVar[int]
 
@@ -569,8 +572,9 @@ class AbstractEstimator(_EstimatorCore):
     def stream(self, state: np.ndarray | None = None) -> Stream:
         """This estimator with its state (``init()`` when None) in one preallocated
         buffer, updated in place by ``Stream.update(a, y, dt)``: the cheapest per-sample
-        path for control loops (bit-identical to :meth:`run`, see
-        :class:`~hopfield_id.estimators._stream.Stream`)."""
+        path for control loops (bit-identical to
+        [`run`][hopfield_id.estimators.AbstractEstimator.run], see
+        [`Stream`][hopfield_id.estimators._stream.Stream])."""
         return Stream(self, state)
 
     def theta(self, state: np.ndarray) -> np.ndarray:
@@ -656,7 +660,7 @@ class AbstractEstimator(_EstimatorCore):
         dt : float or array of shape (N,)
             Hold time of each sample.
         state : ndarray, optional
-            Start state; default :meth:`init` at its default estimate.
+            Start state; default `init` at its default estimate.
 
         Returns
         -------
@@ -720,9 +724,9 @@ class AbstractSignalEstimator(_EstimatorCore):
     """Signal family: stepped by one sample of the model's signals.
 
     Models that are not affine in their parameters have no regression
-    :math:`y = A\\theta`; these estimators see one sample :math:`z` of the model's signals
+    $y = A\\theta$; these estimators see one sample $z$ of the model's signals
     (columns ``model.signals``: states, inputs, measured derivatives) per step. Their
-    compiled loops are generated per model (:mod:`._signal_kernels`): subclasses set
+    compiled loops are generated per model (`_signal_kernels`): subclasses set
     ``_module`` (the generated module) and ``_expo`` (an integer table, empty when unused)
     in ``_validate``.
 
@@ -740,7 +744,7 @@ class AbstractSignalEstimator(_EstimatorCore):
 
     model: GrayBoxModel = setting(positional=True, hyperparameter=False,
                                   doc="the model the estimator is generated for")
-    #: The loops generated for the model (:func:`._signal_kernels.loop_module`).
+    #: The loops generated for the model (``_signal_kernels.loop_module``).
     _module: ModuleType | None = internal_field(None)
     #: The integer table the loops read (the Taylor energy's exponents; empty when
     #: unused).
@@ -782,7 +786,7 @@ class AbstractSignalEstimator(_EstimatorCore):
         state : ndarray
             Current state (not modified).
         z : array_like, shape (p,)
-            One sample, columns :attr:`signals`.
+            One sample, columns [`signals`][hopfield_id.estimators.AbstractSignalEstimator.signals].
         dt : float
             Hold time (sample period), > 0.
         """
@@ -810,17 +814,17 @@ class AbstractSignalEstimator(_EstimatorCore):
         """Replay a record of signal samples.
 
         Row ``k`` of the result holds the estimate available before sample ``k`` is used
-        and its a-priori prediction error :math:`e_k = f(x_k, u_k, \\hat\\theta_k) - \\dot x_k`
+        and its a-priori prediction error $e_k = f(x_k, u_k, \\hat\\theta_k) - \\dot x_k$
         (the exact model, whatever approximation the estimator uses internally).
 
         Parameters
         ----------
         signals : array_like, shape (N, p)
-            Columns :attr:`signals`.
+            Columns [`signals`][hopfield_id.estimators.AbstractSignalEstimator.signals].
         dt : float or array of shape (N,)
             Hold time of each sample.
         state : ndarray, optional
-            Start state; default :meth:`init` at the default estimate.
+            Start state; default `init` at the default estimate.
         """
         Z = check_signals(self.signals, signals)
         dts = sample_periods(dt, Z.shape[0])
@@ -884,9 +888,9 @@ def parameter_vector(value: Any, n: int, name: str) -> np.ndarray:
 
 
 def require_in_closed_box(box: ParameterBox, theta: np.ndarray, name: str) -> None:
-    """Refuse an estimate outside the closed box :math:`[\\ell, u]`, naming the first
+    """Refuse an estimate outside the closed box $[\\ell, u]$, naming the first
     offending entry (estimators that clip may start on a bound; the networks need
-    :meth:`~hopfield_id.model.parameters.ParameterBox.require_inside`)."""
+    [`require_inside`][hopfield_id.model.ParameterBox.require_inside])."""
     bad = np.flatnonzero((theta < box.lower) | (theta > box.upper))
     if bad.size:
         j = int(bad[0])

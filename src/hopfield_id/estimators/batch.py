@@ -3,11 +3,12 @@
 A batch is ``B`` independent replays: one estimator (or ``B`` estimators of the same type
 and size, e.g. a gain sweep), ``B`` start states (initial conditions) and either ``B``
 records (noise realisations, seeds) or one record shared by all. Every replay runs the
-same compiled step as :meth:`AbstractEstimator.run` (through
-:func:`hopfield_id.estimators._engine.run_batch`), so ``batch[b]`` equals the single run
+same compiled step as [`AbstractEstimator.run`][hopfield_id.estimators.AbstractEstimator.run]
+(through
+`hopfield_id.estimators._engine.run_batch`), so ``batch[b]`` equals the single run
 bit for bit; the batch axis is split over Numba's worker threads. For the Hopfield network
 and the gradient law with one output, blocks of trajectories share vector instructions
-(:mod:`hopfield_id.estimators._kernels_batch`, the same operations on every trajectory,
+(`hopfield_id.estimators._kernels_batch`, the same operations on every trajectory,
 so the same bits).
 """
 
@@ -30,7 +31,7 @@ __all__ = ["BatchRun", "run_batch"]
 
 @dataclass(frozen=True)
 class BatchRun:
-    """Outcome of :func:`run_batch`.
+    """Outcome of [`run_batch`][hopfield_id.estimators.run_batch].
 
     Attributes
     ----------
@@ -38,7 +39,7 @@ class BatchRun:
         Label of the estimator of each trajectory.
     theta : ndarray, shape (B, R, n)
         Estimate available at each recorded sample, before the sample is used
-        (``R = N`` unless ``record_every`` thinned the record; see :attr:`sample_index`).
+        (``R = N`` unless ``record_every`` thinned the record; see `sample_index`).
     prediction_error : ndarray, shape (B, R, m)
     final_state : ndarray, shape (B, state size)
     failed_at : ndarray of int, shape (B,)
@@ -48,7 +49,7 @@ class BatchRun:
         RMS over *every* sample of each output's prediction error (also when the record
         was thinned).
     sample_index : ndarray of int, shape (R,)
-        Which samples the rows of :attr:`theta` hold.
+        Which samples the rows of `theta` hold.
     """
 
     labels: tuple[str, ...]
@@ -78,7 +79,8 @@ class BatchRun:
         return int(self.theta.shape[0])
 
     def __getitem__(self, b: int) -> EstimatorRun:
-        """Trajectory ``b`` as an :class:`EstimatorRun` (refused when it failed or when
+        """Trajectory ``b`` as an [`EstimatorRun`][hopfield_id.estimators.EstimatorRun] (refused
+        when it failed or when
         the record was thinned)."""
         if self.sample_index.size != self.theta.shape[1] or (
             self.sample_index.size > 1 and self.sample_index[1] != 1
@@ -97,15 +99,16 @@ class BatchRun:
         output_names: Sequence[str] | None = None,
     ) -> pd.DataFrame:
         """The recorded rows, one per kept sample, in the names of
-        :meth:`EstimationResult.to_pandas
-        <hopfield_id.simulation.results.EstimationResult.to_pandas>` with the trajectory
+        [`EstimationResult.to_pandas`][hopfield_id.simulation.EstimationResult.to_dataframe] with
+        the trajectory
         as the prefix.
 
-        Columns: ``sample`` (:attr:`sample_index`), ``t`` (``time[sample]``, when the
+        Columns: ``sample`` (`sample_index`), ``t`` (``time[sample]``, when the
         record's ``time`` is given), then per trajectory ``<trajectory>.<parameter>`` and
         ``<trajectory>.prediction_error.<output>``, where a trajectory is named by its
         label, with ``[b]`` appended when labels repeat. Names default to ``theta[<j>]``
-        and the 0-based output index, as :meth:`EstimatorRun.to_pandas`.
+        and the 0-based output index, as
+        [`EstimatorRun.to_pandas`][hopfield_id.estimators.EstimatorRun.to_dataframe].
         """
         B, _, n = self.theta.shape
         m = self.prediction_error.shape[2]
@@ -183,7 +186,7 @@ def run_batch(
     dt : float or array of shape (N,)
         Hold time of each sample, common to the batch.
     states : array_like of shape (B, state size), optional
-        Start states (initial conditions); default each estimator's :meth:`init`.
+        Start states (initial conditions); default each estimator's `init`.
     size : int, optional
         Batch size when nothing else fixes it (one estimator, a shared record, no states).
     threads : int, optional

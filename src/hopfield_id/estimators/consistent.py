@@ -1,43 +1,44 @@
 r"""Physically consistent least squares: every estimate is a set of realisable bodies.
 
-:class:`PhysicallyConsistentLS` estimates the *full* inertial parameters of a set of rigid
+[`PhysicallyConsistentLS`][hopfield_id.estimators.consistent.PhysicallyConsistentLS] estimates the
+*full* inertial parameters of a set of rigid
 bodies (10 per body, Pinocchio's order
-:math:`\pi = (m, h_x, h_y, h_z, I_{xx}, I_{xy}, I_{yy}, I_{xz}, I_{yz}, I_{zz})`, inertia about
+$\pi = (m, h_x, h_y, h_z, I_{xx}, I_{xy}, I_{yy}, I_{xz}, I_{yz}, I_{zz})$, inertia about
 the body frame's origin) and any further bounded coordinates (friction), online. Its
-estimate after :math:`N` samples is the minimiser of
+estimate after $N$ samples is the minimiser of
 
-.. math::
+$$
+F_N(\theta) = \tfrac12\sum_{k\le N}\lambda^{N-k}\,\|W^{1/2}(y_k - A_k\theta)\|^2
+  + \gamma\sum_b D_{\log\det}\big(J_b(\theta)\,\|\,J_b(\theta^0)\big)
+  + \gamma\sum_{j\ \text{bounded}} D_{\phi}(\theta_j\,\|\,\theta^0_j)
+  + \tfrac\gamma2\sum_{j\ \text{free}}(\theta_j - \theta^0_j)^2,
+$$
 
-    F_N(\theta) = \tfrac12\sum_{k\le N}\lambda^{N-k}\,\|W^{1/2}(y_k - A_k\theta)\|^2
-      + \gamma\sum_b D_{\log\det}\big(J_b(\theta)\,\|\,J_b(\theta^0)\big)
-      + \gamma\sum_{j\ \text{bounded}} D_{\phi}(\theta_j\,\|\,\theta^0_j)
-      + \tfrac\gamma2\sum_{j\ \text{free}}(\theta_j - \theta^0_j)^2,
-
-* :math:`J_b` the 4 × 4 pseudo-inertia of body :math:`b` (Wensing, Kim and Slotine, 2017):
-  :math:`J_b \succeq 0` exactly when the body is physically realisable (a non-negative
-  mass distribution), which implies mass :math:`\ge 0` and the triangle inequalities of
+* $J_b$ the 4 × 4 pseudo-inertia of body $b$ (Wensing, Kim and Slotine, 2017):
+  $J_b \succeq 0$ exactly when the body is physically realisable (a non-negative
+  mass distribution), which implies mass $\ge 0$ and the triangle inequalities of
   the principal moments;
-* :math:`D_{\log\det}(J\|J^0) = -\log\det(J^{0\,-1}J) + \operatorname{tr}(J^{0\,-1}J) - 4`, the
-  Bregman divergence of :math:`-\log\det` (the entropic prior of Lee, Wensing and Park,
-  2020), and :math:`D_\phi` that of the log barrier
-  :math:`\phi(x) = -\log(x - \ell) - \log(u - x)` of a bounded coordinate;
-* :math:`\theta^0` the prior (for a robot: the URDF's links), :math:`\gamma` its weight, in
-  the units of the squared weighted outputs (one sample's :math:`\|W^{1/2}y\|^2` is
-  :math:`\gamma` = one sample's worth of prior at a relative deviation of order one).
+* $D_{\log\det}(J\|J^0) = -\log\det(J^{0\,-1}J) + \operatorname{tr}(J^{0\,-1}J) - 4$, the
+  Bregman divergence of $-\log\det$ (the entropic prior of Lee, Wensing and Park,
+  2020), and $D_\phi$ that of the log barrier
+  $\phi(x) = -\log(x - \ell) - \log(u - x)$ of a bounded coordinate;
+* $\theta^0$ the prior (for a robot: the URDF's links), $\gamma$ its weight, in
+  the units of the squared weighted outputs (one sample's $\|W^{1/2}y\|^2$ is
+  $\gamma$ = one sample's worth of prior at a relative deviation of order one).
 
 Both divergences are zero with zero gradient at the prior and infinite outside the
-feasible set, so :math:`F_N` is strictly convex with its minimiser strictly inside:
-:math:`J_b \succ 0` and :math:`\ell < \theta_j < u` at every estimate, not only in the limit.
+feasible set, so $F_N$ is strictly convex with its minimiser strictly inside:
+$J_b \succ 0$ and $\ell < \theta_j < u$ at every estimate, not only in the limit.
 Directions the data determine are decided by the data (their curvature grows as
-:math:`N`), the others by the prior, which keeps the unidentifiable combinations of a
+$N$), the others by the prior, which keeps the unidentifiable combinations of a
 robot's links at physically meaningful values.
 
-**Computation.** The information :math:`H = \sum\lambda^{N-k}A_k^\top WA_k` and
-:math:`g = \sum\lambda^{N-k}A_k^\top Wy_k` are accumulated at every sample
-(:math:`O(mn^2)`); every ``solve_every`` samples, a damped Newton method started from the
-previous estimate minimises :math:`F_N` to its rounding level (the Newton decrement, which
-estimates :math:`F_N(\hat\theta) - \min F_N`, below :math:`10^{-13}(1 + |F_N|)`), at
-:math:`O(n^3)` per iteration. Between solves the estimate is held, so it is the exact
+**Computation.** The information $H = \sum\lambda^{N-k}A_k^\top WA_k$ and
+$g = \sum\lambda^{N-k}A_k^\top Wy_k$ are accumulated at every sample
+($O(mn^2)$); every ``solve_every`` samples, a damped Newton method started from the
+previous estimate minimises $F_N$ to its rounding level (the Newton decrement, which
+estimates $F_N(\hat\theta) - \min F_N$, below $10^{-13}(1 + |F_N|)$), at
+$O(n^3)$ per iteration. Between solves the estimate is held, so it is the exact
 minimiser for the information of up to ``solve_every - 1`` samples earlier.
 """
 
@@ -83,21 +84,21 @@ class PhysicallyConsistentLS:
     Parameters
     ----------
     bodies : array_like of int, shape (n_b, 10)
-        For each body, the indices in :math:`\theta` of its 10 inertial parameters in
+        For each body, the indices in $\theta$ of its 10 inertial parameters in
         Pinocchio's order (module docs).
     prior : array_like, shape (n,)
-        :math:`\theta^0`: every body's pseudo-inertia must be positive definite there and
+        $\theta^0$: every body's pseudo-inertia must be positive definite there and
         every bounded coordinate strictly inside its bounds.
     prior_weight : float
-        :math:`\gamma > 0`, in the units of the squared weighted outputs.
+        $\gamma > 0$, in the units of the squared weighted outputs.
     lower, upper : array_like, shape (n,), optional
         Bounds of the coordinates outside the bodies (``±inf`` where unbounded; default all
         unbounded). Body coordinates must be left unbounded: their feasible set is
-        :math:`J_b \succeq 0`.
+        $J_b \succeq 0$.
     output_weights : array_like, shape (m,), optional
-        :math:`W` (diagonal), default ones.
+        $W$ (diagonal), default ones.
     memory : float, optional
-        Forgetting time constant in seconds, :math:`\lambda = e^{-\Delta t/T}` per sample;
+        Forgetting time constant in seconds, $\lambda = e^{-\Delta t/T}$ per sample;
         default None, no forgetting.
     solve_every : int, default 10
         Samples between Newton solves (the information is accumulated at every sample).
@@ -185,11 +186,11 @@ class PhysicallyConsistentLS:
     def for_robot(cls, model: Any, *, prior_weight: float,
                   output_weights: Any = None, memory: float | None = None,
                   solve_every: int = 10) -> PhysicallyConsistentLS:
-        """The estimator of a :class:`~hopfield_id.robots.RobotModel`'s full parameters.
+        """The estimator of a [`RobotModel`][hopfield_id.robots.RobotModel]'s full parameters.
 
         Bodies are the model's links (their URDF values are the prior), friction columns
         are bounded by the model's ``friction_bounds`` where given, else viscous and
-        Coulomb friction by :math:`[0, \\infty)` and the offset not at all. The friction
+        Coulomb friction by $[0, \\infty)$ and the offset not at all. The friction
         prior is the model's nominal value where it is strictly inside its bounds, else
         the middle of finite bounds, else 1 (in the parameter's unit). Feed it the
         *full* regressor (``model.regressors(q, qd, qdd, full=True)``, its first
@@ -260,7 +261,7 @@ class PhysicallyConsistentLS:
         return np.array(state[: self.n])
 
     def information(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:math:`(H, g)` accumulated in ``state`` (the prior not included)."""
+        """$(H, g)$ accumulated in ``state`` (the prior not included)."""
         n = self.n
         return (state[n:n + n * n].reshape(n, n).copy(), state[n + n * n:2 * n + n * n].copy())
 
@@ -275,7 +276,7 @@ class PhysicallyConsistentLS:
                 "last_decrement": float(tail[_DECREMENT])}
 
     def solve(self, state: np.ndarray) -> np.ndarray:
-        """Minimise :math:`F_N` for the information in ``state`` now (in place), whatever
+        """Minimise $F_N$ for the information in ``state`` now (in place), whatever
         ``solve_every`` says; returns ``state``."""
         a, n = self._arrays, self.n
         theta = state[:n]
@@ -309,7 +310,7 @@ class PhysicallyConsistentLS:
     # -- stepping ----------------------------------------------------------------------
     def update(self, state: np.ndarray, A: Any, y: Any, dt: float) -> np.ndarray:
         """One sample (``A`` (m, n), ``y`` (m,)); returns the a-priori prediction error
-        :math:`A\\hat\\theta - y` and advances ``state`` in place."""
+        $A\\hat\\theta - y$ and advances ``state`` in place."""
         A3, y2 = self._checked(np.asarray(A, dtype=float)[None], np.asarray(y, dtype=float)[None])
         if not (np.all(np.isfinite(A3)) and np.all(np.isfinite(y2))):
             raise DataError("update: A and y must be finite")
@@ -324,7 +325,8 @@ class PhysicallyConsistentLS:
     def run(self, A: Any, y: Any, dt: Any, *, state: np.ndarray | None = None
             ) -> EstimatorRun:
         """Replay a record (``A`` (N, m, n), ``y`` (N, m), ``dt`` a number or (N,)); the
-        same compiled step as :meth:`update`."""
+        same compiled step as
+        [`update`][hopfield_id.estimators.consistent.PhysicallyConsistentLS.update]."""
         A, y = self._checked(A, y)
         N, m, n = A.shape
         dts = np.broadcast_to(np.asarray(dt, dtype=float), (N,)).copy()

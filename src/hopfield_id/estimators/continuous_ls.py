@@ -36,33 +36,35 @@ def _state(est: AbstractEstimator, theta0: Any, P0: np.ndarray, default: np.ndar
 class ContinuousLS(CovarianceInState, AbstractEstimator):
     r"""Continuous-time least squares with exponential forgetting.
 
-    .. math::
+    $$
+    \dot{\hat\theta} = P A^\top (y - A\hat\theta), \qquad
+    \frac{d}{dt}P^{-1} = -\lambda P^{-1} + A^\top A ,
+    $$
 
-        \dot{\hat\theta} = P A^\top (y - A\hat\theta), \qquad
-        \frac{d}{dt}P^{-1} = -\lambda P^{-1} + A^\top A ,
-
-    the minimiser of :math:`\int_0^t e^{-\lambda(t-\tau)}\|y - A\theta\|^2 d\tau` (plus the
+    the minimiser of $\int_0^t e^{-\lambda(t-\tau)}\|y - A\theta\|^2 d\tau$ (plus the
     decaying prior). Integration is exact for a held sample: with
-    :math:`\varphi = (1 - e^{-\lambda h})/\lambda`,
-    :math:`P^{-1}(h) = e^{-\lambda h}P^{-1} + \varphi A^\top A` and
-    :math:`\hat\theta(h) = \hat\theta + \varphi P(h) A^\top(y - A\hat\theta)`, computed as
+    $\varphi = (1 - e^{-\lambda h})/\lambda$,
+    $P^{-1}(h) = e^{-\lambda h}P^{-1} + \varphi A^\top A$ and
+    $\hat\theta(h) = \hat\theta + \varphi P(h) A^\top(y - A\hat\theta)$, computed as
     a rank-m update of P (no matrix inverse, stable for any step and rate). Results do not
     depend on an integration step, only on the sample period ``dt`` actually used.
 
-    With no excitation :math:`P` grows as :math:`e^{\lambda t}`; ``covariance_bound`` caps
-    its trace as in :class:`~hopfield_id.estimators.RecursiveLeastSquares`, and P is reset
+    With no excitation $P$ grows as $e^{\lambda t}$; ``covariance_bound`` caps
+    its trace as in [`RecursiveLeastSquares`][hopfield_id.estimators.RecursiveLeastSquares], and P
+    is reset
     to ``initial_covariance`` if rounding ever makes it indefinite.
-    :class:`BoundedGainLS` bounds P by varying the forgetting rate instead.
+    [`BoundedGainLS`][hopfield_id.estimators.BoundedGainLS] bounds P by varying the forgetting rate
+    instead.
 
     Parameters
     ----------
     forgetting_rate : float
-        :math:`\lambda \ge 0` in 1/s (memory :math:`\approx 1/\lambda` seconds). Not a
-        forgetting factor: the discrete equivalent at period h is :math:`e^{-\lambda h}`.
+        $\lambda \ge 0$ in 1/s (memory $\approx 1/\lambda$ seconds). Not a
+        forgetting factor: the discrete equivalent at period h is $e^{-\lambda h}$.
     initial_covariance : float, array_like (n,) or (n, n)
-        :math:`P_0`, symmetric positive definite.
+        $P_0$, symmetric positive definite.
     covariance_bound : float or None
-        Upper bound on :math:`\mathrm{tr}\,P`, or None for none (required: with forgetting
+        Upper bound on $\mathrm{tr}\,P$, or None for none (required: with forgetting
         and no excitation "none" overflows eventually).
     theta0 : array_like (n,)
     label : str, optional
@@ -96,7 +98,7 @@ class ContinuousLS(CovarianceInState, AbstractEstimator):
 
     def least_squares_weights(self, state: np.ndarray, samples: int, sample_period: float
                               ) -> np.ndarray:
-        """:math:`e^{-\\lambda h (N-1-k)}`: the forgetting rate's weight on each held
+        """$e^{-\\lambda h (N-1-k)}$: the forgetting rate's weight on each held
         sample (the zero-order-hold solution is that weighted least-squares problem)."""
         del state
         return exponential_weights(math.exp(-self.forgetting_rate * sample_period), samples)
@@ -106,27 +108,28 @@ class ContinuousLS(CovarianceInState, AbstractEstimator):
 class BoundedGainLS(CovarianceInState, AbstractEstimator):
     r"""Continuous-time least squares with bounded-gain forgetting (Slotine & Li eq. 8.84).
 
-    .. math::
+    $$
+    \dot{\hat\theta} = P A^\top (y - A\hat\theta), \qquad
+    \frac{d}{dt}P^{-1} = -\lambda(t) P^{-1} + A^\top A, \qquad
+    \lambda(t) = \lambda_0\,(1 - \|P\|/k_0) ,
+    $$
 
-        \dot{\hat\theta} = P A^\top (y - A\hat\theta), \qquad
-        \frac{d}{dt}P^{-1} = -\lambda(t) P^{-1} + A^\top A, \qquad
-        \lambda(t) = \lambda_0\,(1 - \|P\|/k_0) ,
-
-    so the forgetting rate falls to zero as the gain approaches :math:`k_0`: P stays bounded
+    so the forgetting rate falls to zero as the gain approaches $k_0$: P stays bounded
     with or without excitation and no separate covariance bound is needed. Here
-    :math:`\|P\| = \mathrm{tr}\,P`, an upper bound of the spectral norm, so
-    :math:`\mathrm{tr}\,P \le k_0` holds (conservative). Per held sample :math:`\lambda` is
-    frozen at its start value, capped so the free growth :math:`e^{\lambda h}\mathrm{tr}P`
-    cannot cross :math:`k_0`, and the step is then exact as in :class:`ContinuousLS`.
+    $\|P\| = \mathrm{tr}\,P$, an upper bound of the spectral norm, so
+    $\mathrm{tr}\,P \le k_0$ holds (conservative). Per held sample $\lambda$ is
+    frozen at its start value, capped so the free growth $e^{\lambda h}\mathrm{tr}P$
+    cannot cross $k_0$, and the step is then exact as in
+    [`ContinuousLS`][hopfield_id.estimators.ContinuousLS].
 
     Parameters
     ----------
     max_forgetting_rate : float
-        :math:`\lambda_0 > 0` in 1/s, the rate when P is small (strong excitation).
+        $\lambda_0 > 0$ in 1/s, the rate when P is small (strong excitation).
     gain_bound : float
-        :math:`k_0`, must exceed :math:`\mathrm{tr}\,P_0`.
+        $k_0$, must exceed $\mathrm{tr}\,P_0$.
     initial_covariance : float, array_like (n,) or (n, n)
-        :math:`P_0`, symmetric positive definite.
+        $P_0$, symmetric positive definite.
     theta0 : array_like (n,)
     label : str, optional
     """
@@ -169,11 +172,11 @@ class BoundedGainLS(CovarianceInState, AbstractEstimator):
 
     def least_squares_weights(self, state: np.ndarray, samples: int, sample_period: float
                               ) -> np.ndarray:
-        """:math:`e^{-\\lambda_N h (N-1-k)}` with the rate of the final state,
-        :math:`\\lambda_N = \\lambda_0 (1 - \\mathrm{tr} P_N/k_0)`.
+        """$e^{-\\lambda_N h (N-1-k)}$ with the rate of the final state,
+        $\\lambda_N = \\lambda_0 (1 - \\mathrm{tr} P_N/k_0)$.
 
-        An approximation: the rate varies with :math:`P` along the record, and the weights
-        take its final value for every sample (exact once :math:`P` has settled, which is
+        An approximation: the rate varies with $P$ along the record, and the weights
+        take its final value for every sample (exact once $P$ has settled, which is
         when the estimate has converged and its uncertainty is asked for).
         """
         rate = self.max_forgetting_rate * max(

@@ -3,23 +3,23 @@ r"""Extended Kalman filter on random-walk parameters, for nonlinear parameterisa
 The parameters are the filter's state with random-walk dynamics and the measured
 derivatives are its measurements,
 
-.. math::
+$$
+\theta_{k+1} = \theta_k + w_k,\quad w_k \sim \mathcal N(0, Q), \qquad
+\dot x_k = f(x_k, u_k, \theta_k) + v_k,\quad v_k \sim \mathcal N(0, R),
+$$
 
-    \theta_{k+1} = \theta_k + w_k,\quad w_k \sim \mathcal N(0, Q), \qquad
-    \dot x_k = f(x_k, u_k, \theta_k) + v_k,\quad v_k \sim \mathcal N(0, R),
+with $Q$ the ``process_noise`` covariance (per sample) and $R$ the
+``measurement_noise`` covariance. With $H_k = \partial f/\partial\theta$ at
+$\hat\theta_k$ (compiled once from the symbolic model) and
+$e_k = f(x_k, u_k, \hat\theta_k) - \dot x_k$, one sample performs
 
-with :math:`Q` the ``process_noise`` covariance (per sample) and :math:`R` the
-``measurement_noise`` covariance. With :math:`H_k = \partial f/\partial\theta` at
-:math:`\hat\theta_k` (compiled once from the symbolic model) and
-:math:`e_k = f(x_k, u_k, \hat\theta_k) - \dot x_k`, one sample performs
+$$
+S = H P H^\top + R, \quad K = P H^\top S^{-1}, \quad
+\hat\theta \leftarrow \hat\theta - K e, \\
+P \leftarrow (I - KH) P (I - KH)^\top + K R K^\top + Q ,
+$$
 
-.. math::
-
-    S = H P H^\top + R, \quad K = P H^\top S^{-1}, \quad
-    \hat\theta \leftarrow \hat\theta - K e, \\
-    P \leftarrow (I - KH) P (I - KH)^\top + K R K^\top + Q ,
-
-the Joseph form, then symmetrised, so :math:`P` stays symmetric positive definite under
+the Joseph form, then symmetrised, so $P$ stays symmetric positive definite under
 rounding. For an affine model this is exactly the Kalman filter with random-walk
 parameters of REFERENCE §3. The filter is discrete: the hold time ``dt`` passed to
 ``update``/``run`` is not used (``process_noise`` is per sample). Estimates are not
@@ -68,15 +68,15 @@ class ExtendedKalmanFilter(AbstractSignalEstimator):
     Parameters
     ----------
     model : GrayBoxModel
-        Any model; :math:`\\partial f/\\partial\\theta` is compiled once from it
-        (:mod:`hopfield_id.model.nonlinear`).
+        Any model; $\\partial f/\\partial\\theta$ is compiled once from it
+        (`hopfield_id.model.nonlinear`).
     process_noise : float, array_like (n,) or (n, n)
-        :math:`Q`, covariance of the parameter random walk per sample (PSD). A scalar
-        means :math:`qI`.
+        $Q$, covariance of the parameter random walk per sample (PSD). A scalar
+        means $qI$.
     measurement_noise : float, array_like (m,) or (m, m)
-        :math:`R`, covariance of the measured derivatives (PD).
+        $R$, covariance of the measured derivatives (PD).
     initial_covariance : float, array_like (n,) or (n, n)
-        :math:`P_0` (PD).
+        $P_0$ (PD).
     theta0 : array_like, optional
         Default initial estimate (default nominal).
     label : str, optional
@@ -111,12 +111,12 @@ class ExtendedKalmanFilter(AbstractSignalEstimator):
         return np.concatenate([self.process_noise.ravel(), self.measurement_noise.ravel()])
 
     def init(self, theta0: Any = None, covariance: Any = None) -> np.ndarray:
-        """State ``[theta, P.ravel()]`` with :math:`P = P_0` unless ``covariance`` is given."""
+        """State ``[theta, P.ravel()]`` with $P = P_0$ unless ``covariance`` is given."""
         theta = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
         P = self.initial_covariance if covariance is None else _covariance(
             covariance, self.n, "covariance", strict=True)
         return np.concatenate([theta, P.ravel()])
 
     def covariance(self, state: np.ndarray) -> np.ndarray:
-        """:math:`P` held in ``state``."""
+        """$P$ held in ``state``."""
         return np.asarray(state, dtype=float)[self.n:].reshape(self.n, self.n).copy()

@@ -19,37 +19,37 @@ class FilteredHopfield(AbstractEstimator):
 
     The Ioannou & Sun integral adaptive law, passed through the network's tanh:
 
-    .. math::
+    $$
+    \dot R = -\lambda R + \frac{A^\top A}{m^2}, \qquad
+    \dot r = -\lambda r + \frac{A^\top y}{m^2}, \qquad m^2 = b + \|A\|_F^2, \\
+    \dot\mu = W s - I,\quad W = -D R D,\quad I = D(Rc - r),\quad
+    s = \tanh(\mu/\beta),\quad \theta = c + D s ,
+    $$
 
-        \dot R = -\lambda R + \frac{A^\top A}{m^2}, \qquad
-        \dot r = -\lambda r + \frac{A^\top y}{m^2}, \qquad m^2 = b + \|A\|_F^2, \\
-        \dot\mu = W s - I,\quad W = -D R D,\quad I = D(Rc - r),\quad
-        s = \tanh(\mu/\beta),\quad \theta = c + D s ,
-
-    i.e. :math:`\dot\mu = -D(R\theta - r)`. For exact data and constant
-    :math:`\theta^*`, :math:`r = R\theta^*` and the network descends
-    :math:`\tfrac12(\theta - \theta^*)^\top R(\theta - \theta^*)`, a memory of the recent
+    i.e. $\dot\mu = -D(R\theta - r)$. For exact data and constant
+    $\theta^*$, $r = R\theta^*$ and the network descends
+    $\tfrac12(\theta - \theta^*)^\top R(\theta - \theta^*)$, a memory of the recent
     data rather than the current sample, so it keeps converging while the regressor passes
     through directions that are momentarily unexcited, and when excitation stops
-    :math:`R, r \to 0` and the estimate freezes instead of drifting. Estimates stay in the
-    box. With the instantaneous weights (:class:`~hopfield_id.estimators.Hopfield`) the
-    gain scale is :math:`\|A\|^2`; here it is about :math:`\|A\|^2/(\lambda m^2)`, so a
-    comparable :math:`\beta` is smaller.
+    $R, r \to 0$ and the estimate freezes instead of drifting. Estimates stay in the
+    box. With the instantaneous weights ([`Hopfield`][hopfield_id.estimators.Hopfield]) the
+    gain scale is $\|A\|^2$; here it is about $\|A\|^2/(\lambda m^2)$, so a
+    comparable $\beta$ is smaller.
 
     Integration: filters exactly, network by exponential Rosenbrock-Euler sub-steps on a
-    virtual regressor :math:`\tilde A = \Lambda^{1/2}Q^\top` of :math:`R = Q\Lambda Q^\top`
-    (see :mod:`hopfield_id.estimators._kernels_filtered`).
+    virtual regressor $\tilde A = \Lambda^{1/2}Q^\top$ of $R = Q\Lambda Q^\top$
+    (see `hopfield_id.estimators._kernels_filtered`).
 
     Parameters
     ----------
     beta : float
-        Slope parameter :math:`\beta > 0`.
+        Slope parameter $\beta > 0$.
     forgetting_rate : float
-        :math:`\lambda \ge 0` in 1/s, the filters' forgetting rate (as in
-        :class:`~hopfield_id.estimators.ContinuousLS`).
+        $\lambda \ge 0$ in 1/s, the filters' forgetting rate (as in
+        [`ContinuousLS`][hopfield_id.estimators.ContinuousLS]).
     normalization_bias : float
-        :math:`b > 0` in :math:`m^2 = b + \|A\|^2` (as in
-        :class:`~hopfield_id.estimators.NormalizedGradient`).
+        $b > 0$ in $m^2 = b + \|A\|^2$ (as in
+        [`NormalizedGradient`][hopfield_id.estimators.NormalizedGradient]).
     lower, upper : array_like (n,)
         The box (full values).
     theta0 : array_like (n,)
@@ -92,7 +92,7 @@ class FilteredHopfield(AbstractEstimator):
         ])
 
     def init(self, theta0: Any = None) -> np.ndarray:
-        """State ``[mu, R.ravel(), r]`` with empty filters (:math:`R = 0`, :math:`r = 0`)."""
+        """State ``[mu, R.ravel(), r]`` with empty filters ($R = 0$, $r = 0$)."""
         box = self.box
         assert box is not None
         theta = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")

@@ -18,18 +18,20 @@ __all__ = ["Gradient"]
 class Gradient(AbstractEstimator):
     r"""Continuous-time gradient estimator
 
-    .. math::  \dot{\hat\theta} = -k\,\nabla_{\hat\theta}\|e\|^2 = -2K A^\top (A\hat\theta - y)
+    $$
+    \dot{\hat\theta} = -k\,\nabla_{\hat\theta}\|e\|^2 = -2K A^\top (A\hat\theta - y)
+    $$
 
-    with :math:`K = \mathrm{diag}(k)` (a scalar gain or one per parameter).
+    with $K = \mathrm{diag}(k)$ (a scalar gain or one per parameter).
 
-    Between samples :math:`A, y` are held (zero-order hold), the law is linear and is
-    integrated exactly (see :mod:`hopfield_id.estimators._kernels`), so any gain is
+    Between samples $A, y$ are held (zero-order hold), the law is linear and is
+    integrated exactly (see `hopfield_id.estimators._kernels`), so any gain is
     numerically stable and the result does not depend on an integration step.
 
     Parameters
     ----------
     gain : float or array_like of shape (n,)
-        :math:`k \ge 0` in 1/s per squared regressor unit; the paper uses 10 and 100.
+        $k \ge 0$ in 1/s per squared regressor unit; the paper uses 10 and 100.
     theta0 : array_like of shape (n,)
         Default initial estimate (full parameter values; the paper starts at nominal).
     label : str, optional

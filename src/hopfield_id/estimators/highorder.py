@@ -1,25 +1,27 @@
 r"""High-order Hopfield estimator (paper Sections 4 and 5.2) and a nonlinear gradient law.
 
-The network state is :math:`\mu`, its output :math:`s = \tanh(\mu/\beta)` and the estimate
-:math:`\theta = c + D s` (box :math:`[\ell, u]`, centre :math:`c`, half widths :math:`D`), so
+The network state is $\mu$, its output $s = \tanh(\mu/\beta)$ and the estimate
+$\theta = c + D s$ (box $[\ell, u]$, centre $c$, half widths $D$), so
 estimates never leave the box. The dynamics are
 
-.. math::  \dot\mu = \mathrm{net}(s) = -\frac{\partial V}{\partial s},
+$$
+\dot\mu = \mathrm{net}(s) = -\frac{\partial V}{\partial s},
+$$
 
-with, for the Taylor variant of order :math:`r` around :math:`\theta_0`,
-:math:`V = \kappa\|e_r\|^2` written through the weights of Eq. 5-6 (see
-:mod:`hopfield_id.model.weights`), and for the exact variant :math:`V = \kappa\|e\|^2`
-with :math:`e = f(x, u, c + Ds) - \dot x`. A sample is held for its period (zero-order
+with, for the Taylor variant of order $r$ around $\theta_0$,
+$V = \kappa\|e_r\|^2$ written through the weights of Eq. 5-6 (see
+[`hopfield_id.model.weights`][]), and for the exact variant $V = \kappa\|e\|^2$
+with $e = f(x, u, c + Ds) - \dot x$. A sample is held for its period (zero-order
 hold); each held sample is integrated with ``substeps`` exponential Rosenbrock-Euler steps
-with the exact Jacobian :math:`\partial\,\mathrm{net}/\partial\mu =
--\nabla^2_s V\,\mathrm{diag}((1 - s_i^2)/\beta)` (see
-:mod:`hopfield_id.estimators._numerics`). With a *moving*
+with the exact Jacobian $\partial\,\mathrm{net}/\partial\mu =
+-\nabla^2_s V\,\mathrm{diag}((1 - s_i^2)/\beta)$ (see
+`hopfield_id.estimators._numerics`). With a *moving*
 expansion point the Taylor polynomial is rebuilt around the current estimate at every
 sample (numerically: the same compiled coefficient function evaluated at
-:math:`\theta_0 = \hat\theta_k`).
+$\theta_0 = \hat\theta_k$).
 
-For a model affine in :math:`\theta`, order 1 with :math:`\kappa = 1/2` is exactly the
-first-order network :class:`hopfield_id.estimators.Hopfield`.
+For a model affine in $\theta$, order 1 with $\kappa = 1/2$ is exactly the
+first-order network [`hopfield_id.estimators.Hopfield`][].
 """
 
 from __future__ import annotations
@@ -59,23 +61,23 @@ class HighOrderHopfield(AbstractSignalEstimator):
     ----------
     model : GrayBoxModel
         Any model; parameters may enter nonlinearly. Only its compiled functions are
-        used (:mod:`hopfield_id.model.nonlinear`).
+        used (`hopfield_id.model.nonlinear`).
     beta : float
-        Slope :math:`\beta > 0` of :math:`\tanh(\mu/\beta)`. Near the centre of the box
-        the network behaves like the gradient law :math:`\dot\theta = -k\nabla\|e\|^2`
-        with :math:`k_j = \kappa d_j^2/\beta`; smaller :math:`\beta` is faster.
+        Slope $\beta > 0$ of $\tanh(\mu/\beta)$. Near the centre of the box
+        the network behaves like the gradient law $\dot\theta = -k\nabla\|e\|^2$
+        with $k_j = \kappa d_j^2/\beta$; smaller $\beta$ is faster.
     variant : {"taylor", "exact"}
         Truncated Taylor energy (the paper) or the exact squared error.
     order : int, optional
-        Taylor order :math:`r \ge 1`; required for ``"taylor"``, must be omitted for
+        Taylor order $r \ge 1$; required for ``"taylor"``, must be omitted for
         ``"exact"``.
     expansion : {"fixed", "moving"}
         Expand around ``expansion_point`` once, or around the current estimate at every
         sample. Only for ``"taylor"``.
     expansion_point : array_like, optional
-        :math:`\theta_0` for a fixed expansion; default the nominal values.
+        $\theta_0$ for a fixed expansion; default the nominal values.
     lyapunov_scale : float
-        :math:`\kappa` in :math:`V = \kappa\|e\|^2`: 1/2 (default, the convention of the
+        $\kappa$ in $V = \kappa\|e\|^2$: 1/2 (default, the convention of the
         first-order network) or 1 (paper Eq. 12).
     lower, upper : array_like, optional
         Box; default the model's parameter bounds.
@@ -85,7 +87,7 @@ class HighOrderHopfield(AbstractSignalEstimator):
         Exponential Rosenbrock-Euler steps per sample.
     max_terms : int
         Size guard of the Taylor expansion (see
-        :func:`~hopfield_id.model.expansion.taylor_energy`).
+        `taylor_energy`).
     label : str, optional
     """
 
@@ -176,7 +178,7 @@ class HighOrderHopfield(AbstractSignalEstimator):
         return self._energy
 
     def init(self, theta0: Any = None) -> np.ndarray:
-        r"""State :math:`\mu = \beta\,\mathrm{artanh}(D^{-1}(\theta_0 - c))`."""
+        r"""State $\mu = \beta\,\mathrm{artanh}(D^{-1}(\theta_0 - c))$."""
         box = self._box_checked()
         theta = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
         box.require_inside(theta, "theta0")
@@ -195,7 +197,7 @@ class HighOrderHopfield(AbstractSignalEstimator):
                                lower=box.lower, upper=box.upper)
 
     def energy_coefficients(self, z: Any, theta0: Any = None) -> np.ndarray:
-        r"""Compiled coefficients of :math:`V_r(\delta)` for sample ``z`` (table order of
+        r"""Compiled coefficients of $V_r(\delta)$ for sample ``z`` (table order of
         ``energy.exponents``)."""
         if self.energy is None:
             raise SettingError("the exact variant has no Taylor coefficients")
@@ -206,7 +208,7 @@ class HighOrderHopfield(AbstractSignalEstimator):
         return out
 
     def lyapunov(self, s: Any, z: Any, theta0: Any = None) -> float:
-        """:math:`V(s)` (without constant) the network descends for sample ``z``."""
+        """$V(s)$ (without constant) the network descends for sample ``z``."""
         box = self._box_checked()
         s = np.asarray(s, dtype=float)
         theta = box.from_unit(s)
@@ -222,7 +224,7 @@ class HighOrderHopfield(AbstractSignalEstimator):
         return float(sum(c * np.prod(delta ** a) for c, a in zip(coef, expo, strict=True)))
 
     def net(self, s: Any, z: Any, theta0: Any = None) -> np.ndarray:
-        r""":math:`\mathrm{net}(s) = -\partial V/\partial s` as the compiled step computes it."""
+        r"""$\mathrm{net}(s) = -\partial V/\partial s$ as the compiled step computes it."""
         box = self._box_checked()
         s = np.asarray(s, dtype=float)
         d = box.half_width
@@ -246,17 +248,17 @@ class HighOrderHopfield(AbstractSignalEstimator):
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class NonlinearGradient(AbstractSignalEstimator):
-    r"""Gradient law :math:`\dot{\hat\theta} = -k\nabla\|e\|^2 = -2K J_f^\top e` on the exact
+    r"""Gradient law $\dot{\hat\theta} = -k\nabla\|e\|^2 = -2K J_f^\top e$ on the exact
     error of a nonlinear model (the paper's Eq. 3 without the LIP form).
 
     Integrated per held sample with ``substeps`` exponential Rosenbrock-Euler steps with the
-    Jacobian :math:`-2K(J_f^\top J_f + \sum_i e_i\nabla^2 f_i)`. Unbounded.
+    Jacobian $-2K(J_f^\top J_f + \sum_i e_i\nabla^2 f_i)$. Unbounded.
 
     Parameters
     ----------
     model : GrayBoxModel
     gain : float or array_like (n,)
-        :math:`k > 0`.
+        $k > 0$.
     theta0 : array_like, optional
         Default initial estimate (default nominal).
     substeps : int

@@ -26,26 +26,26 @@ MIN_STEP_TOLERANCE = 1e-12
 class Hopfield(AbstractEstimator):
     r"""Continuous Hopfield network whose Lyapunov function is the prediction error.
 
-    The box :math:`[\ell, u]` is mapped onto the hypercube, :math:`\theta = c + D s`, and
+    The box $[\ell, u]$ is mapped onto the hypercube, $\theta = c + D s$, and
 
-    .. math::
+    $$
+    \dot\mu = W s - I, \qquad s = \tanh(\mu/\beta), \\
+    W = -D A^\top A D, \qquad I = D A^\top (A c - y),
+    $$
 
-        \dot\mu = W s - I, \qquad s = \tanh(\mu/\beta), \\
-        W = -D A^\top A D, \qquad I = D A^\top (A c - y),
-
-    which is Eq. 8 of the paper for :math:`D = I`, :math:`c = \theta_n`. Then
-    :math:`\dot\mu = -D A^\top e` with :math:`e = A\theta - y`, and
-    :math:`V = -\tfrac12 s^\top W s + I^\top s = \tfrac12\|e\|^2 - \tfrac12\|Ac - y\|^2`.
+    which is Eq. 8 of the paper for $D = I$, $c = \theta_n$. Then
+    $\dot\mu = -D A^\top e$ with $e = A\theta - y$, and
+    $V = -\tfrac12 s^\top W s + I^\top s = \tfrac12\|e\|^2 - \tfrac12\|Ac - y\|^2$.
     In parameter space the network is a gradient law with a state-dependent gain that
     vanishes at the bounds:
-    :math:`\dot\theta = -\beta^{-1} D^2\,\mathrm{diag}(1 - s_i^2)\,A^\top e`, so near the
-    centre it matches a gradient law of gain :math:`k` when
-    :math:`\beta = d^2/(2k)`. Estimates never leave the box.
+    $\dot\theta = -\beta^{-1} D^2\,\mathrm{diag}(1 - s_i^2)\,A^\top e$, so near the
+    centre it matches a gradient law of gain $k$ when
+    $\beta = d^2/(2k)$. Estimates never leave the box.
 
     Each held sample is integrated with exponential Rosenbrock-Euler sub-steps (second
     order, exact on the linearisation, stable at any gain; see
-    :mod:`hopfield_id.estimators._kernels`): at least ``substeps`` of them, and more where
-    one sub-step would move a tanh argument :math:`\mu_j/\beta` by more than
+    `hopfield_id.estimators._kernels`): at least ``substeps`` of them, and more where
+    one sub-step would move a tanh argument $\mu_j/\beta$ by more than
     ``step_tolerance`` (so the error is controlled where tanh bends, at no cost where it
     does not), at most ``max_substeps``. ``step_tolerance=inf`` gives exactly
     ``substeps`` uniform sub-steps.
@@ -53,7 +53,7 @@ class Hopfield(AbstractEstimator):
     Parameters
     ----------
     beta : float
-        Slope parameter :math:`\beta > 0` of :math:`\tanh(\mu/\beta)`.
+        Slope parameter $\beta > 0$ of $\tanh(\mu/\beta)$.
     lower, upper : array_like of shape (n,)
         The box the true parameters are known to stay in (full values).
     theta0 : array_like of shape (n,)
@@ -61,13 +61,13 @@ class Hopfield(AbstractEstimator):
     substeps : int
         Minimum integration sub-steps per sample (>= 1).
     step_tolerance : float
-        Largest change of :math:`\mu_j/\beta` in one sub-step before the sample is split
-        further (>= :data:`MIN_STEP_TOLERANCE`; ``inf`` disables the refinement). The
+        Largest change of $\mu_j/\beta$ in one sub-step before the sample is split
+        further (>= `MIN_STEP_TOLERANCE`; ``inf`` disables the refinement). The
         default 0.02 keeps the
         trajectory within 5e-5 of a 256-sub-step reference on the Section 5.1 experiment
         for every β from 0.005 to 5 with on average 1.001 sub-steps per sample.
     max_substeps : int
-        Cap on the refined sub-step count (from ``substeps`` to :data:`MAX_SUBSTEPS`).
+        Cap on the refined sub-step count (from ``substeps`` to `MAX_SUBSTEPS`).
     label : str, optional
         Name used in results.
     """
@@ -121,14 +121,14 @@ class Hopfield(AbstractEstimator):
         return box
 
     def init(self, theta0: Any = None) -> np.ndarray:
-        """State :math:`\\mu = \\beta\\,\\mathrm{artanh}(D^{-1}(\\theta_0 - c))`."""
+        """State $\\mu = \\beta\\,\\mathrm{artanh}(D^{-1}(\\theta_0 - c))$."""
         box = self._box_checked()
         theta = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
         box.require_inside(theta, "theta0")
         return box.network_state(theta, self.beta)
 
     def weights(self, A: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Weight matrix :math:`W` and bias :math:`I` for the sample ``(A, y)``."""
+        """Weight matrix $W$ and bias $I$ for the sample ``(A, y)``."""
         box = self._box_checked()
         A = np.atleast_2d(np.asarray(A, dtype=float))
         y = np.atleast_1d(np.asarray(y, dtype=float))
@@ -138,13 +138,13 @@ class Hopfield(AbstractEstimator):
         return W, I
 
     def lyapunov(self, s: Any, A: Any, y: Any) -> float:
-        """:math:`V(s) = -\\tfrac12 s^\\top W s + I^\\top s` (Eq. 6 with q = 2)."""
+        """$V(s) = -\\tfrac12 s^\\top W s + I^\\top s$ (Eq. 6 with q = 2)."""
         W, I = self.weights(A, y)  # noqa: E741
         s = np.asarray(s, dtype=float)
         return float(-0.5 * s @ W @ s + I @ s)
 
     def vector_field(self, mu: Any, A: Any, y: Any) -> np.ndarray:
-        """:math:`\\dot\\mu = W s - I` at state ``mu`` for the sample ``(A, y)``."""
+        """$\\dot\\mu = W s - I$ at state ``mu`` for the sample ``(A, y)``."""
         W, I = self.weights(A, y)  # noqa: E741
         s = np.tanh(np.asarray(mu, dtype=float) / self.beta)
         return W @ s - I

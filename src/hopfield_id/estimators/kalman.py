@@ -24,23 +24,23 @@ __all__ = ["KalmanFilter"]
 class KalmanFilter(CovarianceInState, AbstractEstimator):
     r"""Kalman filter with the parameters as a random walk.
 
-    Model :math:`\theta_{k+1} = \theta_k + w_k`, :math:`y_k = A_k\theta_k + v_k` with
-    :math:`w \sim N(0, R_1)` (``process_noise``) and :math:`v \sim N(0, R_2 I)`
-    (``measurement_noise``). Per sample, with :math:`e = y - A\hat\theta`:
+    Model $\theta_{k+1} = \theta_k + w_k$, $y_k = A_k\theta_k + v_k$ with
+    $w \sim N(0, R_1)$ (``process_noise``) and $v \sim N(0, R_2 I)$
+    (``measurement_noise``). Per sample, with $e = y - A\hat\theta$:
 
-    .. math::
-
-        K = P A^\top (R_2 I + A P A^\top)^{-1}, \qquad
-        \hat\theta \leftarrow \hat\theta + K e, \qquad
-        P \leftarrow P - K A P + R_1 .
+    $$
+    K = P A^\top (R_2 I + A P A^\top)^{-1}, \qquad
+    \hat\theta \leftarrow \hat\theta + K e, \qquad
+    P \leftarrow P - K A P + R_1 .
+    $$
 
     The state holds the *a-priori* covariance (measurement update, then time update), so
-    row k of a run is the prediction :math:`\hat\theta_{k|k-1}`; this equals filterpy's
+    row k of a run is the prediction $\hat\theta_{k|k-1}$; this equals filterpy's
     ``update(z)`` followed by ``predict()`` with ``F = I``, ``Q = R_1``. Outputs are
-    processed row by row (identical to the joint update because :math:`R_2 I` is
+    processed row by row (identical to the joint update because $R_2 I$ is
     diagonal); P is kept exactly symmetric.
 
-    With no excitation P grows linearly by :math:`R_1` per sample: it stays finite, and
+    With no excitation P grows linearly by $R_1$ per sample: it stays finite, and
     the gain it builds is what lets the filter track when excitation returns.
 
     Discrete time: ``dt`` is ignored (scale ``process_noise`` with the sample period
@@ -49,12 +49,12 @@ class KalmanFilter(CovarianceInState, AbstractEstimator):
     Parameters
     ----------
     process_noise : float, array_like (n,) or (n, n)
-        :math:`R_1`, symmetric positive semi-definite; the expected squared parameter
+        $R_1$, symmetric positive semi-definite; the expected squared parameter
         change per sample. 0 gives recursive least squares without forgetting.
     measurement_noise : float
-        :math:`R_2 > 0`, variance of each output's noise.
+        $R_2 > 0$, variance of each output's noise.
     initial_covariance : float, array_like (n,) or (n, n)
-        :math:`P_0`, symmetric positive definite.
+        $P_0$, symmetric positive definite.
     theta0 : array_like (n,)
         Default initial estimate.
     label : str, optional
@@ -85,6 +85,6 @@ class KalmanFilter(CovarianceInState, AbstractEstimator):
         return np.concatenate([[self.measurement_noise], self.process_noise.ravel()])
 
     def init(self, theta0: Any = None) -> np.ndarray:
-        """State ``[theta, P.ravel()]`` with :math:`P = P_0`."""
+        """State ``[theta, P.ravel()]`` with $P = P_0$."""
         th = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
         return np.concatenate([th, self.initial_covariance.ravel()])

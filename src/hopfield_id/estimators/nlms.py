@@ -19,27 +19,27 @@ __all__ = ["NormalizedGradient"]
 class NormalizedGradient(AbstractEstimator):
     r"""Normalised least-mean-squares (NLMS) update.
 
-    .. math::
+    $$
+    \hat\theta \leftarrow \hat\theta + \gamma\,\frac{A^\top (y - A\hat\theta)}
+    {b + \|A\|_F^2} .
+    $$
 
-        \hat\theta \leftarrow \hat\theta + \gamma\,\frac{A^\top (y - A\hat\theta)}
-        {b + \|A\|_F^2} .
-
-    For one output the a-posteriori error is :math:`(1 - \gamma\|A\|^2/(b + \|A\|^2))` times
-    the a-priori one, so the update is stable for :math:`0 < \gamma < 2`; the bias
-    :math:`b > 0` keeps the step finite when the regressor vanishes (no excitation: no
+    For one output the a-posteriori error is $(1 - \gamma\|A\|^2/(b + \|A\|^2))$ times
+    the a-priori one, so the update is stable for $0 < \gamma < 2$; the bias
+    $b > 0$ keeps the step finite when the regressor vanishes (no excitation: no
     change, no windup). Several outputs are applied one row after the other, each row with
     the error after the previous rows (the sequential form, which for rows
-    :math:`a_i` with disjoint support equals the joint step on the stacked sample).
+    $a_i$ with disjoint support equals the joint step on the stacked sample).
 
-    Discrete time: ``dt`` is ignored. Unlike :class:`~hopfield_id.estimators.Gradient`
+    Discrete time: ``dt`` is ignored. Unlike [`Gradient`][hopfield_id.estimators.Gradient]
     (continuous time, ``gain`` in 1/s), ``adaptation_gain`` is dimensionless.
 
     Parameters
     ----------
     adaptation_gain : float
-        :math:`\gamma \in (0, 2)`.
+        $\gamma \in (0, 2)$.
     normalization_bias : float
-        :math:`b > 0`, in the units of :math:`\|A\|^2`.
+        $b > 0$, in the units of $\|A\|^2$.
     theta0 : array_like (n,)
         Default initial estimate.
     label : str, optional

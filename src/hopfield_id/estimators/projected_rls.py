@@ -25,32 +25,34 @@ __all__ = ["ProjectedRLS"]
 class ProjectedRLS(CovarianceInState, AbstractEstimator):
     r"""RLS with forgetting, its estimate clipped onto the box after every update.
 
-    Per output row, with :math:`e = y - a\hat\theta`:
+    Per output row, with $e = y - a\hat\theta$:
 
-    .. math::
+    $$
+    g = P a^\top, \quad s = 1 + a g, \quad
+    \hat\theta \leftarrow \Pi_{[\ell, u]}\big(\hat\theta + g e/s\big), \quad
+    P \leftarrow P - g g^\top/s ,
+    $$
 
-        g = P a^\top, \quad s = 1 + a g, \quad
-        \hat\theta \leftarrow \Pi_{[\ell, u]}\big(\hat\theta + g e/s\big), \quad
-        P \leftarrow P - g g^\top/s ,
-
-    after the forgetting :math:`P \leftarrow P/\lambda` of each sample;
-    :math:`\Pi` clips every coordinate to its bounds. Windup protection, chosen and
+    after the forgetting $P \leftarrow P/\lambda$ of each sample;
+    $\Pi$ clips every coordinate to its bounds. Windup protection, chosen and
     documented because clipping alone does not give it:
 
-    * **Trace bound** (as :class:`~hopfield_id.estimators.RecursiveLeastSquares`): P is
+    * **Trace bound** (as [`RecursiveLeastSquares`][hopfield_id.estimators.RecursiveLeastSquares]):
+      P is
       scaled back to trace ``covariance_bound`` when it exceeds it, and reset to ``P0``
       if rounding makes it indefinite.
     * **No covariance update in saturated directions**: a coordinate on a bound whose
       update would push it further out is held for that row; the row updates the other
       parameters with the held one's regressor column set to zero (its contribution
-      :math:`a_j\theta_j` moved to the output side). Without this, P would keep shrinking
+      $a_j\theta_j$ moved to the output side). Without this, P would keep shrinking
       along a direction whose information the clipped estimate cannot hold, and the gain
       needed to leave the bound after a change would be gone.
 
     With the box never active this is exactly
-    :class:`~hopfield_id.estimators.RecursiveLeastSquares` (same operations, tested bit for
+    [`RecursiveLeastSquares`][hopfield_id.estimators.RecursiveLeastSquares] (same operations, tested
+    bit for
     bit). Clipping is a Euclidean projection, not the projection in the metric of
-    :math:`P^{-1}`, so a clipped estimate is in general not the box-constrained least
+    $P^{-1}$, so a clipped estimate is in general not the box-constrained least
     squares solution (that is what the recommended estimator computes).
 
     Discrete time: ``dt`` is ignored.
@@ -58,11 +60,11 @@ class ProjectedRLS(CovarianceInState, AbstractEstimator):
     Parameters
     ----------
     forgetting_factor : float
-        :math:`\lambda \in (0, 1]`.
+        $\lambda \in (0, 1]$.
     initial_covariance : float, array_like (n,) or (n, n)
-        :math:`P_0`, symmetric positive definite.
+        $P_0$, symmetric positive definite.
     covariance_bound : float or None
-        Upper bound on :math:`\mathrm{tr}\,P` (above :math:`\mathrm{tr}\,P_0`), or None.
+        Upper bound on $\mathrm{tr}\,P$ (above $\mathrm{tr}\,P_0$), or None.
     lower, upper : array_like (n,)
         The box (full values).
     theta0 : array_like (n,)
@@ -105,7 +107,7 @@ class ProjectedRLS(CovarianceInState, AbstractEstimator):
                                box.upper, self.initial_covariance.ravel()])
 
     def init(self, theta0: Any = None) -> np.ndarray:
-        """State ``[theta, P.ravel()]`` with :math:`P = P_0`."""
+        """State ``[theta, P.ravel()]`` with $P = P_0$."""
         box = self.box
         assert box is not None
         th = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
@@ -114,7 +116,8 @@ class ProjectedRLS(CovarianceInState, AbstractEstimator):
 
     def least_squares_weights(self, state: np.ndarray, samples: int, sample_period: float
                               ) -> np.ndarray:
-        """:math:`\\lambda^{N-1-k}`, as :class:`RecursiveLeastSquares` (the clipping makes
+        """$\\lambda^{N-1-k}$, as
+        [`RecursiveLeastSquares`][hopfield_id.estimators.RecursiveLeastSquares] (the clipping makes
         the estimate the box-constrained solution only approximately)."""
         del state, sample_period
         return exponential_weights(self.forgetting_factor, samples)

@@ -1,6 +1,7 @@
 r"""The recommended bounded estimator: exact box-constrained least squares, no tuning.
 
-:class:`BoxLeastSquares` is what :func:`recommended_estimator` returns. Its one setting
+[`BoxLeastSquares`][hopfield_id.estimators.BoxLeastSquares] is what
+[`recommended_estimator`][hopfield_id.estimators.recommended_estimator] returns. Its one setting
 is physical, the ``memory`` in seconds; everything else follows from the box, the sample
 period and the data by the rules documented in ``docs/estimators/recommended.md`` (each
 constant below names its rule).
@@ -86,23 +87,23 @@ def _memory_seconds(memory: Any, sample_period: float) -> float:
 class BoxLeastSquares(AbstractEstimator):
     r"""Exact box-constrained weighted least squares with forgetting and a change test.
 
-    In box coordinates :math:`\theta = c + D s`, :math:`s \in [-1, 1]^n`, with output
-    :math:`i` weighted by :math:`w_i = 1/\bar\sigma_i^2` (its scale in force), the estimate
+    In box coordinates $\theta = c + D s$, $s \in [-1, 1]^n$, with output
+    $i$ weighted by $w_i = 1/\bar\sigma_i^2$ (its scale in force), the estimate
     after every sample is the exact minimiser
 
-    .. math::
+    $$
+    s_k = \arg\min_{s \in [-1,1]^n} \tfrac12 s^\top H_k s - g_k^\top s, \quad
+    H_k = \sum_i w_i R_{i,k} + \rho_k I, \quad
+    g_k = \sum_i w_i r_{i,k} + \rho_k a_k,
+    $$
 
-        s_k = \arg\min_{s \in [-1,1]^n} \tfrac12 s^\top H_k s - g_k^\top s, \quad
-        H_k = \sum_i w_i R_{i,k} + \rho_k I, \quad
-        g_k = \sum_i w_i r_{i,k} + \rho_k a_k,
-
-    :math:`R_{i,k} = \lambda R_{i,k-1} + h D A_i^\top A_i D`,
-    :math:`r_{i,k} = \lambda r_{i,k-1} + h D A_i^\top (y_i - A_i c)`,
-    :math:`\lambda = e^{-h/T}` (:math:`T` = ``memory``), over the information since the
-    last detected change, with an isotropic prior anchored at :math:`a_k` whose weight
-    follows :math:`\rho^*_N = \max(\rho_f, \rho_0 e^{-N/n})` within a factor 2
-    after N samples (:math:`\rho_0` = ``PRIOR``, :math:`\rho_f` = ``PRIOR_FLOOR`` samples of
-    information). :math:`H = LDL^\top` is updated by rank-one modifications (O(mn²) per
+    $R_{i,k} = \lambda R_{i,k-1} + h D A_i^\top A_i D$,
+    $r_{i,k} = \lambda r_{i,k-1} + h D A_i^\top (y_i - A_i c)$,
+    $\lambda = e^{-h/T}$ ($T$ = ``memory``), over the information since the
+    last detected change, with an isotropic prior anchored at $a_k$ whose weight
+    follows $\rho^*_N = \max(\rho_f, \rho_0 e^{-N/n})$ within a factor 2
+    after N samples ($\rho_0$ = ``PRIOR``, $\rho_f$ = ``PRIOR_FLOOR`` samples of
+    information). $H = LDL^\top$ is updated by rank-one modifications (O(mn²) per
     sample), refactored only when the prior steps along its schedule (O(log N) times);
     the box is handled by an active-set method on the Schur complement of the held
     coordinates (O(|B| n²) with |B| of them at a bound).
@@ -132,10 +133,10 @@ class BoxLeastSquares(AbstractEstimator):
     sample_period : float
         The nominal sample period in seconds (> 0); ``memory`` must not be shorter.
     memory : float or None
-        Forgetting time constant :math:`T` in seconds, or None (the default) for no
+        Forgetting time constant $T$ in seconds, or None (the default) for no
         forgetting: least squares over everything since the last detected change.
     outputs : int
-        Number of outputs :math:`m` per sample (each has its own scale).
+        Number of outputs $m$ per sample (each has its own scale).
     detect_changes : bool
         Run the change test (default True). With False the estimate is the box-LS
         optimum over the whole record (with its forgetting).
@@ -251,7 +252,7 @@ class BoxLeastSquares(AbstractEstimator):
         return int(self._checked_state(state)[self.n + KR.Z_RESTARTS])
 
     def information(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        """:math:`(H, g, W)` of the objective :math:`J(s) = \tfrac12 s^\top H s - g^\top s`
+        """$(H, g, W)$ of the objective $J(s) = \tfrac12 s^\top H s - g^\top s$
         (box units, prior included) and the memory filled so far in seconds."""
         z = self._checked_state(state)
         n, m = self.n, self.outputs
@@ -269,13 +270,13 @@ class BoxLeastSquares(AbstractEstimator):
         return H, g, float(z[n + KR.Z_W])
 
     def energy(self, state: np.ndarray, s: Any) -> float:
-        """:math:`J(s) = \tfrac12 s^\top H s - g^\top s` of the information in ``state``."""
+        """$J(s) = \tfrac12 s^\top H s - g^\top s$ of the information in ``state``."""
         H, g, _ = self.information(state)
         s = np.asarray(s, dtype=float)
         return float(0.5 * s @ H @ s - g @ s)
 
     def unconstrained(self, state: np.ndarray) -> np.ndarray:
-        """The unconstrained minimiser :math:`c + D H^{-1} g` (full units; it may lie
+        """The unconstrained minimiser $c + D H^{-1} g$ (full units; it may lie
         outside the box: then the box excludes what the data say)."""
         z = self._checked_state(state)
         box = self._box_checked()
@@ -285,14 +286,14 @@ class BoxLeastSquares(AbstractEstimator):
     def least_squares_weights(self, state: np.ndarray, samples: int, sample_period: float
                               ) -> np.ndarray:
         r"""Weights of the last ``samples`` samples in the problem the final estimate
-        solves: :math:`q^{N-1-k}`, :math:`q = e^{-h/T}` (1 without forgetting), over the
-        :math:`K` most recent samples that the memory :math:`W` of the state holds
-        (:math:`W = h\sum_{j<K} q^j`: :math:`K = W/h` for :math:`q = 1`, else
-        :math:`K = \ln(1 - W(1-q)/h)/\ln q`).
+        solves: $q^{N-1-k}$, $q = e^{-h/T}$ (1 without forgetting), over the
+        $K$ most recent samples that the memory $W$ of the state holds
+        ($W = h\sum_{j<K} q^j$: $K = W/h$ for $q = 1$, else
+        $K = \ln(1 - W(1-q)/h)/\ln q$).
 
         Approximations, exact for one output, an estimate inside the box and no detected
         change: the outputs' scales are left out (each output is weighted by
-        :math:`1/\bar\sigma_i^2` inside the estimator), a restart keeps the old
+        $1/\bar\sigma_i^2$ inside the estimator), a restart keeps the old
         information with the weight of ``RESTART_KEEP`` samples (left out) and a shrunk
         memory is read as that many recent samples.
         """
@@ -311,7 +312,7 @@ class BoxLeastSquares(AbstractEstimator):
         return w
 
     def residual_variance(self, state: np.ndarray) -> float:
-        r""":math:`\hat\sigma^2` of the fit in normalised units (floored at
+        r"""$\hat\sigma^2$ of the fit in normalised units (floored at
         ``NOISE_FLOOR``; inf until there are more samples than parameters)."""
         v = float(self._checked_state(state)[self.n + KR.Z_SIGMA2])
         return v if v > 0.0 else math.inf
@@ -319,7 +320,7 @@ class BoxLeastSquares(AbstractEstimator):
 
 def outputs_of(model: Any) -> int:
     """Outputs per regression sample of ``model``: the number of its regression outputs
-    (``model.regression_outputs`` of a :class:`~hopfield_id.model.graybox.GrayBoxModel`,
+    (``model.regression_outputs`` of a [`GrayBoxModel`][hopfield_id.model.GrayBoxModel],
     one per regressed equation, or of a robot model, one per joint), else
     ``model.n_outputs``, else 1. Plain attributes only: estimators never inspect a
     model's equations."""
@@ -337,9 +338,9 @@ def recommended_estimator(model: Any, *, sample_period: float,
     Parameters
     ----------
     model
-        Anything with ``.box`` (a :class:`~hopfield_id.model.parameters.ParameterBox`),
+        Anything with ``.box`` (a [`ParameterBox`][hopfield_id.model.ParameterBox]),
         ``.theta_nominal`` (the start) and ``.n_parameters``; a
-        :class:`~hopfield_id.model.graybox.GrayBoxModel` also gives the number of outputs
+        [`GrayBoxModel`][hopfield_id.model.GrayBoxModel] also gives the number of outputs
         (its regressed equations; otherwise ``model.n_outputs`` or 1).
     sample_period : float
         Seconds between samples.

@@ -1,20 +1,24 @@
 """One registry of estimators, by name: what ``estimate``, ``compare`` and ``sweep`` build.
 
-Each :class:`EstimatorEntry` names an estimator class and the one *main* setting a study
+Each [`EstimatorEntry`][hopfield_id.estimators.registry.EstimatorEntry] names an estimator class and
+the one *main* setting a study
 varies or tunes, with the comparison default and the tuning grid; every other setting is
 either the class's own default or a study setting fixed here and reported in configs.
-``entry.build(problem, value, **settings)`` builds the estimator for a :class:`Problem`
+``entry.build(problem, value, **settings)`` builds the estimator for a
+[`Problem`][hopfield_id.estimators.registry.Problem]
 (the parameters' box, the start, the sample period and, for the signal family, the
 model).
 
 Settings that describe the data rather than choose the method (the sample period and
-the number of outputs of :class:`~hopfield_id.estimators.BoxLeastSquares`) come from the
+the number of outputs of [`BoxLeastSquares`][hopfield_id.estimators.BoxLeastSquares]) come from the
 problem, like the box and the start, and are never user settings.
 
 ``recommended`` needs no tuning: its main setting is the memory in seconds, default
-``inf`` (no forgetting, the value :func:`~hopfield_id.estimators.recommended_estimator`
+``inf`` (no forgetting, the value
+[`recommended_estimator`][hopfield_id.estimators.recommended_estimator]
 uses for ``memory=None``: all data since the last detected change), and ``compare --tune``
-and sweeps vary it over :data:`MEMORY_GRID`, memories of 0.3 s to 30 s plus no forgetting
+and sweeps vary it over [`MEMORY_GRID`][hopfield_id.estimators.registry.MEMORY_GRID], memories of
+0.3 s to 30 s plus no forgetting
 (for parameters that drift rather than jump).
 
 The comparison defaults are deliberately plain: ``P0 = 10 I`` says "a few units of
@@ -22,7 +26,8 @@ uncertainty" for parameters of order 1-10, and a trace bound of ``1e4`` caps win
 orders of magnitude above it. Grids hold values about a factor 3 apart: they choose the
 order of magnitude, which is what decides a comparison, not the last digit.
 
-Short aliases (:data:`ALIASES`: ``kf`` for ``kalman``, ``cls`` for ``continuous_ls``,
+Short aliases ([`ALIASES`][hopfield_id.estimators.registry.ALIASES]: ``kf`` for ``kalman``, ``cls``
+for ``continuous_ls``,
 ``bgf`` for ``bounded_gain_forgetting``) are accepted wherever an estimator is named;
 results use the entry's name.
 
@@ -36,29 +41,30 @@ This is the one checklist; every other piece is derived from what it lists.
    status of ``_kernels`` with its message in ``_refusals.py``) and
    ``readout(hp, z, theta)``, jitted, in an ``estimators/_kernels*.py`` file (covered by
    the cache invalidation), plus one row ``Kernel(name, step, readout)`` in
-   :data:`hopfield_id.estimators._engine.KERNELS`: the row's index is the compiled
+   `hopfield_id.estimators._engine.KERNELS`: the row's index is the compiled
    switch's code (``kind``), and a fused one-output step and a vectorised batch are
    optional fields of the row. The signal family generates its loops per model
-   (:mod:`._signal_kernels`) instead: its class sets ``_module`` and ``_expo``.
+   (`_signal_kernels`) instead: its class sets ``_module`` and ``_expo``.
 2. **The class**: a final ``@dataclass(frozen=True, kw_only=True, eq=False, repr=False)``
-   subclass of :class:`~hopfield_id.estimators.base.AbstractEstimator` with ``name``,
+   subclass of [`AbstractEstimator`][hopfield_id.estimators.AbstractEstimator] with ``name``,
    ``kernel = _engine.kernel("<name>")`` (``kind`` is derived from it), every setting
-   declared once with :func:`~hopfield_id.estimators.base.setting`, every value it derives
-   while it is built declared with :func:`~hopfield_id.estimators.base.internal_field`,
+   declared once with `setting`, every value it derives
+   while it is built declared with `internal_field`,
    and the hooks ``_validate`` (check and normalise the settings with ``_set``, return the
    number of parameters), ``_pack`` (the float vector the step reads) and ``init``.
-3. **The entry**: one :class:`EstimatorEntry` in :data:`ESTIMATORS` (main setting,
+3. **The entry**: one [`EstimatorEntry`][hopfield_id.estimators.registry.EstimatorEntry] in
+   [`ESTIMATORS`][hopfield_id.estimators.registry.ESTIMATORS] (main setting,
    comparison default, tuning grid). ``estimate``, ``compare``, sweeps,
-   :class:`~hopfield_id.estimators.Stream` and
-   :class:`~hopfield_id.simulation.OnlineEstimator` then run it.
+   [`Stream`][hopfield_id.estimators.Stream] and
+   [`OnlineEstimator`][hopfield_id.simulation.OnlineEstimator] then run it.
 4. **What the tests and docs demand of a package estimator**: the class exported from
-   :mod:`hopfield_id.estimators` and :mod:`hopfield_id`; a page
+   [`hopfield_id.estimators`][] and `hopfield_id`; a page
    ``docs/estimators/<name>.md``; a NumPy reference of the kernel in
    ``tests/test_engine_reference.py``; a row in ``tests/test_estimator_table.py`` and in
    ``EVERY_METHOD`` of ``tests/test_estimate_cli.py``.
 
 An estimator defined outside the package needs steps 1-3 only, in one place: a
-:class:`~hopfield_id.estimators._engine.Kernel` of its own jitted functions (not a row of
+`Kernel` of its own jitted functions (not a row of
 ``KERNELS``: it is compiled without the disk cache), its class and its entry
 (``tests/test_toy_estimator.py`` is an example).
 """
@@ -103,7 +109,7 @@ RATE_GRID = (0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0)
 #: Grid of the memory of ``recommended`` [s]; inf is no forgetting (its default).
 MEMORY_GRID = (0.3, 1.0, 3.0, 10.0, 30.0, math.inf)
 _RLS_GRID = (0.98, 0.99, 0.995, 0.999, 0.9995, 0.9999, 0.99999)
-#: Settings an entry takes from the :class:`Problem`, never from the user.
+#: Settings an entry takes from the ``Problem``, never from the user.
 PROBLEM_SETTINGS = ("lower", "upper", "theta0", "model", "sample_period", "outputs")
 _BETA_GRID_SIGNALS = (0.01, 0.03, 0.1, 0.3, 1.0, 3.0)
 _EKF_GRID = (1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3)
@@ -117,7 +123,7 @@ class Problem:
     Attributes
     ----------
     model : object
-        The model (a :class:`~hopfield_id.model.GrayBoxModel` or any model with the same
+        The model (a [`GrayBoxModel`][hopfield_id.model.GrayBoxModel] or any model with the same
         regression interface); the signal family is generated from it.
     lower, upper : ndarray (n,)
         The box the true parameters stay in.
@@ -139,7 +145,7 @@ class Problem:
 
     @property
     def half_width(self) -> np.ndarray:
-        """Box half widths :math:`d`."""
+        """Box half widths $d$."""
         return 0.5 * (np.asarray(self.upper, float) - np.asarray(self.lower, float))
 
     @property
@@ -207,7 +213,8 @@ class EstimatorEntry:
 
     @property
     def user_settings(self) -> tuple[str, ...]:
-        """The settings a user may give (not those of :data:`PROBLEM_SETTINGS`: the
+        """The settings a user may give (not those of
+        [`PROBLEM_SETTINGS`][hopfield_id.estimators.registry.PROBLEM_SETTINGS]: the
         problem's box, start, model, sample period and outputs; not the entry's
         identity)."""
         return tuple(n for n in self.setting_names
@@ -232,7 +239,8 @@ class EstimatorEntry:
     def build(self, problem: Problem, value: float | None = None,
               **settings: Any) -> AbstractEstimator | AbstractSignalEstimator:
         """The estimator for ``problem`` as compared and swept: main setting ``value``
-        (default :attr:`default`), the entry's study settings, the problem's settings,
+        (default [`default`][hopfield_id.estimators.registry.EstimatorEntry.default]), the entry's
+        study settings, the problem's settings,
         then ``settings``, in increasing precedence."""
         main = self.default if value is None else float(value)
         kwargs = {**self.study, **self._from_problem(problem), **settings}
@@ -242,7 +250,8 @@ class EstimatorEntry:
     def build_from(self, problem: Problem, settings: Mapping[str, Any]
                    ) -> AbstractEstimator | AbstractSignalEstimator:
         """The estimator for ``problem`` from user settings (``estimate``): the class's own
-        defaults and :attr:`cli_defaults` fill what is not given; settings that decide the
+        defaults and [`cli_defaults`][hopfield_id.estimators.registry.EstimatorEntry.cli_defaults]
+        fill what is not given; settings that decide the
         result and have neither must be given.
 
         Raises
@@ -290,7 +299,8 @@ class EstimatorEntry:
 _RLS_CLI = {"initial_covariance": 1e4, "covariance_bound": None}
 
 class EstimatorRegistry(Mapping[str, EstimatorEntry]):
-    """The entries by name; an alias (:data:`ALIASES`) finds its entry too.
+    """The entries by name; an alias ([`ALIASES`][hopfield_id.estimators.registry.ALIASES]) finds
+    its entry too.
 
     Iteration, ``len``, ``keys()`` and ``items()`` give every entry once, under its name;
     lookups and ``in`` accept the aliases as well.

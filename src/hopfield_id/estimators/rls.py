@@ -25,25 +25,25 @@ __all__ = ["RecursiveLeastSquares"]
 class RecursiveLeastSquares(CovarianceInState, AbstractEstimator):
     r"""Recursive least squares with exponential forgetting (Ljung).
 
-    For each sample, with prediction error :math:`e = y - A\hat\theta`:
+    For each sample, with prediction error $e = y - A\hat\theta$:
 
-    .. math::
+    $$
+    K = P A^\top (\lambda I + A P A^\top)^{-1}, \qquad
+    \hat\theta \leftarrow \hat\theta + K e, \qquad
+    P \leftarrow (P - K A P)/\lambda ,
+    $$
 
-        K = P A^\top (\lambda I + A P A^\top)^{-1}, \qquad
-        \hat\theta \leftarrow \hat\theta + K e, \qquad
-        P \leftarrow (P - K A P)/\lambda ,
-
-    which minimises :math:`\sum_k \lambda^{N-k}\|y_k - A_k\theta\|^2` plus the prior
-    :math:`\lambda^N (\theta - \theta_0)^\top P_0^{-1}(\theta - \theta_0)`. The memory is
-    about :math:`1/(1 - \lambda)` samples. Several outputs are processed row by row after
+    which minimises $\sum_k \lambda^{N-k}\|y_k - A_k\theta\|^2$ plus the prior
+    $\lambda^N (\theta - \theta_0)^\top P_0^{-1}(\theta - \theta_0)$. The memory is
+    about $1/(1 - \lambda)$ samples. Several outputs are processed row by row after
     the forgetting (algebraically identical to the joint update above).
 
     Safeguards, both documented because they change the pure recursion:
 
-    * P is updated as :math:`P - g g^\top/s` on the upper triangle and mirrored, so it is
+    * P is updated as $P - g g^\top/s$ on the upper triangle and mirrored, so it is
       exactly symmetric; if rounding ever makes a diagonal entry non-positive, P is reset
       to ``initial_covariance`` (covariance reset).
-    * With no excitation P grows as :math:`\lambda^{-k}` (windup, then overflow). When
+    * With no excitation P grows as $\lambda^{-k}$ (windup, then overflow). When
       ``covariance_bound`` is set, P is scaled back to trace ``covariance_bound`` whenever
       its trace exceeds it; this keeps the direction of P and caps the gain.
 
@@ -52,13 +52,13 @@ class RecursiveLeastSquares(CovarianceInState, AbstractEstimator):
     Parameters
     ----------
     forgetting_factor : float
-        :math:`\lambda \in (0, 1]`; 1 is ordinary (growing-memory) least squares, typical
+        $\lambda \in (0, 1]$; 1 is ordinary (growing-memory) least squares, typical
         values 0.98-0.999.
     initial_covariance : float, array_like (n,) or (n, n)
-        :math:`P_0`, symmetric positive definite (a scalar means :math:`p_0 I`). Large values
+        $P_0$, symmetric positive definite (a scalar means $p_0 I$). Large values
         (1e2-1e6) mean little trust in ``theta0``.
     covariance_bound : float or None
-        Upper bound on :math:`\mathrm{tr}\,P` (must exceed :math:`\mathrm{tr}\,P_0`), or None
+        Upper bound on $\mathrm{tr}\,P$ (must exceed $\mathrm{tr}\,P_0$), or None
         for no bound. Required, because with forgetting below 1 "no bound" eventually
         overflows when excitation stops.
     theta0 : array_like (n,)
@@ -98,13 +98,13 @@ class RecursiveLeastSquares(CovarianceInState, AbstractEstimator):
                                self.initial_covariance.ravel()])
 
     def init(self, theta0: Any = None) -> np.ndarray:
-        """State ``[theta, P.ravel()]`` with :math:`P = P_0`."""
+        """State ``[theta, P.ravel()]`` with $P = P_0$."""
         th = parameter_vector(self.theta0 if theta0 is None else theta0, self.n, "theta0")
         return np.concatenate([th, self.initial_covariance.ravel()])
 
     def least_squares_weights(self, state: np.ndarray, samples: int, sample_period: float
                               ) -> np.ndarray:
-        """:math:`\\lambda^{N-1-k}`: the exponentially weighted least-squares problem the
-        recursion solves (the prior :math:`P_0^{-1}`, weighted :math:`\\lambda^N`, aside)."""
+        """$\\lambda^{N-1-k}$: the exponentially weighted least-squares problem the
+        recursion solves (the prior $P_0^{-1}$, weighted $\\lambda^N$, aside)."""
         del state, sample_period
         return exponential_weights(self.forgetting_factor, samples)

@@ -20,32 +20,32 @@ _MAX_STATE_FLOATS = 1e8
 
 @dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class SlidingWindowLS(AbstractEstimator):
-    r"""Least squares over the last :math:`L` samples.
+    r"""Least squares over the last $L$ samples.
 
     After sample k the estimate solves
 
-    .. math::
+    $$
+    R_k\,\hat\theta = r_k, \qquad R_k = \sum_{i=k-L+1}^{k} A_i^\top A_i, \quad
+    r_k = \sum_{i=k-L+1}^{k} A_i^\top y_i ,
+    $$
 
-        R_k\,\hat\theta = r_k, \qquad R_k = \sum_{i=k-L+1}^{k} A_i^\top A_i, \quad
-        r_k = \sum_{i=k-L+1}^{k} A_i^\top y_i ,
-
-    taken as the smallest change :math:`\hat\theta \leftarrow \hat\theta + R_k^+(r_k -
-    R_k\hat\theta)`: the exact window solution when :math:`R_k` is regular, and in an
+    taken as the smallest change $\hat\theta \leftarrow \hat\theta + R_k^+(r_k -
+    R_k\hat\theta)$: the exact window solution when $R_k$ is regular, and in an
     unexcited window only the excited directions move (with no excitation at all the
     estimate is held, so nothing winds up). Eigenvalues below ``1e-12`` times the
     largest count as unexcited.
 
-    The state is a ring buffer of the last L contributions :math:`(A_i^\top A_i, A_i^\top
-    y_i)` (packed, so its size does not depend on the number of outputs) with running sums
-    :math:`R, r`; the sums are rebuilt from the buffer every L samples so add/subtract
-    rounding cannot accumulate. State size :math:`n + 3 + (L + 1)(n(n+1)/2 + n)`.
+    The state is a ring buffer of the last L contributions $(A_i^\top A_i, A_i^\top
+    y_i)$ (packed, so its size does not depend on the number of outputs) with running sums
+    $R, r$; the sums are rebuilt from the buffer every L samples so add/subtract
+    rounding cannot accumulate. State size $n + 3 + (L + 1)(n(n+1)/2 + n)$.
 
     Discrete time: ``dt`` is ignored.
 
     Parameters
     ----------
     window_length : int
-        :math:`L \ge n` samples.
+        $L \ge n$ samples.
     theta0 : array_like (n,)
         Estimate until the window determines it.
     label : str, optional
@@ -92,7 +92,7 @@ class SlidingWindowLS(AbstractEstimator):
 
     def least_squares_weights(self, state: np.ndarray, samples: int, sample_period: float
                               ) -> np.ndarray:
-        """1 on the last :math:`L` samples, 0 before: the window's least-squares problem."""
+        """1 on the last $L$ samples, 0 before: the window's least-squares problem."""
         del state, sample_period
         w = np.zeros(int(samples))
         w[max(0, int(samples) - self.window_length):] = 1.0

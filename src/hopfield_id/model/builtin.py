@@ -1,10 +1,11 @@
 """Built-in models: the model files shipped in ``hopfield_id/model/models/``.
 
 Each built-in model is defined once, as a TOML model file read by the same safe parser as
-users' files (:mod:`.modelfile`): ``manipulator`` (paper Section 5.1), ``nonlip`` (paper
+users' files (`modelfile`): ``manipulator`` (paper Section 5.1), ``nonlip`` (paper
 Eq. 11, not linear in its parameters) and ``kinetic`` (a Michaelis-Menten model of the
 study of the paper's open questions). Experiments that need other nominal values or
-bounds derive them with :meth:`GrayBoxModel.with_parameters`.
+bounds derive them with
+[`GrayBoxModel.with_parameters`][hopfield_id.model.GrayBoxModel.with_parameters].
 """
 
 from __future__ import annotations

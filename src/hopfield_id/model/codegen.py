@@ -8,7 +8,7 @@ Two flavours are generated from the same expressions:
   compiled loops (streaming, co-simulation); ``row(z, out)``, the same with NumPy's
   division-by-zero rule, and ``rows(Z, out)``, its compiled loop over the rows of a
   record: what regression samples are built with
-  (:meth:`~hopfield_id.model.LinearRegression.samples`), so that a record and one streamed
+  ([`samples`][hopfield_id.model.LinearRegression.samples]), so that a record and one streamed
   sample go through the same machine code and agree bit for bit (NumPy's vectorised
   ``sin``/``exp``/``pow`` may differ from the C library's in the last bit).
 
@@ -56,7 +56,7 @@ __all__ = [
 MAX_COMPILED_ROW_NODES = 400
 #: Most nodes for which the Numba ``scalar`` function (used inside compiled loops:
 #: co-simulation, closed loops, filters) may be compiled; beyond it, reading ``scalar``
-#: raises a :class:`~hopfield_id.errors.ModelError` instead of compiling for minutes.
+#: raises a ``hopfield_id.errors.ModelError`` instead of compiling for minutes.
 MAX_SCALAR_NODES = 2_000
 
 _MODULES: dict[str, ModuleType] = {}
@@ -317,7 +317,7 @@ def load_generated(
     prefix : str
         Start of the module name.
     depends_on : sequence of path
-        Source files whose jitted code the module calls (see :func:`dependency_stamp`).
+        Source files whose jitted code the module calls (see `dependency_stamp`).
     """
     if depends_on:
         source = f"# depends on {dependency_stamp(depends_on)}\n" + source
@@ -364,7 +364,7 @@ class CompiledExpressions:
         ``vectorized(Z)`` returns an ``(N, K)`` array for an ``(N, len(arguments))`` input.
     row : numba dispatcher or function
         ``row(z, out)``: ``scalar`` with NumPy's error model (a division by zero gives an
-        infinity or a NaN instead of raising); above :data:`MAX_COMPILED_ROW_NODES`
+        infinity or a NaN instead of raising); above `MAX_COMPILED_ROW_NODES`
         nodes, ``vectorized`` on one row, so that no compilation is needed.
     rows : numba dispatcher or function
         ``rows(Z, out)`` writes ``row`` of each row of a C-contiguous float64 ``Z`` to the
@@ -391,7 +391,7 @@ class CompiledExpressions:
         Raises
         ------
         ModelError
-            The expressions have more than :data:`MAX_SCALAR_NODES` nodes: Numba would
+            The expressions have more than `MAX_SCALAR_NODES` nodes: Numba would
             compile them for minutes.
         """
         if self.nodes > MAX_SCALAR_NODES:

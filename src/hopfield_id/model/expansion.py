@@ -1,29 +1,31 @@
 r"""Symbolic construction of the high-order network's energy, done once per model.
 
-For a model :math:`\dot x_i = f_i(x, u, \theta)` with measured derivatives :math:`\dot x_i`
-(the regressed states), the prediction error is :math:`e_i(\theta) = f_i(x, u, \theta) - \dot x_i`
-and the network minimises :math:`V = \kappa \|e\|^2` with :math:`\kappa \in \{1, \tfrac12\}`.
+For a model $\dot x_i = f_i(x, u, \theta)$ with measured derivatives $\dot x_i$
+(the regressed states), the prediction error is $e_i(\theta) = f_i(x, u, \theta) - \dot x_i$
+and the network minimises $V = \kappa \|e\|^2$ with $\kappa \in \{1, \tfrac12\}$.
 
 Taylor variant (paper Eq. 9)
-    :math:`f` is replaced by its Taylor polynomial of order :math:`r` in the deviation
-    :math:`\delta = \theta - \theta_0` from an expansion point :math:`\theta_0`,
+    $f$ is replaced by its Taylor polynomial of order $r$ in the deviation
+    $\delta = \theta - \theta_0$ from an expansion point $\theta_0$,
 
-    .. math::  f_r(\delta) = \sum_{|\alpha| \le r} \frac{\partial^\alpha f(\theta_0)}{\alpha!}
-               \delta^\alpha ,
+    $$
+    f_r(\delta) = \sum_{|\alpha| \le r} \frac{\partial^\alpha f(\theta_0)}{\alpha!}
+    \delta^\alpha ,
+    $$
 
-    so :math:`e_r` and :math:`V_r = \kappa\|e_r\|^2` are polynomials in :math:`\delta` whose
-    coefficients are functions of the signals (and of :math:`\theta_0`). :math:`\theta_0` is
+    so $e_r$ and $V_r = \kappa\|e_r\|^2$ are polynomials in $\delta$ whose
+    coefficients are functions of the signals (and of $\theta_0$). $\theta_0$ is
     the nominal point (the paper's choice) or, per sample, the current estimate (a *moving*
-    expansion point). The coefficients are kept as functions of a symbolic :math:`\theta_0`
+    expansion point). The coefficients are kept as functions of a symbolic $\theta_0$
     so the same compiled code serves both.
 
 Exact variant
-    No truncation: the network integrates :math:`\dot\mu = -\partial V/\partial s` of the
-    exact :math:`V`, using :math:`e`, the Jacobian :math:`\partial f/\partial\theta` and the
-    Hessians :math:`\partial^2 f_i/\partial\theta^2`.
+    No truncation: the network integrates $\dot\mu = -\partial V/\partial s$ of the
+    exact $V$, using $e$, the Jacobian $\partial f/\partial\theta$ and the
+    Hessians $\partial^2 f_i/\partial\theta^2$.
 
-The number of monomials of :math:`V_r` in :math:`n` parameters is at most
-:math:`\binom{n + 2r}{n} - 1`, i.e. :math:`O(n^{2r})`; :func:`taylor_energy` refuses
+The number of monomials of $V_r$ in $n$ parameters is at most
+$\binom{n + 2r}{n} - 1$, i.e. $O(n^{2r})$; `taylor_energy` refuses
 expansions above ``max_terms`` before doing any symbolic work.
 """
 
@@ -61,7 +63,7 @@ DEFAULT_MAX_TERMS = 1000
 MAX_EXPANDED_WEIGHT_TERMS = 2_000
 #: Most terms all the expansions of one weights or energy computation make together.
 MAX_TOTAL_WEIGHT_TERMS = 3_000
-"""Largest number of monomials of :math:`V_r` built without being asked explicitly."""
+"""Largest number of monomials of $V_r$ built without being asked explicitly."""
 
 
 class ExpansionTooLargeError(SettingError):
@@ -72,8 +74,8 @@ class ExpansionBudget:
     """The terms the expansions of one symbolic computation may still make.
 
     Each ``expand`` is predicted from the expression's structure before it runs and
-    refused above :data:`MAX_EXPANDED_WEIGHT_TERMS`; the predictions of all of them
-    together are refused above :data:`MAX_TOTAL_WEIGHT_TERMS`, since many expansions just
+    refused above `MAX_EXPANDED_WEIGHT_TERMS`; the predictions of all of them
+    together are refused above `MAX_TOTAL_WEIGHT_TERMS`, since many expansions just
     under the first bound would still run for minutes.
     """
 
@@ -107,12 +109,12 @@ class ExpansionBudget:
 def bounded_expand(expr: sympy.Expr, what: str,
                    budget: ExpansionBudget | None = None) -> sympy.Expr:
     """``sympy.expand(expr)`` within ``budget`` (default a fresh one): see
-    :class:`ExpansionBudget`."""
+    `ExpansionBudget`."""
     return (budget if budget is not None else ExpansionBudget()).expand(expr, what)
 
 
 def multi_indices(n: int, max_degree: int, min_degree: int = 0) -> list[tuple[int, ...]]:
-    """Exponent vectors :math:`\\alpha \\in \\mathbb N^n` with ``min <= |alpha| <= max``.
+    """Exponent vectors $\\alpha \\in \\mathbb N^n$ with ``min <= |alpha| <= max``.
 
     Sorted by total degree, then lexicographically descending (``(2,0) < (1,1) < (0,2)``),
     the order every table of this package uses.
@@ -128,17 +130,17 @@ def multi_indices(n: int, max_degree: int, min_degree: int = 0) -> list[tuple[in
 
 
 def count_energy_terms(n: int, order: int) -> int:
-    """Upper bound on the non-constant monomials of :math:`V_r`: :math:`\\binom{n+2r}{n} - 1`."""
+    """Upper bound on the non-constant monomials of $V_r$: $\\binom{n+2r}{n} - 1$."""
     return math.comb(n + 2 * order, n) - 1
 
 
 def deviation_symbols(model: GrayBoxModel) -> tuple[sympy.Symbol, ...]:
-    """Symbols :math:`\\delta_j = \\theta_j - \\theta_{0,j}` (named ``delta_<param>``)."""
+    """Symbols $\\delta_j = \\theta_j - \\theta_{0,j}$ (named ``delta_<param>``)."""
     return tuple(sympy.Symbol(f"delta_{p}", real=True) for p in model.parameter_names)
 
 
 def point_symbols(model: GrayBoxModel) -> tuple[sympy.Symbol, ...]:
-    """Symbols of the expansion point :math:`\\theta_0` (named ``<param>_0``)."""
+    """Symbols of the expansion point $\\theta_0$ (named ``<param>_0``)."""
     return tuple(sympy.Symbol(f"{p}_0", real=True) for p in model.parameter_names)
 
 
@@ -149,22 +151,22 @@ def _regressed_residuals(model: GrayBoxModel) -> list[sympy.Expr]:
 
 
 def exact_residuals(model: GrayBoxModel) -> list[sympy.Expr]:
-    """:math:`e_i(\\theta) = f_i(x, u, \\theta) - \\dot x_i` for every regressed state, and
-    :math:`g_i(\\theta) - o_i` for every regressed output equation."""
+    """$e_i(\\theta) = f_i(x, u, \\theta) - \\dot x_i$ for every regressed state, and
+    $g_i(\\theta) - o_i$ for every regressed output equation."""
     return _regressed_residuals(model)
 
 
 def taylor_residuals(
     model: GrayBoxModel, order: int, budget: ExpansionBudget | None = None
 ) -> list[dict[tuple[int, ...], sympy.Expr]]:
-    r"""Taylor polynomial of each residual in :math:`\delta`, around a symbolic :math:`\theta_0`.
+    r"""Taylor polynomial of each residual in $\delta$, around a symbolic $\theta_0$.
 
     Returns
     -------
     list of dict
-        One dict per regressed state mapping exponent :math:`\alpha` to
-        :math:`\partial^\alpha e_i(\theta_0)/\alpha!` (a function of the signals and of the
-        symbols :func:`point_symbols`); zero coefficients are omitted.
+        One dict per regressed state mapping exponent $\alpha$ to
+        $\partial^\alpha e_i(\theta_0)/\alpha!$ (a function of the signals and of the
+        symbols `point_symbols`); zero coefficients are omitted.
     """
     thetas = model.parameter_symbols
     point = dict(zip(thetas, point_symbols(model), strict=True))
@@ -192,21 +194,21 @@ def taylor_residuals(
 
 @dataclass(frozen=True)
 class TaylorEnergy:
-    r"""The truncated energy :math:`V_r(\delta) = \kappa\|e_r(\delta)\|^2` without its constant.
+    r"""The truncated energy $V_r(\delta) = \kappa\|e_r(\delta)\|^2$ without its constant.
 
     Attributes
     ----------
     model : GrayBoxModel
     order : int
-        Taylor order :math:`r`.
+        Taylor order $r$.
     kappa : float
         Scale of the Lyapunov function, 1 or 1/2.
     residuals : list of dict
-        :func:`taylor_residuals` of the model.
+        `taylor_residuals` of the model.
     coefficients : dict of tuple to sympy.Expr
-        Exponent :math:`\alpha` (``1 <= |alpha| <= 2r``) to the coefficient of
-        :math:`\delta^\alpha` in :math:`V_r`, a function of the signals and of
-        :math:`\theta_0` (:func:`point_symbols`). Only non-zero entries.
+        Exponent $\alpha$ (``1 <= |alpha| <= 2r``) to the coefficient of
+        $\delta^\alpha$ in $V_r$, a function of the signals and of
+        $\theta_0$ (`point_symbols`). Only non-zero entries.
     """
 
     model: GrayBoxModel
@@ -217,11 +219,11 @@ class TaylorEnergy:
 
     @property
     def exponents(self) -> list[tuple[int, ...]]:
-        """Exponents of :attr:`coefficients`, in table order."""
+        """Exponents of `coefficients`, in table order."""
         return list(self.coefficients)
 
     def polynomial(self, delta: Sequence[sympy.Expr] | None = None) -> sympy.Expr:
-        """:math:`V_r` as an expression in ``delta`` (default :func:`deviation_symbols`)."""
+        """$V_r$ as an expression in ``delta`` (default `deviation_symbols`)."""
         d = deviation_symbols(self.model) if delta is None else tuple(delta)
         return sympy.Add(
             *(c * sympy.Mul(*(x**a for x, a in zip(d, alpha, strict=True)))
@@ -229,7 +231,7 @@ class TaylorEnergy:
         )
 
     def residual_polynomials(self, delta: Sequence[sympy.Expr] | None = None) -> list[sympy.Expr]:
-        """Each :math:`e_{r,i}` as an expression in ``delta``."""
+        """Each $e_{r,i}$ as an expression in ``delta``."""
         d = deviation_symbols(self.model) if delta is None else tuple(delta)
         return [
             sympy.Add(*(c * sympy.Mul(*(x**a for x, a in zip(d, alpha, strict=True)))
@@ -239,7 +241,7 @@ class TaylorEnergy:
 
 
 def check_kappa(kappa: float) -> float:
-    """Validate :math:`\\kappa \\in \\{1, 1/2\\}`."""
+    """Validate $\\kappa \\in \\{1, 1/2\\}$."""
     k = float(kappa)
     if k not in (1.0, 0.5):
         raise SettingError(
@@ -253,17 +255,17 @@ def taylor_energy(
     model: GrayBoxModel, order: int, *, kappa: float, max_terms: int = DEFAULT_MAX_TERMS,
     budget: ExpansionBudget | None = None,
 ) -> TaylorEnergy:
-    """Build :class:`TaylorEnergy` for ``model`` at Taylor order ``order``.
+    """Build `TaylorEnergy` for ``model`` at Taylor order ``order``.
 
     Parameters
     ----------
     model : GrayBoxModel
     order : int
-        :math:`r \\ge 1`.
+        $r \\ge 1$.
     kappa : float
         1 or 1/2.
     max_terms : int
-        Refuse when :func:`count_energy_terms` exceeds this.
+        Refuse when `count_energy_terms` exceeds this.
     budget : ExpansionBudget, optional
         Shared with the caller's own expansions (default a fresh one).
 

@@ -1,35 +1,35 @@
 """Safe parsing of model expression strings into SymPy expressions.
 
 Model files are data, possibly written by someone else, so their equations must never be
-run as Python. :func:`parse_expression` therefore does not use ``eval``, ``exec``,
+run as Python. `parse_expression` therefore does not use ``eval``, ``exec``,
 ``sympy.sympify`` or ``sympy.parse_expr`` (all of which execute Python). It only lets
-:func:`ast.parse` build a syntax tree -- which executes nothing -- and converts that tree
+`ast.parse` build a syntax tree -- which executes nothing -- and converts that tree
 node by node against a whitelist:
 
 * numbers: ``int`` and ``float`` literals (``1``, ``2.5``, ``1e-3``); integers become exact
-  :class:`sympy.Integer`, floats :class:`sympy.Float`;
+  `sympy.Integer`, floats `sympy.Float`;
 * names: the declared ``names`` plus the constants ``pi`` and ``E``;
 * operators ``+ - * / **``, unary ``-`` and ``+``, parentheses;
-* calls of the functions in :data:`FUNCTIONS` with the right number of positional
+* calls of the functions in `FUNCTIONS` with the right number of positional
   arguments.
 
 Everything else -- attribute access, subscripts, lambdas, comprehensions, comparisons,
 boolean operators, strings, f-strings, ``:=``, starred or keyword arguments, complex
-literals, ... -- raises :class:`~hopfield_id.errors.ExpressionError` naming the source,
+literals, ... -- raises [`ExpressionError`][hopfield_id.errors.ExpressionError] naming the source,
 the 1-based line and column of the offending construct and the reason.
 
 Because SymPy folds constant sub-expressions eagerly, hostile input could still exhaust
 time or memory (``9**9**9``, ``exp(exp(1e300))``, deep nesting). The parser bounds the
-text length (:data:`MAX_LENGTH`), the syntax tree (:data:`MAX_NODES`, :data:`MAX_DEPTH`),
-exact numbers (:data:`MAX_EXACT_DIGITS`), floating-point magnitudes
-(:data:`MAX_FLOAT_EXPONENT`) and constant powers (:data:`MAX_POWER`), and checks each
-bound *before* SymPy does the corresponding work. :func:`substitute` applies the same
+text length (`MAX_LENGTH`), the syntax tree (`MAX_NODES`, `MAX_DEPTH`),
+exact numbers (`MAX_EXACT_DIGITS`), floating-point magnitudes
+(`MAX_FLOAT_EXPONENT`) and constant powers (`MAX_POWER`), and checks each
+bound *before* SymPy does the corresponding work. `substitute` applies the same
 bounds when known constants are put into a parsed expression.
 
 Identifiers are compared as written. Python folds identifiers with Unicode NFKC
-normalisation (fullwidth ``ａ`` and ``a`` are one name to :func:`ast.parse`), so a name
+normalisation (fullwidth ``ａ`` and ``a`` are one name to `ast.parse`), so a name
 whose spelling changes under NFKC is refused both where it is declared
-(:func:`name_problem`) and where an expression uses it.
+(`name_problem`) and where an expression uses it.
 """
 
 from __future__ import annotations
@@ -224,7 +224,7 @@ _CONSTRUCT_NAMES: dict[type[ast.AST], str] = {
 
 
 class _Source:
-    """Maps positions reported by :mod:`ast` to positions in the caller's file."""
+    """Maps positions reported by `ast` to positions in the caller's file."""
 
     def __init__(self, text: str, source: str | None, line: int | None, column_offset: int) -> None:
         self.lines = text.split("\n")
@@ -445,8 +445,8 @@ def _same_chain(a: ast.operator, b: ast.operator) -> bool:
 
 
 def syntax_nodes(text: str) -> int:
-    """Syntax-tree nodes of an expression text, counted as :data:`MAX_NODES` counts them,
-    at most ``MAX_NODES + 1``; 0 for text that does not parse (:func:`parse_expression`
+    """Syntax-tree nodes of an expression text, counted as `MAX_NODES` counts them,
+    at most ``MAX_NODES + 1``; 0 for text that does not parse (`parse_expression`
     reports it). Cheap: the tree is built, nothing of SymPy runs."""
     if not isinstance(text, str) or len(text) > MAX_LENGTH or "\x00" in text:
         return 0
@@ -518,7 +518,7 @@ def _short(value: sympy.Expr) -> str:
 
 
 class _Converter:
-    """Recursive tree-to-SymPy conversion; depth is bounded by :func:`_check_size`."""
+    """Recursive tree-to-SymPy conversion; depth is bounded by `_check_size`."""
 
     def __init__(self, where: _Source, declared: set[str]) -> None:
         self.where = where
@@ -793,9 +793,9 @@ def _check_arguments(func: type, args: tuple[sympy.Expr, ...]) -> str | None:
 
 
 def substitute(expr: sympy.Expr, values: Mapping[sympy.Symbol, float]) -> sympy.Expr:
-    """Put known values into an expression, with the bounds of :func:`parse_expression`.
+    """Put known values into an expression, with the bounds of `parse_expression`.
 
-    The result is that of ``expr.xreplace(values)`` (values as :class:`sympy.Float`):
+    The result is that of ``expr.xreplace(values)`` (values as `sympy.Float`):
     the tree is rebuilt bottom-up in the same way. SymPy evaluates a function of a
     number as soon as it is built, so ``exp(exp(c))`` with ``c = 1e300`` would overflow
     or run for a long time; each node is checked before it is built (arguments of

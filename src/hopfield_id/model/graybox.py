@@ -1,24 +1,28 @@
-"""Symbolic gray-box models :math:`\\dot x = f(x, u, \\theta)` and their regressions.
+"""Symbolic gray-box models $\\dot x = f(x, u, \\theta)$ and their regressions.
 
-A :class:`GrayBoxModel` holds states, inputs, uncertain parameters and equations as SymPy
-expressions. For models affine in the parameters, :meth:`GrayBoxModel.linear_regression`
-extracts, for every regressed equation :math:`i`,
+A [`GrayBoxModel`][hopfield_id.model.GrayBoxModel] holds states, inputs, uncertain parameters and
+equations as SymPy
+expressions. For models affine in the parameters,
+[`GrayBoxModel.linear_regression`][hopfield_id.model.GrayBoxModel.linear_regression]
+extracts, for every regressed equation $i$,
 
-.. math::  y_i = \\dot x_i - b_i(x, u) = A_i(x, u)\\,\\theta ,
+$$
+y_i = \\dot x_i - b_i(x, u) = A_i(x, u)\\,\\theta ,
+$$
 
-and compiles :math:`A` and :math:`y` once into numeric functions of the measured signals
+and compiles $A$ and $y$ once into numeric functions of the measured signals
 (states, inputs and the measured derivatives). Estimators only ever see the resulting
-samples :math:`(A_k, y_k)`.
+samples $(A_k, y_k)$.
 
 Symbolic work is bounded, because equations may come from untrusted model files. How an
 equation depends on the parameters is read off its structure (its additive terms, and for
 each term whether a parameter occurs only as a factor), never with ``simplify``.
 ``expand`` is applied only when the number of terms it would produce, predicted from the
-structure beforehand, is at most :data:`MAX_EXPANDED_TERMS`; larger equations are analysed
+structure beforehand, is at most `MAX_EXPANDED_TERMS`; larger equations are analysed
 as written, which is exact for every affine expression built from sums and products (an
 equation that is affine only after cancellation, like ``a*(a + 1) - a**2``, then counts as
-not affine). Models are limited to :data:`MAX_PARAMETERS` parameters, :data:`MAX_REGRESSOR_ENTRIES`
-entries of :math:`A` and :data:`MAX_EQUATION_SIZE` operations per equation.
+not affine). Models are limited to `MAX_PARAMETERS` parameters, `MAX_REGRESSOR_ENTRIES`
+entries of $A$ and `MAX_EQUATION_SIZE` operations per equation.
 """
 
 from __future__ import annotations
@@ -86,7 +90,7 @@ def _symbol(name: str) -> sympy.Symbol:
 
 
 class GrayBoxModel(ParameterReadouts):
-    """A physical model :math:`\\dot x = f(x, u, \\theta)` with uncertain parameters.
+    """A physical model $\\dot x = f(x, u, \\theta)$ with uncertain parameters.
 
     Parameters
     ----------
@@ -102,7 +106,7 @@ class GrayBoxModel(ParameterReadouts):
     constants : mapping of str to float, optional
         Known constants substituted into the equations.
     derivative_names : mapping of str to str, optional
-        Names of the measured derivatives (default :func:`default_derivative_name`).
+        Names of the measured derivatives (default `default_derivative_name`).
     outputs : mapping of str to sympy.Expr, optional
         Measured outputs given by equations in the signals and parameters (the inverse
         dynamics a robot identification uses: ``tau = M*qddot + Fv*qdot + ...``). An
@@ -321,7 +325,7 @@ class GrayBoxModel(ParameterReadouts):
 
     @property
     def regression_equations(self) -> dict[str, sympy.Expr]:
-        """Each regressed equation's right-hand side: :math:`f_i` for a state, the output
+        """Each regressed equation's right-hand side: $f_i$ for a state, the output
         equation's for an output."""
         return {r: self.equations[r] if r in self.states else self.outputs[r]
                 for r in self.regressed}
@@ -335,7 +339,7 @@ class GrayBoxModel(ParameterReadouts):
 
     @cached_property
     def signal_symbols(self) -> tuple[sympy.Symbol, ...]:
-        """Symbols of :attr:`signals`."""
+        """Symbols of [`signals`][hopfield_id.model.GrayBoxModel.signals]."""
         return tuple(_symbol(s) for s in self.signals)
 
     # -- structure -----------------------------------------------------------------------
@@ -363,7 +367,7 @@ class GrayBoxModel(ParameterReadouts):
         list of (state, parameter, how)
             Parameters that do not occur only as a factor of their terms come first (they
             are the ones "inside a nonlinearity"); then parameters whose coefficient
-            depends on another parameter (products such as :math:`\\theta_1 e^{\\theta_2 x}`).
+            depends on another parameter (products such as $\\theta_1 e^{\\theta_2 x}$).
         """
         curved, products = [], []
         for s, dependence in self._structure.items():
@@ -381,7 +385,7 @@ class GrayBoxModel(ParameterReadouts):
 
     def _warn_unidentifiable(self) -> None:
         """Warn about parameters the regression cannot determine (identical, proportional
-        or zero columns of :math:`A`), naming them."""
+        or zero columns of $A$), naming them."""
         used: set[sympy.Symbol] = set()
         for expr in self.regression_equations.values():
             used |= expr.free_symbols
@@ -416,7 +420,7 @@ class GrayBoxModel(ParameterReadouts):
             )
 
     def linear_regression(self) -> LinearRegression:
-        """Extract and compile :math:`y - b = A\\theta` for an affine model.
+        """Extract and compile $y - b = A\\theta$ for an affine model.
 
         Raises
         ------
@@ -442,7 +446,7 @@ class GrayBoxModel(ParameterReadouts):
         """The discontinuous functions in the equations (``sign``, ``Abs``, ``Min``,
         ``Max``, ``Heaviside``, ``floor``, ``ceiling``, ``Piecewise``), by name: their
         right-hand side is not smooth, so adaptive integrators stall at a sticking point
-        (see :func:`hopfield_id.simulation.simulate_plant`)."""
+        (see [`hopfield_id.simulation.simulate_plant`][])."""
         kinds = (sympy.sign, sympy.Abs, sympy.Min, sympy.Max, sympy.Heaviside, sympy.floor,
                  sympy.ceiling, sympy.Piecewise)
         found = set()
@@ -497,7 +501,7 @@ class GrayBoxModel(ParameterReadouts):
 
     @cached_property
     def rhs(self) -> CompiledExpressions:
-        """Compiled :math:`f(x, u, \\theta)`: arguments are states, inputs, parameters."""
+        """Compiled $f(x, u, \\theta)$: arguments are states, inputs, parameters."""
         args = [*self.state_symbols, *self.input_symbols, *self.parameter_symbols]
         return compile_expressions(args, [self.equations[s] for s in self.states])
 
@@ -520,7 +524,7 @@ class GrayBoxModel(ParameterReadouts):
 
 @dataclass(frozen=True)
 class RegressionSamples:
-    """Regression samples :math:`y_k = A_k \\theta` over a record.
+    """Regression samples $y_k = A_k \\theta$ over a record.
 
     Attributes
     ----------
@@ -536,16 +540,17 @@ class RegressionSamples:
 
 
 class LinearRegression:
-    """Compiled regression of an affine model (see :meth:`GrayBoxModel.linear_regression`).
+    """Compiled regression of an affine model (see
+    [`GrayBoxModel.linear_regression`][hopfield_id.model.GrayBoxModel.linear_regression]).
 
     Attributes
     ----------
     model : GrayBoxModel
     A_symbolic : sympy.Matrix, shape (m, n)
     b_symbolic : sympy.Matrix, shape (m, 1)
-        The parameter-free part :math:`b(x, u)`.
+        The parameter-free part $b(x, u)$.
     y_symbolic : sympy.Matrix, shape (m, 1)
-        :math:`\\dot x_i - b_i` (a state) or :math:`o_i - b_i` (an output) over the signal
+        $\\dot x_i - b_i$ (a state) or $o_i - b_i$ (an output) over the signal
         symbols.
     """
 
@@ -581,7 +586,7 @@ class LinearRegression:
         Parameters
         ----------
         signals : ndarray, shape (N, p)
-            Columns in the order of :attr:`signals`.
+            Columns in the order of [`signals`][hopfield_id.model.LinearRegression.signals].
 
         Returns
         -------
@@ -689,8 +694,8 @@ class _TooLarge(Exception):
 class _Dependence:
     """How one equation depends on the parameters.
 
-    ``coefficients[p]`` is :math:`\\partial f/\\partial p` for every parameter in
-    ``f``, ``offset`` is :math:`f` at :math:`\\theta = 0` (only when ``f`` is affine),
+    ``coefficients[p]`` is $\\partial f/\\partial p$ for every parameter in
+    ``f``, ``offset`` is $f$ at $\\theta = 0$ (only when ``f`` is affine),
     ``curved`` lists the parameters that enter non-affinely, ``products`` maps a
     parameter to the other parameters its coefficient contains.
     """

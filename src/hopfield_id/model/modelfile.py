@@ -1,61 +1,62 @@
 """Gray-box models described in TOML files.
 
 A model file declares the signals, the uncertain parameters and the equations
-:math:`\\dot x = f(x, u, \\theta)` of a :class:`~hopfield_id.model.GrayBoxModel`. The
-equations are strings parsed by :func:`hopfield_id.expressions.parse_expression`, which
+$\\dot x = f(x, u, \\theta)$ of a [`GrayBoxModel`][hopfield_id.model.GrayBoxModel]. The
+equations are strings parsed by `hopfield_id.expressions.parse_expression`, which
 never executes them, so model files from untrusted sources are safe to load.
 
 Format
 ------
-.. code-block:: toml
 
-    name = "manipulator"                 # required
-    description = "single-link manipulator"
-    states = ["x", "xdot"]               # required, non-empty
-    inputs = ["u"]                       # optional, default []
+```toml
+name = "manipulator"                 # required
+description = "single-link manipulator"
+states = ["x", "xdot"]               # required, non-empty
+inputs = ["u"]                       # optional, default []
 
-    [constants]                          # optional: known values, substituted
-    g = 9.81
+[constants]                          # optional: known values, substituted
+g = 9.81
 
-    [parameters.theta1]                  # required: one table per parameter, in order
-    nominal = -9.81                      # required
-    lower = -14.0                        # required, lower < nominal < upper
-    upper = -6.0                         # required
-    unit = "1/s^2"                       # optional
-    description = "-g/l"                 # optional
+[parameters.theta1]                  # required: one table per parameter, in order
+nominal = -9.81                      # required
+lower = -14.0                        # required, lower < nominal < upper
+upper = -6.0                         # required
+unit = "1/s^2"                       # optional
+description = "-g/l"                 # optional
 
-    [equations]                          # required: one per state, its derivative
-    x = "xdot"
-    xdot = "theta1*sin(x) + theta2*xdot + theta3*u"
+[equations]                          # required: one per state, its derivative
+x = "xdot"
+xdot = "theta1*sin(x) + theta2*xdot + theta3*u"
 
-    [derivatives]                        # optional: names of measured derivatives
-    xdot = "xddot"                       # default: x -> xdot, xdot -> xddot
+[derivatives]                        # optional: names of measured derivatives
+xdot = "xddot"                       # default: x -> xdot, xdot -> xddot
 
-    [outputs]                            # optional: measured outputs by equation, in
-    tau = "M*qddot + Fv*qdot + Fc*sign(qdot) + offset"   # states, inputs, derivatives
+[outputs]                            # optional: measured outputs by equation, in
+tau = "M*qddot + Fv*qdot + Fc*sign(qdot) + offset"   # states, inputs, derivatives
 
-    [estimation]                         # optional
-    regressed = ["xdot"]                 # default: equations that contain a parameter
+[estimation]                         # optional
+regressed = ["xdot"]                 # default: equations that contain a parameter
 
-    [channels]                           # optional: model signal -> data-file column
-    x = "qm"
+[channels]                           # optional: model signal -> data-file column
+x = "qm"
+```
 
 Expressions may use the declared states, inputs, parameters and constants, the numbers
 ``pi`` and ``E``, ``+ - * / **`` and the functions listed in
-:data:`hopfield_id.expressions.FUNCTIONS`. Names must be identifiers in Unicode NFKC
+`hopfield_id.expressions.FUNCTIONS`. Names must be identifiers in Unicode NFKC
 normal form, may not be Python keywords, may not start with ``__`` and may not be one of
-:data:`hopfield_id.expressions.RESERVED_NAMES` (see
-:func:`hopfield_id.expressions.name_problem`).
+`hopfield_id.expressions.RESERVED_NAMES` (see
+`hopfield_id.expressions.name_problem`).
 
-Files are at most :data:`MAX_FILE_BYTES` long and nest arrays and inline tables at most
-:data:`MAX_NESTING` levels deep.
+Files are at most `MAX_FILE_BYTES` long and nest arrays and inline tables at most
+`MAX_NESTING` levels deep.
 
 Errors
 ------
-Every problem raises a :class:`~hopfield_id.errors.ModelError`: invalid TOML, unknown or
+Every problem raises a [`ModelError`][hopfield_id.errors.ModelError]: invalid TOML, unknown or
 missing keys (at any level, including sub-tables) and bad values raise
-:class:`ModelFileError`, bad equations
-:class:`~hopfield_id.errors.ExpressionError`. Both carry ``source``, ``line`` and
+[`ModelFileError`][hopfield_id.errors.ModelFileError], bad equations
+[`ExpressionError`][hopfield_id.errors.ExpressionError]. Both carry ``source``, ``line`` and
 ``column`` and print as ``file:line:column: reason``. Columns inside equation strings
 are exact unless the string uses backslash escapes.
 """
@@ -168,12 +169,13 @@ def load_model_file(path: str | os.PathLike[str]) -> ModelFile:
 
 
 def load_model(path: str | os.PathLike[str]) -> GrayBoxModel:
-    """Load the :class:`GrayBoxModel` of a TOML model file (see :func:`load_model_file`)."""
+    """Load the [`GrayBoxModel`][hopfield_id.model.GrayBoxModel] of a TOML model file (see
+    [`load_model_file`][hopfield_id.model.load_model_file])."""
     return load_model_file(path).model
 
 
 def model_from_toml_text(text: str, *, source: str = "<string>") -> GrayBoxModel:
-    """Build a :class:`GrayBoxModel` from the text of a model file.
+    """Build a [`GrayBoxModel`][hopfield_id.model.GrayBoxModel] from the text of a model file.
 
     Parameters
     ----------
@@ -192,7 +194,7 @@ def model_from_toml_text(text: str, *, source: str = "<string>") -> GrayBoxModel
 def model_file_from_toml_text(
     text: str, *, source: str = "<string>", path: Path | None = None
 ) -> ModelFile:
-    """Build a :class:`ModelFile` from the text of a model file.
+    """Build a [`ModelFile`][hopfield_id.model.ModelFile] from the text of a model file.
 
     Parameters
     ----------

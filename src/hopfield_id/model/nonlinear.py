@@ -1,9 +1,9 @@
 """Compiled functions of a model whose parameters may enter nonlinearly.
 
-The signal-sample estimators (:mod:`hopfield_id.estimators.highorder`,
-:mod:`hopfield_id.estimators.ekf`) never touch SymPy: everything symbolic about a model
+The signal-sample estimators (`hopfield_id.estimators.highorder`,
+`hopfield_id.estimators.ekf`) never touch SymPy: everything symbolic about a model
 (residuals, their parameter Jacobians and Hessians, Taylor energies) is derived here once
-and compiled to numeric functions (:func:`hopfield_id.model.codegen.compile_expressions`).
+and compiled to numeric functions (`hopfield_id.model.codegen.compile_expressions`).
 """
 
 from __future__ import annotations
@@ -33,12 +33,12 @@ class ModelFunctions:
     Attributes
     ----------
     pred : CompiledExpressions
-        :math:`e = f(\\theta) - \\dot x` (m values).
+        $e = f(\\theta) - \\dot x$ (m values).
     jac : CompiledExpressions
-        :math:`e`, then :math:`\\partial f/\\partial\\theta` row-major (m n values).
+        $e$, then $\\partial f/\\partial\\theta$ row-major (m n values).
     hess : CompiledExpressions
-        :math:`e`, :math:`\\partial f/\\partial\\theta`, then the Hessians
-        :math:`\\partial^2 f_i/\\partial\\theta_j\\partial\\theta_k` (m n n values).
+        $e$, $\\partial f/\\partial\\theta$, then the Hessians
+        $\\partial^2 f_i/\\partial\\theta_j\\partial\\theta_k$ (m n n values).
     """
 
     model: GrayBoxModel
@@ -79,16 +79,16 @@ def model_functions(model: GrayBoxModel) -> ModelFunctions:
 
 @dataclass(frozen=True)
 class CompiledTaylorEnergy:
-    """The Taylor energy :math:`V_r(\\delta)` of order ``order``, compiled.
+    """The Taylor energy $V_r(\\delta)$ of order ``order``, compiled.
 
     Attributes
     ----------
     order : int
     kappa : float
     exponents : ndarray of int, shape (T, n)
-        Exponent :math:`\\alpha_t` of each monomial :math:`\\delta^{\\alpha_t}`.
+        Exponent $\\alpha_t$ of each monomial $\\delta^{\\alpha_t}$.
     coefficients : CompiledExpressions
-        The T coefficients as functions of (sample, expansion point :math:`\\theta_0`).
+        The T coefficients as functions of (sample, expansion point $\\theta_0$).
     """
 
     order: int
@@ -100,7 +100,7 @@ class CompiledTaylorEnergy:
 def compiled_taylor_energy(
     model: GrayBoxModel, order: int, *, kappa: float, max_terms: int = DEFAULT_MAX_TERMS
 ) -> CompiledTaylorEnergy:
-    """:func:`~hopfield_id.model.expansion.taylor_energy`, compiled for the estimators."""
+    """`taylor_energy`, compiled for the estimators."""
     energy = taylor_energy(model, order, kappa=kappa, max_terms=max_terms)
     coef = compile_expressions([*model.signal_symbols, *point_symbols(model)],
                                list(energy.coefficients.values()))

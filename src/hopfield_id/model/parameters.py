@@ -22,7 +22,7 @@ class Parameter:
     name : str
         Identifier used in equations (a valid Python identifier).
     nominal : float
-        Expected value :math:`\\theta_n`; estimators start here unless told otherwise.
+        Expected value $\\theta_n$; estimators start here unless told otherwise.
     lower, upper : float
         Bounds of the region the true value is known to stay in, ``lower < nominal < upper``.
     unit, description : str
@@ -67,7 +67,8 @@ def _box_problem(lower: float, upper: float) -> str | None:
     """Why the box ``[lower, upper]`` cannot be mapped onto ``[-1, 1]``, or None.
 
     Estimators use the centre ``(lower + upper)/2`` and the half width
-    ``(upper - lower)/2`` exactly as :class:`ParameterBox` computes them; either can
+    ``(upper - lower)/2`` exactly as [`ParameterBox`][hopfield_id.model.ParameterBox] computes them;
+    either can
     overflow for bounds near the float range (``-1e308, 1e308``), which made every
     estimate NaN.
     """
@@ -94,10 +95,10 @@ def _box_problem(lower: float, upper: float) -> str | None:
 
 @dataclass(frozen=True)
 class ParameterBox:
-    r"""An axis-aligned box :math:`[\ell, u]` mapped onto the hypercube :math:`[-1, 1]^n`.
+    r"""An axis-aligned box $[\ell, u]$ mapped onto the hypercube $[-1, 1]^n$.
 
-    The map is :math:`\theta = c + D s` with centre :math:`c = (\ell + u)/2` and
-    :math:`D = \mathrm{diag}((u - \ell)/2)`.
+    The map is $\theta = c + D s$ with centre $c = (\ell + u)/2$ and
+    $D = \mathrm{diag}((u - \ell)/2)$.
     """
 
     lower: np.ndarray
@@ -145,20 +146,20 @@ class ParameterBox:
 
     @property
     def center(self) -> np.ndarray:
-        """Centre :math:`c` of the box."""
+        """Centre $c$ of the box."""
         return 0.5 * (self.lower + self.upper)
 
     @property
     def half_width(self) -> np.ndarray:
-        """Diagonal of :math:`D`, the half widths."""
+        """Diagonal of $D$, the half widths."""
         return 0.5 * (self.upper - self.lower)
 
     def to_unit(self, theta: np.ndarray) -> np.ndarray:
-        """Map full parameter values to hypercube coordinates :math:`s = D^{-1}(\\theta - c)`."""
+        """Map full parameter values to hypercube coordinates $s = D^{-1}(\\theta - c)$."""
         return (np.asarray(theta, dtype=float) - self.center) / self.half_width
 
     def from_unit(self, s: np.ndarray) -> np.ndarray:
-        """Map hypercube coordinates to full parameter values :math:`\\theta = c + D s`."""
+        """Map hypercube coordinates to full parameter values $\\theta = c + D s$."""
         return self.center + self.half_width * np.asarray(s, dtype=float)
 
     def contains(self, theta: np.ndarray) -> np.ndarray:
@@ -167,7 +168,8 @@ class ParameterBox:
         return (theta > self.lower) & (theta < self.upper)
 
     def require_inside(self, theta: np.ndarray, name: str) -> None:
-        """Raise :class:`SettingError` naming ``name[j]`` unless ``theta`` is strictly inside."""
+        """Raise [`SettingError`][hopfield_id.errors.SettingError] naming ``name[j]`` unless
+        ``theta`` is strictly inside."""
         theta = np.asarray(theta, dtype=float)
         inside = self.contains(theta)
         if not np.all(inside):
@@ -178,15 +180,16 @@ class ParameterBox:
             )
 
     def network_state(self, theta: np.ndarray, beta: float) -> np.ndarray:
-        """Hopfield state :math:`\\mu = \\beta\\,\\mathrm{artanh}(D^{-1}(\\theta - c))` whose
+        """Hopfield state $\\mu = \\beta\\,\\mathrm{artanh}(D^{-1}(\\theta - c))$ whose
         read-out is ``theta`` (which must be strictly inside)."""
         return beta * np.arctanh(self.to_unit(theta))
 
 
 class ParameterReadouts:
-    """Read-outs of a model's ``parameters`` (a tuple of :class:`Parameter`, in estimation
+    """Read-outs of a model's ``parameters`` (a tuple of [`Parameter`][hopfield_id.model.Parameter],
+    in estimation
     order), shared by every model on the regression interface (a
-    :class:`~hopfield_id.model.graybox.GrayBoxModel`, a robot model whose parameters are its
+    [`GrayBoxModel`][hopfield_id.model.GrayBoxModel], a robot model whose parameters are its
     base parameters)."""
 
     parameters: tuple[Parameter, ...]
@@ -198,12 +201,12 @@ class ParameterReadouts:
 
     @property
     def n_parameters(self) -> int:
-        """Number of parameters :math:`n`."""
+        """Number of parameters $n$."""
         return len(self.parameters)
 
     @property
     def theta_nominal(self) -> np.ndarray:
-        """Nominal parameter vector :math:`\\theta_n`."""
+        """Nominal parameter vector $\\theta_n$."""
         return np.array([p.nominal for p in self.parameters])
 
     @property

@@ -1,15 +1,15 @@
 """Bounded reading of untrusted TOML files: model, scenario, sweep and robot files.
 
-Every TOML file the package reads goes through :func:`load_toml` (or :func:`read_toml_text`
-and :func:`parse_toml`), which bounds the work before :mod:`tomllib` runs: the file is at
-most :data:`MAX_FILE_BYTES` long, arrays, inline tables and dotted keys nest at most
-:data:`MAX_NESTING` levels, and integers outside TOML's 64-bit range are refused with the
+Every TOML file the package reads goes through `load_toml` (or `read_toml_text`
+and `parse_toml`), which bounds the work before `tomllib` runs: the file is at
+most `MAX_FILE_BYTES` long, arrays, inline tables and dotted keys nest at most
+`MAX_NESTING` levels, and integers outside TOML's 64-bit range are refused with the
 key that holds them (they would overflow where a float is needed). Each problem raises a
-:class:`~hopfield_id.errors.ModelFileError` naming the file, and the line and column
+[`ModelFileError`][hopfield_id.errors.ModelFileError] naming the file, and the line and column
 where known, instead of the ``RecursionError``, ``OverflowError`` or ``ValueError`` the
 parser or the caller would otherwise raise.
 
-The returned :class:`TomlDocument` also locates keys (:meth:`TomlDocument.line`), so that
+The returned `TomlDocument` also locates keys (`TomlDocument.line`), so that
 the loaders can report unknown keys and bad values at ``file:line``.
 """
 
@@ -52,13 +52,13 @@ class TomlDocument:
     Attributes
     ----------
     data : dict
-        The document, as :func:`tomllib.loads` returns it.
+        The document, as `tomllib.loads` returns it.
     text : str
         The text it was parsed from.
     source : str
         Name of the file in messages.
     keys : _Scanner
-        Positions of the keys (:meth:`line` and :meth:`position` read it).
+        Positions of the keys (`line` and `position` read it).
     """
 
     data: dict[str, Any]
@@ -85,7 +85,7 @@ class TomlDocument:
 
 
 def read_toml_text(path: str | os.PathLike[str], *, what: str = "TOML file") -> str:
-    """The text of a TOML file, read at most :data:`MAX_FILE_BYTES` + 1 bytes far.
+    """The text of a TOML file, read at most `MAX_FILE_BYTES` + 1 bytes far.
 
     Parameters
     ----------
@@ -100,7 +100,7 @@ def read_toml_text(path: str | os.PathLike[str], *, what: str = "TOML file") -> 
     Raises
     ------
     ModelFileError
-        The file is larger than :data:`MAX_FILE_BYTES` or not UTF-8.
+        The file is larger than `MAX_FILE_BYTES` or not UTF-8.
     OSError
         The file cannot be read.
     """
@@ -187,12 +187,12 @@ def parse_toml(text: str, *, source: str = "<string>", what: str = "TOML file",
 
 def load_toml(path: str | os.PathLike[str], *, what: str = "TOML file",
               check_integers: bool = True) -> TomlDocument:
-    """:func:`read_toml_text` then :func:`parse_toml` (the file named in messages).
+    """`read_toml_text` then `parse_toml` (the file named in messages).
 
     Raises
     ------
     ModelFileError
-        See :func:`read_toml_text` and :func:`parse_toml`.
+        See `read_toml_text` and `parse_toml`.
     OSError
         The file cannot be read.
     """
@@ -211,7 +211,7 @@ def short_int(value: int) -> str:
 
 
 def _check_integers(document: TomlDocument) -> None:
-    """Refuse the first integer outside :data:`INT_RANGE`, at its key."""
+    """Refuse the first integer outside `INT_RANGE`, at its key."""
     # Iterative: a document may hold MAX_NESTING levels of arrays inside any number of
     # table levels, and a recursion would depend on the caller's stack.
     stack: list[tuple[tuple[str, ...], Any]] = [((), document.data)]

@@ -1,24 +1,26 @@
 r"""Weights and biases of the high-order network in the convention of paper Eq. 5-6.
 
-With states :math:`s` (deviations :math:`\delta` or hypercube coordinates), Eq. 6 reads
+With states $s$ (deviations $\delta$ or hypercube coordinates), Eq. 6 reads
 
-.. math::
+$$
+V = -\sum_{j=2}^{q} \frac{1}{j!} \sum_{i_1 \dots i_j} w_{i_1 \dots i_j}
+    s_{i_1} \cdots s_{i_j} + \sum_i I_i s_i ,
+\qquad \mathrm{net}_i = -\frac{\partial V}{\partial s_i} .
+$$
 
-    V = -\sum_{j=2}^{q} \frac{1}{j!} \sum_{i_1 \dots i_j} w_{i_1 \dots i_j}
-        s_{i_1} \cdots s_{i_j} + \sum_i I_i s_i ,
-    \qquad \mathrm{net}_i = -\frac{\partial V}{\partial s_i} .
+The tensors $w$ are fully symmetric, so they are stored sparsely, one entry per
+multiset of indices. A multiset with multiplicities $\alpha$ ($|\alpha| = j$)
+appears $j!/\alpha!$ times in the ordered sum, so matching Eq. 6 with the polynomial
+$V = \sum_\alpha v_\alpha s^\alpha$ gives
 
-The tensors :math:`w` are fully symmetric, so they are stored sparsely, one entry per
-multiset of indices. A multiset with multiplicities :math:`\alpha` (:math:`|\alpha| = j`)
-appears :math:`j!/\alpha!` times in the ordered sum, so matching Eq. 6 with the polynomial
-:math:`V = \sum_\alpha v_\alpha s^\alpha` gives
+$$
+I_i = v_{e_i}, \qquad w_\alpha = -\alpha!\, v_\alpha \quad (|\alpha| \ge 2).
+$$
 
-.. math::  I_i = v_{e_i}, \qquad w_\alpha = -\alpha!\, v_\alpha \quad (|\alpha| \ge 2).
-
-For Eq. 11 at order 2 and :math:`\kappa = 1` this yields :math:`I_1 = 2ux - 2x\dot x`,
-:math:`w_{11} = -2x^2`, :math:`w_{12} = -(2ux^2 - 2x^2\dot x)`, :math:`w_{112} = -4x^3`,
-:math:`w_{1122} = -4x^4` (expansion at :math:`\theta = 0`); the printed Eq. 13 differs in the
-sign of :math:`w_{11}` and in the factors of :math:`w_{112}` and :math:`w_{1122}`
+For Eq. 11 at order 2 and $\kappa = 1$ this yields $I_1 = 2ux - 2x\dot x$,
+$w_{11} = -2x^2$, $w_{12} = -(2ux^2 - 2x^2\dot x)$, $w_{112} = -4x^3$,
+$w_{1122} = -4x^4$ (expansion at $\theta = 0$); the printed Eq. 13 differs in the
+sign of $w_{11}$ and in the factors of $w_{112}$ and $w_{1122}$
 (see ``docs/high-order.md``).
 """
 
@@ -66,18 +68,18 @@ class NetworkWeights:
     signals : tuple of str
         Signal names the expressions are written in.
     kappa : float
-        The weights realise :math:`V = \kappa\|e_r\|^2` (minus its constant).
+        The weights realise $V = \kappa\|e_r\|^2$ (minus its constant).
     coordinates : {"deviation", "hypercube"}
-        States :math:`\delta = \theta - \theta_0` (the paper's) or :math:`s` with
-        :math:`\theta = c + D s`.
+        States $\delta = \theta - \theta_0$ (the paper's) or $s$ with
+        $\theta = c + D s$.
     expansion_point : dict of str to float
-        :math:`\theta_0` (full values).
+        $\theta_0$ (full values).
     order : int
-        Taylor order :math:`r`.
+        Taylor order $r$.
     bias : dict of int to sympy.Expr
-        Non-zero :math:`I_i`.
+        Non-zero $I_i$.
     weights : dict of tuple of int to sympy.Expr
-        Non-zero :math:`w` per sorted multiset of parameter indices (length 2 to 2r).
+        Non-zero $w$ per sorted multiset of parameter indices (length 2 to 2r).
     states : tuple of sympy.Symbol
         The state symbols the weights act on.
     """
@@ -94,7 +96,7 @@ class NetworkWeights:
 
     # -- Eq. 5-6 rebuilt from the tensors -------------------------------------------------
     def lyapunov(self, states: Sequence[sympy.Expr] | None = None) -> sympy.Expr:
-        """:math:`V` rebuilt through Eq. 6 by summing over every ordered index tuple."""
+        """$V$ rebuilt through Eq. 6 by summing over every ordered index tuple."""
         s = self.states if states is None else tuple(states)
         V = sympy.Add(*(c * s[i] for i, c in self.bias.items()))
         for M, w in self.weights.items():
@@ -106,7 +108,7 @@ class NetworkWeights:
         return V
 
     def net(self, states: Sequence[sympy.Expr] | None = None) -> list[sympy.Expr]:
-        """:math:`\\mathrm{net}_i` through Eq. 5 (equal to :math:`-\\partial V/\\partial s_i`)."""
+        """$\\mathrm{net}_i$ through Eq. 5 (equal to $-\\partial V/\\partial s_i$)."""
         s = self.states if states is None else tuple(states)
         V = self.lyapunov(s)
         return [-sympy.diff(V, x) for x in s]
@@ -202,16 +204,16 @@ def network_weights(
     ----------
     model : GrayBoxModel
     order : int
-        Taylor order :math:`r \\ge 1`.
+        Taylor order $r \\ge 1$.
     kappa : float
         1 (paper Eq. 12) or 1/2.
     expansion_point : sequence of float, optional
-        :math:`\\theta_0` (full values); default the nominal values.
+        $\\theta_0$ (full values); default the nominal values.
     scaled : bool
-        Give the weights in hypercube coordinates :math:`s` (:math:`\\theta = c + Ds`,
+        Give the weights in hypercube coordinates $s$ ($\\theta = c + Ds$,
         box ``lower``/``upper``, default the model's) instead of deviations.
     max_terms : int
-        Size guard, see :func:`~hopfield_id.highorder.expansion.taylor_energy`.
+        Size guard, see `taylor_energy`.
     energy : TaylorEnergy, optional
         Reuse an already built expansion.
     """
@@ -263,9 +265,9 @@ def network_weights(
 
 
 def exact_network(model: GrayBoxModel, kappa: float) -> dict[str, Any]:
-    """The exact variant's energy :math:`V = \\kappa\\|e\\|^2` in the deviations
-    :math:`\\delta = \\theta - \\theta_n` and its :math:`\\mathrm{net} = -\\partial V/\\partial
-    \\delta`, as text (what ``hopfield-id weights --variant exact`` prints)."""
+    """The exact variant's energy $V = \\kappa\\|e\\|^2$ in the deviations
+    $\\delta = \\theta - \\theta_n$ and its $\\mathrm{net} = -\\partial V/\\partial
+    \\delta$, as text (what ``hopfield-id weights --variant exact`` prints)."""
     delta = [sympy.Symbol(f"delta_{p}", real=True) for p in model.parameter_names]
     subs = {t: p.nominal + d for t, p, d in
             zip(model.parameter_symbols, model.parameters, delta, strict=True)}

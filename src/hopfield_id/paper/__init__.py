@@ -1,18 +1,18 @@
 """Reproductions of the paper's experiments, built on the library (nothing below imports
 this package: it could be deleted without breaking the library).
 
-* ``manipulator`` — Section 5.1 (:mod:`.manipulator`, outputs in :mod:`.manipulator_report`,
-  claims map in :mod:`.manipulator_map`);
-* ``nonlip`` — Section 5.2 and the study of its open questions (:mod:`.nonlip`, outputs in
-  :mod:`.nonlip_report`, claims map in :mod:`.nonlip_map`);
+* ``manipulator`` — Section 5.1 (`manipulator`, outputs in `manipulator_report`,
+  claims map in `manipulator_map`);
+* ``nonlip`` — Section 5.2 and the study of its open questions (`nonlip`, outputs in
+  `nonlip_report`, claims map in `nonlip_map`);
 * ``adaptive`` — the paper's future work: the estimator inside an adaptive control loop
-  (:mod:`.adaptive`, outputs in :mod:`.adaptive_report`).
+  (`adaptive`, outputs in `adaptive_report`).
 
 Each writes its figures, ``config.json``, ``timeseries.csv``, ``metrics.json`` and
-``report.md`` with :func:`reproduce`; the two paper sections also write a claims map.
-:func:`reproduce_all` runs the paper sections (not ``adaptive``, see
-:data:`EXPLICIT_ONLY`) and writes the one-page verdict ``summary.md`` (:mod:`.summary`).
-The claims are decided in :mod:`.claims`.
+``report.md`` with `reproduce`; the two paper sections also write a claims map.
+`reproduce_all` runs the paper sections (not ``adaptive``, see
+`EXPLICIT_ONLY`) and writes the one-page verdict ``summary.md`` (`summary`).
+The claims are decided in `claims`.
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ def reproduce(name: str, out_dir: str | Path, *, quick: bool = False, study: boo
               **options: Any) -> dict[str, Any]:
     """Run experiment ``name`` and write its outputs to ``out_dir``; returns its metrics.
 
-    ``progress`` as in :func:`hopfield_id.progress.tracking`: ``True`` shows the stages
+    ``progress`` as in [`hopfield_id.progress.tracking`][]: ``True`` shows the stages
     (the paper's run, the claims map, the outputs) with an ETA on stderr, and a heartbeat
     line every 5 s in a log.
 
@@ -92,7 +92,7 @@ def reproduce_all(out_dir: str | Path, *, quick: bool = False, study: bool = Fal
                   options: Mapping[str, Any] | None = None,
                   progress: bool | TextIO | Progress | None = None
                   ) -> dict[str, dict[str, Any]]:
-    """Run every paper experiment (all but :data:`EXPLICIT_ONLY`) into ``out_dir/<name>``
+    """Run every paper experiment (all but `EXPLICIT_ONLY`) into ``out_dir/<name>``
     and write ``out_dir/summary.md``.
 
     Only options every experiment takes (``variant``) may be given: a β or an amplitude

@@ -3,29 +3,31 @@ r"""Adaptive control of the Section 5.1 manipulator: the estimator inside the lo
 The paper ends with "the inclusion of the estimator into an adaptive control system".
 Here the single-link manipulator of Section 5.1,
 
-.. math::  \ddot q = \theta_1\sin q + \theta_2\dot q + \theta_3 u, \qquad
-           \theta = (-g/l,\ -v/(ml^2),\ 1/(ml^2)),
+$$
+\ddot q = \theta_1\sin q + \theta_2\dot q + \theta_3 u, \qquad
+\theta = (-g/l,\ -v/(ml^2),\ 1/(ml^2)),
+$$
 
-tracks a smooth reference while its transported mass changes at :math:`t_c = 15` s, under
-three kinds of controller, all at the same bandwidth :math:`\omega` and damping
-:math:`\zeta`:
+tracks a smooth reference while its transported mass changes at $t_c = 15$ s, under
+three kinds of controller, all at the same bandwidth $\omega$ and damping
+$\zeta$:
 
 * **certainty equivalence** (``ce+<estimator>``): computed torque
-  :math:`u = \hat M(\ddot q_d - K_d\dot e - K_p e) + \hat h` with
-  :math:`\hat M = 1/\hat\theta_3`, fed by an estimator on the standard interface (the
+  $u = \hat M(\ddot q_d - K_d\dot e - K_p e) + \hat h$ with
+  $\hat M = 1/\hat\theta_3$, fed by an estimator on the standard interface (the
   paper's network, gradient k = 10 and k = 100, RLS, KF);
 * **Slotine-Li** (``slotine_li``): the direct adaptive controller with its own law;
 * **bars**: computed torque on the start values (``fixed``, the lower bar) and on the true
   schedule (``ce_truth``: what the digital loop achieves with perfect knowledge).
 
-Three cases (:func:`cases`): ``paper`` (mass doubles, noise free, estimates start at
+Three cases (`cases`): ``paper`` (mass doubles, noise free, estimates start at
 nominal), ``noise`` (the same with sensor noise) and ``box`` (built to show the value of
-a bounded estimate: the mass grows tenfold, so :math:`\theta_3` drops to 0.071, close to
+a bounded estimate: the mass grows tenfold, so $\theta_3$ drops to 0.071, close to
 zero, and the estimates start at a poor corner of the box; noise free, so what happens is
 the estimators' doing).
 
-Every constant is in :class:`AdaptiveConfig`; ``docs/adaptive.md`` explains the choices.
-The figures and ``report.md`` are written by :mod:`.adaptive_report`.
+Every constant is in `AdaptiveConfig`; ``docs/adaptive.md`` explains the choices.
+The figures and ``report.md`` are written by `adaptive_report`.
 """
 
 from __future__ import annotations
@@ -67,16 +69,17 @@ Estimator = AbstractEstimator | AbstractSignalEstimator
 @dataclass(frozen=True)
 class AdaptiveConfig(ManipulatorSetup):
     """Every constant of the adaptive-control study (the plant, box, horizon, sample
-    period and load change are those of :class:`ManipulatorSetup`).
+    period and load change are those of
+    [`ManipulatorSetup`][hopfield_id.studies.scenarios.ManipulatorSetup]).
 
     Attributes
     ----------
     reference_frequencies_hz, reference_amplitudes, reference_phases : tuple of float
-        :math:`q_d(t) = \\sum_l a_l\\sin(2\\pi f_l t + \\varphi_l)` (rad): three
+        $q_d(t) = \\sum_l a_l\\sin(2\\pi f_l t + \\varphi_l)$ (rad): three
         frequencies in the band of the paper's input, persistently exciting of order 6.
     bandwidth, damping : float
-        :math:`\\omega` (rad/s) and :math:`\\zeta` of every controller's nominal error
-        dynamics: :math:`\\omega T_s = 0.01` keeps the sampling delay small.
+        $\\omega$ (rad/s) and $\\zeta$ of every controller's nominal error
+        dynamics: $\\omega T_s = 0.01$ keeps the sampling delay small.
     substeps : int
         RK4 steps of the plant per sample.
     beta : float
@@ -84,7 +87,7 @@ class AdaptiveConfig(ManipulatorSetup):
     gradient_gains : tuple of float
         The paper's gradient gains.
     slotine_li_gain : tuple of float
-        Diagonal of Slotine-Li's :math:`\\Gamma` for :math:`(mgl, v, ml^2)`.
+        Diagonal of Slotine-Li's $\\Gamma$ for $(mgl, v, ml^2)$.
     noise_std : dict
         Sensor noise of the noisy cases: encoder 1e-3 rad, velocity 1e-2 rad/s,
         accelerometer 0.1 rad/s² (standard deviations); the torque is known.
@@ -119,7 +122,7 @@ class AdaptiveConfig(ManipulatorSetup):
     recovery_window: float = 5.0
 
     def reference(self) -> MultisineReference:
-        """The smooth reference :math:`q_d(t)`."""
+        """The smooth reference $q_d(t)$."""
         return MultisineReference(frequencies_hz=self.reference_frequencies_hz,
                                   amplitudes=self.reference_amplitudes,
                                   phases=self.reference_phases)
@@ -198,7 +201,7 @@ def build_loops(cfg: AdaptiveConfig, case: AdaptiveCase
 def run_case(cfg: AdaptiveConfig, case: AdaptiveCase,
              loops: dict[str, tuple[AbstractController, Estimator | None]] | None = None
              ) -> dict[str, ClosedLoopResult]:
-    """Run every loop of ``case`` (default :func:`build_loops`) on the same plant,
+    """Run every loop of ``case`` (default `build_loops`) on the same plant,
     reference and noise."""
     setup = _setup(cfg, case)
     plant = GrayBoxPlant(setup.model(), theta=setup.theta_schedule(), substeps=cfg.substeps)
@@ -232,15 +235,15 @@ def case_metrics(results: dict[str, ClosedLoopResult], cfg: AdaptiveConfig,
     * ``status``, ``loop_kept`` (the run completed: the error never exceeded
       ``abort_error`` and nothing became non-finite), ``t_lost``;
     * ``tracking_rms_before`` / ``tracking_rms_after`` (rad): RMS tracking error over
-      :math:`[0, t_c)` and :math:`[t_c, t_{end}]`; ``peak_error_after`` (rad);
+      $[0, t_c)$ and $[t_c, t_{end}]$; ``peak_error_after`` (rad);
       ``tracking_rms_final`` over the last ``recovery_window`` seconds;
     * ``control_rms`` and ``peak_command`` (N·m): RMS of the applied torque and the
       largest commanded one;
     * ``parameter_error_before`` / ``parameter_error_end``: relative error
-      :math:`|\\hat\\theta_j - \\theta_j|/|\\theta_j|` per parameter at the last sample
+      $|\\hat\\theta_j - \\theta_j|/|\\theta_j|$ per parameter at the last sample
       before the change and at the end (None without an estimate);
     * ``theta3_hat_min`` and ``theta3_negative_samples``: the lowest estimate of
-      :math:`1/(ml^2)` the controller used and how many samples it was negative;
+      $1/(ml^2)$ the controller used and how many samples it was negative;
       ``theta3_longest_negative`` (samples in the longest negative stretch) and
       ``peak_command_theta3_negative`` (N·m, the largest command while it was negative).
     """

@@ -1,6 +1,6 @@
 """Figures, metrics and the claims report of ``hopfield-id reproduce adaptive``.
 
-Each claim is a criterion on ``metrics.json`` fixed in :func:`evaluate_claims`; the report
+Each claim is a criterion on ``metrics.json`` fixed in `evaluate_claims`; the report
 says whether it holds, with the numbers, and explains what it can from the same runs.
 """
 
@@ -52,12 +52,12 @@ def evaluate_claims(metrics: dict[str, dict[str, Any]], cfg: AdaptiveConfig
     * ``adaptation_pays``: every adaptive loop (``ce+*``, ``slotine_li``) has a lower RMS
       tracking error after the change than the fixed controller;
     * ``ce_reaches_oracle``: every ``ce+*`` loop's RMS error over the final window is at
-      most :data:`ORACLE_FACTOR` times that of computed torque on the true parameters;
+      most `ORACLE_FACTOR` times that of computed torque on the true parameters;
     * ``network_beats_gradient``: the paper's claim carried into the loop: ``ce+hopfield``
       has a lower RMS error after the change than both gradient gains;
     * ``direct_worse_than_indirect``: Slotine-Li's peak error after the change exceeds
       every ``ce+*`` loop's;
-    * ``bounded_stays_positive``: the network's estimate of :math:`1/(ml^2)` stays above
+    * ``bounded_stays_positive``: the network's estimate of $1/(ml^2)$ stays above
       the box's lower bound at every sample (and which unbounded estimates crossed zero).
     """
     out: dict[str, dict[str, Any]] = {}

@@ -3,17 +3,17 @@
 Each section's criteria are written in ``docs/manipulator.md`` (Section 5.1, claims
 (a)-(d)) and ``docs/high-order.md`` (Section 5.2) and were fixed before any run of the
 paper's default. They read per-run *features* (window statistics of one estimator's
-run, :mod:`hopfield_id.studies.sweep.features`): the same numbers come from a direct
+run, `hopfield_id.studies.sweep.features`): the same numbers come from a direct
 replay and from a row of the sweep that builds the claims map, so a map cell and a direct
 run at its settings are decided identically.
 
-Every check returns a :class:`ClaimCheck`: the verdict, the numbers behind it, and for a
+Every check returns a `ClaimCheck`: the verdict, the numbers behind it, and for a
 claim that fails, which part failed and by what mechanism (with the measured number).
 The mechanism labels are diagnostics, not part of the criteria:
 
 * Section 5.1 — an estimate near a bound of the box for more than
-  :data:`WINDUP_FRACTION` of the samples is *wound up at the bound* (tanh saturated, its
-  gain collapsed); otherwise one whose θ̂1 travelled more than :data:`OSCILLATION_PATH`
+  `WINDUP_FRACTION` of the samples is *wound up at the bound* (tanh saturated, its
+  gain collapsed); otherwise one whose θ̂1 travelled more than `OSCILLATION_PATH`
   times the distance it had to go is *oscillating*, and one that did not reach the band
   while travelling less is *too slow* (gain too low for the excitation).
 * Section 5.2 — a Taylor network that fails where the exact network at the same β and
@@ -244,7 +244,7 @@ def manipulator_claims(features: Mapping[str, Mapping[str, float]],
     ----------
     features : mapping
         ``features["hopfield"]``, ``["k10"]`` and ``["k100"]``: each run's
-        :func:`manipulator_features` (``theta1_near_bound_before`` is read for the
+        `manipulator_features` (``theta1_near_bound_before`` is read for the
         network only).
     crit : ManipulatorCriteria
     """
@@ -408,7 +408,7 @@ def nonlip_claims(features: Mapping[str, float], crit: NonlipCriteria, *,
     Parameters
     ----------
     features : mapping
-        The run's :func:`nonlip_features`.
+        The run's `nonlip_features`.
     crit : NonlipCriteria
     exact : mapping, optional
         The exact network's features at the same β and change: a failure the exact

@@ -1,12 +1,12 @@
 """Claims maps: the paper's claims decided at every point of a grid of settings the paper
 does not state, and the words that describe where they hold and why they fail.
 
-The grid runs through the sweep engine (:mod:`hopfield_id.studies.sweep`, so a Dask
+The grid runs through the sweep engine ([`hopfield_id.studies.sweep`][], so a Dask
 scheduler works too): the caller builds a design whose scenario axes and estimator grids
-span the map, :func:`run_map_sweep` computes it, and the section's module turns the run
-table into :class:`MapCell` objects (settings plus one
-:class:`~hopfield_id.paper.claims.ClaimCheck` per claim). :func:`map_table` gives the
-rows of ``claims_map.csv``; :func:`region_text` and :func:`failure_text` the sentences of
+span the map, `run_map_sweep` computes it, and the section's module turns the run
+table into `MapCell` objects (settings plus one
+`ClaimCheck` per claim). `map_table` gives the
+rows of ``claims_map.csv``; `region_text` and `failure_text` the sentences of
 ``report.md`` and ``summary.md``.
 """
 

@@ -2,18 +2,19 @@
 
 Model (linear in the parameters):
 
-.. math::
-
-    \\ddot x = -\\frac{g}{l}\\sin x - \\frac{v}{m l^2}\\dot x + \\frac{1}{m l^2} u,
-    \\qquad \\theta = \\Big(-\\frac{g}{l}, -\\frac{v}{m l^2}, \\frac{1}{m l^2}\\Big),
-    \\quad A = (\\sin x, \\dot x, u),\\quad y = \\ddot x .
+$$
+\\ddot x = -\\frac{g}{l}\\sin x - \\frac{v}{m l^2}\\dot x + \\frac{1}{m l^2} u,
+\\qquad \\theta = \\Big(-\\frac{g}{l}, -\\frac{v}{m l^2}, \\frac{1}{m l^2}\\Big),
+\\quad A = (\\sin x, \\dot x, u),\\quad y = \\ddot x .
+$$
 
 The paper fixes the initial deviation from nominal (0.89, 0.25, -0.29), the network of
 Eq. 8 (whose state is the deviation from nominal, so the box is θn ± 1 and the start
 θ̂(0) = θn), the mass change at 15 s, the Schroeder 3-sine input and the gradient gains
-10 and 100. Every other value is chosen in :class:`ManipulatorConfig` (the plant's part in
-:class:`~hopfield_id.studies.scenarios.ManipulatorSetup`); ``docs/manipulator.md`` explains
-why. :data:`VARIANTS` names the settings a run can start from: ``paper`` (the default)
+10 and 100. Every other value is chosen in `ManipulatorConfig` (the plant's part in
+[`ManipulatorSetup`][hopfield_id.studies.scenarios.ManipulatorSetup]); ``docs/manipulator.md``
+explains
+why. `VARIANTS` names the settings a run can start from: ``paper`` (the default)
 and ``wide-box`` (a physically signed box not centred on the nominal values).
 """
 
@@ -76,7 +77,7 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
 @dataclass(frozen=True)
 class ManipulatorConfig(ManipulatorSetup):
     """Every constant of the Section 5.1 experiment: the plant and input of
-    :class:`~hopfield_id.studies.scenarios.ManipulatorSetup` plus the estimators'
+    [`ManipulatorSetup`][hopfield_id.studies.scenarios.ManipulatorSetup] plus the estimators'
     settings. The defaults are the paper's network (variant ``paper``)."""
 
     lower: tuple[float, float, float] = PAPER_LOWER
@@ -90,9 +91,9 @@ class ManipulatorConfig(ManipulatorSetup):
     seed: int = 0
 
     def matched_beta(self, gain: float) -> float:
-        """β whose centre-of-box gain :math:`\\bar d^2/(2\\beta)` equals ``gain``.
+        """β whose centre-of-box gain $\\bar d^2/(2\\beta)$ equals ``gain``.
 
-        :math:`\\bar d^2` is the geometric mean of the squared half widths, so no single
+        $\\bar d^2$ is the geometric mean of the squared half widths, so no single
         parameter's scale decides the match.
         """
         d = 0.5 * (np.asarray(self.upper) - np.asarray(self.lower))
@@ -128,7 +129,7 @@ PAPER_ESTIMATORS = ("hopfield", "gradient_k10", "gradient_k100")
 
 def make_config(variant: str = "paper", *, quick: bool = False, beta: float | None = None,
                 input_amplitude: float | None = None) -> ManipulatorConfig:
-    """The configuration of a run: a variant of :data:`VARIANTS`, shortened with
+    """The configuration of a run: a variant of `VARIANTS`, shortened with
     ``quick``, with β and the input amplitude replaced where given.
 
     Raises
@@ -155,7 +156,8 @@ def make_config(variant: str = "paper", *, quick: bool = False, beta: float | No
 
 def setup_fields(cfg: ManipulatorSetup) -> dict[str, Any]:
     """The plant's part of ``cfg`` (the fields of
-    :class:`~hopfield_id.studies.scenarios.ManipulatorSetup`), JSON-ready: the scenario of
+    [`ManipulatorSetup`][hopfield_id.studies.scenarios.ManipulatorSetup]), JSON-ready: the scenario
+    of
     the claims map."""
     return {f.name: (list(v) if isinstance(v := getattr(cfg, f.name), tuple) else v)
             for f in fields(ManipulatorSetup)}
@@ -183,7 +185,7 @@ def claim_features(result: EstimationResult, cfg: ManipulatorConfig) -> dict[str
 
 
 def evaluate_claims(features: dict[str, dict], cfg: ManipulatorConfig) -> dict[str, ClaimCheck]:
-    """Claims (a)-(d) of a direct run from :func:`claim_features`."""
+    """Claims (a)-(d) of a direct run from `claim_features`."""
     return manipulator_claims({"hopfield": features["hopfield"],
                                "k10": features["gradient_k10"],
                                "k100": features["gradient_k100"]}, criteria(cfg))

@@ -292,12 +292,12 @@ def reproduce(out_dir: Path, *, quick: bool = False, study: bool = False,
     study : bool
         Not available for this experiment (use ``hopfield-id sweep``).
     variant : str
-        A name of :data:`~hopfield_id.paper.manipulator.VARIANTS`.
+        A name of `VARIANTS`.
     beta, input_amplitude : float, optional
         Replace the variant's β and input amplitude of the direct run (the map's grid
         stays the variant's).
     scheduler, workers
-        Where the map's sweep runs (see :func:`hopfield_id.studies.sweep.run_sweep`).
+        Where the map's sweep runs (see [`hopfield_id.studies.sweep.run_sweep`][]).
 
     Returns
     -------

@@ -1,21 +1,23 @@
 r"""Section 5.2 of the paper: the non-LIP system of Eq. 11 and the open questions.
 
-.. math::  \dot x = u + x\,\theta_1 e^{\theta_2 x}
+$$
+\dot x = u + x\,\theta_1 e^{\theta_2 x}
+$$
 
 estimated by the high-order Hopfield network built from its Taylor expansion of order 2
 at θ = 0 (the paper's choice: nominal 0, box (−1, 1)², Eq. 12-13), with an initial
 parameter error and a sudden change of both parameters at t = 20 s. The paper gives no
-values for the rest; :class:`NonlipConfig` holds every choice, :data:`VARIANTS` names the
+values for the rest; `NonlipConfig` holds every choice, `VARIANTS` names the
 starting settings (``paper``, the default, and ``wide-box``, the model file's own box)
 and ``docs/high-order.md`` explains them. Compared estimators: ``hopfield_order2``
 (paper), ``hopfield_exact`` (no truncation), ``gradient`` (the nonlinear gradient law with
-the gain matched to the network at the centre of the box, :math:`k_j = \kappa d_j^2/\beta`)
+the gain matched to the network at the centre of the box, $k_j = \kappa d_j^2/\beta$)
 and ``ekf`` (extended Kalman filter on random-walk parameters).
 
-:func:`run_study` is the study of the paper's open questions (Taylor order, moving
-expansion point, :math:`\beta`) on Eq. 11 and on a three-parameter kinetic model (the
+`run_study` is the study of the paper's open questions (Taylor order, moving
+expansion point, $\beta$) on Eq. 11 and on a three-parameter kinetic model (the
 built-in model ``kinetic``). Figures, the claims map and the report are written by
-:func:`hopfield_id.paper.nonlip_report.reproduce`.
+`hopfield_id.paper.nonlip_report.reproduce`.
 """
 
 from __future__ import annotations
@@ -71,7 +73,7 @@ _WIDE = NonlipSetup()
 @dataclass(frozen=True)
 class NonlipConfig(NonlipSetup):
     """Every constant of the Section 5.2 experiment: the plant of
-    :class:`~hopfield_id.studies.scenarios.NonlipSetup` plus the estimators' settings.
+    [`NonlipSetup`][hopfield_id.studies.scenarios.NonlipSetup] plus the estimators' settings.
     The defaults are the paper's network (variant ``paper``, ``docs/high-order.md``):
     nominal 0, box (−1, 1)², Taylor order 2 at 0 with V = ‖e‖² (Eq. 12-13).
 
@@ -152,7 +154,7 @@ def _order(value: Any) -> int | str:
 def make_config(variant: str = "paper", *, quick: bool = False, beta: float | None = None,
                 theta2_change: float | None = None,
                 order: int | str | None = None) -> NonlipConfig:
-    """The configuration of a run: a variant of :data:`VARIANTS`, shortened with
+    """The configuration of a run: a variant of `VARIANTS`, shortened with
     ``quick``, with β, the θ2 jump (in box half widths) and the Taylor order replaced
     where given.
 
@@ -195,7 +197,7 @@ def paper_key(cfg: NonlipConfig) -> str:
 
 def setup_fields(cfg: NonlipSetup) -> dict[str, Any]:
     """The plant's part of ``cfg`` (the fields of
-    :class:`~hopfield_id.studies.scenarios.NonlipSetup`), JSON-ready."""
+    [`NonlipSetup`][hopfield_id.studies.scenarios.NonlipSetup]), JSON-ready."""
     return {f.name: (list(v) if isinstance(v := getattr(cfg, f.name), tuple) else v)
             for f in fields(NonlipSetup)}
 

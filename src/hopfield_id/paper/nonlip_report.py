@@ -1,5 +1,5 @@
 """Figures, the claims map and the report of the Section 5.2 reproduction
-(:func:`reproduce`); the experiment itself is :mod:`hopfield_id.paper.nonlip`."""
+(`reproduce`); the experiment itself is `hopfield_id.paper.nonlip`."""
 
 from __future__ import annotations
 
@@ -191,12 +191,12 @@ def reproduce(out_dir: Path, *, quick: bool = False, study: bool = False,
     study : bool
         Also run the study of the open questions (order, expansion point, β).
     variant : str
-        A name of :data:`VARIANTS`.
+        A name of `VARIANTS`.
     beta, theta2_change, order
         Replace the variant's β, θ2 jump (half widths) and Taylor order of the direct run
         (the map's grid stays the variant's).
     scheduler, workers
-        Where the map's sweep runs (see :func:`hopfield_id.studies.sweep.run_sweep`).
+        Where the map's sweep runs (see [`hopfield_id.studies.sweep.run_sweep`][]).
 
     Returns
     -------

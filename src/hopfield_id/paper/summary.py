@@ -158,7 +158,7 @@ def render_summary(results: Mapping[str, Mapping[str, Any]], *, quick: bool) -> 
 
 def write_summary(results: Mapping[str, Mapping[str, Any]], path: str | Path, *,
                   quick: bool) -> Path:
-    """Write :func:`render_summary` to ``path``."""
+    """Write `render_summary` to ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     write_text(path, render_summary(results, quick=quick))

@@ -1,9 +1,10 @@
-"""Figures of closed-loop runs (:class:`~hopfield_id.simulation.closed_loop.ClosedLoopResult`):
+"""Figures of closed-loop runs
+([`ClosedLoopResult`][hopfield_id.simulation.closed_loop.ClosedLoopResult]):
 tracking error, input, estimates. Computing never happens here.
 
 Each figure takes a mapping label -> result (one closed loop per controller/estimator
 pair, all on the same plant and reference) and is built on
-:class:`matplotlib.figure.Figure` directly (no pyplot state).
+`matplotlib.figure.Figure` directly (no pyplot state).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ def _legend(ax: object) -> None:
 def plot_tracking_errors(results: Mapping[str, ClosedLoopResult], *,
                          change_times: Sequence[float] = (), title: str | None = None,
                          log: bool = True) -> Figure:
-    """Absolute tracking error :math:`|q - q_d|` of each run (log scale by default, so
+    """Absolute tracking error $|q - q_d|$ of each run (log scale by default, so
     errors of 1e-5 and 1e-1 rad are both visible); a lost run ends where it was lost."""
     fig = Figure(figsize=(9, 4.5), layout="constrained")
     ax = fig.add_subplot()

@@ -1,7 +1,7 @@
 """The figure of a claims map: where each claim holds over a grid of settings.
 
 Nothing is computed here: the table is a claims map (one row per grid point, boolean
-columns per claim) as written to ``claims_map.csv`` by :mod:`hopfield_id.paper`.
+columns per claim) as written to ``claims_map.csv`` by `hopfield_id.paper`.
 """
 
 from __future__ import annotations

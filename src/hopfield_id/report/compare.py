@@ -1,6 +1,6 @@
 """Outputs of ``hopfield-id compare``: figures, ``metrics.md``/``metrics.csv``,
 ``timeseries.csv``, ``config.json`` and ``summary.json`` (identifiability and
-uncertainty) of a :class:`~hopfield_id.studies.comparison.ComparisonResult`.
+uncertainty) of a [`ComparisonResult`][hopfield_id.studies.comparison.ComparisonResult].
 
 ``metrics.md`` stays readable in a 100-column editor: one table per kind of metric, each
 split into several tables (repeating the estimator column) when wider than that.
@@ -112,10 +112,10 @@ def prediction_error_figure(
     ylabel: str = "|e| = |A θ̂ − y|",
     max_points: int = 4000,
 ) -> Path:
-    """Each estimator's prediction error :math:`|e|` (sum over outputs), log scale.
+    """Each estimator's prediction error $|e|$ (sum over outputs), log scale.
 
-    ``ylabel`` names the error: :math:`A\\hat\\theta - y` for regression estimators,
-    :math:`f(x, u, \\hat\\theta) - \\dot x` for signal estimators."""
+    ``ylabel`` names the error: $A\\hat\\theta - y$ for regression estimators,
+    $f(x, u, \\hat\\theta) - \\dot x$ for signal estimators."""
     fig = Figure(figsize=(8.0, 3.6), layout="constrained")
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
@@ -234,8 +234,9 @@ def diagnostics_summary(result: ComparisonResult) -> dict[str, Any]:
 
 
 def timeseries_frame(result: ComparisonResult) -> pd.DataFrame:
-    """The named table of :meth:`EstimationResult.to_dataframe
-    <hopfield_id.simulation.estimation.EstimationResult.to_dataframe>`: ``t``, the measured
+    """The named table of
+    [`EstimationResult.to_dataframe`][hopfield_id.simulation.EstimationResult.to_dataframe]: ``t``,
+    the measured
     signals, ``true.<parameter>``, ``<estimator>.<parameter>``,
     ``<estimator>.prediction_error.<output>`` and, for the signal family,
     ``<estimator>.predicted.<output>`` (the predicted derivative f(x, u, θ̂))."""

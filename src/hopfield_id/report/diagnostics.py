@@ -1,5 +1,5 @@
 """The identifiability and uncertainty table of a run (printed on stderr by ``estimate``,
-``compare`` and ``example``; the numbers are :mod:`hopfield_id.studies.diagnostics`)."""
+``compare`` and ``example``; the numbers are [`hopfield_id.studies.diagnostics`][])."""
 
 from __future__ import annotations
 
@@ -42,7 +42,7 @@ def parameter_rows(diag: Diagnostics, truth: Mapping[str, float] | None = None
     """Header, rows (one per parameter) and column groups (one per estimator) of the
     table: relative excitation, the true value if known, then per estimator the final
     estimate, its standard deviation and the share of samples at a bound (``*``: held at
-    a bound, see :class:`~hopfield_id.studies.diagnostics.BoxBoundWarning`)."""
+    a bound, see [`BoxBoundWarning`][hopfield_id.studies.diagnostics.BoxBoundWarning])."""
     ident = diag.identifiability
     header = ["parameter", "excitation"]
     if truth is not None:

@@ -1,6 +1,6 @@
 """Outputs of ``hopfield-id example emps``: ``summary.json``, ``estimates.csv``,
 ``estimates.png`` and ``report.md`` (the computation is
-:func:`hopfield_id.studies.emps.run_emps`).
+[`hopfield_id.studies.emps.run_emps`][]).
 
 ``estimates.csv`` has the pipeline's dotted names: ``t``, ``<estimator>.<parameter>`` and
 ``<estimator>.prediction_error.force`` (predicted minus measured force, in N).
@@ -95,7 +95,7 @@ def estimates_frame(result: dict[str, Any]) -> pd.DataFrame:
 
 def reproduce(out_dir: Path | str, *, quick: bool = False,
               progress: Any = None) -> dict[str, Any]:
-    """Run the example (:func:`~hopfield_id.studies.emps.run_emps`, without the
+    """Run the example ([`run_emps`][hopfield_id.studies.emps.run_emps], without the
     diagnostics when ``quick``) and write its outputs; returns the summary."""
     return write_outputs(run_emps(diagnostics=not quick, progress=progress), out_dir)
 

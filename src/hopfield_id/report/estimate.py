@@ -1,7 +1,7 @@
 """Outputs of ``hopfield-id estimate``: ``estimates.csv``, three figures, ``summary.json``,
 and the text printed on standard error at the end (identifiability, uncertainty, fit).
 
-Figures are :class:`matplotlib.figure.Figure` objects (no pyplot state, never ``show()``).
+Figures are `matplotlib.figure.Figure` objects (no pyplot state, never ``show()``).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ SUMMARY_SCHEMA = "schemas/estimate_summary.schema.json"
 
 
 def summary_schema() -> dict[str, Any]:
-    """The JSON Schema of the ``summary.json`` that :func:`write_outputs` writes: the
+    """The JSON Schema of the ``summary.json`` that `write_outputs` writes: the
     keys, their types and meanings (see ``docs/getting-started.md``)."""
     from importlib.resources import files
 
@@ -52,10 +52,12 @@ def _predicted(result: EstimationResult, label: str) -> tuple[np.ndarray, np.nda
 
 def estimates_frame(result: EstimationResult, label: str) -> pd.DataFrame:
     """The table of ``estimates.csv``: the run's
-    :meth:`~hopfield_id.estimators.EstimatorRun.to_pandas` (``t``, one column per
+    [`to_pandas`][hopfield_id.estimators.EstimatorRun.to_dataframe] (``t``, one column per
     parameter, ``prediction_error.<output>``) with ``measured.<output>`` (or
     ``filtered.<output>`` on the state-variable-filter path) and ``predicted.<output>``,
-    in the names of :meth:`EstimationResult.to_pandas` without the estimator's prefix."""
+    in the names of
+    [`EstimationResult.to_pandas`][hopfield_id.simulation.EstimationResult.to_dataframe] without the
+    estimator's prefix."""
     model = result.model
     run = result.estimates[label]
     measured, predicted = _predicted(result, label)
@@ -123,7 +125,7 @@ def _plot_estimate_summary(result: EstimationResult, label: str) -> Figure:
 
 def plot_estimates(result: EstimationResult, label: str) -> Figure:
     """Estimates over time with the model's bounds: one panel per parameter, or above
-    :data:`MAX_PANELS` parameters one summary figure (every estimate in box coordinates,
+    `MAX_PANELS` parameters one summary figure (every estimate in box coordinates,
     and the final ones grouped by link or joint)."""
     model = result.model
     theta = result.estimates[label].theta
@@ -187,7 +189,7 @@ def write_outputs(result: EstimationResult, label: str, estimator: Any, out: Pat
         Written as ``summary["identifiability"]`` (record and estimator).
     fit : dict, optional
         The final estimate's fit on the estimation record
-        (:func:`~hopfield_id.studies.validation.validate`), ``summary["fit"]``.
+        ([`validate`][hopfield_id.studies.validation.validate]), ``summary["fit"]``.
     validation : list of dict, optional
         Its fit on each held-out record, ``summary["validation"]``.
     extra : dict, optional
@@ -252,7 +254,7 @@ def saturation_warning(summary: dict[str, Any]) -> str:
     """One ``warning:`` line per entry of ``summary["box_warnings"]`` ("" if none): a
     parameter whose final estimate is at a bound of the estimator's own box while the
     record's unconstrained least-squares optimum lies beyond it (see
-    :class:`~hopfield_id.studies.diagnostics.BoxBoundWarning`)."""
+    [`BoxBoundWarning`][hopfield_id.studies.diagnostics.BoxBoundWarning])."""
     entries = summary.get("box_warnings") or []
     return "\n".join(f"warning: {BoxBoundWarning(**entry).message()}" for entry in entries)
 

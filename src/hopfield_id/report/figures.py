@@ -1,7 +1,7 @@
-"""Figures of estimation results (:class:`~hopfield_id.simulation.EstimationResult`).
+"""Figures of estimation results ([`EstimationResult`][hopfield_id.simulation.EstimationResult]).
 Computing never happens here.
 
-Figures are built with :class:`matplotlib.figure.Figure` directly, so no global pyplot
+Figures are built with `matplotlib.figure.Figure` directly, so no global pyplot
 state or interactive backend is touched; callers save or show them as they like.
 """
 
@@ -39,7 +39,7 @@ def plot_parameter_error(
     change_times: Sequence[float] = (),
     title: str | None = None,
 ) -> Figure:
-    """Estimation error :math:`\\hat\\theta_j - \\theta_j` of parameter ``index`` over time."""
+    """Estimation error $\\hat\\theta_j - \\theta_j$ of parameter ``index`` over time."""
     fig = Figure(figsize=(8, 4.5), layout="constrained")
     ax = fig.add_subplot()
     for name in _names(result, names):
@@ -64,7 +64,7 @@ def plot_prediction_error_integral(
     change_times: Sequence[float] = (),
     title: str | None = None,
 ) -> Figure:
-    """Running integral :math:`\\int_0^t \\|e\\|_1\\,d\\tau` of each prediction error."""
+    """Running integral $\\int_0^t \\|e\\|_1\\,d\\tau$ of each prediction error."""
     fig = Figure(figsize=(8, 4.5), layout="constrained")
     ax = fig.add_subplot()
     dt = np.diff(result.t, prepend=result.t[0])

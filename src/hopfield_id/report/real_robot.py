@@ -1,6 +1,6 @@
 """Outputs of ``hopfield-id example panda-real``: ``summary.json``, ``report.md``,
 ``validation_errors.csv`` and ``validation_torques.png`` (the computation is
-:func:`hopfield_id.studies.real_robot.run_panda_real`)."""
+[`hopfield_id.studies.real_robot.run_panda_real`][])."""
 
 from __future__ import annotations
 

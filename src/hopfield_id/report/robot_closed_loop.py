@@ -1,6 +1,6 @@
 """Outputs of ``hopfield-id example panda --closed-loop``: ``metrics.json``, ``report.md``,
 ``tracking_error.png`` and ``payload_mass.png`` (the computation is
-:func:`hopfield_id.studies.robot_closed_loop.run_panda_closed_loop`). Every sentence of
+[`hopfield_id.studies.robot_closed_loop.run_panda_closed_loop`][]). Every sentence of
 the report is computed from the metrics of the run it describes."""
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def _thin(n: int, points: int = 4000) -> slice:
 
 
 def plot_tracking_error(result: PandaClosedLoopResult) -> Figure:
-    """Tracking error norm :math:`\\|q - q_d\\|_2` (log scale) per controller, and the
+    """Tracking error norm $\\|q - q_d\\|_2$ (log scale) per controller, and the
     worst joint's error, with the grasp marked."""
     fig, axes = _figure(2, (11, 6.5))
     tc = result.setup.panda.payload_time
@@ -61,7 +61,7 @@ def plot_tracking_error(result: PandaClosedLoopResult) -> Figure:
 
 
 def plot_payload_estimate(result: PandaClosedLoopResult) -> Figure:
-    """:math:`\\hat m_p(t)` of every certainty-equivalence run with the true mass and a
+    """$\\hat m_p(t)$ of every certainty-equivalence run with the true mass and a
     ±5 % band."""
     fig, axes = _figure(1, (11, 4))
     ax = axes[0]

@@ -1,7 +1,7 @@
 """Outputs of ``hopfield-id example panda``: ``summary.json``, ``report.md`` and the figures
 ``parameter_errors.png``, ``payload_mass.png``, ``validation_torques.png`` and
 ``validation_torques_noise.png`` (the computation is
-:func:`hopfield_id.studies.robot_example.run_panda`)."""
+[`hopfield_id.studies.robot_example.run_panda`][])."""
 
 from __future__ import annotations
 
@@ -39,8 +39,8 @@ def _thin(n: int, points: int = 4000) -> slice:
 
 
 def plot_parameter_errors(result: Mapping[str, Any]) -> Figure:
-    """Box-normalised RMS parameter error over time, :math:`\\sqrt{\\mathrm{mean}_j
-    ((\\hat\\theta_j - \\theta_j)/d_j)^2}`, per estimator and noise level (log scale)."""
+    """Box-normalised RMS parameter error over time, $\\sqrt{\\mathrm{mean}_j
+    ((\\hat\\theta_j - \\theta_j)/d_j)^2}$, per estimator and noise level (log scale)."""
     fig, axes = _figure(1, len(LEVELS), (11, 4))
     tc = result["setup"].payload_time
     for ax, level in zip(axes, LEVELS, strict=True):

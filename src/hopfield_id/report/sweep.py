@@ -1,9 +1,9 @@
 """Sweep outputs: ``summary.json``, the summary figures and ``report.md``.
 
-Nothing is computed here: the runs come from :func:`hopfield_id.studies.sweep.run_sweep`,
-the statistics from :mod:`hopfield_id.studies.sweep.summary` and the β-study analysis
-from :mod:`hopfield_id.studies.sweep.beta_study`. Figures are
-:class:`matplotlib.figure.Figure` objects (no pyplot state).
+Nothing is computed here: the runs come from [`hopfield_id.studies.sweep.run_sweep`][],
+the statistics from `hopfield_id.studies.sweep.summary` and the β-study analysis
+from `hopfield_id.studies.sweep.beta_study`. Figures are
+`matplotlib.figure.Figure` objects (no pyplot state).
 """
 
 from __future__ import annotations
@@ -363,8 +363,8 @@ def write_outputs(design: Design, result: SweepResult) -> list[Path]:
 def sweep(design: Design, out: str | Path, *, scheduler: Any = "local", resume: bool = False,
           workers: int | None = None,
           worker_timeout: float = WORKER_TIMEOUT) -> tuple[SweepResult, list[Path]]:
-    """:func:`~hopfield_id.studies.sweep.run_sweep` (same arguments) then
-    :func:`write_outputs`."""
+    """[`run_sweep`][hopfield_id.studies.sweep.run_sweep] (same arguments) then
+    `write_outputs`."""
     result = run_sweep(design, out, scheduler=scheduler, resume=resume, workers=workers,
                        worker_timeout=worker_timeout)
     return result, write_outputs(design, result)

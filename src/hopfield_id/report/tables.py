@@ -1,7 +1,7 @@
 """Writing result tables.
 
 Long numeric time series (tens of thousands of rows) are written with
-:func:`numpy.savetxt`, about four times faster than :meth:`pandas.DataFrame.to_csv`
+`numpy.savetxt`, about four times faster than `pandas.DataFrame.to_csv`
 with a float format, which formats each value in Python; the file is the same CSV.
 """
 
@@ -22,7 +22,7 @@ __all__ = ["json_default", "strict_json", "write_csv"]
 def write_csv(table: pd.DataFrame, path: str | Path, *, significant: int = 10,
               root: str | Path | None = None) -> None:
     """Write ``table`` as CSV with a header row and no index, through
-    :func:`hopfield_id._safe_write.open_output` (never through a link).
+    `hopfield_id._safe_write.open_output` (never through a link).
 
     Parameters
     ----------
@@ -56,7 +56,8 @@ def json_default(obj: Any) -> Any:
 
 def strict_json(obj: Any) -> Any:
     """``obj`` with every non-finite float written as a string (``"inf"``, ``"nan"``), the
-    convention of :func:`json_default`, which ``json.dumps`` never calls for a float: the
+    convention of [`json_default`][hopfield_id.report.tables.json_default], which ``json.dumps``
+    never calls for a float: the
     file is then strict JSON (e.g. ``memory = inf``, no forgetting, in a config)."""
     if isinstance(obj, dict):
         return {k: strict_json(v) for k, v in obj.items()}

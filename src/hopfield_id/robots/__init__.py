@@ -2,11 +2,11 @@
 trajectories.
 
 Needs the optional extra ``robots`` (PyPI ``pin`` and ``example-robot-data``); the names
-are also reachable from :mod:`hopfield_id` itself, imported on first use. The robot plant
-is :class:`hopfield_id.simulation.robot_plant.RobotPlant`, its measurement
-:class:`hopfield_id.simulation.measure.MeasurementNoise`, its controller
-:class:`hopfield_id.control.ComputedTorque`, and robot files are read by
-:mod:`hopfield_id.data.robot_files`.
+are also reachable from `hopfield_id` itself, imported on first use. The robot plant
+is [`hopfield_id.simulation.robot_plant.RobotPlant`][], its measurement
+[`hopfield_id.simulation.measure.MeasurementNoise`][], its controller
+[`hopfield_id.control.ComputedTorque`][], and robot files are read by
+[`hopfield_id.data.robot_files`][].
 """
 
 from .model import FRICTION_KINDS, JointLimits, PayloadBounds, RobotLinearRegression, RobotModel

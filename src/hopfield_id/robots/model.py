@@ -1,29 +1,30 @@
-r"""Robots from URDF as affine regression models, :math:`\tau = Y(q, \dot q, \ddot q)\,\theta`.
+r"""Robots from URDF as affine regression models, $\tau = Y(q, \dot q, \ddot q)\,\theta$.
 
-A serial or tree-structured robot with :math:`N` one-degree-of-freedom joints obeys the
+A serial or tree-structured robot with $N$ one-degree-of-freedom joints obeys the
 inverse dynamics
 
-.. math::
+$$
+\tau = M(q)\ddot q + C(q, \dot q)\dot q + g(q) + \tau_f(\dot q)
+     = Y_\mathrm{rb}(q, \dot q, \ddot q)\,\pi + Y_f(\dot q)\,\varphi ,
+$$
 
-    \tau = M(q)\ddot q + C(q, \dot q)\dot q + g(q) + \tau_f(\dot q)
-         = Y_\mathrm{rb}(q, \dot q, \ddot q)\,\pi + Y_f(\dot q)\,\varphi ,
-
-linear in the rigid-body parameters :math:`\pi` (10 per link) and the friction parameters
-:math:`\varphi`. :class:`RobotModel` builds this regression from a URDF with Pinocchio
+linear in the rigid-body parameters $\pi$ (10 per link) and the friction parameters
+$\varphi$. [`RobotModel`][hopfield_id.robots.RobotModel] builds this regression from a URDF with
+Pinocchio
 (``computeJointTorqueRegressor``), reduces it to base parameters (Gautier 1990), bounds
 them in a box, and offers the same regression-model interface as
-:class:`hopfield_id.model.GrayBoxModel` (``parameters``, ``box``, ``signals``,
+[`hopfield_id.model.GrayBoxModel`][] (``parameters``, ``box``, ``signals``,
 ``linear_regression().samples(Z)``), so every regression estimator of the package runs on it.
 
-Parameter layout (the *full* vector :math:`\theta`, names in
-:attr:`RobotModel.full_parameter_names`):
+Parameter layout (the *full* vector $\theta$, names in
+`RobotModel.full_parameter_names`):
 
-* per link :math:`i = 1..N`, Pinocchio's order of ``Inertia.toDynamicParameters()``:
+* per link $i = 1..N$, Pinocchio's order of ``Inertia.toDynamicParameters()``:
   ``m{i}, mx{i}, my{i}, mz{i}, Ixx{i}, Ixy{i}, Iyy{i}, Ixz{i}, Iyz{i}, Izz{i}`` — mass, first
-  moments :math:`m c`, and the inertia about the joint frame's origin
-  :math:`I_O = I_C + m S(c)^\top S(c)` (so the regression is linear in them);
+  moments $m c$, and the inertia about the joint frame's origin
+  $I_O = I_C + m S(c)^\top S(c)$ (so the regression is linear in them);
 * friction per kind, then per joint: ``fv{j}`` (viscous), ``fc{j}`` (Coulomb), ``off{j}``
-  (offset), :math:`\tau_{f,j} = F_{v,j}\dot q_j + F_{c,j}\,\mathrm{sign}(\dot q_j) + o_j`;
+  (offset), $\tau_{f,j} = F_{v,j}\dot q_j + F_{c,j}\,\mathrm{sign}(\dot q_j) + o_j$;
 * optionally ``m_p, mx_p, ..., Izz_p``: a payload, a rigid body fixed to the last link and
   expressed in the last joint's frame. Inertial parameters of bodies on the same link add,
   so its regressor columns are the last link's columns.
@@ -101,9 +102,9 @@ class JointLimits:
     lower, upper : ndarray (N,)
         Position limits (rad or m).
     velocity : ndarray (N,)
-        Speed limits :math:`|\\dot q_j| \\le v_j` (rad/s or m/s).
+        Speed limits $|\\dot q_j| \\le v_j$ (rad/s or m/s).
     effort : ndarray (N,)
-        Torque or force limits :math:`|\\tau_j| \\le \\tau_{\\max,j}` (N m or N).
+        Torque or force limits $|\\tau_j| \\le \\tau_{\\max,j}$ (N m or N).
     """
 
     lower: np.ndarray
@@ -148,22 +149,22 @@ class JointLimits:
 class PayloadBounds:
     r"""What is known about a payload the last link may carry: its mass and its extent.
 
-    The payload is any rigid body of mass :math:`0 \le m \le` ``mass`` whose material lies
+    The payload is any rigid body of mass $0 \le m \le$ ``mass`` whose material lies
     within ``radius`` of the origin of the last joint's frame. Then, for every payload,
 
-    .. math::
+    $$
+    |m c_k| \le M r, \qquad 0 \le I_{kk} \le M r^2, \qquad |I_{kl}| \le M r^2/2 ,
+    $$
 
-        |m c_k| \le M r, \qquad 0 \le I_{kk} \le M r^2, \qquad |I_{kl}| \le M r^2/2 ,
-
-    because :math:`I_{xx} = \int (y^2 + z^2)\,dm \le \int |p|^2 dm \le m r^2` and
-    :math:`|I_{xy}| = |\int xy\,dm| \le \int (x^2 + y^2)/2\,dm`. These are the payload's box.
+    because $I_{xx} = \int (y^2 + z^2)\,dm \le \int |p|^2 dm \le m r^2$ and
+    $|I_{xy}| = |\int xy\,dm| \le \int (x^2 + y^2)/2\,dm$. These are the payload's box.
 
     Attributes
     ----------
     mass : float
-        Largest payload mass :math:`M > 0` (kg).
+        Largest payload mass $M > 0$ (kg).
     radius : float
-        Radius :math:`r > 0` (m) of the ball about the last joint frame's origin that
+        Radius $r > 0$ (m) of the ball about the last joint frame's origin that
         contains the payload.
     """
 
@@ -206,57 +207,59 @@ def _check_number(value: Any, name: str, *, positive: bool = True) -> float:
 class RobotModel(ParameterReadouts):
     r"""A robot's inverse dynamics as an affine regression in its base parameters.
 
-    Build it with :meth:`from_urdf` (or from a Pinocchio model). The estimated vector is
-    the base-parameter vector :math:`\theta_b = K\theta` (:attr:`base_map`), of size
-    :attr:`rank`, with :math:`Y(q, \dot q, \ddot q)\,\theta = Y_b(q, \dot q, \ddot q)\,\theta_b`
-    for every state, where :math:`Y_b` is a subset of the columns of :math:`Y`.
+    Build it with [`from_urdf`][hopfield_id.robots.RobotModel.from_urdf] (or from a Pinocchio
+    model). The estimated vector is
+    the base-parameter vector $\theta_b = K\theta$ (`base_map`), of size
+    `rank`, with $Y(q, \dot q, \ddot q)\,\theta = Y_b(q, \dot q, \ddot q)\,\theta_b$
+    for every state, where $Y_b$ is a subset of the columns of $Y$.
 
     **Base parameters** (Gautier 1990). The full regressor is evaluated at ``S`` random
-    states and stacked, :math:`W = [Y(x_1); \dots; Y(x_S)]`. Its numerical rank comes from
-    QR with column pivoting, :math:`W P = Q R`:
-    :math:`r = \#\{i : |R_{ii}| > \epsilon\,|R_{11}|\}` with
-    :math:`\epsilon = \max(SN, n)\cdot 2.2\cdot10^{-16}` (the tolerance of
-    :func:`numpy.linalg.matrix_rank`); :attr:`rank_gap` reports how clean the decision was
-    (about :math:`10^{13}` for the Panda). The kept columns are then the first independent
-    ones in the full-vector order, from a QR without pivoting: column :math:`j` is kept when
-    its distance to the span of the columns before it exceeds :math:`10^{-8}` of its norm
-    (measured: dependent columns at :math:`10^{-16}`, independent ones above 0.4); the count
-    must equal :math:`r`. Unlike the pivot order, which follows column norms and so the random
+    states and stacked, $W = [Y(x_1); \dots; Y(x_S)]$. Its numerical rank comes from
+    QR with column pivoting, $W P = Q R$:
+    $r = \#\{i : |R_{ii}| > \epsilon\,|R_{11}|\}$ with
+    $\epsilon = \max(SN, n)\cdot 2.2\cdot10^{-16}$ (the tolerance of
+    `numpy.linalg.matrix_rank`); `rank_gap` reports how clean the decision was
+    (about $10^{13}$ for the Panda). The kept columns are then the first independent
+    ones in the full-vector order, from a QR without pivoting: column $j$ is kept when
+    its distance to the span of the columns before it exceeds $10^{-8}$ of its norm
+    (measured: dependent columns at $10^{-16}$, independent ones above 0.4); the count
+    must equal $r$. Unlike the pivot order, which follows column norms and so the random
     states, this choice is structural, and it regroups later links' parameters onto earlier
-    links' as the symbolic rules do. With :math:`W_1` the kept and :math:`W_2` the dropped
-    columns, :math:`\beta` solves :math:`W_2 = W_1\beta` (least squares, exact to rounding),
-    so :math:`\theta_b = \theta_1 + \beta\theta_2` and :math:`K = [I\ \beta]` up to the
+    links' as the symbolic rules do. With $W_1$ the kept and $W_2$ the dropped
+    columns, $\beta$ solves $W_2 = W_1\beta$ (least squares, exact to rounding),
+    so $\theta_b = \theta_1 + \beta\theta_2$ and $K = [I\ \beta]$ up to the
     column order. The decomposition is done on the rigid-body and friction columns; the
-    payload's columns equal the last link's, so :math:`K` repeats the last link's columns.
-    States are drawn uniformly: :math:`q` within the position limits (:math:`\pm\pi` where
-    none), :math:`\dot q` within :math:`\pm v` (:math:`v` the speed limit, 1 where none),
-    :math:`\ddot q` within :math:`\pm 2v` per second.
+    payload's columns equal the last link's, so $K$ repeats the last link's columns.
+    States are drawn uniformly: $q$ within the position limits ($\pm\pi$ where
+    none), $\dot q$ within $\pm v$ ($v$ the speed limit, 1 where none),
+    $\ddot q$ within $\pm 2v$ per second.
 
-    **Boxes.** Each full parameter gets :math:`\theta_n \pm h` with
-    :math:`h = \max(\rho|\theta_n|, a)`, :math:`\rho` the relative ``margin`` and :math:`a`
+    **Boxes.** Each full parameter gets $\theta_n \pm h$ with
+    $h = \max(\rho|\theta_n|, a)$, $\rho$ the relative ``margin`` and $a$
     an absolute floor, then physical signs are imposed: masses, the diagonal inertia entries
     about the joint frame, viscous and Coulomb friction have lower bound
-    :math:`\max(0, \theta_n - h)`. The floors make zero or tiny nominal values (products of
+    $\max(0, \theta_n - h)$. The floors make zero or tiny nominal values (products of
     inertia, friction the URDF leaves at 0) uncertain at the link's own scale:
 
-    * link :math:`i` of mass :math:`m_i > 0` with radius of gyration about its joint frame
-      :math:`\varrho_i = \sqrt{\mathrm{tr} I_{O,i} / (2 m_i)}`: first moments
-      :math:`a = \rho\, m_i \varrho_i` (the largest :math:`|m c|` a body of that mass and
-      :math:`\int |p|^2 dm` can have), inertia entries :math:`a = \rho\, m_i\varrho_i^2 =
-      \rho\,\mathrm{tr} I_{O,i}/2` (at least the largest diagonal entry's margin);
-      a massless link uses the mean mass and mean :math:`\varrho` of the massive links;
-    * friction of joint :math:`j`: :math:`a = \rho\,\bar\tau_j` for Coulomb and offset and
-      :math:`a = \rho\,\bar\tau_j/\bar v_j` for viscous, :math:`\bar\tau_j` the RMS of the
-      joint's rigid-body torque (URDF parameters) and :math:`\bar v_j` the RMS speed over the
-      random states: friction may be up to :math:`\rho` times a typical torque;
-    * the payload: :class:`PayloadBounds`, with nominal 0 (no payload at the start);
+    * link $i$ of mass $m_i > 0$ with radius of gyration about its joint frame
+      $\varrho_i = \sqrt{\mathrm{tr} I_{O,i} / (2 m_i)}$: first moments
+      $a = \rho\, m_i \varrho_i$ (the largest $|m c|$ a body of that mass and
+      $\int |p|^2 dm$ can have), inertia entries $a = \rho\, m_i\varrho_i^2 =
+      \rho\,\mathrm{tr} I_{O,i}/2$ (at least the largest diagonal entry's margin);
+      a massless link uses the mean mass and mean $\varrho$ of the massive links;
+    * friction of joint $j$: $a = \rho\,\bar\tau_j$ for Coulomb and offset and
+      $a = \rho\,\bar\tau_j/\bar v_j$ for viscous, $\bar\tau_j$ the RMS of the
+      joint's rigid-body torque (URDF parameters) and $\bar v_j$ the RMS speed over the
+      random states: friction may be up to $\rho$ times a typical torque;
+    * the payload: [`PayloadBounds`][hopfield_id.robots.PayloadBounds], with nominal 0 (no payload
+      at the start);
     * ``friction_bounds``, where given, replace the friction boxes.
 
-    The base box is the interval image of the full box through :math:`K`:
-    :math:`c_b = K c`, :math:`h_b = |K|\,h` (elementwise absolute value). Each base
-    coordinate's interval is exact (the range of :math:`\theta_{b,i}` over the full box), and
+    The base box is the interval image of the full box through $K$:
+    $c_b = K c$, $h_b = |K|\,h$ (elementwise absolute value). Each base
+    coordinate's interval is exact (the range of $\theta_{b,i}$ over the full box), and
     the product of the intervals is a sound outer box of the set
-    :math:`\{K\theta : \ell \le \theta \le u\}`. The base nominal is :math:`K\theta_n`, moved
+    $\{K\theta : \ell \le \theta \le u\}$. The base nominal is $K\theta_n$, moved
     to the interval's centre (and said so in the parameter's description) in the rare case
     that it lies on a bound, since estimators must start strictly inside.
 
@@ -266,7 +269,7 @@ class RobotModel(ParameterReadouts):
         A fixed-base model whose joints all have one degree of freedom (revolute, prismatic,
         helical, or unbounded revolute); lock the others first.
     margin : float
-        Relative margin :math:`\rho > 0` of the boxes (e.g. 0.5 for :math:`\pm 50\%`).
+        Relative margin $\rho > 0$ of the boxes (e.g. 0.5 for $\pm 50\%$).
     friction : sequence of str
         Friction kinds modelled per joint, a subset of ``("viscous", "coulomb", "offset")``.
         Nominal values: the URDF's ``damping`` (viscous) and ``friction`` (Coulomb), offset 0.
@@ -279,7 +282,7 @@ class RobotModel(ParameterReadouts):
         stays the URDF's if it lies strictly inside, else it is the interval's midpoint.
     identification_states : int, optional
         Number ``S`` of random states stacked for the rank decision; default
-        :math:`\max(100, \lceil 4n/N\rceil)` (at least four rows per parameter).
+        $\max(100, \lceil 4n/N\rceil)$ (at least four rows per parameter).
     seed : int
         Seed of those states. The base parameters are structural: any seed gives the same
         rank and map (to rounding); it only fixes the reported condition number.
@@ -390,10 +393,10 @@ class RobotModel(ParameterReadouts):
         Parameters
         ----------
         path : str or Path
-            The URDF file (:func:`hopfield_id.robots.example_robot_urdf` finds the ones of
+            The URDF file ([`hopfield_id.robots.example_robot_urdf`][] finds the ones of
             example-robot-data).
         margin : float
-            Relative box margin, see :class:`RobotModel`.
+            Relative box margin, see [`RobotModel`][hopfield_id.robots.RobotModel].
         joints : sequence of str, optional
             Names of the joints to keep (default: every movable joint). The others are
             locked at ``locked_configuration`` with ``pinocchio.buildReducedModel``, which
@@ -403,7 +406,7 @@ class RobotModel(ParameterReadouts):
             Position of locked one-dimensional joints (default: Pinocchio's neutral
             configuration, 0); must lie within the joint's limits.
         friction, payload, friction_bounds, identification_states, seed, name
-            As for :class:`RobotModel`.
+            As for [`RobotModel`][hopfield_id.robots.RobotModel].
         without : sequence of str, optional
             Links to remove with everything attached below them, before the model is
             built: e.g. ``("panda_hand",)`` for a Panda arm that carries no hand (the
@@ -577,7 +580,7 @@ class RobotModel(ParameterReadouts):
     # -- regressors ---------------------------------------------------------------------
     def pin_configuration(self, q: np.ndarray) -> np.ndarray:
         """Pinocchio configuration of joint positions ``q`` (N,): unbounded revolute joints
-        become :math:`(\\cos q_j, \\sin q_j)`."""
+        become $(\\cos q_j, \\sin q_j)$."""
         if self._plain:
             return q
         out = np.empty(self._pm.nq)
@@ -610,9 +613,9 @@ class RobotModel(ParameterReadouts):
         return tuple(out)
 
     def full_regressor(self, q: Any, qd: Any, qdd: Any) -> np.ndarray:
-        r"""Full regressor :math:`Y(q, \dot q, \ddot q)`, shape (N, :attr:`n_full`).
+        r"""Full regressor $Y(q, \dot q, \ddot q)$, shape (N, `n_full`).
 
-        :math:`Y\theta` with the URDF's parameters equals ``pinocchio.rnea`` plus friction.
+        $Y\theta$ with the URDF's parameters equals ``pinocchio.rnea`` plus friction.
         """
         q, qd, qdd = self._check_state(q, qd, qdd)
         Y = self._robot_regressor(q, qd, qdd)
@@ -622,10 +625,10 @@ class RobotModel(ParameterReadouts):
         return np.concatenate((Y, Y[:, last]), axis=1)
 
     def regressor(self, q: Any, qd: Any, qdd: Any) -> np.ndarray:
-        r"""Base regressor :math:`Y_b(q, \dot q, \ddot q)`, shape (N, :attr:`n_parameters`).
+        r"""Base regressor $Y_b(q, \dot q, \ddot q)$, shape (N, `n_parameters`).
 
         The per-sample path: one Pinocchio call, a column selection and the friction
-        entries (about 10 µs for a 7-joint arm). :math:`\tau = Y_b\theta_b`.
+        entries (about 10 µs for a 7-joint arm). $\tau = Y_b\theta_b$.
         """
         # Float64 1-D inputs skip the conversion: this runs once per sample in loops.
         if not (type(q) is np.ndarray and type(qd) is np.ndarray and type(qdd) is np.ndarray
@@ -963,11 +966,11 @@ class RobotModel(ParameterReadouts):
         return tuple(f"{p}{j}" for p in ("q", "qd", "qdd", "tau") for j in range(1, N + 1))
 
     def linear_regression(self) -> RobotLinearRegression:
-        """The regression :math:`\\tau = Y_b(q, \\dot q, \\ddot q)\\,\\theta_b` over samples."""
+        """The regression $\\tau = Y_b(q, \\dot q, \\ddot q)\\,\\theta_b$ over samples."""
         return RobotLinearRegression(self)
 
     def to_base(self, theta_full: Any) -> np.ndarray:
-        """Base parameters :math:`K\\theta` of full vectors, shape (..., n_full) -> (..., n)."""
+        """Base parameters $K\\theta$ of full vectors, shape (..., n_full) -> (..., n)."""
         th = np.asarray(theta_full, dtype=float)
         if th.shape[-1:] != (self.n_full,):
             raise SettingError(
@@ -977,14 +980,14 @@ class RobotModel(ParameterReadouts):
         return th @ self.base_map.T
 
     def full_from_base(self, theta_base: Any) -> np.ndarray:
-        r"""A full vector that acts as the base vector ``theta_base``: :math:`\theta_b` on
-        the kept columns (:attr:`base_columns`), 0 elsewhere, shape (..., n) ->
+        r"""A full vector that acts as the base vector ``theta_base``: $\theta_b$ on
+        the kept columns (`base_columns`), 0 elsewhere, shape (..., n) ->
         (..., n_full).
 
-        Since :math:`K` is the identity on the kept columns, :math:`K\theta = \theta_b`
-        and :math:`Y(q, \dot q, \ddot q)\,\theta = Y_b(q, \dot q, \ddot q)\,\theta_b` for
+        Since $K$ is the identity on the kept columns, $K\theta = \theta_b$
+        and $Y(q, \dot q, \ddot q)\,\theta = Y_b(q, \dot q, \ddot q)\,\theta_b$ for
         every state: what a controller written on the full regressor (e.g.
-        :class:`~hopfield_id.control.ComputedTorque`) needs to run on a base-parameter
+        [`ComputedTorque`][hopfield_id.control.ComputedTorque]) needs to run on a base-parameter
         estimate. It is not a physical parameter set (the dropped parameters are 0).
         """
         tb = np.asarray(theta_base, dtype=float)
@@ -1000,22 +1003,23 @@ class RobotModel(ParameterReadouts):
     # -- payload -----------------------------------------------------------------------------
     @property
     def payload_map(self) -> np.ndarray:
-        """:math:`K_p` (n, 10): a payload :math:`\\theta_p` changes the base parameters by
-        :math:`K_p\\theta_p` (the last link's columns of :math:`K`)."""
+        """$K_p$ (n, 10): a payload $\\theta_p$ changes the base parameters by
+        $K_p\\theta_p$ (the last link's columns of $K$)."""
         return np.array(self.base_map[:, self._n_rigid - 10 : self._n_rigid])
 
     @cached_property
     def payload_identifiable(self) -> tuple[str, ...]:
         """Payload parameters recoverable from a base-parameter change: those whose unit
-        vector lies in the row space of :math:`K_p` (to 1e-9)."""
+        vector lies in the row space of $K_p$ (to 1e-9)."""
         Kp = self.payload_map
         proj = np.linalg.pinv(Kp) @ Kp
         ok = np.linalg.norm(np.eye(10) - proj, axis=0) < 1e-9
         return tuple(n for n, k in zip(INERTIAL_NAMES, ok, strict=True) if k)
 
     def payload_from_base_change(self, delta_theta_base: Any) -> np.ndarray:
-        r"""Minimum-norm payload :math:`K_p^{+}\Delta\theta_b`; exact for the components in
-        :attr:`payload_identifiable` (e.g. the mass), a projection for the others."""
+        r"""Minimum-norm payload $K_p^{+}\Delta\theta_b$; exact for the components in
+        [`payload_identifiable`][hopfield_id.robots.RobotModel.payload_identifiable] (e.g. the
+        mass), a projection for the others."""
         d = np.asarray(delta_theta_base, dtype=float)
         if d.shape[-1:] != (self.n_parameters,):
             raise SettingError(
@@ -1048,7 +1052,8 @@ class RobotModel(ParameterReadouts):
     @property
     def regression_outputs(self) -> tuple[str, ...]:
         """Names of the regressed outputs, one per joint: the torques ``tau1..tauN``
-        (the names :class:`~hopfield_id.simulation.EstimationResult` gives its columns)."""
+        (the names [`EstimationResult`][hopfield_id.simulation.EstimationResult] gives its
+        columns)."""
         return self.signals[3 * self.n_joints :]
 
     def regression_description(self) -> dict[str, Any]:
@@ -1155,7 +1160,7 @@ def _friction_kinds(friction: Sequence[str]) -> tuple[str, ...]:
 
 
 class RobotLinearRegression:
-    """The regression of a :class:`RobotModel` over recorded samples.
+    """The regression of a [`RobotModel`][hopfield_id.robots.RobotModel] over recorded samples.
 
     Attributes
     ----------
@@ -1177,12 +1182,12 @@ class RobotLinearRegression:
         return self.model.signals
 
     def samples(self, signals: Any) -> RegressionSamples:
-        """Regression samples :math:`A_k = Y_b(q_k, \\dot q_k, \\ddot q_k)`, :math:`y_k = \\tau_k`.
+        """Regression samples $A_k = Y_b(q_k, \\dot q_k, \\ddot q_k)$, $y_k = \\tau_k$.
 
         Parameters
         ----------
         signals : ndarray, shape (S, 4N)
-            Columns in the order of :attr:`signals`.
+            Columns in the order of [`signals`][hopfield_id.robots.RobotLinearRegression.signals].
 
         Returns
         -------

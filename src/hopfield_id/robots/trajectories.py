@@ -1,18 +1,19 @@
 r"""Exciting trajectories: finite Fourier series per joint (Swevers, Ganseman, Tükel,
 De Schutter, Van Brussel, IEEE Trans. Robotics and Automation 13(5), 1997).
 
-Each joint follows a periodic motion of base frequency :math:`\omega_f = 2\pi/T`,
+Each joint follows a periodic motion of base frequency $\omega_f = 2\pi/T$,
 
-.. math::
+$$
+q_j(t) = q_{0,j} + \sum_{l=1}^{L} \frac{a_{jl}}{\omega_f l}\sin(\omega_f l t)
+                               - \frac{b_{jl}}{\omega_f l}\cos(\omega_f l t),
+$$
 
-    q_j(t) = q_{0,j} + \sum_{l=1}^{L} \frac{a_{jl}}{\omega_f l}\sin(\omega_f l t)
-                                   - \frac{b_{jl}}{\omega_f l}\cos(\omega_f l t),
-
-so :math:`\dot q_j = \sum_l a_{jl}\cos(\omega_f l t) + b_{jl}\sin(\omega_f l t)` and
-:math:`\ddot q_j = \sum_l \omega_f l\,(b_{jl}\cos(\omega_f l t) - a_{jl}\sin(\omega_f l t))`.
+so $\dot q_j = \sum_l a_{jl}\cos(\omega_f l t) + b_{jl}\sin(\omega_f l t)$ and
+$\ddot q_j = \sum_l \omega_f l\,(b_{jl}\cos(\omega_f l t) - a_{jl}\sin(\omega_f l t))$.
 Periodicity lets the measurements be averaged over periods and gives a known spectrum.
-The coefficients are chosen (:func:`optimise_excitation`) to minimise the condition number
-of the base regressor stacked over one period, :math:`W_b = [Y_b(t_1); \dots; Y_b(t_K)]`,
+The coefficients are chosen ([`optimise_excitation`][hopfield_id.robots.optimise_excitation]) to
+minimise the condition number
+of the base regressor stacked over one period, $W_b = [Y_b(t_1); \dots; Y_b(t_K)]$,
 which bounds the amplification of torque noise into the least-squares estimate, subject to
 the joint position, speed and torque limits.
 """
@@ -46,11 +47,11 @@ class FourierTrajectory:
     Attributes
     ----------
     base_frequency : float
-        :math:`\\omega_f` (rad/s).
+        $\\omega_f$ (rad/s).
     q0 : ndarray (N,)
-        Offsets :math:`q_{0,j}`.
+        Offsets $q_{0,j}$.
     a, b : ndarray (N, L)
-        Coefficients :math:`a_{jl}, b_{jl}` (units of velocity).
+        Coefficients $a_{jl}, b_{jl}$ (units of velocity).
     """
 
     base_frequency: float
@@ -79,12 +80,12 @@ class FourierTrajectory:
 
     @property
     def period(self) -> float:
-        """:math:`T = 2\\pi/\\omega_f` (s)."""
+        """$T = 2\\pi/\\omega_f$ (s)."""
         return 2 * math.pi / self.base_frequency
 
     @property
     def harmonics(self) -> int:
-        """Number :math:`L` of harmonics."""
+        """Number $L$ of harmonics."""
         return int(self.a.shape[1])
 
     def evaluate(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -113,14 +114,14 @@ class FourierTrajectory:
 
 @dataclass(frozen=True)
 class ExcitationResult:
-    """The outcome of :func:`optimise_excitation`.
+    """The outcome of [`optimise_excitation`][hopfield_id.robots.optimise_excitation].
 
     Attributes
     ----------
     trajectory : FourierTrajectory
         The best feasible trajectory found.
     condition_number : float
-        :math:`\\mathrm{cond}_2(W_b)` on the optimisation grid (``samples`` per period).
+        $\\mathrm{cond}_2(W_b)$ on the optimisation grid (``samples`` per period).
     condition_number_dense : float
         The same on a grid four times finer (a check that the grid was not overfitted).
     condition_number_initial : float
@@ -250,16 +251,16 @@ def optimise_excitation(
     max_iterations: int = 60,
     max_seconds: float = 5.0,
 ) -> ExcitationResult:
-    r"""Fourier coefficients minimising :math:`\mathrm{cond}_2(W_b)` within the limits.
+    r"""Fourier coefficients minimising $\mathrm{cond}_2(W_b)$ within the limits.
 
-    Minimises :math:`\log\mathrm{cond}_2 W_b(x)` over :math:`x = (q_0, a, b)` with SLSQP,
+    Minimises $\log\mathrm{cond}_2 W_b(x)$ over $x = (q_0, a, b)$ with SLSQP,
     subject to, at ``2 * samples`` instants of a period, positions within the middle
-    ``limit_fraction`` of each joint's range and :math:`|\dot q_j| \le f v_j` (linear in
-    :math:`x`, exact Jacobians), at the ``samples`` instants
-    :math:`|\tau_j| \le f\tau_{\max,j}` with :math:`\tau = Y\theta` (finite-difference
+    ``limit_fraction`` of each joint's range and $|\dot q_j| \le f v_j$ (linear in
+    $x$, exact Jacobians), at the ``samples`` instants
+    $|\tau_j| \le f\tau_{\max,j}$ with $\tau = Y\theta$ (finite-difference
     Jacobian shared with the objective), and, with ``start_at_rest``,
-    :math:`\dot q(0) = \ddot q(0) = 0` so a simulation can start at rest at :math:`q(0)`.
-    The start is random (``seed``): coefficients decaying as :math:`1/l`, scaled into the
+    $\dot q(0) = \ddot q(0) = 0$ so a simulation can start at rest at $q(0)$.
+    The start is random (``seed``): coefficients decaying as $1/l$, scaled into the
     limits. The best *feasible* point ever evaluated is returned, so stopping early (at
     ``max_iterations`` or ``max_seconds``) still gives a valid trajectory; stopping on time
     makes the result depend on the machine's speed, stopping on iterations does not.
@@ -268,26 +269,26 @@ def optimise_excitation(
     ----------
     model : RobotModel
     harmonics : int
-        :math:`L \ge 1`.
+        $L \ge 1$.
     period : float
-        :math:`T` (s); :math:`\omega_f = 2\pi/T`.
+        $T$ (s); $\omega_f = 2\pi/T$.
     seed : int
         Seed of the random start.
     samples : int, optional
-        Instants :math:`K` per period in :math:`W_b` (default
-        :math:`\max(\lceil 4n/N\rceil, 4L + 2)`: four rows per parameter, and above the
+        Instants $K$ per period in $W_b$ (default
+        $\max(\lceil 4n/N\rceil, 4L + 2)$: four rows per parameter, and above the
         Nyquist rate of the highest harmonic).
     limits : JointLimits, optional
         Default ``model.limits``; speed and torque limits must be finite (URDFs that leave
         them at 0 need explicit ones).
     limit_fraction : float
-        :math:`f \in (0, 1]`, the share of every limit the trajectory may use (0.9 leaves
+        $f \in (0, 1]$, the share of every limit the trajectory may use (0.9 leaves
         room for tracking errors and model error).
     theta_full : array_like (n_full,), optional
         Parameters of the torque check (default nominal, no payload; pass one with the
         heaviest payload to keep headroom for it).
     start_at_rest : bool
-        Impose :math:`\dot q(0) = \ddot q(0) = 0`.
+        Impose $\dot q(0) = \ddot q(0) = 0$.
     max_iterations : int
         SLSQP iterations.
     max_seconds : float

@@ -3,21 +3,21 @@
 Pinocchio's URDF parser is native code: a closing joint (a link that is the child of two
 joints) crashes the process, a NaN inertia is reported and then built as 0, a ``<mimic>``
 joint is read as an independent joint, and a long chain exhausts memory in
-``createData``. :func:`check_urdf` reads the file with the standard library's XML parser
+``createData``. `check_urdf` reads the file with the standard library's XML parser
 (DTDs and entities refused, so nothing expands) and refuses, in one line naming the
 element and the attribute, what the native code would mishandle:
 
-* a file above :data:`MAX_URDF_BYTES`, or with more than :data:`MAX_URDF_JOINTS` movable
-  joints, :data:`MAX_URDF_ALL_JOINTS` joints or :data:`MAX_URDF_ELEMENTS` elements;
+* a file above `MAX_URDF_BYTES`, or with more than `MAX_URDF_JOINTS` movable
+  joints, `MAX_URDF_ALL_JOINTS` joints or `MAX_URDF_ELEMENTS` elements;
 * a ``<!DOCTYPE>`` or ``<!ENTITY>`` declaration, malformed XML, a root that is not
   ``<robot>``;
 * duplicate link or joint names, a joint naming a link that does not exist, a link that
   is the child of two joints, a cycle, more than one root link;
 * a number that does not parse, is not finite, or (mass, inertia, origins, axes) whose
-  magnitude exceeds :data:`MAX_URDF_MAGNITUDE`;
+  magnitude exceeds `MAX_URDF_MAGNITUDE`;
 * a negative mass, an inertia matrix with a negative eigenvalue, a zero joint axis.
 
-``<mimic>`` joints are reported (:attr:`UrdfSummary.mimic`) so that the loader refuses
+``<mimic>`` joints are reported (`UrdfSummary.mimic`) so that the loader refuses
 them unless they are locked.
 """
 
@@ -77,7 +77,7 @@ _SPECIAL = re.compile(r"[+-]?(nan|inf|infinity)", re.IGNORECASE)
 
 @dataclass(frozen=True)
 class UrdfSummary:
-    """What :func:`check_urdf` found in a valid file.
+    """What `check_urdf` found in a valid file.
 
     Attributes
     ----------

@@ -3,7 +3,7 @@
 The wheel installs its robots under
 ``<site-packages>/cmeel.prefix/share/example-robot-data/robots/<name>_description/urdf/``
 and ships no Python loader, so the files are found through the distribution's own file
-list (:mod:`importlib.metadata`); nothing about this machine's layout is assumed.
+list (`importlib.metadata`); nothing about this machine's layout is assumed.
 """
 
 from __future__ import annotations

@@ -1,15 +1,19 @@
 """Simulation: the pipeline ``simulate_plant -> measure -> replay``, batches and streaming.
 
-* :func:`simulate_plant` integrates the true plant and samples it (:class:`PlantRecord`);
-* :func:`measure` adds the seeded measurement noise (a :class:`~hopfield_id.data.Record`);
-* :func:`replay` runs estimators of either family over a record
-  (:class:`EstimationResult`); :func:`cosimulate` chains the three;
-* :class:`OnlineEstimator` consumes one measurement at a time, with checkpoints;
-* :func:`~hopfield_id.simulation.closed_loop.simulate_closed_loop` runs plant, measurement,
+* [`simulate_plant`][hopfield_id.simulation.simulate_plant] integrates the true plant and samples it
+  ([`PlantRecord`][hopfield_id.simulation.PlantRecord]);
+* `measure` adds the seeded measurement noise (a [`Record`][hopfield_id.data.Record]);
+* [`replay`][hopfield_id.simulation.replay] runs estimators of either family over a record
+  ([`EstimationResult`][hopfield_id.simulation.EstimationResult]);
+  [`cosimulate`][hopfield_id.simulation.cosimulate] chains the three;
+* [`OnlineEstimator`][hopfield_id.simulation.OnlineEstimator] consumes one measurement at a time,
+  with checkpoints;
+* [`simulate_closed_loop`][hopfield_id.simulation.closed_loop.simulate_closed_loop] runs plant,
+  measurement,
   estimator and controller one sample at a time on any
-  :class:`~hopfield_id.simulation.closed_loop.AbstractPlant`, among them the robot plant
-  :class:`~hopfield_id.simulation.robot_plant.RobotPlant` (needs the ``robots`` extra, so it
-  is imported from its module; :func:`~hopfield_id.simulation.robot_plant.simulate_robot`
+  [`AbstractPlant`][hopfield_id.simulation.closed_loop.AbstractPlant], among them the robot plant
+  [`RobotPlant`][hopfield_id.simulation.robot_plant.RobotPlant] (needs the ``robots`` extra, so it
+  is imported from its module; [`simulate_robot`][hopfield_id.simulation.robot_plant.simulate_robot]
   is its open-loop driver).
 """
 

@@ -1,8 +1,8 @@
 """Co-simulation in one compiled loop: plant, regressor and estimators per sample.
 
-The default :func:`~hopfield_id.simulation.cosimulate` integrates the plant with SciPy's
+The default [`cosimulate`][hopfield_id.simulation.cosimulate] integrates the plant with SciPy's
 adaptive DOP853 (a Python callback per right-hand-side evaluation) and then replays the
-samples. With ``fused_substeps`` it calls :func:`fused_cosimulate` instead: the
+samples. With ``fused_substeps`` it calls `fused_cosimulate` instead: the
 plant is advanced with ``substeps`` classical Runge-Kutta 4 steps per sample through the
 generated scalar right-hand side (``model.rhs.scalar``), the regression sample is formed
 with ``model.linear_regression().compiled.scalar``, and every estimator takes its
@@ -162,9 +162,9 @@ def fused_cosimulate(
 ) -> EstimationResult:
     """Plant (fixed-step RK4) and regression estimators in one compiled loop.
 
-    Called by :func:`~hopfield_id.simulation.cosimulate` with ``fused_substeps``; the
+    Called by [`cosimulate`][hopfield_id.simulation.cosimulate] with ``fused_substeps``; the
     arguments are those of ``cosimulate``. The noise is drawn by
-    :func:`~hopfield_id.simulation.measure.draw_noise`, the one convention of the project,
+    [`draw_noise`][hopfield_id.simulation.measure.draw_noise], the one convention of the project,
     so with equal settings both paths feed the estimators the same noise.
 
     Parameters

@@ -1,9 +1,10 @@
 """Fixed-step classical Runge-Kutta 4 for the plant, compiled per model: one step for
 every caller.
 
-Used by :func:`~hopfield_id.simulation.simulate_plant` with ``solver="rk4"``, inside its
-own compiled loop by the fused co-simulation (:mod:`._fused`), and with the input held
-(``advance_held``) by the closed loop (:mod:`.closed_loop`). Adaptive error
+Used by [`simulate_plant`][hopfield_id.simulation.simulate_plant] with ``solver="rk4"``, inside its
+own compiled loop by the fused co-simulation (`_fused`), and with the input held
+(``advance_held``) by the closed loop ([`closed_loop`][hopfield_id.simulation.closed_loop]).
+Adaptive error
 control cannot cross the discontinuities of ``sign``, ``Abs``, ``Min``/``Max`` or
 ``Heaviside`` in a right-hand side (Coulomb friction): at a sticking point it shrinks its
 step without end. A fixed step does bounded work per sample, its error converges at

@@ -1,29 +1,30 @@
-r"""The estimator inside a sampled feedback loop: :func:`simulate_closed_loop`.
+r"""The estimator inside a sampled feedback loop:
+[`simulate_closed_loop`][hopfield_id.simulation.closed_loop.simulate_closed_loop].
 
 Open loop (``simulate_plant -> measure -> replay``) the plant never sees the estimates,
 so it is integrated once and every estimator replays the same record. Closed loop the
 input depends on the estimate, so plant, measurement, estimator and controller advance
 together, one sample at a time, as on a digital controller:
 
-at each sample :math:`t_k = k T_s`
+at each sample $t_k = k T_s$
 
-1. the measured states :math:`\tilde x_k = x(t_k) + n_k` are read (noise from
-   :func:`~hopfield_id.simulation.measure.draw_noise`, the project's one convention);
-2. the controller computes :math:`u_k` from the reference, :math:`\tilde x_k` and the
-   estimate available at :math:`t_k` (:math:`\hat\theta_k`, before sample :math:`k` is
-   used, the row-:math:`k` convention of every ``run``); actuator limits clip it;
+1. the measured states $\tilde x_k = x(t_k) + n_k$ are read (noise from
+   [`draw_noise`][hopfield_id.simulation.measure.draw_noise], the project's one convention);
+2. the controller computes $u_k$ from the reference, $\tilde x_k$ and the
+   estimate available at $t_k$ ($\hat\theta_k$, before sample $k$ is
+   used, the row-$k$ convention of every ``run``); actuator limits clip it;
 3. the measured signals of the model (states, the applied input, the measured
-   derivatives :math:`f(x_k, u_k, \theta(t_k))` plus noise) form a row of the
-   :class:`~hopfield_id.data.Record`; the model's compiled regression
-   (``model.linear_regression()``) turns it into :math:`(A_k, y_k)`, and the estimator
+   derivatives $f(x_k, u_k, \theta(t_k))$ plus noise) form a row of the
+   [`Record`][hopfield_id.data.Record]; the model's compiled regression
+   (``model.linear_regression()``) turns it into $(A_k, y_k)$, and the estimator
    takes its ``update(state, A_k, y_k, T_s)`` (signal-family estimators get the row);
-4. the plant is integrated from :math:`t_k` to :math:`t_{k+1}` with :math:`u_k` held
+4. the plant is integrated from $t_k$ to $t_{k+1}$ with $u_k$ held
    (zero-order hold): classical Runge-Kutta 4 with ``substeps`` steps per sample
-   (global error :math:`O((T_s/\text{substeps})^4)`, fitted slope 4 in
+   (global error $O((T_s/\text{substeps})^4)$, fitted slope 4 in
    ``tests/test_closed_loop.py``), sub-steps split at the true parameters' breakpoints.
 
 Nothing here re-implements a step: the estimator's ``update`` is the compiled step of
-``run``, so replaying :attr:`ClosedLoopResult.record` through the same estimator gives
+``run``, so replaying `ClosedLoopResult.record` through the same estimator gives
 the loop's estimates again (tested to the bit), and noise comes from ``draw_noise``.
 
 The loop itself is Python: per sample it costs a few microseconds on top of the
@@ -31,8 +32,10 @@ estimator's step, the controller and one compiled call for the plant
 (``benchmarks/closed_loop_bench.py``); a compiled loop would save little while tying
 controllers to Numba.
 
-Controllers and plants are on two small interfaces, :class:`AbstractController` and
-:class:`AbstractPlant`, so a robot computed-torque controller or a robot plant fit the
+Controllers and plants are on two small interfaces,
+[`AbstractController`][hopfield_id.simulation.closed_loop.AbstractController] and
+[`AbstractPlant`][hopfield_id.simulation.closed_loop.AbstractPlant], so a robot computed-torque
+controller or a robot plant fit the
 same loop: a controller maps ``(state, t, measured states, estimate, dt)`` to
 ``(input, new state)``.
 """
@@ -83,7 +86,9 @@ _EDGE = 1e-9
 class AbstractController(abc.ABC):
     r"""A digital controller with an explicit state.
 
-    At each sample the loop calls :meth:`command` with the controller's state, the time,
+    At each sample the loop calls
+    [`command`][hopfield_id.simulation.closed_loop.AbstractController.command] with the controller's
+    state, the time,
     the measured states and the estimate available then; it returns the input to hold
     until the next sample and the controller's next state (an adaptive controller keeps
     its own parameter estimate there; a static law returns its empty state unchanged).
@@ -111,11 +116,14 @@ class AbstractController(abc.ABC):
     @property
     @abc.abstractmethod
     def needs_estimate(self) -> bool:
-        """Whether :meth:`command` uses the loop's estimate (certainty equivalence)."""
+        """Whether [`command`][hopfield_id.simulation.closed_loop.AbstractController.command] uses
+        the loop's estimate (certainty equivalence)."""
 
     @abc.abstractmethod
     def reference(self, t: float | np.ndarray) -> np.ndarray:
-        """Desired values of :attr:`tracked` at ``t``: shape ``(len(tracked),)`` for a
+        """Desired values of
+        [`tracked`][hopfield_id.simulation.closed_loop.AbstractController.tracked] at ``t``: shape
+        ``(len(tracked),)`` for a
         scalar, ``(T, len(tracked))`` for an array of T times."""
 
     @abc.abstractmethod
@@ -165,7 +173,8 @@ class AbstractController(abc.ABC):
 
 
 class AbstractSampledPlant(abc.ABC):
-    """A plant bound to the sample times of one run (made by :meth:`AbstractPlant.sample`).
+    """A plant bound to the sample times of one run (made by
+    [`AbstractPlant.sample`][hopfield_id.simulation.closed_loop.AbstractPlant.sample]).
 
     Attributes
     ----------
@@ -291,8 +300,8 @@ class _SampledGrayBox(AbstractSampledPlant):
 
 @dataclass(frozen=True, eq=False)
 class GrayBoxPlant(AbstractPlant):
-    r"""A :class:`~hopfield_id.model.GrayBoxModel` with true parameters
-    :math:`\theta(t)`, integrated by classical RK4 with the input held between samples.
+    r"""A [`GrayBoxModel`][hopfield_id.model.GrayBoxModel] with true parameters
+    $\theta(t)$, integrated by classical RK4 with the input held between samples.
 
     Parameters
     ----------
@@ -303,7 +312,7 @@ class GrayBoxPlant(AbstractPlant):
         exactly.
     substeps : int
         RK4 steps per sample period (>= 1). No default: it sets the plant's accuracy,
-        global error :math:`O((T_s/\text{substeps})^4)`.
+        global error $O((T_s/\text{substeps})^4)$.
 
     Examples
     --------
@@ -376,7 +385,7 @@ class GrayBoxPlant(AbstractPlant):
 
     def regression_sample(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """``(A_k, y_k)`` from the model's compiled regression (the same expressions
-        :meth:`~hopfield_id.model.LinearRegression.samples` evaluates on a record), or
+        [`samples`][hopfield_id.model.LinearRegression.samples] evaluates on a record), or
         None for a model not affine in its parameters."""
         reg = self._regression
         if reg is None:
@@ -387,7 +396,8 @@ class GrayBoxPlant(AbstractPlant):
 
     def step(self, x: Any, u: Any, t0: float, t1: float) -> np.ndarray:
         """The state at ``t1`` from ``x`` at ``t0`` with the input ``u`` held (one sample
-        interval; the same sub-steps :func:`simulate_closed_loop` takes)."""
+        interval; the same sub-steps
+        [`simulate_closed_loop`][hopfield_id.simulation.closed_loop.simulate_closed_loop] takes)."""
         x = np.asarray(x, dtype=float).reshape(-1)
         u = np.asarray(u, dtype=float).reshape(-1)
         if x.shape != (len(self.model.states),) or u.shape != (len(self.model.inputs),):
@@ -429,7 +439,7 @@ class ClosedLoopResult:
         regression samples it was fed, the true parameters.
     estimates : EstimatorRun or None
         The estimate the controller used at each sample (the estimator's, or an adaptive
-        controller's own), its prediction errors :math:`A_k\\hat\\theta_k - y_k`, and the
+        controller's own), its prediction errors $A_k\\hat\\theta_k - y_k$, and the
         final estimator state; None for a fixed controller without an estimator.
     controller_states : ndarray (N, n_c)
         Controller state at each sample (before its command).
@@ -563,10 +573,10 @@ def simulate_closed_loop(
     Parameters
     ----------
     plant : AbstractPlant
-        E.g. :class:`GrayBoxPlant`.
+        E.g. [`GrayBoxPlant`][hopfield_id.simulation.closed_loop.GrayBoxPlant].
     controller : AbstractController
-        E.g. :class:`hopfield_id.control.ComputedTorque` (certainty equivalence: its
-        estimate comes from ``estimator``), :class:`hopfield_id.control.SlotineLi`
+        E.g. [`hopfield_id.control.ComputedTorque`][] (certainty equivalence: its
+        estimate comes from ``estimator``), [`hopfield_id.control.SlotineLi`][]
         (its own adaptation law) or a computed-torque law on fixed parameters.
     estimator : estimator, optional
         Any estimator on the standard interface, fed the loop's measurements. Required
@@ -575,10 +585,10 @@ def simulate_closed_loop(
     x0 : sequence of float
         Initial plant state.
     t_end, sample_period : float
-        Horizon and sample period :math:`T_s` (s), both > 0.
+        Horizon and sample period $T_s$ (s), both > 0.
     noise_std : mapping of str to float, optional
         Standard deviation of white noise on named measured signals (the project's
-        convention, :func:`~hopfield_id.simulation.measure.draw_noise`). Noise on a state
+        convention, [`draw_noise`][hopfield_id.simulation.measure.draw_noise]). Noise on a state
         is seen by the controller and the estimator; on an input or a measured derivative
         only by the estimator (the plant gets the exact input).
     seed : int, optional

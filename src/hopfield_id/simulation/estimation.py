@@ -1,9 +1,10 @@
 """Replay a measured record through estimators: the last stage of the pipeline.
 
 ``simulate_plant -> measure -> replay``: every estimator sees the same
-:class:`~hopfield_id.data.record.Record` (noise included) with a zero-order hold. The
+[`Record`][hopfield_id.data.Record] (noise included) with a zero-order hold. The
 estimator's class-level ``family`` decides what it is fed: regression samples
-:math:`(A_k, y_k)` or the measured signals. :func:`cosimulate` chains the three stages
+$(A_k, y_k)$ or the measured signals. [`cosimulate`][hopfield_id.simulation.cosimulate] chains the
+three stages
 for an open-loop experiment.
 """
 
@@ -69,8 +70,8 @@ def replay(estimators: Mapping[str, Estimator], record: Record, *,
         Start states by label.
     progress : bool
         Show a progress bar with an ETA on standard error, or plain lines in a log (the
-        record is replayed in chunks of :data:`PROGRESS_CHUNK` samples, with the same
-        result). Without it, an active :class:`~hopfield_id.progress.Progress` of the
+        record is replayed in chunks of `PROGRESS_CHUNK` samples, with the same
+        result). Without it, an active [`Progress`][hopfield_id.progress.Progress] of the
         caller still counts the samples.
 
     Warns
@@ -139,13 +140,13 @@ def cosimulate(
     estimators : mapping of str to estimator
         Each starts from its own default initial state.
     theta, inputs, x0, t_end, sample_period, solver
-        See :func:`~hopfield_id.simulation.simulate_plant`.
+        See [`simulate_plant`][hopfield_id.simulation.simulate_plant].
     noise_std, snr_db, noisy_signals, seed
-        See :func:`~hopfield_id.simulation.measure`.
+        See `measure`.
     fused_substeps : int, optional
         Run plant and regression estimators in one compiled loop instead, the plant
         advanced by this many classical Runge-Kutta 4 steps per sample (global error
-        :math:`O((T_s/\\text{substeps})^4)`; see :mod:`hopfield_id.simulation._fused`).
+        $O((T_s/\\text{substeps})^4)$; see `hopfield_id.simulation._fused`).
         The noise is drawn the same way, so both paths feed the same measurements.
 
     Warns

@@ -5,8 +5,10 @@ convention of the project lives here: one generator ``numpy.random.default_rng(s
 one draw of N normals per noisy signal in the order given, each with its own standard
 deviation (given, or set by an SNR against that signal's own power). A sensor that
 records a group of signals together (a robot's joint torques) draws them sample by sample
-instead (``by="sample"``), and a quantiser (:func:`quantise`) models an encoder count or
-a current-sensor LSB; :class:`MeasurementNoise` is that measurement of a robot record.
+instead (``by="sample"``), and a quantiser ([`quantise`][hopfield_id.simulation.measure.quantise])
+models an encoder count or
+a current-sensor LSB; [`MeasurementNoise`][hopfield_id.simulation.measure.MeasurementNoise] is that
+measurement of a robot record.
 """
 
 from __future__ import annotations
@@ -79,7 +81,7 @@ def draw_noise(signal_names: Sequence[str], n_samples: int, noise_std: Mapping[s
 
 
 def quantise(values: np.ndarray, step: float | None) -> np.ndarray:
-    r"""Mid-tread quantiser :math:`Q_\Delta(x) = \Delta\,\mathrm{round}(x/\Delta)` (an
+    r"""Mid-tread quantiser $Q_\Delta(x) = \Delta\,\mathrm{round}(x/\Delta)$ (an
     encoder count, a current-sensor LSB); ``step`` None leaves ``values`` as they are."""
     return values if step is None else step * np.round(values / step)
 
@@ -112,7 +114,7 @@ def measure(
     Parameters
     ----------
     plant : PlantRecord
-        From :func:`~hopfield_id.simulation.simulate_plant`.
+        From [`simulate_plant`][hopfield_id.simulation.simulate_plant].
     noise_std : mapping of str to float, optional
         Standard deviation of the noise on each named signal.
     snr_db : float, optional
@@ -155,9 +157,9 @@ def measure(
 class MeasurementNoise:
     """Measurement noise on the recorded joint torques and positions.
 
-    Torques: :math:`\\tilde\\tau = Q_{\\Delta_\\tau}(\\tau + \\sigma_\\tau\\varepsilon)`,
-    positions likewise, with :math:`\\varepsilon` standard normal (independent per sample and
-    joint) and :math:`Q_\\Delta(x) = \\Delta\\,\\mathrm{round}(x/\\Delta)` a mid-tread
+    Torques: $\\tilde\\tau = Q_{\\Delta_\\tau}(\\tau + \\sigma_\\tau\\varepsilon)$,
+    positions likewise, with $\\varepsilon$ standard normal (independent per sample and
+    joint) and $Q_\\Delta(x) = \\Delta\\,\\mathrm{round}(x/\\Delta)$ a mid-tread
     quantiser (an encoder count, a current-sensor LSB).
 
     Attributes
@@ -165,14 +167,14 @@ class MeasurementNoise:
     seed : int
         Seed of the noise (required: no hidden randomness).
     torque_std : float or array_like (N,)
-        :math:`\\sigma_\\tau` in N m (or N), absolute.
+        $\\sigma_\\tau$ in N m (or N), absolute.
     torque_relative : float
-        Alternatively :math:`\\sigma_{\\tau,j}` as a fraction of joint :math:`j`'s RMS torque
+        Alternatively $\\sigma_{\\tau,j}$ as a fraction of joint $j$'s RMS torque
         over the record (0.01 is "1 % torque noise"); at most one of the two may be set.
     position_std : float or array_like (N,)
-        :math:`\\sigma_q` in rad (or m).
+        $\\sigma_q$ in rad (or m).
     torque_quantum, position_quantum : float, optional
-        Quantisation steps :math:`\\Delta`, or None.
+        Quantisation steps $\\Delta$, or None.
     """
 
     seed: int
@@ -197,9 +199,10 @@ class MeasurementNoise:
                 raise SettingError(f"MeasurementNoise.{field} must be None or > 0, got {v!r}")
 
     def apply(self, q: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Measured ``(q, tau)`` from exact arrays of shape (S, N): :func:`draw_noise` by
+        """Measured ``(q, tau)`` from exact arrays of shape (S, N):
+        [`draw_noise`][hopfield_id.simulation.measure.draw_noise] by
         sample on the torques, then on the positions, from one generator, and
-        :func:`quantise`."""
+        [`quantise`][hopfield_id.simulation.measure.quantise]."""
         rng = np.random.default_rng(self.seed)
         S, N = q.shape
         if self.torque_relative > 0:

@@ -1,8 +1,11 @@
-"""Streaming estimation with checkpoints: :class:`OnlineEstimator`.
+"""Streaming estimation with checkpoints:
+[`OnlineEstimator`][hopfield_id.simulation.online.OnlineEstimator].
 
-An :class:`OnlineEstimator` couples a model affine in its parameters (a
-:class:`~hopfield_id.model.GrayBoxModel`, or any :class:`RegressionModel` such as a
-:class:`~hopfield_id.robots.RobotModel`), a regression estimator and (optionally, for
+An [`OnlineEstimator`][hopfield_id.simulation.online.OnlineEstimator] couples a model affine in its
+parameters (a
+[`GrayBoxModel`][hopfield_id.model.GrayBoxModel], or any
+[`RegressionModel`][hopfield_id.simulation.online.RegressionModel] such as a
+[`RobotModel`][hopfield_id.robots.RobotModel]), a regression estimator and (optionally, for
 gray-box models) a causal state-variable filter, and consumes one measurement at a time::
 
     online = OnlineEstimator(model, Hopfield(beta=..., lower=..., upper=..., theta0=...))
@@ -13,32 +16,33 @@ gray-box models) a causal state-variable filter, and consumes one measurement at
     ...
     online = OnlineEstimator.load("estimator.npz", model, estimator)   # after a restart
 
-Timing convention, the same as :meth:`AbstractEstimator.run`: sample :math:`k` is held
-over :math:`[t_k, t_{k+1})`, so it is integrated when :math:`t_{k+1}` arrives, and the
-estimate returned at :math:`t_k` is the one available then (row :math:`k` of ``run``).
+Timing convention, the same as
+[`AbstractEstimator.run`][hopfield_id.estimators.AbstractEstimator.run]: sample $k$ is held
+over $[t_k, t_{k+1})$, so it is integrated when $t_{k+1}$ arrives, and the
+estimate returned at $t_k$ is the one available then (row $k$ of ``run``).
 With a filter, the first ``warmup`` samples only feed the filter.
 
 Derivative-free path (gray-box models only: it filters the symbolic regressor's entries): with
 ``signal_filter`` (a
-:class:`~hopfield_id.data.derivatives.StateVariableFilter` of order >= 2), the derivatives of the
-regressed states are not measured. Every regressor column :math:`A_{ij}(x, u)`, the known
-part :math:`b_i(x, u)` and each regressed state :math:`x_i` go through the *same* filter
-:math:`F`; the estimator sees :math:`F[A]\\,\\theta = sF[x_i] - F[b_i]`, which holds exactly
-(up to the filter's start-up transient) because :math:`F` is linear and time-invariant.
+[`StateVariableFilter`][hopfield_id.data.StateVariableFilter] of order >= 2), the derivatives of the
+regressed states are not measured. Every regressor column $A_{ij}(x, u)$, the known
+part $b_i(x, u)$ and each regressed state $x_i$ go through the *same* filter
+$F$; the estimator sees $F[A]\\,\\theta = sF[x_i] - F[b_i]$, which holds exactly
+(up to the filter's start-up transient) because $F$ is linear and time-invariant.
 
 Irregular streams: a step of any length (timestamp jitter, a dropped sample) is integrated
 exactly, by the estimator (it takes each sample's hold time) and by the filter (discretised
 for that step); with a nominal ``sample_period`` a step that differs from it only by the
 rounding of the time stamps is that period exactly, so a regular stream is bit-identical
-to ``run`` / :func:`~hopfield_id.simulation.replay` at that period. A bad sample (NaN, not
+to ``run`` / [`replay`][hopfield_id.simulation.replay] at that period. A bad sample (NaN, not
 a real number, or a finite value so large that the estimator refuses to integrate it) is
 refused, skipped or replaced by the last good value (``bad_samples``), and later samples
 go on normally either way.
 
 The complete state (estimator state, filter state, last time, sample count) is saved with
-:func:`numpy.savez`, exactly (no text round-trip), with a fingerprint of the model (its
+`numpy.savez`, exactly (no text round-trip), with a fingerprint of the model (its
 parameter names, signals and regression: the symbolic regressor of a gray-box model, the
-model's own :meth:`RegressionModel.regression_description` otherwise), the estimator
+model's own `RegressionModel.regression_description` otherwise), the estimator
 hyperparameters and the filter, so a checkpoint cannot be loaded into a different
 setup, and a checksum over every field, so an edited one is refused. Resuming from a
 checkpoint gives bit-identical estimates to an uninterrupted run.
@@ -92,10 +96,11 @@ _STAMP_ROUNDING = 2.0**-50
 @runtime_checkable
 class RegressionModel(Protocol):
     """A model with a numeric regression but no symbolic one (e.g.
-    :class:`~hopfield_id.robots.RobotModel`): what :class:`OnlineEstimator` needs of it.
+    [`RobotModel`][hopfield_id.robots.RobotModel]): what
+    [`OnlineEstimator`][hopfield_id.simulation.online.OnlineEstimator] needs of it.
 
     ``linear_regression()`` returns an object with ``signals`` and ``samples(Z)`` giving
-    :class:`~hopfield_id.model.RegressionSamples`; ``regression_description()`` a
+    [`RegressionSamples`][hopfield_id.model.RegressionSamples]; ``regression_description()`` a
     JSON-serialisable description that changes whenever the regressor does (it enters the
     checkpoint fingerprint in place of a gray-box model's symbolic regressor).
     """
@@ -118,7 +123,8 @@ class RegressionModel(Protocol):
 
 @dataclass(slots=True)
 class _Progress:
-    """What an :class:`OnlineEstimator` has consumed: everything :meth:`~OnlineEstimator.update`
+    """What an [`OnlineEstimator`][hopfield_id.simulation.online.OnlineEstimator] has consumed:
+    everything [`update`][hopfield_id.simulation.online.OnlineEstimator.update]
     changes (the settings stay on the estimator itself); a new one on reset.
 
     Attributes
@@ -147,7 +153,7 @@ class _Progress:
         pending one's.
     pending_row : tuple of ndarray or None
         The pending sample's row ``A[0]`` and ``y`` when it is in a one-output slot (None
-        after a reset or a load: the general path reads :attr:`pending`).
+        after a reset or a load: the general path reads `pending`).
     last_row : ndarray or None
         The last signal row (what ``"hold"`` fills bad values from).
     predicted : tuple of ndarray or None
@@ -178,8 +184,9 @@ class OnlineEstimator:
     ----------
     model : GrayBoxModel or RegressionModel
         A model affine in its parameters: a gray-box model
-        (:meth:`GrayBoxModel.linear_regression` must succeed), or a model with a numeric
-        regression such as :class:`~hopfield_id.robots.RobotModel` (its ``signals``, e.g.
+        ([`GrayBoxModel.linear_regression`][hopfield_id.model.GrayBoxModel.linear_regression] must
+        succeed), or a model with a numeric
+        regression such as [`RobotModel`][hopfield_id.robots.RobotModel] (its ``signals``, e.g.
         ``q1..qN, qd1..qN, qdd1..qN, tau1..tauN``, are all measured; no filter).
     estimator : AbstractEstimator
         Any estimator of this package with ``n`` equal to the model's parameter count.
@@ -200,34 +207,38 @@ class OnlineEstimator:
     bad_samples : {"raise", "skip", "hold"}
         A sample with a non-finite or non-numeric value (a str, bytes, a complex, an
         array that is not a scalar): ``"raise"`` (default) raises a
-        :class:`DataError` and changes nothing; ``"skip"`` ignores it the same way but
+        [`DataError`][hopfield_id.errors.DataError] and changes nothing; ``"skip"`` ignores it the
+        same way but
         returns the current estimate (the next step spans the gap, the previous sample
         held over it); ``"hold"`` replaces each bad value by the last good value of that
         channel and uses the sample. A sample whose values are finite but which the
         estimator refuses when its hold interval ends (the step overflows, e.g. a value
         of 1e200) is found at the next time stamp: ``"raise"`` drops it, takes the new
-        sample and raises a :class:`DataError` naming the refused sample's time;
+        sample and raises a [`DataError`][hopfield_id.errors.DataError] naming the refused sample's
+        time;
         ``"skip"`` drops it (the estimate is held over its interval); ``"hold"`` uses the
         previous sample in its place. In every case later samples go on normally.
     sample_period : float, optional
-        Nominal sampling period :math:`T_s` of the stream (default: the filter's
+        Nominal sampling period $T_s$ of the stream (default: the filter's
         ``sample_period``, else the estimator's own ``sample_period`` if it has one, as
-        :func:`~hopfield_id.recommended_estimator` does; otherwise none). A step
-        :math:`t_{k+1} - t_k` that differs from it by no more than the rounding of the time stamps
-        (:math:`2^{-50}\\max(|t_k|, |t_{k+1}|)`, 4 to 8 ulp) is taken as :math:`T_s`
+        [`recommended_estimator`][hopfield_id.estimators.recommended_estimator] does; otherwise
+        none). A step
+        $t_{k+1} - t_k$ that differs from it by no more than the rounding of the time stamps
+        ($2^{-50}\\max(|t_k|, |t_{k+1}|)$, 4 to 8 ulp) is taken as $T_s$
         exactly, so streaming time stamps such as ``k * 1e-3`` gives, bit for bit, what
-        ``run`` / :func:`~hopfield_id.simulation.replay` give at that period; a larger
+        ``run`` / [`replay`][hopfield_id.simulation.replay] give at that period; a larger
         deviation (jitter, a dropped sample) is integrated as measured.
 
     Attributes
     ----------
     required : tuple of str
-        Measurement names :meth:`update` needs, in the order an array sample uses.
+        Measurement names [`update`][hopfield_id.simulation.online.OnlineEstimator.update] needs, in
+        the order an array sample uses.
 
     Examples
     --------
-    Inside a control loop: a pendulum :math:`\\ddot x = \\theta_1\\sin x + \\theta_2\\dot x +
-    \\theta_3 u` under a PD controller, estimated from :math:`x, \\dot x, u` only (no
+    Inside a control loop: a pendulum $\\ddot x = \\theta_1\\sin x + \\theta_2\\dot x +
+    \\theta_3 u$ under a PD controller, estimated from $x, \\dot x, u$ only (no
     acceleration, thanks to the state-variable filter), checkpointed and resumed halfway:
 
     >>> import numpy as np, tempfile, os
@@ -383,7 +394,7 @@ class OnlineEstimator:
         return dict(zip(self.model.parameter_names, map(float, self.theta), strict=True))
 
     def _predict(self) -> np.ndarray | None:
-        """:math:`A_k\\hat\\theta_k` of the last used sample, computed once."""
+        """$A_k\\hat\\theta_k$ of the last used sample, computed once."""
         # The state has not moved since that sample was taken (only update moves it, and
         # update replaces _predicted), so this is the estimate update returned with it.
         if self._now.prediction is None and self._now.predicted is not None:
@@ -392,7 +403,7 @@ class OnlineEstimator:
 
     @property
     def prediction(self) -> np.ndarray | None:
-        """Predicted output :math:`A_k\\hat\\theta_k` of the last sample (None before one
+        """Predicted output $A_k\\hat\\theta_k$ of the last sample (None before one
         was used, e.g. during the filter's warm-up)."""
         prediction = self._predict()
         return None if prediction is None else prediction.copy()
@@ -400,7 +411,7 @@ class OnlineEstimator:
     @property
     def residual(self) -> np.ndarray | None:
         """A-priori prediction error of the last sample, predicted minus measured
-        (:math:`A_k\\hat\\theta_k - y_k`), or None."""
+        ($A_k\\hat\\theta_k - y_k$), or None."""
         prediction = self._predict()
         if prediction is None or self._now.predicted is None:
             return None
@@ -545,8 +556,8 @@ class OnlineEstimator:
             NumPy real scalar, a 0-d real array or a Fraction (not a bool, a str or a
             Decimal: convert it with ``float``).
         measurements : mapping of str to float, or array_like
-            Values of every name in :attr:`required` (a mapping may hold extra keys), or
-            an array of them in the order of :attr:`required`. Each value is a real scalar
+            Values of every name in `required` (a mapping may hold extra keys), or
+            an array of them in the order of `required`. Each value is a real scalar
             (int, float, a NumPy real scalar or 0-d array, a Fraction or a Decimal); a
             str, bytes, a complex or an array of another shape is a bad value.
 
@@ -554,10 +565,12 @@ class OnlineEstimator:
         -------
         numpy.ndarray, shape (n,)
             The estimate available at ``t``: every earlier sample integrated over its hold
-            interval :math:`[t_j, t_{j+1}]`, the same row as ``run`` gives for this
-            sample (bit for bit when the stream is regular at :attr:`sample_period`). The
+            interval $[t_j, t_{j+1}]$, the same row as ``run`` gives for this
+            sample (bit for bit when the stream is regular at `sample_period`). The
             sample at ``t`` is integrated when the next time stamp arrives.
-            :attr:`prediction` and :attr:`residual` then hold this sample's a-priori
+            [`prediction`][hopfield_id.simulation.online.OnlineEstimator.prediction] and
+            [`residual`][hopfield_id.simulation.online.OnlineEstimator.residual] then hold this
+            sample's a-priori
             prediction and error.
 
         Raises
@@ -779,10 +792,12 @@ class OnlineEstimator:
         bad_samples: BadSamplePolicy = "raise",
         sample_period: float | None = None,
     ) -> OnlineEstimator:
-        """Rebuild an online estimator from :meth:`save` output.
+        """Rebuild an online estimator from
+        [`save`][hopfield_id.simulation.online.OnlineEstimator.save] output.
 
         The model, estimator, filter, ``theta0``, policies and ``sample_period`` must be
-        the ones the checkpoint was written with (checked by :meth:`fingerprint`).
+        the ones the checkpoint was written with (checked by
+        [`fingerprint`][hopfield_id.simulation.online.OnlineEstimator.fingerprint]).
 
         Raises
         ------

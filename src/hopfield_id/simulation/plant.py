@@ -1,4 +1,4 @@
-"""The true plant: integrate :math:`\\dot x = f(x, u, \\theta(t))` accurately and sample it.
+"""The true plant: integrate $\\dot x = f(x, u, \\theta(t))$ accurately and sample it.
 
 First stage of the pipeline ``simulate_plant -> measure -> replay``. The plant is open
 loop here (estimates do not act on it), so it is integrated once, at tight tolerances,
@@ -24,7 +24,7 @@ __all__ = ["SOLVERS", "PlantRecord", "sample_times", "simulate_plant"]
 
 SignalLike = Callable[[Any], Any]
 
-#: Integrators accepted by :func:`simulate_plant`: ``"auto"``, SciPy's ``solve_ivp``
+#: Integrators accepted by ``simulate_plant``: ``"auto"``, SciPy's ``solve_ivp``
 #: methods, and ``"rk4"`` (fixed-step classical Runge-Kutta, compiled).
 SOLVERS = ("auto", "rk4", "DOP853", "RK45", "Radau", "BDF", "LSODA")
 #: Sub-steps per sample of ``"rk4"`` when ``max_step`` does not set them.
@@ -86,7 +86,7 @@ MAX_SAMPLES = 100_000_000
 
 def sample_times(t_end: float, sample_period: float) -> np.ndarray:
     """Sample times ``k * sample_period <= t_end`` (checked: both finite and > 0, and at
-    most :data:`MAX_SAMPLES` of them)."""
+    most `MAX_SAMPLES` of them)."""
     if not (np.isfinite(sample_period) and sample_period > 0):
         raise SettingError(f"sample_period must be finite and > 0, got {sample_period!r}")
     if not (np.isfinite(t_end) and t_end > 0):
@@ -170,10 +170,10 @@ def simulate_plant(
     model : GrayBoxModel
     theta : Signal or callable
         ``theta(t)`` returns the true parameter vector (full values). Abrupt changes are
-        declared by a :class:`~hopfield_id.signals.Signal`'s ``breakpoints`` (e.g.
-        :class:`~hopfield_id.signals.PiecewiseConstant`); integration restarts there. A
+        declared by a [`Signal`][hopfield_id.signals.Signal]'s ``breakpoints`` (e.g.
+        [`PiecewiseConstant`][hopfield_id.signals.PiecewiseConstant]); integration restarts there. A
         constant vector is ``PiecewiseConstant(times=(), values=((...),))``; a bare array
-        is refused (:class:`~hopfield_id.errors.SettingError`), as a bare number is for an
+        is refused ([`SettingError`][hopfield_id.errors.SettingError]), as a bare number is for an
         input.
     inputs : mapping of str to Signal or callable
         One signal per model input; their breakpoints restart the integration too.
@@ -182,12 +182,12 @@ def simulate_plant(
     t_end, sample_period : float
         Horizon and sample period, both > 0; samples at ``k * sample_period <= t_end``.
     solver : str
-        One of :data:`SOLVERS`. ``"auto"`` (default): ``"rk4"`` when the equations hold a
+        One of `SOLVERS`. ``"auto"`` (default): ``"rk4"`` when the equations hold a
         discontinuous function (``model.discontinuities``: ``sign`` friction, ``Abs``,
         ``Min``/``Max``, ...), whose crossings and sticking points adaptive error control
         cannot pass (it shrinks its step without end), else ``"DOP853"`` (explicit, 8th
         order, for smooth plants). ``"Radau"`` or ``"BDF"`` suit stiff plants; ``"rk4"`` is
-        fixed-step classical Runge-Kutta compiled per model (:mod:`._rk4`).
+        fixed-step classical Runge-Kutta compiled per model (`_rk4`).
     rtol, atol : float
         Tolerances of the adaptive methods.
     max_step : float
@@ -251,7 +251,7 @@ def simulate_plant(
 
 def _simulate_rk4(model: GrayBoxModel, theta: SignalLike, inputs: Mapping[str, SignalLike],
                   x0: np.ndarray, t: np.ndarray, max_step: float) -> PlantRecord:
-    """The plant by fixed-step RK4 (see :mod:`._rk4`)."""
+    """The plant by fixed-step RK4 (see `_rk4`)."""
     from ._rk4 import rk4_module, stage_samples
 
     h = float(t[1] - t[0]) if t.size > 1 else 1.0

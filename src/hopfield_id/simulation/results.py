@@ -1,4 +1,5 @@
-"""Named results of replaying estimators over a record (:class:`EstimationResult`)."""
+"""Named results of replaying estimators over a record
+([`EstimationResult`][hopfield_id.simulation.EstimationResult])."""
 
 from __future__ import annotations
 
@@ -30,7 +31,7 @@ def output_names(model: Any) -> tuple[str, ...]:
 def predicted_outputs(model: GrayBoxModel, signals: np.ndarray, theta: np.ndarray
                       ) -> np.ndarray:
     """What each regressed equation predicts with the estimates, shape (N, m):
-    :math:`f(x_k, u_k, \\hat\\theta_k)` for a state, the output equation for an output."""
+    $f(x_k, u_k, \\hat\\theta_k)$ for a state, the output equation for an output."""
     sig = list(model.signals)
     N = signals.shape[0]
 
@@ -50,7 +51,8 @@ def predicted_outputs(model: GrayBoxModel, signals: np.ndarray, theta: np.ndarra
 
 
 def warn_if_outside_boxes(record: Record, estimators: Mapping[str, Estimator]) -> None:
-    """Warn (:class:`BoxWarning`) when a true parameter leaves a bounded estimator's box."""
+    """Warn ([`BoxWarning`][hopfield_id.errors.BoxWarning]) when a true parameter leaves a bounded
+    estimator's box."""
     if record.theta is None:
         return
     names = record.model.parameter_names
@@ -80,7 +82,7 @@ class EstimationResult:
         What the estimators saw (measured signals, regression samples, truth if known).
     estimates : dict of str to EstimatorRun
     outputs : dict of str to ndarray (N, m)
-        Predicted outputs :math:`f(x_k, u_k, \\hat\\theta_k)` of the signal-family
+        Predicted outputs $f(x_k, u_k, \\hat\\theta_k)$ of the signal-family
         estimators (the regression family's are ``y + e``).
     plant : PlantRecord or None
         The noise-free plant, for simulated records.

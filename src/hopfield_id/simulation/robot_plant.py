@@ -1,46 +1,51 @@
-r"""The robot plant: a :class:`~hopfield_id.robots.RobotModel` with true parameters, friction
+r"""The robot plant: a [`RobotModel`][hopfield_id.robots.RobotModel] with true parameters, friction
 and a payload change, integrated and sampled.
 
-:class:`RobotPlant` is an :class:`~hopfield_id.simulation.closed_loop.AbstractPlant`: bound
-to the sample times of a run (:meth:`RobotPlant.sample`) it records a sample and advances
-the state one sample with the torque held, as :func:`simulate_closed_loop
-<hopfield_id.simulation.closed_loop.simulate_closed_loop>` asks of every plant.
-:func:`simulate_robot` is the open-loop driver over the same sampled plant (a torque law
+[`RobotPlant`][hopfield_id.simulation.robot_plant.RobotPlant] is an
+[`AbstractPlant`][hopfield_id.simulation.closed_loop.AbstractPlant]: bound
+to the sample times of a run
+([`RobotPlant.sample`][hopfield_id.simulation.robot_plant.RobotPlant.sample]) it records a sample
+and advances
+the state one sample with the torque held, as
+[`simulate_closed_loop`][hopfield_id.simulation.closed_loop.simulate_closed_loop] asks of every
+plant.
+[`simulate_robot`][hopfield_id.simulation.robot_plant.simulate_robot] is the open-loop driver over
+the same sampled plant (a torque law
 of time, or a digital controller held between samples); its measurement is
-:class:`~hopfield_id.simulation.measure.MeasurementNoise`.
+[`MeasurementNoise`][hopfield_id.simulation.measure.MeasurementNoise].
 
 The plant is
 
-.. math::
+$$
+M(q)\ddot q + C(q, \dot q)\dot q + g(q) + \tau_f = \tau, \qquad
+\tau_{f,j} = F_{v,j}\dot q_j + F_{c,j}\,\mathrm{sign}(\dot q_j) + o_j ,
+$$
 
-    M(q)\ddot q + C(q, \dot q)\dot q + g(q) + \tau_f = \tau, \qquad
-    \tau_{f,j} = F_{v,j}\dot q_j + F_{c,j}\,\mathrm{sign}(\dot q_j) + o_j ,
-
-with :math:`\ddot q` from Pinocchio's articulated-body algorithm (``pinocchio.aba``) while
+with $\ddot q$ from Pinocchio's articulated-body algorithm (``pinocchio.aba``) while
 every joint slides.
 
 **Coulomb friction: event treatment, with stiction.** The sign is a *mode*, held fixed
 during an integration step, so the right-hand side is smooth there and the step keeps its
 order. After each step the simulator checks for mode changes, locates the earliest one to
-1e-13 of the step by root finding (:func:`scipy.optimize.brentq` on re-integrated
+1e-13 of the step by root finding (`scipy.optimize.brentq` on re-integrated
 sub-steps), integrates exactly to it, switches and continues:
 
-* a sliding joint whose velocity reaches 0 is set to :math:`\dot q_j = 0` and then either
+* a sliding joint whose velocity reaches 0 is set to $\dot q_j = 0$ and then either
   sticks or slides on in the direction of the net torque. It sticks when the friction torque
-  needed to hold it, :math:`\lambda_j`, satisfies :math:`|\lambda_j| \le F_{c,j}`;
-* a stuck joint has :math:`\dot q_j = \ddot q_j = 0`; the other joints follow
-  :math:`M_{FF}\ddot q_F = (\tau - h - \tau_f)_F` (:math:`h` from ``pinocchio.nle``,
-  :math:`M` from ``pinocchio.crba``), and the joint breaks away when :math:`|\lambda_j|`
-  exceeds :math:`F_{c,j}`, with
-  :math:`\lambda_S = (\tau - h - o)_S - M_{SF}\ddot q_F`.
+  needed to hold it, $\lambda_j$, satisfies $|\lambda_j| \le F_{c,j}$;
+* a stuck joint has $\dot q_j = \ddot q_j = 0$; the other joints follow
+  $M_{FF}\ddot q_F = (\tau - h - \tau_f)_F$ ($h$ from ``pinocchio.nle``,
+  $M$ from ``pinocchio.crba``), and the joint breaks away when $|\lambda_j|$
+  exceeds $F_{c,j}$, with
+  $\lambda_S = (\tau - h - o)_S - M_{SF}\ddot q_F$.
 
-This was chosen over a smooth :math:`\tanh(\dot q/v_s)`: a smooth law would make the
-simulated torques differ from the regression model :math:`F_c\,\mathrm{sign}(\dot q)` near
-every reversal, and would make the ODE stiff (slope :math:`F_c/v_s`) exactly where small
+This was chosen over a smooth $\tanh(\dot q/v_s)$: a smooth law would make the
+simulated torques differ from the regression model $F_c\,\mathrm{sign}(\dot q)$ near
+every reversal, and would make the ODE stiff (slope $F_c/v_s$) exactly where small
 links have small inertia. With events, every *sliding* sample of a record satisfies
-:math:`\tau_k = Y(q_k, \dot q_k, \ddot q_k)\,\theta` exactly; samples of stuck joints do not
-(their friction is :math:`\lambda_j`, not :math:`F_c\,\mathrm{sign}(0) = 0`) and are flagged in
-:attr:`RobotRecord.stuck`.
+$\tau_k = Y(q_k, \dot q_k, \ddot q_k)\,\theta$ exactly; samples of stuck joints do not
+(their friction is $\lambda_j$, not $F_c\,\mathrm{sign}(0) = 0$) and are flagged in
+`RobotRecord.stuck`.
 
 **Integrator: classical RK4 with a fixed step.** Samples are needed on a fixed grid and
 the rigid-body dynamics of an arm without joint elasticity is not stiff, so an explicit
@@ -51,9 +56,10 @@ of error against step) where semi-implicit Euler is first order, at four ABA cal
 **Torques.** Either an open-loop law ``torque(t)``, evaluated at every RK4 stage, or a
 feedback ``controller(t, q, qd)``, evaluated at the sample instants and held until the next
 one (a digital controller with a zero-order hold): a callable, or an
-:class:`~hopfield_id.simulation.closed_loop.AbstractController` such as
-:class:`hopfield_id.control.ComputedTorque` on fixed parameters. The controller sees the
-exact state; the measurement noise (:class:`~hopfield_id.simulation.measure.MeasurementNoise`)
+[`AbstractController`][hopfield_id.simulation.closed_loop.AbstractController] such as
+[`hopfield_id.control.ComputedTorque`][] on fixed parameters. The controller sees the
+exact state; the measurement noise
+([`MeasurementNoise`][hopfield_id.simulation.measure.MeasurementNoise])
 is a model of the recorded signals.
 """
 
@@ -98,7 +104,7 @@ class PayloadChange:
     Attributes
     ----------
     time : float
-        :math:`t_c` (s); the payload is attached from then on.
+        $t_c$ (s); the payload is attached from then on.
     mass : float
         Mass (kg), > 0.
     com : array_like (3,)
@@ -147,7 +153,8 @@ class PayloadChange:
 
 
 class RobotPlant(AbstractPlant):
-    """The simulated robot: a :class:`RobotModel`'s kinematics with true parameters.
+    """The simulated robot: a [`RobotModel`][hopfield_id.robots.RobotModel]'s kinematics with true
+    parameters.
 
     States are the joint positions and velocities (``q1..qN, qd1..qN``), inputs the joint
     torques (``tau1..tauN``); measured signals are the model's ``signals``.
@@ -163,10 +170,13 @@ class RobotPlant(AbstractPlant):
         True friction; default the URDF's ``damping``, ``friction`` and 0. A kind the model
         does not carry must be left at None (the truth would not be representable).
     substeps : int, optional
-        RK4 steps per sample period of :meth:`sample` (the closed loop's plant); required
-        there, :func:`simulate_robot` takes its own.
+        RK4 steps per sample period of
+        [`sample`][hopfield_id.simulation.robot_plant.RobotPlant.sample] (the closed loop's plant);
+        required
+        there, [`simulate_robot`][hopfield_id.simulation.robot_plant.simulate_robot] takes its own.
     payload : PayloadChange, optional
-        The payload :meth:`sample` attaches (:func:`simulate_robot` takes its own).
+        The payload [`sample`][hopfield_id.simulation.robot_plant.RobotPlant.sample] attaches
+        ([`simulate_robot`][hopfield_id.simulation.robot_plant.simulate_robot] takes its own).
     """
 
     def __init__(
@@ -227,7 +237,7 @@ class RobotPlant(AbstractPlant):
 
     def sample(self, t: np.ndarray) -> AbstractSampledPlant:
         """Bind the plant to the regular sample times ``t`` (``t_k = k T_s``), with
-        :attr:`substeps` and :attr:`payload`."""
+        `substeps` and `payload`."""
         if self.substeps is None:
             raise SettingError("RobotPlant.sample needs the plant's substeps; give "
                                "RobotPlant(..., substeps=<RK4 steps per sample>)")
@@ -431,7 +441,8 @@ def _as_torque(value: Any, t: float, N: int) -> np.ndarray:
 
 
 class _SampledRobot(AbstractSampledPlant):
-    """A :class:`RobotPlant` bound to the samples ``k T_s``, ``k < S``: the friction modes
+    """A [`RobotPlant`][hopfield_id.simulation.robot_plant.RobotPlant] bound to the samples ``k
+    T_s``, ``k < S``: the friction modes
     and the payload's attachment advance with the run (one object per run)."""
 
     def __init__(self, plant: RobotPlant, Ts: float, S: int, substeps: int,
@@ -540,19 +551,19 @@ def simulate_robot(
     ----------
     plant : RobotPlant
     t_end : float
-        Horizon (s); samples at :math:`t_k = k T_s`, :math:`k = 0..\\lfloor t_{end}/T_s\\rfloor`.
+        Horizon (s); samples at $t_k = k T_s$, $k = 0..\\lfloor t_{end}/T_s\\rfloor$.
     sample_period : float
-        :math:`T_s` (s).
+        $T_s$ (s).
     substeps : int
-        RK4 steps per sample period (>= 1); the step is :math:`T_s/` ``substeps``.
+        RK4 steps per sample period (>= 1); the step is $T_s/$ ``substeps``.
     q0, qd0 : array_like (N,)
         Initial state (``qd0`` default zero).
     torque : callable ``t -> tau``, optional
         Open-loop torque, evaluated at every RK4 stage.
     controller : callable ``(t, q, qd) -> tau`` or AbstractController, optional
         Feedback law, evaluated at the sample instants and held (zero-order hold); an
-        :class:`~hopfield_id.simulation.closed_loop.AbstractController` (e.g.
-        :class:`hopfield_id.control.ComputedTorque` on fixed parameters) is asked for its
+        [`AbstractController`][hopfield_id.simulation.closed_loop.AbstractController] (e.g.
+        [`hopfield_id.control.ComputedTorque`][] on fixed parameters) is asked for its
         ``command`` on the exact state ``(q, qd)``. Exactly one of ``torque`` and
         ``controller`` must be given.
     payload : PayloadChange, optional
@@ -625,7 +636,8 @@ def simulate_robot(
 def _feedback_of(controller: AbstractController, plant: RobotPlant,
                  Ts: float) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
     """``(t, q, qd) -> tau`` of a static controller on fixed parameters (a controller with
-    state or one that needs an estimate runs in :func:`simulate_closed_loop`)."""
+    state or one that needs an estimate runs in
+    [`simulate_closed_loop`][hopfield_id.simulation.closed_loop.simulate_closed_loop])."""
     if tuple(controller.state_names) != plant.state_names or tuple(
             controller.input_names) != plant.input_names:
         raise SettingError(f"controller {controller.label!r} reads states "

@@ -1,9 +1,11 @@
 r"""A simulated robot run and its measured record.
 
-:class:`RobotRecord` holds what :func:`~hopfield_id.simulation.robot_plant.simulate_robot`
+[`RobotRecord`][hopfield_id.simulation.robot_record.RobotRecord] holds what
+[`simulate_robot`][hopfield_id.simulation.robot_plant.simulate_robot]
 sampled (exact signals, their measurement through
-:class:`~hopfield_id.simulation.measure.MeasurementNoise`, stuck joints, the truth);
-:func:`robot_record` turns it into the :class:`~hopfield_id.data.record.Record` every
+[`MeasurementNoise`][hopfield_id.simulation.measure.MeasurementNoise], stuck joints, the truth);
+[`robot_record`][hopfield_id.simulation.robot_record.robot_record] turns it into the
+[`Record`][hopfield_id.data.Record] every
 estimator replays. Imports without Pinocchio.
 """
 
@@ -39,12 +41,13 @@ class RobotRecord:
     stuck : ndarray (S, N) of bool
         Joints with Coulomb friction at exactly zero velocity at the sample (held by
         stiction, or starting from rest): their friction torque is not
-        :math:`F_c\\,\\mathrm{sign}(\\dot q) = 0`, so the sample's torque is not
-        :math:`Y\\theta`. Every other sample satisfies it exactly.
+        $F_c\\,\\mathrm{sign}(\\dot q) = 0$, so the sample's torque is not
+        $Y\\theta$. Every other sample satisfies it exactly.
     theta_full : ndarray (S, n_full)
         The plant's full parameters at each sample (the payload from its time on).
     signal_names : tuple of str
-        Column names of :meth:`signals` (the model's ``signals``).
+        Column names of [`signals`][hopfield_id.simulation.robot_record.RobotRecord.signals] (the
+        model's ``signals``).
     """
 
     t: np.ndarray
@@ -60,7 +63,7 @@ class RobotRecord:
 
     @property
     def consistent(self) -> np.ndarray:
-        """Rows (S,) where no joint is flagged stuck: there :math:`\tau_k = Y_k\theta`
+        """Rows (S,) where no joint is flagged stuck: there $\tau_k = Y_k\theta$
         holds exactly (before measurement noise), the samples to regress on."""
         return ~self.stuck.any(axis=1)
 
@@ -89,12 +92,12 @@ class RobotRecord:
 
 def robot_record(run: RobotRecord, model: Any, *, measured: bool = True,
                  torque_scale: Any = None) -> Record:
-    r"""The measured record of a simulated robot run, for :func:`~hopfield_id.simulation.replay`.
+    r"""The measured record of a simulated robot run, for [`replay`][hopfield_id.simulation.replay].
 
     Parameters
     ----------
     run : RobotRecord
-        From :func:`~hopfield_id.simulation.robot_plant.simulate_robot` (or
+        From [`simulate_robot`][hopfield_id.simulation.robot_plant.simulate_robot] (or
         ``run.with_noise(...)``).
     model : RobotModel
         The model the run was simulated with (its signals must be the run's).
@@ -102,13 +105,13 @@ def robot_record(run: RobotRecord, model: Any, *, measured: bool = True,
         Use the measured (noisy, quantised) positions and torques (default), or the exact
         ones.
     torque_scale : None, "rms" or array_like (N,)
-        Divide joint :math:`j`'s equation by :math:`s_j`:
-        :math:`\tau_j/s_j = (Y_j/s_j)\,\theta`. ``"rms"`` takes each joint's RMS measured
+        Divide joint $j$'s equation by $s_j$:
+        $\tau_j/s_j = (Y_j/s_j)\,\theta$. ``"rms"`` takes each joint's RMS measured
         torque over the record. The estimate is unchanged for exact data; with noise of a
-        standard deviation proportional to :math:`s_j` (e.g. "1 % of each joint's RMS
+        standard deviation proportional to $s_j$ (e.g. "1 % of each joint's RMS
         torque") it is the weighting of the best linear unbiased estimate, and gradient-type
         estimators then see every joint at the same scale instead of the shoulder's torques
-        dwarfing the wrist's. Prediction errors are then in units of :math:`s_j`.
+        dwarfing the wrist's. Prediction errors are then in units of $s_j$.
 
     Returns
     -------

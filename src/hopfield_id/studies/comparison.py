@@ -1,29 +1,32 @@
 """Run several estimators on one scenario with fairly chosen settings, and score them.
 
-Estimators come from the one registry (:data:`hopfield_id.estimators.registry.ESTIMATORS`):
+Estimators come from the one registry ([`hopfield_id.estimators.registry.ESTIMATORS`][]):
 each entry has a *main hyperparameter* with a comparison default and a small tuning grid;
 every other setting is fixed by the entry (or by the scenario's study settings, e.g. the
 Taylor order of ``nonlip``) and reported in ``config.json``.
 
-Which names apply depends on the scenario's model (:func:`estimators_for`): every entry
+Which names apply depends on the scenario's model
+([`estimators_for`][hopfield_id.studies.comparison.estimators_for]): every entry
 on an affine model (the manipulator scenarios), only the signal family
 (``highorder_hopfield``, ``highorder_hopfield_exact``, ``highorder_hopfield_moving``,
 ``nonlinear_gradient``, ``ekf``) on a model not linear in its parameters (``nonlip``),
 where those networks take the reproduction's settings, so an untuned ``compare nonlip``
 runs exactly the reproduction's estimators.
 
-The prediction error of every estimator is a priori: :math:`A_k\\hat\\theta_k - y_k` for
-regression estimators, :math:`f(x_k, u_k, \\hat\\theta_k) - \\dot x_k` (predicted minus
+The prediction error of every estimator is a priori: $A_k\\hat\\theta_k - y_k$ for
+regression estimators, $f(x_k, u_k, \\hat\\theta_k) - \\dot x_k$ (predicted minus
 measured derivative) for signal estimators; on an affine model the two coincide.
 
 Tuning (``tune=True``) evaluates each grid value on a separate record of the same
 scenario (noise seed ``seed + 1``, input started a quarter period later, so the
 evaluation record is never seen) and keeps the value minimising
 
-.. math::  J = \\frac{1}{n}\\sum_j \\frac{\\mathrm{RMS}_t(\\hat\\theta_j - \\theta_j)}{d_j},
+$$
+J = \\frac{1}{n}\\sum_j \\frac{\\mathrm{RMS}_t(\\hat\\theta_j - \\theta_j)}{d_j},
+$$
 
 the RMS parameter error over the whole record normalised by the box half width
-:math:`d_j`. Grids are small on purpose (values a factor ~3 apart): they choose the
+$d_j$. Grids are small on purpose (values a factor ~3 apart): they choose the
 order of magnitude, which is what decides a comparison, not the last digit. They are wide
 enough that the chosen value is interior on every built-in scenario unless the objective
 keeps improving towards a limit (documented in ``docs/baselines.md``).
@@ -127,7 +130,8 @@ def objective(run: EstimatorRun, rec: Record, scenario: Scenario) -> float:
 
 @dataclass(frozen=True)
 class EstimatorScore:
-    """One estimator's metrics on a comparison's record (see :func:`score`).
+    """One estimator's metrics on a comparison's record (see
+    [`score`][hopfield_id.studies.comparison.score]).
 
     Attributes
     ----------
@@ -143,7 +147,7 @@ class EstimatorScore:
     overshoot_pct : tuple of float
         Per event: largest overshoot past the new value, in % of the distance to go.
     iae_prediction : float
-        :math:`\\int \\sum_i |e_i| \\, dt` of the prediction error.
+        $\\int \\sum_i |e_i| \\, dt$ of the prediction error.
     saturation_fraction : float
         Share of samples with any estimate within 2 % (of the box width) of the box.
     final_abs_error_max : float
@@ -182,7 +186,7 @@ class EstimatorScore:
 
 @dataclass(frozen=True)
 class ComparisonResult:
-    """Outcome of :func:`compare`.
+    """Outcome of [`compare`][hopfield_id.studies.comparison.compare].
 
     Attributes
     ----------
@@ -199,10 +203,11 @@ class ComparisonResult:
         Grid and objective values when tuned.
     us_per_update : dict of str to float
     metrics : tuple of EstimatorScore
-        One per estimator, in the order compared (:meth:`to_pandas` is their table).
+        One per estimator, in the order compared
+        ([`to_pandas`][hopfield_id.studies.comparison.ComparisonResult.to_pandas] is their table).
     diagnostics : Diagnostics or None
         Identifiability of the evaluation record and each estimator's uncertainty and
-        saturation (:func:`hopfield_id.studies.diagnostics.diagnose`).
+        saturation ([`hopfield_id.studies.diagnostics.diagnose`][]).
     """
 
     @property
@@ -235,7 +240,8 @@ class ComparisonResult:
 
     def to_pandas(self) -> pd.DataFrame:
         """The metrics, one row per estimator: the columns of ``metrics.csv``
-        (:meth:`EstimatorScore.row`). The runs over time are
+        ([`EstimatorScore.row`][hopfield_id.studies.comparison.EstimatorScore.row]). The runs over
+        time are
         ``self.estimation.to_pandas()``."""
         return pd.DataFrame([m.row() for m in self.metrics])
 
@@ -276,8 +282,9 @@ def compare(
     ----------
     scenario : Scenario
     names : sequence of str
-        Keys of :func:`estimators_for` ``(scenario)``, or their aliases
-        (:data:`~hopfield_id.estimators.registry.ALIASES`; results use the keys).
+        Keys of [`estimators_for`][hopfield_id.studies.comparison.estimators_for] ``(scenario)``, or
+        their aliases
+        ([`ALIASES`][hopfield_id.estimators.registry.ALIASES]; results use the keys).
     tune : bool
         Choose each main hyperparameter on a separate record first.
     seed : int
@@ -285,7 +292,7 @@ def compare(
     timing_repeats : int
         Timed replays per estimator (the best is reported, in µs per update).
     progress : bool, text stream or Progress, optional
-        Report progress, one unit per replay (:func:`hopfield_id.progress.tracking`):
+        Report progress, one unit per replay ([`hopfield_id.progress.tracking`][]):
         ``True`` for a bar with an ETA on a terminal and a line every 5 s in a log.
     """
     check_seed(seed)
@@ -358,7 +365,8 @@ def _input_period(scenario: Scenario) -> float:
 
 def score(name: str, run: EstimatorRun, rec: Record, scenario: Scenario,
           us_per_update: float) -> EstimatorScore:
-    """The metrics of ``run`` on ``rec`` (see :class:`EstimatorScore`)."""
+    """The metrics of ``run`` on ``rec`` (see
+    [`EstimatorScore`][hopfield_id.studies.comparison.EstimatorScore])."""
     t = rec.t
     bounds = mx.segment_bounds(t, scenario.events)
     rms = mx.segment_rms(run.theta, rec.theta, t, scenario.events)

@@ -4,48 +4,51 @@ An estimate is only as good as the excitation behind it: a parameter the data ne
 excite keeps its start value and looks estimated. These diagnostics say, from the record
 and the estimators' runs:
 
-**Identifiability of the record.** With the sensitivities :math:`S_k = \partial\hat
-y_k/\partial\theta` (the regressors :math:`A_k` of a model affine in :math:`\theta`; the
-Jacobian :math:`\partial f/\partial\theta` of the regressed equations at a stated point
-otherwise) and the box map :math:`\theta = c + D s`, :math:`D = \operatorname{diag}(d)`
+**Identifiability of the record.** With the sensitivities $S_k = \partial\hat
+y_k/\partial\theta$ (the regressors $A_k$ of a model affine in $\theta$; the
+Jacobian $\partial f/\partial\theta$ of the regressed equations at a stated point
+otherwise) and the box map $\theta = c + D s$, $D = \operatorname{diag}(d)$
 the half widths, the box-scaled information matrix is
 
-.. math::  \bar R = D\,\Big(\frac1N\sum_k S_k^\top S_k\Big)\,D ,
+$$
+\bar R = D\,\Big(\frac1N\sum_k S_k^\top S_k\Big)\,D ,
+$$
 
-the Hessian of the mean squared prediction error in unit-box coordinates :math:`s` (what
+the Hessian of the mean squared prediction error in unit-box coordinates $s$ (what
 the Hopfield network's gain acts on). Reported: its eigenvalues, its numerical rank
 (eigenvalues above ``rank_rtol`` times the largest), its condition number
-:math:`\lambda_{max}/\lambda_{min}`, the weakest eigen-directions with the parameters that
+$\lambda_{max}/\lambda_{min}$, the weakest eigen-directions with the parameters that
 dominate them, the same over sliding windows, the relative excitation of each parameter
-:math:`\sqrt{\bar R_{jj}/\max_i \bar R_{ii}}`, and the pairs of columns whose cosine
-:math:`|\bar R_{jk}|/\sqrt{\bar R_{jj}\bar R_{kk}}` exceeds ``collinearity`` (scale free:
-equal to the cosine of the unscaled columns). An :class:`~hopfield_id.errors.IdentifiabilityWarning`
+$\sqrt{\bar R_{jj}/\max_i \bar R_{ii}}$, and the pairs of columns whose cosine
+$|\bar R_{jk}|/\sqrt{\bar R_{jj}\bar R_{kk}}$ exceeds ``collinearity`` (scale free:
+equal to the cosine of the unscaled columns). An
+[`IdentifiabilityWarning`][hopfield_id.errors.IdentifiabilityWarning]
 names each parameter that is not excited and each collinear pair.
 
 **Uncertainty of each estimate** (its standard deviation). Which case applies is declared
 by the estimator class (``covariance_meaning``):
 
 * ``"least_squares"``: the final estimate is, at least approximately, a least-squares
-  solution :math:`\hat\theta = \arg\min\sum_k w_k\|y_k - A_k\theta\|^2` over the samples
-  its memory holds, with the weights :math:`w_k` the class states
-  (``least_squares_weights``): all 1 for infinite memory, :math:`\lambda^{N-1-k}` for
-  RLS and projected RLS, :math:`e^{-\lambda h(N-1-k)}` for continuous-time LS, the last
-  :math:`L` samples for the sliding window, the memory since the last detected change for
-  the recommended :class:`~hopfield_id.estimators.BoxLeastSquares`. Its covariance is the
-  heteroskedasticity-and-autocorrelation-consistent sandwich of :func:`hac_covariance`,
+  solution $\hat\theta = \arg\min\sum_k w_k\|y_k - A_k\theta\|^2$ over the samples
+  its memory holds, with the weights $w_k$ the class states
+  (``least_squares_weights``): all 1 for infinite memory, $\lambda^{N-1-k}$ for
+  RLS and projected RLS, $e^{-\lambda h(N-1-k)}$ for continuous-time LS, the last
+  $L$ samples for the sliding window, the memory since the last detected change for
+  the recommended [`BoxLeastSquares`][hopfield_id.estimators.BoxLeastSquares]. Its covariance is the
+  heteroskedasticity-and-autocorrelation-consistent sandwich of
+  [`hac_covariance`][hopfield_id.studies.diagnostics.hac_covariance],
 
-  .. math::  \frac{N_e}{N_e-n}\,B^{-1}\hat\Omega B^{-1}, \qquad
-             B = \sum_k w_k A_k^\top A_k ,
+  $\displaystyle \frac{N_e}{N_e-n}\,B^{-1}\hat\Omega B^{-1}, \qquad B = \sum_k w_k A_k^\top A_k ,$
 
-  :math:`\hat\Omega` the Newey-West long-run covariance of the scores
-  :math:`w_k A_k^\top e_k` at the final estimate (Bartlett kernel, Andrews' AR(1) plug-in
-  bandwidth), labelled ``hac_newey_west``. Unlike :math:`\sigma^2 P` (white noise of
+  $\hat\Omega$ the Newey-West long-run covariance of the scores
+  $w_k A_k^\top e_k$ at the final estimate (Bartlett kernel, Andrews' AR(1) plug-in
+  bandwidth), labelled ``hac_newey_west``. Unlike $\sigma^2 P$ (white noise of
   constant variance, a right model) it stays calibrated when the residual is coloured or
-  the model slightly wrong: :math:`\sigma^2 P` is then overconfident by the square root of
+  the model slightly wrong: $\sigma^2 P$ is then overconfident by the square root of
   the ratio of the scores' long-run to short-run variance (4.4 for AR(1) noise with
-  :math:`\phi = 0.9` on an offset).
-* ``"filter_covariance"`` (:class:`~hopfield_id.estimators.KalmanFilter`,
-  :class:`~hopfield_id.estimators.ExtendedKalmanFilter`): :math:`P` itself is the
+  $\phi = 0.9$ on an offset).
+* ``"filter_covariance"`` ([`KalmanFilter`][hopfield_id.estimators.KalmanFilter],
+  [`ExtendedKalmanFilter`][hopfield_id.estimators.ExtendedKalmanFilter]): $P$ itself is the
   covariance under the filter's noise model, valid when ``measurement_noise`` is the true
   noise variance; the ratio of the residual variance to it is reported to check that.
 * None (the Hopfield family, the gradient laws, NLMS, the filtered network): their
@@ -54,8 +57,8 @@ by the estimator class (``covariance_meaning``):
   (``std`` None, source ``not_available``).
 
 For every estimator, ``fisher_std`` is the Cramér-Rao standard deviation of the record,
-:math:`(\sum_k S_k^\top \Sigma^{-1} S_k)^{-1}` with :math:`S_k` at the final estimate and
-:math:`\Sigma` the per-output noise variances (of the record's own least-squares fit for
+$(\sum_k S_k^\top \Sigma^{-1} S_k)^{-1}$ with $S_k$ at the final estimate and
+$\Sigma$ the per-output noise variances (of the record's own least-squares fit for
 an affine model, of the residuals at the final estimate otherwise): how well the record
 determines the parameters with white noise, not how much this estimator's output
 scatters. Parameters in a direction of numerically zero information get no finite value
@@ -64,16 +67,18 @@ scatters. Parameters in a direction of numerically zero information get no finit
 **Saturation** of each estimate: the fraction of samples within ``saturation_margin``
 (1 %) of the box width from a bound, per parameter, against the estimator's own box if it
 has one (the model's box otherwise), and whether the final estimate is there. A
-parameter is *held at a bound* (:class:`BoxBoundWarning`, one
-:class:`~hopfield_id.errors.BoxWarning` each) only when the estimator has a box of its
+parameter is *held at a bound*
+([`BoxBoundWarning`][hopfield_id.studies.diagnostics.BoxBoundWarning], one
+[`BoxWarning`][hopfield_id.errors.BoxWarning] each) only when the estimator has a box of its
 own, its final estimate is within the margin of a bound, and the record's unconstrained
 least-squares optimum over the same weighted samples,
-:math:`\hat\theta - B^{+}\sum_k w_k S_k^\top e_k` (one Gauss-Newton step from the final
-estimate for a model not affine in :math:`\theta`), lies beyond that bound: the data then
+$\hat\theta - B^{+}\sum_k w_k S_k^\top e_k$ (one Gauss-Newton step from the final
+estimate for a model not affine in $\theta$), lies beyond that bound: the data then
 ask for a value the box excludes. A transient at a bound, a final value inside, or an
 estimator without a box never warn.
 
-The thresholds are one :class:`Thresholds` object, written into every output.
+The thresholds are one [`Thresholds`][hopfield_id.studies.diagnostics.Thresholds] object, written
+into every output.
 """
 
 from __future__ import annotations
@@ -130,7 +135,7 @@ class Thresholds:
         regressor above 1e-5 of the largest).
     excitation_rtol : float
         A parameter is *not excited* when its relative excitation
-        :math:`\\sqrt{\\bar R_{jj}/\\max_i\\bar R_{ii}}` is below this (1e-3: its box-scaled
+        $\\sqrt{\\bar R_{jj}/\\max_i\\bar R_{ii}}$ is below this (1e-3: its box-scaled
         regressor is a thousand times weaker than the strongest).
     collinearity : float
         Two columns are *collinear* when the cosine between them exceeds this in
@@ -169,9 +174,9 @@ class Direction:
     Attributes
     ----------
     eigenvalue : float
-        Its information (mean squared prediction-error curvature per unit of :math:`s`).
+        Its information (mean squared prediction-error curvature per unit of $s$).
     components : dict of str to float
-        The unit vector in box coordinates :math:`s`, by parameter (sign fixed so that the
+        The unit vector in box coordinates $s$, by parameter (sign fixed so that the
         largest component is positive).
     """
 
@@ -213,12 +218,12 @@ class Identifiability:
     evaluated_at : str
         ``"regressors"`` (affine model) or where the Jacobian was taken.
     information : ndarray (n, n)
-        The box-scaled information matrix :math:`\\bar R`.
+        The box-scaled information matrix $\\bar R$.
     eigenvalues : ndarray (n,)
         Ascending.
     rank : int
     condition_number : float
-        :math:`\\lambda_{max}/\\lambda_{min}` (inf when singular).
+        $\\lambda_{max}/\\lambda_{min}$ (inf when singular).
     weakest : tuple of Direction
         The directions outside the numerical rank, or the single weakest one.
     excitation : dict of str to float
@@ -371,7 +376,8 @@ class EstimatorDiagnostics:
         it, or for every parameter when ``std_source`` is ``"not_available"``.
     std_source : str
         ``"hac_newey_west"`` (least-squares estimators: the sandwich covariance of
-        :func:`hac_covariance`), ``"filter_covariance"`` (KF, EKF) or
+        [`hac_covariance`][hopfield_id.studies.diagnostics.hac_covariance]), ``"filter_covariance"``
+        (KF, EKF) or
         ``"not_available"`` (estimators whose estimate is no least-squares solution).
     fisher_std : dict of str to float or None
         The Cramér-Rao standard deviations of the record (its Fisher information with
@@ -380,7 +386,7 @@ class EstimatorDiagnostics:
     residual_rms : dict of str to float
         RMS of the residuals at the final estimate, per output (predicted - measured).
     residual_dof : int
-        :math:`Nm - n`.
+        $Nm - n$.
     noise_ratio : dict of str to float
         Filters only: residual variance over ``measurement_noise``, per output (near 1
         when the filter's noise model is right).
@@ -388,7 +394,7 @@ class EstimatorDiagnostics:
         Least-squares estimators: the Bartlett bandwidth of the long-run covariance, in
         samples (1: white scores).
     effective_samples : float or None
-        Least-squares estimators: :math:`(\\sum w_k)^2/\\sum w_k^2` of their weights.
+        Least-squares estimators: $(\\sum w_k)^2/\\sum w_k^2$ of their weights.
     saturation_fraction : dict of str to float
         Share of the samples within the margin of a bound.
     at_bound_final : dict of str to bool
@@ -534,7 +540,7 @@ def identifiability(
     Parameters
     ----------
     S : ndarray (N, m, n)
-        Sensitivities :math:`\\partial\\hat y_k/\\partial\\theta` (the regressors of an
+        Sensitivities $\\partial\\hat y_k/\\partial\\theta$ (the regressors of an
         affine model).
     parameter_names : sequence of str
     lower, upper : array_like (n,)
@@ -553,7 +559,7 @@ def identifiability(
         Where the sensitivities were taken (for the report).
     thresholds : Thresholds
     warn : bool
-        Issue an :class:`~hopfield_id.errors.IdentifiabilityWarning` per problem.
+        Issue an [`IdentifiabilityWarning`][hopfield_id.errors.IdentifiabilityWarning] per problem.
 
     Raises
     ------
@@ -615,22 +621,23 @@ def identifiability(
 
 @dataclass(frozen=True)
 class HACCovariance:
-    """A heteroskedasticity-and-autocorrelation-consistent covariance (:func:`hac_covariance`).
+    """A heteroskedasticity-and-autocorrelation-consistent covariance
+    ([`hac_covariance`][hopfield_id.studies.diagnostics.hac_covariance]).
 
     Attributes
     ----------
     covariance : ndarray (n, n)
-        :math:`\\frac{N_e}{N_e-n} B^{+} \\hat\\Omega B^{+}` (zero rows and columns for
+        $\\frac{N_e}{N_e-n} B^{+} \\hat\\Omega B^{+}$ (zero rows and columns for
         the parameters the samples do not determine).
     std : ndarray (n,)
         Standard deviations, inf for a parameter the samples do not determine.
     bandwidth : float
-        The Andrews AR(1) plug-in bandwidth :math:`\\hat S_N` in samples (before rounding).
+        The Andrews AR(1) plug-in bandwidth $\\hat S_N$ in samples (before rounding).
     lags : int
-        :math:`L = \\max(1, \\operatorname{round}\\hat S_N)`: the Bartlett weights
-        :math:`1 - j/L` of the lags :math:`j < L`.
+        $L = \\max(1, \\operatorname{round}\\hat S_N)$: the Bartlett weights
+        $1 - j/L$ of the lags $j < L$.
     effective_samples : float
-        :math:`N_e = (\\sum_k w_k)^2/\\sum_k w_k^2`.
+        $N_e = (\\sum_k w_k)^2/\\sum_k w_k^2$.
     """
 
     covariance: np.ndarray
@@ -650,11 +657,11 @@ _RHO_MAX = 0.999
 def _andrews_bandwidth(G: np.ndarray, samples: float) -> float:
     """Andrews' (1991) AR(1) plug-in bandwidth of the Bartlett kernel for the scores ``G``.
 
-    Each component :math:`a` of the scores is fitted an AR(1), :math:`\\hat\\rho_a =
-    \\sum_k g_{k,a}g_{k-1,a}/\\sum_k g_{k-1,a}^2`, and weighted by the inverse of its
+    Each component $a$ of the scores is fitted an AR(1), $\\hat\\rho_a =
+    \\sum_k g_{k,a}g_{k-1,a}/\\sum_k g_{k-1,a}^2$, and weighted by the inverse of its
     long-run variance (so the rule is free of the parameters' units):
-    :math:`\\hat\\alpha = \\operatorname{mean}_a 4\\hat\\rho_a^2/(1-\\hat\\rho_a^2)^2`,
-    :math:`\\hat S_N = 1.1447\\,(\\hat\\alpha N)^{1/3}`.
+    $\\hat\\alpha = \\operatorname{mean}_a 4\\hat\\rho_a^2/(1-\\hat\\rho_a^2)^2$,
+    $\\hat S_N = 1.1447\\,(\\hat\\alpha N)^{1/3}$.
     """
     if G.shape[0] < 3:
         return 1.0
@@ -669,13 +676,13 @@ def _andrews_bandwidth(G: np.ndarray, samples: float) -> float:
 
 
 def _bartlett_long_run(G: np.ndarray, L: int) -> np.ndarray:
-    """:math:`\\hat\\Omega = \\sum_{|j|<L} (1 - |j|/L)\\,\\Gamma_j`,
-    :math:`\\Gamma_j = \\sum_k g_k g_{k+j}^\\top`, in :math:`O(N n^2)` whatever ``L``.
+    """$\\hat\\Omega = \\sum_{|j|<L} (1 - |j|/L)\\,\\Gamma_j$,
+    $\\Gamma_j = \\sum_k g_k g_{k+j}^\\top$, in $O(N n^2)$ whatever ``L``.
 
-    The Bartlett weights are the overlap of two windows of length :math:`L`: with the
-    scores padded by :math:`L-1` zeros on both sides and the window sums
-    :math:`b_t = \\sum_{i=0}^{L-1} g_{t+i}`, each pair of samples :math:`j` apart lies in
-    :math:`L - |j|` windows, so :math:`\\hat\\Omega = \\frac1L\\sum_t b_t b_t^\\top`
+    The Bartlett weights are the overlap of two windows of length $L$: with the
+    scores padded by $L-1$ zeros on both sides and the window sums
+    $b_t = \\sum_{i=0}^{L-1} g_{t+i}$, each pair of samples $j$ apart lies in
+    $L - |j|$ windows, so $\\hat\\Omega = \\frac1L\\sum_t b_t b_t^\\top$
     exactly (the window sums by one cumulative sum).
     """
     n = G.shape[1]
@@ -692,29 +699,29 @@ def hac_covariance(S: np.ndarray, e: np.ndarray, weights: Any = None, *,
     r"""Heteroskedasticity-and-autocorrelation-consistent covariance of a least-squares
     estimate, from its own regression samples.
 
-    For the (weighted) least-squares estimate :math:`\hat\theta = \arg\min \sum_k w_k
-    \|y_k - S_k\theta\|^2` with residuals :math:`e_k` at :math:`\hat\theta` (either sign),
+    For the (weighted) least-squares estimate $\hat\theta = \arg\min \sum_k w_k
+    \|y_k - S_k\theta\|^2$ with residuals $e_k$ at $\hat\theta$ (either sign),
 
-    .. math::
+    $$
+    \widehat{\mathrm{Cov}}\,\hat\theta = \frac{N_e}{N_e - n}\, B^{-1}\hat\Omega B^{-1},
+    \qquad B = \sum_k w_k S_k^\top S_k ,
+    $$
 
-        \widehat{\mathrm{Cov}}\,\hat\theta = \frac{N_e}{N_e - n}\, B^{-1}\hat\Omega B^{-1},
-        \qquad B = \sum_k w_k S_k^\top S_k ,
-
-    with :math:`\hat\Omega` the Newey-West (1987) long-run covariance of the scores
-    :math:`g_k = w_k S_k^\top e_k` (all outputs of a sample in one score):
-    :math:`\hat\Omega = \sum_{|j|<L} (1 - |j|/L)\,\sum_k g_k g_{k+j}^\top`, the Bartlett
-    kernel with Andrews' (1991) AR(1) plug-in bandwidth :math:`\hat S_N = 1.1447
-    (\hat\alpha N_e)^{1/3}` (:math:`L` its rounded value, at most the number of samples),
-    and :math:`N_e = (\sum w_k)^2/\sum w_k^2` the effective number of samples
-    (:math:`N` for equal weights). For white residuals of constant variance
-    :math:`\hat\Omega \to \sigma^2 B` and the sandwich is the textbook
-    :math:`\sigma^2 B^{-1}`; for coloured or heteroskedastic residuals, or a slightly
+    with $\hat\Omega$ the Newey-West (1987) long-run covariance of the scores
+    $g_k = w_k S_k^\top e_k$ (all outputs of a sample in one score):
+    $\hat\Omega = \sum_{|j|<L} (1 - |j|/L)\,\sum_k g_k g_{k+j}^\top$, the Bartlett
+    kernel with Andrews' (1991) AR(1) plug-in bandwidth $\hat S_N = 1.1447
+    (\hat\alpha N_e)^{1/3}$ ($L$ its rounded value, at most the number of samples),
+    and $N_e = (\sum w_k)^2/\sum w_k^2$ the effective number of samples
+    ($N$ for equal weights). For white residuals of constant variance
+    $\hat\Omega \to \sigma^2 B$ and the sandwich is the textbook
+    $\sigma^2 B^{-1}$; for coloured or heteroskedastic residuals, or a slightly
     wrong model (the estimate then converges to the population least-squares
-    projection), it stays consistent where :math:`\sigma^2 B^{-1}` is overconfident by
+    projection), it stays consistent where $\sigma^2 B^{-1}$ is overconfident by
     the ratio of the scores' long-run to short-run variance.
 
-    Cost :math:`O(N n^2)` (:math:`O(Nmn)` for the scores), whatever the bandwidth (see
-    :func:`_bartlett_long_run`); no :math:`N \times N` matrix.
+    Cost $O(N n^2)$ ($O(Nmn)$ for the scores), whatever the bandwidth (see
+    `_bartlett_long_run`); no $N \times N$ matrix.
 
     Parameters
     ----------
@@ -723,10 +730,10 @@ def hac_covariance(S: np.ndarray, e: np.ndarray, weights: Any = None, *,
     e : ndarray (N, m) or (N,)
         Residuals at the estimate.
     weights : array_like (N,), optional
-        The least-squares weights :math:`w_k \ge 0` (default all 1). Leading samples of
+        The least-squares weights $w_k \ge 0$ (default all 1). Leading samples of
         negligible weight (below 1e-12 of the largest) are left out.
     rank_rtol : float
-        Directions of :math:`B` (scaled to unit diagonal) with an eigenvalue below this
+        Directions of $B$ (scaled to unit diagonal) with an eigenvalue below this
         times the largest count as not determined: their parameters get an infinite
         standard deviation.
 
@@ -801,7 +808,7 @@ def hac_covariance(S: np.ndarray, e: np.ndarray, weights: Any = None, *,
 
 def _fisher_std(S: np.ndarray, r: np.ndarray, d: np.ndarray, dof: int, th: Thresholds
                 ) -> np.ndarray:
-    """Standard deviations from :math:`(\\sum S^\\top \\Sigma^{-1} S)^{-1}`, inf along
+    """Standard deviations from $(\\sum S^\\top \\Sigma^{-1} S)^{-1}$, inf along
     directions of numerically zero information."""
     n = S.shape[-1]
     var = _output_variances(r, dof)
@@ -818,7 +825,7 @@ def _fisher_std(S: np.ndarray, r: np.ndarray, d: np.ndarray, dof: int, th: Thres
 
 def _output_variances(r: np.ndarray, dof: int) -> np.ndarray:
     """Per-output noise variances from residuals ``r`` (N, m), the degrees of freedom
-    :math:`Nm - n` spread evenly over the outputs (a zero variance is floored, so an
+    $Nm - n$ spread evenly over the outputs (a zero variance is floored, so an
     exact fit gives a tiny, not an undefined, uncertainty)."""
     var = r.shape[1] * np.sum(r**2, axis=0) / max(dof, 1)
     return np.where(var > 0, var, np.finfo(float).tiny)
@@ -830,8 +837,8 @@ def _as_named(values: np.ndarray, names: Sequence[str]) -> dict[str, float | Non
 
 def _unconstrained_optimum(S: np.ndarray, r: np.ndarray, w: np.ndarray, final: np.ndarray,
                            th: Thresholds) -> np.ndarray:
-    """:math:`\\hat\\theta - B^{+}\\sum_k w_k S_k^\\top e_k`: the minimiser of
-    :math:`\\sum_k w_k\\|e_k\\|^2` without the box (exact for an affine model, one
+    """$\\hat\\theta - B^{+}\\sum_k w_k S_k^\\top e_k$: the minimiser of
+    $\\sum_k w_k\\|e_k\\|^2$ without the box (exact for an affine model, one
     Gauss-Newton step from the final estimate otherwise); NaN in directions the samples
     do not determine."""
     n = S.shape[-1]
@@ -982,7 +989,7 @@ def estimator_diagnostics(
 
 
 def _warn_boxes(estimators: Mapping[str, EstimatorDiagnostics]) -> None:
-    """One :class:`~hopfield_id.errors.BoxWarning` per parameter held at a bound."""
+    """One [`BoxWarning`][hopfield_id.errors.BoxWarning] per parameter held at a bound."""
     for e in estimators.values():
         for w in e.box_warnings:
             warnings.warn(w.message(), BoxWarning, stacklevel=3)
@@ -1005,7 +1012,8 @@ def diagnose_regression(
     thresholds: Thresholds = THRESHOLDS,
     warn: bool = True,
 ) -> Diagnostics:
-    """:func:`diagnose` for regression samples :math:`y_k = A_k\\theta` given as arrays.
+    """[`diagnose`][hopfield_id.studies.diagnostics.diagnose] for regression samples $y_k =
+    A_k\\theta$ given as arrays.
 
     Parameters
     ----------
@@ -1026,8 +1034,9 @@ def diagnose_regression(
         Sliding-window length in seconds.
     thresholds : Thresholds
     warn : bool
-        Warn (:class:`~hopfield_id.errors.IdentifiabilityWarning`) about problems of the
-        record, and (:class:`~hopfield_id.errors.BoxWarning`) once per parameter an
+        Warn ([`IdentifiabilityWarning`][hopfield_id.errors.IdentifiabilityWarning]) about problems
+        of the
+        record, and ([`BoxWarning`][hopfield_id.errors.BoxWarning]) once per parameter an
         estimator holds at a bound of its box that the record's unconstrained optimum
         lies beyond.
     """
@@ -1067,8 +1076,8 @@ def diagnose_regression(
 
 def sensitivities(model: Any, signals: np.ndarray, theta: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Jacobian :math:`\\partial f/\\partial\\theta` of the regressed equations and the
-    prediction error :math:`f(x, u, \\theta) - \\dot x` at ``theta``, for every sample.
+    """Jacobian $\\partial f/\\partial\\theta$ of the regressed equations and the
+    prediction error $f(x, u, \\theta) - \\dot x$ at ``theta``, for every sample.
 
     Returns
     -------
@@ -1106,7 +1115,7 @@ def diagnose(
     ----------
     record : Record
     runs : mapping of str to EstimatorRun
-        E.g. ``result.estimates`` of :func:`~hopfield_id.simulation.replay`.
+        E.g. ``result.estimates`` of [`replay`][hopfield_id.simulation.replay].
     estimators : mapping of str to estimator
         The estimators of ``runs``, by the same names.
     at : array_like (n,), optional
@@ -1117,9 +1126,10 @@ def diagnose(
         Sliding-window length in seconds (default a tenth of the record).
     thresholds : Thresholds
     warn : bool
-        Warn (:class:`~hopfield_id.errors.IdentifiabilityWarning`) about problems of the
-        record, and (:class:`~hopfield_id.errors.BoxWarning`) once per parameter held at
-        a bound (see :class:`BoxBoundWarning`).
+        Warn ([`IdentifiabilityWarning`][hopfield_id.errors.IdentifiabilityWarning]) about problems
+        of the
+        record, and ([`BoxWarning`][hopfield_id.errors.BoxWarning]) once per parameter held at
+        a bound (see [`BoxBoundWarning`][hopfield_id.studies.diagnostics.BoxBoundWarning]).
 
     Examples
     --------

@@ -1,11 +1,11 @@
 """Online estimation of the EMPS parameters, with the evidence behind the result.
 
 Regression (Janot, Gautier and Brunot, 2019):
-:math:`g_\\tau v_{ir} = M\\ddot q + F_v\\dot q + F_c\\operatorname{sign}(\\dot q) + \\text{offset}`,
-i.e. :math:`y_k = A_k\\theta` with :math:`A_k = [\\ddot q, \\dot q, \\operatorname{sign}\\dot q, 1]`
-and :math:`y_k` the force. :math:`\\dot q, \\ddot q` come from the published recipe
+$g_\\tau v_{ir} = M\\ddot q + F_v\\dot q + F_c\\operatorname{sign}(\\dot q) + \\text{offset}$,
+i.e. $y_k = A_k\\theta$ with $A_k = [\\ddot q, \\dot q, \\operatorname{sign}\\dot q, 1]$
+and $y_k$ the force. $\\dot q, \\ddot q$ come from the published recipe
 (zero-phase 4th-order Butterworth at 100 Hz on ``qm`` and central differences, via
-:func:`hopfield_id.studies.emps_idim.emps_regression` with ``decimate=1``,
+`hopfield_id.studies.emps_idim.emps_regression` with ``decimate=1``,
 the inverse-dynamics output equation of the built-in ``emps`` model), i.e. the estimators
 are fed the 1 kHz samples one at a time, with ``edges`` samples dropped at both ends.
 
@@ -13,13 +13,13 @@ Choices (documented in ``docs/emps.md``; none uses the published values):
 
 * Box: the bounds of the built-in ``emps`` model (M 50-150, Fv 50-400, Fc 0-50, offset -20..20).
 * Start: the centre of the box (uninformative), for every estimator.
-* Hopfield :math:`\\beta`: near the centre the network is a gradient law of gain
-  :math:`D^2/\\beta`, whose slowest mode has rate :math:`\\lambda_{min}(D\\hat R D)/\\beta`,
-  :math:`\\hat R = \\tfrac1N\\sum A_k^\\top A_k` (regressors only, not the force). We take
-  :math:`\\beta = \\lambda_{min} T / 5` so that the slowest mode settles (five time constants)
-  within the record of length :math:`T`.
-* RLS: no forgetting (the parameters are constant), :math:`P_0 = 10^4 I`.
-* Recommended (:class:`~hopfield_id.estimators.BoxLeastSquares`): the same box
+* Hopfield $\\beta$: near the centre the network is a gradient law of gain
+  $D^2/\\beta$, whose slowest mode has rate $\\lambda_{min}(D\\hat R D)/\\beta$,
+  $\\hat R = \\tfrac1N\\sum A_k^\\top A_k$ (regressors only, not the force). We take
+  $\\beta = \\lambda_{min} T / 5$ so that the slowest mode settles (five time constants)
+  within the record of length $T$.
+* RLS: no forgetting (the parameters are constant), $P_0 = 10^4 I$.
+* Recommended ([`BoxLeastSquares`][hopfield_id.estimators.BoxLeastSquares]): the same box
   and start, the record's sample period, its default memory (none: least squares since
   the last detected change); nothing else to choose.
 """
@@ -52,12 +52,12 @@ IDENTIFIABILITY_WINDOW_S = 5.0
 #: The beta values of the diagnostics' sweep (each from three starts).
 BETA_SWEEP = (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0)
 _STARTS = 3
-#: How many estimators :func:`estimators` builds (progress steps).
+#: How many estimators ``estimators`` builds (progress steps).
 _ESTIMATORS = 3
 
 
 def excitation(A: np.ndarray) -> dict[str, Any]:
-    """Eigenvalues of :math:`D\\hat R D` (the Hopfield gain directions) and cond(A)."""
+    """Eigenvalues of $D\\hat R D$ (the Hopfield gain directions) and cond(A)."""
     D = np.diag((BOX_UPPER - BOX_LOWER) / 2)
     R = A.T @ A / A.shape[0]
     ev = np.linalg.eigvalsh(D @ R @ D)
@@ -101,16 +101,16 @@ def run_emps(*, diagnostics: bool = True, progress: Any = None) -> dict[str, Any
     diagnostics : bool
         Also compute the evidence of ``summary["diagnostics"]`` (windowed least squares,
         the beta sweep). The identifiability and uncertainty diagnostics
-        (:mod:`hopfield_id.studies.diagnostics`, ``summary["identifiability"]``) are
+        ([`hopfield_id.studies.diagnostics`][], ``summary["identifiability"]``) are
         always computed.
     progress : bool, text stream or Progress, optional
-        Report progress (:func:`hopfield_id.progress.tracking`).
+        Report progress ([`hopfield_id.progress.tracking`][]).
 
     Returns
     -------
     dict
         ``time``, ``A``, ``y``, ``runs`` (EstimatorRun by name), ``estimators``,
-        ``identifiability`` (a :class:`~hopfield_id.studies.diagnostics.Diagnostics`) and
+        ``identifiability`` (a [`Diagnostics`][hopfield_id.studies.diagnostics.Diagnostics]) and
         ``summary`` (the JSON content).
     """
     # regression, one replay per estimator, validation, identifiability (+ diagnostics)

@@ -1,9 +1,11 @@
 """The published IDIM-LS recipe of the EMPS benchmark, on the general regression path.
 
 The model is the built-in ``emps`` model file: its output equation, the inverse dynamics
-:math:`\\tau = M\\ddot q + F_v\\dot q + F_c\\operatorname{sign}\\dot q + \\text{offset}`,
-gives the regression (:meth:`GrayBoxModel.linear_regression`) and the record is assembled by
-:func:`hopfield_id.data.assemble.record_from_recording` with the recipe's derivatives
+$\\tau = M\\ddot q + F_v\\dot q + F_c\\operatorname{sign}\\dot q + \\text{offset}$,
+gives the regression
+([`GrayBoxModel.linear_regression`][hopfield_id.model.GrayBoxModel.linear_regression]) and the
+record is assembled by
+[`hopfield_id.data.assemble.record_from_recording`][] with the recipe's derivatives
 (zero-phase 4th-order Butterworth at 100 Hz on ``qm``, central differences; the force is
 not low-passed, as in the published script). What stays specific to the benchmark is the
 recipe's edges and decimation, and the published numbers it reproduces.
@@ -77,18 +79,18 @@ def emps_regression(
 
     Steps (EMPS_Description.pdf §3.1--3.2, ``Script_IDIM_LS.m``):
 
-    1. :math:`q_f` = ``qm`` through a 4th-order Butterworth low-pass at 100 Hz, forward and
-       backward (:func:`~hopfield_id.data.derivatives.butterworth_derivatives`);
-    2. :math:`\\dot q_f, \\ddot q_f` by central differences, twice;
+    1. $q_f$ = ``qm`` through a 4th-order Butterworth low-pass at 100 Hz, forward and
+       backward ([`butterworth_derivatives`][hopfield_id.data.butterworth_derivatives]);
+    2. $\\dot q_f, \\ddot q_f$ by central differences, twice;
     3. drop ``edges`` = (start, end) samples (the script drops the first 49 only);
-    4. :math:`X = [\\ddot q_f,\\ \\dot q_f,\\ \\operatorname{sign}\\dot q_f,\\ 1]`,
-       :math:`y = g_\\tau v_{ir}`: the regression of the ``emps`` model's output equation;
-    5. low-pass and decimate every column of :math:`X` and :math:`y` by ``decimate``.
+    4. $X = [\\ddot q_f,\\ \\dot q_f,\\ \\operatorname{sign}\\dot q_f,\\ 1]$,
+       $y = g_\\tau v_{ir}$: the regression of the ``emps`` model's output equation;
+    5. low-pass and decimate every column of $X$ and $y$ by ``decimate``.
 
     Parameters
     ----------
     recording : Recording
-        Needs channels ``qm`` and ``force`` (as from :func:`load_emps`).
+        Needs channels ``qm`` and ``force`` (as from `load_emps`).
     decimate : int, default 10
         Decimation factor; 1 skips step 5.
     convention : {"matlab", "scipy"}, default ``"matlab"``
@@ -107,9 +109,9 @@ def emps_regression(
     Notes
     -----
     The decimation filter (Chebyshev-I of even order, 0.05 dB ripple, applied forward and
-    backward) has DC gain :math:`10^{-0.1/20} \approx 0.98855`, so the decimated constant
-    column is 0.98855 rather than 1. :math:`X` and :math:`y` are scaled alike, which leaves
-    :math:`\theta` and the relative error unchanged.
+    backward) has DC gain $10^{-0.1/20} \approx 0.98855$, so the decimated constant
+    column is 0.98855 rather than 1. $X$ and $y$ are scaled alike, which leaves
+    $\theta$ and the relative error unchanged.
     """
     start, end = _check_processing(decimate, convention, edges)
     n = recording.n_samples
@@ -137,25 +139,25 @@ def emps_idim_ls(
 ) -> dict[str, object]:
     """Inverse-dynamic-identification least squares (IDIM-LS) on an EMPS record.
 
-    Solves :math:`\\hat\\theta = \\arg\\min_\\theta \\lVert y - X\\theta \\rVert_2` with
-    :func:`numpy.linalg.lstsq` on the regression of :func:`emps_regression`.
+    Solves $\\hat\\theta = \\arg\\min_\\theta \\lVert y - X\\theta \\rVert_2$ with
+    `numpy.linalg.lstsq` on the regression of `emps_regression`.
 
     Parameters
     ----------
     recording : Recording
         EMPS record (channels ``qm`` and ``force``), e.g. ``load_emps()``.
     decimate, convention, edges
-        As in :func:`emps_regression`.
+        As in `emps_regression`.
 
     Returns
     -------
     dict
         ``M``, ``Fv``, ``Fc``, ``offset`` (floats); ``theta`` (array in that order);
         ``std`` (array of standard deviations
-        :math:`\\hat\\sigma_e \\sqrt{\\operatorname{diag}(X^\\top X)^{-1}}`, with the
+        $\\hat\\sigma_e \\sqrt{\\operatorname{diag}(X^\\top X)^{-1}}$, with the
         unbiased error deviation, as the published script); ``relative_error``
-        :math:`\\lVert y - X\\hat\\theta\\rVert / \\lVert y \\rVert` (a fraction);
-        ``error_norm``; ``condition_number`` (2-norm condition number of :math:`X`);
+        $\\lVert y - X\\hat\\theta\\rVert / \\lVert y \\rVert$ (a fraction);
+        ``error_norm``; ``condition_number`` (2-norm condition number of $X$);
         ``n_rows``.
 
     Notes
@@ -165,7 +167,7 @@ def emps_idim_ls(
     condition number 25.9883: the published values (95.1089, 203.5034, 20.3935, -3.1648,
     4.0834 %, 25.9883) to all published digits. With ``convention="scipy"``: 95.1007,
     203.5474, 20.3882, -3.1632, 4.137 % (within 0.05 % of published). The cross-test
-    :func:`emps_validation_error` on ``DATA_EMPS_PULSES`` is 5.9824 % (published 5.9824 %);
+    `emps_validation_error` on ``DATA_EMPS_PULSES`` is 5.9824 % (published 5.9824 %);
     6.017 % with ``convention="scipy"``.
     """
     X, y = emps_regression(recording, decimate=decimate, convention=convention, edges=edges)
@@ -195,11 +197,11 @@ def emps_validation_error(
 ) -> float:
     """Relative force prediction error of given parameters on an EMPS record.
 
-    .. math::
+    $$
+    e = \\frac{\\lVert y - X\\theta \\rVert_2}{\\lVert y \\rVert_2},
+    $$
 
-        e = \\frac{\\lVert y - X\\theta \\rVert_2}{\\lVert y \\rVert_2},
-
-    with :math:`X, y` built by :func:`emps_regression` with the same options as the fit.
+    with $X, y$ built by `emps_regression` with the same options as the fit.
 
     Parameters
     ----------
@@ -207,9 +209,9 @@ def emps_validation_error(
         EMPS record, typically ``load_emps("DATA_EMPS_PULSES")``.
     theta : mapping or sequence of float
         ``{"M": .., "Fv": .., "Fc": .., "offset": ..}`` (e.g. the result of
-        :func:`emps_idim_ls`) or the four values in that order.
+        `emps_idim_ls`) or the four values in that order.
     decimate, convention, edges
-        As in :func:`emps_regression`.
+        As in `emps_regression`.
 
     Returns
     -------

@@ -107,7 +107,7 @@ def overshoot(theta: np.ndarray, truth: np.ndarray, start: int, stop: int,
 
 
 def integral_abs_error(errors: np.ndarray, dt: float | np.ndarray) -> float:
-    """:math:`\\int \\sum_i |e_i|\\,dt` with rectangle (zero-order-hold) weights."""
+    """$\\int \\sum_i |e_i|\\,dt$ with rectangle (zero-order-hold) weights."""
     e = np.abs(np.asarray(errors, dtype=float))
     e = e.reshape(e.shape[0], -1).sum(axis=1)
     return float(np.sum(e * np.broadcast_to(np.asarray(dt, dtype=float), e.shape)))

@@ -1,47 +1,50 @@
 r"""``hopfield-id example panda-real``: the measured Franka Panda of Gaz et al. (2019), online.
 
 The record (positions, velocities and torques of the 7 joints, 20 544 rows over 21 s at
-about 1 kHz with jitter) is read with :func:`~hopfield_id.data.joint_logs.read_joint_text_log`
+about 1 kHz with jitter) is read with
+[`read_joint_text_log`][hopfield_id.data.joint_logs.read_joint_text_log]
 from a folder the user gives (the files are GPL-3.0 and not part of the installed
 package; the repository keeps a copy under ``data/panda_gaz2019/`` with their license).
 
 **Model.** example-robot-data's ``panda.urdf`` without the hand (``without=("panda_hand",)``:
 the logged torques fit the bare arm; the URDF's hand would add 0.76 kg to link 7), joints
 1–7, viscous, Coulomb and offset friction per joint, the box of
-:class:`~hopfield_id.robots.RobotModel` with ``margin`` 0.5 around the URDF's base
+[`RobotModel`][hopfield_id.robots.RobotModel] with ``margin`` 0.5 around the URDF's base
 parameters, friction bounded by the authors' bounds (``bounds_gM_friction.csv``: Coulomb
 and viscous in [0, 100], offset in [−100, 100]).
 
-**Signals.** :math:`\ddot q` from the logged velocity
-(:meth:`~hopfield_id.data.joint_logs.JointLog.accelerations`: uniform 1 ms grid, 4th-order
+**Signals.** $\ddot q$ from the logged velocity
+([`accelerations`][hopfield_id.data.joint_logs.JointLog.accelerations]: uniform 1 ms grid, 4th-order
 zero-phase Butterworth at 10 Hz, central difference). Every row is used, stale repeats
 included (they repeat an equation and change no estimate materially); the first 70 % of
-the rows identify, the last 30 % validate. Joint :math:`j`'s equation is divided by
-:math:`s_j`, its RMS torque over the identification rows, for every estimator.
+the rows identify, the last 30 % validate. Joint $j$'s equation is divided by
+$s_j$, its RMS torque over the identification rows, for every estimator.
 
 **Estimators** (each fed the same rows, in time order, with the record's own time steps):
 
-* ``recommended`` -- :func:`~hopfield_id.estimators.recommended_estimator` on the base
+* ``recommended`` -- [`recommended_estimator`][hopfield_id.estimators.recommended_estimator] on the
+  base
   parameters, its defaults;
-* ``consistent`` -- :class:`~hopfield_id.estimators.consistent.PhysicallyConsistentLS` on the
+* ``consistent`` --
+  [`PhysicallyConsistentLS`][hopfield_id.estimators.consistent.PhysicallyConsistentLS] on the
   full link parameters and friction, prior the URDF's links with weight
-  :math:`\gamma = 10^{-4}\,\overline{\|y\|^2}` (a ten-thousandth of one sample of the
-  scaled torques; :data:`PRIOR_FRACTION`), solved every 10 samples;
+  $\gamma = 10^{-4}\,\overline{\|y\|^2}$ (a ten-thousandth of one sample of the
+  scaled torques; `PRIOR_FRACTION`), solved every 10 samples;
 * ``rls`` -- recursive least squares without forgetting (a stationary record),
-  :math:`P_0 = \mathrm{diag}(d^2)/\sigma^2` with :math:`\sigma = 0.05` (the scaled torque
+  $P_0 = \mathrm{diag}(d^2)/\sigma^2$ with $\sigma = 0.05$ (the scaled torque
   error the batch fit leaves);
-* ``hopfield`` -- the paper's network on the base parameters, :math:`\beta` from a
+* ``hopfield`` -- the paper's network on the base parameters, $\beta$ from a
   misadjustment of 0.1 (the rule of ``example panda``);
 * ``batch_ls`` -- unconstrained least squares of the same rows: the floor of an online
-  estimator; ``batch_box_ls`` -- the same in the box (:func:`scipy.optimize.lsq_linear`),
+  estimator; ``batch_box_ls`` -- the same in the box (`scipy.optimize.lsq_linear`),
   the optimum ``recommended`` converges to.
 
 The online estimators on base parameters start at the URDF's base parameters clipped to
-1 % of the box width inside each bound (:data:`START_EDGE`).
+1 % of the box width inside each bound (`START_EDGE`).
 
 Reference rows: ``urdf_nominal`` (the URDF's links, no friction), and ``published`` -- the
 authors' identified model, evaluated by an independent check on the same split (the
-values of :data:`PUBLISHED_VALIDATION_ERROR`, quoted as constants: the model's code is
+values of `PUBLISHED_VALIDATION_ERROR`, quoted as constants: the model's code is
 GPL-3.0 and is not ported).
 """
 
@@ -129,7 +132,7 @@ def panda_arm_model(friction_bounds: Any = None) -> Any:
 
 def dh_frame_deviation(model: Any, count: int = 50, seed: int = 0) -> float:
     """Largest deviation [m or rad-equivalent] between the URDF's link frames 1–8 and the
-    modified-DH frames of :data:`DH_PANDA` over ``count`` random configurations."""
+    modified-DH frames of `DH_PANDA` over ``count`` random configurations."""
     from ..robots._pinocchio import require_pinocchio
 
     pin = require_pinocchio()
@@ -161,9 +164,9 @@ def _relative_rms(pred: np.ndarray, tau: np.ndarray) -> np.ndarray:
 
 
 def mass_matrix_min_eigenvalue(model: Any, theta_base: np.ndarray, q: np.ndarray) -> float:
-    """Smallest eigenvalue of :math:`\\tfrac12(M + M^\\top)` over the configurations ``q``
-    (N, 7), with :math:`M(q)` rebuilt from base parameters through the regressor:
-    column :math:`i` is :math:`Y_b(q, 0, e_i)\\theta_b - Y_b(q, 0, 0)\\theta_b` (friction
+    """Smallest eigenvalue of $\\tfrac12(M + M^\\top)$ over the configurations ``q``
+    (N, 7), with $M(q)$ rebuilt from base parameters through the regressor:
+    column $i$ is $Y_b(q, 0, e_i)\\theta_b - Y_b(q, 0, 0)\\theta_b$ (friction
     and gravity cancel)."""
     N, n = q.shape
     zero = np.zeros((N, n))

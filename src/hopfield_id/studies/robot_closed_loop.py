@@ -1,87 +1,94 @@
 r"""``hopfield-id example panda --closed-loop``: certainty-equivalence computed torque on the
 Franka Panda with a payload grasped mid-run, the controller using the *current* online
-estimate. The outputs are :mod:`hopfield_id.report.robot_closed_loop`.
+estimate. The outputs are `hopfield_id.report.robot_closed_loop`.
 
-**The loop** is :func:`~hopfield_id.simulation.closed_loop.simulate_closed_loop` on the
-true robot, :class:`~hopfield_id.simulation.robot_plant.RobotPlant` (RK4 with friction
-events, the payload attached at :math:`t_c`). At each sample :math:`t_k = kT_s` the digital
-controller reads the exact joint state :math:`(q_k, \dot q_k)` and
+**The loop** is [`simulate_closed_loop`][hopfield_id.simulation.closed_loop.simulate_closed_loop] on
+the
+true robot, [`RobotPlant`][hopfield_id.simulation.robot_plant.RobotPlant] (RK4 with friction
+events, the payload attached at $t_c$). At each sample $t_k = kT_s$ the digital
+controller reads the exact joint state $(q_k, \dot q_k)$ and
 
 1. forms the regression row of the *last* sample interval (below) and updates the
-   estimator's :class:`~hopfield_id.estimators._stream.Stream` with it;
-2. computes the torque with the estimate :math:`\hat\theta_k` it now holds (or, with the
+   estimator's [`Stream`][hopfield_id.estimators._stream.Stream] with it;
+2. computes the torque with the estimate $\hat\theta_k$ it now holds (or, with the
    inertia guard below, the last one that passed it),
 
-   .. math::
+   $\displaystyle \tau_k = Y(q_k, \dot q_k, \ddot q_{r,k})\,\bar\theta_k, \qquad \ddot q_{r,k} =
+   \ddot q_d + K_d(\dot q_d - \dot q_k) + K_p(q_d - q_k),$
 
-       \tau_k = Y(q_k, \dot q_k, \ddot q_{r,k})\,\bar\theta_k, \qquad
-       \ddot q_{r,k} = \ddot q_d + K_d(\dot q_d - \dot q_k) + K_p(q_d - q_k),
-
-   through :meth:`ComputedTorque.torque <hopfield_id.control.ComputedTorque.torque>` (the
-   Coulomb columns at the desired velocity), where :math:`\bar\theta_k` =
-   :meth:`RobotModel.full_from_base <hopfield_id.robots.RobotModel.full_from_base>`
-   :math:`(\hat\theta_k)` is the model's own embedding of the base estimate
-   (:math:`Y\bar\theta = Y_b\hat\theta`);
-3. the loop holds :math:`\tau_k` over :math:`[t_k, t_{k+1})` (zero-order hold) and the
+   through [`ComputedTorque.torque`][hopfield_id.control.ComputedTorque.torque] (the
+   Coulomb columns at the desired velocity), where $\bar\theta_k$ =
+   [`RobotModel.full_from_base`][hopfield_id.robots.RobotModel.full_from_base]
+   $(\hat\theta_k)$ is the model's own embedding of the base estimate
+   ($Y\bar\theta = Y_b\hat\theta$);
+3. the loop holds $\tau_k$ over $[t_k, t_{k+1})$ (zero-order hold) and the
    plant integrates the true robot. Nothing else is integrated here: the controller is an
-   :class:`~hopfield_id.simulation.closed_loop.AbstractController` owning the estimator
+   [`AbstractController`][hopfield_id.simulation.closed_loop.AbstractController] owning the
+   estimator
    stream (its rows are the midpoint rows below, not the loop's exact-acceleration rows,
    so the loop itself runs no estimator) and logging what it saw.
 
-**Acceleration, honestly.** The controller never sees :math:`\ddot q`. Over the interval
-:math:`[t_{k-1}, t_k]` the torque :math:`\tau_{k-1}` was held exactly, so the equation of
+**Acceleration, honestly.** The controller never sees $\ddot q$. Over the interval
+$[t_{k-1}, t_k]$ the torque $\tau_{k-1}$ was held exactly, so the equation of
 motion holds at every instant of it; the row at the interval's midpoint is
 
-.. math::
-
-    \tilde\tau_{k-1} \approx Y_b\Big(\tfrac{q_{k-1} + q_k}{2},\,
-    \tfrac{\dot q_{k-1} + \dot q_k}{2},\, \tfrac{\dot q_k - \dot q_{k-1}}{T_s}\Big)\,\theta ,
+$$
+\tilde\tau_{k-1} \approx Y_b\Big(\tfrac{q_{k-1} + q_k}{2},\,
+\tfrac{\dot q_{k-1} + \dot q_k}{2},\, \tfrac{\dot q_k - \dot q_{k-1}}{T_s}\Big)\,\theta ,
+$$
 
 a central difference of the measured velocities (second-order accurate:
-:math:`O(T_s^2)` residual, measured in ``summary["row_residual"]``), with
-:math:`\tilde\tau_{k-1}` the held torque plus the measurement noise of
-:class:`~hopfield_id.studies.robot_scenarios.PandaSetup` (1 % of each joint's RMS torque,
+$O(T_s^2)$ residual, measured in ``summary["row_residual"]``), with
+$\tilde\tau_{k-1}$ the held torque plus the measurement noise of
+[`PandaSetup`][hopfield_id.studies.robot_scenarios.PandaSetup] (1 % of each joint's RMS torque,
 seeded; the state is exact, as in the open-loop example). The row becomes available at
-:math:`t_k`: the estimate used for :math:`\tau_k` holds every interval up to
-:math:`t_k`, i.e. the data lag the torque by one sample (half a sample on average).
+$t_k$: the estimate used for $\tau_k$ holds every interval up to
+$t_k$, i.e. the data lag the torque by one sample (half a sample on average).
 A joint whose velocity is 0 at either end of the interval or changes sign within it
-(a reversal or stiction: Coulomb friction is not :math:`F_c\,\mathrm{sign}(\dot q)` over
-it) gets a zero row, as :func:`~hopfield_id.simulation.robot_record.robot_record` zeroes stuck
+(a reversal or stiction: Coulomb friction is not $F_c\,\mathrm{sign}(\dot q)$ over
+it) gets a zero row, as [`robot_record`][hopfield_id.simulation.robot_record.robot_record] zeroes
+stuck
 joints. Filtered offline derivatives (``butterworth``, ``savgol``) are zero-phase, i.e.
 non-causal, and cannot be used in a loop.
 
 **Estimators.** Those of ``example panda``
-(:func:`~hopfield_id.studies.robot_example.design_estimators`, every setting by its rule),
+([`design_estimators`][hopfield_id.studies.robot_example.design_estimators], every setting by its
+rule),
 designed from the open-loop estimation run of the same setup (the nominal computed-torque
 controller: an identification experiment before the loop is closed); the equations are
 scaled by that run's RMS torque per joint, as there. All start at
-:func:`~hopfield_id.studies.robot_scenarios.start_inside`.
+[`start_inside`][hopfield_id.studies.robot_scenarios.start_inside].
 
-**Controllers compared** (:data:`CONTROLLERS`): ``fixed_nominal``, the URDF parameters,
+**Controllers compared** (`CONTROLLERS`): ``fixed_nominal``, the URDF parameters,
 no payload (the lower bar, the controller of the open-loop example); ``fixed_true``, the
 true parameters, switched to the true ones with the payload at the grasp (the upper bar:
 its error is the zero-order hold's and the friction feed-forward's, no parameter error);
 ``ce_recommended``, ``ce_rls`` and ``ce_hopfield``, certainty equivalence with the
-recommended estimator (:func:`~hopfield_id.estimators.recommended_estimator`, the
+recommended estimator ([`recommended_estimator`][hopfield_id.estimators.recommended_estimator], the
 registry's ``recommended``), RLS and the Hopfield network, warm and ``_cold``, each with
 the inertia guard and ``_unguarded`` without it.
 
-**Inertia guard** (:class:`CertaintyEquivalence`, ``inertia_margin``): step 2 uses the
-newest estimate only if its inertia matrix at :math:`q_k` passes
-:math:`\mathrm{sym}\,\hat M(q_k) - \mu M_0(q_k) \succ 0` (:func:`inertia_passes`,
-:math:`M_0` the URDF's, :math:`\mu` = :data:`INERTIA_MARGIN`), else the last accepted
+**Inertia guard**
+([`CertaintyEquivalence`][hopfield_id.studies.robot_closed_loop.CertaintyEquivalence],
+``inertia_margin``): step 2 uses the
+newest estimate only if its inertia matrix at $q_k$ passes
+$\mathrm{sym}\,\hat M(q_k) - \mu M_0(q_k) \succ 0$
+([`inertia_passes`][hopfield_id.studies.robot_closed_loop.inertia_passes],
+$M_0$ the URDF's, $\mu$ = `INERTIA_MARGIN`), else the last accepted
 estimate if it passes there, else the URDF parameters; the estimator is not changed.
 
-**Metrics** (:func:`loop_metrics`), per joint and overall (the RMS over all joints):
-tracking RMS of :math:`e = q - q_d` before :math:`[0, t_c)` and after
-:math:`[t_c, t_{end}]` the grasp and over the last :math:`T_w` seconds; peak
-:math:`|e|` after the grasp; control effort :math:`\mathrm{RMS}(\tau)`; payload mass from
+**Metrics** ([`loop_metrics`][hopfield_id.studies.robot_closed_loop.loop_metrics]), per joint and
+overall (the RMS over all joints):
+tracking RMS of $e = q - q_d$ before $[0, t_c)$ and after
+$[t_c, t_{end}]$ the grasp and over the last $T_w$ seconds; peak
+$|e|$ after the grasp; control effort $\mathrm{RMS}(\tau)$; payload mass from
 the estimate's change since the grasp
-(:func:`~hopfield_id.studies.robot_example.payload_mass_track`) and its relative error at
+([`payload_mass_track`][hopfield_id.studies.robot_example.payload_mass_track]) and its relative
+error at
 the end; box-normalised parameter error at the end; the fraction of samples with an
-estimate outside the box; the smallest eigenvalue of :math:`M^{-1}\hat M` of what the
+estimate outside the box; the smallest eigenvalue of $M^{-1}\hat M$ of what the
 controller used and of the estimates; the guard's counts; ``stable``: the run completed
-with finite signals and :math:`\max|e|` below :attr:`PandaClosedLoop.error_bound`.
+with finite signals and $\max|e|$ below `PandaClosedLoop.error_bound`.
 """
 
 from __future__ import annotations
@@ -138,7 +145,7 @@ def _estimator_of(name: str) -> str:
 #: fixed true parameters (upper bar), then certainty equivalence with the recommended
 #: estimator, RLS and the Hopfield network, warm (started from the open-loop
 #: identification before the grasp) and ``_cold`` (from the box start), each with the
-#: inertia guard (:class:`CertaintyEquivalence`) and ``_unguarded`` without it.
+#: inertia guard (``CertaintyEquivalence``) and ``_unguarded`` without it.
 CONTROLLERS: tuple[str, ...] = ("fixed_nominal", "fixed_true", *_CE,
                                  *(f"{c}_unguarded" for c in _CE), *_CONSISTENT)
 
@@ -148,7 +155,7 @@ CONSISTENT_MEMORY = 1.0
 #: Its prior weight as a fraction of the mean squared scaled torque vector of a sample.
 CONSISTENT_PRIOR_FRACTION = 1e-4
 
-#: Default margin :math:`\mu` of the inertia guard (:class:`CertaintyEquivalence`): an
+#: Default margin :math:`\mu` of the inertia guard (``CertaintyEquivalence``): an
 #: estimate is used only if :math:`\hat M(q) \succeq \mu M_0(q)`, a tenth of the URDF's
 #: inertia in every direction (docs/robots.md, "Closed loop", for the choice).
 INERTIA_MARGIN: float = 0.1
@@ -162,7 +169,8 @@ class PandaClosedLoop:
     ----------
     panda : PandaSetup
         Robot, truth, trajectory (the optimised exciting one), gains, sample period,
-        horizon, payload and torque noise (:class:`PandaSetup`).
+        horizon, payload and torque noise
+        ([`PandaSetup`][hopfield_id.studies.robot_scenarios.PandaSetup]).
     substeps : int
         RK4 steps per sample period: the fewest with which every controller's run is
         simulated at 1 kHz (measured). With 1 the fixed true-parameter run stops at 1 ms
@@ -173,12 +181,13 @@ class PandaClosedLoop:
         with 4 all run. The integration error is not the reason: 4 instead of 2 steps
         change the true-parameter run's tracking RMS by 1e-11 rad.
     error_bound : float
-        A run is stopped as lost when :math:`\\max_j |q_j - q_{d,j}|` exceeds this (rad).
+        A run is stopped as lost when $\\max_j |q_j - q_{d,j}|$ exceeds this (rad).
     noise_seed : int
         Seed of the estimator's torque noise (the same sequence for every estimator).
     inertia_margin : float
-        :math:`\\mu` of the guarded controllers' inertia guard (:class:`CertaintyEquivalence`,
-        default :data:`INERTIA_MARGIN`); the ``_unguarded`` ones have none.
+        $\\mu$ of the guarded controllers' inertia guard
+        ([`CertaintyEquivalence`][hopfield_id.studies.robot_closed_loop.CertaintyEquivalence],
+        default `INERTIA_MARGIN`); the ``_unguarded`` ones have none.
     """
 
     panda: PandaSetup = field(default_factory=PandaSetup)
@@ -204,7 +213,8 @@ class _Lost(Exception):
 
 class _LoggedLoop(AbstractController):
     """What both controllers share: the computed-torque law, the log and the abort. A
-    controller of :func:`~hopfield_id.simulation.closed_loop.simulate_closed_loop` whose
+    controller of [`simulate_closed_loop`][hopfield_id.simulation.closed_loop.simulate_closed_loop]
+    whose
     state is this object (its estimator stream and log) rather than the array the loop
     passes: one object per run."""
 
@@ -255,7 +265,7 @@ class _LoggedLoop(AbstractController):
 
     def command(self, state: np.ndarray, t: float, x: np.ndarray,
                 theta_hat: np.ndarray | None, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """The torque at ``t`` from the exact state ``x = (q, qd)`` (:meth:`__call__`)."""
+        """The torque at ``t`` from the exact state ``x = (q, qd)`` (`__call__`)."""
         N = self.model.n_joints
         return self(t, x[:N].copy(), x[N:].copy()), state
 
@@ -297,7 +307,7 @@ class FixedParameters(_LoggedLoop):
     samples : int
         Samples of the run (the log's length).
     error_bound : float
-        Abort bound on :math:`\\max_j|e_j|` (rad).
+        Abort bound on $\\max_j|e_j|$ (rad).
     theta_after : array_like (n_full,), optional
         Parameters from ``switch_time`` on (the truth with the payload, for the upper bar).
     switch_time : float
@@ -324,38 +334,39 @@ class FixedParameters(_LoggedLoop):
 class CertaintyEquivalence(_LoggedLoop):
     r"""Computed torque with the estimator's current estimate (module docs).
 
-    At sample :math:`k \ge 1` the estimator stream is updated with the midpoint row of
-    :math:`[t_{k-1}, t_k]`, scaled per joint,
-    :math:`(Y_b(\bar q, \bar{\dot q}, \Delta\dot q/T_s)/s_j,\ \tilde\tau_{k-1,j}/s_j)`, then
-    :math:`\tau_k` is computed with the parameters :math:`\theta^u_k` the *inertia guard*
+    At sample $k \ge 1$ the estimator stream is updated with the midpoint row of
+    $[t_{k-1}, t_k]$, scaled per joint,
+    $(Y_b(\bar q, \bar{\dot q}, \Delta\dot q/T_s)/s_j,\ \tilde\tau_{k-1,j}/s_j)$, then
+    $\tau_k$ is computed with the parameters $\theta^u_k$ the *inertia guard*
     passes.
 
-    **Inertia guard** (``inertia_margin`` :math:`= \mu`). A rigid body's inertia matrix is
-    positive definite at every :math:`q`. With :math:`\tau = \hat M\ddot q_r + \hat h` and
-    the robot's :math:`M\ddot q + h = \tau`, the error :math:`e = q - q_d` obeys
+    **Inertia guard** (``inertia_margin`` $= \mu$). A rigid body's inertia matrix is
+    positive definite at every $q$. With $\tau = \hat M\ddot q_r + \hat h$ and
+    the robot's $M\ddot q + h = \tau$, the error $e = q - q_d$ obeys
 
-    .. math::
+    $$
+    \ddot e = -M^{-1}\hat M\,(K_d\dot e + K_p e) + (M^{-1}\hat M - I)\,\ddot q_d
+              + M^{-1}(\hat h - h),
+    $$
 
-        \ddot e = -M^{-1}\hat M\,(K_d\dot e + K_p e) + (M^{-1}\hat M - I)\,\ddot q_d
-                  + M^{-1}(\hat h - h),
+    so the feedback acts through $M^{-1}(q)\hat M(q)$, and an estimate with an
+    indefinite $\hat M(q)$ pushes some direction the wrong way. With $W(q)$ of
+    [`inertia_regressor`][hopfield_id.studies.robot_closed_loop.inertia_regressor] ($\hat M(q) =
+    W(q)\theta$) and $M_0(q) =
+    W(q)\theta_0$ the URDF's (physically consistent, so positive definite), an estimate
+    $\theta$ *passes at* $q$ iff
 
-    so the feedback acts through :math:`M^{-1}(q)\hat M(q)`, and an estimate with an
-    indefinite :math:`\hat M(q)` pushes some direction the wrong way. With :math:`W(q)` of
-    :func:`inertia_regressor` (:math:`\hat M(q) = W(q)\theta`) and :math:`M_0(q) =
-    W(q)\theta_0` the URDF's (physically consistent, so positive definite), an estimate
-    :math:`\theta` *passes at* :math:`q` iff
-
-    .. math::
-
-        \tfrac12\big(\hat M(q) + \hat M(q)^\top\big) - \mu M_0(q) \succ 0
+    $$
+    \tfrac12\big(\hat M(q) + \hat M(q)^\top\big) - \mu M_0(q) \succ 0
+    $$
 
     (a Cholesky factorisation of the 7×7 matrix succeeds), i.e. the smallest generalised
-    eigenvalue of :math:`(\hat M, M_0)` exceeds :math:`\mu`. At each sample the controller
-    uses the first that passes at :math:`q_k` of: the newest estimate
-    :math:`\hat\theta_k`; the last estimate it accepted (``held``); the URDF parameters
-    :math:`\theta_0` (``fallback``; they pass for any :math:`\mu < 1`). The estimator
+    eigenvalue of $(\hat M, M_0)$ exceeds $\mu$. At each sample the controller
+    uses the first that passes at $q_k$ of: the newest estimate
+    $\hat\theta_k$; the last estimate it accepted (``held``); the URDF parameters
+    $\theta_0$ (``fallback``; they pass for any $\mu < 1$). The estimator
     itself is not touched: it keeps learning from every row. ``None`` switches the guard
-    off (plain certainty equivalence: :math:`\theta^u_k = \hat\theta_k`).
+    off (plain certainty equivalence: $\theta^u_k = \hat\theta_k$).
 
     Parameters
     ----------
@@ -366,9 +377,9 @@ class CertaintyEquivalence(_LoggedLoop):
     estimator : AbstractEstimator
         A regression estimator of ``model`` (its ``stream()`` is used).
     sample_period : float
-        :math:`T_s` (s).
+        $T_s$ (s).
     torque_scale : array_like (N,)
-        :math:`s_j`, the equations' scale.
+        $s_j$, the equations' scale.
     noise_std : array_like (N,)
         Standard deviation of the measured torque's noise (N m); zeros for none.
     seed : int
@@ -376,18 +387,18 @@ class CertaintyEquivalence(_LoggedLoop):
     samples : int
         Samples of the run (the log's length).
     error_bound : float
-        Abort bound on :math:`\max_j|e_j|` (rad).
+        Abort bound on $\max_j|e_j|$ (rad).
     state : array_like, optional
         The estimator's start state (default its ``init()``, i.e. its ``theta0``).
     inertia_margin : float or None
-        :math:`\mu \in [0, 1)` of the guard (default :data:`INERTIA_MARGIN`); None: no guard.
+        $\mu \in [0, 1)$ of the guard (default `INERTIA_MARGIN`); None: no guard.
     label : str, optional
         Name in the loop's results (default the class name).
 
     Raises
     ------
     SettingError
-        ``inertia_margin`` outside :math:`[0, 1)`.
+        ``inertia_margin`` outside $[0, 1)$.
     """
 
     def __init__(self, model: Any, trajectory: Any, *, kp: float, kd: float, estimator: Any,
@@ -423,8 +434,9 @@ class CertaintyEquivalence(_LoggedLoop):
         self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def passes(self, W: np.ndarray, theta: np.ndarray) -> bool:
-        """Whether ``theta`` passes the guard at the :math:`q` of ``W``
-        (:func:`inertia_passes` with the URDF parameters and this controller's margin)."""
+        """Whether ``theta`` passes the guard at the $q$ of ``W``
+        ([`inertia_passes`][hopfield_id.studies.robot_closed_loop.inertia_passes] with the URDF
+        parameters and this controller's margin)."""
         assert self.margin is not None
         return inertia_passes(W, theta, self._nominal, self.margin)
 
@@ -484,11 +496,13 @@ class CertaintyEquivalence(_LoggedLoop):
 class ConsistentEquivalence(CertaintyEquivalence):
     r"""Computed torque with the physically consistent estimator's current estimate.
 
-    As :class:`CertaintyEquivalence` without a guard, but the estimator
-    (:class:`~hopfield_id.estimators.consistent.PhysicallyConsistentLS`) is fed the midpoint
+    As [`CertaintyEquivalence`][hopfield_id.studies.robot_closed_loop.CertaintyEquivalence] without
+    a guard, but the estimator
+    ([`PhysicallyConsistentLS`][hopfield_id.estimators.consistent.PhysicallyConsistentLS]) is fed
+    the midpoint
     rows of the *full* regressor (its first ``estimator.n`` columns: the payload joins the
     last link) and the torque is computed with its full estimate, a realisable robot at
-    every sample, so :math:`\hat M(q) \succ 0` at every :math:`q`."""
+    every sample, so $\hat M(q) \succ 0$ at every $q$."""
 
     def __init__(self, model: Any, trajectory: Any, *, estimator: Any, state: Any = None,
                  **rest: Any) -> None:
@@ -536,7 +550,7 @@ class LoopRun:
     Attributes
     ----------
     name : str
-        One of :data:`CONTROLLERS`.
+        One of `CONTROLLERS`.
     t : ndarray (S,)
         Sample times (fewer than planned when the run was lost).
     q, qd, q_ref, qd_ref, tau : ndarray (S, N)
@@ -545,12 +559,13 @@ class LoopRun:
         Registry name of the estimator in the loop, ``""`` for a fixed controller.
     theta : ndarray (S, n)
         The base parameters each torque was computed with (what the inertia guard passed,
-        or the fixed controller's parameters through :meth:`RobotModel.to_base`).
+        or the fixed controller's parameters through
+        [`RobotModel.to_base`][hopfield_id.robots.RobotModel.to_base]).
     estimate : ndarray (S, n)
         The estimator's estimate at each sample (``theta`` for a fixed controller; equal to
         ``theta`` without a guard).
     payload_mass : ndarray (S,)
-        :math:`\\hat m_p` from the estimate's change since the grasp; NaN before it and for
+        $\\hat m_p$ from the estimate's change since the grasp; NaN before it and for
         fixed controllers.
     theta_true : ndarray (S, n)
         True base parameters.
@@ -560,12 +575,13 @@ class LoopRun:
     us_per_sample : dict
         Seconds per sample in microseconds: ``controller`` (the torque law),
         ``estimator`` (row, update and readout), ``guard`` (the inertia guard's
-        :func:`inertia_regressor` and Cholesky factorisations) and ``loop`` (everything,
+        [`inertia_regressor`][hopfield_id.studies.robot_closed_loop.inertia_regressor] and Cholesky
+        factorisations) and ``loop`` (everything,
         the plant's integration included).
     zero_rows : int
         Joint rows zero-weighted (reversals, stiction).
     guard : dict
-        The inertia guard's record (empty without one): ``margin`` :math:`\\mu`,
+        The inertia guard's record (empty without one): ``margin`` $\\mu$,
         ``held`` (samples that used the last accepted estimate), ``fallback`` (samples that
         used the URDF parameters), ``first_rejected`` (time of the first rejected estimate,
         s, or None).
@@ -594,12 +610,12 @@ class LoopRun:
 
     @property
     def error(self) -> np.ndarray:
-        """Position tracking error :math:`q - q_d`, (S, N)."""
+        """Position tracking error $q - q_d$, (S, N)."""
         return self.q - self.q_ref
 
     @property
     def velocity_error(self) -> np.ndarray:
-        """Velocity tracking error :math:`\\dot q - \\dot q_d`, (S, N)."""
+        """Velocity tracking error $\\dot q - \\dot q_d$, (S, N)."""
         return self.qd - self.qd_ref
 
     def to_dataframe(self) -> pd.DataFrame:
@@ -624,20 +640,21 @@ def _rms_joints(x: np.ndarray) -> list[float] | None:
 
 
 def inertia_regressor(model: Any, q: np.ndarray) -> np.ndarray:
-    r"""The inertia matrix's regressor at ``q``: :math:`W(q)`, shape (N, N, n), with
-    :math:`\hat M(q) = W(q)\,\theta` for any base parameters :math:`\theta`.
+    r"""The inertia matrix's regressor at ``q``: $W(q)$, shape (N, N, n), with
+    $\hat M(q) = W(q)\,\theta$ for any base parameters $\theta$.
 
-    Column :math:`j` of :math:`M` is what the base regressor gives for a unit acceleration
-    of joint :math:`j` at rest, minus its value at rest,
+    Column $j$ of $M$ is what the base regressor gives for a unit acceleration
+    of joint $j$ at rest, minus its value at rest,
 
-    .. math::
+    $$
+    W_{:,j,:}(q) = Y_b(q, 0, e_j) - Y_b(q, 0, 0),
+    $$
 
-        W_{:,j,:}(q) = Y_b(q, 0, e_j) - Y_b(q, 0, 0),
-
-    since :math:`Y_b(q, 0, \ddot q)\theta = M(q)\ddot q + g(q) + f_0` (at rest the
-    velocity terms and viscous and Coulomb friction vanish; gravity :math:`g` and the offset
-    :math:`f_0` cancel). :math:`N + 1` calls of :meth:`RobotModel.regressor
-    <hopfield_id.robots.RobotModel.regressor>`; no regressor code is repeated.
+    since $Y_b(q, 0, \ddot q)\theta = M(q)\ddot q + g(q) + f_0$ (at rest the
+    velocity terms and viscous and Coulomb friction vanish; gravity $g$ and the offset
+    $f_0$ cancel). $N + 1$ calls of
+    [`RobotModel.regressor`][hopfield_id.robots.RobotModel.regressor]; no regressor code is
+    repeated.
 
     Parameters
     ----------
@@ -648,7 +665,7 @@ def inertia_regressor(model: Any, q: np.ndarray) -> np.ndarray:
     Returns
     -------
     ndarray (N, N, n)
-        ``W[i, j, :] @ theta`` is :math:`M_{ij}(q)`.
+        ``W[i, j, :] @ theta`` is $M_{ij}(q)$.
     """
     q = np.asarray(q, dtype=float)
     N = q.shape[0]
@@ -659,26 +676,27 @@ def inertia_regressor(model: Any, q: np.ndarray) -> np.ndarray:
 
 def inertia_passes(W: np.ndarray, theta: np.ndarray, reference: np.ndarray,
                    margin: float) -> bool:
-    r"""The inertia guard's test (:class:`CertaintyEquivalence`):
-    :math:`\tfrac12(\hat M + \hat M^\top) - \mu M_0 \succ 0` at one :math:`q`.
+    r"""The inertia guard's test
+    ([`CertaintyEquivalence`][hopfield_id.studies.robot_closed_loop.CertaintyEquivalence]):
+    $\tfrac12(\hat M + \hat M^\top) - \mu M_0 \succ 0$ at one $q$.
 
     Parameters
     ----------
     W : ndarray (N, N, n)
-        :func:`inertia_regressor` at :math:`q`.
+        [`inertia_regressor`][hopfield_id.studies.robot_closed_loop.inertia_regressor] at $q$.
     theta : ndarray (n,)
-        The base parameters tested, :math:`\hat M = W\theta`.
+        The base parameters tested, $\hat M = W\theta$.
     reference : ndarray (n,)
-        Base parameters of the reference :math:`M_0 = W\theta_0` (the URDF's).
+        Base parameters of the reference $M_0 = W\theta_0$ (the URDF's).
     margin : float
-        :math:`\mu \ge 0`.
+        $\mu \ge 0$.
 
     Returns
     -------
     bool
         Whether the Cholesky factorisation of the N×N matrix succeeds (equivalently the
-        smallest generalised eigenvalue of :math:`(\mathrm{sym}\,\hat M, M_0)` exceeds
-        :math:`\mu`, for :math:`M_0 \succ 0`).
+        smallest generalised eigenvalue of $(\mathrm{sym}\,\hat M, M_0)$ exceeds
+        $\mu$, for $M_0 \succ 0$).
     """
     Mh = W @ theta
     A = 0.5 * (Mh + Mh.T) - margin * (W @ reference)
@@ -690,16 +708,17 @@ def inertia_passes(W: np.ndarray, theta: np.ndarray, reference: np.ndarray,
 
 
 def _mass_matrix(model: Any, q: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    r""":math:`M(q)` of base parameters ``theta`` (:func:`inertia_regressor`)."""
+    r"""$M(q)$ of base parameters ``theta``
+    ([`inertia_regressor`][hopfield_id.studies.robot_closed_loop.inertia_regressor])."""
     return inertia_regressor(model, q) @ np.asarray(theta, dtype=float)
 
 
 def _inertia_ratio_min(run: LoopRun, model: Any, points: int = 400,
                        theta: np.ndarray | None = None) -> float | None:
-    r"""Smallest generalised eigenvalue of :math:`(\hat M(q), M(q))` over the run (at most
+    r"""Smallest generalised eigenvalue of $(\hat M(q), M(q))$ over the run (at most
     ``points`` samples, evenly spread, and the last): 1 when the controller's inertia is
-    right; the closed-loop error obeys :math:`\ddot e + K_d\dot e + K_p e = 0` only
-    through :math:`M^{-1}\hat M`, and a value <= 0 means :math:`\hat M` is not positive
+    right; the closed-loop error obeys $\ddot e + K_d\dot e + K_p e = 0$ only
+    through $M^{-1}\hat M$, and a value <= 0 means $\hat M$ is not positive
     definite there, i.e. the computed-torque feedback pushes some direction the wrong way.
     ``theta`` (default ``run.theta``, what the controller used) may be ``run.estimate``."""
     import scipy.linalg
@@ -734,10 +753,10 @@ def loop_metrics(run: LoopRun, model: Any, setup: PandaClosedLoop) -> dict[str, 
         ``_joints`` lists, ``peak_error_after`` (rad), ``control_rms`` (N m, overall) and
         ``control_rms_joints``, ``payload_mass_end`` (kg) and ``payload_mass_error_end``
         (relative), ``parameter_error_end_box_rms``, ``outside_box_fraction``,
-        ``inertia_ratio_min`` (the smallest eigenvalue of :math:`M^{-1}\hat M` over the
-        run, 1 for the truth, <= 0: :math:`\hat M` indefinite; of the parameters the
+        ``inertia_ratio_min`` (the smallest eigenvalue of $M^{-1}\hat M$ over the
+        run, 1 for the truth, <= 0: $\hat M$ indefinite; of the parameters the
         controller used) and ``inertia_ratio_min_estimate`` (the same of the estimator's
-        estimates), ``guard`` (:attr:`LoopRun.guard`, None without one), ``stable``,
+        estimates), ``guard`` (`LoopRun.guard`, None without one), ``stable``,
         ``status``, ``message``, ``us_per_sample`` and ``zero_rows``. Values that do not
         exist (after the grasp for a run lost before it, the payload of a fixed controller)
         are None.
@@ -790,7 +809,7 @@ def loop_metrics(run: LoopRun, model: Any, setup: PandaClosedLoop) -> dict[str, 
 
 def run_loop(setup: PandaClosedLoop, name: str, *, estimators: dict[str, Any] | None = None,
              torque_scale: Any = None, states: dict[str, Any] | None = None) -> LoopRun:
-    """Simulate one controller of :data:`CONTROLLERS` on the true robot.
+    """Simulate one controller of `CONTROLLERS` on the true robot.
 
     Parameters
     ----------
@@ -799,9 +818,11 @@ def run_loop(setup: PandaClosedLoop, name: str, *, estimators: dict[str, Any] | 
         Which controller.
     estimators : dict of str to estimator, optional
         The designed estimators by registry name (``rls``, ``hopfield``); needed for the
-        ``ce_*`` controllers (:func:`run_panda_closed_loop` designs them).
+        ``ce_*`` controllers
+        ([`run_panda_closed_loop`][hopfield_id.studies.robot_closed_loop.run_panda_closed_loop]
+        designs them).
     torque_scale : array_like (N,), optional
-        :math:`s_j` of the equations (needed for the ``ce_*`` controllers); the torque noise
+        $s_j$ of the equations (needed for the ``ce_*`` controllers); the torque noise
         is ``setup.panda.torque_noise`` times it.
     states : dict of str to ndarray, optional
         Start states by registry name for the warm ``ce_rls`` and ``ce_hopfield``
@@ -910,9 +931,9 @@ class PandaClosedLoopResult:
     setup : PandaClosedLoop
     model : RobotModel
     runs : dict of str to LoopRun
-        By controller (:data:`CONTROLLERS`).
+        By controller (`CONTROLLERS`).
     metrics : dict of str to dict
-        :func:`loop_metrics` by controller.
+        [`loop_metrics`][hopfield_id.studies.robot_closed_loop.loop_metrics] by controller.
     summary : dict
         The JSON content: setup, design numbers, row residual, metrics, per-sample costs.
     """
@@ -926,7 +947,7 @@ class PandaClosedLoopResult:
 
 def _row_residual(run: Any, model: Any, scale: np.ndarray, ts: float) -> dict[str, Any]:
     """How well the midpoint rows hold on the open-loop run's exact signals: the RMS of
-    :math:`(A\\theta - y)` per joint in units of :math:`s_j` (the torque noise is 0.01
+    $(A\\theta - y)$ per joint in units of $s_j$ (the torque noise is 0.01
     there), over intervals without a reversal or stiction."""
     q, qd, tau = run.q, run.qd, run.tau
     qm, vm, am = 0.5 * (q[1:] + q[:-1]), 0.5 * (qd[1:] + qd[:-1]), np.diff(qd, axis=0) / ts
@@ -946,7 +967,7 @@ def _grasp_rows(run: LoopRun, model: Any, scale: np.ndarray, ts: float, tc: floa
                 noise: float, window: int = 10) -> dict[str, Any] | None:
     r"""Does a row mix the two plants? The loop's midpoint rows of one run, recomputed
     from its log without noise, against the true parameters of their interval
-    (:math:`\theta` before the grasp for :math:`[t_{k-1}, t_k]` with :math:`t_{k-1} < t_c`,
+    ($\theta$ before the grasp for $[t_{k-1}, t_k]$ with $t_{k-1} < t_c$,
     after it otherwise): the largest scaled residual over the joints the loop keeps, per
     row. Returned: the largest before the grasp, the largest over the ``window`` rows on
     each side of it, and how many of those exceed the torque noise (``noise``, scaled
@@ -992,13 +1013,15 @@ def run_panda_closed_loop(*, quick: bool = False, setup: PandaClosedLoop | None 
     Parameters
     ----------
     quick : bool
-        The quick setup (:meth:`PandaClosedLoop.quick`).
+        The quick setup
+        ([`PandaClosedLoop.quick`][hopfield_id.studies.robot_closed_loop.PandaClosedLoop.quick]).
     setup : PandaClosedLoop, optional
-        Another setup (default :class:`PandaClosedLoop`).
+        Another setup (default
+        [`PandaClosedLoop`][hopfield_id.studies.robot_closed_loop.PandaClosedLoop]).
     controllers : tuple of str
-        Which of :data:`CONTROLLERS`.
+        Which of `CONTROLLERS`.
     progress : bool, text stream or Progress, optional
-        Report progress (:func:`hopfield_id.progress.tracking`).
+        Report progress ([`hopfield_id.progress.tracking`][]).
 
     Returns
     -------

@@ -1,47 +1,48 @@
 r"""``hopfield-id example panda``: every base parameter and friction of a Franka Panda online,
-with a payload grasped mid-run. The outputs are :mod:`hopfield_id.report.robots`.
+with a payload grasped mid-run. The outputs are `hopfield_id.report.robots`.
 
-The experiment is :class:`~hopfield_id.studies.robot_scenarios.PandaSetup` (its docs list
+The experiment is [`PandaSetup`][hopfield_id.studies.robot_scenarios.PandaSetup] (its docs list
 every choice). One simulated run is measured twice, noise free and with 1 % torque noise,
-and every estimator of :data:`ESTIMATORS_COMPARED` is replayed over both records
-(:func:`~hopfield_id.simulation.replay`); the final estimates predict the torques of a
+and every estimator of `ESTIMATORS_COMPARED` is replayed over both records
+([`replay`][hopfield_id.simulation.replay]); the final estimates predict the torques of a
 separate validation run.
 
-**Regression.** Joint :math:`j`'s equation is divided by :math:`s_j`, its RMS measured
-torque over the record (:func:`~hopfield_id.simulation.robot_record.robot_record`,
+**Regression.** Joint $j$'s equation is divided by $s_j$, its RMS measured
+torque over the record ([`robot_record`][hopfield_id.simulation.robot_record.robot_record],
 ``torque_scale``): with noise of 1 % of each joint's RMS torque this is the weighting of the
 best linear unbiased estimate, and it puts the wrist's equations (RMS torque 2 N m) on the
 scale of the shoulder's (27 N m). Rows of joints stuck by stiction are zero-weighted.
 
 **Estimator settings** (by rules, stated here, none tuned to the targets; the estimators are
 designed once for the 1 % case, from the regressors of its record, and run unchanged on
-both records). :math:`T_s` is the sample period, :math:`d` the box half widths,
-:math:`\hat R = \tfrac1K\sum_k A_k^\top A_k` (regressors only), :math:`m = 7`,
-:math:`T_w = 5` s the window in which the payload must be found.
+both records). $T_s$ is the sample period, $d$ the box half widths,
+$\hat R = \tfrac1K\sum_k A_k^\top A_k$ (regressors only), $m = 7$,
+$T_w = 5$ s the window in which the payload must be found.
 
 * All start at the model's nominal values moved into the middle half of the box
-  (:func:`~hopfield_id.studies.robot_scenarios.start_inside`; the URDF's viscous friction sits
+  ([`start_inside`][hopfield_id.studies.robot_scenarios.start_inside]; the URDF's viscous friction
+  sits
   at the edge of its box, where the network's gain has collapsed).
-* **Hopfield network**, :math:`\beta` from the misadjustment (derivation): near the box
-  centre the network is the gradient flow :math:`\dot s = -\beta^{-1} D A^\top(ADs - y)`;
-  under white output noise of variance :math:`\sigma^2` its stationary parameter error has
-  covariance :math:`\sigma^2 T_s/(2\beta)\,I` in box coordinates, so the excess prediction
-  error is :math:`M = T_s\,\mathrm{tr}(D\hat RD)/(2\beta m)` of the noise power. We take
-  :math:`M = 0.1` (the customary 10 % of adaptive filtering, Widrow and Stearns):
-  :math:`\beta = T_s\,\mathrm{tr}(D\hat RD)/(2Mm)`. This uses the whole spectrum of
-  :math:`D\hat RD`, not its smallest eigenvalue: the box widths of the base parameters
-  differ by a factor 400 and :math:`D\hat RD` has a condition number near :math:`10^6`, so a
-  :math:`\beta` that made the weakest direction settle in :math:`T_w` would run the strongest
-  at :math:`10^6/T_w` per second and pass the noise through unfiltered. The price, measured
+* **Hopfield network**, $\beta$ from the misadjustment (derivation): near the box
+  centre the network is the gradient flow $\dot s = -\beta^{-1} D A^\top(ADs - y)$;
+  under white output noise of variance $\sigma^2$ its stationary parameter error has
+  covariance $\sigma^2 T_s/(2\beta)\,I$ in box coordinates, so the excess prediction
+  error is $M = T_s\,\mathrm{tr}(D\hat RD)/(2\beta m)$ of the noise power. We take
+  $M = 0.1$ (the customary 10 % of adaptive filtering, Widrow and Stearns):
+  $\beta = T_s\,\mathrm{tr}(D\hat RD)/(2Mm)$. This uses the whole spectrum of
+  $D\hat RD$, not its smallest eigenvalue: the box widths of the base parameters
+  differ by a factor 400 and $D\hat RD$ has a condition number near $10^6$, so a
+  $\beta$ that made the weakest direction settle in $T_w$ would run the strongest
+  at $10^6/T_w$ per second and pass the noise through unfiltered. The price, measured
   and reported: weakly excited directions converge slowly.
-* **Gradient law**, gain-matched to the network near the centre: :math:`k_j = d_j^2/(2\beta)`.
-* **RLS**, forgetting memory :math:`T_w/5 = 1` s (:math:`\lambda = 1 - T_s/1\,\mathrm s`; the
-  data before a change weigh :math:`e^{-5}` after :math:`T_w`), :math:`P_0 = \mathrm{diag}(d^2)
-  /\sigma^2` (prior standard deviation the box half width, :math:`\sigma` = 1 % in the scaled
-  equations), trace bound :math:`10\,\mathrm{tr}\,P_0`.
-* **Kalman filter**, random-walk parameters: :math:`R_2 = \sigma^2`,
-  :math:`P_0 = \mathrm{diag}(d^2)`, :math:`R_1 = \mathrm{diag}((0.1\,d)^2)\,T_s/T_w` (within
-  :math:`T_w` each parameter may drift by a tenth of its box half width, one standard
+* **Gradient law**, gain-matched to the network near the centre: $k_j = d_j^2/(2\beta)$.
+* **RLS**, forgetting memory $T_w/5 = 1$ s ($\lambda = 1 - T_s/1\,\mathrm s$; the
+  data before a change weigh $e^{-5}$ after $T_w$), $P_0 = \mathrm{diag}(d^2)
+  /\sigma^2$ (prior standard deviation the box half width, $\sigma$ = 1 % in the scaled
+  equations), trace bound $10\,\mathrm{tr}\,P_0$.
+* **Kalman filter**, random-walk parameters: $R_2 = \sigma^2$,
+  $P_0 = \mathrm{diag}(d^2)$, $R_1 = \mathrm{diag}((0.1\,d)^2)\,T_s/T_w$ (within
+  $T_w$ each parameter may drift by a tenth of its box half width, one standard
   deviation).
 * **recommended**: its comparison settings.
 
@@ -49,10 +50,10 @@ both records). :math:`T_s` is the sample period, :math:`d` the box half widths,
 samples where no joint is stuck (the model cannot predict a stiction torque); per joint,
 the RMS error relative to the joint's RMS torque (target 2 %, noise free) and, at 1 % noise,
 relative to the *noise floor*, the RMS error of the true parameters against the same noisy
-torques (target 1.2). Payload: :math:`\hat m_p(t)` =
-``payload_from_base_change`` :math:`(\hat\theta(t) - \hat\theta(t_c))` (mass component), the
-estimate at :math:`t_c` being the last one made from data before the grasp; target: within 5 %
-of the true mass from :math:`t_c + 5` s on. Per-sample cost: the compiled replay here;
+torques (target 1.2). Payload: $\hat m_p(t)$ =
+``payload_from_base_change`` $(\hat\theta(t) - \hat\theta(t_c))$ (mass component), the
+estimate at $t_c$ being the last one made from data before the grasp; target: within 5 %
+of the true mass from $t_c + 5$ s on. Per-sample cost: the compiled replay here;
 regressor plus ``update()`` in ``benchmarks/robot_bench.py`` (target 50 µs).
 """
 
@@ -106,7 +107,7 @@ LEVELS = ("noise_free", "noise_1pct")
 
 
 def estimator_names() -> tuple[str, ...]:
-    """:data:`ESTIMATORS_COMPARED` that the registry has (``recommended`` may be missing)."""
+    """`ESTIMATORS_COMPARED` that the registry has (``recommended`` may be missing)."""
     return tuple(n for n in ESTIMATORS_COMPARED if n in ESTIMATORS)
 
 
@@ -117,13 +118,13 @@ class PandaDesign:
     Attributes
     ----------
     misadjustment : float
-        :math:`M` of the Hopfield network's :math:`\\beta` rule.
+        $M$ of the Hopfield network's $\\beta$ rule.
     memory_fraction : float
         RLS memory as a fraction of the tracking window.
     drift_fraction : float
         Kalman filter: random-walk standard deviation over the window, in box half widths.
     bound_factor : float
-        RLS trace bound in multiples of :math:`\\mathrm{tr}\\,P_0`.
+        RLS trace bound in multiples of $\\mathrm{tr}\\,P_0$.
     start_fraction : float
         Start within this middle fraction of every box.
     """
@@ -143,17 +144,17 @@ def design_estimators(record: Record, setup: PandaSetup, design: PandaDesign | N
     Parameters
     ----------
     record : Record
-        The record whose regressors set :math:`\\hat R` (the 1 % record).
+        The record whose regressors set $\\hat R$ (the 1 % record).
     setup : PandaSetup
     design : PandaDesign, optional
     names : tuple of str, optional
-        Which (default :func:`estimator_names`).
+        Which (default [`estimator_names`][hopfield_id.studies.robot_example.estimator_names]).
 
     Returns
     -------
     estimators : dict of str to estimator
     numbers : dict
-        :math:`\\mathrm{tr}(D\\hat RD)`, its extreme eigenvalues, :math:`\\beta` and the other
+        $\\mathrm{tr}(D\\hat RD)$, its extreme eigenvalues, $\\beta$ and the other
         settings, JSON-serialisable.
     """
     rule = design or PandaDesign()
@@ -224,9 +225,9 @@ def payload_mass_track(model: Any, theta: np.ndarray, t: np.ndarray, change_time
                        ) -> tuple[int, np.ndarray]:
     """Payload mass recovered from the change of the estimates since the grasp.
 
-    Returns the index :math:`k_c` of the first sample at or after ``change_time`` and
-    :math:`\\hat m_p(t_k)` for :math:`k \\ge k_c`: the mass component of
-    ``model.payload_from_base_change(theta[k] - theta[k_c])``. Row :math:`k_c` of a run is
+    Returns the index $k_c$ of the first sample at or after ``change_time`` and
+    $\\hat m_p(t_k)$ for $k \\ge k_c$: the mass component of
+    ``model.payload_from_base_change(theta[k] - theta[k_c])``. Row $k_c$ of a run is
     the estimate made from the samples before the grasp only.
     """
     kc = int(np.searchsorted(t, change_time - 1e-12))
@@ -263,20 +264,20 @@ def run_panda(*, quick: bool = False, setup: PandaSetup | None = None,
     quick : bool
         The setup's quick version (12 s at 500 Hz, for tests).
     setup : PandaSetup, optional
-        Another setup (default :class:`PandaSetup`).
+        Another setup (default [`PandaSetup`][hopfield_id.studies.robot_scenarios.PandaSetup]).
     progress : bool, text stream or Progress, optional
-        Report progress (:func:`hopfield_id.progress.tracking`).
+        Report progress ([`hopfield_id.progress.tracking`][]).
     diagnostics : bool
         Compute the identifiability and uncertainty diagnostics of the 1 % record.
         Without ``quick``, the summary also holds ``beta_sweep``: the Hopfield network at
-        :data:`BETA_FACTORS` times the rule's :math:`\beta`, evidence that the rule is not
+        `BETA_FACTORS` times the rule's $\beta$, evidence that the rule is not
         what misses the targets.
 
     Returns
     -------
     dict
         ``summary`` (the JSON content), ``setup``, ``model``, ``records`` and ``results`` by
-        noise level (:class:`~hopfield_id.simulation.EstimationResult`), ``estimators``,
+        noise level ([`EstimationResult`][hopfield_id.simulation.EstimationResult]), ``estimators``,
         ``validation`` (times, exact and measured torques, predictions by level and
         estimator, the consistent-sample mask), ``payload`` (mass tracks), ``errors``
         (box-normalised parameter error over time) and ``diagnostics``.

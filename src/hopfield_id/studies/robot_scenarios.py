@@ -1,7 +1,8 @@
 r"""Robot scenarios for ``compare``, and the Panda setup they share with ``example panda``.
 
-:class:`PandaSetup` holds every choice of the Franka Panda experiment: the
-model (:data:`~hopfield_id.data.robot_files.ROBOTS` ``["panda"]``: 7 arm joints, fingers
+[`PandaSetup`][hopfield_id.studies.robot_scenarios.PandaSetup] holds every choice of the Franka
+Panda experiment: the
+model (`ROBOTS` ``["panda"]``: 7 arm joints, fingers
 locked, viscous, Coulomb and offset friction, a payload slot of 3 kg within 0.2 m), the true
 robot, the exciting trajectory, the controller, the payload grasped mid-run, the torque
 noise and the validation trajectory. None of the values is measured on a real Panda; each is
@@ -15,13 +16,14 @@ a stated choice:
   the shoulder to the wrist (larger joints, larger gears, more friction).
 * **Trajectory.** A Fourier series of 5 harmonics per joint with period 5 s, optimised for
   the condition number of the base regressor within 90 % of the position, speed and torque
-  limits (:func:`~hopfield_id.robots.optimise_excitation`, 60 SLSQP iterations; iterations,
+  limits ([`optimise_excitation`][hopfield_id.robots.optimise_excitation], 60 SLSQP iterations;
+  iterations,
   not seconds, bound it, so the result does not depend on the machine). The period is the
   5 s in which the payload must be found: every 5 s window after the grasp holds one
   whole optimised period (a 1 s window of it does not determine the 64 parameters:
   cond = 4e19).
 * **Controller.** Computed torque with the *nominal* model (the controller does not know
-  the truth or the payload), :math:`K_p = 400`, :math:`K_d = 40` (critically damped), at
+  the truth or the payload), $K_p = 400$, $K_d = 40$ (critically damped), at
   the sample rate with a zero-order hold.
 * **Payload.** 2.0 kg grasped at 10 s, its centre of mass 0.15 m along the last joint's
   axis (beyond the hand), the inertia of a 10 x 10 x 6 cm box.
@@ -33,13 +35,16 @@ a stated choice:
 * **Validation.** A separate trajectory (4 harmonics, period 4 s, seed 1, 5 SLSQP
   iterations), 8 s (quick 4 s), with the payload held from the start.
 
-:class:`RobotScenario` is the ``compare`` face of such a setup. ``compare`` was written for
-:class:`~hopfield_id.studies.scenarios.Scenario`, whose plant is a gray-box model
-integrated by :func:`~hopfield_id.simulation.simulate_plant`; a robot scenario has the same
+[`RobotScenario`][hopfield_id.studies.robot_scenarios.RobotScenario] is the ``compare`` face of such
+a setup. ``compare`` was written for
+[`Scenario`][hopfield_id.studies.scenarios.Scenario], whose plant is a gray-box model
+integrated by [`simulate_plant`][hopfield_id.simulation.simulate_plant]; a robot scenario has the
+same
 attributes and methods that ``compare`` and its report use (``problem()``, ``record(seed,
 input_shift=...)``, ``describe()``, ``events``, the box, ...) but its record comes from
-:func:`~hopfield_id.simulation.robot_plant.simulate_robot` through
-:func:`~hopfield_id.simulation.robot_record.robot_record`, with the torques scaled per joint by
+[`simulate_robot`][hopfield_id.simulation.robot_plant.simulate_robot] through
+[`robot_record`][hopfield_id.simulation.robot_record.robot_record], with the torques scaled per
+joint by
 their RMS (``torque_scale="rms"``: prediction errors are then relative to each joint's
 torque). A tuning record (``input_shift``) starts the trajectory later, from its state there.
 """
@@ -70,11 +75,11 @@ __all__ = ["ROBOT_SCENARIOS", "PandaSetup", "RobotScenario", "ShiftedTrajectory"
 
 def start_inside(model: Any, fraction: float = 0.5) -> np.ndarray:
     r"""The model's nominal values moved into the middle ``fraction`` of each box:
-    :math:`\theta_0 = c + D\,\mathrm{clip}((\theta_n - c)/D, -f, f)`.
+    $\theta_0 = c + D\,\mathrm{clip}((\theta_n - c)/D, -f, f)$.
 
-    A bounded network's gain is :math:`1 - s^2` of its peak at the box coordinate
-    :math:`s`; the Panda's URDF viscous friction (0.003 N m s/rad in a box [0, 2]) sits at
-    :math:`s = -0.997`, where that gain is 0.006, and a start there stalls. Within the middle
+    A bounded network's gain is $1 - s^2$ of its peak at the box coordinate
+    $s$; the Panda's URDF viscous friction (0.003 N m s/rad in a box [0, 2]) sits at
+    $s = -0.997$, where that gain is 0.006, and a start there stalls. Within the middle
     half the gain is at least 3/4. Every estimator of a comparison starts here.
     """
     box = model.box
@@ -167,7 +172,7 @@ class PandaSetup:
                           payload=payload)
 
     def payload(self, time: float | None = None) -> PayloadChange:
-        """The payload, grasped at ``time`` (default :attr:`payload_time`)."""
+        """The payload, grasped at ``time`` (default `payload_time`)."""
         from ..simulation.robot_plant import PayloadChange
 
         a, b, c = self.payload_size
@@ -243,7 +248,7 @@ def _simulate(setup: PandaSetup, which: str, shift: float) -> RobotRecord:
 
 @dataclass(frozen=True)
 class RobotScenario:
-    """A robot scenario for :func:`~hopfield_id.studies.comparison.compare` (module docs).
+    """A robot scenario for [`compare`][hopfield_id.studies.comparison.compare] (module docs).
 
     Attributes
     ----------
@@ -251,7 +256,8 @@ class RobotScenario:
     setup : PandaSetup
     model : RobotModel
     theta0, lower, upper : ndarray (n,)
-        Start (:func:`start_inside`) and box (the model's).
+        Start ([`start_inside`][hopfield_id.studies.robot_scenarios.start_inside]) and box (the
+        model's).
     sample_period, t_end : float
     events, event_labels : tuple
         The payload grasp.
@@ -315,7 +321,8 @@ class RobotScenario:
 
 
 def panda_scenario(quick: bool, setup: PandaSetup | None = None) -> RobotScenario:
-    """The ``panda`` scenario: the setup of ``example panda`` (:class:`PandaSetup`)."""
+    """The ``panda`` scenario: the setup of ``example panda``
+    ([`PandaSetup`][hopfield_id.studies.robot_scenarios.PandaSetup])."""
     cfg = setup if setup is not None else PandaSetup()
     cfg = cfg.quick() if quick else cfg
     model = cfg.model()
@@ -332,5 +339,5 @@ def panda_scenario(quick: bool, setup: PandaSetup | None = None) -> RobotScenari
         event_labels=("payload grasped",))
 
 
-#: Robot scenarios by name, for :data:`hopfield_id.studies.scenarios.SCENARIOS`.
+#: Robot scenarios by name, for ``hopfield_id.studies.scenarios.SCENARIOS``.
 ROBOT_SCENARIOS: dict[str, Callable[[bool], RobotScenario]] = {"panda": panda_scenario}

@@ -2,7 +2,8 @@
 noise and the events that split the record into segments.
 
 Built-in scenarios (``get_scenario(name, quick=...)``); all but ``nonlip`` are built on
-the single-link manipulator of the paper's Section 5.1 (:class:`ManipulatorSetup` holds
+the single-link manipulator of the paper's Section 5.1
+([`ManipulatorSetup`][hopfield_id.studies.scenarios.ManipulatorSetup] holds
 its physical constants, the input and the box):
 
 ``manipulator``
@@ -22,16 +23,18 @@ its physical constants, the input and the box):
     nothing is excited, and the torque returns at 45 s. Tests covariance windup and
     recovery.
 ``nonlip``
-    The paper's Section 5.2: Eq. 11, :math:`\\dot x = u + x\\theta_1 e^{\\theta_2 x}`, not
-    linear in :math:`\\theta_2`; both parameters change at 20 s (:class:`NonlipSetup`),
+    The paper's Section 5.2: Eq. 11, $\\dot x = u + x\\theta_1 e^{\\theta_2 x}$, not
+    linear in $\\theta_2$; both parameters change at 20 s
+    ([`NonlipSetup`][hopfield_id.studies.scenarios.NonlipSetup]),
     noise free. The model has no linear regression: only signal-family estimators apply.
 
-A record is produced by :meth:`Scenario.record` for a seed through the one pipeline
-(:func:`~hopfield_id.simulation.simulate_plant` then
-:func:`~hopfield_id.simulation.measure`). The seed draws the noise; ``input_shift``
+A record is produced by [`Scenario.record`][hopfield_id.studies.scenarios.Scenario.record] for a
+seed through the one pipeline
+([`simulate_plant`][hopfield_id.simulation.simulate_plant] then
+`measure`). The seed draws the noise; ``input_shift``
 starts the input at another point of its period so that tuning
-(:mod:`hopfield_id.studies.comparison`) never sees the evaluation record even when there
-is no noise. The paper's reproductions (:mod:`hopfield_id.paper`) build on the same
+([`hopfield_id.studies.comparison`][]) never sees the evaluation record even when there
+is no noise. The paper's reproductions (`hopfield_id.paper`) build on the same
 setups.
 """
 
@@ -101,7 +104,7 @@ class ManipulatorSetup:
 
     @property
     def theta_nominal(self) -> np.ndarray:
-        """:math:`\\theta_n` from the nominal g, l, v, m."""
+        """$\\theta_n$ from the nominal g, l, v, m."""
         ml2 = self.m_nominal * self.l_nominal**2
         return np.array([-self.g / self.l_nominal, -self.v_nominal / ml2, 1.0 / ml2])
 
@@ -178,8 +181,8 @@ class NonlipSetup:
     upper: tuple[float, ...] | None = None
 
     def gray_box(self) -> GrayBoxModel:
-        """The built-in model named by :attr:`model`, with :attr:`nominal`,
-        :attr:`lower` and :attr:`upper` replacing its own where given."""
+        """The built-in model named by `model`, with `nominal`,
+        `lower` and `upper` replacing its own where given."""
         model = get_model(self.model)
         if self.nominal is None and self.lower is None and self.upper is None:
             return model
@@ -214,10 +217,10 @@ class Scenario:
     snr_db : float or None
         SNR of the additive measurement noise; None for noise free.
     solver, rtol, max_step
-        How the plant is integrated (:func:`~hopfield_id.simulation.simulate_plant`).
+        How the plant is integrated ([`simulate_plant`][hopfield_id.simulation.simulate_plant]).
     estimator_settings : dict of str to dict
         Study settings of the estimators built for this scenario, by registry name (see
-        :class:`~hopfield_id.estimators.registry.Problem`).
+        [`Problem`][hopfield_id.estimators.registry.Problem]).
     """
 
     name: str
@@ -385,7 +388,7 @@ def _nonlip(quick: bool) -> Scenario:
 
 def nonlip_scenario(cfg: NonlipSetup, *, name: str = "nonlip") -> Scenario:
     """The Section 5.2 scenario of a setup (its model and box, truth, input), noise free,
-    with the study settings :data:`NONLIP_ESTIMATOR_SETTINGS`."""
+    with the study settings `NONLIP_ESTIMATOR_SETTINGS`."""
     model = cfg.gray_box()
     return Scenario(
         name=name,
@@ -485,11 +488,12 @@ def scenario_from_model_text(
     rtol: float = 1e-10,
     max_step: float | None = None,
 ) -> Scenario:
-    """A :class:`Scenario` for a model file: its text, one input-signal table per input,
+    """A [`Scenario`][hopfield_id.studies.scenarios.Scenario] for a model file: its text, one
+    input-signal table per input,
     a parameter schedule table, the initial state, horizon and sample period. Events
     default to the schedule's change times; noisy signals to every non-input signal;
     ``snr_db`` adds measurement noise; ``solver``, ``rtol`` and ``max_step`` choose the
-    plant integrator (:func:`~hopfield_id.simulation.simulate_plant`)."""
+    plant integrator ([`simulate_plant`][hopfield_id.simulation.simulate_plant])."""
     from ..model.modelfile import model_from_toml_text
     from ..simulation.plant import SOLVERS
 
@@ -601,9 +605,10 @@ def load_scenario_file(path: str | Path) -> Scenario:
 
 
 def scenario_from_spec(spec: Mapping[str, Any]) -> Scenario:
-    """A :class:`Scenario` from a sweep's scenario specification.
+    """A [`Scenario`][hopfield_id.studies.scenarios.Scenario] from a sweep's scenario specification.
 
-    Built-in scenarios come from :func:`get_scenario` (``t_end`` and ``sample_period``
+    Built-in scenarios come from [`get_scenario`][hopfield_id.studies.scenarios.get_scenario]
+    (``t_end`` and ``sample_period``
     may override theirs); a model file (inlined as ``model_text``) needs ``inputs``,
     ``theta``, ``x0``, ``t_end`` and ``sample_period``.
     """

@@ -1,24 +1,24 @@
 r"""Fit of an estimate on a record it was not estimated from (held-out validation).
 
-For each regressed output, with :math:`y` the measured and :math:`\hat y` the predicted
-output over the :math:`N` samples,
+For each regressed output, with $y$ the measured and $\hat y$ the predicted
+output over the $N$ samples,
 
-.. math::
-
-    \text{RMS} = \sqrt{\tfrac1N \|y - \hat y\|^2}, \qquad
-    \text{NRMSE} = \frac{\|y - \hat y\|}{\|y - \bar y\|}, \qquad
-    \text{fit} = 100\,(1 - \text{NRMSE})\ \%,
+$$
+\text{RMS} = \sqrt{\tfrac1N \|y - \hat y\|^2}, \qquad
+\text{NRMSE} = \frac{\|y - \hat y\|}{\|y - \bar y\|}, \qquad
+\text{fit} = 100\,(1 - \text{NRMSE})\ \%,
+$$
 
 the fit being MATLAB's ``compare`` (System Identification Toolbox; ``goodnessOfFit`` with
 cost ``'NRMSE'``): 100 % is a perfect prediction, 0 % is no better than the mean of the
-data, and it is negative when worse. Also reported: :math:`\|y - \hat y\|/\|y\|`, the
+data, and it is negative when worse. Also reported: $\|y - \hat y\|/\|y\|$, the
 relative error of the EMPS benchmark's validation.
 
 What "the output" is: for a model affine in its parameters the regressed output
-:math:`y = \dot x - b(x, u)` of :math:`y = A\theta` (the measured derivative on the
+$y = \dot x - b(x, u)$ of $y = A\theta$ (the measured derivative on the
 measured-derivative paths, its filtered counterpart on the state-variable-filter path),
-predicted by :math:`A\hat\theta`; otherwise the measured derivative :math:`\dot x` of
-each regressed state, predicted by :math:`f(x, u, \hat\theta)`. The prediction is the
+predicted by $A\hat\theta$; otherwise the measured derivative $\dot x$ of
+each regressed state, predicted by $f(x, u, \hat\theta)$. The prediction is the
 one-step (equation-error) prediction of the regression with a fixed estimate, not a
 free-run simulation of the model.
 """
@@ -90,7 +90,7 @@ def validate(record: Record, theta: Any) -> dict[str, Any]:
     -------
     dict
         ``samples``, ``output`` (what was predicted), ``source`` and ``outputs``
-        (:func:`fit_metrics`).
+        ([`fit_metrics`][hopfield_id.studies.validation.fit_metrics]).
     """
     model = record.model
     theta = np.asarray(theta, dtype=float).reshape(-1)

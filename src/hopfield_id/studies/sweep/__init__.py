@@ -1,9 +1,10 @@
 """Sweeps and Monte Carlo studies, locally or on a Dask cluster.
 
-A design (``SWEEP.toml``, see :mod:`.design` and ``docs/sweeps.md``) expands into runs
-with stable ids; :func:`run_sweep` computes the missing ones in batched chunks
-(:mod:`.compute`, the same code on every executor). ``summary.json``, the figures and
-``report.md`` are written by :func:`hopfield_id.report.sweep.write_outputs`.
+A design (``SWEEP.toml``, see `design` and ``docs/sweeps.md``) expands into runs
+with stable ids; [`run_sweep`][hopfield_id.studies.sweep.run_sweep] computes the missing ones in
+batched chunks
+(`compute`, the same code on every executor). ``summary.json``, the figures and
+``report.md`` are written by `hopfield_id.report.sweep.write_outputs`.
 
 >>> from hopfield_id.studies.sweep import design_from_dict, expand
 >>> d = design_from_dict({"scenario": {"builtin": "manipulator", "quick": True},

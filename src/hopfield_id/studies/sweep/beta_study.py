@@ -1,13 +1,13 @@
-"""The analysis of the β study (its report is rendered by :mod:`hopfield_id.report.sweep`).
+"""The analysis of the β study (its report is rendered by `hopfield_id.report.sweep`).
 
 The β study compares the sensitivity of the Hopfield network to β with that of the
 gradient law to k. The measure is fixed before looking at any number:
 
-* Put both on one axis, the *centre gain*: k for the gradient law, :math:`\\bar d^2/(2\\beta)`
-  for the network (its gain at the centre of the box, :math:`\\bar d^2` the geometric mean of
+* Put both on one axis, the *centre gain*: k for the gradient law, $\\bar d^2/(2\\beta)$
+  for the network (its gain at the centre of the box, $\\bar d^2$ the geometric mean of
   the squared half widths). The preset's grids are the same centre gains for both.
 * For each method, noise level and grid point take the median over seeds of
-  :math:`\\log_{10}` ``param_error``.
+  $\\log_{10}$ ``param_error``.
 * **Sensitivity** S = max − min of that curve over the common grid, in decades of error.
   Lower is less sensitive. **Near-optimal width** W = share of the grid within a factor
   2 of the method's best median.

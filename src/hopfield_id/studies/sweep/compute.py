@@ -1,15 +1,17 @@
 """The computation of one chunk of runs: the only code that produces a sweep's numbers.
 
-Both executors (local and Dask) call :func:`compute_chunk` with the same
-:class:`ChunkTask`, so a run gives the same bits wherever it ran. The function is pure:
+Both executors (local and Dask) call [`compute_chunk`][hopfield_id.studies.sweep.compute_chunk] with
+the same
+[`ChunkTask`][hopfield_id.studies.sweep.ChunkTask], so a run gives the same bits wherever it ran.
+The function is pure:
 its result depends on its argument only (records are rebuilt from the scenario
 specification and per-run seeds, noise comes from ``numpy.random.default_rng(seed)``),
 so a task retried after its worker died computes exactly the same rows.
 
 Every record goes through the one pipeline (the scenario's plant, simulated once per
-process and scenario point, then :func:`hopfield_id.simulation.measure`), and inside a
+process and scenario point, then `hopfield_id.simulation.measure`), and inside a
 chunk the runs that share a record and an estimator type go to one
-:func:`hopfield_id.estimators.run_batch` call (Numba threads over the batch). Signal-family
+[`hopfield_id.estimators.run_batch`][] call (Numba threads over the batch). Signal-family
 estimators (models not affine in their parameters) replay one run at a time through their
 own compiled loop.
 Every run is then scored on its own contiguous slice, so its metrics do not depend on
@@ -82,7 +84,8 @@ def _scenario_and_plant(spec: dict[str, Any]) -> tuple[Scenario, PlantRecord]:
 
 def measure_run(s: Scenario, plant: PlantRecord, snr_db: float, seed: int) -> Record:
     """The measured record at ``snr_db`` (inf: noise free) for ``seed``: the scenario's
-    own measurement (:meth:`Scenario.measure`), so a built-in noisy scenario's record is
+    own measurement ([`Scenario.measure`][hopfield_id.studies.scenarios.Scenario.measure]), so a
+    built-in noisy scenario's record is
     reproduced bit for bit while the plant is simulated once per process."""
     return s.measure(plant, seed, snr_db)
 
@@ -91,13 +94,13 @@ def measure_run(s: Scenario, plant: PlantRecord, snr_db: float, seed: int) -> Re
 
 
 def mean_square_half_width(lower: np.ndarray, upper: np.ndarray) -> float:
-    """:math:`\\bar d^2`, the geometric mean of the squared half widths of the box."""
+    """$\\bar d^2$, the geometric mean of the squared half widths of the box."""
     d = 0.5 * (np.asarray(upper, float) - np.asarray(lower, float))
     return float(np.exp(np.mean(np.log(d**2))))
 
 
 def centre_gain_to_beta(gain: float, lower: np.ndarray, upper: np.ndarray) -> float:
-    """β whose gain at the centre of the box, :math:`\\bar d^2/(2\\beta)`, is ``gain``."""
+    """β whose gain at the centre of the box, $\\bar d^2/(2\\beta)$, is ``gain``."""
     return mean_square_half_width(lower, upper) / (2.0 * float(gain))
 
 
@@ -138,7 +141,7 @@ def run_metrics(theta: np.ndarray, errors: np.ndarray, rec: Record,
     """Metrics of one run (every error normalised by the box half width ``d``).
 
     ``param_error``: mean over parameters of RMS_t(θ̂ − θ)/d over the whole record (the
-    tuning objective of :mod:`hopfield_id.comparison`); ``param_error_seg{i}`` the same
+    tuning objective of `hopfield_id.comparison`); ``param_error_seg{i}`` the same
     over segment i; ``final_error`` max |θ̂ − θ|/d at the last sample;
     ``settling_s_ev{i}`` as in ``compare`` (±5 % band, nan: not settled);
     ``iae_prediction`` ∫Σ|e|dt; ``saturation_fraction`` as in ``compare``.

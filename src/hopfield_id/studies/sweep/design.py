@@ -2,7 +2,8 @@
 
 A design names a scenario, one or more estimators with a full grid and/or random samples
 over their hyperparameters, and the common axes (measurement noise, seed, initial error).
-:func:`expand` turns it into a list of :class:`Run` in a fixed order; each run's id is a
+[`expand`][hopfield_id.studies.sweep.expand] turns it into a list of
+[`Run`][hopfield_id.studies.sweep.Run] in a fixed order; each run's id is a
 hash of everything that decides its numbers, so a sweep can be resumed (completed ids are
 skipped) and results from a killed worker can be deduplicated.
 
@@ -26,8 +27,8 @@ The file format is documented in ``docs/sweeps.md``; in short::
     initial_error = ["nominal", 0.37]
 
 A scenario may instead be built from a setup class with scenario axes (each axis point
-its own plant, :mod:`.setups`), and ``[features]`` adds per-run window statistics
-(:mod:`.features`)::
+its own plant, `setups`), and ``[features]`` adds per-run window statistics
+(`features`)::
 
     [scenario]
     setup = "manipulator"
@@ -104,7 +105,7 @@ def run_id(settings: Mapping[str, Any]) -> str:
 @dataclass(frozen=True)
 class EstimatorDesign:
     """One estimator entry: ``key`` labels its rows, ``method`` names the
-    :data:`hopfield_id.estimators.registry.ESTIMATORS` entry it builds on."""
+    [`hopfield_id.estimators.registry.ESTIMATORS`][] entry it builds on."""
 
     key: str
     method: str
@@ -151,10 +152,10 @@ class Design:
         Common axes; ``snr_db = inf`` is noise free, ``initial_error`` is ``"nominal"``
         or the distance of the start from the truth in box half widths.
     scenario_axes : dict of str to list
-        Axes over the settings of a setup scenario (:mod:`.setups`); their product gives
+        Axes over the settings of a setup scenario (`setups`); their product gives
         the scenario points, each with its own plant.
     features : dict of str to dict
-        Per-run window statistics (:mod:`.features`), one column each.
+        Per-run window statistics (`features`), one column each.
     """
 
     name: str
@@ -286,7 +287,7 @@ def expand(design: Design) -> list[Run]:
 
 def load_design(path: str | Path, *, quick: bool = False) -> Design:
     """Parse a ``SWEEP.toml`` file (a model file it names is read relative to it);
-    ``quick`` as in :func:`design_from_dict`.
+    ``quick`` as in [`design_from_dict`][hopfield_id.studies.sweep.design_from_dict].
 
     Raises
     ------
@@ -339,11 +340,11 @@ def _number_list(value: Any, source: str, where: str) -> list[Any]:
 def design_from_dict(doc: Mapping[str, Any], *, base_dir: str | Path = ".",
                      source: str = "<dict>", quick: bool = False,
                      document: TomlDocument | None = None) -> Design:
-    """Build a :class:`Design` from the parsed TOML document.
+    """Build a [`Design`][hopfield_id.studies.sweep.Design] from the parsed TOML document.
 
     ``quick=True`` forces the scenario's shortened version (``scenario.quick``) and
     uses ``design.quick_seeds`` instead of ``design.seeds`` when given. ``document``
-    (from :func:`~hopfield_id.model.tomlfile.load_toml`) locates unknown keys at their
+    (from `load_toml`) locates unknown keys at their
     line.
     """
     _check_keys(doc, _TOP_KEYS, source, "top level", (), document)
@@ -550,7 +551,7 @@ def _scenario_spec(table: Any, base_dir: Path, source: str, quick: bool,
 
 
 def _setup_spec(spec: dict[str, Any], axes: Any, source: str) -> dict[str, Any]:
-    """Check a setup scenario (:mod:`.setups`) and its axes."""
+    """Check a setup scenario (`setups`) and its axes."""
     from .setups import check_setup_spec
 
     extra = set(spec) - {"setup", "fields", "quick"}

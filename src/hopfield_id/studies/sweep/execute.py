@@ -2,7 +2,8 @@
 
 Results are written as they arrive, one part file per chunk under ``OUT/parts/``
 (written to a temporary name and renamed, so a killed process never leaves half a
-file). :func:`consolidate` reads every part, keeps one row per run id and writes
+file). [`consolidate`][hopfield_id.studies.sweep.consolidate] reads every part, keeps one row per
+run id and writes
 ``runs.parquet`` (``runs.csv`` without pyarrow). ``resume=True`` skips run ids found in
 the table or in any part; lost chunks (a worker died and Dask gave up on the task) are
 submitted again, and anything still missing is reported, never invented.
@@ -283,7 +284,7 @@ def consolidate(out: Path, order: Sequence[str] = ()) -> pd.DataFrame:
 
 @dataclass(frozen=True)
 class SweepResult:
-    """Outcome of :func:`run_sweep`.
+    """Outcome of [`run_sweep`][hopfield_id.studies.sweep.run_sweep].
 
     Attributes
     ----------
@@ -311,7 +312,7 @@ class SweepResult:
     rejected: tuple[Path, ...] = ()
 
     def to_pandas(self) -> pd.DataFrame:
-        """The consolidated table, one row per run (a copy of :attr:`table`; the columns
+        """The consolidated table, one row per run (a copy of `table`; the columns
         of ``runs.parquet``/``runs.csv``)."""
         return self.table.copy()
 

@@ -1,16 +1,16 @@
 """Per-run features: window statistics of one run's estimates and prediction errors.
 
-A sweep's standard metrics (:func:`~hopfield_id.studies.sweep.compute.run_metrics`)
+A sweep's standard metrics (`run_metrics`)
 summarise a run in a few numbers normalised by the box. Claims about a trajectory need
 other numbers: when one parameter's error settles into a band, how much it moves, how
 large it is in a given window. A design's ``[features]`` table names such statistics;
-each becomes one column of the run table. The same :func:`compute_features` serves a
-direct replay (:mod:`hopfield_id.paper` computes its claims with it), so a sweep row and
+each becomes one column of the run table. The same `compute_features` serves a
+direct replay (`hopfield_id.paper` computes its claims with it), so a sweep row and
 a direct run at the same settings give the same numbers bit for bit.
 
 Windows are half-open in time, ``start <= t < end`` (``start`` defaults to 0, ``end`` to
 past the last sample). The error of parameter ``p`` is
-:math:`\\tilde\\theta_p = \\hat\\theta_p - \\theta_p`; the prediction error ``e`` is the
+$\\tilde\\theta_p = \\hat\\theta_p - \\theta_p$; the prediction error ``e`` is the
 estimator's (predicted minus measured).
 
 * ``settling`` (parameter, band; start, end): the first time from which abs error
@@ -153,7 +153,7 @@ def compute_features(
     Parameters
     ----------
     features : mapping
-        As returned by :func:`parse_features`.
+        As returned by `parse_features`.
     t : ndarray (N,)
     theta, truth : ndarray (N, n)
         Estimates (available before each sample is used) and true parameters.

@@ -1,7 +1,7 @@
 """Scenarios built from a setup dataclass, and scenario axes over its settings.
 
 A built-in scenario (``builtin = "manipulator"``) is fixed. A *setup* scenario names one
-of the setup classes of :mod:`hopfield_id.studies.scenarios` and overrides any of its
+of the setup classes of [`hopfield_id.studies.scenarios`][] and overrides any of its
 fields::
 
     [scenario]
@@ -13,9 +13,9 @@ Each point of ``axes`` (their full product) is its own scenario, with its own pl
 sweep simulates each plant once and replays every estimator point on it. An axis is
 either a numeric field of the setup (``input_amplitude``, ``mass_factor_after_change``,
 ``change_time``, ...) or ``<parameter>_change`` for a setup with ``theta_before`` and
-``theta_after`` (:class:`~hopfield_id.studies.scenarios.NonlipSetup`): the jump of that
+``theta_after`` ([`NonlipSetup`][hopfield_id.studies.scenarios.NonlipSetup]): the jump of that
 parameter at the change in half widths of the box,
-``theta_after[p] = theta_before[p] + value * d[p]`` (:func:`with_parameter_change`).
+``theta_after[p] = theta_before[p] + value * d[p]`` (`with_parameter_change`).
 
 The order of application is: the class defaults, ``fields``, ``quick`` (the setup's
 shortened version), then the axis point.
@@ -129,7 +129,8 @@ def setup_from_spec(spec: Mapping[str, Any], point: Mapping[str, Any] | None = N
 
 def build_scenario(spec: Mapping[str, Any]) -> Scenario:
     """The scenario of any sweep specification: a setup scenario (its ``point`` applied),
-    or a built-in or model-file one (:func:`~hopfield_id.studies.scenarios.scenario_from_spec`)."""
+    or a built-in or model-file one
+    ([`scenario_from_spec`][hopfield_id.studies.scenarios.scenario_from_spec])."""
     if "setup" not in spec:
         return scenario_from_spec(spec)
     _, make = _setup_class(spec)
@@ -170,7 +171,7 @@ def axis_points(axes: Mapping[str, list[Any]]) -> list[dict[str, float]]:
 
 
 def check_record_size(scenario: Any, source: str) -> None:
-    """Refuse a scenario whose record would exceed :data:`MAX_RECORD_SAMPLES` samples."""
+    """Refuse a scenario whose record would exceed `MAX_RECORD_SAMPLES` samples."""
     n = math.floor(scenario.t_end / scenario.sample_period + 1e-9) + 1
     if n > MAX_RECORD_SAMPLES:
         raise SettingError(

@@ -1,5 +1,5 @@
 """``summary.json`` of a sweep table: statistics over seeds per design point. The
-figures are drawn by :mod:`hopfield_id.report.sweep`."""
+figures are drawn by `hopfield_id.report.sweep`."""
 
 from __future__ import annotations
 
