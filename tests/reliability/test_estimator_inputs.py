@@ -44,17 +44,17 @@ ESTIMATORS: dict[str, Callable[[], AbstractEstimator]] = {
     "rls": lambda: RecursiveLeastSquares(
         forgetting_factor=0.999, initial_covariance=100.0, covariance_bound=1e4, theta0=THETA0
     ),
-    "kf": lambda: KalmanFilter(
+    "kalman": lambda: KalmanFilter(
         process_noise=1e-10, measurement_noise=1e-4, initial_covariance=100.0, theta0=THETA0
     ),
     "nlms": lambda: NormalizedGradient(
         adaptation_gain=0.02, normalization_bias=1e-3, theta0=THETA0
     ),
     "sliding_window": lambda: SlidingWindowLS(window_length=5, theta0=THETA0),
-    "cls": lambda: ContinuousLS(
+    "continuous_ls": lambda: ContinuousLS(
         forgetting_rate=0.5, initial_covariance=100.0, covariance_bound=1e4, theta0=THETA0
     ),
-    "bgf": lambda: BoundedGainLS(
+    "bounded_gain_forgetting": lambda: BoundedGainLS(
         max_forgetting_rate=1.0, gain_bound=1e3, initial_covariance=100.0, theta0=THETA0
     ),
     "filtered_hopfield": lambda: FilteredHopfield(
