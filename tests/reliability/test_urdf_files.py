@@ -194,3 +194,12 @@ def test_every_shipped_example_robot_but_the_inconsistent_ones_passes() -> None:
     # eigenvalue.
     assert set(refused) <= {"URDF tiago.urdf", "URDF tiago_no_hand.urdf",
                             "URDF tiago_dual.urdf", "URDF romeo_laas_small.urdf"}, refused
+
+
+@pytest.mark.parametrize("margin", [1e300, 1e7])
+def test_a_margin_beyond_any_box_is_refused(margin: float, tmp_path: Path) -> None:
+    path = tmp_path / "r.urdf"
+    path.write_text(_robot(*TWO))
+    with pytest.raises(SettingError, match="margin must be at most"):
+        RobotModel.from_urdf(path, margin=margin)
+    assert RobotModel.from_urdf(path, margin=1e3).n_joints == 2

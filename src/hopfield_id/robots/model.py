@@ -67,6 +67,8 @@ __all__ = [
 
 #: Friction kinds in the order their columns are appended.
 FRICTION_KINDS: tuple[str, ...] = ("viscous", "coulomb", "offset")
+#: Largest relative box margin a RobotModel accepts.
+MAX_MARGIN = 1e6
 _FRICTION_PREFIX = {"viscous": "fv", "coulomb": "fc", "offset": "off"}
 #: Pinocchio's order of the 10 inertial parameters of a body (``toDynamicParameters``).
 INERTIAL_NAMES: tuple[str, ...] = (
@@ -334,6 +336,11 @@ class RobotModel(ParameterReadouts):
                 "use RobotModel.from_urdf(path, ...) for a URDF file"
             )
         self.margin = _check_number(margin, "margin")
+        if self.margin > MAX_MARGIN:
+            # Box half widths are margin·|θ_n|: beyond this they overflow the regrouped
+            # base boxes' arithmetic long before they mean anything physically.
+            raise SettingError(f"margin must be at most {MAX_MARGIN:g} (a relative box "
+                               f"margin), got {margin!r}")
         self.friction = _friction_kinds(friction)
         if payload is not None and not isinstance(payload, PayloadBounds):
             raise SettingError(
