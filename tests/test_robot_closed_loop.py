@@ -260,3 +260,5 @@ def test_consistent_estimator_keeps_the_loop_without_a_guard() -> None:
     assert m["status"] == "completed"
     assert m["guard"] is None
     assert m["inertia_ratio_min_estimate"] > 0
+    table = result.to_pandas()
+    assert table.loc["ce_consistent_cold_unguarded", "status"] == "completed"

@@ -395,6 +395,9 @@ def test_two_joint_robot_estimated_to_one_percent(arm2_path: Path) -> None:
     model = RobotModel.from_urdf(arm2_path, margin=0.5)
     ex = optimise_excitation(model, harmonics=3, period=4.0, seed=1, max_iterations=30)
     assert ex.condition_number < ex.condition_number_initial
+    table = ex.to_pandas()
+    assert table.loc[0, "condition_number"] == ex.condition_number
+    assert table.loc[0, "limit_use.torque"] == ex.limit_use["torque"]
     plant = RobotPlant(model, viscous=[0.12, 0.06], coulomb=[0.25, 0.15],
                        offset=[0.05, -0.03])
     truth = model.to_base(plant.theta_full())

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
+import pandas as pd
 import scipy.optimize
 
 from ..errors import SettingError
@@ -145,6 +146,20 @@ class ExcitationResult:
     evaluations: int
     seconds: float
     stopped: str
+
+    def to_pandas(self) -> pd.DataFrame:
+        """One row: the condition numbers, the limits used, the evaluations, the time and
+        why the search stopped (``limit_use.<limit>`` columns)."""
+        row: dict[str, Any] = {
+            "condition_number": self.condition_number,
+            "condition_number_dense": self.condition_number_dense,
+            "condition_number_initial": self.condition_number_initial,
+            **{f"limit_use.{k}": float(v) for k, v in self.limit_use.items()},
+            "evaluations": self.evaluations, "seconds": self.seconds, "stopped": self.stopped,
+        }
+        return pd.DataFrame([row])
+
+    to_dataframe = to_pandas
 
 
 class _OutOfTime(Exception):

@@ -944,6 +944,16 @@ class PandaClosedLoopResult:
     metrics: dict[str, dict[str, Any]]
     summary: dict[str, Any]
 
+    def to_pandas(self) -> pd.DataFrame:
+        """One row per controller: its scalar metrics (`loop_metrics`), indexed by
+        controller name."""
+        rows = [{"controller": name, **{k: v for k, v in m.items()
+                                        if not isinstance(v, dict | list)}}
+                for name, m in self.metrics.items()]
+        return pd.DataFrame(rows).set_index("controller")
+
+    to_dataframe = to_pandas
+
 
 def _row_residual(run: Any, model: Any, scale: np.ndarray, ts: float) -> dict[str, Any]:
     """How well the midpoint rows hold on the open-loop run's exact signals: the RMS of
