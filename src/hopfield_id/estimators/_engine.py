@@ -287,10 +287,12 @@ def _kernel_readout(kind: Any, hp: Any, z: Any, theta: Any) -> Any:
 
 
 # The run-time dispatch: one comparison per row of KERNELS, unrolled while typing (each
-# overload handles row ``first`` and passes the rest on with the next literal).
+# overload handles row ``first`` and passes the rest on with the next literal). The rows
+# are calls, not inlined: inlining the chain retypes every deeper level at each level,
+# which made one compiled co-simulation loop take more than ten minutes to compile.
 
 
-@overload(_step_from, prefer_literal=True, inline="always", jit_options=_OPTIONS)
+@overload(_step_from, prefer_literal=True, jit_options=_OPTIONS)
 def _step_from_row(kind: Any, first: Any, hp: Any, z: Any, A: Any, y: Any, h: Any) -> Any:
     row = first.literal_value
     if row >= len(KERNELS):
@@ -309,7 +311,7 @@ def _step_from_row(kind: Any, first: Any, hp: Any, z: Any, A: Any, y: Any, h: An
     return impl
 
 
-@overload(_readout_from, prefer_literal=True, inline="always", jit_options=_OPTIONS)
+@overload(_readout_from, prefer_literal=True, jit_options=_OPTIONS)
 def _readout_from_row(kind: Any, first: Any, hp: Any, z: Any, theta: Any) -> Any:
     row = first.literal_value
     if row >= len(KERNELS):
