@@ -61,9 +61,15 @@ def _equal(golden: Any, now: Any, where: str) -> None:
     assert golden == now, f"{where}: {golden!r} != {now!r}"
 
 
-def _check(args: list[str], out: Path, written: str, golden: str) -> None:
+def _check(args: list[str], out: Path, written: str, golden: str,
+           added: tuple[str, ...] = ()) -> None:
     assert main([*args, "--quick", "--no-progress", "--out", str(out)]) == 0
     now = json.loads((out / written).read_text())
+    if added:
+        # Controllers added since the golden file: they run after the golden ones, whose
+        # numbers must not move; the list is compared without them.
+        assert now["controllers"][-len(added):] == list(added)
+        now["controllers"] = now["controllers"][:-len(added)]
     _equal(json.loads((GOLDEN / golden).read_text()), without_timings(now), golden)
 
 
@@ -73,7 +79,8 @@ def test_example_panda_summary(tmp_path: Path) -> None:
 
 def test_example_panda_closed_loop_metrics(tmp_path: Path) -> None:
     _check(["example", "panda", "--closed-loop"], tmp_path, "metrics.json",
-           "panda_closed_loop_quick.json")
+           "panda_closed_loop_quick.json",
+           added=("ce_consistent_unguarded", "ce_consistent_cold_unguarded"))
 
 
 @pytest.mark.slow

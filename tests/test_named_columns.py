@@ -75,7 +75,7 @@ def test_compare_outputs_are_named_and_metrics_md_fits_100_columns(tmp_path: Pat
     assert main(["compare", str(tmp_path / "prbs.toml"), "--estimators",
                  "hopfield,rls,kf,nlms,cls", "--no-progress", "--out", str(out)]) == 0
     _assert_named(list(pd.read_csv(out / "timeseries.csv").columns),
-                  {"t", "F", "true.k", "rls.c", "kf.prediction_error.qddot"})
+                  {"t", "F", "true.k", "rls.c", "kalman.prediction_error.qddot"})
     _assert_named(list(pd.read_csv(out / "metrics.csv").columns),
                   {"rms_seg0_k", "rms_seg1_b"})
     assert {f"theta_{p}.png" for p in MSD} <= {p.name for p in out.iterdir()}
