@@ -137,6 +137,10 @@ def test_a_cluster_without_workers_writes_a_summary_and_exits_1(
     assert seconds < TIME_LIMIT
 
 
+#: Bound on a sweep whose scheduler is lost mid-run (seconds).
+LOST_SCHEDULER_LIMIT = 45.0
+
+
 def test_a_scheduler_lost_mid_sweep_keeps_what_completed(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     design = load_design(_design_file(tmp_path))
@@ -158,4 +162,6 @@ def test_a_scheduler_lost_mid_sweep_keeps_what_completed(
     assert result.computed >= 1 and len(result.missing) == result.runs - result.computed
     assert "Traceback" not in err
     assert ("scheduler was lost" in err or "no Dask worker" in err) and "--resume" in err
-    assert seconds < 2 * TIME_LIMIT
+    # Ended, not hung (it waited forever before): the 6 s connection bound plus Dask's own
+    # reconnection attempts and close; measured 10-22 s on the shared 2-core machine.
+    assert seconds < LOST_SCHEDULER_LIMIT
