@@ -35,6 +35,7 @@ import numba as nb
 import numpy as np
 
 from .._numba_cache import invalidate_with_siblings
+from ._kernels_ls import cholesky_factor_solve
 
 # Cached functions here may inline code of any estimators/_*.py (see _numba_cache).
 invalidate_with_siblings(__file__)
@@ -146,22 +147,6 @@ def objective(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.ndarra
 
 
 @_jit
-def _solve_cholesky(L: np.ndarray, b: np.ndarray, z: np.ndarray, x: np.ndarray) -> None:
-    # L z = b, then L^T x = z (L lower triangular).
-    n = b.size
-    for i in range(n):
-        s = b[i]
-        for k in range(i):
-            s -= L[i, k] * z[k]
-        z[i] = s / L[i, i]
-    for i in range(n - 1, -1, -1):
-        s = z[i]
-        for k in range(i + 1, n):
-            s -= L[k, i] * x[k]
-        x[i] = s / L[i, i]
-
-
-@_jit
 def _inverse4(L: np.ndarray) -> np.ndarray:
     # (L L^T)^{-1} from the Cholesky factor of a 4 × 4 matrix.
     Li = np.zeros((4, 4))
@@ -230,7 +215,6 @@ def newton_solve(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.nda
     dec = np.inf
     grad = np.empty(n)
     hess = np.empty((n, n))
-    z = np.empty(n)
     step = np.empty(n)
     trial = np.empty(n)
     P = np.empty((10, 4, 4))
@@ -278,8 +262,9 @@ def newton_solve(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.nda
         L = _shifted_cholesky(hess, work)
         for i in range(n):
             grad[i] = -grad[i]
-        _solve_cholesky(L, grad, z, step)
-        dec = 0.5 * (z @ z)
+        step[:] = grad
+        cholesky_factor_solve(L, n, step)
+        dec = 0.5 * (grad @ step)
         # Below ROUNDING·|F| the decrement is rounding noise of F itself.
         if dec <= tol or dec <= ROUNDING * (1.0 + abs(f0)):
             return it, dec

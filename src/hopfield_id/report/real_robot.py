@@ -9,13 +9,12 @@ import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from .._safe_write import save_figure, write_text
 from ..studies.real_robot import RealRobotResult
-from .tables import json_default
+from .tables import finite_for_json, json_default
 from .text_tables import markdown_table
 
 __all__ = ["plot_validation_torques", "report_markdown", "results_table", "summary_of",
@@ -117,16 +116,6 @@ def report_markdown(result: RealRobotResult) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _finite(obj: Any) -> Any:
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return str(obj)
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _finite(obj.tolist())
-    return obj
 
 
 def write_outputs(result: RealRobotResult, out_dir: Path | str) -> dict[str, Any]:
@@ -134,7 +123,7 @@ def write_outputs(result: RealRobotResult, out_dir: Path | str) -> dict[str, Any
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = summary_of(result)
-    write_text(out / "summary.json", json.dumps(_finite(summary), indent=2,
+    write_text(out / "summary.json", json.dumps(finite_for_json(summary), indent=2,
                                                  default=json_default) + "\n")
     write_text(out / "validation_errors.csv", result.to_pandas().to_csv())
     save_figure(plot_validation_torques(result), out / "validation_torques.png", dpi=90)

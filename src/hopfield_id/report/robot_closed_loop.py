@@ -15,8 +15,7 @@ from matplotlib.figure import Figure
 
 from .._safe_write import save_figure, write_text
 from ..studies.robot_closed_loop import PandaClosedLoopResult
-from .robots import _finite
-from .tables import json_default
+from .tables import finite_for_json, json_default
 from .text_tables import markdown_table
 
 __all__ = ["metrics_table", "plot_payload_estimate", "plot_tracking_error",
@@ -227,7 +226,7 @@ def write_outputs(result: PandaClosedLoopResult, out_dir: Path | str) -> dict[st
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = result.summary
-    write_text(out / "metrics.json", json.dumps(_finite(summary), indent=2,
+    write_text(out / "metrics.json", json.dumps(finite_for_json(summary), indent=2,
                                                  default=json_default) + "\n")
     save_figure(plot_tracking_error(result), out / "tracking_error.png", dpi=110)
     save_figure(plot_payload_estimate(result), out / "payload_mass.png", dpi=110)

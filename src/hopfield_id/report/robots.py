@@ -6,7 +6,6 @@
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -18,7 +17,7 @@ from matplotlib.figure import Figure
 from .._safe_write import save_figure, write_text
 from ..studies.robot_example import LEVELS, TARGETS
 from .diagnostics import diagnostics_text
-from .tables import json_default
+from .tables import finite_for_json, json_default
 from .text_tables import markdown_table
 
 __all__ = ["identifiability_text", "plot_parameter_errors", "plot_payload_mass",
@@ -295,7 +294,7 @@ def write_outputs(result: Mapping[str, Any], out_dir: Path | str) -> dict[str, A
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = dict(result["summary"])
-    write_text(out / "summary.json", json.dumps(_finite(summary), indent=2,
+    write_text(out / "summary.json", json.dumps(finite_for_json(summary), indent=2,
                                                  default=json_default) + "\n")
     save_figure(plot_parameter_errors(result), out / "parameter_errors.png", dpi=110)
     save_figure(plot_payload_mass(result), out / "payload_mass.png", dpi=110)
@@ -307,12 +306,3 @@ def write_outputs(result: Mapping[str, Any], out_dir: Path | str) -> dict[str, A
     return summary
 
 
-def _finite(obj: Any) -> Any:
-    """Non-finite floats as strings, so summary.json is valid JSON."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return str(obj)
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj

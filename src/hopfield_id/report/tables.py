@@ -43,6 +43,20 @@ def write_csv(table: pd.DataFrame, path: str | Path, *, significant: int = 10,
                    header=",".join(str(c) for c in table.columns), comments="")
 
 
+def finite_for_json(obj: Any) -> Any:
+    """``obj`` with non-finite floats (at any depth of dicts, lists, tuples and arrays) as
+    strings, so that ``json.dumps`` writes valid JSON."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return str(obj)
+    if isinstance(obj, dict):
+        return {k: finite_for_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [finite_for_json(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return finite_for_json(obj.tolist())
+    return obj
+
+
 def json_default(obj: Any) -> Any:
     """``json.dumps(default=...)`` for NumPy values and non-finite floats (as strings)."""
     if isinstance(obj, np.ndarray):

@@ -458,22 +458,30 @@ class CertaintyEquivalence(_LoggedLoop):
         self.guard_seconds += time.perf_counter() - g0
         return out
 
+    def _row(self, regressor: Any, q: np.ndarray, qd: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+        """The scaled midpoint row of the last interval through ``regressor`` (base or full),
+        zero for joints whose Coulomb term changed sign within it."""
+        assert self._prev is not None
+        q0, v0, tau0 = self._prev
+        A = regressor(0.5 * (q0 + q), 0.5 * (v0 + qd), (qd - v0) / self.ts)
+        y = tau0 + self.noise[self.k - 1]
+        A *= self.inv_scale[:, None]
+        y *= self.inv_scale
+        if self.check_sign:
+            # Coulomb friction is F_c sign(qd) over the interval only if the joint
+            # slides the same way throughout it.
+            bad = (v0 == 0.0) | (qd == 0.0) | (np.sign(v0) != np.sign(qd))
+            if bad.any():
+                A[bad] = 0.0
+                y[bad] = 0.0
+                self.zero_rows += int(bad.sum())
+        return A, y
+
     def _parameters(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         e0 = time.perf_counter()
         if self._prev is not None:
-            q0, v0, tau0 = self._prev
-            A = self.model.regressor(0.5 * (q0 + q), 0.5 * (v0 + qd), (qd - v0) / self.ts)
-            y = tau0 + self.noise[self.k - 1]
-            A *= self.inv_scale[:, None]
-            y *= self.inv_scale
-            if self.check_sign:
-                # Coulomb friction is F_c sign(qd) over the interval only if the joint
-                # slides the same way throughout it.
-                bad = (v0 == 0.0) | (qd == 0.0) | (np.sign(v0) != np.sign(qd))
-                if bad.any():
-                    A[bad] = 0.0
-                    y[bad] = 0.0
-                    self.zero_rows += int(bad.sum())
+            A, y = self._row(self.model.regressor, q, qd)
             try:
                 self.stream.update(A, y, self.ts)
             except DataError as exc:
@@ -516,18 +524,8 @@ class ConsistentEquivalence(CertaintyEquivalence):
         e0 = time.perf_counter()
         n = self.consistent.n
         if self._prev is not None:
-            q0, v0, tau0 = self._prev
-            A = self.model.full_regressor(0.5 * (q0 + q), 0.5 * (v0 + qd),
-                                          (qd - v0) / self.ts)[:, :n]
-            y = (tau0 + self.noise[self.k - 1]) * self.inv_scale
-            A = A * self.inv_scale[:, None]
-            if self.check_sign:
-                bad = (v0 == 0.0) | (qd == 0.0) | (np.sign(v0) != np.sign(qd))
-                if bad.any():
-                    A[bad] = 0.0
-                    y[bad] = 0.0
-                    self.zero_rows += int(bad.sum())
-            self.consistent.update(self.z, A, y, self.ts)
+            A, y = self._row(self.model.full_regressor, q, qd)
+            self.consistent.update(self.z, A[:, :n], y, self.ts)
         full = np.concatenate((self.z[:n], self._pad))
         self.estimator_seconds += time.perf_counter() - e0
         base = self.model.to_base(full)
