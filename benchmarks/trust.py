@@ -388,6 +388,7 @@ def run_case(case: Case, full: bool) -> dict[str, Any]:
     rr = run_chunked(est, case, checkpoints(case))
     rec = score(case, rr.theta, rr.restart_times, reference)
     rec["setting"] = "BoxLeastSquares(lower, upper, theta0, sample_period=h, outputs=m)"
+    rec["memory_shrinks"] = est.memory_shrinks(rr.final_state)
     if cps:
         off = recommended(case, detect=False)
         ro = run_chunked(off, case, cps)
@@ -591,6 +592,12 @@ def summary(results: list[dict[str, Any]]) -> dict[str, Any]:
             s["false_alarms_first_second"] = sum(
                 sum(t < 1.0 for t in _false_alarm_times(r)) for r in results)
             s["restarts_total"] = sum(r["estimators"][name]["restarts"] for r in results)
+            # The drift rule's shortenings of the memory on parameters that do not move:
+            # not restarts, but the cost side of following drift.
+            sh = [(r["name"], r["estimators"][name]["memory_shrinks"]) for r in results
+                  if r["constant"] and r["truth_in_box"]]
+            s["memory_shrinks_constant_in_box"] = sum(v for _, v in sh)
+            s["memory_shrink_constant_cases"] = [f"{n} ({v})" for n, v in sh if v > 0]
             mc = [r["estimators"][name]["monte_carlo_restarts"] for r in results
                   if "monte_carlo_restarts" in r["estimators"][name]]
             if mc:
@@ -731,6 +738,10 @@ def markdown(results: list[dict[str, Any]], summ: dict[str, Any], meta: dict[str
           f"{summ['cases']}. Cases with false alarms: {', '.join(fa) or 'none'} "
           f"({summ['estimators']['recommended']['false_alarms_first_second']} of the false "
           "alarms in the first second)."]
+    rs = summ["estimators"]["recommended"]
+    L += ["", "Memory shortened by the drift rule on constant parameters (truth in the box): "
+          f"{rs['memory_shrinks_constant_in_box']} times, in "
+          f"{', '.join(rs['memory_shrink_constant_cases']) or 'no case'}."]
     mcfa = summ["estimators"]["recommended"].get("monte_carlo_false_alarms")
     if mcfa:
         L += ["", f"Monte Carlo over {mcfa['seeds']} noise draws of the {mcfa['cases']} "

@@ -637,16 +637,19 @@ def ref_recommended(hp, z, A, y, h):
             z[f + K.W_MU] += a * (Tc - z[f + K.W_MU])
             z[f + K.W_M2] += a * (Tc * Tc - z[f + K.W_M2])
             z[f + K.W_COUNT] += 1
-            z[f + K.W_YABOVE] = z[f + K.W_YABOVE] + 1 if T > thr_young else 0.0
+            ys2 = z[f + K.W_YS2]
+            Ty = T * s2_test / ys2 if ys2 > 0 else T
+            z[f + K.W_YABOVE] = z[f + K.W_YABOVE] + 1 if Ty > thr_young else 0.0
             if z[f + K.W_YCOUNT] >= K.MIN_LEARNED and z[f + K.W_YABOVE] >= K.PERSISTENCE:
                 halve = True
-                shrink = min(shrink, max(0.25, thr_young / T))
+                shrink = min(shrink, max(0.25, thr_young / Ty))
                 z[f + K.W_YABOVE] = 0.0
             if z[f + K.W_SEGMENT] < K.SEGMENT_LEARNING:
-                Tc = min(T, thr_young)
+                Tc = min(Ty, thr_young)
                 a = max(1 / (z[f + K.W_YCOUNT] + K.PRIOR_EVALUATIONS), hp[K.HP_LEARN])
                 z[f + K.W_YMU] += a * (Tc - z[f + K.W_YMU])
                 z[f + K.W_YM2] += a * (Tc * Tc - z[f + K.W_YM2])
+                z[f + K.W_YS2] = s2_test if ys2 <= 0 else ys2 + a * (s2_test - ys2)
                 z[f + K.W_YCOUNT] += 1
             z[f + K.W_SEGMENT] += 1
         z[sc + K.Z_T_MAX] = tmax

@@ -125,13 +125,26 @@ def test_box_excluding_truth_reaches_box_ls_optimum() -> None:
     assert box_error(model, est.theta(r.final_state), opt) <= 1e-3
 
 
-@pytest.mark.xfail(strict=False, reason="noise free, the change test restarts 6 times "
-                   "during the ramp and then learns the lag as its null: k is 14 % of the "
-                   "box behind 5 s after the ramp (at 30 dB the shrinking memory tracks it)")
 def test_slow_drift_is_tracked() -> None:
     """k ramps 4 -> 6 over 40 s (5-45 s), noise free: within 2 % of the box 5 s after
-    the ramp's end."""
+    the ramp's end, by shortening the memory (noise free, the fit's residual variance is
+    all misfit, so the drift rule must measure it against the young variance)."""
     model = msd_model()
     truth = ParameterRamp(start=5.0, end=45.0, before=(4.0, 0.5, 1.0), after=(6.0, 0.5, 1.0))
-    _, r, _ = run(model, truth, 50.0, {"F": FORCE})
+    est, r, _ = run(model, truth, 50.0, {"F": FORCE})
     assert box_error(model, r.theta[-1], (6.0, 0.5, 1.0)) <= 0.02
+    assert est.memory_shrinks(r.final_state) >= 1
+
+
+@pytest.mark.parametrize("snr_db", [None, 30.0])
+def test_constant_parameters_keep_their_memory(snr_db: float | None) -> None:
+    """The README's mass-spring-damper with constant parameters, noise free and at
+    30 dB: no restart and no shortening of the memory in 40 s."""
+    model = msd_model()
+    measure = {} if snr_db is None else {"snr_db": snr_db, "seed": 3}
+    est, r, _ = run(model, PiecewiseConstant(times=(), values=((5.0, 0.8, 1.5),)), 40.0,
+                    {"F": FORCE}, **measure)
+    assert est.restarts(r.final_state) == 0
+    assert est.memory_shrinks(r.final_state) == 0
+    tol = 1e-6 if snr_db is None else 0.02
+    assert box_error(model, r.theta[-1], (5.0, 0.8, 1.5)) <= tol

@@ -121,8 +121,8 @@ Z_SCALARS = 12
 N_WINDOWS = 8
 # per window, after its score z (n): E, mean, second moment, count, above, countdown, age
 (W_E, W_MU, W_M2, W_COUNT, W_ABOVE, W_NEXT, W_AGE, W_BORN, W_YMU, W_YM2, W_YCOUNT,
- W_YABOVE, W_SEGMENT, W_S2) = range(14)
-W_FIELDS = 14
+ W_YABOVE, W_SEGMENT, W_S2, W_YS2) = range(15)
+W_FIELDS = 15
 #: evaluations after a restart that the young null is learnt from
 SEGMENT_LEARNING = 128.0
 #: the memory shrinks when the statistic exceeds this many times the young null's alarm
@@ -768,19 +768,26 @@ def recommended_step(
             # halving). A drift makes the statistic grow with the segment's age, a model
             # error or coloured noise does not; persistently above the young null, the
             # information is halved (a shorter memory while the data keep disagreeing).
-            if T > thr_young:
+            # The young statistic is in the young residual variance's units: a drift
+            # raises the fit's own variance with the misfit it causes, and normalising by
+            # today's variance would cancel the growth the young null is there to see (in
+            # exact data the misfit is all of the variance).
+            ys2 = z[f + W_YS2]
+            Ty = T * s2_test / ys2 if ys2 > 0.0 else T
+            if Ty > thr_young:
                 z[f + W_YABOVE] += 1.0
             else:
                 z[f + W_YABOVE] = 0.0
             if z[f + W_YCOUNT] >= MIN_LEARNED and z[f + W_YABOVE] >= PERSISTENCE:
                 halve = True
-                shrink = min(shrink, max(0.25, thr_young / T))
+                shrink = min(shrink, max(0.25, thr_young / Ty))
                 z[f + W_YABOVE] = 0.0
             if z[f + W_SEGMENT] < SEGMENT_LEARNING:
-                Tc = min(T, thr_young)
+                Tc = min(Ty, thr_young)
                 a = max(1.0 / (z[f + W_YCOUNT] + PRIOR_EVALUATIONS), hp[HP_LEARN])
                 z[f + W_YMU] += a * (Tc - z[f + W_YMU])
                 z[f + W_YM2] += a * (Tc * Tc - z[f + W_YM2])
+                z[f + W_YS2] = s2_test if ys2 <= 0.0 else ys2 + a * (s2_test - ys2)
                 z[f + W_YCOUNT] += 1.0
             z[f + W_SEGMENT] += 1.0
         z[sc + Z_T_MAX] = tmax

@@ -251,6 +251,12 @@ class BoxLeastSquares(AbstractEstimator):
         """Number of detected changes (the information was restarted that often)."""
         return int(self._checked_state(state)[self.n + KR.Z_RESTARTS])
 
+    def memory_shrinks(self, state: np.ndarray) -> int:
+        """Number of times the drift rule shortened the memory (all information
+        multiplied by a factor in [1/4, 1) because the young change statistic stayed
+        above its alarm level); 0 on a record whose parameters it found constant."""
+        return int(self._checked_state(state)[self.n + KR.Z_HALVINGS])
+
     def information(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """$(H, g, W)$ of the objective $J(s) = \tfrac12 s^\top H s - g^\top s$
         (box units, prior included) and the memory filled so far in seconds."""
