@@ -550,7 +550,7 @@ def ref_recommended(hp, z, A, y, h):
         for k in range(K.N_WINDOWS):
             wb = o_win + k * NWF
             z[wb:wb + n] = 0.0
-            for f in (K.W_E, K.W_ABOVE, K.W_NEXT, K.W_AGE, K.W_YABOVE, K.W_SEGMENT):
+            for f in (K.W_E, K.W_ABOVE, K.W_NEXT, K.W_AGE, K.W_YABOVE, K.W_SEGMENT, K.W_YS2):
                 z[wb + n + f] = 0.0
 
     def on_schedule(s):
@@ -649,7 +649,8 @@ def ref_recommended(hp, z, A, y, h):
                 a = max(1 / (z[f + K.W_YCOUNT] + K.PRIOR_EVALUATIONS), hp[K.HP_LEARN])
                 z[f + K.W_YMU] += a * (Tc - z[f + K.W_YMU])
                 z[f + K.W_YM2] += a * (Tc * Tc - z[f + K.W_YM2])
-                z[f + K.W_YS2] = s2_test if ys2 <= 0 else ys2 + a * (s2_test - ys2)
+                z[f + K.W_YS2] = (s2_test if ys2 <= 0
+                                  else ys2 + (s2_test - ys2) / (z[f + K.W_SEGMENT] + 1))
                 z[f + K.W_YCOUNT] += 1
             z[f + K.W_SEGMENT] += 1
         z[sc + K.Z_T_MAX] = tmax

@@ -537,6 +537,7 @@ def _reset_windows(z: np.ndarray, n: int, o_win: int) -> None:
         z[f + W_AGE] = 0.0
         z[f + W_YABOVE] = 0.0
         z[f + W_SEGMENT] = 0.0
+        z[f + W_YS2] = 0.0
 
 
 @_jit
@@ -787,7 +788,10 @@ def recommended_step(
                 a = max(1.0 / (z[f + W_YCOUNT] + PRIOR_EVALUATIONS), hp[HP_LEARN])
                 z[f + W_YMU] += a * (Tc - z[f + W_YMU])
                 z[f + W_YM2] += a * (Tc * Tc - z[f + W_YM2])
-                z[f + W_YS2] = s2_test if ys2 <= 0.0 else ys2 + a * (s2_test - ys2)
+                # the young variance is this segment's own: its mean over the segment's
+                # young evaluations (a restart or a new output scale starts it again)
+                z[f + W_YS2] = (s2_test if ys2 <= 0.0
+                                else ys2 + (s2_test - ys2) / (z[f + W_SEGMENT] + 1.0))
                 z[f + W_YCOUNT] += 1.0
             z[f + W_SEGMENT] += 1.0
         z[sc + Z_T_MAX] = tmax
