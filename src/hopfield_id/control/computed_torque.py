@@ -65,13 +65,16 @@ from typing import Any
 import numpy as np
 
 from ..errors import SettingError
-from ..estimators.base import positive_float
+from ..estimators.base import internal_field, positive_float, set_field
 from ..model.graybox import GrayBoxModel
 from ..simulation.closed_loop import AbstractController, ModelSignalNames
 from ..simulation.measure import joint_vector
 from .structure import MechanicalStructure
 
 __all__ = ["ComputedTorque", "pd_gains"]
+
+_NO_ROWS = np.zeros(0, dtype=np.int64)
+_NO_ROWS.flags.writeable = False
 
 
 def pd_gains(bandwidth: float, damping: float) -> tuple[float, float]:
@@ -140,33 +143,52 @@ class ComputedTorque(ModelSignalNames, AbstractController):
     bandwidth: float | None = None
     damping: float | None = None
     theta: Any = None
-    label: str | None = None  # type: ignore[assignment]
+    label: str | None = None
     kp: Any = None
     kd: Any = None
 
+    #: Whether ``model`` is a robot (the law goes through its regressor).
+    _robot: bool = internal_field(False)
+    #: A robot's Coulomb columns of the full regressor (None without Coulomb friction)
+    #: and the joint of each.
+    _coulomb: np.ndarray | None = internal_field(None)
+    _rows: np.ndarray = internal_field(_NO_ROWS)
+    #: A gray-box model's structure (None for a robot), whether it has one degree of
+    #: freedom, and then the state indices of its position and velocity.
+    _structure: MechanicalStructure | None = internal_field(None)
+    _one: bool = internal_field(False)
+    _ij: tuple[int, int] = internal_field((0, 0))
+    _positions: tuple[str, ...] = internal_field(())
+    #: The checked gains (floats for a gray-box model, one per joint for a robot).
+    _kp: float | np.ndarray = internal_field(0.0)
+    _kd: float | np.ndarray = internal_field(0.0)
+    #: The parameters the law uses when they are not the loop's estimate.
+    _fixed: np.ndarray | None = internal_field(None)
+    _schedule: Callable[[float], Any] | None = internal_field(None)
+
     def __post_init__(self) -> None:
         robot = _is_robot(self.model)
-        object.__setattr__(self, "_robot", robot)
+        set_field(self, "_robot", robot)
         if robot:
             N = self.model.n_joints
             structure = None
             positions = self.model.signals[:N]
             coulomb = self.model.friction_columns("coulomb")
             # A model without Coulomb friction has nothing to feed forward.
-            object.__setattr__(self, "_coulomb", coulomb if coulomb.size else None)
-            object.__setattr__(self, "_rows", np.arange(N))
+            set_field(self, "_coulomb", coulomb if coulomb.size else None)
+            set_field(self, "_rows", np.arange(N))
         else:
             structure = MechanicalStructure.of(self.model)
             positions = structure.positions
-            object.__setattr__(self, "_one", len(structure.positions) == 1)
-            object.__setattr__(self, "_ij", (int(structure.position_index[0]),
-                                             int(structure.velocity_index[0])))
-        object.__setattr__(self, "_structure", structure)
-        object.__setattr__(self, "_positions", tuple(positions))
+            set_field(self, "_one", len(structure.positions) == 1)
+            set_field(self, "_ij", (int(structure.position_index[0]),
+                                    int(structure.velocity_index[0])))
+        set_field(self, "_structure", structure)
+        set_field(self, "_positions", tuple(positions))
         _reference_checked(self.trajectory, len(positions))
         kp, kd = self._gains_checked(len(positions))
-        object.__setattr__(self, "_kp", kp)
-        object.__setattr__(self, "_kd", kd)
+        set_field(self, "_kp", kp)
+        set_field(self, "_kd", kd)
         n = self.model.n_full if robot else self.model.n_parameters
         fixed: np.ndarray | None = None
         schedule: Callable[[float], Any] | None = None
@@ -186,75 +208,75 @@ class ComputedTorque(ModelSignalNames, AbstractController):
                 raise SettingError(f"theta must be {n} finite values ({what}); got "
                                    f"{np.asarray(self.theta).tolist()}")
             fixed.flags.writeable = False
-            object.__setattr__(self, "theta", fixed)
+            set_field(self, "theta", fixed)
             default = "fixed"
-        object.__setattr__(self, "_fixed", fixed)
-        object.__setattr__(self, "_schedule", schedule)
+        set_field(self, "_fixed", fixed)
+        set_field(self, "_schedule", schedule)
         if self.label is None:
-            object.__setattr__(self, "label", default)
+            set_field(self, "label", default)
         elif not isinstance(self.label, str) or not self.label:
             raise SettingError(f"label must be a non-empty string, got {self.label!r}")
 
-    def _gains_checked(self, r: int) -> tuple[Any, Any]:
+    def _gains_checked(self, r: int) -> tuple[float | np.ndarray, float | np.ndarray]:
         """$(K_p, K_d)$ from exactly one of (bandwidth, damping) and (kp, kd)."""
-        by_band = self.bandwidth is not None or self.damping is not None
-        by_gain = self.kp is not None or self.kd is not None
-        if by_band == by_gain or (by_band and (self.bandwidth is None or self.damping is None)) \
-                or (by_gain and (self.kp is None or self.kd is None)):
-            raise SettingError("give the gains as bandwidth= and damping=, or as kp= and kd=")
-        if by_band:
-            kp, kd = pd_gains(self.bandwidth, self.damping)  # type: ignore[arg-type]
-            object.__setattr__(self, "bandwidth", float(self.bandwidth))  # type: ignore[arg-type]
-            object.__setattr__(self, "damping", float(self.damping))  # type: ignore[arg-type]
-            if self._robot:  # type: ignore[attr-defined]
+        bandwidth, damping = self.bandwidth, self.damping
+        no_band = bandwidth is None and damping is None
+        no_gain = self.kp is None and self.kd is None
+        if bandwidth is not None and damping is not None and no_gain:
+            kp, kd = pd_gains(bandwidth, damping)
+            set_field(self, "bandwidth", float(bandwidth))
+            set_field(self, "damping", float(damping))
+            if self._robot:
                 return joint_vector(kp, r, "kp"), joint_vector(kd, r, "kd")
             return kp, kd
-        if not self._robot:  # type: ignore[attr-defined]
+        if self.kp is None or self.kd is None or not no_band:
+            raise SettingError("give the gains as bandwidth= and damping=, or as kp= and kd=")
+        if not self._robot:
             return positive_float(self.kp, "kp"), positive_float(self.kd, "kd")
-        kp, kd = joint_vector(self.kp, r, "kp"), joint_vector(self.kd, r, "kd")
-        if np.any(kp <= 0) or np.any(kd <= 0):
-            raise SettingError(f"kp and kd must be > 0, got kp={kp}, kd={kd}")
-        object.__setattr__(self, "kp", kp)
-        object.__setattr__(self, "kd", kd)
-        return kp, kd
+        kp_j, kd_j = joint_vector(self.kp, r, "kp"), joint_vector(self.kd, r, "kd")
+        if np.any(kp_j <= 0) or np.any(kd_j <= 0):
+            raise SettingError(f"kp and kd must be > 0, got kp={kp_j}, kd={kd_j}")
+        set_field(self, "kp", kp_j)
+        set_field(self, "kd", kd_j)
+        return kp_j, kd_j
 
     # -- the interface ------------------------------------------------------------------
     @property
     def structure(self) -> MechanicalStructure | None:
         """Positions, velocities and the affine input structure of the model (None for a
         robot, whose law goes through its regressor)."""
-        return self._structure  # type: ignore[attr-defined,no-any-return]
+        return self._structure
 
     @property
     def state_names(self) -> tuple[str, ...]:
         """The model's states (``q1..qN, qd1..qN`` for a robot)."""
-        if self._robot:  # type: ignore[attr-defined]
+        if self._robot:
             return tuple(self.model.signals[: 2 * self.model.n_joints])
         return tuple(self.model.states)
 
     @property
     def input_names(self) -> tuple[str, ...]:
         """The model's inputs (``tau1..tauN`` for a robot)."""
-        if self._robot:  # type: ignore[attr-defined]
+        if self._robot:
             return tuple(self.model.signals[3 * self.model.n_joints:])
         return tuple(self.model.inputs)
 
     @property
     def gains(self) -> tuple[Any, Any]:
         """$(K_p, K_d)$ in 1/s² and 1/s (arrays, one per joint, for a robot)."""
-        return self._kp, self._kd  # type: ignore[attr-defined]
+        return self._kp, self._kd
 
     @property
     def tracked(self) -> tuple[str, ...]:
         """The positions."""
-        return self._positions  # type: ignore[attr-defined,no-any-return]
+        return self._positions
 
     @property
     def needs_estimate(self) -> bool:
         """True for certainty equivalence (``theta=None``)."""
-        return self._fixed is None and self._schedule is None  # type: ignore[attr-defined]
+        return self._fixed is None and self._schedule is None
 
-    def reference(self, t: float) -> np.ndarray:
+    def reference(self, t: float | np.ndarray) -> np.ndarray:
         """Desired positions at ``t``."""
         return np.asarray(self.trajectory.evaluate(t)[0], dtype=float)
 
@@ -264,14 +286,15 @@ class ComputedTorque(ModelSignalNames, AbstractController):
 
     def parameters_at(self, t: float, theta_hat: np.ndarray | None) -> np.ndarray:
         """The parameters the law uses at ``t`` (a robot's full parameters)."""
-        if theta_hat is not None and self._fixed is None and self._schedule is None:  # type: ignore[attr-defined]
-            if self._robot:  # type: ignore[attr-defined]
-                return self.model.full_from_base(theta_hat)  # type: ignore[no-any-return]
+        if theta_hat is not None and self._fixed is None and self._schedule is None:
+            if self._robot:
+                full: np.ndarray = self.model.full_from_base(theta_hat)
+                return full
             return theta_hat
-        if self._fixed is not None:  # type: ignore[attr-defined]
-            return self._fixed  # type: ignore[attr-defined,no-any-return]
-        if self._schedule is not None:  # type: ignore[attr-defined]
-            return np.asarray(self._schedule(t), dtype=float).reshape(-1)  # type: ignore[attr-defined]
+        if self._fixed is not None:
+            return self._fixed
+        if self._schedule is not None:
+            return np.asarray(self._schedule(t), dtype=float).reshape(-1)
         if theta_hat is None:
             raise SettingError(f"controller {self.label!r} needs the loop's estimate")
         return np.asarray(theta_hat, dtype=float)
@@ -279,17 +302,17 @@ class ComputedTorque(ModelSignalNames, AbstractController):
     def command(self, state: np.ndarray, t: float, x: np.ndarray,
                 theta_hat: np.ndarray | None, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """$u = \\hat M(\\ddot q_d - K_d\\dot e - K_p e) + \\hat h$ (module docs)."""
-        if self._robot:  # type: ignore[attr-defined]
+        if self._robot:
             N = self.model.n_joints
             return self.torque(t, x[:N], x[N:], self.parameters_at(t, theta_hat)), state
         st = self.structure
         assert st is not None
         q_d, qd_d, qdd_d = self.trajectory.evaluate(t)
         theta = self.parameters_at(t, theta_hat)
-        kp, kd = self._kp, self._kd  # type: ignore[attr-defined]
-        if self._one:  # type: ignore[attr-defined]
+        kp, kd = self._kp, self._kd
+        if self._one:
             # One degree of freedom, in Python floats (the per-sample cost matters).
-            i, j = self._ij  # type: ignore[attr-defined]
+            i, j = self._ij
             a = float(qdd_d[0]) - kd * (x[j] - qd_d[0]) - kp * (x[i] - q_d[0])
             phi, g = st.affine_terms_1dof(x, theta)
             # G = 0 (e.g. theta3_hat = 0) has no inverse: report a non-finite input instead
@@ -310,26 +333,27 @@ class ComputedTorque(ModelSignalNames, AbstractController):
         parameters ``theta_full`` (n_full,) and the Coulomb columns at the desired velocity
         (module docs): the per-sample path of a certainty-equivalence loop whose estimate
         changes every sample (``model.full_from_base(theta_hat)``)."""
-        if not self._robot:  # type: ignore[attr-defined]
+        if not self._robot:
             raise SettingError("torque(t, q, qd, theta_full) is the law of a RobotModel; "
                                "use command() for a gray-box model")
         q_d, qd_d, qdd_d = self.trajectory.evaluate(t)
-        qdd_r = qdd_d + self._kd * (qd_d - qd) + self._kp * (q_d - q)  # type: ignore[attr-defined]
-        Y = self.model.full_regressor(q, qd, qdd_r)
-        if self._coulomb is not None:  # type: ignore[attr-defined]
-            Y[self._rows, self._coulomb] = np.sign(qd_d)  # type: ignore[attr-defined]
-        return Y @ theta_full  # type: ignore[no-any-return]
+        qdd_r = qdd_d + self._kd * (qd_d - qd) + self._kp * (q_d - q)
+        Y: np.ndarray = self.model.full_regressor(q, qd, qdd_r)
+        if self._coulomb is not None:
+            Y[self._rows, self._coulomb] = np.sign(qd_d)
+        tau: np.ndarray = Y @ theta_full
+        return tau
 
     def describe(self) -> dict[str, Any]:
         """Settings, JSON-serialisable."""
         kp, kd = self.gains
-        if self._robot:  # type: ignore[attr-defined]
+        if self._robot:
             kp, kd = kp.tolist(), kd.tolist()
         th: Any = None
-        if self._fixed is not None:  # type: ignore[attr-defined]
-            th = self._fixed.tolist()  # type: ignore[attr-defined]
-        elif self._schedule is not None:  # type: ignore[attr-defined]
-            sch = self._schedule  # type: ignore[attr-defined]
+        if self._fixed is not None:
+            th = self._fixed.tolist()
+        elif self._schedule is not None:
+            sch = self._schedule
             th = sch.describe() if hasattr(sch, "describe") else repr(sch)
         reference = self.trajectory
         return {"controller": "ComputedTorque", "label": self.label,

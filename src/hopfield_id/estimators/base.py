@@ -102,16 +102,31 @@ def setting(
     return dataclasses.field(default=default, metadata=meta, kw_only=not positional)
 
 
-def internal_field(default: Any) -> Any:
-    """Declare a field an estimator derives from its settings while it is built (not an
-    argument, not a setting): the box, the packed settings, sizes. ``default`` is the
-    value before ``__post_init__`` sets it (an array default is shared, read-only)."""
+def internal_field(default: Any = dataclasses.MISSING) -> Any:
+    """Declare a field a frozen dataclass (an estimator, a controller, a reference)
+    derives from its arguments while it is built (not an argument, not a setting): the
+    box, the packed settings, sizes, bound compiled functions. ``default`` is the value
+    before ``__post_init__`` sets it (an array default is shared, read-only); without
+    one, the field exists once ``__post_init__`` has set it with `set_field`. Internal
+    fields are left out of ``__init__``, ``repr``, equality and hashing."""
     meta = {"hyperparameter": False, "internal": True}
+    if default is dataclasses.MISSING:
+        return dataclasses.field(init=False, repr=False, compare=False, metadata=meta)
     if isinstance(default, np.ndarray):
         return dataclasses.field(default_factory=lambda: default, init=False, repr=False,
                                  compare=False, metadata=meta)
     return dataclasses.field(default=default, init=False, repr=False, compare=False,
                              metadata=meta)
+
+
+def set_field(obj: Any, name: str, value: Any) -> None:
+    """Store a declared field of the frozen dataclass ``obj`` while it is built
+    (``__post_init__`` only: the instance is frozen after): a normalised argument or an
+    `internal_field`. A name the class does not declare is refused, so every attribute
+    an instance holds is in its class body."""
+    if name not in type(obj).__dataclass_fields__:
+        raise AttributeError(f"{type(obj).__name__} declares no field {name!r}")
+    object.__setattr__(obj, name, value)
 
 
 _NO_FLOATS = np.zeros(0)
@@ -408,9 +423,7 @@ class _EstimatorCore(abc.ABC):
     def _set(self, name: str, value: Any) -> None:
         """Store a normalised setting or a declared internal field while the estimator is
         built (``__post_init__`` and ``_validate`` only: the instance is frozen after)."""
-        if name not in self.__dataclass_fields__:
-            raise AttributeError(f"{type(self).__name__} declares no field {name!r}")
-        object.__setattr__(self, name, value)
+        set_field(self, name, value)
 
     def _set_box(self, box: ParameterBox) -> None:
         """Declare the box the estimates never leave (used by ``_validate`` only)."""

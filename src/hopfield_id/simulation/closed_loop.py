@@ -95,8 +95,9 @@ class AbstractController(abc.ABC):
     Implementations are immutable: all that changes is the state they return.
     """
 
-    #: Name used in results.
-    label: str
+    #: Name used in results (a dataclass controller takes None for its default name and
+    #: replaces it while it is built).
+    label: str | None
 
     @property
     @abc.abstractmethod
