@@ -55,8 +55,8 @@ import numpy as np
 import sympy
 
 from ..errors import SettingError
-from ..estimators.base import parameter_vector, positive_float
-from ..model.graybox import GrayBoxModel, affine_in
+from ..estimators.base import internal_field, parameter_vector, positive_float, set_field
+from ..model.graybox import GrayBoxModel, LinearRegression, affine_in
 from ..simulation.closed_loop import AbstractController, ModelSignalNames
 from .computed_torque import _reference_checked
 from .structure import MechanicalStructure
@@ -111,7 +111,26 @@ class SlotineLi(ModelSignalNames, AbstractController):
     damping: float
     adaptation_gain: Any
     theta0: Any
-    label: str | None = None  # type: ignore[assignment]
+    label: str | None = None
+
+    #: The model's position/velocity pair.
+    _structure: MechanicalStructure = internal_field()
+    #: The input's parameter slot $u$, its constant $c$ and the row of the
+    #: velocity's equation in the regression.
+    _slot: int = internal_field()
+    _c: float = internal_field()
+    _row: int = internal_field()
+    #: Diagonal of $\Gamma$, $\hat a(0)$, and the gains $(\Lambda, K_D)$.
+    _gamma: np.ndarray = internal_field()
+    _a0: np.ndarray = internal_field()
+    _lambda: float = internal_field()
+    _kd: float = internal_field()
+    #: The model's compiled regression, its rows, where the states sit among the
+    #: signals and how many signals there are.
+    _regression: LinearRegression = internal_field()
+    _m: int = internal_field()
+    _state_cols: np.ndarray = internal_field()
+    _nsig: int = internal_field()
 
     def __post_init__(self) -> None:
         st = MechanicalStructure.of(self.model)
@@ -161,17 +180,17 @@ class SlotineLi(ModelSignalNames, AbstractController):
                             ("_regression", reg), ("_m", reg.m),
                             ("_state_cols", np.array([sig.index(s) for s in model.states])),
                             ("_nsig", len(sig))):
-            object.__setattr__(self, name, value)
-        object.__setattr__(self, "adaptation_gain", gamma)
-        object.__setattr__(self, "theta0", th0)
-        object.__setattr__(self, "bandwidth", float(self.bandwidth))
-        object.__setattr__(self, "damping", float(self.damping))
+            set_field(self, name, value)
+        set_field(self, "adaptation_gain", gamma)
+        set_field(self, "theta0", th0)
+        set_field(self, "bandwidth", float(self.bandwidth))
+        set_field(self, "damping", float(self.damping))
         if self.label is None:
-            object.__setattr__(self, "label", "slotine_li")
+            set_field(self, "label", "slotine_li")
 
     @staticmethod
     def _physical(theta: np.ndarray, ju: int, c: float) -> np.ndarray:
-        a = -theta / (c * theta[ju])
+        a: np.ndarray = -theta / (c * theta[ju])
         a[ju] = 1.0 / (c * theta[ju])
         return a
 
@@ -179,7 +198,7 @@ class SlotineLi(ModelSignalNames, AbstractController):
     @property
     def tracked(self) -> tuple[str, ...]:
         """The position."""
-        return self._structure.positions  # type: ignore[attr-defined,no-any-return]
+        return self._structure.positions
 
     @property
     def needs_estimate(self) -> bool:
@@ -189,48 +208,48 @@ class SlotineLi(ModelSignalNames, AbstractController):
     @property
     def gains(self) -> tuple[float, float]:
         """$(\\Lambda, K_D)$ (1/s and N·m·s/rad for a torque input)."""
-        return self._lambda, self._kd  # type: ignore[attr-defined]
+        return self._lambda, self._kd
 
     def physical_parameters(self, theta: Any) -> np.ndarray:
         """$a$ of the module docs for model parameters ``theta``."""
         th = parameter_vector(theta, self.model.n_parameters, "theta")
-        return self._physical(th, self._slot, self._c)  # type: ignore[attr-defined]
+        return self._physical(th, self._slot, self._c)
 
-    def reference(self, t: float) -> np.ndarray:
+    def reference(self, t: float | np.ndarray) -> np.ndarray:
         """Desired position at ``t``."""
         return np.asarray(self.trajectory.evaluate(t)[0], dtype=float)
 
     def init(self) -> np.ndarray:
         """$\\hat a(0)$ from ``theta0``."""
-        return self._a0.copy()  # type: ignore[attr-defined,no-any-return]
+        return self._a0.copy()
 
     def estimate(self, state: np.ndarray) -> np.ndarray:
         """The estimate in the model's parameters: $\\theta_u = 1/(c\\hat a_u)$,
         $\\theta_j = -\\hat a_j/\\hat a_u$ (a division for read-out only)."""
-        ju, c = self._slot, self._c  # type: ignore[attr-defined]
+        ju, c = self._slot, self._c
         a = np.asarray(state, dtype=float)
         with np.errstate(divide="ignore", invalid="ignore"):
-            th = -a / a[ju]
+            th: np.ndarray = -a / a[ju]
             th[ju] = 1.0 / (c * a[ju])
         return th
 
     def regressor(self, t: float, x: np.ndarray) -> tuple[np.ndarray, float]:
         """$(Y, s)$ at time ``t`` and measured state ``x``."""
-        st = self._structure  # type: ignore[attr-defined]
+        st = self._structure
         q_d, qd_d, qdd_d = self.trajectory.evaluate(t)
         e = float(x[st.position_index[0]] - q_d[0])
         ed = float(x[st.velocity_index[0]] - qd_d[0])
-        lam = self._lambda  # type: ignore[attr-defined]
+        lam = self._lambda
         s = ed + lam * e
         qdd_r = float(qdd_d[0]) - lam * ed
         # A_j(x) and b(x) from the model's compiled regression at u = 0 and a zero measured
         # derivative: then y = -b and the input column is 0.
-        reg = self._regression  # type: ignore[attr-defined]
-        z = np.zeros(self._nsig)  # type: ignore[attr-defined]
-        z[self._state_cols] = x  # type: ignore[attr-defined]
+        reg = self._regression
+        z = np.zeros(self._nsig)
+        z[self._state_cols] = x
         out = np.empty(reg.m * reg.n + reg.m)
         reg.compiled.scalar(z, out)
-        row, n, ju = self._row, reg.n, self._slot  # type: ignore[attr-defined]
+        row, n, ju = self._row, reg.n, self._slot
         Y = out[row * n:(row + 1) * n].copy()
         b = -out[reg.m * n + row]
         Y[ju] = qdd_r - b
@@ -242,8 +261,8 @@ class SlotineLi(ModelSignalNames, AbstractController):
         Y^\\top s$."""
         Y, s = self.regressor(t, x)
         a = np.asarray(state, dtype=float)
-        u = float(Y @ a) - self._kd * s  # type: ignore[attr-defined]
-        new = a - dt * self._gamma * (Y * s)  # type: ignore[attr-defined]
+        u = float(Y @ a) - self._kd * s
+        new = a - dt * self._gamma * (Y * s)
         return np.array([u]), new
 
     def lyapunov(self, state: np.ndarray, t: float, x: np.ndarray, theta: Any) -> float:
@@ -252,8 +271,8 @@ class SlotineLi(ModelSignalNames, AbstractController):
         a_true = self.physical_parameters(theta)
         _, s = self.regressor(t, np.asarray(x, dtype=float))
         err = np.asarray(state, dtype=float) - a_true
-        M = a_true[self._slot]  # type: ignore[attr-defined]
-        return float(0.5 * M * s * s + 0.5 * np.sum(err * err / self._gamma))  # type: ignore[attr-defined]
+        M = a_true[self._slot]
+        return float(0.5 * M * s * s + 0.5 * np.sum(err * err / self._gamma))
 
     def describe(self) -> dict[str, Any]:
         """Settings, JSON-serialisable."""
@@ -264,5 +283,5 @@ class SlotineLi(ModelSignalNames, AbstractController):
                 "bandwidth_rad_s": self.bandwidth, "damping": self.damping,
                 "lambda": lam, "k_d": kd, "adaptation_gain": self.adaptation_gain.tolist(),
                 "theta0": self.theta0.tolist(),
-                "a0": self._a0.tolist(),  # type: ignore[attr-defined]
+                "a0": self._a0.tolist(),
                 "reference": ref.describe() if hasattr(ref, "describe") else repr(ref)}
