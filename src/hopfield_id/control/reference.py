@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import SettingError
+from ..estimators.base import internal_field, set_field
 
 __all__ = ["MultisineReference"]
 
@@ -48,6 +49,15 @@ class MultisineReference:
     phases: Any = 0.0
     offset: Any = 0.0
 
+    #: $\omega_l = 2\pi f_l$ (rad/s) and the products $a_{il}\omega_l$,
+    #: $-a_{il}\omega_l^2$ of the derivatives.
+    _w: np.ndarray = internal_field()
+    _aw: np.ndarray = internal_field()
+    _aw2: np.ndarray = internal_field()
+    #: Per coordinate, per frequency: $(\omega_l, \varphi_{il}, a_{il},
+    #: a_{il}\omega_l, -a_{il}\omega_l^2)$ as Python floats.
+    _terms: list[list[tuple[float, float, float, float, float]]] = internal_field()
+
     def __post_init__(self) -> None:
         f = np.atleast_1d(np.asarray(self.frequencies_hz, dtype=float))
         if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0):
@@ -67,17 +77,17 @@ class MultisineReference:
         for name, arr in (("amplitudes", a), ("phases", ph), ("offset", c)):
             if not np.all(np.isfinite(arr)):
                 raise SettingError(f"{name} must be finite")
-        object.__setattr__(self, "frequencies_hz", f)
-        object.__setattr__(self, "amplitudes", a)
-        object.__setattr__(self, "phases", ph)
-        object.__setattr__(self, "offset", c)
+        set_field(self, "frequencies_hz", f)
+        set_field(self, "amplitudes", a)
+        set_field(self, "phases", ph)
+        set_field(self, "offset", c)
         w = 2 * math.pi * f
-        object.__setattr__(self, "_w", w)
+        set_field(self, "_w", w)
         # Products precomputed: evaluate() runs once per sample inside control loops.
-        object.__setattr__(self, "_aw", a * w)
-        object.__setattr__(self, "_aw2", -a * w * w)
+        set_field(self, "_aw", a * w)
+        set_field(self, "_aw2", -a * w * w)
         # The same terms as Python floats for the one-instant path.
-        object.__setattr__(self, "_terms", [
+        set_field(self, "_terms", [
             [(float(w[j]), float(ph[i, j]), float(a[i, j]), float(a[i, j] * w[j]),
               float(-a[i, j] * w[j] * w[j])) for j in range(f.size)] for i in range(r)])
 
@@ -85,7 +95,7 @@ class MultisineReference:
         # One time instant, called once per sample by controllers: in Python floats, where
         # NumPy's per-call overhead on (r, L) arrays would cost several times the maths.
         q, qd, qdd = [], [], []
-        for c, terms in zip(self.offset.tolist(), self._terms, strict=True):  # type: ignore[attr-defined]
+        for c, terms in zip(self.offset.tolist(), self._terms, strict=True):
             p, v, acc = 0.0, 0.0, 0.0
             for w, ph, a, aw, aw2 in terms:
                 s, co = math.sin(w * t + ph), math.cos(w * t + ph)
@@ -105,7 +115,7 @@ class MultisineReference:
     def evaluate(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions, velocities and accelerations at ``t``: arrays of shape (r,) for a
         scalar ``t``, (T, r) for an array of T times."""
-        w: np.ndarray = self._w  # type: ignore[attr-defined]
+        w = self._w
         if isinstance(t, float):
             return self._at(t)
         add = np.add.reduce
@@ -113,11 +123,11 @@ class MultisineReference:
         phase = tt[..., None, None] * w + self.phases          # (..., r, L)
         s, c = np.sin(phase), np.cos(phase)
         return (self.offset + add(self.amplitudes * s, axis=-1),
-                add(self._aw * c, axis=-1), add(self._aw2 * s, axis=-1))  # type: ignore[attr-defined]
+                add(self._aw * c, axis=-1), add(self._aw2 * s, axis=-1))
 
     def peak(self) -> tuple[float, float, float]:
         """Upper bounds of $|q_d - c|$, $|\\dot q_d|$, $|\\ddot q_d|$."""
-        w: np.ndarray = self._w  # type: ignore[attr-defined]
+        w = self._w
         a = np.abs(self.amplitudes)
         return (float(np.max(a.sum(axis=1))), float(np.max((a * w).sum(axis=1))),
                 float(np.max((a * w**2).sum(axis=1))))

@@ -15,12 +15,14 @@ mechanical with $\varphi = \theta_1\sin q + \theta_2 v$ and $G = \theta_3$.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import sympy
 
 from ..errors import SettingError
+from ..estimators.base import internal_field, set_field
 from ..model.graybox import GrayBoxModel, affine_in
 
 __all__ = ["MechanicalStructure"]
@@ -44,6 +46,16 @@ class MechanicalStructure:
     velocities: tuple[str, ...]
     position_index: np.ndarray
     velocity_index: np.ndarray
+
+    #: The model's compiled right-hand side ``rhs(arg, out)``, ``arg = (x, u, theta)``.
+    _rhs: Callable[[np.ndarray, np.ndarray], None] = internal_field()
+    #: Numbers of states and inputs.
+    _sizes: tuple[int, int] = internal_field()
+    #: Scratch ``arg`` and ``out`` of the one-degree-of-freedom path, and the state index
+    #: of its velocity.
+    _arg: np.ndarray = internal_field()
+    _f: np.ndarray = internal_field()
+    _vel: int = internal_field()
 
     @classmethod
     def of(cls, model: GrayBoxModel) -> MechanicalStructure:
@@ -90,8 +102,8 @@ class MechanicalStructure:
         from the model's compiled right-hand side: $\varphi = f(x, 0)$, column
         $j$ of $G$ is $f(x, e_j) - f(x, 0)$ (exact, the acceleration
         being affine in $u$)."""
-        ns, ni = self._sizes  # type: ignore[attr-defined]
-        rhs = self._rhs  # type: ignore[attr-defined]
+        ns, ni = self._sizes
+        rhs = self._rhs
         arg = np.zeros(ns + ni + theta.shape[0])
         arg[:ns] = x
         arg[ns + ni:] = theta
@@ -110,9 +122,9 @@ class MechanicalStructure:
         """[`affine_terms`][hopfield_id.control.MechanicalStructure.affine_terms] for one
         position/velocity pair and one input, as floats
         (the per-sample path of a single-joint controller)."""
-        arg, f, ns = self._arg, self._f, self._sizes[0]  # type: ignore[attr-defined]
-        rhs = self._rhs  # type: ignore[attr-defined]
-        j = self._vel  # type: ignore[attr-defined]
+        arg, f, ns = self._arg, self._f, self._sizes[0]
+        rhs = self._rhs
+        j = self._vel
         arg[:ns] = x
         arg[ns] = 0.0
         arg[ns + 1:] = theta
@@ -126,8 +138,8 @@ class MechanicalStructure:
         # Bound once: affine_terms runs at every sample of a control loop. The scratch
         # buffers make a structure unsafe to share between threads running loops.
         ns, ni = len(self.model.states), len(self.model.inputs)
-        object.__setattr__(self, "_rhs", self.model.rhs.scalar)
-        object.__setattr__(self, "_sizes", (ns, ni))
-        object.__setattr__(self, "_arg", np.zeros(ns + ni + self.model.n_parameters))
-        object.__setattr__(self, "_f", np.empty(ns))
-        object.__setattr__(self, "_vel", int(self.velocity_index[0]))
+        set_field(self, "_rhs", self.model.rhs.scalar)
+        set_field(self, "_sizes", (ns, ni))
+        set_field(self, "_arg", np.zeros(ns + ni + self.model.n_parameters))
+        set_field(self, "_f", np.empty(ns))
+        set_field(self, "_vel", int(self.velocity_index[0]))
