@@ -77,18 +77,18 @@ def estimator_system(estimator: AbstractEstimator | AbstractSignalEstimator, mod
                            f"model {model.name!r} has {model.n_parameters}")
     Ts = _period(sample_period)
     signals = list(model.signals)
-    if estimator.family == "regression":
+    if isinstance(estimator, AbstractEstimator):  # the regression family: samples (A, y)
         compiled = model.linear_regression().compiled
         m, n = len(model.regressed), model.n_parameters
 
         def update(t: float, z: np.ndarray, s: np.ndarray, params: Any) -> np.ndarray:
             out = np.empty(m * n + m)
             compiled.scalar(np.ascontiguousarray(s, dtype=float), out)
-            return estimator.update(np.asarray(z, dtype=float), out[:m * n].reshape(m, n),  # type: ignore[call-arg]
+            return estimator.update(np.asarray(z, dtype=float), out[:m * n].reshape(m, n),
                                     out[m * n:], Ts)
     else:
         def update(t: float, z: np.ndarray, s: np.ndarray, params: Any) -> np.ndarray:
-            return estimator.update(np.asarray(z, dtype=float), np.asarray(s, dtype=float),  # type: ignore[call-arg]
+            return estimator.update(np.asarray(z, dtype=float), np.asarray(s, dtype=float),
                                     Ts)
 
     def output(t: float, z: np.ndarray, s: np.ndarray, params: Any) -> np.ndarray:
