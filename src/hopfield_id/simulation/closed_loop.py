@@ -667,8 +667,9 @@ def simulate_closed_loop(
 
     p = len(signal_names)
     Z = np.empty((N, p))
-    A_rec = np.empty((N, m, n)) if regression_ok else None
-    y_rec = np.empty((N, m)) if regression_ok else None
+    # Empty when the model gives no regression samples (nothing is recorded then).
+    A_rec = np.empty((N if regression_ok else 0, m, n))
+    y_rec = np.empty((N if regression_ok else 0, m))
     X = np.empty((N, ns))
     U = np.empty((N, ni))
     Ucmd = np.empty((N, ni))
@@ -677,12 +678,11 @@ def simulate_closed_loop(
     C = np.empty((N, c_state.size))
     source = _estimate_of(estimator, controller)
     TH = np.empty((N, n)) if source != "none" else None
-    z_est = None
+    z_est = np.empty(0)  # the estimator's state (none without an estimator)
     if estimator is not None:
         z_est = estimator.init() if estimator_state is None else np.asarray(
             estimator_state, dtype=float).copy()
     status, message, last = "completed", "the loop ran to the end of the horizon", N - 1
-    regression_family = estimator is not None and estimator.family == "regression"
     noisy = bool(stds)
     state_noise = np.ascontiguousarray(noise[:, state_cols])
     # The hot loop binds what it calls once and skips conversions of arrays that already
@@ -692,7 +692,11 @@ def simulate_closed_loop(
     signals_at, advance = sampled.signals, sampled.advance
     reg_sample = plant.regression_sample
     theta_of = estimator.theta if estimator is not None else None
-    update = estimator.update if estimator is not None else None
+    # One of the two per family (their samples differ: (A, y) or the measured row).
+    regression_update = estimator.update if isinstance(estimator, AbstractEstimator) else None
+    signal_update = (estimator.update if isinstance(estimator, AbstractSignalEstimator)
+                     else None)
+    estimator_label = estimator.label if estimator is not None else None
     estimate_of = controller.estimate
     isfinite = math.isfinite
     has_state = c_state.size > 0
@@ -726,21 +730,23 @@ def simulate_closed_loop(
         if TH is not None:
             TH[k] = theta_hat_rec
         if regression_ok:
-            A_k, y_k = reg_sample(z)  # type: ignore[misc]
-            A_rec[k] = A_k  # type: ignore[index]
-            y_rec[k] = y_k  # type: ignore[index]
+            sample = reg_sample(z)
+            assert sample is not None  # the probe above: the model is affine in theta
+            A_k, y_k = sample
+            A_rec[k] = A_k
+            y_rec[k] = y_k
         try:
-            if regression_family:
+            if regression_update is not None:
                 if m == 1:
                     # The estimators' per-sample fast path: one row and a Python float.
-                    z_est = update(z_est, A_k[0], float(y_k[0]), Ts)  # type: ignore[misc,call-arg]
+                    z_est = regression_update(z_est, A_k[0], float(y_k[0]), Ts)
                 else:
-                    z_est = update(z_est, A_k, y_k, Ts)  # type: ignore[misc,call-arg]
-            elif update is not None:
-                z_est = update(z_est, z, Ts)  # type: ignore[call-arg]
+                    z_est = regression_update(z_est, A_k, y_k, Ts)
+            elif signal_update is not None:
+                z_est = signal_update(z_est, z, Ts)
         except DataError as exc:
             status, last = "diverged", k
-            message = f"estimator {estimator.label!r} failed at t = {tk:.6g} s: {exc}"  # type: ignore[union-attr]
+            message = f"estimator {estimator_label!r} failed at t = {tk:.6g} s: {exc}"
             break
         c_state = c_next if type(c_next) is np.ndarray else np.asarray(c_next, dtype=float)
         if abort_error is not None:
@@ -760,7 +766,7 @@ def simulate_closed_loop(
     K = last + 1
     t_out = t[:K]
     Zk = Z[:K]
-    regression = (RegressionSamples(A=A_rec[:K], y=y_rec[:K])  # type: ignore[index]
+    regression = (RegressionSamples(A=A_rec[:K], y=y_rec[:K])
                   if regression_ok else None)
     record = Record(model=model, t=t_out, signals=Zk, sample_period=Ts,
                     regression=regression, theta=sampled.theta[:K].copy(), noise_std=stds,
@@ -775,7 +781,7 @@ def simulate_closed_loop(
             meas = np.column_stack([Zk[:, sig.index(model.derivative_names[s])]
                                     for s in model.regressed])
             err = predicted_outputs(model, Zk, th) - meas
-        final = z_est if z_est is not None else c_state
+        final = z_est if estimator is not None else c_state
         name = estimator.label if estimator is not None else controller.label
         estimates = EstimatorRun(str(name), th, err, np.asarray(final).copy())
     if estimator is not None:
