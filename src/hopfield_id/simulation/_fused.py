@@ -29,7 +29,12 @@ import numpy as np
 
 from ..data.record import Record
 from ..errors import DataError, SettingError
-from ..estimators.base import AbstractEstimator, EstimatorRun, engine_source_files
+from ..estimators.base import (
+    AbstractEstimator,
+    AbstractSignalEstimator,
+    EstimatorRun,
+    engine_source_files,
+)
 from ..model import codegen
 from ..model.graybox import GrayBoxModel
 from ._rk4 import rk4_module, stage_samples
@@ -149,7 +154,7 @@ def _signal_sources(model: GrayBoxModel) -> np.ndarray:
 
 def fused_cosimulate(
     model: GrayBoxModel,
-    estimators: Mapping[str, AbstractEstimator],
+    estimators: Mapping[str, AbstractEstimator | AbstractSignalEstimator],
     *,
     theta: SignalLike,
     inputs: Mapping[str, SignalLike],
@@ -182,12 +187,14 @@ def fused_cosimulate(
         raise SettingError("estimators must hold at least one estimator")
     regression = model.linear_regression()
     m, n = regression.m, regression.n
+    regression_estimators: dict[str, AbstractEstimator] = {}
     for name, est in estimators.items():
-        if est.family != "regression":
+        if not isinstance(est, AbstractEstimator):  # the regression family
             raise SettingError(f"estimator {name!r} is of the {est.family} family; the fused "
                                "loop runs regression estimators only")
         if est.n != n:
             raise SettingError(f"estimator {name!r} has {est.n} parameters; the model has {n}")
+        regression_estimators[name] = est
 
     N = t.size
     ns = len(model.states)
@@ -198,7 +205,7 @@ def fused_cosimulate(
     noise = draw_noise(model.signals, N, dict(noise_std or {}), seed)
 
     names = list(estimators)
-    ests = [estimators[k] for k in names]
+    ests = [regression_estimators[k] for k in names]
     E = len(ests)
     packed = [e.engine_arguments for e in ests]
     inits = [e.init() for e in ests]

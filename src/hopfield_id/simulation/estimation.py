@@ -41,12 +41,12 @@ def _run_chunked(est: Estimator, record: Record, state: np.ndarray | None,
     z = state
     for start in range(0, N, PROGRESS_CHUNK):
         stop = min(N, start + PROGRESS_CHUNK)
-        if est.family == "regression":
+        if isinstance(est, AbstractEstimator):  # the regression family
             assert record.regression is not None
-            run = est.run(record.regression.A[start:stop], record.regression.y[start:stop],  # type: ignore[call-arg]
+            run = est.run(record.regression.A[start:stop], record.regression.y[start:stop],
                           record.sample_period, state=z)
         else:
-            run = est.run(record.signals[start:stop], record.sample_period, state=z)  # type: ignore[call-arg]
+            run = est.run(record.signals[start:stop], record.sample_period, state=z)
         thetas.append(run.theta)
         errors.append(run.prediction_error)
         z = run.final_state
@@ -102,13 +102,12 @@ def replay(estimators: Mapping[str, Estimator], record: Record, *,
             state = None if states is None else states.get(label)
             if progress:
                 run = _run_chunked(est, record, state, bar)
-            elif est.family == "regression":
+            elif isinstance(est, AbstractEstimator):  # the regression family
                 assert record.regression is not None
-                run = est.run(record.regression.A, record.regression.y, dt,  # type: ignore[call-arg]
-                              state=state)
+                run = est.run(record.regression.A, record.regression.y, dt, state=state)
                 bar.update(len(record))
             else:
-                run = est.run(record.signals, dt, state=state)  # type: ignore[call-arg]
+                run = est.run(record.signals, dt, state=state)
                 bar.update(len(record))
             runs[label] = run.with_names(pnames, onames)
             if est.family == "signals":
