@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from ..simulation.closed_loop import ClosedLoopResult
@@ -19,14 +20,14 @@ from ..simulation.closed_loop import ClosedLoopResult
 __all__ = ["plot_estimates", "plot_inputs", "plot_tracking_errors"]
 
 
-def _events(ax: object, change_times: Sequence[float]) -> None:
+def _events(ax: Axes, change_times: Sequence[float]) -> None:
     for tc in change_times:
-        ax.axvline(tc, color="k", ls=":", lw=0.8)  # type: ignore[attr-defined]
+        ax.axvline(tc, color="k", ls=":", lw=0.8)
 
 
-def _legend(ax: object) -> None:
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)  # type: ignore[attr-defined]
-    ax.grid(alpha=0.3)  # type: ignore[attr-defined]
+def _legend(ax: Axes) -> None:
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    ax.grid(alpha=0.3)
 
 
 def plot_tracking_errors(results: Mapping[str, ClosedLoopResult], *,
@@ -76,7 +77,7 @@ def plot_estimates(results: Mapping[str, ClosedLoopResult], *,
     Values beyond ``clip`` times the largest true magnitude (an inverse-inertia read-out
     passing through infinity) are not drawn, so the panels stay readable.
     """
-    runs = {k: r for k, r in results.items() if r.estimates is not None}
+    runs = {k: (r.t, r.estimates) for k, r in results.items() if r.estimates is not None}
     first = next(iter(results.values()))
     model = first.model
     n = model.n_parameters
@@ -86,10 +87,10 @@ def plot_estimates(results: Mapping[str, ClosedLoopResult], *,
     for j, ax in enumerate(axes):
         ax.plot(longest.t, longest.theta_true[:, j], "k", lw=2, label="true")
         scale = clip * float(np.max(np.abs(longest.theta_true[:, j])))
-        for label, r in runs.items():
-            th = r.estimates.theta[:, j].copy()  # type: ignore[union-attr]
+        for label, (t, estimates) in runs.items():
+            th = estimates.theta[:, j].copy()
             th[np.abs(th) > scale] = np.nan
-            ax.plot(r.t, th, lw=0.8, label=label)
+            ax.plot(t, th, lw=0.8, label=label)
         if bounds is not None:
             for b in (bounds[0][j], bounds[1][j]):
                 ax.axhline(b, color="gray", ls="--", lw=0.8)

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -42,9 +43,9 @@ def _thin(n: int, max_points: int) -> slice:
     return slice(None, None, max(1, n // max_points))
 
 
-def _events(ax: object, events: Sequence[float]) -> None:
+def _events(ax: Axes, events: Sequence[float]) -> None:
     for e in events:
-        ax.axvline(e, color="0.6", lw=0.8, ls=":")  # type: ignore[attr-defined]
+        ax.axvline(e, color="0.6", lw=0.8, ls=":")
 
 
 def parameter_overlay(
