@@ -102,13 +102,19 @@ def setting(
     return dataclasses.field(default=default, metadata=meta, kw_only=not positional)
 
 
-def internal_field(default: Any = dataclasses.MISSING) -> Any:
+def internal_field(default: Any = dataclasses.MISSING, *, init: Literal[False] = False) -> Any:
     """Declare a field a frozen dataclass (an estimator, a controller, a reference)
     derives from its arguments while it is built (not an argument, not a setting): the
     box, the packed settings, sizes, bound compiled functions. ``default`` is the value
     before ``__post_init__`` sets it (an array default is shared, read-only); without
     one, the field exists once ``__post_init__`` has set it with `set_field`. Internal
-    fields are left out of ``__init__``, ``repr``, equality and hashing."""
+    fields are left out of ``__init__``, ``repr``, equality and hashing.
+
+    ``init`` is always False: type checkers read the literal type of a field
+    specifier's ``init`` parameter (PEP 681) to leave the field out of the ``__init__``
+    they check calls against, as ``dataclasses.field(init=False)`` would."""
+    if init is not False:
+        raise TypeError("an internal field is never an argument of __init__ (init=False)")
     meta = {"hyperparameter": False, "internal": True}
     if default is dataclasses.MISSING:
         return dataclasses.field(init=False, repr=False, compare=False, metadata=meta)
