@@ -83,8 +83,9 @@ def reproduce(name: str, out_dir: str | Path, *, quick: bool = False, study: boo
                            "--workers do not apply; leave them out")
     extra = {"scheduler": scheduler, "workers": workers, **options} if name in MAPPED else {}
     with tracking(progress, 0, f"reproduce {name}", unit="step"):
-        return module.reproduce(Path(out_dir), quick=quick,  # type: ignore[no-any-return]
-                                study=study, **extra)
+        summary: dict[str, Any] = module.reproduce(Path(out_dir), quick=quick, study=study,
+                                                   **extra)
+    return summary
 
 
 def reproduce_all(out_dir: str | Path, *, quick: bool = False, study: bool = False,

@@ -147,19 +147,21 @@ class AdaptiveCase:
 
 def cases(cfg: AdaptiveConfig) -> dict[str, AdaptiveCase]:
     """The three cases of the module docs."""
-    nominal = tuple(float(v) for v in cfg.theta_nominal)
+    th1, th2, th3 = (float(v) for v in cfg.theta_nominal)
+    nominal = (th1, th2, th3)
+    b1, b2, b3 = cfg.box_theta0
     factor = cfg.mass_factor_after_change
     return {
         "paper": AdaptiveCase(
             "paper", f"mass x{factor:g} at {cfg.change_time:g} s, noise free, estimates "
-            "start at nominal", factor, nominal, False),  # type: ignore[arg-type]
+            "start at nominal", factor, nominal, False),
         "noise": AdaptiveCase(
             "noise", f"mass x{factor:g} at {cfg.change_time:g} s, sensor noise, estimates "
-            "start at nominal", factor, nominal, True),  # type: ignore[arg-type]
+            "start at nominal", factor, nominal, True),
         "box": AdaptiveCase(
             "box", f"mass x{cfg.box_mass_factor:g} at {cfg.change_time:g} s (theta3 close to "
             f"0), noise free, estimates start at {list(cfg.box_theta0)}",
-            cfg.box_mass_factor, tuple(cfg.box_theta0), False),  # type: ignore[arg-type]
+            cfg.box_mass_factor, (b1, b2, b3), False),
     }
 
 
@@ -186,15 +188,17 @@ def build_loops(cfg: AdaptiveConfig, case: AdaptiveCase
         RECOMMENDED_ESTIMATOR: ESTIMATORS[RECOMMENDED_ESTIMATOR].build(problem),
     }
     ref = cfg.reference()
-    gains = {"bandwidth": cfg.bandwidth, "damping": cfg.damping}
-    ce = ComputedTorque(model=model, trajectory=ref, **gains)
+    bw, zeta = cfg.bandwidth, cfg.damping
+    ce = ComputedTorque(model=model, trajectory=ref, bandwidth=bw, damping=zeta)
     loops: dict[str, tuple[AbstractController, Estimator | None]] = {
         f"ce+{name}": (ce, est) for name, est in estimators.items()}
-    loops["slotine_li"] = (SlotineLi(model=model, trajectory=ref, **gains,
+    loops["slotine_li"] = (SlotineLi(model=model, trajectory=ref, bandwidth=bw, damping=zeta,
                                      adaptation_gain=cfg.slotine_li_gain, theta0=theta0), None)
-    loops["fixed"] = (ComputedTorque(model=model, trajectory=ref, **gains, theta=theta0), None)
-    loops["ce_truth"] = (ComputedTorque(model=model, trajectory=ref, **gains,
-                                        theta=setup.theta_schedule(), label="ce_truth"), None)
+    loops["fixed"] = (ComputedTorque(model=model, trajectory=ref, bandwidth=bw, damping=zeta,
+                                     theta=theta0), None)
+    loops["ce_truth"] = (ComputedTorque(model=model, trajectory=ref, bandwidth=bw,
+                                        damping=zeta, theta=setup.theta_schedule(),
+                                        label="ce_truth"), None)
     return loops
 
 
