@@ -728,8 +728,9 @@ def load_recording(
         if t.shape != (n_rows,):
             raise DataError(f"{source}: time {time!r} has shape {t.shape}, expected ({n_rows},)")
     else:
+        assert sample_period is not None  # refused above without a time column
         time_name = "<time>"
-        t = float(sample_period) * np.arange(n_rows)  # type: ignore[arg-type]
+        t = float(sample_period) * np.arange(n_rows)
 
     rows = np.arange(n_rows)
     t, columns, rows = _apply_nan_policy(t, time_name, columns, rows, nan_policy, source)

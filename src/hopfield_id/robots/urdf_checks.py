@@ -197,16 +197,17 @@ def check_urdf(path: str | Path) -> UrdfSummary:
         raise _refuse(path, f"{movable} movable joints of {len(joints)}, more than the "
                       f"{MAX_URDF_JOINTS} movable and {MAX_URDF_ALL_JOINTS} in all supported")
     link_names: set[str] = set()
-    for link in links:
-        name = link.get("name")
+    for link_element in links:
+        name = link_element.get("name")
         if not name:
             raise _refuse(path, "a <link> without a name")
         if name in link_names:
             raise _refuse(path, f"link {name!r} is defined twice")
         link_names.add(name)
-        _check_numbers(path, f"link {name!r}", link)
-        _check_inertial(path, link, name)
+        _check_numbers(path, f"link {name!r}", link_element)
+        _check_inertial(path, link_element, name)
     parent_of: dict[str, str] = {}
+    parent_link: dict[str, str] = {}
     joint_names: set[str] = set()
     mimic: list[str] = []
     for joint in joints:
@@ -233,6 +234,7 @@ def check_urdf(path: str | Path) -> UrdfSummary:
                           f"{parent_of[child]!r} and {name!r}: a closed kinematic loop, "
                           "which is not supported (a URDF describes a tree)")
         parent_of[child] = name
+        parent_link[name] = ends["parent"]
         axis = joint.find("axis")
         if axis is not None and joint.get("type") not in ("fixed", "floating"):
             xyz = _numbers(path, f"joint {name!r} <axis>", "xyz", axis.get("xyz", "1 0 0"),
@@ -243,8 +245,6 @@ def check_urdf(path: str | Path) -> UrdfSummary:
                               "least 1e-6)")
         if joint.find("mimic") is not None:
             mimic.append(name)
-    parent_link = {j.get("name"): j.find("parent").get("link")  # type: ignore[union-attr]
-                   for j in joints}
     roots = sorted(link_names - set(parent_of))
     if len(roots) != 1 and links:
         if not roots:

@@ -492,7 +492,8 @@ class CertaintyEquivalence(_LoggedLoop):
         theta = estimate if self.margin is None else self._guarded(t, q, estimate)
         self.estimates[self.k] = estimate
         self.theta[self.k] = theta
-        return self.model.full_from_base(theta)  # type: ignore[no-any-return]
+        theta_full: np.ndarray = self.model.full_from_base(theta)
+        return theta_full
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Torque at sample ``t``; remembers the sample for the next row."""
@@ -867,7 +868,7 @@ def run_loop(setup: PandaClosedLoop, name: str, *, estimators: dict[str, Any] | 
         controller = kind(
             model, traj, estimator=estimators[est_name], sample_period=cfg.sample_period,
             torque_scale=scale, noise_std=cfg.torque_noise * scale, seed=setup.noise_seed,
-            state=None if cold else states[est_name],  # type: ignore[index]
+            state=None if cold or states is None else states[est_name],
             **({} if est_name == "consistent" else
                {"inertia_margin": setup.inertia_margin if guarded else None}), **common)
     q0, qd0, _ = traj.evaluate(0.0)

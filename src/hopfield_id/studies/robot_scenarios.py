@@ -98,7 +98,8 @@ class ShiftedTrajectory:
 
     def evaluate(self, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions, velocities and accelerations at ``t``."""
-        return self.base.evaluate(np.asarray(t, dtype=float) + self.shift)  # type: ignore[no-any-return]
+        q, qd, qdd = self.base.evaluate(np.asarray(t, dtype=float) + self.shift)
+        return q, qd, qdd
 
 
 @dataclass(frozen=True)
