@@ -45,9 +45,14 @@ def predicted_outputs(model: GrayBoxModel, signals: np.ndarray, theta: np.ndarra
         derivs = [column(model.derivative_names[s]) for s in model.states]
         g = model.output_function(np.column_stack([*base, *derivs, theta]))
     outputs = list(model.outputs)
-    return np.column_stack([
-        f[:, model.states.index(r)] if r in model.states else g[:, outputs.index(r)]  # type: ignore[index]
-        for r in model.regressed])
+    columns = []
+    for r in model.regressed:
+        if r in model.states:
+            columns.append(f[:, model.states.index(r)])
+        else:
+            assert g is not None  # a regressed output: the model has an output function
+            columns.append(g[:, outputs.index(r)])
+    return np.column_stack(columns)
 
 
 def warn_if_outside_boxes(record: Record, estimators: Mapping[str, Estimator]) -> None:

@@ -483,7 +483,8 @@ class _SampledRobot(AbstractSampledPlant):
 
     def theta_full_now(self) -> np.ndarray:
         """The plant's full parameters now (the payload once attached)."""
-        return self.theta_after if self.attached else self.theta_before  # type: ignore[return-value]
+        after = self.theta_after
+        return after if self.attached and after is not None else self.theta_before
 
     def step(self, k: int, q: np.ndarray, qd: np.ndarray,
              law: Callable[[float], np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -600,9 +601,12 @@ def simulate_robot(
     q = joint_vector(q0, N, "q0")
     qd = joint_vector(0.0 if qd0 is None else qd0, N, "qd0")
     S = sample_times(T, Ts).size
-    feedback = controller
+    feedback: Callable[[float, np.ndarray, np.ndarray], Any] | None
     if isinstance(controller, AbstractController):
         feedback = _feedback_of(controller, plant, Ts)
+    else:
+        feedback = controller
+    open_loop = None if torque is None else _open_loop(torque, N)
 
     sampled = _SampledRobot(plant, Ts, S, substeps, payload)
     out = {k: np.empty((S, N)) for k in ("q", "qd", "qdd", "tau")}
@@ -611,13 +615,10 @@ def simulate_robot(
     for k in range(S):
         t = k * Ts
         if feedback is not None:
-            held = _as_torque(feedback(t, q.copy(), qd.copy()), t, N)
-
-            def law(_t: float, held: np.ndarray = held) -> np.ndarray:
-                return held
+            law = _held(_as_torque(feedback(t, q.copy(), qd.copy()), t, N))
         else:
-            def law(_t: float) -> np.ndarray:
-                return _as_torque(torque(_t), _t, N)  # type: ignore[misc]
+            assert open_loop is not None  # exactly one of torque and controller (above)
+            law = open_loop
         tau_k, qdd_k, stuck_rec[k] = sampled.record(k, q, qd, law)
         out["q"][k], out["qd"][k], out["qdd"][k], out["tau"][k] = q, qd, qdd_k, tau_k
         theta_rec[k] = sampled.theta_full_now()
@@ -631,6 +632,20 @@ def simulate_robot(
         q_measured=q_m, tau_measured=tau_m, stuck=stuck_rec, theta_full=theta_rec,
         signal_names=model.signals,
     )
+
+
+def _held(tau: np.ndarray) -> Callable[[float], np.ndarray]:
+    """The law holding ``tau`` over a sample (zero-order hold)."""
+    def law(_t: float) -> np.ndarray:
+        return tau
+    return law
+
+
+def _open_loop(torque: Callable[[float], Any], N: int) -> Callable[[float], np.ndarray]:
+    """The law evaluating the open-loop ``torque`` at every RK4 stage."""
+    def law(_t: float) -> np.ndarray:
+        return _as_torque(torque(_t), _t, N)
+    return law
 
 
 def _feedback_of(controller: AbstractController, plant: RobotPlant,
