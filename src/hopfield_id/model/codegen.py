@@ -172,11 +172,11 @@ class _VectorPrinter(NumPyPrinter):
         return _fold("numpy.minimum", [self._print(a) for a in expr.args])
 
 
-def _as_expr(e: object) -> sympy.Expr:
+def _as_expr(e: object) -> sympy.Basic:
     # Never sympify: on a string it would run Python. Model strings go through
     # hopfield_id.expressions; here only SymPy objects and plain numbers are accepted.
     if isinstance(e, sympy.Basic):
-        return e  # type: ignore[return-value]
+        return e
     if isinstance(e, (int, np.integer)) and not isinstance(e, bool):
         return sympy.Integer(int(e))
     if isinstance(e, (float, np.floating)):
@@ -184,7 +184,7 @@ def _as_expr(e: object) -> sympy.Expr:
     raise TypeError(f"expected a SymPy expression or a number, got {type(e).__name__}")
 
 
-def _rename(args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Expr]) -> list[sympy.Expr]:
+def _rename(args: Sequence[sympy.Symbol], exprs: Sequence[sympy.Basic]) -> list[sympy.Basic]:
     # User symbol names may clash with Python keywords or with ``math``/``numpy``.
     mapping = {s: sympy.Symbol(f"_z{k}", real=True) for k, s in enumerate(args)}
     return [_as_expr(e).xreplace(mapping) for e in exprs]
@@ -209,7 +209,7 @@ def expression_nodes(exprs: Sequence[sympy.Basic], limit: int) -> int:
     return count
 
 
-def _source(n_args: int, exprs: Sequence[sympy.Expr], numba_rows: bool = True) -> str:
+def _source(n_args: int, exprs: Sequence[sympy.Basic], numba_rows: bool = True) -> str:
     scalar = _ScalarPrinter({"fully_qualified_modules": True, "standard": "python3"})
     vector = _VectorPrinter({"fully_qualified_modules": True})
     zeros = sum(1 for e in exprs if e == 0)
