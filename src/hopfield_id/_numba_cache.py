@@ -132,7 +132,8 @@ class PrivateCacheLocator(_SourceFileBackedLocatorMixin, _CacheLocator):
     def from_function(cls, py_func: Any, py_file: str) -> PrivateCacheLocator | None:
         if not _ours(py_file) or private_directory("numba") is None:
             return None
-        return super().from_function(py_func, py_file)  # type: ignore[no-any-return]
+        locator: PrivateCacheLocator | None = super().from_function(py_func, py_file)
+        return locator
 
 
 if PrivateCacheLocator not in _caching.CacheImpl._locator_classes:

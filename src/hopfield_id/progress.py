@@ -262,14 +262,14 @@ def tracking(progress: bool | TextIO | Progress | None, total: float, label: str
     replays must not receive samples). The tracker is current inside the block.
     """
     current = _CURRENT.get()
-    outer = progress if isinstance(progress, Progress) else (
-        current if (progress is None or progress is False) and current is not None
-        and current.unit == unit else None)
-    if outer is not None:
-        outer.expect(total)
-        token = _CURRENT.set(outer)
+    if (progress is None or progress is False) and current is not None \
+            and current.unit == unit:
+        progress = current
+    if isinstance(progress, Progress):
+        progress.expect(total)
+        token = _CURRENT.set(progress)
         try:
-            yield outer
+            yield progress
         finally:
             _CURRENT.reset(token)
         return
@@ -278,6 +278,6 @@ def tracking(progress: bool | TextIO | Progress | None, total: float, label: str
     elif progress is True:
         tracker = Progress(total, label, unit=unit)
     else:
-        tracker = Progress(total, label, unit=unit, stream=progress)  # type: ignore[arg-type]
+        tracker = Progress(total, label, unit=unit, stream=progress)
     with tracker:
         yield tracker
