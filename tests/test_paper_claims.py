@@ -13,14 +13,18 @@ from hopfield_id.errors import SettingError
 from hopfield_id.paper import claims as cl
 from hopfield_id.paper import manipulator as mp
 from hopfield_id.paper import nonlip as nl
-from hopfield_id.studies.sweep.features import compute_features, parse_features
+from hopfield_id.studies.sweep.features import (
+    compute_features,
+    oscillation_amplitude,
+    parse_features,
+)
 
 # ------------------------------------------------------------------ Section 5.1, synthetic
 
 T1 = np.arange(0.0, 30.0, 0.01)
 TRUTH1 = -8.92
 START1 = -9.81  # nominal: the initial error is 0.89
-CRIT1 = cl.ManipulatorCriteria(change_time=15.0, initial_error=0.89)
+CRIT1 = cl.ManipulatorCriteria(change_time=15.0, initial_error=0.89, mean_window=4.0)
 LOWER1, UPPER1 = (-10.81, -2.0, 0.0), (-8.81, 0.0, 2.0)
 
 
@@ -47,7 +51,9 @@ def _features(theta1: np.ndarray, e: np.ndarray) -> dict[str, float]:
 def _paper_like() -> dict[str, dict[str, np.ndarray]]:
     """Trajectories that behave as the paper describes: every claim holds."""
     after = T1 >= 15.0
-    wiggle = 0.01 * np.sin(2 * np.pi * 1.3 * T1)
+    # k = 100 swings by more than δ = 0.0445 (claim (b)); the change still raises its
+    # error envelope by more than δ (claim (c)).
+    wiggle = 0.06 * np.sin(2 * np.pi * 1.3 * T1)
     return {
         "hopfield": {"theta1": _approach(0.5) + _bump(0.01),
                      "e": 0.002 + 0.0 * T1},
@@ -168,11 +174,20 @@ def test_nonlip_claims_fail_by_their_mechanisms():
     fast = cl.nonlip_claims(_features2(_track(0.5), 0.001), CRIT2)
     assert not fast["theta2_degrades"].holds
     assert _labels(fast["theta2_degrades"]) == {"no degradation"}
-    # θ̂2 stuck at its start before the change: nothing to degrade from.
+    # The same recovery from a jump 5 times the initial error is 5 times the absolute
+    # error, but the same relative error: no degradation.
+    m = fast["theta2_degrades"].metrics
+    assert m["measured_theta2_relative_rms_change"] == pytest.approx(
+        m["measured_theta2_relative_rms_start"], rel=1e-3)
+    assert m["measured_theta2_relative_rms_start"] == pytest.approx(
+        np.sqrt(np.mean(np.exp(-2 * np.arange(0.0, 20.0, 0.05) / 0.5))), rel=1e-12)
+    # θ̂2 stuck at its start before the change: relative error 1 after the start, so the
+    # slow recovery after the change (0.39 of the jump) is no degradation either.
     stuck = _track(6.0)
     stuck[T2 < 20.0, 1] = 0.0
     c = cl.nonlip_claims(_features2(stuck, 0.001), CRIT2)["theta2_degrades"]
-    assert _labels(c) == {"θ2 not converged before the change"}
+    assert _labels(c) == {"no degradation"}
+    assert c.metrics["measured_theta2_relative_rms_start"] == pytest.approx(1.0)
     assert fast["theta2_converges"].holds
     # θ2 biased at the end: does not finally converge; truncation when exact converges.
     bias = _features2(_track(6.0, bias2=0.1), 0.001)
@@ -186,7 +201,81 @@ def test_nonlip_claims_fail_by_their_mechanisms():
         0.1 / np.sqrt(np.mean(np.sin(T2) ** 2)))
 
 
+def test_nonlip_degradation_and_convergence_windows_are_disjoint():
+    for crit in (CRIT2, nl.criteria(nl.NonlipConfig()), nl.criteria(nl.quick_config()),
+                 nl.criteria(nl.make_config("wide-box"))):
+        (s0, s1), (c0, c1) = crit.degradation_windows
+        f0, _ = crit.final_window
+        assert s0 == 0.0 and s1 <= crit.change_time == c0  # after the start, after the change
+        assert c1 - c0 == pytest.approx(s1 - s0) == crit.recovery_span > 0.0
+        assert c1 <= f0 == crit.t_end - cl.FINAL_WINDOW  # "degrades" ends before "finally"
+        spec = cl.nonlip_features(crit)
+        assert spec["theta2_rms_after_change"]["end"] <= spec["theta2_max_final"]["start"]
+    # the paper's timeline: 20 s after the start, 20 s after the change, the last 5 s of 60 s
+    assert CRIT2.degradation_windows == ((0.0, 20.0), (20.0, 40.0))
+    assert CRIT2.final_window[0] == 55.0
+    # the quick record (40 s) shortens the span so that it ends where the final window starts
+    q = nl.criteria(nl.quick_config())
+    assert q.degradation_windows[1][1] == q.final_window[0] == q.t_end - 5.0
+
+
+def test_nonlip_record_too_short_for_both_windows_is_refused():
+    crit = cl.NonlipCriteria(change_time=20.0, t_end=24.0, theta_before=(-0.5, -0.1),
+                             theta_after=(-0.7, 0.4))
+    with pytest.raises(SettingError, match="lengthen t_end"):
+        cl.nonlip_features(crit)
+
+
+def test_manipulator_oscillation_window_is_the_slowest_input_period():
+    crit = mp.criteria(mp.ManipulatorConfig())
+    assert crit.mean_window == pytest.approx(1.0 / 0.25)
+    assert mp.criteria(mp.quick_config()).mean_window == crit.mean_window
+    spec = cl.manipulator_features(crit)["theta1_oscillation"]
+    assert (spec["start"], spec["end"]) == (cl.TRANSIENT, 15.0)  # before the change
+
+
 # ------------------------------------------------------------------ features
+
+
+def test_oscillation_of_a_sinusoid_about_a_ramp_is_its_amplitude():
+    # 401 samples span one period exactly, and the 4010 evaluated samples ten periods.
+    dt, period, amplitude = 0.01, 4.01, 0.07
+    t = np.arange(4410) * dt
+    x = -8.92 + 0.03 * t + amplitude * np.sin(2 * np.pi * t / period + 0.3)
+    assert oscillation_amplitude(x, 200) == pytest.approx(amplitude, rel=1e-10)
+    # through a feature, whose 4 s window rounds to the same 401 samples
+    spec = parse_features({"o": {"type": "oscillation", "parameter": "a",
+                                 "mean_window": 4.0}})
+    f = compute_features(spec, t=t, theta=x[:, None], truth=0 * x[:, None],
+                         prediction_error=0 * x[:, None], signals=0 * x[:, None],
+                         signal_names=("y",), parameter_names=("a",), sample_period=dt)
+    assert f["o"] == pytest.approx(amplitude, rel=1e-10)
+    # a window that is not a whole number of periods leaves a known part of the swing in
+    # the mean: the moving mean of sin over span W is sin · sinc, here W = 4.01 s, P = 2 s
+    x2 = 0.03 * t + amplitude * np.sin(2 * np.pi * t / 2.0)
+    sinc = np.sin(np.pi * 4.01 / 2.0) / (np.pi * 4.01 / 2.0)
+    assert oscillation_amplitude(x2, 200) == pytest.approx(amplitude * (1 - sinc), rel=2e-3)
+
+
+def test_oscillation_of_a_smooth_convergence_is_its_small_known_curvature_residue():
+    dt, tau, h = 0.01, 10.0, 200
+    t = np.arange(0.0, 10.0, dt)
+    x = -8.92 + 0.89 * np.exp(-t / tau)
+    # The moving mean of exp(-t/τ) is exp(-t/τ) times the mean of exp(-j·dt/τ), |j| ≤ h.
+    factor = np.mean(np.exp(-dt * np.arange(-h, h + 1) / tau))
+    dev = 0.89 * np.exp(-t[h:t.size - h] / tau) * (1.0 - factor)
+    expected = np.sqrt(2.0 * np.mean(dev**2))
+    assert oscillation_amplitude(x, h) == pytest.approx(expected, rel=1e-6)
+    # ≈ √2 (W/2τ)²/6 of the RMS remaining error: 0.6 % of the initial error, an eighth
+    # of the band δ = 0.0445 claim (b) compares with
+    assert expected < 0.01 * 0.89 and expected < 0.0445 / 8
+    # constant and linear signals do not oscillate at all
+    assert oscillation_amplitude(3.0 + 0 * t, h) == pytest.approx(0.0, abs=1e-12)
+    assert oscillation_amplitude(2.0 * t, h) == pytest.approx(0.0, abs=1e-10)
+    # shorter than the moving window: nothing to measure
+    assert math.isnan(oscillation_amplitude(x[:2 * h], h))
+
+
 
 
 def test_features_on_a_known_trajectory():
@@ -226,6 +315,9 @@ def test_features_on_a_known_trajectory():
     ({"x": {"type": "iae", "windows": 3}}, "unknown key"),
     ({"x": {"type": "iae", "start": 5.0, "end": 1.0}}, "before end"),
     ({"x": {"type": "settling", "parameter": "a", "band": -1.0}}, "band must be > 0"),
+    ({"x": {"type": "oscillation", "parameter": "a", "mean_window": 0.0}},
+     "mean_window must be > 0"),
+    ({"x": {"type": "oscillation", "parameter": "a"}}, "missing"),
     ({"param_error": {"type": "iae"}}, "standard column"),
 ])
 def test_bad_features_are_refused(spec, text):

@@ -13,6 +13,7 @@ import pytest
 from hopfield_id.cli import main
 from hopfield_id.paper import claims as cl
 from hopfield_id.paper.manipulator import ManipulatorConfig, criteria
+from hopfield_id.studies.sweep.features import oscillation_amplitude
 
 
 @pytest.fixture(scope="module")
@@ -85,9 +86,12 @@ def test_claims_follow_from_the_recorded_numbers(quick_run: Path) -> None:
         assert [x[3] for x in c.failures] == doc["claim_failures"][k]
     # The features are the metrics' numbers under another name where they coincide.
     m = doc["estimators"]
+    ts = pd.read_csv(quick_run / "timeseries.csv")
     for name in ("hopfield", "gradient_k10", "gradient_k100"):
-        assert f[name]["theta1_tv_from_transient"] == pytest.approx(
-            m[name]["theta1_total_variation"], rel=1e-12)
+        # claim (b)'s oscillation, recomputed from the written time series
+        th1 = ts.loc[(ts.t >= cl.TRANSIENT) & (ts.t < 15.0), f"{name}.theta1"].to_numpy()
+        assert f[name]["theta1_oscillation"] == pytest.approx(
+            oscillation_amplitude(th1, round(0.5 * 4.0 / 2e-3)), rel=1e-6)
         assert f[name]["iae"] == pytest.approx(m[name]["prediction_error_integral"],
                                                rel=1e-9)
     report = (quick_run / "report.md").read_text()

@@ -15,7 +15,9 @@ The mechanism labels are diagnostics, not part of the criteria:
   `WINDUP_FRACTION` of the samples is *wound up at the bound* (tanh saturated, its
   gain collapsed); otherwise one whose θ̂1 travelled more than `OSCILLATION_PATH`
   times the distance it had to go is *oscillating*, and one that did not reach the band
-  while travelling less is *too slow* (gain too low for the excitation).
+  while travelling less is *too slow* (gain too low for the excitation). Claim (b)
+  itself measures oscillation directly: the amplitude of θ̂1's swing about its moving
+  mean (`hopfield_id.studies.sweep.features.oscillation_amplitude`).
 * Section 5.2 — a Taylor network that fails where the exact network at the same β and
   change passes fails by *truncation bias*; otherwise by slow convergence or oscillation,
   told apart in the same way by the total variation after the change. An inaccurate θ̂1
@@ -30,6 +32,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..errors import SettingError
+
 __all__ = [
     "CONVERGENCE_FRACTION",
     "DEGRADATION_FACTOR",
@@ -39,6 +43,7 @@ __all__ = [
     "METRIC_MEANINGS",
     "NONLIP_CRITERIA",
     "NONLIP_WORDS",
+    "OSCILLATION_MEAN_PERIODS",
     "OSCILLATION_PATH",
     "OUTPUT_TOLERANCE",
     "PREDICTION_FACTOR",
@@ -61,6 +66,8 @@ __all__ = [
 SETTLING_FRACTION = 0.05
 #: The "short transient during which all three estimators oscillate" [s] (claim (b)).
 TRANSIENT = 5.0
+#: Claim (b)'s moving mean spans this many periods of the input's slowest component.
+OSCILLATION_MEAN_PERIODS = 1.0
 #: The windows before and after the change that claim (c) compares [s].
 WINDOW = 5.0
 #: "Accurate" against "significant" prediction error (claim (d)): at least this factor.
@@ -75,7 +82,8 @@ WINDUP_FRACTION = 0.1
 #: θ1 "quite accurate": RMS error over the last third of each segment within this
 #: fraction of abs θ1.
 THETA1_TOLERANCE = 0.05
-#: θ2 "suffers from a degradation": after-change error at least this factor above before.
+#: θ2 "suffers from a degradation": θ̂2's RMS error relative to the step it recovers
+#: from, in the span after the change, at least this factor above the same after the start.
 DEGRADATION_FACTOR = 2.0
 #: θ2 "finally converges": within this fraction of the θ2 jump over the last window.
 CONVERGENCE_FRACTION = 0.05
@@ -113,7 +121,8 @@ NONLIP_WORDS = {
 MANIPULATOR_CRITERIA = {
     "a": "the network's θ̂1 settles into δ = 5 % of the initial θ1 error before 15 s; "
          "k = 10's does not",
-    "b": "total variation of θ̂1 from 5 s: network < k = 100",
+    "b": "amplitude of θ̂1's oscillation about its moving mean (one period of the "
+         "slowest input component) over [5, 15) s: network ≤ δ < k = 100",
     "c": "rise of the max θ1 error from [10, 15) to [15, 20) s: network ≤ δ, k = 10 and "
          "k = 100 > δ",
     "d": "∫abs(e)dt of network and k = 100 ≤ half of k = 10's; k = 10's mean abs e higher "
@@ -121,7 +130,9 @@ MANIPULATOR_CRITERIA = {
 }
 NONLIP_CRITERIA = {
     "theta1_accurate": "RMS θ1 error over the last third of each segment ≤ 5 % of abs θ1",
-    "theta2_degrades": "RMS θ2 error over the last third after the change ≥ 2 × before",
+    "theta2_degrades": "RMS θ2 error over the span L after the change, relative to the "
+                       "jump, ≥ 2 × the same over the span L after the start, relative to "
+                       "the initial error (L = min(tc, te − tc − 5 s))",
     "theta2_converges": "max abs θ2 error over the last 5 s ≤ 5 % of the θ2 jump",
     "output_indistinguishable": "RMS prediction error ≤ 2 % of the RMS of ẋ",
 }
@@ -138,8 +149,11 @@ METRIC_MEANINGS = {
     "k100_theta1_max_before": "k = 100's largest θ1 error in the 5 s before the change",
     "hopfield_theta1_tv_before": "the distance the network's θ̂1 travelled before the change",
     "hopfield_theta1_near_bound": "the share of samples the network's θ̂1 spent at a bound",
-    "hopfield_theta1_tv": "the distance the network's θ̂1 travelled after the 5 s transient",
-    "k100_theta1_tv": "the distance k = 100's θ̂1 travelled after the 5 s transient",
+    "hopfield_theta1_oscillation": "the amplitude of the network's θ̂1 oscillation about "
+                                   "its moving mean between the transient and the change",
+    "k100_theta1_oscillation": "the amplitude of k = 100's θ̂1 oscillation about its moving "
+                               "mean between the transient and the change",
+    "oscillation_mean_window": "the span of the moving mean θ̂1 oscillates about [s]",
     "hopfield_theta1_rise": "how much the change raised the network's largest θ1 error",
     "k10_theta1_rise": "how much the change raised k = 10's largest θ1 error",
     "k100_theta1_rise": "how much the change raised k = 100's largest θ1 error",
@@ -156,7 +170,13 @@ METRIC_MEANINGS = {
     "theta2_rms_after": "θ̂2's RMS error in the last third after the change",
     "measured_theta2_rms_before": "θ̂2's RMS error in the last third before the change",
     "measured_theta2_rms_after": "θ̂2's RMS error in the last third after the change",
-    "degradation_factor": "the factor by which θ̂2's error must grow",
+    "measured_theta2_relative_rms_start": "θ̂2's RMS error over the span after the start, "
+                                          "as a fraction of its initial error",
+    "measured_theta2_relative_rms_change": "θ̂2's RMS error over the span after the "
+                                           "change, as a fraction of the θ2 jump",
+    "recovery_span": "the span after the start and after the change whose θ̂2 errors "
+                     "are compared [s]",
+    "degradation_factor": "the factor by which θ̂2's relative error must grow",
     "theta2_max_final": "θ̂2's largest error in the last 5 s",
     "measured_theta2_max_final": "θ̂2's largest error in the last 5 s",
     "theta2_band": "the convergence band (5 % of the θ2 jump)",
@@ -200,10 +220,15 @@ class ManipulatorCriteria:
         t_c, the load change [s].
     initial_error : float
         abs θ̃1(0), the distance θ̂1 has to travel at the start.
+    mean_window : float
+        W, the span [s] of the moving mean claim (b) measures θ̂1's oscillation about:
+        `OSCILLATION_MEAN_PERIODS` periods of the input's slowest component, so every
+        input component completes a cycle inside it (`hopfield_id.paper.manipulator.criteria`).
     """
 
     change_time: float
     initial_error: float
+    mean_window: float
 
     @property
     def band(self) -> float:
@@ -220,8 +245,9 @@ def manipulator_features(crit: ManipulatorCriteria) -> dict[str, dict[str, Any]]
                             "end": tc},
         "theta1_tv_before": {"type": "total_variation", "parameter": p, "end": tc},
         "theta1_near_bound_before": {"type": "near_bound", "parameter": p, "end": tc},
-        "theta1_tv_from_transient": {"type": "total_variation", "parameter": p,
-                                     "start": TRANSIENT},
+        "theta1_oscillation": {"type": "oscillation", "parameter": p,
+                               "mean_window": crit.mean_window, "start": TRANSIENT,
+                               "end": tc},
         "theta1_max_before": {"type": "max_abs_error", "parameter": p,
                               "start": tc - WINDOW, "end": tc},
         "theta1_max_after": {"type": "max_abs_error", "parameter": p, "start": tc,
@@ -285,20 +311,30 @@ def manipulator_claims(features: Mapping[str, Mapping[str, float]],
                                "hopfield_theta1_near_bound": h["theta1_near_bound_before"]},
                    tuple(fails))
 
-    # (b) less oscillation (total variation of θ̂1 after the transient) than k = 100.
-    tvh, tv100 = h["theta1_tv_from_transient"], g100["theta1_tv_from_transient"]
+    # (b) between the transient and the change, k = 100's θ̂1 swings about its moving
+    # mean by more than the settling band δ ("oscillates wildly": an estimate swinging by
+    # more than δ cannot settle in the sense of claim (a)), the network's by at most δ
+    # ("appropriately damped": its swing keeps it inside the band).
+    osc_h, osc100 = h["theta1_oscillation"], g100["theta1_oscillation"]
+    span = (f"about its {crit.mean_window:g} s moving mean over [{TRANSIENT:g}, "
+            f"{crit.change_time:g}) s")
     fails = []
-    if not tvh < tv100:
-        if tvh > OSCILLATION_PATH * path:
-            fails.append(("network oscillates", "hopfield_theta1_tv", tvh,
-                          f"the network's θ̂1 varies by {_f(tvh)} from {TRANSIENT:g} s, k = 100's "
-                          f"by {_f(tv100)}"))
-        else:
-            fails.append(("k = 100 does not oscillate", "k100_theta1_tv", tv100,
-                          f"k = 100's θ̂1 varies by only {_f(tv100)} from {TRANSIENT:g} s "
-                          f"(the network's {_f(tvh)})"))
-    b = ClaimCheck(not fails, {"hopfield_theta1_tv": tvh, "k100_theta1_tv": tv100},
-                   tuple(fails))
+    if math.isnan(osc_h) or math.isnan(osc100):
+        fails.append(("record too short", "hopfield_theta1_oscillation", math.nan,
+                      f"[{TRANSIENT:g}, {crit.change_time:g}) s is shorter than the "
+                      f"{crit.mean_window:g} s moving mean: no oscillation can be measured"))
+    else:
+        if not osc_h <= band:
+            fails.append(("network oscillates", "hopfield_theta1_oscillation", osc_h,
+                          f"the network's θ̂1 oscillates with amplitude {_f(osc_h)} {span}, "
+                          f"more than δ = {_f(band)} (k = 100's {_f(osc100)})"))
+        if not osc100 > band:
+            fails.append(("k = 100 does not oscillate", "k100_theta1_oscillation", osc100,
+                          f"k = 100's θ̂1 oscillates with amplitude only {_f(osc100)} {span}, "
+                          f"not more than δ = {_f(band)} (the network's {_f(osc_h)})"))
+    b = ClaimCheck(not fails, {"band": band, "hopfield_theta1_oscillation": osc_h,
+                               "k100_theta1_oscillation": osc100,
+                               "oscillation_mean_window": crit.mean_window}, tuple(fails))
 
     # (c) the change raises the network's θ1 error envelope by at most δ, both gradient
     # estimators' by more.
@@ -374,23 +410,63 @@ class NonlipCriteria:
         return abs(self.theta_after[1] - self.theta_before[1])
 
     @property
+    def theta2_start_error(self) -> float:
+        """abs(θ2 before − where θ̂2 starts): the step θ̂2 recovers from at t = 0."""
+        return abs(self.theta_before[1] - self.theta_start[1])
+
+    @property
     def windows(self) -> tuple[tuple[float, float], tuple[float, float]]:
         """The last third of the segment before and after the change."""
         tc, te = self.change_time, self.t_end
         return (tc * 2.0 / 3.0, tc), (tc + (te - tc) * 2.0 / 3.0, math.inf)
 
+    @property
+    def recovery_span(self) -> float:
+        """L = min(tc, te − tc − `FINAL_WINDOW`): the span after each step (the start,
+        the change) over which "θ2 degrades" compares θ̂2's errors. As long as the first
+        segment, and ending before the final window of "finally converges"."""
+        return min(self.change_time, self.t_end - self.change_time - FINAL_WINDOW)
+
+    @property
+    def degradation_windows(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """[0, L) after the start and [tc, tc + L) after the change (`recovery_span`)."""
+        tc, span = self.change_time, self.recovery_span
+        return (0.0, span), (tc, tc + span)
+
+    @property
+    def final_window(self) -> tuple[float, float]:
+        """[te − `FINAL_WINDOW`, end of the record): where θ̂2 must have converged. It
+        starts at or after the end of the second degradation window."""
+        return self.t_end - FINAL_WINDOW, math.inf
+
 
 def nonlip_features(crit: NonlipCriteria) -> dict[str, dict[str, Any]]:
-    """The per-run features every Section 5.2 claim reads."""
+    """The per-run features every Section 5.2 claim reads.
+
+    Raises
+    ------
+    SettingError
+        The record leaves no span for "degrades" before the final window
+        (``t_end − change_time <= FINAL_WINDOW``).
+    """
+    if not crit.recovery_span > 0.0:
+        raise SettingError(f"Section 5.2's record ends {crit.t_end - crit.change_time:g} s "
+                           f"after the change: it needs more than the final {FINAL_WINDOW:g} s "
+                           "window; lengthen t_end")
     (b0, b1), (a0, _) = crit.windows
+    (s0, s1), (c0, c1) = crit.degradation_windows
     out: dict[str, dict[str, Any]] = {}
     for p in ("theta1", "theta2"):
         out[f"{p}_rms_before"] = {"type": "rms_error", "parameter": p, "start": b0, "end": b1}
         out[f"{p}_rms_after"] = {"type": "rms_error", "parameter": p, "start": a0}
         out[f"{p}_tv_after"] = {"type": "total_variation", "parameter": p,
                                 "start": crit.change_time}
+    out["theta2_rms_after_start"] = {"type": "rms_error", "parameter": "theta2",
+                                     "start": s0, "end": s1}
+    out["theta2_rms_after_change"] = {"type": "rms_error", "parameter": "theta2",
+                                      "start": c0, "end": c1}
     out["theta2_max_final"] = {"type": "max_abs_error", "parameter": "theta2",
-                               "start": crit.t_end - FINAL_WINDOW}
+                               "start": crit.final_window[0]}
     out["prediction_rms"] = {"type": "prediction_rms"}
     out["xdot_rms"] = {"type": "signal_rms", "signal": "xdot"}
     return out
@@ -446,25 +522,31 @@ def nonlip_claims(features: Mapping[str, float], crit: NonlipCriteria, *,
     t1 = ClaimCheck(ok, {"measured_theta1_relative_rms": rel,
                          "theta1_tolerance": THETA1_TOLERANCE}, () if ok else (why,))
 
-    # theta2 degrades after the change
-    e2b, e2a = f["theta2_rms_before"], f["theta2_rms_after"]
-    ok = e2a >= DEGRADATION_FACTOR * e2b
-    text = (f"θ̂2's RMS error in the last third is {_f(e2a)} after the change against "
-            f"{_f(e2b)} before (less than {DEGRADATION_FACTOR:g}×)")
-    start2 = abs(th_b[1] - crit.theta_start[1])
-    if e2b > CONVERGENCE_FRACTION * max(start2, 1e-12):
-        # Nothing to degrade from: θ̂2 had not reached θ2 before the change.
-        why2 = ("θ2 not converged before the change", "theta2_rms_before", e2b,
-                text + f"; before the change θ̂2 is still {_f(e2b)} RMS from θ2, whose "
-                f"initial error was {_f(start2)}")
+    # theta2 degrades after the change: over the same span L after each step, θ̂2's RMS
+    # error as a fraction of the step it recovers from. Relative, because a linear
+    # estimator's error scales with its step: an absolute comparison would call any jump
+    # larger than twice the initial error a degradation.
+    span = crit.recovery_span
+    start2, jump = crit.theta2_start_error, crit.theta2_jump
+    r_start = f["theta2_rms_after_start"] / start2 if start2 > 0 else math.nan
+    r_change = f["theta2_rms_after_change"] / jump if jump > 0 else math.nan
+    ok = r_change >= DEGRADATION_FACTOR * r_start
+    if math.isnan(r_start) or math.isnan(r_change):
+        why2 = ("no step to recover from", "theta2_relative_rms_change", r_change,
+                f"θ̂2 starts at θ2 or θ2 does not change (initial error {_f(start2)}, jump "
+                f"{_f(jump)}): there is no recovery to compare")
     else:
-        why2 = ("no degradation", "theta2_rms_after", e2a, text)
-    t2 = ClaimCheck(ok, {"measured_theta2_rms_before": e2b,
-                         "measured_theta2_rms_after": e2a,
+        why2 = ("no degradation", "theta2_relative_rms_change", r_change,
+                f"over the {span:g} s after the change θ̂2's RMS error is {r_change:.3g} of "
+                f"the jump {_f(jump)}, against {r_start:.3g} of the initial error "
+                f"{_f(start2)} over the {span:g} s after the start (less than "
+                f"{DEGRADATION_FACTOR:g}×)")
+    t2 = ClaimCheck(ok, {"measured_theta2_relative_rms_start": r_start,
+                         "measured_theta2_relative_rms_change": r_change,
+                         "recovery_span": span,
                          "degradation_factor": DEGRADATION_FACTOR}, () if ok else (why2,))
 
     # theta2 finally converges
-    jump = crit.theta2_jump
     limit = CONVERGENCE_FRACTION * jump
     fin = f["theta2_max_final"]
     ok = fin <= limit

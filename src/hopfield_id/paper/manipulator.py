@@ -33,7 +33,13 @@ from ..simulation.estimation import cosimulate
 from ..simulation.results import EstimationResult
 from ..studies.scenarios import ManipulatorSetup
 from ..studies.sweep.features import compute_features
-from .claims import ClaimCheck, ManipulatorCriteria, manipulator_claims, manipulator_features
+from .claims import (
+    OSCILLATION_MEAN_PERIODS,
+    ClaimCheck,
+    ManipulatorCriteria,
+    manipulator_claims,
+    manipulator_features,
+)
 
 __all__ = [
     "PAPER_BETA",
@@ -164,10 +170,18 @@ def setup_fields(cfg: ManipulatorSetup) -> dict[str, Any]:
 
 
 def criteria(cfg: ManipulatorConfig) -> ManipulatorCriteria:
-    """The constants of the claim criteria for ``cfg`` (the band δ follows from the
-    initial θ1 error of the estimators, which start at θn)."""
-    return ManipulatorCriteria(change_time=cfg.change_time,
-                               initial_error=abs(float(cfg.initial_deviation[0])))
+    """The constants of the claim criteria for ``cfg``.
+
+    The band δ follows from the initial θ1 error of the estimators, which start at θn.
+    Claim (b)'s moving mean spans `OSCILLATION_MEAN_PERIODS` periods of the input's
+    slowest component, $W = 1/f_{min}$ (4 s at 0.25 Hz): the input drives the regressor
+    A = (sin x, ẋ, u), so θ̂'s excitation-driven swings repeat at the input's frequencies
+    and each completes a cycle inside W, while a convergence slower than W stays in the
+    mean. It depends on the plant's input only, not on any estimator.
+    """
+    return ManipulatorCriteria(
+        change_time=cfg.change_time, initial_error=abs(float(cfg.initial_deviation[0])),
+        mean_window=OSCILLATION_MEAN_PERIODS / min(cfg.input_frequencies_hz))
 
 
 def claim_features(result: EstimationResult, cfg: ManipulatorConfig) -> dict[str, dict]:

@@ -185,7 +185,9 @@ def _map_lines(cells: list[MapCell], cfg: ManipulatorConfig, quick: bool) -> lis
           "of the samples is wound up at the bound (tanh saturated, gain collapsed); "
           f"otherwise an estimate that travelled more than {OSCILLATION_PATH:g}× the "
           "distance it had to go oscillates, and one that did not reach the band travelling "
-          "less is too slow (gain too low for the excitation).", ""]
+          "less is too slow (gain too low for the excitation). Claim (b) measures the "
+          "oscillation itself: the amplitude of θ̂1's swing about its moving mean over one "
+          "period of the input's slowest component.", ""]
     for k in mm.CLAIMS:
         L.append(f"**({k})** holds: "
                  + region_text(cells, lambda c, k=k: c.checks[k].holds, mm.AXES) + ".")

@@ -46,9 +46,11 @@ _DECIDING: dict[str, Callable[[Mapping[str, Any]], str]] = {
         f"t = {_g(m['k10_theta1_settling'])} s (the claim needs the network before the "
         "change and k = 10 not)"),
     "5.1 (b)": lambda m: (
-        "after the 5 s transient the network's θ̂1 travels a total distance of "
-        f"{_g(m['hopfield_theta1_tv'])} and k = 100's of {_g(m['k100_theta1_tv'])} (total "
-        "variation, the sum of all its moves: the claim needs the network's to be smaller)"),
+        "between the 5 s transient and the change, the network's θ̂1 oscillates about its "
+        f"{_g(m['oscillation_mean_window'])} s moving mean with amplitude "
+        f"{_g(m['hopfield_theta1_oscillation'])} and k = 100's with "
+        f"{_g(m['k100_theta1_oscillation'])} (the claim needs at most δ = {_g(m['band'])} "
+        "for the network and more for k = 100)"),
     "5.1 (c)": lambda m: (
         "the change raises the largest θ1 error (5 s after against 5 s before) by "
         f"{_g(m['hopfield_theta1_rise'])} for the network, {_g(m['k10_theta1_rise'])} for "
@@ -65,10 +67,11 @@ _DECIDING: dict[str, Callable[[Mapping[str, Any]], str]] = {
         f"{_pct(m['measured_theta1_relative_rms'])} of θ1 (the claim needs at most "
         f"{_pct(m['theta1_tolerance'])})"),
     "5.2 theta2_degrades": lambda m: (
-        "θ̂2's RMS error in the last third after the change is "
-        f"{_g(m['measured_theta2_rms_after'])} against {_g(m['measured_theta2_rms_before'])} "
-        f"in the last third before it (the claim needs at least "
-        f"{_g(m['degradation_factor'])} times more after)"),
+        f"over the {_g(m['recovery_span'])} s after the change θ̂2's RMS error is "
+        f"{_pct(m['measured_theta2_relative_rms_change'])} of the θ2 jump, against "
+        f"{_pct(m['measured_theta2_relative_rms_start'])} of its initial error over the "
+        f"{_g(m['recovery_span'])} s after the start (the claim needs at least "
+        f"{_g(m['degradation_factor'])} times more after the change)"),
     "5.2 theta2_converges": lambda m: (
         f"θ̂2's largest error in the last 5 s is {_g(m['measured_theta2_max_final'])} "
         f"(the claim needs at most {_g(m['theta2_band'])}, 5 % of the θ2 jump)"),

@@ -18,6 +18,9 @@ estimator's (predicted minus measured).
   outside at its last sample: not settled);
 * ``max_abs_error``, ``rms_error`` (parameter; start, end): of the parameter's error;
 * ``total_variation`` (parameter; start, end): sum of abs steps of the estimate;
+* ``oscillation`` (parameter, mean_window; start, end): the amplitude of the estimate's
+  oscillation about its own moving mean (`oscillation_amplitude`): how far it swings, with
+  its trend over ``mean_window`` seconds removed;
 * ``near_bound`` (parameter; margin, start, end): fraction of samples at which the
   estimate lies within ``margin`` (default 0.02) of the box width from one of its bounds
   (as ``saturation_fraction``, for one parameter; needs the box);
@@ -46,7 +49,7 @@ import numpy as np
 
 from ...errors import SettingError
 
-__all__ = ["FEATURE_TYPES", "compute_features", "parse_features"]
+__all__ = ["FEATURE_TYPES", "compute_features", "oscillation_amplitude", "parse_features"]
 
 #: Feature type -> (required keys, optional keys).
 FEATURE_TYPES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
@@ -54,6 +57,7 @@ FEATURE_TYPES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "max_abs_error": (("parameter",), ("start", "end")),
     "rms_error": (("parameter",), ("start", "end")),
     "total_variation": (("parameter",), ("start", "end")),
+    "oscillation": (("parameter", "mean_window"), ("start", "end")),
     "near_bound": (("parameter",), ("margin", "start", "end")),
     "iae": ((), ("start", "end")),
     "mean_abs_prediction": ((), ("start", "end")),
@@ -109,7 +113,7 @@ def parse_features(table: Any, source: str = "<dict>") -> dict[str, dict[str, An
                 continue
             if isinstance(v, bool) or not isinstance(v, int | float) or math.isnan(v):
                 raise SettingError(f"{where}: {k} must be a number; got {v!r}")
-            if k in ("band", "margin") and not v > 0:
+            if k in ("band", "margin", "mean_window") and not v > 0:
                 raise SettingError(f"{where}: {k} must be > 0; got {v!r}")
             clean[k] = float(v)
         if clean.get("start", 0.0) >= clean.get("end", math.inf):
@@ -132,6 +136,45 @@ def _settling(err: np.ndarray, t: np.ndarray, band: float) -> float:
     if last == outside.size - 1:
         return math.nan
     return float(t[last + 1])
+
+
+def oscillation_amplitude(x: np.ndarray, half_width: int) -> float:
+    """The amplitude of the oscillation of ``x`` about its centred moving mean.
+
+    For $N$ samples $x_i$ and the moving mean over $2h + 1$ of them ($h$ =
+    ``half_width``),
+
+    $$
+    \\bar x_i = \\frac{1}{2h + 1} \\sum_{j=-h}^{h} x_{i+j},
+    \\qquad
+    a = \\sqrt{2}\\,\\sqrt{\\frac{1}{N - 2h} \\sum_{i=h}^{N-h-1} (x_i - \\bar x_i)^2},
+    $$
+
+    evaluated only where the whole moving window lies inside ``x`` (no padding). The
+    factor $\\sqrt 2$ makes $a$ the amplitude of a sinusoid: for
+    $x = r(t) + A\\sin(2\\pi t/P)$ with $r$ linear and $2h + 1$ samples spanning a
+    whole number of periods $P$, $\\bar x = r$ exactly and $a = A$ (over a whole number
+    of periods of evaluation). A smooth trend passes into $\\bar x$: for a curve of
+    curvature $\\ddot x$ the residue is about $W^2 \\ddot x/24$, $W$ the window's span,
+    so a convergence slower than $W$ gives $a \\approx 0$.
+
+    Returns nan when ``x`` is shorter than the moving window.
+
+    >>> t = np.arange(0.0, 20.0, 0.01)
+    >>> x = 0.3 * t + 0.5 * np.sin(2 * np.pi * t / 2.01)   # 201 samples = one period
+    >>> round(oscillation_amplitude(x, 100), 3)
+    0.5
+    """
+    x = np.asarray(x, dtype=float)
+    n = 2 * half_width + 1
+    if x.size < n:
+        return math.nan
+    # Centred on its mean so the cumulative sum keeps the digits of small swings.
+    y = x - np.mean(x)
+    c = np.concatenate(([0.0], np.cumsum(y)))
+    moving = (c[n:] - c[:-n]) / n
+    dev = y[half_width:x.size - half_width] - moving
+    return float(math.sqrt(2.0 * np.mean(dev**2)))
 
 
 def compute_features(
@@ -199,6 +242,10 @@ def compute_features(
             out[name] = float(np.sqrt(np.mean(err**2)))
         elif kind == "total_variation":
             out[name] = float(np.sum(np.abs(np.diff(est))))
+        elif kind == "oscillation":
+            # 2h + 1 samples span the moving window (to the nearest sample).
+            h = max(1, round(0.5 * float(spec["mean_window"]) / sample_period))
+            out[name] = oscillation_amplitude(est, h)
         elif kind == "near_bound":
             if lower is None or upper is None:
                 raise SettingError(f"feature {name!r} (near_bound) needs the box; this "
