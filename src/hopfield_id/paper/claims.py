@@ -170,6 +170,8 @@ METRIC_MEANINGS = {
     "theta2_rms_after": "θ̂2's RMS error in the last third after the change",
     "measured_theta2_rms_before": "θ̂2's RMS error in the last third before the change",
     "measured_theta2_rms_after": "θ̂2's RMS error in the last third after the change",
+    "theta2_relative_rms_change": "θ̂2's RMS error over the span after the change, as a "
+                                  "fraction of the θ2 jump",
     "measured_theta2_relative_rms_start": "θ̂2's RMS error over the span after the start, "
                                           "as a fraction of its initial error",
     "measured_theta2_relative_rms_change": "θ̂2's RMS error over the span after the "
