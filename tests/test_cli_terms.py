@@ -9,6 +9,7 @@ Python argument.
 
 from __future__ import annotations
 
+import json
 import pickle
 from collections.abc import Callable
 from pathlib import Path
@@ -108,13 +109,18 @@ def test_a_missing_derivative_of_a_model_not_affine_names_the_flag(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "n.csv"
     _no_derivative(path)
-    rc = main(["estimate", "nonlip", str(path), "--method", "ekf", "--process-noise", "1e-6",
-               "--measurement-noise", "1e-4", "--initial-covariance", "1", "--no-progress",
-               "--out", str(tmp_path / "o")])
+    argv = ["estimate", "nonlip", str(path), "--method", "ekf", "--process-noise", "1e-6",
+            "--measurement-noise", "1e-4", "--initial-covariance", "1", "--no-progress"]
+    # The filtered regression needs an affine model: asked for, it is refused by its flag.
+    rc = main([*argv, "--derivatives", "svf", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert rc == 2 and "Traceback" not in err, err
     assert "compute them with --derivatives butterworth or savgol" in err, err
     assert "derivatives.method" not in err
+    # By default the missing derivative is computed offline (Butterworth).
+    assert main([*argv, "--out", str(tmp_path / "p")]) == 0
+    summary = json.loads((tmp_path / "p" / "summary.json").read_text())
+    assert summary["signals"]["derivatives"] == "butterworth", summary["signals"]
 
 
 def test_a_setting_names_its_flag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -448,7 +448,8 @@ def test_the_not_affine_advice_is_something_estimate_can_do(tmp_path: Path) -> N
     data = write_nonlip_csv(tmp_path / "nonlip.csv", N=3000)
     with pytest.raises(NonlinearParameterError) as info:
         call(["nonlip", str(data), *RLS, "--out", str(tmp_path / "o")])
-    advice = str(info.value).split("(fed the measured signals): ")[1].split("; ")
+    assert "run the same command with" in str(info.value)
+    advice = str(info.value).rsplit(": ", 1)[1].split("; ")
     values = {"BETA": "0.1", "GAIN": "10", "PROCESS_NOISE": "1e-8", "MEASUREMENT_NOISE": "1"}
     assert {a.split()[1] for a in advice} == {
         "ekf", "highorder_hopfield", "highorder_hopfield_exact", "highorder_hopfield_moving",

@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 from collections.abc import Sequence
+from typing import Any, TextIO
 
 from ..errors import HopfieldIDError
 
@@ -51,6 +53,20 @@ def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.Argume
     raise LookupError(command)
 
 
+def _warning_printer(command: str) -> Any:
+    """``warnings.showwarning`` for a command: ``hopfield-id COMMAND: warning: message``.
+
+    Python's own display starts with the file and line that raised the warning, an
+    absolute path into the installation or the cache of generated code, and repeats
+    that source line; neither means anything to the user of the command.
+    """
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+             file: TextIO | None = None, line: str | None = None) -> None:
+        print(f"hopfield-id {command}: warning: {message}", file=file or sys.stderr)
+
+    return show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the process exit code."""
     parser = build_parser()
@@ -60,7 +76,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     module = importlib.import_module(f"hopfield_id.cli.{args.command}")
     try:
-        return int(module.run(args) or 0)
+        with warnings.catch_warnings():
+            # Restored on leaving: library callers keep Python's own warning display.
+            warnings.showwarning = _warning_printer(args.command)
+            return int(module.run(args) or 0)
     except HopfieldIDError as exc:
         from ._terms import FlagSpelling, in_cli_terms
 

@@ -179,7 +179,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                         f"(default {SAMPLING_RTOL:g}: logger jitter passes, a dropped sample "
                         "does not)")
     p.add_argument("--derivatives", choices=("butterworth", "savgol", "svf"), default=None,
-                   help="how to get missing derivatives (default: svf when one is missing)")
+                   help="how to get missing derivatives (default when one is missing: svf for a "
+                        "model affine in its parameters, butterworth for one that is not)")
     p.add_argument("--cutoff", type=float, default=None,
                    help="Butterworth cut-off in Hz (default: a tenth of the sampling rate)")
     p.add_argument("--butterworth-order", type=int, default=4,
@@ -250,8 +251,10 @@ def check_flags(args: argparse.Namespace, model: Any) -> dict[str, Any]:
 
         raise NonlinearParameterError(
             f"model {model.name!r} is not affine in its parameters, so --method "
-            f"{args.method} (fed regression samples) does not apply; estimators for such "
-            "models (fed the measured signals): " + "; ".join(signal_family_usages()))
+            f"{args.method} (fed regression samples) does not apply; run the same command "
+            "with one of the estimators fed the measured signals, a value in place of each "
+            "UPPERCASE word (missing derivatives are computed by --derivatives butterworth "
+            "unless another offline method is given): " + "; ".join(signal_family_usages()))
     return given
 
 

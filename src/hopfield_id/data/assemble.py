@@ -11,7 +11,8 @@ obtained by one of [`DerivativeSettings`][hopfield_id.data.assemble.DerivativeSe
 * ``svf`` — a causal state-variable filter applied to *both sides* of the regression
   (`FilteredRegression`, the same maths as the streaming
   [`OnlineEstimator`][hopfield_id.simulation.OnlineEstimator]); the default when a derivative is
-  missing.
+  missing and the model is affine in its parameters (``butterworth`` is the default otherwise:
+  the filtered regression needs an affine model).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import numpy as np
 
 from ..errors import Arg, DataError, SettingError
 from ..model.graybox import GrayBoxModel, RegressionSamples
+from ..model.nonfinite import first_nonfinite_sample
 from .derivatives import StateVariableFilter, butterworth_derivatives, savgol_derivatives
 from .record import Record
 from .recordings import (
@@ -52,9 +54,11 @@ class DerivativeSettings:
     Parameters
     ----------
     method : {"butterworth", "savgol", "svf"} or None
-        None: the file's own columns, or ``svf`` when a derivative is missing. With an
-        offline method, the regressed derivatives are computed even when the file has a
-        column for them (the user asked for filtered derivatives, not the raw column).
+        None: the file's own columns; when a derivative is missing, ``svf`` for a model
+        affine in its parameters and ``butterworth`` for one that is not (the filtered
+        regression exists only for an affine model). With an offline method, the
+        regressed derivatives are computed even when the file has a column for them (the
+        user asked for filtered derivatives, not the raw column).
     cutoff_hz : float, optional
         Butterworth cut-off in Hz (default a tenth of the sampling rate).
     butterworth_order : int
@@ -298,7 +302,10 @@ def _plan(model: GrayBoxModel, available: set[str], channels: Mapping[str, str],
     missing_derivs = [d for d in derivs if column[d] not in available]
     method = settings.method
     if method is None and missing_derivs:
-        method = "svf"
+        # The state-variable filter filters the regressor, which only an affine model has;
+        # the estimators of the other models take the signals, so they get differentiated
+        # ones.
+        method = "svf" if model.is_affine else "butterworth"
     computed = set(derivs)
     offline = method in ("butterworth", "savgol")
     chains = derivative_chains(model, available, column, computed) if offline else {}
@@ -338,6 +345,8 @@ def _assemble(model: GrayBoxModel, rec: Recording, plan: _Plan, settings: Deriva
         if settings.filter_all:
             _low_pass_all(Z, model, chains, method, settings, ts)
             info["filtered_signals"] = [s for s in model.signals if s not in chains]
+    _refuse_nonfinite(model, Z, rec.time, info, path)
+    if offline:
         samples = model.linear_regression().samples(Z) if model.is_affine else None
     elif method == "svf":
         if not model.is_affine:
@@ -361,6 +370,37 @@ def _assemble(model: GrayBoxModel, rec: Recording, plan: _Plan, settings: Deriva
         samples = model.linear_regression().samples(Z) if model.is_affine else None
     return Record(model=model, t=np.array(rec.time), signals=Z, sample_period=ts,
                   regression=samples, warmup=warmup, info=info)
+
+
+def _refuse_nonfinite(model: GrayBoxModel, Z: np.ndarray, t: np.ndarray,
+                      info: Mapping[str, Any], source: str) -> None:
+    """Refuse a record on which a part of the model's regression that no parameter can
+    change is NaN or infinite (a square root of a negative level), naming the
+    sub-expression, the sample and the signal values: an estimator would only report a
+    non-finite value at that sample."""
+    found = first_nonfinite_sample(model, Z)
+    if found is None:
+        return
+    k = found.sample
+    given = ", ".join(f"{name} = {value:.6g}" for name, value in found.arguments)
+    processed = {*info.get("filtered_signals", ()), *info.get("differentiated", {})}
+    touched = [n for n, _ in found.arguments if n in processed]
+    parts: list[str | Arg] = [
+        f"{source}: at sample {k} (t = {float(t[k]):.6g} s), {found.expression} = "
+        f"{found.value}" + (f" for {given}" if given else "")]
+    if touched:
+        # A zero-phase low-pass overshoots near a limit: a level that never goes below
+        # zero in the file can after filtering.
+        parts += [f" ({', '.join(touched)} as filtered by ",
+                  Arg("derivatives.method", info.get("derivatives")), ")"]
+    parts.append(
+        f", in {found.entry}; the data leave the domain of the equation there: repair or "
+        "drop those samples, or write the equation so that it is defined for such values")
+    if found.expression.startswith("sqrt(") and len(found.arguments) == 1:
+        name = found.arguments[0][0]
+        if found.expression == f"sqrt({name})":
+            parts.append(f" (e.g. sqrt(max({name}, 0)))")
+    raise DataError(*parts)
 
 
 def _differentiate(Z: np.ndarray, model: GrayBoxModel, rec: Any,

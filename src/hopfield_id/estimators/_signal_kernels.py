@@ -243,6 +243,10 @@ def step(hp, expo, x, z, h):
         arg[P + j] = x[j]
     buf = np.empty(M + M * N)
     _jac(arg, buf)
+    # A NaN in the prediction or its Jacobian would reach np.linalg.solve, which raises
+    # LinAlgError from compiled code instead of stopping the run at this sample.
+    if not NU.all_finite(buf):
+        return 1
     e = buf[:M].copy()
     H = buf[M:].copy().reshape((M, N))
     Pm = x[N:].copy().reshape((N, N))

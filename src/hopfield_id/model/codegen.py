@@ -404,11 +404,18 @@ class CompiledExpressions:
         return self.compiled_scalar
 
     def __call__(self, Z: np.ndarray) -> np.ndarray:
-        """Evaluate on rows of ``Z`` (vectorised NumPy path)."""
+        """Evaluate on rows of ``Z`` (vectorised NumPy path).
+
+        NumPy's floating-point warnings are not raised: a NaN or an infinity is left in
+        the result, as the compiled ``row`` leaves it, for the caller's check to report
+        with its expression and sample (a ``RuntimeWarning`` would point at a line of the
+        generated file instead).
+        """
         Z = np.ascontiguousarray(Z, dtype=float)
-        if Z.ndim == 1:
-            return self.vectorized(Z[None, :])[0]
-        return self.vectorized(Z)
+        with np.errstate(all="ignore"):
+            if Z.ndim == 1:
+                return self.vectorized(Z[None, :])[0]
+            return self.vectorized(Z)
 
 
 def compile_expressions(
