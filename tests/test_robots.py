@@ -370,8 +370,18 @@ def test_robot_plant_runs_in_simulate_closed_loop(arm2: RobotModel) -> None:
     same = ComputedTorque(arm2, traj, kp=400.0, kd=40.0, theta=arm2.full_from_base(theta_b))
     np.testing.assert_array_equal(ce.command(np.empty(0), 0.1, x, theta_b, 1e-3)[0],
                                   same.command(np.empty(0), 0.1, x, None, 1e-3)[0])
-    with pytest.raises(SettingError, match=r"theta=model\.theta_full_nominal"):
-        simulate_robot(plant, t_end=0.1, sample_period=1e-3, substeps=1, q0=q0, controller=ce)
+    # With no estimator in simulate_robot, the certainty-equivalence controller runs on the
+    # plant's own parameters of each sample: the true schedule, bit for bit.
+    before, after = arm2.to_base(plant.theta_full()), theta_b
+
+    def truth(t: float) -> np.ndarray:
+        return arm2.full_from_base(after if t >= pay.time else before)
+
+    scheduled = ComputedTorque(arm2, traj, kp=400.0, kd=40.0, theta=truth)
+    runs = [simulate_robot(plant, t_end=0.6, sample_period=1e-3, substeps=2, q0=q0, qd0=qd0,
+                           controller=c, payload=pay) for c in (ce, scheduled)]
+    np.testing.assert_array_equal(runs[0].q, runs[1].q)
+    np.testing.assert_array_equal(runs[0].tau, runs[1].tau)
 
 
 # -- trajectories and estimation ------------------------------------------------------------------

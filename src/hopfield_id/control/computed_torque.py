@@ -122,8 +122,11 @@ class ComputedTorque(ModelSignalNames, AbstractController):
         $\zeta$ (1: critically damped).
     theta : None, array_like or callable
         None: certainty equivalence, $\hat\theta$ is the loop's estimate (an
-        estimator is required). An array: a fixed controller on these parameters (e.g.
-        the nominal values: the lower bar). A callable ``theta(t)``: the controller knows
+        estimator is required); in
+        [`simulate_robot`][hopfield_id.simulation.robot_plant.simulate_robot], which runs no
+        estimator, the plant's own parameters at each sample (the payload's once
+        attached). An array: a fixed controller on these parameters (e.g. the nominal
+        values: the lower bar). A callable ``theta(t)``: the controller knows
         the parameters over time (e.g. the true schedule: the upper bar). For a robot the
         array or schedule gives the *full* parameters (``model.n_full``, e.g.
         ``model.theta_full_nominal``); the loop's estimate is in base parameters.
@@ -261,6 +264,10 @@ class ComputedTorque(ModelSignalNames, AbstractController):
     def init(self) -> np.ndarray:
         """Empty: the law is static."""
         return np.empty(0)
+
+    def fixed_parameters(self) -> np.ndarray | None:
+        """``theta`` when it is an array (a robot's full parameters), else None."""
+        return self._fixed  # type: ignore[attr-defined,no-any-return]
 
     def parameters_at(self, t: float, theta_hat: np.ndarray | None) -> np.ndarray:
         """The parameters the law uses at ``t`` (a robot's full parameters)."""

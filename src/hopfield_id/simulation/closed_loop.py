@@ -155,6 +155,12 @@ class AbstractController(abc.ABC):
         adaptive controllers), or None."""
         return None
 
+    def fixed_parameters(self) -> np.ndarray | None:
+        """The parameters a controller on fixed values commands with (a robot's full
+        parameters), or None (an estimate, a schedule or no model). A simulator compares
+        them with its plant's to name a mismatch when the loop is lost."""
+        return None
+
     def describe(self) -> dict[str, Any]:
         """Settings, JSON-serialisable (default: the dataclass fields)."""
         if dataclasses.is_dataclass(self):

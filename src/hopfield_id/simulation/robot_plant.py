@@ -600,11 +600,10 @@ def simulate_robot(
     q = joint_vector(q0, N, "q0")
     qd = joint_vector(0.0 if qd0 is None else qd0, N, "qd0")
     S = sample_times(T, Ts).size
+    sampled = _SampledRobot(plant, Ts, S, substeps, payload)
     feedback = controller
     if isinstance(controller, AbstractController):
-        feedback = _feedback_of(controller, plant, Ts)
-
-    sampled = _SampledRobot(plant, Ts, S, substeps, payload)
+        feedback = _feedback_of(controller, plant, Ts, sampled.theta)
     out = {k: np.empty((S, N)) for k in ("q", "qd", "qdd", "tau")}
     stuck_rec = np.zeros((S, N), dtype=bool)
     theta_rec = np.empty((S, model.n_full))
@@ -623,7 +622,17 @@ def simulate_robot(
         theta_rec[k] = sampled.theta_full_now()
         if k == S - 1:
             break
-        q, qd = sampled.step(k, q, qd, law)
+        try:
+            q, qd = sampled.step(k, q, qd, law)
+        except DataError as exc:
+            if not isinstance(controller, AbstractController):
+                raise
+            mismatch = _parameter_mismatch(controller, plant)
+            if mismatch is None:
+                raise
+            # The step is not the cause (more substeps diverge alike): the law is.
+            raise DataError(f"the simulation diverged before t = {(k + 1) * Ts:.6g} s; "
+                            f"{mismatch}") from exc
     q_m, tau_m = (out["q"], out["tau"]) if noise is None else noise.apply(out["q"], out["tau"])
     return RobotRecord(
         t=np.arange(S) * Ts,
@@ -633,23 +642,50 @@ def simulate_robot(
     )
 
 
-def _feedback_of(controller: AbstractController, plant: RobotPlant,
-                 Ts: float) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
-    """``(t, q, qd) -> tau`` of a static controller on fixed parameters (a controller with
-    state or one that needs an estimate runs in
-    [`simulate_closed_loop`][hopfield_id.simulation.closed_loop.simulate_closed_loop])."""
+def _feedback_of(controller: AbstractController, plant: RobotPlant, Ts: float,
+                 theta_base: np.ndarray) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
+    """``(t, q, qd) -> tau`` of a static controller (a controller with state runs in
+    [`simulate_closed_loop`][hopfield_id.simulation.closed_loop.simulate_closed_loop]).
+
+    A controller that takes the loop's estimate gets the plant's own base parameters of
+    each sample, ``theta_base`` (S, n): no estimator runs here, and any other default
+    would drive the plant on parameters it does not have.
+    """
     if tuple(controller.state_names) != plant.state_names or tuple(
             controller.input_names) != plant.input_names:
         raise SettingError(f"controller {controller.label!r} reads states "
                            f"{controller.state_names} and writes inputs "
                            f"{controller.input_names}; the plant has states "
                            f"{plant.state_names} and inputs {plant.input_names}")
-    if controller.needs_estimate or controller.init().size:
-        raise SettingError(f"controller {controller.label!r} needs an estimate or has a "
-                           "state: run it in simulate_closed_loop, or give it fixed "
-                           "parameters (e.g. theta=model.theta_full_nominal)")
+    if controller.init().size:
+        raise SettingError(f"controller {controller.label!r} has a state (an adaptation "
+                           "law): run it in simulate_closed_loop")
     state = controller.init()
+    known = controller.needs_estimate
 
     def feedback(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        return controller.command(state, t, np.concatenate((q, qd)), None, Ts)[0]
+        theta = theta_base[round(t / Ts)] if known else None
+        return controller.command(state, t, np.concatenate((q, qd)), theta, Ts)[0]
     return feedback
+
+
+def _parameter_mismatch(controller: AbstractController, plant: RobotPlant) -> str | None:
+    """The differences between a fixed controller's parameters and the plant's, in words,
+    or None when it has no fixed parameters or they are the plant's."""
+    fixed = controller.fixed_parameters()
+    model = plant.model
+    if fixed is None or np.shape(fixed) != (model.n_full,):
+        return None
+    truth = plant.theta_full()
+    names = model.full_parameter_names
+    differ = np.flatnonzero(~np.isclose(fixed, truth, rtol=1e-9, atol=1e-12))
+    if differ.size == 0:
+        return None
+    worst = differ[np.argsort(-np.abs(fixed[differ] - truth[differ]), kind="stable")][:6]
+    listing = ", ".join(f"{names[j]} {fixed[j]:.4g} (plant {truth[j]:.4g})" for j in worst)
+    more = f" and {differ.size - worst.size} more" if differ.size > worst.size else ""
+    return (f"controller {controller.label!r} runs on parameters that differ from the "
+            f"plant's: {listing}{more}. A computed-torque law on other friction or inertia "
+            "than the plant's feeds the difference back (over-compensated viscous friction "
+            "acts as negative damping, divided by a light link's inertia); drive the plant "
+            "on its own parameters (leave theta out, or theta=plant.theta_full())")
