@@ -11,6 +11,7 @@ from __future__ import annotations
 import re
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -266,3 +267,135 @@ def test_ekf_stops_at_a_non_finite_prediction() -> None:
     Z[7, model.signals.index("h1")] = -0.5
     with pytest.raises(DataError, match="became non-finite at sample 7"):
         ekf.run(Z, 0.5)
+
+
+# -- the data hints of `estimate` -----------------------------------------------------------
+def _advice(line: str) -> list[list[tuple[str, str | None]]]:
+    """The alternatives the last "give"/"use"/"pass" of an error line advises, each a list
+    of (flag, value or None) to apply together ("--nan-policy drop with --resample
+    linear")."""
+    starts = (list(re.finditer(r"\b(?:give|use|pass) (?=--)", line))
+              or list(re.finditer(r"\bwith (?=--)", line)))  # "compute them with --flag"
+    assert starts, line
+    text = line[starts[-1].end():]
+    alternatives = []
+    for alternative in re.split(r",? or (?=--)", text):
+        pairs = re.findall(r"(--[a-z-]+)(?: ([^\s,;()-][^\s,;()]*))?", alternative)
+        alternatives.append([(flag, value or None) for flag, value in pairs])
+    return alternatives
+
+
+def _applied(argv: list[str], advice: list[tuple[str, str | None]],
+             values: dict[str, str]) -> list[str] | None:
+    """``argv`` with the advised flags set (None if a value is a placeholder without one
+    in ``values``)."""
+    out = list(argv)
+    for flag, value in advice:
+        if value is not None and value.isupper():
+            if value not in values:
+                return None
+            value = values[value]
+        words = [flag] if value is None else [flag, value]
+        if flag in out:
+            i = out.index(flag)
+            out[i:i + len(words)] = words
+        else:
+            out += words
+    return out
+
+
+def _nan_inside(path: Path) -> None:
+    from test_estimate_cli import write_csv
+
+    frame = pd.read_csv(write_csv(path, N=300))
+    frame.loc[30, "u"] = np.nan
+    frame.to_csv(path, index=False)
+
+
+def _hint_cases() -> list[tuple[Any, list[str], dict[str, str]]]:
+    import test_cli_terms as terms
+
+    placeholders = {"_renamed_time": {"COLUMN": "time"}}  # the file's time column
+    cases = [(make, extra, placeholders.get(make.__name__, {}))
+             for make, extra, _, _ in terms.CASES if make is not terms._all_nan]
+    return [*cases, (_nan_inside, [], {})]
+
+
+@pytest.mark.parametrize(("make", "extra", "values"), _hint_cases(),
+                         ids=lambda c: getattr(c, "__name__", "").strip("_") or None)
+def test_every_data_hint_runs_as_printed(make: Any, extra: list[str], values: dict[str, str],
+                                         tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    from test_estimate_cli import RLS
+
+    monkeypatch = pytest.MonkeyPatch()
+    monkeypatch.chdir(tmp_path)
+    try:
+        make(tmp_path / "d.csv")
+        argv = ["estimate", "manipulator", "d.csv", *RLS, *extra, "--no-progress"]
+        code, _, err = _run([*argv, "--out", "o"], capsys)
+        assert code == 2, err
+        line = err.strip().splitlines()[-1]
+        ran = 0
+        for k, advice in enumerate(_advice(line)):
+            fixed = _applied(argv, advice, values)
+            if fixed is None:
+                continue
+            code, _, err = _run([*fixed, "--out", f"o{k}"], capsys)
+            assert code == 0, (line, fixed, err)
+            ran += 1
+        assert ran, line
+    finally:
+        monkeypatch.undo()
+
+
+def test_a_robot_files_derivative_hints_run_as_printed(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("pinocchio")
+    from _robot_urdfs import ARM2_URDF
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "arm2.urdf").write_text(ARM2_URDF)
+    (tmp_path / "arm.toml").write_text('[robot]\nurdf = "arm2.urdf"\nmargin = 0.5\n')
+    t = np.arange(600) * 2e-3
+    frame = {"t": t}
+    for j in (1, 2):  # positions and torques only: the derivatives must be computed
+        frame[f"q{j}"] = 0.4 * np.sin(2.1 * j * t) + 0.1 * np.sin(7.3 * t + j)
+        frame[f"tau{j}"] = 2.0 * np.cos(1.7 * j * t) + 0.3 * np.sin(11.0 * t)
+    pd.DataFrame(frame).to_csv(tmp_path / "arm.csv", index=False)
+    argv = ["estimate", "arm.toml", "arm.csv", "--method", "rls", "--forgetting-factor", "1",
+            "--no-progress"]
+    for extra in ([], ["--derivatives", "svf"]):
+        code, _, err = _run([*argv, *extra, "--out", "o"], capsys)
+        assert code == 2, err
+        line = err.strip().splitlines()[-1]
+        assert "--derivatives butterworth or savgol" in line, line
+        _no_paths_or_tracebacks(err)
+        for k, advice in enumerate(_advice(line)):
+            fixed = _applied([*argv, *extra], advice, {})
+            assert fixed is not None
+            code, _, err = _run([*fixed, "--out", f"o{len(extra)}{k}"], capsys)
+            assert code == 0, (line, fixed, err)
+
+
+def test_the_manipulator_study_points_to_a_sweep_that_exists(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from hopfield_id.cli import build_parser
+    from hopfield_id.studies.sweep import load_preset
+
+    monkeypatch.chdir(tmp_path)
+    code, _, err = _run(["reproduce", "manipulator", "--study", "--quick", "--out", "o"],
+                        capsys)
+    assert code == 2, err
+    command = re.search(r"`(hopfield-id [^`]+)`", err)
+    assert command, err
+    words = command.group(1).split()[1:]
+    # The command parses as printed (with and without --quick) and names a packaged
+    # design; running the sweep itself is the sweep tests' business (minutes).
+    for argv in (words, [*words, "--quick"]):
+        args = build_parser().parse_args(argv)
+        assert args.command == "sweep"
+        design = load_preset(args.preset, quick=args.quick)
+        assert design.name == "beta-study"

@@ -80,7 +80,8 @@ CASES: list[tuple[Callable[[Path], None], list[str], str, str]] = [
      "resample="),
     (_nan_first, ["--nan-policy", "hold"], "--nan-policy hold has no earlier value to hold "
      "(use --nan-policy drop)", "nan_policy="),
-    (_nan_time, [], "time values cannot be filled in; use --nan-policy drop", "nan_policy="),
+    (_nan_time, [], "time values cannot be filled in; use --nan-policy drop with "
+     "--resample linear", "nan_policy="),
     (_all_nan, ["--nan-policy", "drop"], "--nan-policy drop removed every row",
      "nan_policy="),
     (_ms, [], "the time looks like it is in 'ms', not 's'; give --time-unit ms",

@@ -573,7 +573,7 @@ def test_time_in_milliseconds_is_caught_and_the_flag_fixes_it(
     (lambda f: f.assign(t=f["t"].where(f.index != 40, f["t"][41])).drop(index=41),
      "give --resample linear to interpolate"),
     (lambda f: f.assign(u=f["u"].where(f.index != 30)),
-     "use --nan-policy drop or hold to accept it"),
+     "use --nan-policy hold, or --nan-policy drop with --resample linear, to accept it"),
     (lambda f: f.rename(columns={"t": "time"}),
      "give --time COLUMN, or --sample-period TS for a file without a time column"),
 ])

@@ -509,13 +509,21 @@ def _apply_nan_policy(
     rows: np.ndarray,
     nan_policy: str,
     source: str,
+    resample: str | None = None,
 ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
     """Return (time, columns, original row numbers) with only finite values left."""
     named = [(time_name, time), *columns.items()]
+    keep = np.ones(time.size, dtype=bool)
+    for _, values in named:
+        keep &= np.isfinite(values)
+    # Dropping a row between two kept ones leaves a gap in the time grid, which the
+    # sampling check refuses unless the rows are resampled: the advice says both.
+    kept = np.flatnonzero(keep)
+    gap = kept.size > 0 and not keep[kept[0]:kept[-1] + 1].all()
+    drop: tuple[str | Arg, ...] = (Arg("nan_policy", "drop"),)
+    if gap and resample is None:
+        drop += (" with ", Arg("resample", "linear"))
     if nan_policy == "drop":
-        keep = np.ones(time.size, dtype=bool)
-        for _, values in named:
-            keep &= np.isfinite(values)
         if not keep.any():
             raise DataError(f"{source}: ", Arg("nan_policy", "drop"), " removed every row")
         return time[keep], {n: v[keep] for n, v in columns.items()}, rows[keep]
@@ -526,10 +534,10 @@ def _apply_nan_policy(
         first = int(np.flatnonzero(bad)[0])
         where = f"index {first}" + (f" (t = {time[first]:.12g})" if name != time_name else "")
         if nan_policy == "error" or name == time_name:
-            hint = (
-                ("time values cannot be filled in; use ", Arg("nan_policy", "drop"))
+            hint: tuple[str | Arg, ...] = (
+                ("time values cannot be filled in; use ", *drop)
                 if name == time_name
-                else ("use ", Arg("nan_policy", "drop", "hold"), " to accept it")
+                else ("use ", Arg("nan_policy", "hold"), ", or ", *drop, ", to accept it")
             )
             raise DataError(
                 f"{source}: channel {name!r} has a non-finite value ({float(values[first])}) at "
@@ -538,8 +546,7 @@ def _apply_nan_policy(
         if first == 0:
             raise DataError(
                 f"{source}: channel {name!r} starts with a non-finite value at {where}; ",
-                Arg("nan_policy", "hold"), " has no earlier value to hold (use ",
-                Arg("nan_policy", "drop"), ")"
+                Arg("nan_policy", "hold"), " has no earlier value to hold (use ", *drop, ")"
             )
         # Zero-order hold: each bad sample takes the value of the last finite sample before it.
         last_good = np.maximum.accumulate(np.where(bad, 0, np.arange(values.size)))
@@ -732,7 +739,8 @@ def load_recording(
         t = float(sample_period) * np.arange(n_rows)  # type: ignore[arg-type]
 
     rows = np.arange(n_rows)
-    t, columns, rows = _apply_nan_policy(t, time_name, columns, rows, nan_policy, source)
+    t, columns, rows = _apply_nan_policy(t, time_name, columns, rows, nan_policy, source,
+                                         resample)
     if t.size < 2:
         raise DataError(f"{source}: need at least two samples, got {t.size}")
 

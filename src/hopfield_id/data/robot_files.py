@@ -314,8 +314,9 @@ def robot_record_from_file(
     if settings.method == "svf":
         raise SettingError(
             f"derivatives 'svf': the state-variable filter path filters a symbolic regressor, "
-            f"and robot {model.name!r} has a numeric one; use butterworth or savgol, or "
-            "record the velocities and accelerations")
+            f"and robot {model.name!r} has a numeric one; use ",
+            Arg("derivatives.method", "butterworth", "savgol"),
+            ", or record the velocities and accelerations")
     channels = dict(channels or {})
     unknown = sorted(set(channels) - set(model.signals))
     if unknown:

@@ -305,7 +305,9 @@ def reproduce(out_dir: Path, *, quick: bool = False, study: bool = False,
         The metrics written to ``metrics.json``.
     """
     if study:
-        raise SettingError("the manipulator experiment has no --study; use `hopfield-id sweep`")
+        raise SettingError("the manipulator experiment has no --study; its study of beta "
+                           "against the gradient gain is a sweep: run `hopfield-id sweep "
+                           "--preset beta-study` (with --quick for the short version)")
     cfg = make_config(variant, quick=quick, beta=beta, input_amplitude=input_amplitude)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
