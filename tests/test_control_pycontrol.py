@@ -14,6 +14,8 @@ from hopfield_id.control import (
     SlotineLi,
     controller_system,
     estimator_system,
+    system_initial_state,
+    system_response,
 )
 from hopfield_id.simulation.closed_loop import GrayBoxPlant, simulate_closed_loop
 from hopfield_id.simulation.measure import draw_noise
@@ -128,3 +130,66 @@ def test_estimator_system_names_and_checks() -> None:
     ce = ComputedTorque(model=MODEL, trajectory=REF, bandwidth=10.0, damping=1.0)
     with pytest.raises(SettingError, match="parameter_names"):
         controller_system(ce, TS)
+
+
+# -- the initial state ----------------------------------------------------------------------
+def _rls() -> RecursiveLeastSquares:
+    return RecursiveLeastSquares(forgetting_factor=0.999, initial_covariance=10.0,
+                                 covariance_bound=1e4, theta0=SETUP.theta_nominal)
+
+
+def test_python_control_pads_a_short_initial_state_silently() -> None:
+    # The behaviour system_response guards against: the estimator's 12 states given as
+    # its 3 parameters (the last one 0) start from a zero covariance, with no word.
+    import warnings
+
+    est = _rls()
+    system = estimator_system(est, MODEL, TS)
+    t = np.arange(5) * TS
+    U = np.ones((4, t.size))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        resp = ct.input_output_response(system, t, U, [1.0, 2.0, 0.0], return_states=True)
+    assert resp.states.shape == (est.state_size, t.size)
+    np.testing.assert_array_equal(resp.states[3:, 0], 0.0)
+
+
+def test_system_response_refuses_a_short_or_long_initial_state() -> None:
+    est = _rls()
+    system = estimator_system(est, MODEL, TS)
+    t = np.arange(5) * TS
+    U = np.ones((4, t.size))
+    for wrong in ([1.0, 2.0, 0.0], np.zeros(est.state_size + 1)):
+        n = np.size(wrong)
+        with pytest.raises(SettingError, match=(
+                rf"^initial_state \(python-control's X0\) has {n} values; the system has "
+                rf"{est.state_size} states \(by block: rls {est.state_size}\)")):
+            system_response(system, t, U, wrong)
+    with pytest.raises(SettingError, match=r"one value per state, got the scalar 0\.0"):
+        system_response(system, t, U, 0.0)
+    # The estimator alone starts at init() by default: what the raw call gives with it.
+    ours = system_response(system, t, U)
+    raw = ct.input_output_response(system, t, U, est.init())
+    np.testing.assert_array_equal(ours.outputs, raw.outputs)
+
+
+def test_a_diagrams_initial_state_is_built_block_by_block() -> None:
+    est = _rls()
+    ce = ComputedTorque(model=MODEL, trajectory=REF, bandwidth=10.0, damping=1.0)
+    loop = diagram(est, ce)
+    t = np.arange(50) * TS
+    U = np.zeros((3, t.size))
+    # The plant has no default; the estimator and the controller do.
+    with pytest.raises(SettingError, match=r"give the 2 initial value\(s\) of subsystem "
+                                           r"'plant'"):
+        system_response(loop, t, U)
+    with pytest.raises(SettingError, match="the initial state of 'plant' has 1 values; "
+                                           "subsystem 'plant' has 2 states"):
+        system_response(loop, t, U, {"plant": [0.1]})
+    with pytest.raises(SettingError, match=r"no subsystem 'plnat'; .* plant 2, rls 12, ce 0"):
+        system_response(loop, t, U, {"plnat": X0})
+    ours = system_response(loop, t, U, {"plant": X0})
+    raw = ct.input_output_response(loop, t, U, np.concatenate([X0, est.init()]))
+    np.testing.assert_array_equal(ours.outputs, raw.outputs)
+    np.testing.assert_array_equal(system_initial_state(loop, {"plant": X0}),
+                                  np.concatenate([X0, est.init()]))

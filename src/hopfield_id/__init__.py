@@ -74,7 +74,8 @@ _PUBLIC: dict[str, tuple[str, ...]] = {
     ),
     "hopfield_id.control": (
         "ComputedTorque", "controller_system", "estimator_system", "MechanicalStructure",
-        "MultisineReference", "pd_gains", "sliding_gains", "SlotineLi",
+        "MultisineReference", "pd_gains", "sliding_gains", "SlotineLi", "system_initial_state",
+        "system_response",
     ),
     "hopfield_id.studies.scenarios": (
         "get_scenario", "load_scenario_file", "Scenario",

@@ -16,11 +16,13 @@ The layer after ``simulation``: controllers implement
 * [`estimator_system`][hopfield_id.control.estimator_system],
   [`controller_system`][hopfield_id.control.controller_system] — discrete-time
   ``control.NonlinearIOSystem`` objects for python-control diagrams (optional extra
-  ``control``).
+  ``control``), and [`system_response`][hopfield_id.control.system_response], the
+  simulation of such a diagram with its initial state checked
+  ([`system_initial_state`][hopfield_id.control.system_initial_state]).
 """
 
 from .computed_torque import ComputedTorque, pd_gains
-from .pycontrol import controller_system, estimator_system
+from .pycontrol import controller_system, estimator_system, system_initial_state, system_response
 from .reference import MultisineReference
 from .slotine_li import SlotineLi, sliding_gains
 from .structure import MechanicalStructure
@@ -34,4 +36,6 @@ __all__ = [
     "estimator_system",
     "pd_gains",
     "sliding_gains",
+    "system_initial_state",
+    "system_response",
 ]

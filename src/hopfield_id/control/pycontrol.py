@@ -17,11 +17,20 @@ diagram simulated by `control.input_output_response` gives the same estimates
 (``tests/test_control_pycontrol.py`` checks it to 1e-9).
 [`controller_system`][hopfield_id.control.controller_system] wraps a
 controller of this package the same way. See ``docs/adaptive.md`` for the diagram.
+
+**The initial state.** ``control.input_output_response(sys, T, U, X0)`` pads an ``X0``
+that is too short with zeros, silently when its last value is 0 (with a ``UserWarning``
+otherwise), and nothing of the system sees ``X0`` before it is padded: an estimator
+then starts from a zero state (a least-squares covariance of 0 never adapts), with no
+error. [`system_response`][hopfield_id.control.system_response] is the checked call: it
+builds ``X0`` block by block with
+[`system_initial_state`][hopfield_id.control.system_initial_state] (each block of this package's
+systems defaults to its ``init()``) and refuses one of the wrong length, naming it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -30,7 +39,12 @@ from ..errors import SettingError
 from ..estimators.base import AbstractEstimator, AbstractSignalEstimator
 from ..simulation.closed_loop import AbstractController
 
-__all__ = ["controller_system", "estimator_system"]
+__all__ = ["controller_system", "estimator_system", "system_initial_state", "system_response"]
+
+# The attribute of a system made here that holds its start, ``init()`` of the estimator
+# or controller it wraps (python-control keeps subsystems as the objects given, so a
+# diagram's blocks still carry it).
+_START = "_hopfield_id_start"
 
 
 def _control() -> Any:
@@ -56,7 +70,9 @@ def estimator_system(estimator: AbstractEstimator | AbstractSignalEstimator, mod
     Parameters
     ----------
     estimator : estimator of this package
-        Its ``init()`` is the system's initial state (pass it in ``X0``).
+        Its ``init()`` is the system's initial state: pass it in ``X0``, or simulate with
+        [`system_response`][hopfield_id.control.system_response], which checks ``X0``
+        (a raw ``control.input_output_response`` pads a short one with zeros).
     model : GrayBoxModel or a model with the same regression interface
         Whose measured signals are the inputs and whose parameters name the outputs.
     sample_period : float
@@ -95,9 +111,11 @@ def estimator_system(estimator: AbstractEstimator | AbstractSignalEstimator, mod
         return estimator.theta(np.asarray(z, dtype=float))
 
     label = str(estimator.label) if name is None else name
-    return ct.nlsys(update, output, inputs=signals, outputs=list(model.parameter_names),
-                    states=[f"{label}.z[{i}]" for i in range(estimator.state_size)],
-                    dt=Ts, name=label)
+    system = ct.nlsys(update, output, inputs=signals, outputs=list(model.parameter_names),
+                      states=[f"{label}.z[{i}]" for i in range(estimator.state_size)],
+                      dt=Ts, name=label)
+    setattr(system, _START, estimator.init)
+    return system
 
 
 def controller_system(controller: AbstractController, sample_period: float, *,
@@ -160,5 +178,135 @@ def controller_system(controller: AbstractController, sample_period: float, *,
           "outputs": list(controller.input_names), "dt": Ts, "name": label}
     if nc == 0:
         # A static law: python-control refuses a state count without an update function.
-        return ct.nlsys(None, output, **io)
-    return ct.nlsys(update, output, states=[f"{label}.c[{i}]" for i in range(nc)], **io)
+        system = ct.nlsys(None, output, **io)
+    else:
+        system = ct.nlsys(update, output, states=[f"{label}.c[{i}]" for i in range(nc)],
+                          **io)
+    setattr(system, _START, controller.init)
+    return system
+
+
+def _flat(value: Any, what: str) -> np.ndarray:
+    """A state given as an array or a list of numbers and arrays (python-control's
+    spelling), as one float vector."""
+    if isinstance(value, (list, tuple)):
+        parts = [np.asarray(v, dtype=float).reshape(-1) for v in value]
+        out = np.concatenate(parts) if parts else np.zeros(0)
+    else:
+        out = np.asarray(value, dtype=float)
+        if out.ndim == 0:
+            raise SettingError(f"{what} must give one value per state, got the scalar "
+                               f"{value!r} (python-control would copy it into every state)")
+        out = out.reshape(-1)
+    if not np.all(np.isfinite(out)):
+        raise SettingError(f"{what} must be finite, got {out.tolist()}")
+    return out
+
+
+def _blocks(system: Any) -> list[Any]:
+    """The subsystems whose states make up ``system``'s, in order (itself if it is not a
+    diagram)."""
+    return list(getattr(system, "syslist", None) or [system])
+
+
+def _layout(system: Any) -> str:
+    return ", ".join(f"{b.name} {b.nstates}" for b in _blocks(system))
+
+
+def system_initial_state(system: Any, blocks: Mapping[str, Any] | None = None) -> np.ndarray:
+    """The initial state of a python-control system, block by block, each of its length.
+
+    Parameters
+    ----------
+    system : control.NonlinearIOSystem or control.InterconnectedSystem
+        A system of [`estimator_system`][hopfield_id.control.estimator_system] or
+        [`controller_system`][hopfield_id.control.controller_system], or a diagram
+        (``control.interconnect``) of such systems and others.
+    blocks : mapping of str to array_like, optional
+        Subsystem name -> its initial state. A subsystem made by this module and not
+        named starts at its estimator's or controller's ``init()``; every other subsystem
+        with states must be named.
+
+    Returns
+    -------
+    numpy.ndarray, shape (system.nstates,)
+        The state to pass as ``X0`` (or use
+        [`system_response`][hopfield_id.control.system_response]).
+
+    Raises
+    ------
+    SettingError
+        A name that is no subsystem, a block of the wrong length (python-control would
+        pad or refuse it), or a subsystem with states that has no default.
+    """
+    given = dict(blocks or {})
+    parts = _blocks(system)
+    unknown = sorted(set(given) - {b.name for b in parts})
+    if unknown:
+        raise SettingError(f"initial state: no subsystem {', '.join(map(repr, unknown))}; the "
+                           f"system's blocks (name and state count) are {_layout(system)}")
+    out = []
+    for block in parts:
+        if block.name in given:
+            value = _flat(given[block.name], f"the initial state of {block.name!r}")
+        elif hasattr(block, _START):
+            value = np.asarray(getattr(block, _START)(), dtype=float).reshape(-1)
+        elif block.nstates == 0:
+            value = np.zeros(0)
+        else:
+            raise SettingError(f"initial state: give the {block.nstates} initial value(s) of "
+                               f"subsystem {block.name!r} ({{{block.name!r}: [...]}}); only "
+                               "this package's systems have a default")
+        if value.size != block.nstates:
+            raise SettingError(f"the initial state of {block.name!r} has {value.size} values; "
+                               f"subsystem {block.name!r} has {block.nstates} states")
+        out.append(value)
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def system_response(system: Any, timepts: Any, inputs: Any = 0.0,
+                    initial_state: Any = None) -> Any:
+    """``control.input_output_response`` with its ``X0`` checked (module docs).
+
+    A raw ``control.input_output_response(system, T, U, X0)`` pads a short ``X0`` with
+    zeros; this call refuses it.
+
+    Parameters
+    ----------
+    system : python-control system
+        As for [`system_initial_state`][hopfield_id.control.system_initial_state].
+    timepts : array_like
+        Sample times (multiples of the systems' ``dt``).
+    inputs : array_like or float
+        The external inputs, as python-control takes them.
+    initial_state : None, mapping or array_like
+        None: every subsystem of this package at its ``init()`` (the others must have no
+        states); a mapping: subsystem name -> its initial state, the rest as for None;
+        an array (or a list of numbers and arrays): the whole state, exactly
+        ``system.nstates`` values.
+
+    Returns
+    -------
+    control.TimeResponseData
+
+    Raises
+    ------
+    SettingError
+        ``initial_state`` has another length than ``system.nstates`` (naming the blocks
+        and their lengths), or a block is wrong (see
+        [`system_initial_state`][hopfield_id.control.system_initial_state]).
+    """
+    ct = _control()
+    if initial_state is None or isinstance(initial_state, Mapping):
+        X0 = system_initial_state(system, initial_state)
+    else:
+        X0 = _flat(initial_state, "initial_state (python-control's X0)")
+        if X0.size != system.nstates:
+            raise SettingError(
+                f"initial_state (python-control's X0) has {X0.size} values; the system has "
+                f"{system.nstates} states (by block: {_layout(system)}), and python-control "
+                "would pad the missing ones with zeros or refuse extra ones; give all of "
+                "them, or a mapping of the blocks to set (the others of this package start "
+                "at init())")
+    return ct.input_output_response(system, timepts, inputs, X0)
+
