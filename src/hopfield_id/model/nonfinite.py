@@ -173,28 +173,34 @@ def _parameter_free_parts(expr: sympy.Basic, parameters: frozenset[sympy.Symbol]
         _parameter_free_parts(a, parameters, out)
 
 
-def _checked_parts(model: GrayBoxModel) -> list[tuple[str, str, sympy.Expr]]:
-    """(regressed name, entry in words, parameter-free expression over the signals)."""
+def _checked_parts(model: GrayBoxModel) -> tuple[list[tuple[str, str, sympy.Expr]], Any]:
+    """(regressed name, entry in words, parameter-free expression over the signals) of
+    each checked part, and the compiled expressions that evaluate them in that order."""
+    from .codegen import compile_expressions
+
     def equation(r: str) -> str:
         return f"the equation for {r!r}" if r in model.states else \
             f"the output equation for {r!r}"
 
     parts: list[tuple[str, str, sympy.Expr]] = []
     if model.is_affine:
+        # The regression's own compiled entries (A row-major, then y): no second module.
         reg = model.linear_regression()
         for i, r in enumerate(model.regressed):
             for j, p in enumerate(model.parameter_names):
-                entry = reg.A_symbolic[i, j]
-                if entry != 0:
-                    parts.append((r, f"the regressor of {p!r} in {equation(r)}", entry))
+                parts.append((r, f"the regressor of {p!r} in {equation(r)}",
+                              reg.A_symbolic[i, j]))
+        for i, r in enumerate(model.regressed):
             parts.append((r, f"the known part of {equation(r)}", reg.y_symbolic[i]))
-        return parts
+        return parts, reg.compiled
     parameters = frozenset(model.parameter_symbols)
     for r, expr in model.regression_equations.items():
         found: dict[sympy.Basic, None] = {}
         _parameter_free_parts(expr, parameters, found)
         parts.extend((r, equation(r), e) for e in found)
-    return parts
+    if not parts:
+        return parts, None
+    return parts, compile_expressions(model.signal_symbols, [e for _, _, e in parts])
 
 
 def first_nonfinite_sample(model: GrayBoxModel, signals: np.ndarray) -> NonFiniteSample | None:
@@ -213,13 +219,10 @@ def first_nonfinite_sample(model: GrayBoxModel, signals: np.ndarray) -> NonFinit
         (for a model not affine in its parameters: or when the whole equation stays finite
         at the nominal parameters where a part is not).
     """
-    from .codegen import compile_expressions
-
-    parts = _checked_parts(model)
-    if not parts:
+    parts, compiled = _checked_parts(model)
+    if compiled is None:
         return None
     Z = np.ascontiguousarray(signals, dtype=float)
-    compiled = compile_expressions(model.signal_symbols, [e for _, _, e in parts])
     evaluated = np.asarray(compiled(Z), dtype=float)
     bad_rows = np.flatnonzero(~np.all(np.isfinite(evaluated), axis=1))
     nominal = {p.name: p.nominal for p in model.parameters}
