@@ -9,6 +9,7 @@ Python argument.
 
 from __future__ import annotations
 
+import json
 import pickle
 from collections.abc import Callable
 from pathlib import Path
@@ -79,7 +80,8 @@ CASES: list[tuple[Callable[[Path], None], list[str], str, str]] = [
      "resample="),
     (_nan_first, ["--nan-policy", "hold"], "--nan-policy hold has no earlier value to hold "
      "(use --nan-policy drop)", "nan_policy="),
-    (_nan_time, [], "time values cannot be filled in; use --nan-policy drop", "nan_policy="),
+    (_nan_time, [], "time values cannot be filled in; use --nan-policy drop with "
+     "--resample linear", "nan_policy="),
     (_all_nan, ["--nan-policy", "drop"], "--nan-policy drop removed every row",
      "nan_policy="),
     (_ms, [], "the time looks like it is in 'ms', not 's'; give --time-unit ms",
@@ -108,13 +110,18 @@ def test_a_missing_derivative_of_a_model_not_affine_names_the_flag(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "n.csv"
     _no_derivative(path)
-    rc = main(["estimate", "nonlip", str(path), "--method", "ekf", "--process-noise", "1e-6",
-               "--measurement-noise", "1e-4", "--initial-covariance", "1", "--no-progress",
-               "--out", str(tmp_path / "o")])
+    argv = ["estimate", "nonlip", str(path), "--method", "ekf", "--process-noise", "1e-6",
+            "--measurement-noise", "1e-4", "--initial-covariance", "1", "--no-progress"]
+    # The filtered regression needs an affine model: asked for, it is refused by its flag.
+    rc = main([*argv, "--derivatives", "svf", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert rc == 2 and "Traceback" not in err, err
     assert "compute them with --derivatives butterworth or savgol" in err, err
     assert "derivatives.method" not in err
+    # By default the missing derivative is computed offline (Butterworth).
+    assert main([*argv, "--out", str(tmp_path / "p")]) == 0
+    summary = json.loads((tmp_path / "p" / "summary.json").read_text())
+    assert summary["signals"]["derivatives"] == "butterworth", summary["signals"]
 
 
 def test_a_setting_names_its_flag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
