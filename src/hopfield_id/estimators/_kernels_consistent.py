@@ -40,8 +40,8 @@ from ._kernels_ls import cholesky_factor_solve
 # Cached functions here may inline code of any estimators/_*.py (see _numba_cache).
 invalidate_with_siblings(__file__)
 
-__all__ = ["accumulate", "newton_solve", "objective", "pseudo_inertia_basis", "run_samples",
-           "step_sample"]
+__all__ = ["accumulate", "accumulation_fits", "newton_solve", "objective", "pseudo_inertia_basis",
+           "run_samples", "step_sample"]
 
 _jit = nb.njit(cache=True, fastmath=False, nogil=True)
 
@@ -110,6 +110,24 @@ def accumulate(H: np.ndarray, g: np.ndarray, A: np.ndarray, y: np.ndarray, w: np
             Aw[i, j] = w[i] * A[i, j]
     H += Aw.T @ A
     g += Aw.T @ y
+
+
+@_jit
+def accumulation_fits(H: np.ndarray, g: np.ndarray, A: np.ndarray, y: np.ndarray,
+                      w: np.ndarray, forget: float) -> bool:
+    """Whether [`accumulate`][hopfield_id.estimators._kernels_consistent.accumulate] keeps
+    $H$ and $g$ finite: the diagonal of $H$ and $g$ are checked, which bounds every
+    entry (term by term $|w a_i a_j| \\le w(a_i^2 + a_j^2)/2$)."""
+    m, n = A.shape
+    for j in range(n):
+        d = forget * H[j, j]
+        e = forget * g[j]
+        for i in range(m):
+            d += w[i] * A[i, j] * A[i, j]
+            e += w[i] * A[i, j] * y[i]
+        if not (math.isfinite(d) and math.isfinite(e)):
+            return False
+    return True
 
 
 @_jit
@@ -195,6 +213,11 @@ def _shifted_cholesky(M: np.ndarray, L: np.ndarray) -> np.ndarray:
     shift = 1e-14 * top
     while not _cholesky_into(M, L, shift):
         shift *= 10.0
+        if not (0.0 < shift < np.inf):
+            # A matrix with a non-finite entry: no shift helps; NaN makes the Newton step
+            # fail its line search, so the solve ends (bounded) with a NaN decrement.
+            L[:, :] = np.nan
+            return L
     return L
 
 
@@ -311,11 +334,14 @@ def step_sample(z: np.ndarray, n: int, A: np.ndarray, y: np.ndarray, w: np.ndarr
                 forget: float, bodies: np.ndarray, E: np.ndarray, J0inv: np.ndarray,
                 lower: np.ndarray, upper: np.ndarray, phi0: np.ndarray, dphi0: np.ndarray,
                 prior: np.ndarray, free: np.ndarray, weight: float, solve_every: int,
-                err: np.ndarray) -> None:
+                err: np.ndarray) -> bool:
+    """One sample; False (and ``z`` unchanged) when the information would overflow."""
     theta = z[:n]
     H = z[n:n + n * n].reshape((n, n))
     g = z[n + n * n:2 * n + n * n]
     tail = z[2 * n + n * n:]
+    if not accumulation_fits(H, g, A, y, w, forget):
+        return False
     err[:] = A @ theta - y
     accumulate(H, g, A, y, w, forget)
     tail[_SAMPLES] += 1.0
@@ -329,6 +355,7 @@ def step_sample(z: np.ndarray, n: int, A: np.ndarray, y: np.ndarray, w: np.ndarr
         tail[_DECREMENT] = dec
         if it >= MAX_NEWTON:
             tail[_UNCONVERGED] += 1.0
+    return True
 
 
 @_jit
@@ -345,8 +372,9 @@ def run_samples(z: np.ndarray, n: int, A: np.ndarray, Y: np.ndarray, w: np.ndarr
                 if not math.isfinite(A[k, i, j]):
                     return k
         thetas[k] = z[:n]
-        step_sample(z, n, A[k], Y[k], w, forget[k], bodies, E, J0inv, lower, upper, phi0, dphi0,
-              prior, free, weight, solve_every, errors[k])
+        if not step_sample(z, n, A[k], Y[k], w, forget[k], bodies, E, J0inv, lower, upper,
+                           phi0, dphi0, prior, free, weight, solve_every, errors[k]):
+            return k
     return -1
 
 

@@ -63,15 +63,28 @@ from ._kernels_consistent import (
     run_samples,
     step_sample,
 )
-from .base import EstimatorRun
+from ._refusals import nonfinite_update_error, overflow_run_error
+from .base import EstimatorRun, _as_float_array, sample_periods
 
 __all__ = ["PhysicallyConsistentLS"]
 
-def _vector(value: Any, n: int, name: str) -> np.ndarray:
+def _reals(value: Any, name: str) -> np.ndarray:
+    """``value`` as a 1-D float array, or a SettingError naming ``name``."""
     try:
-        out = np.array(value, dtype=float).reshape(-1)
+        raw = np.asarray(value)
     except (TypeError, ValueError):
-        raise SettingError(f"{name} must be {n} numbers") from None
+        raise SettingError(f"{name} must be an array of numbers") from None
+    # NumPy would read True as 1.0, "1.5" as 1.5 and drop an imaginary part.
+    if raw.dtype.kind in "bUSczmMV":
+        raise SettingError(f"{name} must hold real numbers, got an array of dtype {raw.dtype}")
+    try:
+        return np.array(raw, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise SettingError(f"{name} must be an array of numbers") from None
+
+
+def _vector(value: Any, n: int, name: str) -> np.ndarray:
+    out = _reals(value, name)
     if out.shape != (n,):
         raise SettingError(f"{name} must have {n} entries, got {out.size}")
     return out
@@ -116,12 +129,17 @@ class PhysicallyConsistentLS:
 
     def __post_init__(self) -> None:
         try:
-            bodies = np.array(self.bodies, dtype=np.int64)
+            raw = np.asarray(self.bodies)
         except (TypeError, ValueError):
-            raise SettingError("bodies must be integer indices, shape (n_b, 10)") from None
+            raw = np.asarray(None)
+        # int64 conversion would truncate 2.5 to 2 and read True as 1: refused, not rounded.
+        if raw.dtype.kind not in "iuf" or (raw.dtype.kind == "f" and not np.all(
+                np.isfinite(raw) & (raw == np.round(raw)) & (np.abs(raw) < 2.0**62))):
+            raise SettingError("bodies must be integer indices, shape (n_b, 10)")
+        bodies = raw.astype(np.int64)
         if bodies.ndim != 2 or bodies.shape[1] != 10 or bodies.shape[0] < 1:
             raise SettingError(f"bodies must have shape (n_b, 10), got {bodies.shape}")
-        prior = np.array(self.prior, dtype=float).reshape(-1)
+        prior = _reals(self.prior, "prior")
         n = prior.size
         if not np.all(np.isfinite(prior)):
             raise SettingError("prior must be finite")
@@ -172,8 +190,8 @@ class PhysicallyConsistentLS:
             raise SettingError(f"memory must be a positive number of seconds or None, "
                                f"got {self.memory!r}")
         k = self.solve_every
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
-            raise SettingError(f"solve_every must be a positive integer, got {k!r}")
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k < 2**62:
+            raise SettingError(f"solve_every must be a positive integer below 2**62, got {k!r}")
         free = ~in_body & np.isinf(lower) & np.isinf(upper)
         for key, value in dict(bodies=bodies, prior=prior, lower=lower, upper=upper, E=E,
                                J0inv=J0inv, phi0=phi0, dphi0=dphi0, free=free).items():
@@ -198,6 +216,11 @@ class PhysicallyConsistentLS:
         join the last link) and read base parameters with ``model.to_base(theta)`` (with
         10 zeros appended for a payload slot).
         """
+        needed = ("n_joints", "n_full", "theta_full_nominal", "friction", "friction_columns",
+                  "friction_bounds")
+        if not all(hasattr(model, name) for name in needed):
+            raise SettingError(f"model must be a RobotModel (hopfield_id.robots), got "
+                               f"{type(model).__name__}")
         n_links = int(model.n_joints)
         # A payload slot has no realisable prior (zero mass); its columns equal the last
         # link's, so the estimator leaves them out and the payload joins the last link:
@@ -245,30 +268,61 @@ class PhysicallyConsistentLS:
         z[:n] = self._arrays["prior"] if theta0 is None else self._feasible(theta0)
         return z
 
-    def _feasible(self, theta: Any) -> np.ndarray:
-        theta = _vector(theta, self.n, "theta0")
+    def _feasible(self, theta: Any, name: str = "theta0") -> np.ndarray:
+        theta = _vector(theta, self.n, name)
         a = self._arrays
         if not np.isfinite(_k.objective(theta, np.zeros((self.n, self.n)), np.zeros(self.n),
                                         a["bodies"], a["E"], a["J0inv"], a["lower"],
                                         a["upper"], a["phi0"], a["dphi0"], a["prior"],
                                         a["free"], 1.0)):
-            raise SettingError("theta0 must be feasible: every body's pseudo-inertia positive "
+            raise SettingError(f"{name} must be feasible: every body's pseudo-inertia positive "
                                "definite and every bounded coordinate strictly inside")
         return theta
 
+    @property
+    def state_size(self) -> int:
+        """Length of a state: the estimate, $H$, $g$ and the solver counters."""
+        return 2 * self.n + self.n * self.n + _TAIL
+
+    def _state(self, state: Any, *, in_place: bool, full: bool) -> np.ndarray:
+        """``state`` checked: its shape (and, for ``in_place``, a writeable float64 array);
+        with ``full`` also finite information and a feasible estimate."""
+        size = self.state_size
+        if in_place:
+            if not (isinstance(state, np.ndarray) and state.dtype == np.float64
+                    and state.shape == (size,) and state.flags.writeable
+                    and state.flags.c_contiguous):
+                raise DataError(
+                    f"state must be a writeable 1-D float64 array of {size} entries, as made "
+                    f"by init(); got {type(state).__name__} of shape "
+                    f"{getattr(state, 'shape', None)}")
+        else:
+            state = np.array(_reals(state, "state"), dtype=float)
+            if state.shape != (size,):
+                raise DataError(f"state must have {size} entries, as made by init(); got "
+                                f"{state.size}")
+        if full:
+            n = self.n
+            if not np.all(np.isfinite(state[n:])):
+                raise DataError("state holds non-finite information (H, g or counters); "
+                                "start from init()")
+            self._feasible(state[:n], "the estimate in state")
+        return state
+
     def theta(self, state: np.ndarray) -> np.ndarray:
         """The estimate held in ``state``."""
-        return np.array(state[: self.n])
+        return np.array(self._state(state, in_place=False, full=False)[: self.n])
 
     def information(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """$(H, g)$ accumulated in ``state`` (the prior not included)."""
         n = self.n
+        state = self._state(state, in_place=False, full=False)
         return (state[n:n + n * n].reshape(n, n).copy(), state[n + n * n:2 * n + n * n].copy())
 
     def solver_report(self, state: np.ndarray) -> dict[str, float]:
         """Samples, solves, mean Newton iterations per solve, unconverged solves and the last
         half Newton decrement."""
-        tail = state[2 * self.n + self.n * self.n:]
+        tail = self._state(state, in_place=False, full=False)[2 * self.n + self.n * self.n:]
         solves = max(tail[_SOLVES], 1.0)
         return {"samples": float(tail[_SAMPLES]), "solves": float(tail[_SOLVES]),
                 "iterations_per_solve": float(tail[_ITERATIONS] / solves),
@@ -279,6 +333,7 @@ class PhysicallyConsistentLS:
         """Minimise $F_N$ for the information in ``state`` now (in place), whatever
         ``solve_every`` says; returns ``state``."""
         a, n = self._arrays, self.n
+        state = self._state(state, in_place=True, full=True)
         theta = state[:n]
         H, g = state[n:n + n * n].reshape(n, n), state[n + n * n:2 * n + n * n]
         _k.newton_solve(theta, H, g, a["bodies"], a["E"], a["J0inv"], a["lower"], a["upper"],
@@ -300,8 +355,8 @@ class PhysicallyConsistentLS:
         return np.exp(-dt / float(self.memory))
 
     def _checked(self, A: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
-        A = np.ascontiguousarray(A, dtype=float)
-        y = np.ascontiguousarray(y, dtype=float)
+        A = np.ascontiguousarray(_as_float_array(A, "A"))
+        y = np.ascontiguousarray(_as_float_array(y, "y"))
         if A.ndim != 3 or A.shape[2] != self.n or y.shape != A.shape[:2]:
             raise DataError(f"A must have shape (N, m, {self.n}) and y (N, m); got "
                             f"{A.shape} and {y.shape}")
@@ -311,15 +366,18 @@ class PhysicallyConsistentLS:
     def update(self, state: np.ndarray, A: Any, y: Any, dt: float) -> np.ndarray:
         """One sample (``A`` (m, n), ``y`` (m,)); returns the a-priori prediction error
         $A\\hat\\theta - y$ and advances ``state`` in place."""
-        A3, y2 = self._checked(np.asarray(A, dtype=float)[None], np.asarray(y, dtype=float)[None])
+        A3, y2 = self._checked(_as_float_array(A, "A")[None], _as_float_array(y, "y")[None])
         if not (np.all(np.isfinite(A3)) and np.all(np.isfinite(y2))):
             raise DataError("update: A and y must be finite")
+        state = self._state(state, in_place=True, full=False)
+        forget = self._forget(sample_periods(dt, 1))
         a = self._arrays
         err = np.empty(A3.shape[1])
-        step_sample(state, self.n, A3[0], y2[0], self._weights(A3.shape[1]),
-              float(self._forget(np.array([float(dt)]))[0]), a["bodies"], a["E"],
-              a["J0inv"], a["lower"], a["upper"], a["phi0"], a["dphi0"], a["prior"],
-              a["free"], float(self.prior_weight), int(self.solve_every), err)
+        if not step_sample(state, self.n, A3[0], y2[0], self._weights(A3.shape[1]),
+                           float(forget[0]), a["bodies"], a["E"], a["J0inv"], a["lower"],
+                           a["upper"], a["phi0"], a["dphi0"], a["prior"], a["free"],
+                           float(self.prior_weight), int(self.solve_every), err):
+            raise nonfinite_update_error()
         return err
 
     def run(self, A: Any, y: Any, dt: Any, *, state: np.ndarray | None = None
@@ -329,8 +387,8 @@ class PhysicallyConsistentLS:
         [`update`][hopfield_id.estimators.consistent.PhysicallyConsistentLS.update]."""
         A, y = self._checked(A, y)
         N, m, n = A.shape
-        dts = np.broadcast_to(np.asarray(dt, dtype=float), (N,)).copy()
-        z = self.init() if state is None else np.array(state, dtype=float)
+        dts = sample_periods(dt, N)
+        z = self.init() if state is None else self._state(state, in_place=False, full=True)
         thetas, errors = np.empty((N, n)), np.empty((N, m))
         a = self._arrays
         failed = run_samples(z, n, A, y, self._weights(m), self._forget(dts), a["bodies"], a["E"],
@@ -338,7 +396,11 @@ class PhysicallyConsistentLS:
                       a["free"], float(self.prior_weight), int(self.solve_every), thetas,
                       errors)
         if failed >= 0:
-            raise DataError(f"sample {failed} is not finite (A or y); clean the record first")
+            if not (np.all(np.isfinite(A[failed])) and np.all(np.isfinite(y[failed]))):
+                raise DataError(f"sample {failed} is not finite (A or y); clean the record "
+                                "first")
+            raise overflow_run_error(self.label, failed, float(max(
+                np.max(np.abs(A[failed])), np.max(np.abs(y[failed])))))
         return EstimatorRun(self.label, thetas, errors, z)
 
     def pseudo_inertia_eigenvalues(self, theta: Any) -> np.ndarray:
