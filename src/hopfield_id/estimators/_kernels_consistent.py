@@ -45,8 +45,11 @@ __all__ = ["accumulate", "accumulation_fits", "newton_solve", "objective", "pseu
 
 _jit = nb.njit(cache=True, fastmath=False, nogil=True)
 
-#: Relative size of the Newton decrement, against :math:`1 + |F|`, below which it is the
-#: rounding of :math:`F` (about 500 units in the last place) and the solve stops.
+#: Relative size of the Newton decrement, against :math:`\gamma + |F|`, below which it is
+#: the rounding of :math:`F` (about 500 units in the last place) and the solve stops. The
+#: prior weight :math:`\gamma` (in the units of :math:`F`) is the floor, not 1: the test
+#: then means the same for a record in any units (a fixed floor of 1 would stop a record in
+#: units 10^-8 times smaller at once, at the prior).
 ROUNDING = 1e-13
 #: Relative decrement below which a feasible full Newton step is accepted as it is.
 QUADRATIC = 1e-8
@@ -289,11 +292,11 @@ def newton_solve(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.nda
         cholesky_factor_solve(L, n, step)
         dec = 0.5 * (grad @ step)
         # Below ROUNDING·|F| the decrement is rounding noise of F itself.
-        if dec <= tol or dec <= ROUNDING * (1.0 + abs(f0)):
+        if dec <= tol or dec <= ROUNDING * (weight + abs(f0)):
             return it, dec
         # In the quadratic region a feasible full step is taken without the sufficient-
         # decrease test, whose difference of F is lost in rounding there.
-        quadratic = dec <= QUADRATIC * (1.0 + abs(f0))
+        quadratic = dec <= QUADRATIC * (weight + abs(f0))
         slope = -(grad @ step)
         alpha = 1.0
         while True:
@@ -315,7 +318,7 @@ def newton_solve(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.nda
         lam = np.sqrt(2.0 * dec / weight)
         if alpha == 1.0 and lam < 0.25:
             nxt = (lam / (1.0 - lam)) ** 2
-            if 0.5 * weight * nxt * nxt <= max(tol, ROUNDING * (1.0 + abs(f0))):
+            if 0.5 * weight * nxt * nxt <= max(tol, ROUNDING * (weight + abs(f0))):
                 return it + 1, 0.5 * weight * nxt * nxt
     return max_iter, dec
 
