@@ -37,9 +37,10 @@ robot's links at physically meaningful values.
 $g = \sum\lambda^{N-k}A_k^\top Wy_k$ are accumulated at every sample
 ($O(mn^2)$); every ``solve_every`` samples, a damped Newton method started from the
 previous estimate minimises $F_N$ to its rounding level (the Newton decrement, which
-estimates $F_N(\hat\theta) - \min F_N$, below $10^{-13}(\gamma + |F_N|)$, a test that means the same in any units), at
-$O(n^3)$ per iteration. Between solves the estimate is held, so it is the exact
-minimiser for the information of up to ``solve_every - 1`` samples earlier.
+estimates $F_N(\hat\theta) - \min F_N$, below $10^{-13}(\gamma + |F_N|)$, a test that
+means the same in any units), at $O(n^3)$ per iteration. Between solves the estimate is
+held, so it is the exact minimiser for the information of up to ``solve_every - 1``
+samples earlier.
 """
 
 from __future__ import annotations
