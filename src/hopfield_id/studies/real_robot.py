@@ -101,6 +101,11 @@ SOLVE_EVERY = 10
 #: box width inside each bound: the authors' friction box is [0, 100] N m, and a start in
 #: its middle (the rule of ``example panda``) predicts friction torques of 25-75 N m.
 START_EDGE = 0.01
+#: Largest bounds file read [bytes] (the authors' has about 1 kB).
+MAX_BOUNDS_BYTES = 1 << 20
+#: Fewest rows of a record: the delay check compares the runs after their first 1000
+#: identification rows, and the filter and the validation need rows of their own.
+MIN_ROWS = 2000
 
 
 def read_author_bounds(folder: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -109,8 +114,30 @@ def read_author_bounds(folder: str | Path) -> dict[str, tuple[np.ndarray, np.nda
     if not path.is_file():
         raise DataError(f"{str(path)!r} is missing: the authors' bounds file is part of the "
                         "record's folder")
-    frame = pd.read_csv(path)
-    table = {str(r[0]).strip(): (float(r[1]), float(r[2])) for r in frame.itertuples(index=False)}
+    if path.stat().st_size > MAX_BOUNDS_BYTES:
+        raise DataError(f"{str(path)!r} has {path.stat().st_size} bytes; the authors' bounds "
+                        f"file has about 1 kB (at most {MAX_BOUNDS_BYTES} are read)")
+    layout = ("rows 'name,lower,upper' (fc1-fc7, fv1-fv7, fo1-fo7 among them) after a header "
+              "line, as in the record of Gaz et al. 2019")
+    try:
+        frame = pd.read_csv(path, header=0, dtype=str, keep_default_na=False)
+    except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+        detail = " ".join(str(exc).split())  # pandas' messages span lines
+        raise DataError(f"{str(path)!r} is not a bounds table ({detail}); it needs {layout}"
+                        ) from None
+    if frame.shape[1] != 3:
+        raise DataError(f"{str(path)!r} has {frame.shape[1]} column(s); it needs {layout}")
+    table: dict[str, tuple[float, float]] = {}
+    for k, (name, lo_text, hi_text) in enumerate(frame.itertuples(index=False), start=2):
+        try:
+            lo, hi = float(lo_text), float(hi_text)
+        except ValueError:
+            raise DataError(f"{str(path)!r} line {k}: bounds {lo_text!r}, {hi_text!r} are "
+                            f"not numbers; it needs {layout}") from None
+        if math.isnan(lo) or math.isnan(hi) or not lo < hi:
+            raise DataError(f"{str(path)!r} line {k}: bounds ({lo_text}, {hi_text}) of "
+                            f"{name.strip()!r} do not enclose an interval; give lower < upper")
+        table[str(name).strip()] = (lo, hi)
     out = {}
     for kind, prefix in (("coulomb", "fc"), ("viscous", "fv"), ("offset", "fo")):
         try:
@@ -243,6 +270,10 @@ def run_panda_real(folder: str | Path, *, cutoff: float = CUTOFF_HZ,
     """
     folder = Path(folder)
     log: JointLog = read_joint_text_log(folder, joint_names=JOINTS)
+    if log.n_samples < MIN_ROWS:
+        raise DataError(f"{str(folder)!r}: the record has {log.n_samples} rows; example "
+                        f"panda-real needs at least {MIN_ROWS} (the record of Gaz et al. 2019 "
+                        "has 20 544)")
     bounds = read_author_bounds(folder)
     model = panda_arm_model(bounds)
     ddq = log.accelerations(cutoff=cutoff)
