@@ -66,6 +66,11 @@ def _signal(x: ArrayLike, axis: int, minimum: int, why: str) -> np.ndarray:
     return array
 
 
+#: Largest relative error of the Butterworth filter's DC gain from the rounding of its
+#: coefficients that `butterworth_derivatives` accepts.
+_MAX_GAIN_ERROR = 1e-5
+
+
 def butterworth_derivatives(
     x: ArrayLike,
     sample_period: float,
@@ -148,6 +153,17 @@ def butterworth_derivatives(
     import scipy.signal  # imported when used: it costs about a second at start-up
 
     b, a = scipy.signal.butter(order, fc / nyquist)
+    # In this (b, a) form a high order or a cut-off far below the Nyquist frequency loses
+    # the filter to rounding (order 8 at 0.004 of Nyquist amplifies by 1e43): the error of
+    # its unit DC gain measures the loss, and beyond 1e-5 the result would be wrong.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gain_error = float(abs(np.sum(b) / np.sum(a) - 1.0))
+    if not gain_error <= _MAX_GAIN_ERROR:
+        raise SettingError(
+            f"cutoff={fc:g} Hz with order={order} is not representable at the sample period "
+            f"{ts:g} s (cut-off {fc / nyquist:.3g} of the Nyquist frequency: the filter's "
+            f"coefficients lose {gain_error:.1e} of its gain to rounding); use a lower order "
+            "or a higher cut-off, or resample the signal to a longer period first")
     filtered = scipy.signal.filtfilt(b, a, array, axis=axis, padlen=padlen)
     result = [filtered]
     for _ in range(n_derivatives):

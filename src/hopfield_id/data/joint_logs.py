@@ -31,7 +31,9 @@ Readers:
 from __future__ import annotations
 
 import math
+import os
 import pathlib
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -40,6 +42,7 @@ import pandas as pd
 
 from ..errors import DataError, SettingError
 from .derivatives import butterworth_derivatives
+from .recordings import MAX_COLUMNS, _csv_head, _csv_layout_problem, _fields
 
 __all__ = [
     "MAX_LOG_BYTES",
@@ -59,9 +62,13 @@ SIGNALS = ("q", "dq", "tau")
 
 def _frozen(values: object, what: str, source: str, shape: tuple[int, ...]) -> np.ndarray:
     try:
-        array = np.array(values, dtype=float)
+        raw = np.asarray(values)
+        # NumPy would read True as 1.0 and "1.5" as 1.5, and drop an imaginary part.
+        if raw.dtype.kind in "bUSczmMV":
+            raise TypeError
+        array = np.array(raw, dtype=float)
     except (TypeError, ValueError):
-        raise DataError(f"{source}: {what} must be numbers") from None
+        raise DataError(f"{source}: {what} must be real numbers") from None
     if array.shape != shape:
         raise DataError(f"{source}: {what} has shape {array.shape}, expected {shape}")
     bad = ~np.isfinite(array)
@@ -104,11 +111,18 @@ class JointLog:
     def __post_init__(self) -> None:
         source = str(self.source)
         object.__setattr__(self, "source", source)
+        if isinstance(self.joint_names, str) or not isinstance(self.joint_names, Sequence):
+            raise DataError(f"{source}: joint_names must be a sequence of names, e.g. "
+                            f"('joint1', 'joint2'), got {self.joint_names!r}")
         names = tuple(str(n) for n in self.joint_names)
         if not names or len(set(names)) != len(names):
             raise DataError(f"{source}: joint_names must be distinct names, got {names}")
         object.__setattr__(self, "joint_names", names)
-        t = np.asarray(self.time, dtype=float).reshape(-1)
+        shape = np.shape(self.time)
+        if len(shape) != 1:
+            raise DataError(f"{source}: time must be one stamp per row, shape (N,), got "
+                            f"shape {shape}")
+        t = _frozen(self.time, "time", source, shape)
         n_rows, n = t.size, len(names)
         if n_rows < 2:
             raise DataError(f"{source}: a joint log needs at least 2 rows, got {n_rows}")
@@ -162,7 +176,13 @@ class JointLog:
 
     def rows(self, index: np.ndarray | slice) -> JointLog:
         """The log restricted to ``index`` (a slice, integer indices or a boolean mask)."""
-        return JointLog(self.time[index], self.q[index], self.dq[index], self.tau[index],
+        try:
+            time = self.time[index]
+        except IndexError as exc:
+            raise SettingError(f"index: {exc}; give a slice, integer indices in "
+                               f"[0, {self.n_samples}) or a boolean mask of {self.n_samples} "
+                               "rows") from None
+        return JointLog(time, self.q[index], self.dq[index], self.tau[index],
                         self.joint_names, self.source)
 
     def split(self, fraction: float) -> tuple[JointLog, JointLog]:
@@ -207,10 +227,13 @@ class JointLog:
         numpy.ndarray, shape (N, n)
         """
         h = float(np.median(np.diff(self.time))) if grid_step is None else grid_step
-        if isinstance(h, bool) or not math.isfinite(h) or h <= 0:
+        if (isinstance(h, bool) or not isinstance(h, (int, float, np.integer, np.floating))
+                or not math.isfinite(h) or h <= 0):
             raise SettingError(f"grid_step must be a positive number of seconds, got {h!r}")
+        h = float(h)
         span = self.time[-1] - self.time[0]
-        count = math.floor(span / h) + 1
+        ratio = span / h
+        count = math.floor(ratio) + 1 if math.isfinite(ratio) else math.inf
         if count > 50 * self.n_samples + 1000:
             raise SettingError(
                 f"grid_step={h:g} s makes {count} grid points for {self.n_samples} rows; "
@@ -220,8 +243,14 @@ class JointLog:
                              for j in range(self.n_joints)])
         _, a_grid = butterworth_derivatives(v, h, cutoff=cutoff, order=order,
                                             n_derivatives=1, axis=0)
-        return np.column_stack([np.interp(self.time, grid, a_grid[:, j])
-                                for j in range(self.n_joints)])
+        out = np.column_stack([np.interp(self.time, grid, a_grid[:, j])
+                               for j in range(self.n_joints)])
+        if not np.all(np.isfinite(out)):
+            raise DataError(
+                f"{self.source}: the accelerations overflow the float range (grid step "
+                f"{h:.3g} s, largest velocity {np.max(np.abs(self.dq)):.3g}); give the time "
+                "stamps in seconds and the velocities in units of moderate size")
+        return out
 
     def to_pandas(self) -> pd.DataFrame:
         """One row per sample: ``t``, then ``q_<joint>``, ``dq_<joint>``, ``tau_<joint>``."""
@@ -231,6 +260,17 @@ class JointLog:
             for j, joint in enumerate(self.joint_names):
                 data[f"{name}_{joint}"] = x[:, j]
         return pd.DataFrame(data)
+
+
+def _path(value: object, what: str) -> pathlib.Path:
+    if not isinstance(value, (str, os.PathLike)):
+        raise SettingError(f"{what} must be a path (str or pathlib.Path), got {value!r}")
+    return pathlib.Path(value)
+
+
+def _out_of_memory(path: pathlib.Path) -> DataError:
+    return DataError(f"{str(path)!r}: the file's numbers do not fit in memory; split the "
+                     "record into shorter files")
 
 
 def _check_file(path: pathlib.Path, what: str) -> pathlib.Path:
@@ -245,9 +285,20 @@ def _check_file(path: pathlib.Path, what: str) -> pathlib.Path:
 
 def _loadtxt(path: pathlib.Path) -> np.ndarray:
     try:
-        return np.loadtxt(path, dtype=float, ndmin=1)
+        with warnings.catch_warnings():
+            # an empty file is reported below, in one line, not as a warning first
+            warnings.simplefilter("ignore", UserWarning)
+            values = np.loadtxt(path, dtype=float, ndmin=1)
+    except MemoryError:
+        raise _out_of_memory(path) from None
     except ValueError as exc:
         raise DataError(f"{str(path)!r}: not one number per line ({exc})") from None
+    if values.size == 0:
+        raise DataError(f"{str(path)!r}: the file holds no numbers")
+    if values.ndim != 1:
+        raise DataError(f"{str(path)!r}: {values.shape[1]} numbers per line; the layout is "
+                        "one number per line (row k of joint j on line n*k + j)")
+    return values
 
 
 def read_joint_text_log(folder: str | pathlib.Path, *, prefix: str = "exciting_traj",
@@ -271,9 +322,14 @@ def read_joint_text_log(folder: str | pathlib.Path, *, prefix: str = "exciting_t
     -------
     JointLog
     """
-    folder = pathlib.Path(folder)
+    folder = _path(folder, "folder")
     if not folder.is_dir():
         raise DataError(f"folder: {str(folder)!r} is not a folder")
+    if not isinstance(prefix, str):
+        raise SettingError(f"prefix must be a string, got {prefix!r}")
+    if joint_names is not None and (isinstance(joint_names, str)
+                                    or not isinstance(joint_names, Sequence)):
+        raise SettingError(f"joint_names must be a sequence of names, got {joint_names!r}")
     files = {k: _check_file(folder / f"{prefix}_{k}.txt", "read_joint_text_log")
              for k in ("time", "positions", "velocity", "torques")}
     t = _loadtxt(files["time"])
@@ -308,26 +364,57 @@ def read_joint_csv(path: str | pathlib.Path, *, time: str = "t") -> JointLog:
     time : str, default "t"
         Name of the time column, in seconds.
     """
-    path = _check_file(pathlib.Path(path), "read_joint_csv")
+    path = _check_file(_path(path, "path"), "read_joint_csv")
+    if not isinstance(time, str):
+        raise SettingError(f"time must be the name of the time column, got {time!r}")
+    head = _csv_head(path)
+    header = _fields(head[0]) if head else []
+    if len(header) > MAX_COLUMNS:
+        raise DataError(f"{str(path)!r}: the header has more than {MAX_COLUMNS} columns "
+                        f"({len(header)} counted); at most {MAX_COLUMNS} are read")
+    seen: set[str] = set()
+    for name in header:
+        if name in seen:
+            # pandas would rename the second one 'x.1' and the log would use the first
+            raise DataError(f"{str(path)!r}: duplicate column name {name!r} in the header; "
+                            "give every column its own name")
+        seen.add(name)
     try:
-        frame = pd.read_csv(path)
+        # compression=None: a file is read as the text it holds, whatever its suffix says
+        frame = pd.read_csv(path, compression=None)
+    except MemoryError:
+        raise _out_of_memory(path) from None
     except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise DataError(f"{str(path)!r}: not a CSV file ({exc})") from None
+        detail = " ".join(str(exc).split())  # pandas' messages span lines
+        raise DataError(f"{str(path)!r}: not a CSV file ({detail})") from None
+    problem = _csv_layout_problem(head, frame.shape[1])
+    if problem is not None:
+        raise DataError(f"{str(path)!r}: {problem}")
+    if len(frame) < 2:
+        raise DataError(f"{str(path)!r}: {len(frame)} data row(s); a joint log needs at least "
+                        "2")
     columns = [str(c) for c in frame.columns]
+    shown = ", ".join(columns[:20]) + (f", ... ({len(columns)} in all)" if len(columns) > 20
+                                       else "")
     if time not in columns:
-        raise DataError(f"{str(path)!r}: no time column {time!r}; columns: {', '.join(columns)}")
+        raise DataError(f"{str(path)!r}: no time column {time!r}; columns: {shown}")
     joints = [c[2:] for c in columns if c.startswith("q_")]
     if not joints:
-        raise DataError(f"{str(path)!r}: no q_<joint> column; columns: {', '.join(columns)}")
-    missing = [f"{s}_{j}" for j in joints for s in ("dq", "tau") if f"{s}_{j}" not in columns]
+        raise DataError(f"{str(path)!r}: no q_<joint> column; columns: {shown}")
+    present = set(columns)
+    missing = [f"{s}_{j}" for j in joints for s in ("dq", "tau") if f"{s}_{j}" not in present]
     if missing:
-        raise DataError(f"{str(path)!r}: missing column(s) {', '.join(missing)}")
-    try:
-        arrays = {s: frame[[f"{s}_{j}" for j in joints]].to_numpy(dtype=float)
-                  for s in SIGNALS}
-        t = frame[time].to_numpy(dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise DataError(f"{str(path)!r}: non-numeric values ({exc})") from None
+        raise DataError(f"{str(path)!r}: missing column(s) {', '.join(missing[:10])}")
+    wanted = [time, *(f"{s}_{j}" for s in SIGNALS for j in joints)]
+    kinds = {c: frame[c].dtype.kind for c in wanted}
+    wrong = [c for c in wanted if kinds[c] not in "iuf"]
+    if wrong:
+        c = wrong[0]
+        what = "true/false values" if kinds[c] == "b" else "values that are not numbers"
+        raise DataError(f"{str(path)!r}: column {c!r} holds {what}; every column must hold "
+                        "numbers")
+    arrays = {s: frame[[f"{s}_{j}" for j in joints]].to_numpy(dtype=float) for s in SIGNALS}
+    t = frame[time].to_numpy(dtype=float)
     return JointLog(t, arrays["q"], arrays["dq"], arrays["tau"], tuple(joints), str(path))
 
 
@@ -359,9 +446,14 @@ def read_joint_bag(path: str | pathlib.Path, *, topic: str | None = None,
     joints : sequence of str, optional
         Joint names to keep, in this order (default: the names of the first message).
     """
-    path = pathlib.Path(path)
+    path = _path(path, "path")
     if not path.exists():
         raise DataError(f"read_joint_bag: {str(path)!r} does not exist")
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        raise DataError(f"read_joint_bag: {str(path)!r} is a folder without metadata.yaml, "
+                        "not a ROS 2 bag; give the bag's folder or its storage file")
+    if joints is not None and (isinstance(joints, str) or not isinstance(joints, Sequence)):
+        raise SettingError(f"joints must be a sequence of joint names, got {joints!r}")
     store = _typestore()
     from rosbags.highlevel import AnyReader, AnyReaderError
 
@@ -420,9 +512,19 @@ def write_joint_bag(log: JointLog, path: str | pathlib.Path, *,
     Header stamps and receive times are the log's time stamps (rounded to nanoseconds).
     The folder must not exist yet.
     """
-    path = pathlib.Path(path)
-    if path.exists():
+    if not isinstance(log, JointLog):
+        raise SettingError(f"log must be a JointLog, got {type(log).__name__}")
+    if not isinstance(topic, str) or not topic.strip() or topic != topic.strip():
+        raise SettingError(f"topic must be a non-empty ROS topic name such as "
+                           f"'/joint_states', got {topic!r}")
+    path = _path(path, "path")
+    if path.exists() or path.is_symlink():
         raise DataError(f"write_joint_bag: {str(path)!r} exists; give a new folder")
+    # Header stamps hold int32 seconds and the receive time int64 nanoseconds.
+    if not (-(2.0**31) <= log.time[0] and log.time[-1] < 2.0**31):
+        raise DataError(f"write_joint_bag: the log's time stamps [{log.time[0]:.9g}, "
+                        f"{log.time[-1]:.9g}] s do not fit a ROS time (int32 seconds); "
+                        "shift them to start near 0")
     store = _typestore()
     from rosbags.rosbag2 import Writer
 

@@ -431,9 +431,11 @@ class RobotModel(ParameterReadouts):
         # Loops, NaN values, mimic joints and sizes are refused before the native parser
         # sees them (it crashes, zeroes or ignores them).
         summary = check_urdf(path)
+        # Checked outside the parser's try: its errors name `without`, not the file.
+        text, removed = _urdf_without(path, without) if without else (None, ())
         try:
-            if without:
-                full = pin.buildModelFromXML(_urdf_without(path, without))
+            if text is not None:
+                full = pin.buildModelFromXML(text)
             else:
                 full = pin.buildModelFromUrdf(str(path))
         except (RuntimeError, ValueError) as exc:
@@ -446,6 +448,9 @@ class RobotModel(ParameterReadouts):
                 raise SettingError(f"joints must be a sequence of joint names, got {joints!r}")
             keep = set()
             for j in joints:
+                if j in removed:
+                    raise ModelError(f"joints: {j!r} lies below a link removed by without="
+                                     f"{tuple(without)!r}; keep it or remove it from joints")
                 if j not in movable:
                     close = difflib.get_close_matches(str(j), movable, n=1)
                     hint = f"; did you mean {close[0]!r}?" if close else ""
@@ -1109,11 +1114,12 @@ class RobotModel(ParameterReadouts):
 
 
 
-def _urdf_without(path: Path, links: Sequence[str]) -> str:
-    """The URDF text of ``path`` without ``links`` and the subtrees below them."""
+def _urdf_without(path: Path, links: Sequence[str]) -> tuple[str, tuple[str, ...]]:
+    """The URDF text of ``path`` without ``links`` and the subtrees below them, and the
+    names of the joints removed with them."""
     import xml.etree.ElementTree as ET
 
-    if isinstance(links, str):
+    if isinstance(links, str) or not isinstance(links, (Sequence, set, frozenset)):
         raise SettingError(f"without must be a sequence of link names, got {links!r}")
     try:
         root = ET.parse(path).getroot()
@@ -1130,6 +1136,11 @@ def _urdf_without(path: Path, links: Sequence[str]) -> str:
         parent, child = joint.find("parent"), joint.find("child")
         if parent is not None and child is not None:
             children.setdefault(str(parent.get("link")), []).append(str(child.get("link")))
+    has_parent = {c for cs in children.values() for c in cs}
+    roots = [name for name in links if name not in has_parent]
+    if roots:
+        raise ModelError(f"without: {roots[0]!r} is the root link of {path.name}; removing it "
+                         "would remove the whole robot")
     drop: set[str] = set()
     todo = list(links)
     while todo:
@@ -1140,11 +1151,14 @@ def _urdf_without(path: Path, links: Sequence[str]) -> str:
     for link in list(root.findall("link")):
         if link.get("name") in drop:
             root.remove(link)
+    removed = []
     for joint in list(root.findall("joint")):
         child = joint.find("child")
         if child is not None and child.get("link") in drop:
+            removed.append(str(joint.get("name")))
             root.remove(joint)
-    return ET.tostring(root, encoding="unicode")
+    return ET.tostring(root, encoding="unicode"), tuple(removed)
+
 
 def _friction_kinds(friction: Sequence[str]) -> tuple[str, ...]:
     if isinstance(friction, str):
