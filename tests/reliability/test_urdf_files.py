@@ -203,3 +203,43 @@ def test_a_margin_beyond_any_box_is_refused(margin: float, tmp_path: Path) -> No
     with pytest.raises(SettingError, match="margin must be at most"):
         RobotModel.from_urdf(path, margin=margin)
     assert RobotModel.from_urdf(path, margin=1e3).n_joints == 2
+
+
+def _three_links(path: Path) -> Path:
+    path.write_text(_robot(_link("base"), _link("l1"), _link("l2"),
+                           _joint("j1", "base", "l1"), _joint("j2", "l1", "l2")))
+    return path
+
+
+def _without(path: Path, without: object, joints: object) -> int:
+    return RobotModel.from_urdf(path, margin=0.5, without=without, joints=joints).n_joints
+
+
+#: id -> (without=, joints=, error class, text of the message)
+WITHOUT_CASES = {
+    "the root link": (("base",), None, ModelError,
+                      "without: 'base' is the root link of robot.urdf; removing it would "
+                      "remove the whole robot"),
+    "a joint name instead of a link": (("j2",), None, ModelError,
+                                       "without: 'j2' is not a link of robot.urdf"),
+    "a number": (3, None, SettingError, "without must be a sequence of link names, got 3"),
+    "a kept joint below a removed link": (("l2",), ("j1", "j2"), ModelError,
+                                          "joints: 'j2' lies below a link removed by "
+                                          "without=('l2',)"),
+    "every movable joint": (("l1",), None, ModelError, "the robot has no movable joint"),
+}
+
+
+@pytest.mark.parametrize("case", list(WITHOUT_CASES))
+def test_a_hostile_without_names_the_argument(case: str, tmp_path: Path) -> None:
+    without, joints, error, text = WITHOUT_CASES[case]
+    outcome = run_guarded(_without, _three_links(tmp_path / "robot.urdf"), without, joints)
+    assert outcome.kind == "raised", outcome.describe()
+    assert outcome.error_type is not None and issubclass(outcome.error_type, error), (
+        outcome.describe())
+    assert text in outcome.message and "could not read URDF" not in outcome.message
+    assert outcome.seconds <= TIME_LIMIT and outcome.peak_bytes <= MEMORY_LIMIT
+
+
+def test_without_a_leaf_link_keeps_the_others(tmp_path: Path) -> None:
+    assert _without(_three_links(tmp_path / "robot.urdf"), ("l2",), None) == 1
