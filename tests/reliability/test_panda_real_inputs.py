@@ -43,6 +43,13 @@ def _first_rows(rows: int) -> Callable[[Path], None]:
     return edit
 
 
+def _six_joints(folder: Path) -> None:
+    for name in RECORD[1:]:
+        lines = (DATA / name).read_text().splitlines()
+        (folder / name).write_text("\n".join(v for k, v in enumerate(lines) if k % 7 != 6)
+                                   + "\n")
+
+
 def _bounds_row(old: str, new: str) -> Callable[[Path], None]:
     def edit(folder: Path) -> None:
         text = (DATA / BOUNDS).read_text()
@@ -66,6 +73,7 @@ CASES: dict[str, tuple[Callable[[Path], None], str]] = {
     "NaN bound": (_bounds_row("fc1,0,100", "fc1,nan,100"), "do not enclose an interval"),
     "a record of 30 rows": (_first_rows(30), "the record has 30 rows; example panda-real "
                                              "needs at least 2000"),
+    "a record of 6 joints": (_six_joints, "the record has 6 joints per row; the Panda has 7"),
 }
 
 

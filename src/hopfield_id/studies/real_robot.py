@@ -269,7 +269,11 @@ def run_panda_real(folder: str | Path, *, cutoff: float = CUTOFF_HZ,
         held estimate of the lower solve rate is from it (``info["consistent_delay"]``).
     """
     folder = Path(folder)
-    log: JointLog = read_joint_text_log(folder, joint_names=JOINTS)
+    log: JointLog = read_joint_text_log(folder)
+    if log.n_joints != len(JOINTS):
+        raise DataError(f"{str(folder)!r}: the record has {log.n_joints} joints per row; the "
+                        f"Panda has {len(JOINTS)} (give the folder of its record)")
+    log = JointLog(log.time, log.q, log.dq, log.tau, JOINTS, log.source)
     if log.n_samples < MIN_ROWS:
         raise DataError(f"{str(folder)!r}: the record has {log.n_samples} rows; example "
                         f"panda-real needs at least {MIN_ROWS} (the record of Gaz et al. 2019 "
