@@ -166,7 +166,18 @@ CASES: dict[str, tuple[Callable[[Path], Any], type, str]] = {
     "accelerations: steps of 1e-300 s overflow": (
         _api(lambda: JointLog(T * 1e-297, Q, Q, Q, ("a", "b")).accelerations(cutoff=1e298)),
         DataError, r"the accelerations overflow the float range"),
+    "accelerations: a grid over a 9000 s gap beyond memory": (
+        _api(lambda: _gap_log().accelerations()), DataError,
+        r"the uniform grid of 9199999 points x 7 joints .* does not fit in memory"),
 }
+
+
+def _gap_log() -> JointLog:
+    rows = 200_000
+    t = np.arange(rows) * 1e-3
+    t[rows // 2:] += 9000.0
+    zero = np.zeros((rows, 7))
+    return JointLog(t, zero, zero, zero, tuple("abcdefg"))
 
 
 def _sparse_text(root: Path) -> Any:

@@ -238,13 +238,21 @@ class JointLog:
             raise SettingError(
                 f"grid_step={h:g} s makes {count} grid points for {self.n_samples} rows; "
                 "give a grid_step near the logged step")
-        grid = self.time[0] + h * np.arange(count)
-        v = np.column_stack([np.interp(grid, self.time, self.dq[:, j])
-                             for j in range(self.n_joints)])
-        _, a_grid = butterworth_derivatives(v, h, cutoff=cutoff, order=order,
-                                            n_derivatives=1, axis=0)
-        out = np.column_stack([np.interp(self.time, grid, a_grid[:, j])
-                               for j in range(self.n_joints)])
+        try:
+            grid = self.time[0] + h * np.arange(count)
+            v = np.column_stack([np.interp(grid, self.time, self.dq[:, j])
+                                 for j in range(self.n_joints)])
+            _, a_grid = butterworth_derivatives(v, h, cutoff=cutoff, order=order,
+                                                n_derivatives=1, axis=0)
+            out = np.column_stack([np.interp(self.time, grid, a_grid[:, j])
+                                   for j in range(self.n_joints)])
+        except MemoryError:
+            gap = float(np.max(np.diff(self.time)))
+            raise DataError(
+                f"{self.source}: the uniform grid of {count} points x {self.n_joints} joints "
+                f"(step {h:.3g} s; the largest gap between rows is {gap:.3g} s) does not fit "
+                "in memory; split the log at its gaps (rows()) or give a larger grid_step"
+            ) from None
         if not np.all(np.isfinite(out)):
             raise DataError(
                 f"{self.source}: the accelerations overflow the float range (grid step "
