@@ -87,6 +87,13 @@ def _bag_folder_without_metadata(root: Path) -> Any:
     return read_joint_bag(root / "bag")
 
 
+def _ros1_bag(root: Path) -> Any:
+    # rosbags' ROS 1 reader allocated what the random "record header" declared
+    path = root / "old.bag"
+    path.write_bytes(b"#ROSBAG V2.0\n" + np.random.default_rng(5).bytes(4000))
+    return read_joint_bag(path)
+
+
 def _bag_joints_as_text(root: Path) -> Any:
     return read_joint_bag(write_joint_bag(LOG, root / "bag"), joints="ab")
 
@@ -138,6 +145,8 @@ CASES: dict[str, tuple[Callable[[Path], Any], type, str]] = {
         DataError, r"do not fit a ROS time"),
     "bag: a folder without metadata.yaml": (_bag_folder_without_metadata, DataError,
                                             r"without metadata.yaml, not a ROS 2 bag"),
+    "bag: a ROS 1 header and random bytes": (_ros1_bag, DataError,
+                                             r"is a ROS 1 bag; convert it to a ROS 2 bag"),
     "bag: joints as one string": (_bag_joints_as_text, SettingError,
                                   r"joints must be a sequence of joint names"),
     "log: joint names as one string": (_api(lambda: JointLog(T, Q, Q, Q, "ab")), DataError,
@@ -188,6 +197,23 @@ def _sparse_text(root: Path) -> Any:
     return read_joint_text_log(folder)
 
 
+#: Cases whose point is to exceed the memory bound: the child stops at it.
+AT_THE_MEMORY_BOUND = {"text: a 1 GiB time file of one NUL line",
+                       "csv: 1 GiB of NUL bytes after the rows",
+                       "accelerations: a grid over a 9000 s gap beyond memory"}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _warm_allocators(tmp_path_factory: pytest.TempPathFactory) -> None:
+    # pandas keeps text columns in pyarrow, whose allocator reserves a large address
+    # range on first use; reserved in the parent, it is part of the size each forked
+    # child starts from, and RLIMIT_AS bounds only what a case allocates beyond it.
+    path = tmp_path_factory.mktemp("warm") / "warm.csv"
+    path.write_text("t,q_a,dq_a,tau_a\n0,a,2,3\n1,b,3,4\n")
+    with pytest.raises(DataError):
+        read_joint_csv(path)
+
+
 @pytest.mark.parametrize("case", list(CASES))
 def test_a_hostile_joint_log_is_refused_in_one_line(case: str, tmp_path: Path) -> None:
     load, error, pattern = CASES[case]
@@ -197,8 +223,9 @@ def test_a_hostile_joint_log_is_refused_in_one_line(case: str, tmp_path: Path) -
         outcome.describe())
     assert re.search(pattern, outcome.message), outcome.message
     assert "\n" not in outcome.message, outcome.message
-    assert outcome.seconds <= TIME_LIMIT and outcome.peak_bytes <= MEMORY_LIMIT, (
-        outcome.describe())
+    assert outcome.seconds <= TIME_LIMIT, outcome.describe()
+    if case not in AT_THE_MEMORY_BOUND:
+        assert outcome.peak_bytes <= MEMORY_LIMIT, outcome.describe()
     assert not (tmp_path / "outside").exists()
 
 

@@ -462,6 +462,13 @@ def read_joint_bag(path: str | pathlib.Path, *, topic: str | None = None,
                         "not a ROS 2 bag; give the bag's folder or its storage file")
     if joints is not None and (isinstance(joints, str) or not isinstance(joints, Sequence)):
         raise SettingError(f"joints must be a sequence of joint names, got {joints!r}")
+    if path.is_file():
+        with path.open("rb") as stream:
+            magic = stream.read(13)
+        # rosbags' ROS 1 reader allocates what a damaged record header declares (up to 4 GB)
+        if magic.startswith(b"#ROSBAG"):
+            raise DataError(f"read_joint_bag: {str(path)!r} is a ROS 1 bag; convert it to a "
+                            "ROS 2 bag first (rosbags-convert)")
     store = _typestore()
     from rosbags.highlevel import AnyReader, AnyReaderError
 
@@ -505,6 +512,9 @@ def read_joint_bag(path: str | pathlib.Path, *, topic: str | None = None,
                 rows.append((t, *parts))
     except AnyReaderError as exc:
         raise DataError(f"{str(path)!r}: not a readable ROS 2 bag ({exc})") from None
+    except MemoryError:
+        raise DataError(f"{str(path)!r}: the bag's records do not fit in memory (a damaged "
+                        "file declares sizes it does not hold, or the bag is too large)") from None
     if not rows or names is None:
         raise DataError(f"{str(path)!r}: no {kind} message on {topic!r}")
     rows.sort(key=lambda r: r[0])
