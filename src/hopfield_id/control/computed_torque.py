@@ -289,7 +289,7 @@ class ComputedTorque(ModelSignalNames, AbstractController):
 
     def fixed_parameters(self) -> np.ndarray | None:
         """``theta`` when it is an array (a robot's full parameters), else None."""
-        return self._fixed  # type: ignore[attr-defined,no-any-return]
+        return self._fixed
 
     def parameters_at(self, t: float, theta_hat: np.ndarray | None) -> np.ndarray:
         """The parameters the law uses at ``t`` (a robot's full parameters)."""
