@@ -55,7 +55,7 @@ def test_readme_python_quick_start_runs() -> None:
     assert abs(theta[0] - 5.0) < 1e-2 and abs(theta[1] - 0.8) < 1e-2
     assert abs(theta[2] - 0.9) < 1e-2
     # ... and the recommended estimator, with nothing tuned, on the truth to 1e-5: at the
-    # change the old information keeps the weight of 4 samples, which pulls the estimate
-    # by about 4/N of the jump after N new samples (2e-6 here).
+    # change the old information keeps the weight of 1 sample, which pulls the estimate
+    # by about 1/N of the jump after N new samples.
     rec = namespace["result"].estimates["recommended"].theta[-1]
     np.testing.assert_allclose(rec, (5.0, 0.8, 0.9), rtol=1e-5)

@@ -423,8 +423,8 @@ def test_least_squares_weights_are_the_problem_each_estimator_solves() -> None:
         std = np.array([diag.std[p] for p in ("p", "q", "r")])
         final = est.theta(run.final_state)
         # Across a detected change the recommended estimator keeps the old information with
-        # the weight of 4 samples (its stated prior after a restart, not in the weights):
-        # a pull of 4/N of the jump, 0.35 standard deviations here.
+        # the weight of 1 sample (its stated prior after a restart, not in the weights):
+        # a pull of 1/N of the jump.
         tol = 0.5 if name == "recommended_none" else 0.1
         assert np.all(np.abs(final - wls) < tol * std), (name, final, wls, std)
         assert diag.effective_samples < 0.5 * N, name  # the memory, not the record

@@ -148,3 +148,49 @@ def test_constant_parameters_keep_their_memory(snr_db: float | None) -> None:
     assert est.memory_shrinks(r.final_state) == 0
     tol = 1e-6 if snr_db is None else 0.02
     assert box_error(model, r.theta[-1], (5.0, 0.8, 1.5)) <= tol
+
+
+def _time_to_band(est, A: np.ndarray, y: np.ndarray, truth: np.ndarray, width: np.ndarray,
+                  h: float, t_change: float) -> tuple[float, object]:
+    """Seconds after ``t_change`` until the estimate stays within 2 % of the box."""
+    state = est.init()
+    err = np.empty(len(y))
+    for k in range(len(y)):
+        state = est.update(state, A[k], y[k], h)
+        err[k] = np.max(np.abs(est.theta(state) - truth[k]) / width)
+    outside = np.flatnonzero(err > 0.02)
+    return (outside[-1] + 1) * h - t_change, state
+
+
+def test_noise_free_two_output_change_within_twice_a_tuned_rls() -> None:
+    # n = 8, m = 2, box-scaled regressors from low-pass filtered noise, a jump of 10 % of
+    # the box at 20 s. After the alarm the old information keeps the weight of one
+    # sample, whose pull after N new samples is 1/(1 + N) of the jump; an RLS with a
+    # memory of 0.1 s (the best of the trust suite's grid here) sets the pace.
+    from scipy.signal import lfilter
+
+    from hopfield_id import BoxLeastSquares, RecursiveLeastSquares
+
+    rng = np.random.default_rng(8)
+    n, m, h, N = 8, 2, 1e-2, 4001
+    lower, upper = -np.ones(n), np.ones(n)
+    X = np.empty((N * m + 2000, n))
+    for j in range(n):
+        a = np.exp(-2 * np.pi * np.exp(rng.uniform(np.log(0.3), np.log(3.0))) * h)
+        X[:, j] = lfilter([1.0 - a], [1.0, -a], rng.standard_normal(N * m + 2000))
+    X = X[2000:] / np.sqrt(np.mean(X[2000:] ** 2, axis=0))
+    A = X.reshape(N, m, n)
+    base = rng.uniform(-0.8, 0.8, n)
+    truth = np.tile(base, (N, 1))
+    truth[2000:, 0] -= 0.2  # 10 % of the box width 2
+    y = np.einsum("kij,kj->ki", A, truth)
+    width = upper - lower
+    rec = BoxLeastSquares(lower=lower, upper=upper, theta0=np.zeros(n), sample_period=h,
+                          outputs=m)
+    t_rec, state = _time_to_band(rec, A, y, truth, width, h, 20.0)
+    assert rec.restarts(state) == 1
+    rls = RecursiveLeastSquares(forgetting_factor=float(np.exp(-h / 0.1)),
+                                initial_covariance=1e4 * np.ones(n), covariance_bound=1e6,
+                                theta0=np.zeros(n))
+    t_rls, _ = _time_to_band(rls, A, y, truth, width, h, 20.0)
+    assert 0.0 < t_rec <= 2.0 * t_rls, (t_rec, t_rls)

@@ -36,8 +36,11 @@ excitation in its direction is e (relative to the output's scale)."""
 NOISE_FLOOR = 1e-8
 """Smallest residual variance (normalised units): residuals below 1e-5 of the output
 scale (100 dB) count as exact data."""
-RESTART_KEEP = 4.0
-"""At a detected change the old information keeps the weight of this many samples."""
+RESTART_KEEP = 1.0
+"""At a detected change the old information keeps the weight of this many samples: one,
+the smallest weight at which its shape still holds every direction at the scale of one new
+sample (its pull, K/(K + N) of the jump after N new samples, is the bias a memory of the
+whole segment keeps)."""
 WINDOW_SAMPLES = 32.0
 """Shortest window of the change test, in samples, whatever n: the statistic is normalised
 by the window's own leverage sum, so a window that sees fewer directions than n is still a
