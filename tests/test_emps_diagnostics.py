@@ -31,9 +31,10 @@ def test_emps_deviations_are_the_sandwich_of_coloured_residuals(result: dict) ->
     # The record's Fisher deviations are the textbook least-squares ones,
     # sqrt(sigma^2 diag (A^T A)^-1), for every estimator. The residuals of this real
     # record are strongly coloured (a Bartlett bandwidth of hundreds of samples), so the
-    # sandwich deviations of RLS (P0 = 1e4 I, a weak prior) and of the recommended
-    # estimator are several times larger, and equal to each other (both are least
-    # squares over the whole record).
+    # sandwich deviations of RLS (P0 = 1e4 I, a weak prior, least squares over the whole
+    # record) are several times larger. The recommended estimator's drift rule shortens
+    # its memory here (the residual variance grows along the record), and its sandwich
+    # deviations grow like the square root of the record over its effective samples.
     A, y = result["A"], result["y"]
     G = np.linalg.inv(A.T @ A)
     theta = G @ A.T @ y
@@ -50,7 +51,12 @@ def test_emps_deviations_are_the_sandwich_of_coloured_residuals(result: dict) ->
     assert rls.hac_bandwidth > 100
     std = np.array([rls.std[p] for p in names])
     assert np.all(std > 3 * formula)
-    np.testing.assert_allclose([rec.std[p] for p in names], std, rtol=1e-3)
+    assert rls.effective_samples == A.shape[0]
+    assert rec.effective_samples < 0.5 * A.shape[0]
+    ratio = np.array([rec.std[p] for p in names]) / std
+    expected = np.sqrt(A.shape[0] / rec.effective_samples)
+    # measured 0.91-1.09 of it: the coloured residuals differ between the two windows
+    np.testing.assert_allclose(ratio / expected, 1.0, atol=0.15)
     assert diag["hopfield"].std_source == "not_available"
 
 
