@@ -45,7 +45,10 @@ _PANDA_REAL = (
     "Hopfield network identify online on the first 70 % of the rows; the last 30 % "
     "validate, against batch least squares, the URDF and the authors' published model. "
     "Writes summary.json, report.md, validation_errors.csv and validation_torques.png "
-    "(default output ./results/panda_real).")
+    "(default output ./results/panda_real). With --sigmoid-friction also the authors' "
+    "sigmoid friction law, fitted per joint after the batch fit by the paper's high-order "
+    "network, the EKF and batch nonlinear least squares: sigmoid_friction.csv, "
+    "sigmoid_friction_phi.csv and a section of report.md.")
 
 
 def _common(p: argparse.ArgumentParser, quick: str) -> None:
@@ -88,6 +91,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     real.add_argument("--data", type=Path, default=DEFAULT_PANDA_DATA,
                       help="the folder of the record (exciting_traj_*.txt, "
                            "bounds_gM_friction.csv); default ./data/panda_gaz2019")
+    real.add_argument("--sigmoid-friction", action="store_true",
+                      help="also fit the authors' sigmoid friction per joint in a second "
+                           "stage (the high-order Hopfield network of order 1 at the nominal "
+                           "and re-expanded, on the exact error, the EKF, batch NLS) and "
+                           "compare it with viscous + Coulomb + offset; about 40 s more")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -154,8 +162,17 @@ def _panda_real(args: argparse.Namespace) -> int:
             "data/panda_gaz2019 folder of a repository checkout")
     out = output_dir(args, Path("results") / "panda_real")  # checked before any work
     result = run_panda_real(folder)
-    real_report.write_outputs(result, out)
+    friction = None
+    if args.sigmoid_friction:
+        from ..studies.real_robot_friction import run_panda_sigmoid_friction
+
+        friction = run_panda_sigmoid_friction(folder)
+    real_report.write_outputs(result, out, friction)
     print(real_report.results_table(result))
+    extra = ""
+    if friction is not None:
+        print(real_report.friction_table(friction))
+        extra = ", sigmoid_friction.csv, sigmoid_friction_phi.csv"
     print(f"{args.example}: wrote {out}/ (summary.json, report.md, validation_errors.csv, "
-          "validation_torques.png)")
+          f"validation_torques.png{extra})")
     return 0

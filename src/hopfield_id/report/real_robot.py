@@ -1,6 +1,8 @@
 """Outputs of ``hopfield-id example panda-real``: ``summary.json``, ``report.md``,
 ``validation_errors.csv`` and ``validation_torques.png`` (the computation is
-[`hopfield_id.studies.real_robot.run_panda_real`][])."""
+[`hopfield_id.studies.real_robot.run_panda_real`][]); with ``--sigmoid-friction`` also
+``sigmoid_friction.csv``, ``sigmoid_friction_phi.csv`` and a section of ``report.md``
+([`hopfield_id.studies.real_robot_friction.run_panda_sigmoid_friction`][])."""
 
 from __future__ import annotations
 
@@ -14,11 +16,13 @@ from matplotlib.figure import Figure
 
 from .._safe_write import save_figure, write_text
 from ..studies.real_robot import RealRobotResult
+from ..studies.real_robot_friction import ROW_MEANING as FRICTION_ROW_MEANING
+from ..studies.real_robot_friction import SigmoidFrictionResult
 from .tables import finite_for_json, json_default
 from .text_tables import markdown_table
 
-__all__ = ["plot_validation_torques", "report_markdown", "results_table", "summary_of",
-           "write_outputs"]
+__all__ = ["friction_markdown", "friction_table", "plot_validation_torques", "report_markdown",
+           "results_table", "summary_of", "write_outputs"]
 
 #: What each row of the table is, in words.
 ROW_MEANING = {
@@ -116,16 +120,61 @@ def report_markdown(result: RealRobotResult) -> str:
     return "\n".join(lines) + "\n"
 
 
+def friction_table(friction: SigmoidFrictionResult) -> str:
+    """The sigmoid-friction validation table in Markdown: one row per friction law and
+    estimator."""
+    frame = friction.to_pandas()
+    cols = [f"j{j}" for j in friction.joints]
+    header = ["row", *cols, "worst / stage 1", "µs / sample"]
+    rows = []
+    for name, r in frame.iterrows():
+        cost = r["us_per_sample"]
+        rows.append([str(name), *[f"{r[c]:.2f}" for c in cols],
+                     f"{r['worst_ratio_to_stage1']:.2f}",
+                     "" if not math.isfinite(cost) else f"{cost:.1f}"])
+    return markdown_table(header, rows, width=140)
 
 
-def write_outputs(result: RealRobotResult, out_dir: Path | str) -> dict[str, Any]:
-    """Write summary.json, report.md, validation_errors.csv and validation_torques.png."""
+def friction_markdown(friction: SigmoidFrictionResult) -> str:
+    """The section of ``report.md`` on the sigmoid friction (second stage)."""
+    per = friction.info["per_joint"]
+    memory = [v["memory_samples"] for v in per.values()]
+    lines = ["## The authors' sigmoid friction (second stage)", "",
+             "Stage 1 is batch LS with viscous + Coulomb + offset friction; its rigid-body "
+             "part and offsets are kept and the sigmoid "
+             "φ1/(1+exp(−φ2(q̇+φ3))) − φ1/(1+exp(−φ2φ3)) is fitted per joint to the "
+             "residual. Relative RMS validation torque error [%]:", "",
+             friction_table(friction), "", "Rows:", ""]
+    lines += [f"* `{k}`: {v}" for k, v in FRICTION_ROW_MEANING.items()
+              if k in friction.validation_error]
+    lines += ["", f"The networks' β (misadjustment rule, × {friction.info['beta_scale']:g}) "
+              f"gives a memory of {min(memory):.1f}–{max(memory):.1f} samples along the "
+              "dominant direction at the nominal. Final φ are in sigmoid_friction_phi.csv."]
+    return "\n".join(lines) + "\n"
+
+
+def write_outputs(result: RealRobotResult, out_dir: Path | str,
+                  friction: SigmoidFrictionResult | None = None) -> dict[str, Any]:
+    """Write summary.json, report.md, validation_errors.csv and validation_torques.png;
+    with ``friction`` also sigmoid_friction.csv, sigmoid_friction_phi.csv, its section of
+    report.md and ``summary["sigmoid_friction"]``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = summary_of(result)
+    report = report_markdown(result)
+    if friction is not None:
+        summary["sigmoid_friction"] = {
+            "validation_error_percent": {k: [float(x) for x in v]
+                                         for k, v in friction.validation_error.items()},
+            "joints": list(friction.joints),
+            "phi": {k: v.tolist() for k, v in friction.phi.items()},
+            "seconds": dict(friction.seconds), "info": friction.info}
+        write_text(out / "sigmoid_friction.csv", friction.to_pandas().to_csv())
+        write_text(out / "sigmoid_friction_phi.csv", friction.phi_frame().to_csv())
+        report += "\n" + friction_markdown(friction)
     write_text(out / "summary.json", json.dumps(finite_for_json(summary), indent=2,
                                                  default=json_default) + "\n")
     write_text(out / "validation_errors.csv", result.to_pandas().to_csv())
     save_figure(plot_validation_torques(result), out / "validation_torques.png", dpi=90)
-    write_text(out / "report.md", report_markdown(result))
+    write_text(out / "report.md", report)
     return summary
