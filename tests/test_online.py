@@ -518,3 +518,165 @@ def test_time_stamps_must_be_real_and_an_overflowing_step_is_a_data_error() -> N
     with pytest.raises(DataError, match=r"t = -1e\+308 then t = 1e\+308.*overflows"):
         online.update(1e308, good)
     assert online.samples == 1
+
+
+# -- the compiled filtered step against the NumPy assembly it replaces ----------------------
+
+
+def _numpy_filtered_sample(filtered, row, dt, state, held):
+    """One filtered sample from small NumPy arrays: the filter inputs, the advance over the
+    step with the previous input held, the look-ahead of one nominal period with this
+    input, then ``from_outputs`` (the batch form's own functions)."""
+    svf = filtered.svf
+    values = filtered.filter_inputs(row[None, :])[0]
+    if state is None:
+        state = svf.init(values.size, values)
+    else:
+        state = svf.advance(state, held, dt)
+    ahead = svf.advance(state, values, svf.sample_period)
+    samples = filtered.from_outputs(svf.outputs(ahead)[None])
+    return samples.A[0], samples.y[0], state, values
+
+
+def _numpy_filtered_stream(model, est, svf, times, rows):
+    """Estimates and a-priori residuals of the derivative-free stream, built with NumPy
+    and integrated by the pure ``est.update`` (sample k held over [t_k, t_{k+1}])."""
+    from hopfield_id.data.assemble import FilteredRegression
+
+    filtered = FilteredRegression(model, svf)
+    signals = model.linear_regression().signals
+    warmup = filtered.warmup
+    z = est.init()
+    state = held = pending = None
+    thetas, residuals = [], []
+    for k, (tk, r) in enumerate(zip(times, rows, strict=True)):
+        row = np.zeros(len(signals))
+        for name in filtered.required:
+            row[signals.index(name)] = r[name]
+        dt = np.nan
+        if k:
+            dt = tk - times[k - 1]
+            if abs(dt - TS) <= 2.0**-50 * max(abs(tk), abs(times[k - 1])):
+                dt = TS
+        A, y, state, held = _numpy_filtered_sample(filtered, row, dt, state, held)
+        if pending is not None:
+            z = est.update(z, pending[0], pending[1], dt)
+        theta = est.theta(z)
+        thetas.append(theta)
+        if k >= warmup:
+            pending = (A, y)
+            residuals.append(A @ theta - y)
+    return np.array(thetas), np.array(residuals)
+
+
+@pytest.mark.parametrize("order", [2, 3])
+def test_compiled_filtered_path_equals_the_numpy_assembly_across_checkpoints(
+        order: int, tmp_path: Path) -> None:
+    # The compiled filter step sums z @ Phi^T in a fixed order where NumPy's BLAS may fuse
+    # or reorder: the two agree to rounding, far inside 1e-12 of the estimates' size
+    # (2.4e-15 measured), through jitter, a dropped sample and save/load at any point.
+    model = get_model("manipulator")
+    svf = StateVariableFilter(order=order, cutoff=50.0, sample_period=TS)
+    t, rows = stream(1200)
+    rng = np.random.default_rng(3)
+    t = t + np.where(np.arange(t.size) % 7 == 3, rng.uniform(-2e-6, 2e-6, t.size), 0.0)
+    keep = np.arange(t.size) != 400
+    t, rows = t[keep], [r for r, k in zip(rows, keep, strict=True) if k]
+    ref_theta, ref_residual = _numpy_filtered_stream(model, hopfield(), svf, t, rows)
+    cuts = {0, 1, 57, 150, 151, 700}  # the warm-up is 200 samples at order 2, 300 at 3
+    online = OnlineEstimator(model, hopfield(), signal_filter=svf)
+    got_theta, got_residual = [], []
+    for k, (tk, r) in enumerate(zip(t, rows, strict=True)):
+        if k in cuts:
+            online.save(tmp_path / "ck.npz")
+            online = OnlineEstimator.load(tmp_path / "ck.npz", model, hopfield(),
+                                          signal_filter=svf)
+        got_theta.append(online.update(tk, r))
+        residual = online.residual
+        if residual is not None:
+            got_residual.append(residual)
+    got_theta, got_residual = np.array(got_theta), np.array(got_residual)
+    assert got_residual.shape == ref_residual.shape == (t.size - online.warmup, 1)
+    scale = np.max(np.abs(ref_theta))
+    np.testing.assert_allclose(got_theta, ref_theta, rtol=0, atol=1e-12 * scale)
+    assert not np.array_equal(ref_theta[-1], ref_theta[online.warmup + 1])  # it learnt
+    np.testing.assert_allclose(got_residual, ref_residual, rtol=0,
+                               atol=1e-12 * np.max(np.abs(ref_residual)))
+    # The uninterrupted stream is the resumed one bit for bit.
+    again = OnlineEstimator(model, hopfield(), signal_filter=svf)
+    assert np.array_equal([again.update(tk, r) for tk, r in zip(t, rows, strict=True)],
+                          got_theta)
+
+
+def test_filtered_step_refuses_a_non_finite_start_and_a_misshapen_checkpoint(
+        tmp_path: Path) -> None:
+    from hopfield_id.data._filtered_step import FilteredStep
+    from hopfield_id.data.assemble import FilteredRegression
+    from hopfield_id.simulation.online import _checksum
+
+    model = get_model("manipulator")
+    svf = StateVariableFilter(order=2, cutoff=50.0, sample_period=TS)
+    step = FilteredStep(FilteredRegression(model, svf))
+    assert step.channels == 5 and step.width == 4  # x, A (3 entries), -b; A then y
+    state, held = step.init()
+    state[:], held[:] = 7.0, 8.0
+    out = np.zeros(step.width)
+    with pytest.raises(DataError, match="initial must be 5 finite values"):
+        step(np.array([np.inf, 0.0, 1.0, 0.0]), state, held, out, np.nan, True)
+    assert np.all(state == 7.0) and np.all(held == 8.0) and np.all(out == 0.0)
+    # A checkpoint whose filter state has another shape (checksum recomputed) is refused
+    # before the compiled step could index it.
+    online = _filtered_online()
+    t, rows = stream(5)
+    for tk, r in zip(t, rows, strict=True):
+        online.update(tk, r)
+    path = tmp_path / "c.npz"
+    online.save(path)
+    with np.load(path) as data:
+        fields = {k: np.array(data[k]) for k in data.files if k != "checksum"}
+    for key, value in (("filter_state", np.zeros((4, 2))), ("filter_input", np.zeros(3))):
+        edited = {**fields, key: value}
+        edited["checksum"] = np.array(_checksum(edited))
+        np.savez(tmp_path / "edited.npz", **edited)
+        with pytest.raises(DataError, match="field 'filter_state' has shape"):
+            OnlineEstimator.load(tmp_path / "edited.npz", model, hopfield(), signal_filter=svf)
+
+
+def test_filtered_step_of_a_two_state_model_equals_the_numpy_assembly() -> None:
+    # Two regressed states (m = 2, n = 4), a known part in each equation, a filter of
+    # order 3 and steps of the nominal period and of other lengths: the layout of the
+    # sample (A row-major, then y) and the filter state follow the NumPy form to rounding.
+    import sympy
+
+    from hopfield_id.data._filtered_step import FilteredStep
+    from hopfield_id.data.assemble import FilteredRegression
+    from hopfield_id.model.graybox import GrayBoxModel
+    from hopfield_id.model.parameters import Parameter
+
+    x1, x2, u, a, b, c, d = sympy.symbols("x1 x2 u a b c d", real=True)
+    model = GrayBoxModel(
+        name="two_states", states=["x1", "x2"], inputs=["u"],
+        parameters=[Parameter(p, 0.0, -5.0, 5.0) for p in ("a", "b", "c", "d")],
+        equations={"x1": a * x1 + b * u + 0.3 * x2, "x2": c * x1 * x2 - 2 * u + d})
+    svf = StateVariableFilter(order=3, cutoff=30.0, sample_period=TS)
+    filtered = FilteredRegression(model, svf)
+    step = FilteredStep(filtered)
+    assert (step.channels, step.width) == (2 + 8 + 2, 8 + 2)
+    signals = model.linear_regression().signals
+    rng = np.random.default_rng(11)
+    state, held = step.init()
+    out = np.empty(step.width)
+    ref_state = ref_held = None
+    for k in range(300):
+        row = np.zeros(len(signals))
+        for name in filtered.required:
+            row[signals.index(name)] = rng.standard_normal()
+        dt = TS if k % 5 else TS * rng.uniform(0.5, 3.0)
+        A, y, ref_state, ref_held = _numpy_filtered_sample(filtered, row, dt, ref_state,
+                                                           ref_held)
+        step(row, state, held, out, dt, k == 0)
+        np.testing.assert_allclose(out, np.concatenate([A.ravel(), y]), rtol=0,
+                                   atol=1e-12 * max(1.0, np.max(np.abs(A)), np.max(np.abs(y))))
+        np.testing.assert_allclose(state, ref_state, rtol=0,
+                                   atol=1e-12 * max(1.0, np.max(np.abs(ref_state))))
+        assert np.array_equal(held, ref_held)

@@ -64,6 +64,7 @@ from typing import Any, Literal, Protocol, runtime_checkable
 import numpy as np
 
 from .._safe_write import open_output, remove_stale_temporaries
+from ..data._filtered_step import FilteredStep
 from ..data.assemble import FilteredRegression
 from ..data.derivatives import StateVariableFilter
 from ..errors import DataError, SettingError
@@ -135,7 +136,8 @@ class _Progress:
         and copies).
     filter_state, filter_input : ndarray or None
         The filter state at the last time stamp and the filter input of that sample,
-        which is held until the next time stamp (exact for any step length).
+        which is held until the next time stamp (exact for any step length); both
+        advanced in place by the compiled filter step.
     t_last : float
         The last time stamp (NaN before the first sample).
     count : int
@@ -320,6 +322,7 @@ class OnlineEstimator:
         self.regression = model.linear_regression()
         signals = self.regression.signals
         self._filtered: FilteredRegression | None = None
+        self._filter_step: FilteredStep | None = None
         if signal_filter is None:
             self.required = tuple(signals)
         else:
@@ -328,6 +331,7 @@ class OnlineEstimator:
                     f"signal_filter must be a StateVariableFilter, got {signal_filter!r}"
                 )
             self._filtered = FilteredRegression(model, signal_filter)
+            self._filter_step = FilteredStep(self._filtered)
             self.required = self._filtered.required
         self._index = {name: i for i, name in enumerate(signals)}
         self._columns = np.array([self._index[s] for s in self.required], dtype=np.int64)
@@ -341,7 +345,10 @@ class OnlineEstimator:
         #   bit-identical to ``run`` over ``samples`` of the record; it writes into one of
         #   three preallocated buffers, in turn (the others hold the pending sample and
         #   the one before it, which bad_samples="hold" uses in place of a pending sample
-        #   the estimator refuses), whose (A, y) views are made here once.
+        #   the estimator refuses), whose (A, y) views are made here once;
+        # * with a filter, the filter advance and the filtered sample are one compiled
+        #   call (FilteredStep) writing into such buffers, and the filter state is
+        #   advanced in place.
         self._identity_columns = self.required == tuple(signals)
         names = self.required
         self._getter = (operator.itemgetter(*names) if len(names) > 1
@@ -355,10 +362,10 @@ class OnlineEstimator:
         # Each slot: (buffer, A, y, the one-output row A[0] or None).
         self._slots: tuple[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None],
                            ...] = ()
-        if self._row_fn is not None:
+        if self._row_fn is not None or self._filter_step is not None:
             reg = self.regression
             mn = reg.m * reg.n
-            buffers = [np.empty(len(reg.compiled.expressions)) for _ in range(3)]
+            buffers = [np.empty(mn + reg.m) for _ in range(3)]
             self._slots = tuple((b, b[:mn].reshape(reg.m, reg.n), b[mn:],
                                  b[:reg.n] if reg.m == 1 else None) for b in buffers)
         self._theta0 = None if theta0 is None else np.asarray(theta0, dtype=float).copy()
@@ -635,8 +642,15 @@ class OnlineEstimator:
             for name in bad:
                 j = self._index[name]
                 row[j] = now.last_row[j]
-        if self._filtered is not None:
-            A, y, filter_state, filter_input = self._filtered_sample(row, dt)
+        if self._filter_step is not None:
+            free = now.free
+            out, A, y, a0 = self._slots[free]
+            filter_state, filter_input = now.filter_state, now.filter_input
+            if filter_state is None or filter_input is None:
+                filter_state, filter_input = self._filter_step.init()
+                self._filter_step(row, filter_state, filter_input, out, dt, True)
+            else:
+                self._filter_step(row, filter_state, filter_input, out, dt, False)
         elif self._row_fn is not None:
             # What LinearRegression.samples computes for this one row (its record checks
             # are the row's, done above), by the same compiled function.
@@ -669,7 +683,7 @@ class OnlineEstimator:
             now.pending = (A, y)
             now.predicted = (A, y)
             now.prediction = None
-            if self._row_fn is not None:
+            if self._slots:
                 now.free = (1, 2, 0)[free]
                 now.pending_row = None if a0 is None else (a0, y)
         else:
@@ -683,25 +697,6 @@ class OnlineEstimator:
         if refusal is not None:
             raise DataError(refusal)
         return now.stream.theta if theta is None else theta
-
-    def _filtered_sample(self, row: np.ndarray, dt: float
-                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The filtered regression sample at this time stamp, and the filter state and
-        input to keep. The filter is advanced over the actual step ``dt`` with the previous
-        input held (exact), then looked ahead one nominal period with this input, which is
-        what the batch filter does at every sample."""
-        filtered = self._filtered
-        assert filtered is not None
-        svf = filtered.svf
-        values = filtered.filter_inputs(row[None, :])[0]
-        if self._now.filter_state is None:
-            state = svf.init(values.size, values)
-        else:
-            assert self._now.filter_input is not None
-            state = svf.advance(self._now.filter_state, self._now.filter_input, dt)
-        ahead = svf.advance(state, values, svf.sample_period)
-        samples = filtered.from_outputs(svf.outputs(ahead)[None])
-        return samples.A[0], samples.y[0], state, values
 
     # -- checkpoints --------------------------------------------------------------------------
     def fingerprint(self) -> str:
@@ -840,8 +835,10 @@ class OnlineEstimator:
         _check_checkpoint_values(where, arrays, online)
         online._state = np.array(arrays["estimator_state"], dtype=float)
         if bool(arrays["has_filter_state"]):
-            online._now.filter_state = np.array(arrays["filter_state"], dtype=float)
-            online._now.filter_input = np.array(arrays["filter_input"], dtype=float)
+            online._now.filter_state = np.array(arrays["filter_state"], dtype=float,
+                                                order="C")
+            online._now.filter_input = np.array(arrays["filter_input"], dtype=float,
+                                                order="C")
         online._now.t_last = float(arrays["t_last"])
         online._now.count = int(arrays["count"])
         if bool(arrays["has_pending"]):
@@ -916,8 +913,12 @@ def _check_checkpoint_values(where: str, arrays: Mapping[str, np.ndarray],
     if bool(arrays["has_filter_state"]):
         if online._filtered is None:
             raise bad("has_filter_state", "is set but this setup has no filter")
-        real("filter_state", 2)
-        real("filter_input", 1)
+        state, held = real("filter_state", 2), real("filter_input", 1)
+        # The compiled filter step indexes these by the setup's shapes.
+        shape = online._filter_step.init()[0].shape if online._filter_step else None
+        if state.shape != shape or held.shape != (state.shape[0],):
+            raise bad("filter_state", f"has shape {state.shape} (with filter_input "
+                                      f"{held.shape}); this setup's filter state is {shape}")
     if bool(arrays["has_pending"]):
         n = np.asarray(online.theta).size
         A, y = real("pending_A", 2), real("pending_y", 1)
