@@ -365,7 +365,7 @@ class OnlineEstimator:
         if self._row_fn is not None or self._filter_step is not None:
             reg = self.regression
             mn = reg.m * reg.n
-            buffers = [np.empty(mn + reg.m) for _ in range(3)]
+            buffers = [np.empty(len(reg.compiled.expressions)) for _ in range(3)]
             self._slots = tuple((b, b[:mn].reshape(reg.m, reg.n), b[mn:],
                                  b[:reg.n] if reg.m == 1 else None) for b in buffers)
         self._theta0 = None if theta0 is None else np.asarray(theta0, dtype=float).copy()
