@@ -64,8 +64,11 @@ def _equal(golden: Any, now: Any, where: str) -> None:
 
 
 def _check(args: list[str], out: Path, written: str, golden: str,
-           added: tuple[str, ...] = ()) -> None:
+           added: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Run ``args --quick``, compare the file ``written`` with ``golden``; returns the file's
+    content as written."""
     assert main([*args, "--quick", "--no-progress", "--out", str(out)]) == 0
+    written_now = json.loads((out / written).read_text())
     now = json.loads((out / written).read_text())
     if added:
         # Controllers added since the golden file: they run after the golden ones, whose
@@ -73,18 +76,43 @@ def _check(args: list[str], out: Path, written: str, golden: str,
         assert now["controllers"][-len(added):] == list(added)
         now["controllers"] = now["controllers"][:-len(added)]
     _equal(json.loads((GOLDEN / golden).read_text()), without_timings(now), golden)
+    return written_now
 
 
 def test_example_panda_summary(tmp_path: Path) -> None:
     _check(["example", "panda"], tmp_path, "summary.json", "panda_example_quick.json")
 
 
+#: The physically consistent estimator's controllers, appended to the golden ones.
+CONSISTENT = ("ce_consistent_unguarded", "ce_consistent_cold_unguarded")
+
+
 def test_example_panda_closed_loop_metrics(tmp_path: Path) -> None:
-    _check(["example", "panda", "--closed-loop"], tmp_path, "metrics.json",
-           "panda_closed_loop_quick.json",
-           added=("ce_consistent_unguarded", "ce_consistent_cold_unguarded"))
-
-
+    s = _check(["example", "panda", "--closed-loop"], tmp_path, "metrics.json",
+               "panda_closed_loop_quick.json", added=CONSISTENT)
+    m = s["metrics"]
+    # sym(M_hat) is positive definite exactly when the generalised eigenvalues of
+    # (M_hat, M) are positive (M is): the two minima over the same samples share their sign.
+    for name, v in m.items():
+        assert (v["inertia_eigenvalue_min"] > 0) == (v["inertia_ratio_min"] > 0), name
+        if v["inertia_ratio_min_estimate"] is not None:
+            assert (v["inertia_eigenvalue_min_estimate"] > 0) == (
+                v["inertia_ratio_min_estimate"] > 0), name
+    # The consistent estimator in the loop without a guard (docs/real-robot.md, "In the
+    # control loop"), warm and cold, measured on this run: every estimate a realisable
+    # robot, so sym(M_hat) > 0 along the run (smallest eigenvalue 3.7e-3 to 5.4e-3 kg m^2);
+    # the payload mass within the 5 % target (4.2 %); the after-grasp tracking RMS 37x the
+    # true-parameter controller's, NOT the 1.5x target: the grasp transient, which only
+    # the exact payload within 20 ms of the grasp would keep below 1.5x (measured with the
+    # true parameters switched in late).
+    true_after = m["fixed_true"]["tracking_rms_after"]
+    for name in CONSISTENT:
+        c = m[name]
+        assert c["status"] == "completed" and c["guard"] is None, name
+        assert c["inertia_eigenvalue_min"] == c["inertia_eigenvalue_min_estimate"] > 1e-3, name
+        assert c["inertia_ratio_min"] > 0.05, name
+        assert c["payload_mass_error_end"] < 0.05, name
+        assert 25 < c["tracking_rms_after"] / true_after < 50, name
 @pytest.mark.slow
 def test_compare_panda_table_and_identifiability(tmp_path: Path) -> None:
     # 13 min of CPU: kept out of the default run. The table is compared as written

@@ -260,5 +260,20 @@ def test_consistent_estimator_keeps_the_loop_without_a_guard() -> None:
     assert m["status"] == "completed"
     assert m["guard"] is None
     assert m["inertia_ratio_min_estimate"] > 0
+    assert m["inertia_eigenvalue_min"] == m["inertia_eigenvalue_min_estimate"] > 0
     table = result.to_pandas()
     assert table.loc["ce_consistent_cold_unguarded", "status"] == "completed"
+
+
+def test_consistent_prior_weight_is_the_map_weight() -> None:
+    """gamma = sigma^2 / (4 s^2) with s = r / sqrt(3) the standard deviation of U(1 - r,
+    1 + r): 3.33e-3 for the Panda setup's 1 % noise and 15 % spread; it scales as sigma^2
+    and 1/r^2, and a setup without spread is refused by name."""
+    panda = PandaClosedLoop().panda
+    assert robot_closed_loop.consistent_prior_weight(panda) == pytest.approx(1 / 300, rel=1e-12)
+    wider = replace(panda, torque_noise=0.02, mass_spread=0.3, inertia_spread=0.1)
+    assert robot_closed_loop.consistent_prior_weight(wider) == pytest.approx(1 / 300,
+                                                                            rel=1e-12)
+    with pytest.raises(SettingError, match="mass_spread or inertia_spread"):
+        robot_closed_loop.consistent_prior_weight(replace(panda, mass_spread=0.0,
+                                                          inertia_spread=0.0))

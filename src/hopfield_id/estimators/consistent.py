@@ -104,7 +104,13 @@ class PhysicallyConsistentLS:
         $\theta^0$: every body's pseudo-inertia must be positive definite there and
         every bounded coordinate strictly inside its bounds.
     prior_weight : float
-        $\gamma > 0$, in the units of the squared weighted outputs.
+        $\gamma > 0$, in the units of the squared weighted outputs. As a Bayesian prior
+        for outputs with noise of standard deviation $\sigma$ and bodies whose relative
+        error has the standard deviation $s$, the maximum-a-posteriori weight is
+        $\sigma^2/(4s^2)$: near the prior $D_{\log\det}(J\|J^0) = \tfrac12
+        \operatorname{tr}((J^{0\,-1}\Delta J)^2)$, $2\delta^2$ for a body scaled by
+        $1 + \delta$, against $\delta^2/(2s^2)$ for the Gaussian prior, with the data
+        term multiplied by $\sigma^2$.
     lower, upper : array_like, shape (n,), optional
         Bounds of the coordinates outside the bodies (``±inf`` where unbounded; default all
         unbounded). Body coordinates must be left unbounded: their feasible set is

@@ -66,7 +66,11 @@ its error is the zero-order hold's and the friction feed-forward's, no parameter
 ``ce_recommended``, ``ce_rls`` and ``ce_hopfield``, certainty equivalence with the
 recommended estimator ([`recommended_estimator`][hopfield_id.estimators.recommended_estimator], the
 registry's ``recommended``), RLS and the Hopfield network, warm and ``_cold``, each with
-the inertia guard and ``_unguarded`` without it.
+the inertia guard and ``_unguarded`` without it; ``ce_consistent_unguarded`` and
+``ce_consistent_cold_unguarded``, the physically consistent estimator
+([`ConsistentEquivalence`][hopfield_id.studies.robot_closed_loop.ConsistentEquivalence]:
+every estimate a realisable robot, no guard; memory `CONSISTENT_MEMORY`, prior weight
+[`consistent_prior_weight`][hopfield_id.studies.robot_closed_loop.consistent_prior_weight]).
 
 **Inertia guard**
 ([`CertaintyEquivalence`][hopfield_id.studies.robot_closed_loop.CertaintyEquivalence],
@@ -86,8 +90,10 @@ the estimate's change since the grasp
 ([`payload_mass_track`][hopfield_id.studies.robot_example.payload_mass_track]) and its relative
 error at
 the end; box-normalised parameter error at the end; the fraction of samples with an
-estimate outside the box; the smallest eigenvalue of $M^{-1}\hat M$ of what the
-controller used and of the estimates; the guard's counts; ``stable``: the run completed
+estimate outside the box; the smallest eigenvalue of $M^{-1}\hat M$ and that of
+$\mathrm{sym}\,\hat M = \tfrac12(\hat M + \hat M^\top)$ (kg m², > 0 exactly when the
+controller's inertia is positive definite) of what the controller used and of the
+estimates, over the run; the guard's counts; ``stable``: the run completed
 with finite signals and $\max|e|$ below `PandaClosedLoop.error_bound`.
 """
 
@@ -119,6 +125,7 @@ __all__ = [
     "LoopRun",
     "PandaClosedLoop",
     "PandaClosedLoopResult",
+    "consistent_prior_weight",
     "inertia_passes",
     "inertia_regressor",
     "loop_metrics",
@@ -152,8 +159,47 @@ CONTROLLERS: tuple[str, ...] = ("fixed_nominal", "fixed_true", *_CE,
 #: Memory of the physically consistent estimator in the loop [s]: the RLS memory of the
 #: estimator design (a fifth of the 5 s window in which the payload must be found).
 CONSISTENT_MEMORY = 1.0
-#: Its prior weight as a fraction of the mean squared scaled torque vector of a sample.
-CONSISTENT_PRIOR_FRACTION = 1e-4
+
+
+def consistent_prior_weight(panda: PandaSetup) -> float:
+    r"""The physically consistent estimator's prior weight $\gamma$ in the loop: the
+    maximum-a-posteriori weight of the URDF prior for the setup's noise and spread.
+
+    The equations are scaled per joint by the RMS torque $s_j$, so the measured torque's
+    noise has the standard deviation $\sigma$ = ``panda.torque_noise`` in every scaled
+    output, and the negative log-likelihood of the data is
+    $\tfrac1{\sigma^2}\cdot\tfrac12\sum_k\|y_k - A_k\theta\|^2$. The URDF's
+    links differ from the true ones by a relative error of each mass and rotational
+    inertia drawn from $U(1 - r, 1 + r)$ ($r$ the larger of ``mass_spread`` and
+    ``inertia_spread``), of standard deviation $s = r/\sqrt3$. Near the prior the
+    entropic divergence is $D_{\log\det}(J\|J^0) =
+    \tfrac12\operatorname{tr}\big((J^{0\,-1}\Delta J)^2\big) + O(\Delta J^3)$, which
+    for a body scaled by $1 + \delta$ ($\Delta J = \delta J^0$, $4\times4$) is
+    $2\delta^2$; a Gaussian prior $\delta \sim N(0, s^2)$ has the negative
+    log-density $\delta^2/(2s^2) = D_{\log\det}/(4s^2)$. Multiplying the posterior's
+    negative logarithm by $\sigma^2$ gives the estimator's objective with
+
+    $$
+    \gamma = \frac{\sigma^2}{4 s^2} = \frac{3\sigma^2}{4 r^2}
+    $$
+
+    (3.33e-3 for $\sigma = 0.01$, $r = 0.15$; in units of one sample, 4.8e-4 of the
+    Panda record's mean squared scaled torque vector).
+
+    Parameters
+    ----------
+    panda : PandaSetup
+
+    Returns
+    -------
+    float
+        $\gamma$ in the units of the squared scaled torques.
+    """
+    r = max(float(panda.mass_spread), float(panda.inertia_spread))
+    if not (r > 0 and math.isfinite(r)):
+        raise SettingError(f"the setup's mass_spread or inertia_spread must be positive for "
+                           f"the consistent estimator's prior weight, got {r!r}")
+    return 3.0 * float(panda.torque_noise) ** 2 / (4.0 * r * r)
 
 #: Default margin :math:`\mu` of the inertia guard (``CertaintyEquivalence``): an
 #: estimate is used only if :math:`\hat M(q) \succeq \mu M_0(q)`, a tenth of the URDF's
@@ -712,28 +758,35 @@ def _mass_matrix(model: Any, q: np.ndarray, theta: np.ndarray) -> np.ndarray:
     return inertia_regressor(model, q) @ np.asarray(theta, dtype=float)
 
 
-def _inertia_ratio_min(run: LoopRun, model: Any, points: int = 400,
-                       theta: np.ndarray | None = None) -> float | None:
-    r"""Smallest generalised eigenvalue of $(\hat M(q), M(q))$ over the run (at most
-    ``points`` samples, evenly spread, and the last): 1 when the controller's inertia is
-    right; the closed-loop error obeys $\ddot e + K_d\dot e + K_p e = 0$ only
-    through $M^{-1}\hat M$, and a value <= 0 means $\hat M$ is not positive
-    definite there, i.e. the computed-torque feedback pushes some direction the wrong way.
-    ``theta`` (default ``run.theta``, what the controller used) may be ``run.estimate``."""
+def _inertia_minima(run: LoopRun, model: Any, points: int = 400,
+                    theta: np.ndarray | None = None) -> tuple[float | None, float | None]:
+    r"""Over the run (at most ``points`` samples, evenly spread, and the last): the
+    smallest generalised eigenvalue of $(\hat M(q), M(q))$ and the smallest eigenvalue
+    of $\mathrm{sym}\,\hat M(q) = \tfrac12(\hat M + \hat M^\top)$ (kg m²).
+
+    The ratio is 1 when the controller's inertia is right; the closed-loop error obeys
+    $\ddot e + K_d\dot e + K_p e = 0$ only through $M^{-1}\hat M$, and a value <= 0
+    means $\hat M$ is not positive definite there, i.e. the computed-torque feedback
+    pushes some direction the wrong way. The eigenvalue is the same test without the
+    truth: it is > 0 exactly when $\mathrm{sym}\,\hat M(q) \succ 0$ (its sign is the
+    ratio's), and its size is how far the estimate is from an indefinite inertia in
+    absolute units. ``theta`` (default ``run.theta``, what the controller used) may be
+    ``run.estimate``. ``(None, None)`` for an empty run."""
     import scipy.linalg
 
     if not run.t.size:
-        return None
+        return None, None
     idx = np.unique(np.r_[np.arange(0, run.t.size, max(1, run.t.size // points)),
                           run.t.size - 1])
-    out = math.inf
+    ratio = eig = math.inf
     for k in idx:
         Mh = _mass_matrix(model, run.q[k], (run.theta if theta is None else theta)[k])
         Mt = _mass_matrix(model, run.q[k], run.theta_true[k])
         Mh = 0.5 * (Mh + Mh.T)  # symmetric to rounding; eigh wants it exactly
         Mt = 0.5 * (Mt + Mt.T)
-        out = min(out, float(scipy.linalg.eigh(Mh, Mt, eigvals_only=True)[0]))
-    return out
+        ratio = min(ratio, float(scipy.linalg.eigh(Mh, Mt, eigvals_only=True)[0]))
+        eig = min(eig, float(np.linalg.eigvalsh(Mh)[0]))
+    return ratio, eig
 
 
 def loop_metrics(run: LoopRun, model: Any, setup: PandaClosedLoop) -> dict[str, Any]:
@@ -755,7 +808,9 @@ def loop_metrics(run: LoopRun, model: Any, setup: PandaClosedLoop) -> dict[str, 
         ``inertia_ratio_min`` (the smallest eigenvalue of $M^{-1}\hat M$ over the
         run, 1 for the truth, <= 0: $\hat M$ indefinite; of the parameters the
         controller used) and ``inertia_ratio_min_estimate`` (the same of the estimator's
-        estimates), ``guard`` (`LoopRun.guard`, None without one), ``stable``,
+        estimates), ``inertia_eigenvalue_min`` and ``inertia_eigenvalue_min_estimate``
+        (the smallest eigenvalue of $\mathrm{sym}\,\hat M(q)$ over the run, kg m², of
+        the same two), ``guard`` (`LoopRun.guard`, None without one), ``stable``,
         ``status``, ``message``, ``us_per_sample`` and ``zero_rows``. Values that do not
         exist (after the grasp for a run lost before it, the payload of a fixed controller)
         are None.
@@ -788,8 +843,9 @@ def loop_metrics(run: LoopRun, model: Any, setup: PandaClosedLoop) -> dict[str, 
         "samples": int(t.size), "zero_rows": run.zero_rows,
         "us_per_sample": dict(run.us_per_sample),
         "guard": dict(run.guard) or None, "inertia_ratio_min_estimate": None,
+        "inertia_eigenvalue_min_estimate": None,
     }
-    out["inertia_ratio_min"] = _inertia_ratio_min(run, model)
+    out["inertia_ratio_min"], out["inertia_eigenvalue_min"] = _inertia_minima(run, model)
     if run.estimator and t.size:
         box = model.box
         d = box.half_width
@@ -801,8 +857,9 @@ def loop_metrics(run: LoopRun, model: Any, setup: PandaClosedLoop) -> dict[str, 
         out["parameter_error_end_box_rms"] = float(np.sqrt(np.mean(err**2)))
         outside = np.any((run.estimate < box.lower) | (run.estimate > box.upper), axis=1)
         out["outside_box_fraction"] = float(outside.mean())
-        out["inertia_ratio_min_estimate"] = _inertia_ratio_min(run, model,
-                                                               theta=run.estimate)
+        (out["inertia_ratio_min_estimate"],
+         out["inertia_eigenvalue_min_estimate"]) = _inertia_minima(run, model,
+                                                                   theta=run.estimate)
     return out
 
 
@@ -1059,12 +1116,16 @@ def run_panda_closed_loop(*, quick: bool = False, setup: PandaClosedLoop | None 
         full_rows = None
         if "consistent" in names:
             full_rows = _full_rows(record, model, scale)
-            weight = CONSISTENT_PRIOR_FRACTION * float(np.mean(np.sum(
-                record.regression.y ** 2, axis=1)))
+            weight = consistent_prior_weight(p)
             estimators["consistent"] = PhysicallyConsistentLS.for_robot(
                 model, prior_weight=weight, memory=CONSISTENT_MEMORY)
-            numbers["consistent"] = {"prior_weight": weight, "memory_s": CONSISTENT_MEMORY,
-                                     "solve_every": estimators["consistent"].solve_every}
+            numbers["consistent"] = {
+                "prior_weight": weight,
+                "prior_weight_rule": "3 torque_noise^2 / (4 r^2), r the larger of "
+                                     "mass_spread and inertia_spread (MAP weight of the "
+                                     "URDF prior; consistent_prior_weight)",
+                "memory_s": CONSISTENT_MEMORY,
+                "solve_every": estimators["consistent"].solve_every}
         # Warm starts: each estimator run over the open-loop record up to the grasp, i.e.
         # the robot identified without the payload before the loop is closed.
         assert record.regression is not None
