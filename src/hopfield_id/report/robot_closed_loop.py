@@ -91,7 +91,7 @@ def metrics_table(summary: dict[str, Any], width: int = 100) -> str:
     head = ["controller", "status", "RMS before [rad]", "RMS after [rad]",
             "RMS last window [rad]", "peak after [rad]", "effort RMS [N m]",
             "m̂_p end [kg]", "min eig M⁻¹M̂ used", "min eig M⁻¹M̂ estimate",
-            "held / URDF samples", "µs/sample ctrl+est+guard"]
+            "min eig sym M̂ used [kg m²]", "held / URDF samples", "µs/sample ctrl+est+guard"]
     rows = []
     for name, m in summary["metrics"].items():
         us = m["us_per_sample"]
@@ -103,6 +103,7 @@ def metrics_table(summary: dict[str, Any], width: int = 100) -> str:
                      _num(m["peak_error_after"]), _num(m["control_rms"], ".4g"),
                      _num(m["payload_mass_end"], ".3f"), _num(m["inertia_ratio_min"]),
                      _num(m.get("inertia_ratio_min_estimate")),
+                     _num(m.get("inertia_eigenvalue_min")),
                      "—" if not g else f"{g['held']} / {g['fallback']}",
                      f"{us['controller'] + us.get('estimator', 0.0) + us.get('guard', 0.0):.0f}"])
     return markdown_table(head, rows, width=width)
