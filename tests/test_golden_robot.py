@@ -6,7 +6,8 @@ the robot plant, its noise, its controller and its file reader moved into the on
 (``simulation/``, ``control/``, ``data/``). The computations are the same floating-point
 operations in the same order, so every number must be *equal*, not merely close; measured
 when the move was made: a relative difference of 0 on every golden number. The fields of
-the recommended estimator (keys naming ``recommended``) were rewritten when its rules
+the recommended estimator (keys naming ``recommended``, its row of the compare table) were
+rewritten when its rules
 changed since (CHANGELOG.md); every other number is still the one of f158387. Timings
 (``*_us``, ``us_per_sample``) depend on the machine and are left out of the files, which
 are compared key by key over the golden keys.
