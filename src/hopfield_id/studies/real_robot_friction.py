@@ -95,6 +95,7 @@ from ..model.parameters import Parameter
 __all__ = [
     "BATCH_STARTS",
     "FRICTION_ESTIMATORS",
+    "SCALE_RANGE",
     "SigmoidFrictionResult",
     "batch_sigmoid_fit",
     "fit_sigmoid_friction",
@@ -133,8 +134,8 @@ def sigmoid_friction(qd: Any, phi: Any) -> np.ndarray:
     """
     from scipy.special import expit  # the logistic without overflow at steep phi_2
 
-    qd = np.asarray(qd, dtype=float)
-    p1, p2, p3 = (float(v) for v in phi)
+    qd = _real_array(qd, "qd")
+    p1, p2, p3 = _phi(phi, "phi")
     return p1 * expit(p2 * (qd + p3)) - p1 * expit(p2 * p3)
 
 
@@ -150,7 +151,10 @@ def sigmoid_friction_model(lower: Any, upper: Any, nominal: Any) -> GrayBoxModel
         Box and nominal φ (`sigmoid_box`).
     """
     qd, p1, p2, p3 = sympy.symbols("qd phi1 phi2 phi3", real=True)
-    f = p1 / (1 + sympy.exp(-p2 * (qd + p3))) - p1 / (1 + sympy.exp(-p2 * p3))
+    # sigma(x) = (1 + tanh(x/2))/2: the derivatives of the exp form divide exp(x)**2 by
+    # itself, which overflows to inf/inf = NaN once |phi2 qd| > 355; tanh's are
+    # polynomials in tanh, finite for every x.
+    f = p1 / 2 * (sympy.tanh(p2 * (qd + p3) / 2) - sympy.tanh(p2 * p3 / 2))
     units = ("N m", "s/rad", "rad/s")
     params = tuple(Parameter(f"phi{i + 1}", float(nominal[i]), float(lower[i]),
                              float(upper[i]), unit=units[i]) for i in range(3))
@@ -174,11 +178,21 @@ def sigmoid_box(tau: np.ndarray, coulomb: float) -> tuple[np.ndarray, np.ndarray
     -------
     lower, upper, nominal : ndarray (3,)
     """
-    tau = np.asarray(tau, dtype=float)
-    span = float(np.max(tau) - np.min(tau)) if tau.size else 0.0
+    tau = _real_array(tau, "tau")
+    if not np.all(np.isfinite(tau)):
+        raise DataError(f"tau: {int(np.sum(~np.isfinite(tau)))} of the joint's "
+                        "identification torques are not finite; give finite torques")
+    with np.errstate(over="ignore"):
+        span = float(np.max(tau) - np.min(tau)) if tau.size else 0.0
     if not span > 0:
         raise DataError("tau: the joint's identification torques are constant (or empty); "
                         "the sigmoid's span box needs a torque range")
+    if not np.isfinite(span):
+        raise DataError(f"tau: the torque range overflows ({float(np.min(tau))!r} to "
+                        f"{float(np.max(tau))!r}); give torques in N m")
+    coulomb = _number(coulomb, "coulomb")
+    if not np.isfinite(coulomb):
+        raise SettingError(f"coulomb must be a finite Coulomb level [N m]; got {coulomb!r}")
     lower = np.array([0.0, STEEPNESS_BOX[0], SHIFT_BOX[0]])
     upper = np.array([span, STEEPNESS_BOX[1], SHIFT_BOX[1]])
     phi1 = float(np.clip(2.0 * abs(coulomb), 0.02 * span, 0.98 * span))
@@ -234,6 +248,8 @@ def _beta(qd: np.ndarray, half_width: np.ndarray, nominal: np.ndarray,
     DRD = half_width[:, None] * R * half_width[None, :]
     n = len(nominal)
     beta = ts * float(np.trace(DRD)) / (2 * MISADJUSTMENT * n)
+    if not (0 < beta < np.inf and np.all(np.isfinite(DRD))):
+        return beta, float("nan")
     rho = 2 * _KAPPA * ts * float(np.linalg.eigvalsh(DRD)[-1]) / beta
     return beta, 1.0 / rho
 
@@ -264,11 +280,92 @@ def _check_estimators(estimators: tuple[str, ...]) -> None:
                            f"{', '.join(FRICTION_ESTIMATORS)}")
 
 
+#: Range of ``beta_scale`` and ``ekf_prior_scale``: a factor of a million either way is a
+#: sensitivity study; beyond, the EKF's covariance update and the network's step are
+#: rounding noise (a P0 of 1e300 d^2 ends far outside the box on a clean record).
+SCALE_RANGE = (1e-6, 1e6)
+
+
+def _number(value: Any, name: str) -> float:
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.integer
+                                                             | np.floating):
+        raise SettingError(f"{name} must be a real number; got {type(value).__name__} "
+                           f"{value!r}")
+    return float(value)
+
+
 def _positive(value: float, name: str) -> float:
-    value = float(value)
+    value = _number(value, name)
     if not value > 0 or not np.isfinite(value):
         raise SettingError(f"{name} must be a finite number > 0; got {value!r}")
     return value
+
+
+def _scale(value: float, name: str) -> float:
+    value = _positive(value, name)
+    if not SCALE_RANGE[0] <= value <= SCALE_RANGE[1]:
+        raise SettingError(f"{name} = {value!r} is outside [{SCALE_RANGE[0]:g}, "
+                           f"{SCALE_RANGE[1]:g}], the range of a sensitivity factor on the "
+                           "rule's value; give one inside it (1: the rule)")
+    return value
+
+
+def _real_array(value: Any, name: str) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise DataError(f"{name} must be an array of real numbers; got "
+                        f"{type(value).__name__}") from None
+    return array
+
+
+def _phi(value: Any, name: str) -> tuple[float, float, float]:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        array = np.empty(0)
+    if array.shape != (3,):
+        raise SettingError(f"{name} must be three real numbers (span, steepness, shift); "
+                           f"got {value!r}")
+    return float(array[0]), float(array[1]), float(array[2])
+
+
+def _distinct_moving(qd: np.ndarray) -> int:
+    """How many distinct nonzero velocities ``qd`` holds: tau_f(0) = 0 whatever phi, so
+    three parameters need at least three."""
+    return int(np.unique(qd[qd != 0]).size)
+
+
+def _check_fit_inputs(qd: np.ndarray, r: np.ndarray, dt: np.ndarray, lower: np.ndarray,
+                      upper: np.ndarray, nominal: np.ndarray) -> None:
+    for name, value in (("qd", qd), ("r", r), ("dt", dt)):
+        bad = int(np.sum(~np.isfinite(value)))
+        if bad:
+            raise DataError(f"{name}: {bad} of {value.size} values are not finite; give "
+                            "finite samples")
+    for name, value in (("qd", qd), ("r", r)):
+        with np.errstate(over="ignore"):
+            energy = float(np.dot(value, value))
+        # The estimators' energies and covariances are sums of squares of these.
+        if not np.isfinite(energy):
+            raise DataError(f"{name}: values up to {float(np.max(np.abs(value)))!r} whose "
+                            "sum of squares overflows; give velocities in rad/s and torques "
+                            "in N m")
+    if not np.all(dt > 0):
+        raise DataError(f"dt: {int(np.sum(~(dt > 0)))} hold times are <= 0 (smallest "
+                        f"{float(np.min(dt))!r}); give the positive time step of each sample")
+    for name, value in (("lower", lower), ("upper", upper), ("nominal", nominal)):
+        if value.shape != (3,) or not np.all(np.isfinite(value)):
+            raise SettingError(f"{name} must be three finite numbers (from sigmoid_box); "
+                               f"got {value!r}")
+    if not np.all((lower < nominal) & (nominal < upper)):
+        raise SettingError(f"nominal {nominal.tolist()} must lie strictly inside the box "
+                           f"[{lower.tolist()}, {upper.tolist()}]; take the box and nominal "
+                           "of sigmoid_box")
+    if _distinct_moving(qd) < 3:
+        raise DataError(f"qd: the velocity takes {_distinct_moving(qd)} distinct nonzero "
+                        "value(s); the sigmoid's three parameters are unidentifiable from "
+                        "it (tau_f(0) = 0 for any phi); give samples where the joint moves")
 
 
 def fit_sigmoid_friction(qd: np.ndarray, r: np.ndarray, dt: np.ndarray, *,
@@ -293,7 +390,16 @@ def fit_sigmoid_friction(qd: np.ndarray, r: np.ndarray, dt: np.ndarray, *,
     estimators : tuple of str
         A subset of `FRICTION_ESTIMATORS`.
     beta_scale, ekf_prior_scale : float
-        Factors on the rule's β and on $P_0 = \\mathrm{diag}(d^2)$ (sensitivity only).
+        Factors on the rule's β and on $P_0 = \\mathrm{diag}(d^2)$ (sensitivity only),
+        within `SCALE_RANGE`.
+
+    Raises
+    ------
+    DataError
+        Non-finite samples, time steps <= 0, or a velocity of fewer than three distinct
+        nonzero values (the sigmoid is then unidentifiable).
+    SettingError
+        A box, nominal, scale or estimator outside its range.
 
     Returns
     -------
@@ -305,18 +411,26 @@ def fit_sigmoid_friction(qd: np.ndarray, r: np.ndarray, dt: np.ndarray, *,
         β, the rule's memory and the EKF's R and P0 diagonal.
     """
     _check_estimators(estimators)
-    qd = np.asarray(qd, dtype=float)
-    r = np.asarray(r, dtype=float)
-    dt = np.asarray(dt, dtype=float)
+    qd, r, dt = _real_array(qd, "qd"), _real_array(r, "r"), _real_array(dt, "dt")
     if not (qd.ndim == r.ndim == dt.ndim == 1 and qd.size == r.size == dt.size > 1):
         raise DataError(f"qd, r and dt must be 1-D of one length > 1; got shapes {qd.shape}, "
                         f"{r.shape}, {dt.shape}")
-    lower, upper, nominal = (np.asarray(v, dtype=float) for v in (lower, upper, nominal))
-    d = 0.5 * (upper - lower)
-    beta, memory = _beta(qd, d, nominal, float(np.median(dt)))
-    beta *= _positive(beta_scale, "beta_scale")
-    p0 = d**2 * _positive(ekf_prior_scale, "ekf_prior_scale")
+    lower, upper, nominal = (_real_array(v, name) for v, name in (
+        (lower, "lower"), (upper, "upper"), (nominal, "nominal")))
+    _check_fit_inputs(qd, r, dt, lower, upper, nominal)
+    beta_scale = _scale(beta_scale, "beta_scale")
+    ekf_prior_scale = _scale(ekf_prior_scale, "ekf_prior_scale")
     sigma2 = _positive(measurement_noise, "measurement_noise")
+    d = 0.5 * (upper - lower)
+    with np.errstate(all="ignore"):
+        beta, memory = _beta(qd, d, nominal, float(np.median(dt)))
+    if not (0 < beta < np.inf and 0 < memory < np.inf):
+        raise DataError(f"qd, dt: the misadjustment rule gives beta = {beta!r} (memory "
+                        f"{memory!r} samples), not a finite number > 0: the velocities "
+                        f"(largest |qd| {float(np.max(np.abs(qd)))!r} rad/s) or time steps "
+                        "are too small or too large for the sigmoid; give rad/s and s")
+    beta *= beta_scale
+    p0 = d**2 * ekf_prior_scale
     info = {"beta": beta, "memory_samples": memory * beta_scale,
             "ekf_measurement_noise": sigma2, "ekf_initial_covariance": p0.tolist()}
     phi: dict[str, np.ndarray] = {}
@@ -416,15 +530,30 @@ def run_panda_sigmoid_friction(folder: str | Path, *,
     cutoff : float
         Cut-off of the acceleration filter [Hz].
     beta_scale, ekf_prior_scale : float
-        Factors on the networks' β and the EKF's $P_0$ (module docs; 1: the rules).
+        Factors on the networks' β and the EKF's $P_0$ (module docs; 1: the rules),
+        within `SCALE_RANGE`.
+
+    Raises
+    ------
+    SettingError
+        ``joints`` not distinct integers among 1..7, or a setting outside its range.
+    DataError
+        A damaged record, or a chosen joint that does not move on the identification rows.
     """
     from .real_robot import IDENTIFY_FRACTION, JOINTS, panda_arm_model, read_author_bounds
 
+    if isinstance(joints, str | bytes) or not isinstance(joints, tuple | list) or not all(
+            isinstance(j, int | np.integer) and not isinstance(j, bool) for j in joints):
+        raise SettingError(f"joints must be a tuple of distinct integers among 1..7; got "
+                           f"{joints!r}")
     joints = tuple(int(j) for j in joints)
     if not joints or any(j not in range(1, 8) for j in joints) or len(set(joints)) < len(
             joints):
         raise SettingError(f"joints must be distinct joints among 1..7; got {joints!r}")
     _check_estimators(estimators)
+    beta_scale = _scale(beta_scale, "beta_scale")
+    ekf_prior_scale = _scale(ekf_prior_scale, "ekf_prior_scale")
+    cutoff = _positive(cutoff, "cutoff")
     folder = Path(folder)
     log: JointLog = read_joint_text_log(folder, joint_names=JOINTS)
     model = panda_arm_model(read_author_bounds(folder))
@@ -457,6 +586,12 @@ def run_panda_sigmoid_friction(folder: str | Path, *,
     for k, j in enumerate(joints):
         c = j - 1
         qd = log.dq[:, c]
+        if _distinct_moving(qd[:n_id]) < 3:
+            raise DataError(f"{folder}: joint {j}'s velocity takes "
+                            f"{_distinct_moving(qd[:n_id])} distinct nonzero value(s) on the "
+                            "identification rows: its sigmoid friction is unidentifiable; "
+                            "give a record in which the joint moves (or leave it out of "
+                            "joints)")
         r = tau[:, c] - base_pred[:, c]
         lower, upper, nominal = sigmoid_box(tau[:n_id, c], float(theta[names.index(f"fc{j}")]))
         sigma2 = float(np.mean((tau[:n_id, c] - full_pred[:n_id, c]) ** 2))
