@@ -351,8 +351,20 @@ class StateVariableFilter:
         object.__setattr__(self, "order", k)
         object.__setattr__(self, "cutoff", omega)
         object.__setattr__(self, "sample_period", ts)
-        phi, gamma = _discretise(k, omega, ts)
-        scale = omega ** np.arange(k, dtype=float)
+        with np.errstate(all="ignore"):
+            phi, gamma = _discretise(k, omega, ts)
+            scale = omega ** np.arange(k, dtype=float)
+        # The start-up length 5 k / (omega T_s) samples and the discrete matrices must be
+        # finite numbers: a product omega T_s that under- or overflows gives neither.
+        product = omega * ts
+        if not (0 < product < math.inf and math.isfinite(5 * k / product)) or not all(
+                np.all(np.isfinite(a)) for a in (phi, gamma, scale)):
+            raise SettingError(
+                f"cutoff and sample_period: cutoff = {omega!r} with sample_period = {ts!r} "
+                f"(their product {product!r}) and order {k} give a filter whose "
+                "discretisation or start-up length is not a finite number; give both in "
+                "consistent units (e.g. cutoff in rad/s and sample_period in s) with a "
+                "product well inside the float range, such as 0.01 to 1")
         for array in (phi, gamma, scale):
             array.setflags(write=False)
         object.__setattr__(self, "_phi", phi)

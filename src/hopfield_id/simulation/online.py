@@ -910,6 +910,18 @@ def _check_checkpoint_values(where: str, arrays: Mapping[str, np.ndarray],
     # NaN before the first sample only; a finite time stamp afterwards.
     if int(count) > 0 and not math.isfinite(float(t_last)):
         raise bad("t_last", f"is {float(t_last)!r} after {int(count)} samples")
+    # A filter state, a pending sample and a last row exist only once a sample was taken.
+    held = [key for key in ("has_filter_state", "has_pending", "has_last_row")
+            if bool(arrays[key])]
+    if int(count) == 0 and held:
+        raise bad("count", f"is 0 but {', '.join(held)} is set (only a taken sample sets "
+                           "it)")
+    # Every taken sample of a filtered setup leaves its filter state: without it the filter
+    # would restart at rest and the estimates differ from the stream's.
+    if int(count) > 0 and online._filtered is not None and not bool(
+            arrays["has_filter_state"]):
+        raise bad("has_filter_state", f"is not set after {int(count)} samples of a "
+                                      "filtered setup")
     if bool(arrays["has_filter_state"]):
         if online._filtered is None:
             raise bad("has_filter_state", "is set but this setup has no filter")

@@ -1,0 +1,172 @@
+"""Hostile inputs to the derivative-free online path: ``OnlineEstimator(...,
+signal_filter=StateVariableFilter(...))`` and its compiled filtered step.
+
+A filter whose discretisation or start-up length is not a finite number is refused when
+it is built (naming ``cutoff`` and ``sample_period``); a non-finite sample or a time step
+of 0, < 0 or NaN is one ``DataError`` with the estimator and filter state unchanged; a
+checkpoint edited with its checksum recomputed (NaN or mis-shaped filter state, a filter
+state at count 0) or written for another filter is refused on load.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hopfield_id.data.derivatives import StateVariableFilter
+from hopfield_id.errors import DataError, SettingError
+from hopfield_id.estimators import Hopfield
+from hopfield_id.model.builtin import get_model
+from hopfield_id.simulation.online import OnlineEstimator, _checksum
+
+MODEL = get_model("manipulator")
+GOOD = {"x": 0.1, "xdot": 0.0, "u": 1.0}
+
+
+def _filter(**edits: Any) -> StateVariableFilter:
+    return StateVariableFilter(**{"order": 2, "cutoff": 50.0, "sample_period": 1e-3,
+                                  **edits})
+
+
+def _online(**settings: Any) -> OnlineEstimator:
+    est = Hopfield(beta=2.0, lower=MODEL.box.lower, upper=MODEL.box.upper,
+                   theta0=MODEL.theta_nominal)
+    return OnlineEstimator(MODEL, est, signal_filter=_filter(), **settings)
+
+
+def _stream(online: OnlineEstimator, n: int = 40) -> None:
+    for k in range(n):
+        t = 1e-3 * k
+        online.update(t, {"x": np.sin(3 * t), "xdot": 3 * np.cos(3 * t), "u": np.cos(t)})
+
+
+@pytest.mark.parametrize(("edits", "product"), [
+    ({"sample_period": 5e-324}, "2.47e-322"),                # start-up length overflows
+    ({"sample_period": 1e300}, "5e+301"),                    # the exponential is NaN
+    ({"cutoff": 1e200, "order": 3}, "1e+197"),               # omega**2 of the scale
+    ({"cutoff": 1e-300, "sample_period": 1e-300}, "0.0"),    # the product underflows
+])
+def test_a_filter_of_no_finite_discretisation_is_refused(edits: dict[str, Any],
+                                                         product: str) -> None:
+    with pytest.raises(SettingError) as info:
+        _filter(**edits)
+    message = str(info.value)
+    assert message.startswith("cutoff and sample_period: ") and "\n" not in message
+    assert f"(their product {product})" in message and "consistent units" in message
+
+
+@pytest.mark.parametrize(("edits", "expected"), [({"order": 0}, "order must be an integer"),
+                                                 ({"cutoff": float("nan")}, "cutoff must"),
+                                                 ({"sample_period": 0.0}, "sample_period")])
+def test_a_filter_setting_out_of_range_is_named(edits: dict[str, Any], expected: str
+                                                ) -> None:
+    with pytest.raises(SettingError, match=expected):
+        _filter(**edits)
+
+
+@pytest.mark.parametrize(("t", "sample", "expected"), [
+    (0.05, {"x": np.nan, "xdot": 0.0, "u": 0.0}, "channel(s) 'x' at t = 0.05 not finite"),
+    (0.05, {"x": 0.1, "xdot": 0.0, "u": np.inf}, "channel(s) 'u'"),
+    (0.039, GOOD, "time must be strictly increasing"),       # a step of 0
+    (0.01, GOOD, "time must be strictly increasing"),        # a step < 0
+    (0.039 + 5e-324, GOOD, "time must be strictly increasing"),  # rounds to a step of 0
+    (float("nan"), GOOD, "time t = nan is not finite"),
+])
+def test_a_bad_sample_is_one_error_and_changes_nothing(t: float, sample: dict[str, float],
+                                                       expected: str) -> None:
+    online = _online()
+    _stream(online)
+    before = (online.theta.copy(), online._now.filter_state.copy(), online.samples)
+    with pytest.raises(DataError, match=None) as info:
+        online.update(t, sample)
+    assert expected in str(info.value) and "\n" not in str(info.value), str(info.value)
+    np.testing.assert_array_equal(online.theta, before[0])
+    np.testing.assert_array_equal(online._now.filter_state, before[1])
+    assert online.samples == before[2]
+
+
+def test_a_step_that_overflows_is_refused() -> None:
+    online = _online()
+    online.update(-1.7e308, GOOD)
+    with pytest.raises(DataError, match="the step between them overflows to inf"):
+        online.update(1.7e308, GOOD)
+
+
+def _checkpoint(tmp_path: Path) -> Path:
+    online = _online()
+    _stream(online)
+    path = tmp_path / "c.npz"
+    online.save(path)
+    return path
+
+
+def _edit(path: Path, field: str, value: Any) -> None:
+    with np.load(path) as data:
+        arrays = {k: np.array(data[k]) for k in data.files}
+    arrays.pop("checksum")
+    arrays[field] = value(arrays[field]) if callable(value) else value
+    arrays["checksum"] = np.array(_checksum(arrays))
+    np.savez(path, **arrays)
+
+
+def _load(path: Path, **edits: Any) -> OnlineEstimator:
+    est = Hopfield(beta=2.0, lower=MODEL.box.lower, upper=MODEL.box.upper,
+                   theta0=MODEL.theta_nominal)
+    return OnlineEstimator.load(path, MODEL, est, signal_filter=_filter(**edits))
+
+
+@pytest.mark.parametrize(("field", "value", "expected"), [
+    ("filter_state", lambda v: v * np.nan, "field 'filter_state' holds a non-finite value"),
+    ("filter_input", lambda v: v + np.inf, "field 'filter_input' holds a non-finite value"),
+    ("filter_state", lambda v: v.astype(np.int64), "must be a 2-d float array"),
+    ("filter_state", lambda v: np.ascontiguousarray(v.T), "this setup's filter state is"),
+    ("filter_input", lambda v: v[:-1], "this setup's filter state is"),
+    ("has_filter_state", np.array(1), "field 'has_filter_state' must be a boolean"),
+    ("has_filter_state", np.array(False),
+     "field 'has_filter_state' is not set after 40 samples of a filtered setup"),
+    ("count", np.array(0, dtype=np.int64),
+     "field 'count' is 0 but has_filter_state"),
+])
+def test_an_edited_checkpoint_is_refused(tmp_path: Path, field: str, value: Any,
+                                         expected: str) -> None:
+    path = _checkpoint(tmp_path)
+    _edit(path, field, value)
+    with pytest.raises(DataError) as info:
+        _load(path)
+    assert expected in str(info.value) and "\n" not in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize("edits", [{"order": 3}, {"cutoff": 40.0},
+                                   {"sample_period": 2e-3}])
+def test_a_checkpoint_of_another_filter_is_refused(tmp_path: Path, edits: dict[str, Any]
+                                                   ) -> None:
+    path = _checkpoint(tmp_path)
+    with pytest.raises(DataError, match="written for a different model, estimator "
+                                        "hyperparameters, filter"):
+        _load(path, **edits)
+
+
+def test_a_checkpoint_resumes_bit_for_bit(tmp_path: Path) -> None:
+    path = _checkpoint(tmp_path)
+    online, resumed = _online(), _load(path)
+    _stream(online)
+    for o in (online, resumed):
+        o.update(0.05, GOOD)
+    np.testing.assert_array_equal(resumed.theta, online.theta)
+    np.testing.assert_array_equal(resumed._now.filter_state, online._now.filter_state)
+
+
+def test_a_checkpoint_is_not_written_through_a_planted_link(tmp_path: Path) -> None:
+    target = tmp_path / "target.txt"
+    target.write_text("keep")
+    link = tmp_path / "link.npz"
+    os.symlink(target, link)
+    online = _online()
+    _stream(online, 5)
+    with pytest.raises(DataError, match="is a symbolic link"):
+        online.save(link)
+    assert target.read_text() == "keep"
