@@ -513,8 +513,6 @@ def ref_recommended(hp, z, A, y, h):
     scored = (not renew) and z[sc + K.Z_GUARD] <= 0
     su_prev = z[o_su:o_su + n].copy()
     jump = False
-    score = np.zeros(n)  # this sample's score, added to every window with its decay
-    score_e = 0.0
     NWF = n + K.W_FIELDS
     for i in range(m):
         Ri = z[o_R + i * n * n:o_R + (i + 1) * n * n].reshape(n, n)
@@ -540,8 +538,10 @@ def ref_recommended(hp, z, A, y, h):
         if detect and scored:
             bound = clip * np.sqrt(1 + lev)
             ec = min(max(e, -bound), bound)
-            score += h * at * ec
-            score_e += h * lev
+            for k in range(K.N_WINDOWS):
+                wb = o_win + k * NWF
+                z[wb:wb + n] += h * at * ec
+                z[wb + n + K.W_E] += h * lev
     def rebuild():
         z[sc + K.Z_REBUILDS] += 1
         return _stored_matrix(z, n, m)
@@ -606,8 +606,8 @@ def ref_recommended(hp, z, A, y, h):
             f = wb + n
             L = hp[K.HP_WINDOW0] * 4.0**k
             lw = 1 - 1 / L
-            z[wb:wb + n] = (z[wb:wb + n] + score) * lw
-            z[f + K.W_E] = (z[f + K.W_E] + score_e) * (lw * lw)
+            z[wb:wb + n] *= lw
+            z[f + K.W_E] *= lw * lw
             z[f + K.W_AGE] += 1
             z[f + K.W_NEXT] -= 1
             if z[f + K.W_NEXT] > 0:

@@ -633,9 +633,6 @@ def recommended_step(
     clip = hp[HP_CLIP] * math.sqrt(sigma2) if sigma2 > 0.0 else math.inf
     scored = not renew and z[sc + Z_GUARD] <= 0.0
     lev_sum = 0.0
-    # this sample's score and leverage, added to every window with its decay (step 6)
-    score = np.zeros(n)
-    score_e = 0.0
     for i in range(m):
         ey = y[i]
         for j in range(n):
@@ -677,9 +674,11 @@ def recommended_step(
         lev_sum += lev
         if detect and scored:
             ec = min(max(e, -clip * math.sqrt(1.0 + lev)), clip * math.sqrt(1.0 + lev))
-            for j in range(n):
-                score[j] += h * sw * ad[j] * ec
-            score_e += h * lev
+            for w in range(N_WINDOWS):
+                wb = o_win + w * (n + W_FIELDS)
+                for j in range(n):
+                    z[wb + j] += h * sw * ad[j] * ec
+                z[wb + n + W_E] += h * lev
     if renew:
         _rebuild(hp, z, n, m)
         _reset_windows(z, n, o_win)
@@ -723,8 +722,8 @@ def recommended_step(
             L = window0 * 4.0**w
             lw = 1.0 - 1.0 / L
             for j in range(n):
-                z[wb + j] = (z[wb + j] + score[j]) * lw
-            z[f + W_E] = (z[f + W_E] + score_e) * (lw * lw)
+                z[wb + j] *= lw
+            z[f + W_E] *= lw * lw
             z[f + W_AGE] += 1.0
             z[f + W_NEXT] -= 1.0
             if z[f + W_NEXT] > 0.0:
