@@ -95,8 +95,9 @@ class FilteredRegression:
     each regressed state $x_i$ go through the *same* linear time-invariant filter
     $F$ (a [`StateVariableFilter`][hopfield_id.data.StateVariableFilter]), so the
     regression holds exactly up to the filter's start-up transient, with no measured
-    derivative. One implementation for whole records (`samples`) and for streaming
-    (`filter_inputs` then `from_outputs`, one sample at a time).
+    derivative. Whole records go through `samples` (`filter_inputs`, the filter, then
+    `from_outputs`); a stream takes the same maths one sample at a time in one compiled
+    call (``hopfield_id.data._filtered_step.FilteredStep``).
 
     Raises
     ------
