@@ -187,7 +187,29 @@ def dh_frame_deviation(model: Any, count: int = 50, seed: int = 0) -> float:
 
 
 def _relative_rms(pred: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    r"""Relative RMS error per joint [%]: $100\,\mathrm{RMS}(\hat\tau - \tau) /
+    \mathrm{RMS}(\tau)$ over the rows."""
     return 100 * np.sqrt(np.mean((pred - tau) ** 2, axis=0) / np.mean(tau**2, axis=0))
+
+
+def _identification_split(log: JointLog) -> tuple[int, np.ndarray, np.ndarray]:
+    """The identification rows of ``log`` and what every fit on them shares.
+
+    Returns
+    -------
+    n_id : int
+        Identification rows, the first ``IDENTIFY_FRACTION`` of the record.
+    scale : ndarray (n_joints,)
+        Each joint's RMS torque over them: the equations are divided by it, so that
+        every joint weighs alike.
+    dt : ndarray (n_id,)
+        The time step before each identification row's successor (a stale repeat's
+        non-positive step replaced by the median step).
+    """
+    n_id = int(IDENTIFY_FRACTION * log.n_samples)
+    scale = np.sqrt(np.mean(log.tau[:n_id] ** 2, axis=0))
+    dt = np.diff(log.time[: n_id + 1]) if n_id < log.n_samples else np.diff(log.time)
+    return n_id, scale, np.where(dt > 0, dt, np.median(dt))
 
 
 def mass_matrix_min_eigenvalue(model: Any, theta_base: np.ndarray, q: np.ndarray) -> float:
@@ -283,14 +305,11 @@ def run_panda_real(folder: str | Path, *, cutoff: float = CUTOFF_HZ,
     ddq = log.accelerations(cutoff=cutoff)
     Yf = np.ascontiguousarray(model.regressors(log.q, log.dq, ddq, full=True))
     Yb = np.ascontiguousarray(model.regressors(log.q, log.dq, ddq))
-    n_id = int(IDENTIFY_FRACTION * log.n_samples)
+    n_id, scale, dt = _identification_split(log)
     tau = log.tau
-    scale = np.sqrt(np.mean(tau[:n_id] ** 2, axis=0))
     Ab = Yb[:n_id] / scale[None, :, None]
     Af = Yf[:n_id] / scale[None, :, None]
     y = tau[:n_id] / scale[None, :]
-    dt = np.diff(log.time[: n_id + 1]) if n_id < log.n_samples else np.diff(log.time)
-    dt = np.where(dt > 0, dt, np.median(dt))
     ts = float(np.median(dt))
     box = model.box
     d = np.asarray(box.half_width)

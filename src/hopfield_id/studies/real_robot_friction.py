@@ -91,6 +91,13 @@ from ..errors import DataError, SettingError
 from ..estimators import ExtendedKalmanFilter, HighOrderHopfield
 from ..model.graybox import GrayBoxModel
 from ..model.parameters import Parameter
+from .real_robot import (
+    JOINTS,
+    _identification_split,
+    _relative_rms,
+    panda_arm_model,
+    read_author_bounds,
+)
 
 __all__ = [
     "BATCH_STARTS",
@@ -252,10 +259,6 @@ def _beta(qd: np.ndarray, half_width: np.ndarray, nominal: np.ndarray,
         return beta, float("nan")
     rho = 2 * _KAPPA * ts * float(np.linalg.eigvalsh(DRD)[-1]) / beta
     return beta, 1.0 / rho
-
-
-def _relative_rms(pred: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    return 100 * np.sqrt(np.mean((pred - tau) ** 2, axis=0) / np.mean(tau**2, axis=0))
 
 
 def _online(name: str, model: GrayBoxModel, beta: float, sigma2: float, p0: np.ndarray,
@@ -540,8 +543,6 @@ def run_panda_sigmoid_friction(folder: str | Path, *,
     DataError
         A damaged record, or a chosen joint that does not move on the identification rows.
     """
-    from .real_robot import IDENTIFY_FRACTION, JOINTS, panda_arm_model, read_author_bounds
-
     if isinstance(joints, str | bytes) or not isinstance(joints, tuple | list) or not all(
             isinstance(j, int | np.integer) and not isinstance(j, bool) for j in joints):
         raise SettingError(f"joints must be a tuple of distinct integers among 1..7; got "
@@ -559,9 +560,8 @@ def run_panda_sigmoid_friction(folder: str | Path, *,
     model = panda_arm_model(read_author_bounds(folder))
     ddq = log.accelerations(cutoff=cutoff)
     Yb = np.asarray(model.regressors(log.q, log.dq, ddq))
-    n_id = int(IDENTIFY_FRACTION * log.n_samples)
+    n_id, scale, dt = _identification_split(log)
     tau = log.tau
-    scale = np.sqrt(np.mean(tau[:n_id] ** 2, axis=0))
     A = (Yb[:n_id] / scale[None, :, None]).reshape(-1, Yb.shape[2])
     theta = np.linalg.lstsq(A, (tau[:n_id] / scale).reshape(-1), rcond=None)[0]
     names = list(model.parameter_names)
@@ -571,8 +571,6 @@ def run_panda_sigmoid_friction(folder: str | Path, *,
     # rigid-body torque plus the offsets: what the sigmoid replaces is viscous + Coulomb
     base_pred = np.einsum("kij,j->ki", Yb, rigid)
     full_pred = np.einsum("kij,j->ki", Yb, theta)
-    dt = np.diff(log.time[: n_id + 1])
-    dt = np.where(dt > 0, dt, np.median(dt))
     cols = [j - 1 for j in joints]
     errors: dict[str, np.ndarray] = {
         "viscous_coulomb_offset": _relative_rms(full_pred[n_id:, cols], tau[n_id:, cols])}
