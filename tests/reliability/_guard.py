@@ -28,6 +28,20 @@ TIME_LIMIT = 10.0
 MEMORY_LIMIT = 1 << 30
 
 
+def warm_text_columns() -> None:
+    """Read a CSV text column once in this (the parent) process.
+
+    pandas keeps text columns in pyarrow, whose allocator reserves a large address range
+    on first use; reserved in the parent, it is part of the size each forked child starts
+    from, and ``RLIMIT_AS`` bounds only what a case allocates beyond it.
+    """
+    import io
+
+    import pandas as pd
+
+    pd.read_csv(io.StringIO("t,label\n0.0,a\n0.1,b\n"))
+
+
 def _status_kib(field: str) -> int:
     with open("/proc/self/status") as status:
         for line in status:

@@ -19,7 +19,7 @@ import pytest
 from hopfield_id.data.recordings import load_recording
 from hopfield_id.errors import DataError
 
-from ._guard import MEMORY_LIMIT, TIME_LIMIT, run_guarded
+from ._guard import MEMORY_LIMIT, TIME_LIMIT, run_guarded, warm_text_columns
 
 GOOD = "t,x,u\n0.0,1.5,-2.0\n0.1,2.5,-3.0\n0.2,3.5,-4.0\n"
 
@@ -113,14 +113,8 @@ def _write(path: Path, contents: str | bytes) -> None:
 
 
 @pytest.fixture(scope="module", autouse=True)
-def _warm_allocators(tmp_path_factory: pytest.TempPathFactory) -> None:
-    # pandas keeps text columns in pyarrow, whose allocator reserves a large address
-    # range on first use; reserved in the parent, it is part of the size each forked
-    # child starts from, and RLIMIT_AS bounds only what a case allocates beyond it.
-    path = tmp_path_factory.mktemp("warm") / "warm.csv"
-    path.write_text("t,label\n0.0,a\n0.1,b\n")
-    with pytest.raises(DataError):
-        load_recording(path)
+def _warm_allocators() -> None:
+    warm_text_columns()
 
 
 def _load(path: Path, kwargs: dict[str, Any]) -> dict[str, Any]:

@@ -26,7 +26,7 @@ from hopfield_id.data.joint_logs import (
 )
 from hopfield_id.errors import DataError, SettingError
 
-from ._guard import MEMORY_LIMIT, TIME_LIMIT, run_guarded
+from ._guard import MEMORY_LIMIT, TIME_LIMIT, run_guarded, warm_text_columns
 
 N = 40
 T = np.arange(N) * 1e-3
@@ -204,14 +204,8 @@ AT_THE_MEMORY_BOUND = {"text: a 1 GiB time file of one NUL line",
 
 
 @pytest.fixture(scope="module", autouse=True)
-def _warm_allocators(tmp_path_factory: pytest.TempPathFactory) -> None:
-    # pandas keeps text columns in pyarrow, whose allocator reserves a large address
-    # range on first use; reserved in the parent, it is part of the size each forked
-    # child starts from, and RLIMIT_AS bounds only what a case allocates beyond it.
-    path = tmp_path_factory.mktemp("warm") / "warm.csv"
-    path.write_text("t,q_a,dq_a,tau_a\n0,a,2,3\n1,b,3,4\n")
-    with pytest.raises(DataError):
-        read_joint_csv(path)
+def _warm_allocators() -> None:
+    warm_text_columns()
 
 
 @pytest.mark.parametrize("case", list(CASES))
