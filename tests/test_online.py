@@ -621,9 +621,18 @@ def test_filtered_step_refuses_a_non_finite_start_and_a_misshapen_checkpoint(
     state, held = step.init()
     state[:], held[:] = 7.0, 8.0
     out = np.zeros(step.width)
-    with pytest.raises(DataError, match="initial must be 5 finite values"):
+    with pytest.raises(DataError, match="the filter input 'xdot' \\(a regressed state\\) "
+                                        "is inf, which is not finite"):
+        step(np.array([0.0, np.inf, 1.0, 0.0]), state, held, out, np.nan, True)
+    with pytest.raises(DataError, match=r"A\[0, 0\] \(an entry of the regressor\) is nan"):
         step(np.array([np.inf, 0.0, 1.0, 0.0]), state, held, out, np.nan, True)
     assert np.all(state == 7.0) and np.all(held == 8.0) and np.all(out == 0.0)
+    # After the first sample too, and for a finite input beyond sqrt(float max).
+    for first, dt in ((False, TS), (False, 2 * TS), (True, np.nan)):
+        with pytest.raises(DataError, match=r"A\[0, 2\] \(an entry of the regressor\) is "
+                                            r"1e\+200, which exceeds 1.34e\+154"):
+            step(np.array([0.1, 0.0, 1e200, 0.0]), state, held, out, dt, first)
+        assert np.all(state == 7.0) and np.all(held == 8.0) and np.all(out == 0.0)
     # A checkpoint whose filter state has another shape (checksum recomputed) is refused
     # before the compiled step could index it.
     online = _filtered_online()

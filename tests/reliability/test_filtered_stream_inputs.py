@@ -170,3 +170,70 @@ def test_a_checkpoint_is_not_written_through_a_planted_link(tmp_path: Path) -> N
     with pytest.raises(DataError, match="is a symbolic link"):
         online.save(link)
     assert target.read_text() == "keep"
+
+
+def _signal(t: float) -> dict[str, float]:
+    return {"x": np.sin(3 * t), "xdot": 3 * np.cos(3 * t), "u": np.cos(t)}
+
+
+def _after(online: OnlineEstimator, start: int, stop: int) -> int:
+    """Stream samples ``start`` to ``stop`` (1 ms apart); return how many were refused."""
+    refused = 0
+    for k in range(start, stop):
+        try:
+            online.update(1e-3 * k, _signal(1e-3 * k))
+        except DataError:
+            refused += 1
+    return refused
+
+
+@pytest.mark.parametrize("spike", [1e300, 1e160, 1.35e154, -1e200, np.finfo(float).max])
+def test_one_huge_filter_input_is_one_refusal_not_thousands(spike: float) -> None:
+    # The input u enters A[0, 2] unfiltered; a linear filter kept 1e300 in its state for
+    # ln(1e300 / 1e154)/(omega T_s) = 6700 samples, each refused as it overflowed the
+    # estimator's squares.
+    reference, online = _online(), _online()
+    _stream(reference, 200)
+    _stream(online, 200)
+    before = (online.theta.copy(), online._now.filter_state.copy(), online.samples)
+    with pytest.raises(DataError) as info:
+        online.update(0.2, {**_signal(0.2), "u": spike})
+    message = str(info.value)
+    assert message.startswith(f"sample at t = 0.2: the filter input A[0, 2] (an entry of "
+                              f"the regressor) is {spike:.3g}, which exceeds 1.34e+154")
+    assert "\n" not in message and "'skip' or 'hold' go on instead" in message
+    np.testing.assert_array_equal(online.theta, before[0])
+    np.testing.assert_array_equal(online._now.filter_state, before[1])
+    assert online.samples == before[2]
+    # The stream goes on as if the sample had not come.
+    assert _after(online, 201, 1500) == 0
+    assert _after(reference, 201, 1500) == 0
+    np.testing.assert_array_equal(online.theta, reference.theta)
+
+
+def test_a_huge_filter_input_follows_the_bad_sample_policy() -> None:
+    runs = {}
+    for policy in ("skip", "hold"):
+        online = _online(bad_samples=policy)
+        _stream(online, 200)
+        online.update(0.2, {**_signal(0.2), "u": 1e300})  # no error
+        assert _after(online, 201, 1200) == 0
+        runs[policy] = online.theta
+    skipped, held = _online(), _online()
+    _stream(skipped, 200)
+    _stream(held, 200)
+    held.update(0.2, _signal(0.199))  # the previous row in its place
+    _after(skipped, 201, 1200)
+    _after(held, 201, 1200)
+    np.testing.assert_array_equal(runs["skip"], skipped.theta)
+    np.testing.assert_array_equal(runs["hold"], held.theta)
+
+
+def test_a_large_filter_input_within_the_range_is_data() -> None:
+    # Below sqrt(float max) a value is taken: an outlier is data, and the bounded
+    # network saturates on it as the least-squares solution of the record would.
+    online = _online()
+    _stream(online, 200)
+    online.update(0.2, {**_signal(0.2), "u": 1.3e154})
+    assert _after(online, 201, 400) == 0
+    assert np.all(np.isfinite(online.theta))

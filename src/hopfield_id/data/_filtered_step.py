@@ -41,6 +41,11 @@ _inline = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy"
 
 # Buffer header: order k, channels C, outputs m, regressor entries m n.
 _HEADER = 4
+#: Largest filter input taken: the square root of the largest float. A linear filter keeps
+#: an input in its state for ln(|v|)/(omega T_s) samples, and every regression sample made
+#: from a state beyond it squares to inf in the estimator (|A|^2, the gains): one input of
+#: 1e300 would have every later sample refused for thousands of samples.
+LARGEST_INPUT = 1.7976931348623157e308 ** 0.5
 
 
 @_inline
@@ -63,9 +68,10 @@ def _step(mem: Any, exprs: Any, row: Any, state: Any, held: Any, out: Any,
 
     ``code`` 0: first sample (the filter starts at rest at this input); 1: a step of the
     nominal period; 2: a step of another length (its transition in the buffer). Returns
-    1, touching nothing but the input scratch, when a first sample's input is not
-    finite (the filter state would be); 0 otherwise. Offsets index ``mem`` directly: a
-    view per array would count references to ``mem`` on every call.
+    1, touching nothing but the input scratch, when an input is not finite or beyond
+    ``LARGEST_INPUT`` in magnitude (the filter state would carry it); 0 otherwise.
+    Offsets index ``mem`` directly: a view per array would count references to ``mem`` on
+    every call.
     """
     k = int(mem[0])
     C = int(mem[1])
@@ -86,10 +92,10 @@ def _step(mem: Any, exprs: Any, row: Any, state: Any, held: Any, out: Any,
         mem[o_v + m + j] = exprs[j]
     for i in range(m):
         mem[o_v + m + mn + i] = -exprs[mn + i]
+    for c in range(C):
+        if not abs(mem[o_v + c]) <= LARGEST_INPUT:  # NaN fails too
+            return 1
     if code == 0:
-        for c in range(C):
-            if not np.isfinite(mem[o_v + c]):
-                return 1
         for c in range(C):
             state[c, 0] = mem[o_v + c]
             for j in range(1, k):
@@ -201,8 +207,9 @@ class FilteredStep:
         Raises
         ------
         DataError
-            A first sample whose filter input is not finite (``state`` and ``held`` are
-            left as they were).
+            A filter input (a regressed state, an entry of $A$ or of $-b$) that is not
+            finite or exceeds ``LARGEST_INPUT`` = 1.34e154 in magnitude, naming it;
+            ``state``, ``held`` and ``out`` are left as they were.
         """
         self._row(row, self._exprs)
         if first:
@@ -216,9 +223,27 @@ class FilteredStep:
             self._mem[o + k * k:o + k * k + k] = gamma
             code = 2
         if _step(self._mem, self._exprs, row, state, held, out, code):
-            C = self.channels
-            start = self._mem.size - C - C * self._k  # the inputs' scratch
-            # The filter's own refusal of a start at a non-finite value.
-            self.filtered.svf.init(C, self._mem[start:start + C])
-            raise DataError(f"the filter inputs at the first sample are not finite: "
-                            f"{self._mem[start:start + C]!r}")
+            raise self._refusal()
+
+    def _refusal(self) -> DataError:
+        """The error for the inputs the kernel refused, naming the first bad one."""
+        C = self.channels
+        start = self._mem.size - C - C * self._k  # the inputs' scratch
+        inputs = self._mem[start:start + C]
+        reg = self.filtered.regression
+        m, n = reg.m, reg.n
+        c = int(np.flatnonzero(~(np.abs(inputs) <= LARGEST_INPUT))[0])
+        if c < m:
+            name = f"{self.filtered.model.regressed[c]!r} (a regressed state)"
+        elif c < m + m * n:
+            i, j = divmod(c - m, n)
+            name = f"A[{i}, {j}] (an entry of the regressor)"
+        else:
+            name = f"b[{c - m - m * n}] (the regressor's output term)"
+        value = float(inputs[c])
+        why = ("is not finite" if not np.isfinite(value) else
+               f"exceeds {LARGEST_INPUT:.3g} in magnitude (the filter would keep it in its "
+               "state and every later sample would overflow the estimator's squares)")
+        return DataError(f"the filter input {name} is {value:.3g}, which {why}; the sample was "
+                         "refused and the filter state left unchanged (rescale the signals "
+                         "if such values are real)")

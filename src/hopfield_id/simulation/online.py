@@ -219,7 +219,12 @@ class OnlineEstimator:
         sample and raises a [`DataError`][hopfield_id.errors.DataError] naming the refused sample's
         time;
         ``"skip"`` drops it (the estimate is held over its interval); ``"hold"`` uses the
-        previous sample in its place. In every case later samples go on normally.
+        previous sample in its place. With a filter, a sample whose filter inputs (the
+        regressed states, the entries of $A$ and $b$) are not finite or exceed
+        $\\sqrt{1.8\\times 10^{308}} = 1.34\\times 10^{154}$ in magnitude is refused before
+        it enters the filter state, which would keep it for $\\ln|v|/(\\omega T_s)$
+        samples: ``"raise"`` raises, ``"skip"`` ignores it, ``"hold"`` filters the
+        previous row in its place. In every case later samples go on normally.
     sample_period : float, optional
         Nominal sampling period $T_s$ of the stream (default: the filter's
         ``sample_period``, else the estimator's own ``sample_period`` if it has one, as
@@ -646,11 +651,25 @@ class OnlineEstimator:
             free = now.free
             out, A, y, a0 = self._slots[free]
             filter_state, filter_input = now.filter_state, now.filter_input
-            if filter_state is None or filter_input is None:
+            first = filter_state is None or filter_input is None
+            if first:
                 filter_state, filter_input = self._filter_step.init()
-                self._filter_step(row, filter_state, filter_input, out, dt, True)
-            else:
-                self._filter_step(row, filter_state, filter_input, out, dt, False)
+            try:
+                self._filter_step(row, filter_state, filter_input, out, dt, first)
+            except DataError as exc:  # refused, the filter state unchanged
+                # A filter input out of range is a bad value of the sample: the policy of
+                # a bad channel applies.
+                if self.bad_samples == "raise" or now.last_row is None:
+                    if self.bad_samples == "skip":
+                        return self.theta
+                    raise DataError(
+                        f"sample at t = {t!r}: {exc}"
+                        + ("; bad_samples='skip' or 'hold' go on instead"
+                           if self.bad_samples == "raise" else "; nothing to hold")) from None
+                if self.bad_samples == "skip":
+                    return self.theta
+                row = now.last_row
+                self._filter_step(row, filter_state, filter_input, out, dt, first)
         elif self._row_fn is not None:
             # What LinearRegression.samples computes for this one row (its record checks
             # are the row's, done above), by the same compiled function.
