@@ -765,10 +765,12 @@ def recommended_step(
             z[f + W_MU] += a * (Tc - z[f + W_MU])
             z[f + W_M2] += a * (Tc * Tc - z[f + W_M2])
             z[f + W_COUNT] += 1.0
-            # The young null: learnt only early in each segment (after a restart or a
-            # halving). A drift makes the statistic grow with the segment's age, a model
-            # error or coloured noise does not; persistently above the young null, the
-            # information is halved (a shorter memory while the data keep disagreeing).
+            # The young null: learnt only over the first SEGMENT_LEARNING evaluations of
+            # each segment (after a restart or a renewed output scale; a shortening of
+            # the memory does not start it again). A drift makes the statistic grow with
+            # the segment's age, a model error or coloured noise does not; persistently
+            # above the young null, the information is multiplied by
+            # max(1/4, level/T^y) (a shorter memory while the data keep disagreeing).
             # The young statistic is in the young residual variance's units: a drift
             # raises the fit's own variance with the misfit it causes, and normalising by
             # today's variance would cancel the growth the young null is there to see (in
