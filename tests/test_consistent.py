@@ -132,3 +132,72 @@ def test_bad_settings_are_refused_by_name() -> None:
     with pytest.raises(SettingError, match="solve_every"):
         PhysicallyConsistentLS(bodies=est.bodies, prior=est.prior, prior_weight=1.0,
                                solve_every=0)
+
+
+def _two_phases(seed: int, weight: float, solve_every: int = 1):
+    """Two bodies, friction-like bounded coordinates; the second body changes between
+    the phases to another realisable body (a grasped payload)."""
+    rng = np.random.default_rng(seed)
+    est, _, _ = _problem(seed)
+    est = PhysicallyConsistentLS(bodies=est.bodies, prior=est.prior, prior_weight=weight,
+                                 lower=est.lower, upper=est.upper, solve_every=solve_every)
+    before = np.asarray(est.prior) * np.r_[np.full(20, 1.1), 1.0, 1.0, 1.0]
+    after = before.copy()
+    after[10:20] += _body(rng)
+    A1, A2 = rng.normal(size=(150, 2, est.n)), rng.normal(size=(60, 2, est.n))
+    return est, (A1, A1 @ before), (A2, A2 @ after), after
+
+
+def test_a_release_keeps_only_what_the_data_said_about_the_other_coordinates() -> None:
+    est, (A1, y1), _, _ = _two_phases(8, 1e-3)
+    z = est.run(A1, y1, 0.01).final_state
+    est.release(z, np.arange(10, 20))
+    H, g = est.information(z)
+    # Independently: the old rows with the changed body's columns projected out.
+    rows, ys = A1.reshape(-1, est.n), y1.reshape(-1)
+    changed = np.zeros(est.n, dtype=bool)
+    changed[10:20] = True
+    Q, _ = np.linalg.qr(rows[:, changed])
+    keep = rows[:, ~changed] - Q @ (Q.T @ rows[:, ~changed])
+    expected_H = keep.T @ keep
+    np.testing.assert_allclose(H[np.ix_(~changed, ~changed)], expected_H,
+                               rtol=1e-9, atol=1e-9 * np.abs(expected_H).max())
+    np.testing.assert_allclose(g[~changed], keep.T @ (ys - Q @ (Q.T @ ys)),
+                               rtol=1e-9, atol=1e-9 * np.abs(g).max())
+    assert not H[changed].any() and not H[:, changed].any() and not g[changed].any()
+
+
+def test_after_a_release_the_changed_body_is_found_from_the_new_samples() -> None:
+    est, (A1, y1), (A2, y2), after = _two_phases(9, 1e-6)
+    told = est.run(A1, y1, 0.01).final_state
+    untold = told.copy()
+    est.release(told, np.arange(10, 20))
+    told = est.run(A2, y2, 0.01, state=told).final_state
+    untold = est.run(A2, y2, 0.01, state=untold).final_state
+    scale = np.abs(after).max()
+    assert np.max(np.abs(est.theta(told) - after)) <= 1e-6 * scale
+    assert np.max(np.abs(est.theta(untold) - after)) >= 1e-2 * scale
+    assert est.pseudo_inertia_eigenvalues(est.theta(told)).min() > 0
+
+
+def test_a_release_solves_every_sample_for_solve_every_squared_samples() -> None:
+    est, (A1, y1), (A2, y2), _ = _two_phases(10, 1e-3, solve_every=5)
+    z = est.run(A1, y1, 0.01).final_state
+    est.release(z, np.arange(10, 20))
+    solves = [est.solver_report(z)["solves"]]
+    for k in range(40):
+        est.update(z, A2[k], y2[k], 0.01)
+        solves.append(est.solver_report(z)["solves"])
+    steps = np.diff(solves)
+    assert np.all(steps[:25] == 1) and steps[25:].sum() == 3  # then every fifth sample
+
+
+@pytest.mark.parametrize("coordinates", [[], [[10, 11]], [10, 10], [-1], [23], ["10"],
+                                         [True, False], [1.0]])
+def test_a_release_of_bad_coordinates_is_refused(coordinates: list) -> None:
+    est, (A1, y1), _, _ = _two_phases(11, 1e-3)
+    z = est.run(A1[:5], y1[:5], 0.01).final_state
+    before = z.copy()
+    with pytest.raises(SettingError, match="coordinates must be"):
+        est.release(z, coordinates)
+    np.testing.assert_array_equal(z, before)

@@ -327,9 +327,10 @@ def newton_solve(theta: np.ndarray, H: np.ndarray, g: np.ndarray, bodies: np.nda
 #: iterate and is counted in the estimator's ``solver_report``.
 MAX_NEWTON = 50
 
-# State layout after theta (n), H (n*n), g (n):
-_SAMPLES, _SINCE, _ITERATIONS, _UNCONVERGED, _DECREMENT, _SOLVES = range(6)
-_TAIL = 6
+# State layout after theta (n), H (n*n), g (n); _BURST counts the samples still to be
+# solved one by one after a release.
+_SAMPLES, _SINCE, _ITERATIONS, _UNCONVERGED, _DECREMENT, _SOLVES, _BURST = range(7)
+_TAIL = 7
 
 
 @_jit
@@ -349,8 +350,9 @@ def step_sample(z: np.ndarray, n: int, A: np.ndarray, y: np.ndarray, w: np.ndarr
     accumulate(H, g, A, y, w, forget)
     tail[_SAMPLES] += 1.0
     tail[_SINCE] += 1.0
-    if tail[_SINCE] >= solve_every:
+    if tail[_SINCE] >= solve_every or tail[_BURST] > 0.0:
         tail[_SINCE] = 0.0
+        tail[_BURST] = max(tail[_BURST] - 1.0, 0.0)
         it, dec = newton_solve(theta, H, g, bodies, E, J0inv, lower, upper, phi0, dphi0,
                                   prior, free, weight, 0.0, MAX_NEWTON)
         tail[_ITERATIONS] += it

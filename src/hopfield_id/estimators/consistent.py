@@ -54,9 +54,11 @@ import numpy as np
 from ..errors import DataError, SettingError
 from . import _kernels_consistent as _k
 from ._kernels_consistent import (
+    _BURST,
     _DECREMENT,
     _ITERATIONS,
     _SAMPLES,
+    _SINCE,
     _SOLVES,
     _TAIL,
     _UNCONVERGED,
@@ -347,6 +349,66 @@ class PhysicallyConsistentLS:
                         a["phi0"], a["dphi0"], a["prior"], a["free"], float(self.prior_weight),
                         0.0, MAX_NEWTON)
         return state
+
+    def release(self, state: np.ndarray, coordinates: Any) -> np.ndarray:
+        r"""An announced change of the coordinates $l$ (e.g. a grasped payload, which
+        changes only the last body): forget what the data said about them, keep what
+        they said about the others; in place, returns ``state``.
+
+        With $o$ the other coordinates, the data term
+        $\tfrac12\theta^\top H\theta - g^\top\theta$ is minimised over the old
+        values of $\theta_l$ (the samples so far are of the robot before the change,
+        whose $\theta_l$ is no longer the one estimated), which leaves on $\theta_o$
+
+        $$
+        H_{oo} - H_{ol}H_{ll}^{+}H_{lo}, \qquad g_o - H_{ol}H_{ll}^{+}g_l ,
+        $$
+
+        the Schur complement (exact also where the data left $H_{ll}$ singular, by the
+        pseudo-inverse), and no information on $\theta_l$: only the prior holds them
+        until new samples come. The estimate is solved now, and at each of the next
+        ``solve_every**2`` samples, after which the cadence resumes: a solve held over
+        ``solve_every`` samples then lags by at most $1/$``solve_every`` of the
+        information gathered since the change (right after it, a held estimate would lag
+        by all of it).
+
+        Parameters
+        ----------
+        state : ndarray
+            A state of this estimator (changed in place).
+        coordinates : array_like of int
+            The indices in $\theta$ that changed (e.g. ``bodies[-1]``, the last body's 10).
+
+        Returns
+        -------
+        ndarray
+            ``state``.
+        """
+        n = self.n
+        raw = np.asarray(coordinates)
+        if raw.dtype.kind not in "iu" or raw.ndim != 1 or raw.size == 0:
+            raise SettingError("coordinates must be a non-empty 1-D array of integer indices")
+        changed = raw.astype(np.int64)
+        if changed.min() < 0 or changed.max() >= n or np.unique(changed).size != changed.size:
+            raise SettingError(f"coordinates must be distinct indices in [0, {n})")
+        state = self._state(state, in_place=True, full=True)
+        H = state[n:n + n * n].reshape(n, n)
+        g = state[n + n * n:2 * n + n * n]
+        o = np.setdiff1d(np.arange(n), changed)
+        Hll, Hol = H[np.ix_(changed, changed)], H[np.ix_(o, changed)]
+        vals, vecs = np.linalg.eigh(0.5 * (Hll + Hll.T))
+        keep = vals > n * np.finfo(float).eps * max(float(vals.max(initial=0.0)), 0.0)
+        pinv = (vecs[:, keep] / vals[keep]) @ vecs[:, keep].T
+        Hoo = H[np.ix_(o, o)] - Hol @ pinv @ Hol.T
+        go = g[o] - Hol @ (pinv @ g[changed])
+        H[:] = 0.0
+        H[np.ix_(o, o)] = 0.5 * (Hoo + Hoo.T)
+        g[:] = 0.0
+        g[o] = go
+        tail = state[2 * n + n * n:]
+        tail[_SINCE] = 0.0
+        tail[_BURST] = float(int(self.solve_every) ** 2)
+        return self.solve(state)
 
     def _weights(self, m: int) -> np.ndarray:
         if self.output_weights is None:
