@@ -8,7 +8,7 @@ operations in the same order, so every number must be *equal*, not merely close;
 when the move was made: a relative difference of 0 on every golden number. The fields of
 the recommended estimator (keys naming ``recommended``, its row of the compare table) were
 rewritten when its rules changed since (CHANGELOG.md), and the closed loop's consistent
-controllers are checked against their targets instead; every other number is still the one
+controllers (added since) are checked against their targets instead; every other number is still the one
 of f158387. Timings (``*_us``, ``us_per_sample``) depend on the machine and are left out of
 the files, which are compared key by key over the golden keys.
 """
@@ -100,20 +100,23 @@ def test_example_panda_closed_loop_metrics(tmp_path: Path) -> None:
             assert (v["inertia_eigenvalue_min_estimate"] > 0) == (
                 v["inertia_ratio_min_estimate"] > 0), name
     # The consistent estimator in the loop without a guard (docs/real-robot.md, "In the
-    # control loop"), warm and cold, measured on this run: every estimate a realisable
-    # robot, so sym(M_hat) > 0 along the run (smallest eigenvalue 3.7e-3 to 5.4e-3 kg m^2);
-    # the payload mass within the 5 % target (4.2 %); the after-grasp tracking RMS 37x the
-    # true-parameter controller's, NOT the 1.5x target: the grasp transient, which only
-    # the exact payload within 20 ms of the grasp would keep below 1.5x (measured with the
-    # true parameters switched in late).
+    # control loop"), warm and cold, told of the grasp (PandaClosedLoop.announce_grasp),
+    # measured on this run: every estimate a realisable robot, so sym(M_hat) > 0 along the
+    # run (smallest eigenvalue 3.7e-3 to 5.6e-3 kg m^2); the payload mass within the 5 %
+    # target (0.03 % and 0.05 %); the after-grasp tracking RMS within the 1.5x target of the
+    # true-parameter controller's (1.001x and 1.023x).
     true_after = m["fixed_true"]["tracking_rms_after"]
     for name in CONSISTENT:
         c = m[name]
         assert c["status"] == "completed" and c["guard"] is None, name
         assert c["inertia_eigenvalue_min"] == c["inertia_eigenvalue_min_estimate"] > 1e-3, name
         assert c["inertia_ratio_min"] > 0.05, name
-        assert c["payload_mass_error_end"] < 0.05, name
-        assert 25 < c["tracking_rms_after"] / true_after < 50, name
+        assert c["payload_mass_error_end"] < 0.01, name
+        assert c["tracking_rms_after"] / true_after < 1.1, name
+    assert s["design"]["consistent"]["announce_grasp"] is True
+    assert s["design"]["consistent"]["memory_s"] is None
+
+
 @pytest.mark.slow
 def test_compare_panda_table_and_identifiability(tmp_path: Path) -> None:
     # 13 min of CPU: kept out of the default run. The table is compared as written

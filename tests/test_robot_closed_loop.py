@@ -265,15 +265,57 @@ def test_consistent_estimator_keeps_the_loop_without_a_guard() -> None:
     assert table.loc["ce_consistent_cold_unguarded", "status"] == "completed"
 
 
-def test_consistent_prior_weight_is_the_map_weight() -> None:
-    """gamma = sigma^2 / (4 s^2) with s = r / sqrt(3) the standard deviation of U(1 - r,
-    1 + r): 3.33e-3 for the Panda setup's 1 % noise and 15 % spread; it scales as sigma^2
-    and 1/r^2, and a setup without spread is refused by name."""
+def test_consistent_prior_weight_matches_the_setups_own_perturbation() -> None:
+    """gamma = L P sigma^2 / (2 E[sum_b D_b]) with the expectation over the setup's own
+    draws of its links (mass, centre of mass, inertia): the construction of the drawn
+    links agrees with Pinocchio's, the weight scales as sigma^2, and bad spreads are
+    refused."""
+    pin = pytest.importorskip("pinocchio")
+    from hopfield_id.estimators.consistent import pseudo_inertia
+
     panda = PandaClosedLoop().panda
-    assert robot_closed_loop.consistent_prior_weight(panda) == pytest.approx(1 / 300, rel=1e-12)
-    wider = replace(panda, torque_noise=0.02, mass_spread=0.3, inertia_spread=0.1)
-    assert robot_closed_loop.consistent_prior_weight(wider) == pytest.approx(1 / 300,
-                                                                            rel=1e-12)
-    with pytest.raises(SettingError, match="mass_spread or inertia_spread"):
-        robot_closed_loop.consistent_prior_weight(replace(panda, mass_spread=0.0,
-                                                          inertia_spread=0.0))
+    gamma = robot_closed_loop.consistent_prior_weight(panda)
+    # The same draws (seed 0, in the same order) through Pinocchio's Inertia.
+    rng = np.random.default_rng(0)
+    k = robot_closed_loop.PRIOR_DRAWS
+    total = 0.0
+    for row in panda.model().link_parameters_nominal:
+        body = pin.Inertia.FromDynamicParameters(np.array(row))
+        m2 = body.mass * rng.uniform(1 - panda.mass_spread, 1 + panda.mass_spread, k)
+        c2 = body.lever + rng.uniform(-panda.com_spread, panda.com_spread, (k, 3))
+        s2 = rng.uniform(1 - panda.inertia_spread, 1 + panda.inertia_spread, k)
+        pis = np.array([pin.Inertia(m2[d], c2[d], body.inertia * s2[d]).toDynamicParameters()
+                        for d in range(0, k, 8)])
+        M = np.linalg.inv(pseudo_inertia(row)) @ pseudo_inertia(pis)
+        total += float(np.mean(-np.linalg.slogdet(M)[1] + np.trace(M, axis1=1, axis2=2) - 4))
+    # every eighth draw: the same expectation to its Monte Carlo error (a few per cent)
+    assert gamma == pytest.approx(35 * panda.torque_noise**2 / (2 * total), rel=0.1)
+    assert gamma == pytest.approx(6.25e-5, rel=0.01)
+    louder = replace(panda, torque_noise=0.02)
+    assert robot_closed_loop.consistent_prior_weight(louder) == pytest.approx(4 * gamma,
+                                                                             rel=1e-12)
+    for bad in ({"mass_spread": 0.0, "inertia_spread": 0.0, "com_spread": 0.0},
+                {"mass_spread": float("nan")}, {"com_spread": -0.01}):
+        with pytest.raises(SettingError, match="mass_spread, com_spread and inertia_spread"):
+            robot_closed_loop.consistent_prior_weight(replace(panda, **bad))
+
+def test_an_announced_grasp_releases_the_last_link() -> None:
+    """Told of the grasp, the consistent estimator forgets the last link (which the
+    payload joins) and keeps the rest with no forgetting; not told, it forgets with a 1 s
+    memory. Cold, 1 s before and after the grasp, measured: 3.3x the true-parameter
+    controller's after-grasp tracking and 8 % payload error told, 52x and 39 % not."""
+    ratios, errors = {}, {}
+    for told in (True, False):
+        result = run_panda_closed_loop(setup=replace(short(), announce_grasp=told),
+                                       controllers=("fixed_true",
+                                                    "ce_consistent_cold_unguarded"))
+        m = result.metrics
+        c = m["ce_consistent_cold_unguarded"]
+        assert c["status"] == "completed" and c["inertia_eigenvalue_min"] > 0
+        ratios[told] = c["tracking_rms_after"] / m["fixed_true"]["tracking_rms_after"]
+        errors[told] = c["payload_mass_error_end"]
+        design = result.summary["design"]["consistent"]
+        assert design["announce_grasp"] is told
+        assert design["memory_s"] == (None if told else robot_closed_loop.CONSISTENT_MEMORY)
+    assert ratios[True] < 5 < 20 < ratios[False]
+    assert errors[True] < 0.15 < 0.3 < errors[False]

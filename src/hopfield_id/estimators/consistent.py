@@ -69,7 +69,17 @@ from ._kernels_consistent import (
 from ._refusals import nonfinite_update_error, overflow_run_error
 from .base import EstimatorRun, _as_float_array, sample_periods
 
-__all__ = ["PhysicallyConsistentLS"]
+__all__ = ["PhysicallyConsistentLS", "pseudo_inertia"]
+
+
+def pseudo_inertia(parameters: Any) -> np.ndarray:
+    r"""The 4 × 4 pseudo-inertia $J = egin{pmatrix} 	frac12\operatorname{tr}(I)\,1 - I
+    & h \ h^	op & m\end{pmatrix}$ of bodies given by their 10 inertial parameters in
+    Pinocchio's order (module docs), shape (..., 10) → (..., 4, 4)."""
+    pi = np.asarray(parameters, dtype=float)
+    if pi.shape[-1:] != (10,):
+        raise SettingError(f"parameters must have 10 entries per body, got shape {pi.shape}")
+    return np.einsum("...k,kij->...ij", pi, _k.pseudo_inertia_basis())
 
 def _reals(value: Any, name: str) -> np.ndarray:
     """``value`` as a 1-D float array, or a SettingError naming ``name``."""

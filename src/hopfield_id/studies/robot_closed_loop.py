@@ -69,7 +69,9 @@ registry's ``recommended``), RLS and the Hopfield network, warm and ``_cold``, e
 the inertia guard and ``_unguarded`` without it; ``ce_consistent_unguarded`` and
 ``ce_consistent_cold_unguarded``, the physically consistent estimator
 ([`ConsistentEquivalence`][hopfield_id.studies.robot_closed_loop.ConsistentEquivalence]:
-every estimate a realisable robot, no guard; memory `CONSISTENT_MEMORY`, prior weight
+every estimate a realisable robot, no guard; told of the grasp, when it forgets the
+last link and keeps the rest (`PandaClosedLoop.announce_grasp`; not told, it forgets
+with the memory `CONSISTENT_MEMORY`); prior weight
 [`consistent_prior_weight`][hopfield_id.studies.robot_closed_loop.consistent_prior_weight]).
 
 **Inertia guard**
@@ -108,7 +110,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import DataError, SettingError
-from ..estimators.consistent import PhysicallyConsistentLS
+from ..estimators.consistent import PhysicallyConsistentLS, pseudo_inertia
 from ..progress import tracking
 from ..simulation.closed_loop import AbstractController, simulate_closed_loop
 from ..simulation.measure import draw_noise
@@ -156,35 +158,49 @@ def _estimator_of(name: str) -> str:
 CONTROLLERS: tuple[str, ...] = ("fixed_nominal", "fixed_true", *_CE,
                                  *(f"{c}_unguarded" for c in _CE), *_CONSISTENT)
 
-#: Memory of the physically consistent estimator in the loop [s]: the RLS memory of the
-#: estimator design (a fifth of the 5 s window in which the payload must be found).
+#: Memory of the physically consistent estimator in a loop not told of the grasp [s]: the
+#: RLS memory of the estimator design (a fifth of the 5 s window in which the payload
+#: must be found).
 CONSISTENT_MEMORY = 1.0
 
 
+#: Draws of the setup's link perturbation averaged by `consistent_prior_weight` (fixed
+#: seed: the weight is a function of the setup).
+PRIOR_DRAWS = 4000
+
+
 def consistent_prior_weight(panda: PandaSetup) -> float:
-    r"""The physically consistent estimator's prior weight $\gamma$ in the loop: the
-    maximum-a-posteriori weight of the URDF prior for the setup's noise and spread.
+    r"""The physically consistent estimator's prior weight $\gamma$ in the loop: the URDF
+    prior's weight matched to the setup's noise and to how far its links are from the
+    true ones.
 
     The equations are scaled per joint by the RMS torque $s_j$, so the measured torque's
     noise has the standard deviation $\sigma$ = ``panda.torque_noise`` in every scaled
-    output, and the negative log-likelihood of the data is
-    $\tfrac1{\sigma^2}\cdot\tfrac12\sum_k\|y_k - A_k\theta\|^2$. The URDF's
-    links differ from the true ones by a relative error of each mass and rotational
-    inertia drawn from $U(1 - r, 1 + r)$ ($r$ the larger of ``mass_spread`` and
-    ``inertia_spread``), of standard deviation $s = r/\sqrt3$. Near the prior the
-    entropic divergence is $D_{\log\det}(J\|J^0) =
-    \tfrac12\operatorname{tr}\big((J^{0\,-1}\Delta J)^2\big) + O(\Delta J^3)$, which
-    for a body scaled by $1 + \delta$ ($\Delta J = \delta J^0$, $4\times4$) is
-    $2\delta^2$; a Gaussian prior $\delta \sim N(0, s^2)$ has the negative
-    log-density $\delta^2/(2s^2) = D_{\log\det}/(4s^2)$. Multiplying the posterior's
-    negative logarithm by $\sigma^2$ gives the estimator's objective with
+    output: the objective $\tfrac12\sum_k\|y_k - A_k\theta\|^2 + \gamma\sum_b
+    D_{\log\det}(J_b\|J^0_b)$ is $\sigma^2$ times the negative log-posterior of a prior
+    $\propto \exp(-\tfrac{\gamma}{\sigma^2}\sum_b D_b)$. The true links differ from the
+    URDF's by $P = 5$ independent draws per link (`PandaSetup.true_links`): the mass
+    times $U(1 \pm$ ``mass_spread``$)$, each coordinate of the centre of mass plus
+    $U(\pm$ ``com_spread``$)$ and the rotational inertia times $U(1 \pm$
+    ``inertia_spread``$)$. A Gaussian prior of $P$ independent scalars has the expected
+    penalty $E[\sum \delta_i^2/(2 s_i^2)] = P/2$ at its own draws; the divergence prior
+    is given the same expected penalty at the setup's draws,
 
     $$
-    \gamma = \frac{\sigma^2}{4 s^2} = \frac{3\sigma^2}{4 r^2}
+    \frac{\gamma}{\sigma^2}\,E\Big[\sum_b D_b\Big] = \frac{LP}{2}, \qquad
+    \gamma = \frac{LP\,\sigma^2}{2\,E[\sum_b D_b]}
     $$
 
-    (3.33e-3 for $\sigma = 0.01$, $r = 0.15$; in units of one sample, 4.8e-4 of the
-    Panda record's mean squared scaled torque vector).
+    for $L$ links,
+
+    $E$ by `PRIOR_DRAWS` draws of each link (seed 0). For a body only scaled by
+    $1 + \delta$, $D = 2\delta^2 + O(\delta^3)$ and this is the maximum-a-posteriori
+    weight $\sigma^2/(4 s^2)$. The centre-of-mass spread is what makes the Panda's
+    divergences large: a 1 cm shift of a light, compact link moves its pseudo-inertia
+    far in its own metric ($E[D]$ = 25 for link 2 of 0.65 kg, 0.055–1.8 for the others,
+    against $2s^2$ = 0.015 for a scaled body), so $\gamma$ = 6.1e-5 for the setup's 1 %
+    noise and spreads (the scaled-body weight 3.33e-3 held the estimate 2.6 times the
+    noise level from the data on the open-loop record).
 
     Parameters
     ----------
@@ -195,11 +211,42 @@ def consistent_prior_weight(panda: PandaSetup) -> float:
     float
         $\gamma$ in the units of the squared scaled torques.
     """
-    r = max(float(panda.mass_spread), float(panda.inertia_spread))
-    if not (r > 0 and math.isfinite(r)):
-        raise SettingError(f"the setup's mass_spread or inertia_spread must be positive for "
-                           f"the consistent estimator's prior weight, got {r!r}")
-    return 3.0 * float(panda.torque_noise) ** 2 / (4.0 * r * r)
+    spreads = (float(panda.mass_spread), float(panda.com_spread),
+               float(panda.inertia_spread))
+    if not all(math.isfinite(v) and v >= 0 for v in spreads) or not any(spreads):
+        raise SettingError(f"the setup's mass_spread, com_spread and inertia_spread must be "
+                           f"finite, >= 0 and not all 0 for the consistent estimator's prior "
+                           f"weight, got {spreads!r}")
+    mass_spread, com_spread, inertia_spread = spreads
+    rng = np.random.default_rng(0)
+    expected = 0.0
+    links = np.asarray(panda.model().link_parameters_nominal, dtype=float)
+    eye = np.eye(3)
+    for row in links:
+        m, h = row[0], row[1:4]
+        xx, xy, yy, xz, yz, zz = row[4:10]
+        origin = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+        c = h / m
+        about_com = origin - m * ((c @ c) * eye - np.outer(c, c))
+        k = PRIOR_DRAWS
+        m2 = m * rng.uniform(1 - mass_spread, 1 + mass_spread, k)
+        c2 = c + rng.uniform(-com_spread, com_spread, (k, 3))
+        inertia = about_com * rng.uniform(1 - inertia_spread, 1 + inertia_spread, k)[:, None,
+                                                                                     None]
+        cc = np.einsum("ki,ki->k", c2, c2)
+        I2 = inertia + m2[:, None, None] * (cc[:, None, None] * eye
+                                            - np.einsum("ki,kj->kij", c2, c2))
+        pi = np.column_stack([m2, m2[:, None] * c2, I2[:, 0, 0], I2[:, 0, 1], I2[:, 1, 1],
+                              I2[:, 0, 2], I2[:, 1, 2], I2[:, 2, 2]])
+        M = np.linalg.inv(pseudo_inertia(row)) @ pseudo_inertia(pi)
+        sign, logdet = np.linalg.slogdet(M)
+        if np.any(sign <= 0):
+            raise SettingError("the setup's spreads draw links that are not realisable "
+                               "(a pseudo-inertia that is not positive definite): lower "
+                               "mass_spread, com_spread or inertia_spread")
+        expected += float(np.mean(-logdet + np.trace(M, axis1=1, axis2=2) - 4.0))
+    P = 5 * links.shape[0]
+    return P * float(panda.torque_noise) ** 2 / (2.0 * expected)
 
 #: Default margin :math:`\mu` of the inertia guard (``CertaintyEquivalence``): an
 #: estimate is used only if :math:`\hat M(q) \succeq \mu M_0(q)`, a tenth of the URDF's
@@ -234,6 +281,14 @@ class PandaClosedLoop:
         $\\mu$ of the guarded controllers' inertia guard
         ([`CertaintyEquivalence`][hopfield_id.studies.robot_closed_loop.CertaintyEquivalence],
         default `INERTIA_MARGIN`); the ``_unguarded`` ones have none.
+    announce_grasp : bool
+        The physically consistent controllers are told of the grasp at $t_c$, as
+        ``fixed_true`` is switched at it (a robot program knows when it closes its
+        gripper): the estimator then forgets what the data said about the last link, which
+        the payload joins
+        ([`PhysicallyConsistentLS.release`][hopfield_id.estimators.consistent.PhysicallyConsistentLS.release]),
+        and keeps everything else, with no forgetting. False: not told, they forget with
+        the memory `CONSISTENT_MEMORY` to find the payload.
     """
 
     panda: PandaSetup = field(default_factory=PandaSetup)
@@ -241,6 +296,7 @@ class PandaClosedLoop:
     error_bound: float = 0.5
     noise_seed: int = 11
     inertia_margin: float = INERTIA_MARGIN
+    announce_grasp: bool = True
 
     def quick(self) -> PandaClosedLoop:
         """The setup's quick version (12 s at 500 Hz, the grasp at 5 s)."""
@@ -560,16 +616,26 @@ class ConsistentEquivalence(CertaintyEquivalence):
     every sample, so $\hat M(q) \succ 0$ at every $q$."""
 
     def __init__(self, model: Any, trajectory: Any, *, estimator: Any, state: Any = None,
-                 **rest: Any) -> None:
+                 release_time: float | None = None, **rest: Any) -> None:
         super().__init__(model, trajectory, estimator=_NoStream(), inertia_margin=None,
                          **rest)
         self.consistent = estimator
         self.z = estimator.init() if state is None else np.array(state, dtype=float)
         self._pad = np.zeros(model.n_full - estimator.n)
+        # An announced grasp: the last body's coordinates are released before the first
+        # row of the robot with the payload (the interval that starts at the grasp). The
+        # estimate at the grasp itself is then the one of the samples before it, as for
+        # every estimator, and no sample after it is lost.
+        self.release_time = release_time
+        self.released_at: float | None = None
 
     def _parameters(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         e0 = time.perf_counter()
         n = self.consistent.n
+        if (self.release_time is not None and self.released_at is None
+                and t >= self.release_time + 0.5 * self.ts):
+            self.consistent.release(self.z, np.asarray(self.consistent.bodies)[-1])
+            self.released_at = t
         if self._prev is not None:
             A, y = self._row(self.model.full_regressor, q, qd)
             self.consistent.update(self.z, A[:, :n], y, self.ts)
@@ -926,7 +992,8 @@ def run_loop(setup: PandaClosedLoop, name: str, *, estimators: dict[str, Any] | 
             model, traj, estimator=estimators[est_name], sample_period=cfg.sample_period,
             torque_scale=scale, noise_std=cfg.torque_noise * scale, seed=setup.noise_seed,
             state=None if cold or states is None else states[est_name],
-            **({} if est_name == "consistent" else
+            **({"release_time": cfg.payload_time if setup.announce_grasp else None}
+               if est_name == "consistent" else
                {"inertia_margin": setup.inertia_margin if guarded else None}), **common)
     q0, qd0, _ = traj.evaluate(0.0)
     status, message = "completed", f"ran to t = {cfg.t_end:g} s"
@@ -1117,14 +1184,17 @@ def run_panda_closed_loop(*, quick: bool = False, setup: PandaClosedLoop | None 
         if "consistent" in names:
             full_rows = _full_rows(record, model, scale)
             weight = consistent_prior_weight(p)
+            memory = None if cfg.announce_grasp else CONSISTENT_MEMORY
             estimators["consistent"] = PhysicallyConsistentLS.for_robot(
-                model, prior_weight=weight, memory=CONSISTENT_MEMORY)
+                model, prior_weight=weight, memory=memory)
             numbers["consistent"] = {
                 "prior_weight": weight,
-                "prior_weight_rule": "3 torque_noise^2 / (4 r^2), r the larger of "
-                                     "mass_spread and inertia_spread (MAP weight of the "
-                                     "URDF prior; consistent_prior_weight)",
-                "memory_s": CONSISTENT_MEMORY,
+                "prior_weight_rule": "5 L torque_noise^2 / (2 E[sum of the links' log-det "
+                                     "divergences]) over the setup's own link draws (the "
+                                     "expected penalty of a Gaussian prior of 5 scalars per "
+                                     "link; consistent_prior_weight)",
+                "memory_s": memory,
+                "announce_grasp": cfg.announce_grasp,
                 "solve_every": estimators["consistent"].solve_every}
         # Warm starts: each estimator run over the open-loop record up to the grasp, i.e.
         # the robot identified without the payload before the loop is closed.
