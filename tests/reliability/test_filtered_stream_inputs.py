@@ -237,3 +237,37 @@ def test_a_large_filter_input_within_the_range_is_data() -> None:
     online.update(0.2, {**_signal(0.2), "u": 1.3e154})
     assert _after(online, 201, 400) == 0
     assert np.all(np.isfinite(online.theta))
+
+
+@pytest.mark.parametrize("policy", ["raise", "skip"])
+def test_a_run_of_refused_samples_costs_no_discretisation(
+        policy: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Each refused sample widens the gap to the next time stamp, so every one of them is
+    # a step of another length; discretising the filter for it (a matrix exponential,
+    # 0.1 to 15 ms on a loaded machine) before refusing it made a burst of 2000 bad
+    # samples cost 1.6 to 30 s.
+    from hopfield_id.data import _filtered_step
+
+    calls: list[float] = []
+    real = _filtered_step._discretise
+
+    def counted(order: int, omega: float, h: float) -> tuple[np.ndarray, np.ndarray]:
+        calls.append(h)
+        return real(order, omega, h)
+
+    monkeypatch.setattr(_filtered_step, "_discretise", counted)
+    online, reference = _online(bad_samples=policy), _online(bad_samples=policy)
+    _stream(online, 200)
+    _stream(reference, 200)
+    for k in range(200, 2200):
+        t = 1e-3 * k
+        try:
+            online.update(t, {**_signal(t), "u": 1e300})
+        except DataError:
+            pass
+    assert calls == []
+    online.update(2.2, _signal(2.2))      # the gap since the last taken sample, once
+    reference.update(2.2, _signal(2.2))
+    assert calls == [pytest.approx(2.2 - 0.199), pytest.approx(2.2 - 0.199)]
+    np.testing.assert_array_equal(online.theta, reference.theta)
+    np.testing.assert_array_equal(online._now.filter_state, reference._now.filter_state)

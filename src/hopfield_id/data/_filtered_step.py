@@ -61,6 +61,36 @@ def _advance(z: Any, v: Any, vo: int, mem: Any, o_phi: int, o_gam: int, o_new: i
             mem[o_new + c * k + j] = acc + v[vo + c] * mem[o_gam + j]
 
 
+@_inline
+def _inputs(mem: Any, exprs: Any, row: Any) -> int:
+    """Write the filter inputs of ``FilteredRegression.filter_inputs`` (the regressed
+    states, the entries of A and -b, the regressor's y evaluated with the derivatives at
+    zero) to the input scratch of ``mem``; 1 when one is not finite or beyond
+    ``LARGEST_INPUT`` in magnitude, else 0."""
+    k = int(mem[0])
+    C = int(mem[1])
+    m = int(mem[2])
+    mn = int(mem[3])
+    o_v = _HEADER + m + 2 * (k * k + k) + k
+    for i in range(m):
+        mem[o_v + i] = row[int(mem[_HEADER + i])]
+    for j in range(mn):
+        mem[o_v + m + j] = exprs[j]
+    for i in range(m):
+        mem[o_v + m + mn + i] = -exprs[mn + i]
+    for c in range(C):
+        if not abs(mem[o_v + c]) <= LARGEST_INPUT:  # NaN fails too
+            return 1
+    return 0
+
+
+@_jit
+def _refuses(mem: Any, exprs: Any, row: Any) -> int:
+    """``_inputs`` on its own: whether the sample is refused, before a step of another
+    length pays for its discretisation."""
+    return _inputs(mem, exprs, row)
+
+
 @_jit
 def _step(mem: Any, exprs: Any, row: Any, state: Any, held: Any, out: Any,
           code: int) -> int:
@@ -84,17 +114,8 @@ def _step(mem: Any, exprs: Any, row: Any, state: Any, held: Any, out: Any,
     o_scale = o_gamh + k
     o_v = o_scale + k
     o_new = o_v + C
-    # The filter inputs of FilteredRegression.filter_inputs: the regressed states, the
-    # entries of A and -b (the regressor's y evaluated with the derivatives at zero).
-    for i in range(m):
-        mem[o_v + i] = row[int(mem[_HEADER + i])]
-    for j in range(mn):
-        mem[o_v + m + j] = exprs[j]
-    for i in range(m):
-        mem[o_v + m + mn + i] = -exprs[mn + i]
-    for c in range(C):
-        if not abs(mem[o_v + c]) <= LARGEST_INPUT:  # NaN fails too
-            return 1
+    if _inputs(mem, exprs, row):
+        return 1
     if code == 0:
         for c in range(C):
             state[c, 0] = mem[o_v + c]
@@ -217,6 +238,10 @@ class FilteredStep:
         elif dt == self._ts:
             code = 1
         else:
+            # A refused sample costs no discretisation: a run of them makes every gap a
+            # step of another length, each a matrix exponential of tens of microseconds.
+            if _refuses(self._mem, self._exprs, row):
+                raise self._refusal()
             k, o = self._k, self._phi_h
             phi, gamma = _discretise(k, self.filtered.svf.cutoff, dt)
             self._mem[o:o + k * k] = phi.ravel()
