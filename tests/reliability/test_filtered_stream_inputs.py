@@ -19,7 +19,7 @@ import pytest
 
 from hopfield_id.data.derivatives import StateVariableFilter
 from hopfield_id.errors import DataError, SettingError
-from hopfield_id.estimators import Hopfield
+from hopfield_id.estimators import Hopfield, recommended_estimator
 from hopfield_id.model.builtin import get_model
 from hopfield_id.simulation.online import OnlineEstimator, _checksum
 
@@ -271,3 +271,29 @@ def test_a_run_of_refused_samples_costs_no_discretisation(
     assert calls == [pytest.approx(2.2 - 0.199), pytest.approx(2.2 - 0.199)]
     np.testing.assert_array_equal(online.theta, reference.theta)
     np.testing.assert_array_equal(online._now.filter_state, reference._now.filter_state)
+
+
+@pytest.mark.parametrize(("signal_filter", "at"), [(None, 303), (_filter(cutoff=1000.0), 300)])
+def test_an_outlier_within_the_range_does_not_stop_the_recommended_estimator(
+        signal_filter: StateVariableFilter | None, at: int) -> None:
+    # A regression sample of 1e149 entered the change test's window scores; the next
+    # evaluation squared one of them in b' (L D L')^-1 b to inf, the step was refused
+    # with the state unchanged, so the same evaluation failed again at every later
+    # sample (1695 of 1697 refused). The outlier is data: the stream goes on.
+    def signal(t: float) -> dict[str, float]:
+        return {**_signal(t), "xddot": -9.0 * np.sin(3 * t)}
+
+    online = OnlineEstimator(MODEL, recommended_estimator(MODEL, sample_period=1e-3),
+                             signal_filter=signal_filter)
+    for k in range(at):
+        online.update(1e-3 * k, signal(1e-3 * k))
+    online.update(1e-3 * at, {**signal(1e-3 * at), "u": 1e150})
+    refused = 0
+    for k in range(at + 1, at + 600):
+        try:
+            online.update(1e-3 * k, signal(1e-3 * k))
+        except DataError:
+            refused += 1
+    assert refused == 0
+    assert np.all(np.isfinite(online.theta))
+    assert np.all((MODEL.box.lower <= online.theta) & (online.theta <= MODEL.box.upper))

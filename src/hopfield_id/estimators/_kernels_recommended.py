@@ -237,7 +237,14 @@ def ldl_quadratic(U: np.ndarray, d: np.ndarray, b: np.ndarray, work: np.ndarray)
             Uj = U[j]
             for k in range(j + 1, n):
                 work[k] -= wj * Uj[k]
-        q += wj * wj / d[j]
+        sq = wj * wj
+        if sq < math.inf:
+            q += sq / d[j]
+        else:
+            # A score of an outlier beyond 1.34e154 whose information is in d[j] too:
+            # (wj / sqrt(d_j))**2 is the same term without the overflow of wj**2.
+            r = wj / math.sqrt(d[j])
+            q += r * r
     return q
 
 
