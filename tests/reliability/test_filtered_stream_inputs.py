@@ -11,6 +11,7 @@ state at count 0) or written for another filter is refused on load.
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -297,3 +298,27 @@ def test_an_outlier_within_the_range_does_not_stop_the_recommended_estimator(
     assert refused == 0
     assert np.all(np.isfinite(online.theta))
     assert np.all((MODEL.box.lower <= online.theta) & (online.theta <= MODEL.box.upper))
+
+
+@pytest.mark.parametrize(("sample", "expected"), [
+    ({"x": 0.1, "xdot": 0.0, "u": np.float64(np.inf)}, "channel(s) 'u'"),
+    ({"x": 0.1, "xdot": np.float64(-np.inf), "u": np.float64(np.inf)}, "channel(s) 'xdot', 'u'"),
+    ({"x": np.float64(1e308), "xdot": np.float64(1e308), "u": 0.0},
+     "the filter input 'xdot' (a regressed state) is 1e+308"),
+    (np.array([0.1, 1e200, 1e200]), "the filter input 'xdot' (a regressed state) is 1e+200"),
+])
+def test_a_bad_numpy_sample_is_a_data_error_under_warnings_as_errors(
+        sample: Any, expected: str) -> None:
+    # A sum or dot product of such values warns (overflow, inf - inf); `python -W error`
+    # made that warning, not a DataError, come out of update.
+    online = _online()
+    _stream(online, 40)
+    before = (online.theta.copy(), online._now.filter_state.copy(), online.samples)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(DataError) as info:
+            online.update(0.04, sample)
+    assert expected in str(info.value), str(info.value)
+    np.testing.assert_array_equal(online.theta, before[0])
+    np.testing.assert_array_equal(online._now.filter_state, before[1])
+    assert online.samples == before[2]

@@ -470,8 +470,9 @@ class OnlineEstimator:
                     f"an array measurement needs shape ({len(self.required)},), in the "
                     f"order {', '.join(self.required)}; got shape {values.shape}")
             row[self._columns] = values
-            total = float(values @ values)  # finite unless a value is not (or it overflows)
-            if total - total == 0.0:
+            # Value by value: a sum or a dot product of large values would overflow and
+            # warn, which `python -W error` turns into an exception out of update.
+            if all(map(math.isfinite, values)):
                 return row, {}
             return row, {s: "not finite" for s, v in zip(self.required, values, strict=True)
                          if not math.isfinite(v)}
@@ -618,7 +619,7 @@ class OnlineEstimator:
             try:
                 values = self._getter(measurements)
                 total = sum(values)
-                if (type(total) in _FAST_TOTALS and total - total == 0.0
+                if (type(total) in _FAST_TOTALS and -math.inf < total < math.inf
                         and _SLOW_VALUES.isdisjoint(map(type, values))):
                     row = np.array(values, dtype=float)
                     if row.shape != self._row_shape:
@@ -627,7 +628,10 @@ class OnlineEstimator:
                         full = np.zeros(self._width)
                         full[self._columns] = row
                         row = full
-            except (KeyError, TypeError, ValueError, OverflowError):
+            # A sum of NumPy scalars that overflows (1e308 + 1e308) or meets +inf and -inf
+            # warns; under `-W error` the warning is raised here, and the sample takes
+            # the checked path like any other bad one.
+            except (KeyError, TypeError, ValueError, OverflowError, RuntimeWarning):
                 row = None
         bad: dict[str, str] = {}
         if row is None:
