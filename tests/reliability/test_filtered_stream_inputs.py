@@ -131,6 +131,14 @@ def _load(path: Path, **edits: Any) -> OnlineEstimator:
      "field 'has_filter_state' is not set after 40 samples of a filtered setup"),
     ("count", np.array(0, dtype=np.int64),
      "field 'count' is 0 but has_filter_state"),
+    # A short last row was read past its end by the compiled regression under "hold".
+    ("last_row", lambda v: v[:1], "field 'last_row' has shape (1,); this setup's signal "
+                                  "row is (4,)"),
+    ("last_row", lambda v: np.zeros(10**5), "field 'last_row' has shape (100000,)"),
+    ("last_row", lambda v: v * 0 + 1e300,
+     "field 'last_row' gives a filter input that is not finite or beyond 1.34e+154"),
+    ("filter_input", lambda v: v * 0 + 1e200,
+     "field 'filter_input' holds a value beyond 1.34e+154"),
 ])
 def test_an_edited_checkpoint_is_refused(tmp_path: Path, field: str, value: Any,
                                          expected: str) -> None:
@@ -139,6 +147,24 @@ def test_an_edited_checkpoint_is_refused(tmp_path: Path, field: str, value: Any,
     with pytest.raises(DataError) as info:
         _load(path)
     assert expected in str(info.value) and "\n" not in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize(("A", "y"), [(np.ones((3, 3)), np.ones(3)),
+                                      (np.ones((1, 3)), np.ones(2))])
+def test_a_pending_sample_of_another_output_count_is_refused(tmp_path: Path, A: np.ndarray,
+                                                             y: np.ndarray) -> None:
+    # Three rows for a one-output model were integrated as if the model had three.
+    online = _online()
+    _stream(online, 250)  # past the warm-up: a sample is pending
+    path = tmp_path / "c.npz"
+    online.save(path)
+    _edit(path, "pending_A", A)
+    _edit(path, "pending_y", y)
+    with pytest.raises(DataError) as info:
+        _load(path)
+    message = str(info.value)
+    assert f"field 'pending_A' has shape {A.shape} (with pending_y {y.shape}); this " \
+           "setup's samples are (1, 3) with (1,)" in message, message
 
 
 @pytest.mark.parametrize("edits", [{"order": 3}, {"cutoff": 40.0},

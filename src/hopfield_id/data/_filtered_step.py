@@ -250,6 +250,13 @@ class FilteredStep:
         if _step(self._mem, self._exprs, row, state, held, out, code):
             raise self._refusal()
 
+    def refuses(self, row: np.ndarray) -> bool:
+        """Whether the sample of signal row ``row`` (float64, shape (p,)) is refused: a
+        filter input not finite or beyond ``LARGEST_INPUT`` in magnitude. Touches no
+        filter state."""
+        self._row(row, self._exprs)
+        return bool(_refuses(self._mem, self._exprs, row))
+
     def _refusal(self) -> DataError:
         """The error for the inputs the kernel refused, naming the first bad one."""
         C = self.channels

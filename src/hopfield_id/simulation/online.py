@@ -64,7 +64,7 @@ from typing import Any, Literal, Protocol, runtime_checkable
 import numpy as np
 
 from .._safe_write import open_output, remove_stale_temporaries
-from ..data._filtered_step import FilteredStep
+from ..data._filtered_step import LARGEST_INPUT, FilteredStep
 from ..data.assemble import FilteredRegression
 from ..data.derivatives import StateVariableFilter
 from ..errors import DataError, SettingError
@@ -954,14 +954,33 @@ def _check_checkpoint_values(where: str, arrays: Mapping[str, np.ndarray],
         if state.shape != shape or held.shape != (state.shape[0],):
             raise bad("filter_state", f"has shape {state.shape} (with filter_input "
                                       f"{held.shape}); this setup's filter state is {shape}")
+        # Every held input passed the compiled step's range check.
+        if not np.all(np.abs(held) <= LARGEST_INPUT):
+            raise bad("filter_input", f"holds a value beyond {LARGEST_INPUT:.3g} in magnitude "
+                                      "(this setup refuses such a sample)")
     if bool(arrays["has_pending"]):
         n = np.asarray(online.theta).size
         A, y = real("pending_A", 2), real("pending_y", 1)
-        if A.shape[1] != n or A.shape[0] != y.shape[0] or not y.size:
+        # Outputs per sample, where the regression states them (a RegressionModel's
+        # regression need not).
+        m = getattr(online.regression, "m", None)
+        m = A.shape[0] if m is None else int(m)
+        if A.shape != (m, n) or y.shape != (m,) or not y.size:
             raise bad("pending_A", f"has shape {A.shape} (with pending_y {y.shape}); this "
-                                   f"setup has {n} parameters")
+                                   f"setup's samples are ({m}, {n}) with ({m},)")
     if bool(arrays["has_last_row"]):
-        real("last_row", 1)
+        row = real("last_row", 1)
+        # "hold" fills from it, and the compiled regression reads it by the setup's
+        # signal indices: a shorter row would be read past its end.
+        width = len(online.regression.signals)
+        if row.shape != (width,):
+            raise bad("last_row", f"has shape {row.shape}; this setup's signal row is "
+                                  f"({width},)")
+        step = online._filter_step
+        if step is not None and step.refuses(np.ascontiguousarray(row, dtype=float)):
+            raise bad("last_row", f"gives a filter input that is not finite or beyond "
+                                  f"{LARGEST_INPUT:.3g} in magnitude (this setup refuses "
+                                  "such a sample)")
 
 
 def _real_value(value: Any) -> tuple[float, str | None]:
