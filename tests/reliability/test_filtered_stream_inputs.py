@@ -11,6 +11,7 @@ state at count 0) or written for another filter is refused on load.
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,7 @@ import pytest
 
 from hopfield_id.data.derivatives import StateVariableFilter
 from hopfield_id.errors import DataError, SettingError
-from hopfield_id.estimators import Hopfield
+from hopfield_id.estimators import Hopfield, recommended_estimator
 from hopfield_id.model.builtin import get_model
 from hopfield_id.simulation.online import OnlineEstimator, _checksum
 
@@ -130,6 +131,14 @@ def _load(path: Path, **edits: Any) -> OnlineEstimator:
      "field 'has_filter_state' is not set after 40 samples of a filtered setup"),
     ("count", np.array(0, dtype=np.int64),
      "field 'count' is 0 but has_filter_state"),
+    # A short last row was read past its end by the compiled regression under "hold".
+    ("last_row", lambda v: v[:1], "field 'last_row' has shape (1,); this setup's signal "
+                                  "row is (4,)"),
+    ("last_row", lambda v: np.zeros(10**5), "field 'last_row' has shape (100000,)"),
+    ("last_row", lambda v: v * 0 + 1e300,
+     "field 'last_row' gives a filter input that is not finite or beyond 1.34e+154"),
+    ("filter_input", lambda v: v * 0 + 1e200,
+     "field 'filter_input' holds a value beyond 1.34e+154"),
 ])
 def test_an_edited_checkpoint_is_refused(tmp_path: Path, field: str, value: Any,
                                          expected: str) -> None:
@@ -138,6 +147,24 @@ def test_an_edited_checkpoint_is_refused(tmp_path: Path, field: str, value: Any,
     with pytest.raises(DataError) as info:
         _load(path)
     assert expected in str(info.value) and "\n" not in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize(("A", "y"), [(np.ones((3, 3)), np.ones(3)),
+                                      (np.ones((1, 3)), np.ones(2))])
+def test_a_pending_sample_of_another_output_count_is_refused(tmp_path: Path, A: np.ndarray,
+                                                             y: np.ndarray) -> None:
+    # Three rows for a one-output model were integrated as if the model had three.
+    online = _online()
+    _stream(online, 250)  # past the warm-up: a sample is pending
+    path = tmp_path / "c.npz"
+    online.save(path)
+    _edit(path, "pending_A", A)
+    _edit(path, "pending_y", y)
+    with pytest.raises(DataError) as info:
+        _load(path)
+    message = str(info.value)
+    assert f"field 'pending_A' has shape {A.shape} (with pending_y {y.shape}); this " \
+           "setup's samples are (1, 3) with (1,)" in message, message
 
 
 @pytest.mark.parametrize("edits", [{"order": 3}, {"cutoff": 40.0},
@@ -237,3 +264,87 @@ def test_a_large_filter_input_within_the_range_is_data() -> None:
     online.update(0.2, {**_signal(0.2), "u": 1.3e154})
     assert _after(online, 201, 400) == 0
     assert np.all(np.isfinite(online.theta))
+
+
+@pytest.mark.parametrize("policy", ["raise", "skip"])
+def test_a_run_of_refused_samples_costs_no_discretisation(
+        policy: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Each refused sample widens the gap to the next time stamp, so every one of them is
+    # a step of another length; discretising the filter for it (a matrix exponential,
+    # 0.1 to 15 ms on a loaded machine) before refusing it made a burst of 2000 bad
+    # samples cost 1.6 to 30 s.
+    from hopfield_id.data import _filtered_step
+
+    calls: list[float] = []
+    real = _filtered_step._discretise
+
+    def counted(order: int, omega: float, h: float) -> tuple[np.ndarray, np.ndarray]:
+        calls.append(h)
+        return real(order, omega, h)
+
+    monkeypatch.setattr(_filtered_step, "_discretise", counted)
+    online, reference = _online(bad_samples=policy), _online(bad_samples=policy)
+    _stream(online, 200)
+    _stream(reference, 200)
+    for k in range(200, 2200):
+        t = 1e-3 * k
+        try:
+            online.update(t, {**_signal(t), "u": 1e300})
+        except DataError:
+            pass
+    assert calls == []
+    online.update(2.2, _signal(2.2))      # the gap since the last taken sample, once
+    reference.update(2.2, _signal(2.2))
+    assert calls == [pytest.approx(2.2 - 0.199), pytest.approx(2.2 - 0.199)]
+    np.testing.assert_array_equal(online.theta, reference.theta)
+    np.testing.assert_array_equal(online._now.filter_state, reference._now.filter_state)
+
+
+@pytest.mark.parametrize(("signal_filter", "at"), [(None, 303), (_filter(cutoff=1000.0), 300)])
+def test_an_outlier_within_the_range_does_not_stop_the_recommended_estimator(
+        signal_filter: StateVariableFilter | None, at: int) -> None:
+    # A regression sample of 1e149 entered the change test's window scores; the next
+    # evaluation squared one of them in b' (L D L')^-1 b to inf, the step was refused
+    # with the state unchanged, so the same evaluation failed again at every later
+    # sample (1695 of 1697 refused). The outlier is data: the stream goes on.
+    def signal(t: float) -> dict[str, float]:
+        return {**_signal(t), "xddot": -9.0 * np.sin(3 * t)}
+
+    online = OnlineEstimator(MODEL, recommended_estimator(MODEL, sample_period=1e-3),
+                             signal_filter=signal_filter)
+    for k in range(at):
+        online.update(1e-3 * k, signal(1e-3 * k))
+    online.update(1e-3 * at, {**signal(1e-3 * at), "u": 1e150})
+    refused = 0
+    for k in range(at + 1, at + 600):
+        try:
+            online.update(1e-3 * k, signal(1e-3 * k))
+        except DataError:
+            refused += 1
+    assert refused == 0
+    assert np.all(np.isfinite(online.theta))
+    assert np.all((MODEL.box.lower <= online.theta) & (online.theta <= MODEL.box.upper))
+
+
+@pytest.mark.parametrize(("sample", "expected"), [
+    ({"x": 0.1, "xdot": 0.0, "u": np.float64(np.inf)}, "channel(s) 'u'"),
+    ({"x": 0.1, "xdot": np.float64(-np.inf), "u": np.float64(np.inf)}, "channel(s) 'xdot', 'u'"),
+    ({"x": np.float64(1e308), "xdot": np.float64(1e308), "u": 0.0},
+     "the filter input 'xdot' (a regressed state) is 1e+308"),
+    (np.array([0.1, 1e200, 1e200]), "the filter input 'xdot' (a regressed state) is 1e+200"),
+])
+def test_a_bad_numpy_sample_is_a_data_error_under_warnings_as_errors(
+        sample: Any, expected: str) -> None:
+    # A sum or dot product of such values warns (overflow, inf - inf); `python -W error`
+    # made that warning, not a DataError, come out of update.
+    online = _online()
+    _stream(online, 40)
+    before = (online.theta.copy(), online._now.filter_state.copy(), online.samples)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(DataError) as info:
+            online.update(0.04, sample)
+    assert expected in str(info.value), str(info.value)
+    np.testing.assert_array_equal(online.theta, before[0])
+    np.testing.assert_array_equal(online._now.filter_state, before[1])
+    assert online.samples == before[2]

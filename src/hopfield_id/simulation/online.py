@@ -64,7 +64,7 @@ from typing import Any, Literal, Protocol, runtime_checkable
 import numpy as np
 
 from .._safe_write import open_output, remove_stale_temporaries
-from ..data._filtered_step import FilteredStep
+from ..data._filtered_step import LARGEST_INPUT, FilteredStep
 from ..data.assemble import FilteredRegression
 from ..data.derivatives import StateVariableFilter
 from ..errors import DataError, SettingError
@@ -470,8 +470,9 @@ class OnlineEstimator:
                     f"an array measurement needs shape ({len(self.required)},), in the "
                     f"order {', '.join(self.required)}; got shape {values.shape}")
             row[self._columns] = values
-            total = float(values @ values)  # finite unless a value is not (or it overflows)
-            if total - total == 0.0:
+            # Value by value: a sum or a dot product of large values would overflow and
+            # warn, which `python -W error` turns into an exception out of update.
+            if all(map(math.isfinite, values)):
                 return row, {}
             return row, {s: "not finite" for s, v in zip(self.required, values, strict=True)
                          if not math.isfinite(v)}
@@ -618,7 +619,7 @@ class OnlineEstimator:
             try:
                 values = self._getter(measurements)
                 total = sum(values)
-                if (type(total) in _FAST_TOTALS and total - total == 0.0
+                if (type(total) in _FAST_TOTALS and -math.inf < total < math.inf
                         and _SLOW_VALUES.isdisjoint(map(type, values))):
                     row = np.array(values, dtype=float)
                     if row.shape != self._row_shape:
@@ -627,7 +628,10 @@ class OnlineEstimator:
                         full = np.zeros(self._width)
                         full[self._columns] = row
                         row = full
-            except (KeyError, TypeError, ValueError, OverflowError):
+            # A sum of NumPy scalars that overflows (1e308 + 1e308) or meets +inf and -inf
+            # warns; under `-W error` the warning is raised here, and the sample takes
+            # the checked path like any other bad one.
+            except (KeyError, TypeError, ValueError, OverflowError, RuntimeWarning):
                 row = None
         bad: dict[str, str] = {}
         if row is None:
@@ -950,14 +954,33 @@ def _check_checkpoint_values(where: str, arrays: Mapping[str, np.ndarray],
         if state.shape != shape or held.shape != (state.shape[0],):
             raise bad("filter_state", f"has shape {state.shape} (with filter_input "
                                       f"{held.shape}); this setup's filter state is {shape}")
+        # Every held input passed the compiled step's range check.
+        if not np.all(np.abs(held) <= LARGEST_INPUT):
+            raise bad("filter_input", f"holds a value beyond {LARGEST_INPUT:.3g} in magnitude "
+                                      "(this setup refuses such a sample)")
     if bool(arrays["has_pending"]):
         n = np.asarray(online.theta).size
         A, y = real("pending_A", 2), real("pending_y", 1)
-        if A.shape[1] != n or A.shape[0] != y.shape[0] or not y.size:
+        # Outputs per sample, where the regression states them (a RegressionModel's
+        # regression need not).
+        m = getattr(online.regression, "m", None)
+        m = A.shape[0] if m is None else int(m)
+        if A.shape != (m, n) or y.shape != (m,) or not y.size:
             raise bad("pending_A", f"has shape {A.shape} (with pending_y {y.shape}); this "
-                                   f"setup has {n} parameters")
+                                   f"setup's samples are ({m}, {n}) with ({m},)")
     if bool(arrays["has_last_row"]):
-        real("last_row", 1)
+        row = real("last_row", 1)
+        # "hold" fills from it, and the compiled regression reads it by the setup's
+        # signal indices: a shorter row would be read past its end.
+        width = len(online.regression.signals)
+        if row.shape != (width,):
+            raise bad("last_row", f"has shape {row.shape}; this setup's signal row is "
+                                  f"({width},)")
+        step = online._filter_step
+        if step is not None and step.refuses(np.ascontiguousarray(row, dtype=float)):
+            raise bad("last_row", f"gives a filter input that is not finite or beyond "
+                                  f"{LARGEST_INPUT:.3g} in magnitude (this setup refuses "
+                                  "such a sample)")
 
 
 def _real_value(value: Any) -> tuple[float, str | None]:
