@@ -198,7 +198,7 @@ def consistent_prior_weight(panda: PandaSetup) -> float:
     weight $\sigma^2/(4 s^2)$. The centre-of-mass spread is what makes the Panda's
     divergences large: a 1 cm shift of a light, compact link moves its pseudo-inertia
     far in its own metric ($E[D]$ = 25 for link 2 of 0.65 kg, 0.055–1.8 for the others,
-    against $2s^2$ = 0.015 for a scaled body), so $\gamma$ = 6.1e-5 for the setup's 1 %
+    against $2s^2$ = 0.015 for a scaled body), so $\gamma$ = 6.25e-5 for the setup's 1 %
     noise and spreads (the scaled-body weight 3.33e-3 held the estimate 2.6 times the
     noise level from the data on the open-loop record).
 
