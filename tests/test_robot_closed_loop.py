@@ -319,3 +319,13 @@ def test_an_announced_grasp_releases_the_last_link() -> None:
         assert design["memory_s"] == (None if told else robot_closed_loop.CONSISTENT_MEMORY)
     assert ratios[True] < 5 < 20 < ratios[False]
     assert errors[True] < 0.15 < 0.3 < errors[False]
+
+
+@pytest.mark.slow
+def test_the_full_warm_recommended_loop_starts_from_rest() -> None:
+    """At 1 kHz the warm recommended controller's first step from rest is a cascade of more
+    than 16 stick and slip changes over the seven joints (each joint's holding torque
+    moves when another sticks or breaks away): the plant accepts 4 per joint with Coulomb
+    friction, and the run completes (it stopped at 1 ms under a cap of 16)."""
+    result = run_panda_closed_loop(controllers=("ce_recommended",))
+    assert result.metrics["ce_recommended"]["status"] == "completed"

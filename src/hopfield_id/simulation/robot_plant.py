@@ -91,10 +91,14 @@ __all__ = [
     "simulate_robot",
 ]
 
-# Event location: relative tolerance on the step fraction, and the most mode changes
-# accepted within one step before the simulation is declared Zeno-like.
+# Event location: relative tolerance on the step fraction, and the most mode changes per
+# joint with Coulomb friction accepted within one step before the simulation is declared
+# Zeno-like. A joint's genuine sequence within a step is a breakaway, a stop and a stick
+# or a reversal; a joint that sticks or breaks away changes the holding torques of the
+# others, so a cascade from rest involves every joint (more than 16 changes within one
+# 0.25 ms step of the Panda's warm closed loop at 1 kHz), while chatter never ends.
 _EVENT_XTOL = 1e-13
-_MAX_EVENTS_PER_STEP = 16
+_MAX_EVENTS_PER_JOINT = 4
 
 
 @dataclass(frozen=True)
@@ -388,7 +392,8 @@ class _Integrator:
              s: np.ndarray, stuck: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Advance by ``h`` (modes updated in place)."""
         remaining = h
-        for _ in range(_MAX_EVENTS_PER_STEP):
+        most = _MAX_EVENTS_PER_JOINT * max(1, int(np.count_nonzero(self.coulomb)))
+        for _ in range(most):
             qn, vn = self.rk4(t, q, qd, remaining, law, s, stuck)
             if not self.coulomb.any():
                 return qn, vn
@@ -421,7 +426,7 @@ class _Integrator:
             if remaining <= 0:
                 return q, qd
         raise DataError(
-            f"more than {_MAX_EVENTS_PER_STEP} friction mode changes within one step at "
+            f"more than {most} friction mode changes within one step at "
             f"t = {t:.6g} s (stick-slip chatter); reduce the step (more substeps) or the "
             "Coulomb friction"
         )

@@ -266,13 +266,15 @@ class PandaClosedLoop:
         ([`PandaSetup`][hopfield_id.studies.robot_scenarios.PandaSetup]).
     substeps : int
         RK4 steps per sample period: the fewest with which every controller's run is
-        simulated at 1 kHz (measured). With 1 the fixed true-parameter run stops at 1 ms
-        with stick-slip chatter (its Coulomb feed-forward cancels the friction of joints
-        starting at rest exactly, and the event location then meets more than 16 mode
-        changes in one step); with 2 the warm ``ce_recommended`` runs stop the same way at
-        5.0004 s (the arm at rest, the estimate's Coulomb feed-forward near the truth's);
-        with 4 all run. The integration error is not the reason: 4 instead of 2 steps
-        change the true-parameter run's tracking RMS by 1e-11 rad.
+        simulated at 1 kHz when at most 16 friction mode changes were accepted per step
+        (measured). With 1 the fixed true-parameter run stopped at 1 ms with stick-slip
+        chatter (its Coulomb feed-forward cancels the friction of joints starting at rest
+        exactly); with 2 the warm ``ce_recommended`` runs stopped the same way at 5.0004 s
+        (the arm at rest, the estimate's Coulomb feed-forward near the truth's). The
+        plant accepts 4 changes per joint with Coulomb friction (28 here), which the warm
+        ``ce_recommended`` runs need in their first step at 1 kHz. The integration error
+        is not the reason: 4 instead of 2 steps change the true-parameter run's tracking
+        RMS by 1e-11 rad.
     error_bound : float
         A run is stopped as lost when $\\max_j |q_j - q_{d,j}|$ exceeds this (rad).
     noise_seed : int
