@@ -348,3 +348,15 @@ def test_a_bad_numpy_sample_is_a_data_error_under_warnings_as_errors(
     np.testing.assert_array_equal(online.theta, before[0])
     np.testing.assert_array_equal(online._now.filter_state, before[1])
     assert online.samples == before[2]
+
+
+def test_a_bad_first_sample_does_not_offer_hold() -> None:
+    # Nothing is held before the first good sample: the hint names only "skip".
+    for sample in ({**GOOD, "u": 1e300}, {**GOOD, "u": float("nan")}):
+        online = _online()
+        with pytest.raises(DataError) as info:
+            online.update(0.0, sample)
+        message = str(info.value)
+        assert "bad_samples='skip' goes on instead" in message and "\n" not in message
+        assert "'hold' has nothing to hold at the first sample" in message
+        assert online.samples == 0

@@ -641,8 +641,10 @@ class OnlineEstimator:
                 why = "; ".join(f"{name!r}: {reason}" for name, reason in bad.items())
                 raise DataError(
                     f"channel(s) {', '.join(map(repr, bad))} at t = {t!r} not finite or not a "
-                    f"number ({why}); the estimator state is unchanged (bad_samples='skip' "
-                    "or 'hold' go on instead)")
+                    f"number ({why}); the estimator state is unchanged ("
+                    + ("bad_samples='skip' or 'hold' go on instead)" if now.last_row is not None
+                       else "bad_samples='skip' goes on instead; 'hold' has nothing to "
+                            "hold at the first sample)"))
             if self.bad_samples == "skip" or now.last_row is None:
                 if self.bad_samples == "hold":
                     raise DataError(f"channel(s) {', '.join(map(repr, bad))} at t = {t!r} "
@@ -668,8 +670,11 @@ class OnlineEstimator:
                         return self.theta
                     raise DataError(
                         f"sample at t = {t!r}: {exc}"
-                        + ("; bad_samples='skip' or 'hold' go on instead"
-                           if self.bad_samples == "raise" else "; nothing to hold")) from None
+                        + ("; nothing to hold" if self.bad_samples == "hold"
+                           else "; bad_samples='skip' or 'hold' go on instead"
+                           if now.last_row is not None
+                           else "; bad_samples='skip' goes on instead ('hold' has nothing "
+                                "to hold at the first sample)")) from None
                 if self.bad_samples == "skip":
                     return self.theta
                 row = now.last_row
