@@ -201,3 +201,18 @@ def test_a_release_of_bad_coordinates_is_refused(coordinates: list) -> None:
     with pytest.raises(SettingError, match="coordinates must be"):
         est.release(z, coordinates)
     np.testing.assert_array_equal(z, before)
+
+
+@pytest.mark.parametrize("small", [1e-6, 1e-7, 1e-8])
+def test_a_release_does_not_depend_on_the_units_of_a_coordinate(small: float) -> None:
+    # Coordinate 11 (released) carries coordinate 3's column in units 1/small: all that
+    # the old samples said about coordinate 3 is then also about 11, and goes with it.
+    est, A, y = _problem(1)
+    A = A.copy()
+    A[:, 0, 11] = small * A[:, 0, 3]
+    z = est.run(A, y, 0.01).final_state
+    before = est.information(z)[0][3, 3]
+    est.release(z, np.arange(10, 20))
+    H, _ = est.information(z)
+    assert abs(H[3, 3]) <= 1e-9 * before
+    assert np.linalg.eigvalsh(H).min() >= -1e-12 * np.abs(H).max()

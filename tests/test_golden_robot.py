@@ -8,7 +8,7 @@ operations in the same order, so every number must be *equal*, not merely close;
 when the move was made: a relative difference of 0 on every golden number. The fields of
 the recommended estimator (keys naming ``recommended``, its row of the compare table) were
 rewritten when its rules changed since (CHANGELOG.md), and the closed loop's consistent
-controllers (added since) are checked against their targets instead; every other number
+controllers (not in the golden files) are checked against their targets instead; every other number
 is still the one of f158387. Timings (``*_us``, ``us_per_sample``) depend on the machine
 and are left out of the files, which are compared key by key over the golden keys.
 """

@@ -326,6 +326,7 @@ def test_the_full_warm_recommended_loop_starts_from_rest() -> None:
     """At 1 kHz the warm recommended controller's first step from rest is a cascade of more
     than 16 stick and slip changes over the seven joints (each joint's holding torque
     moves when another sticks or breaks away): the plant accepts 4 per joint with Coulomb
-    friction, and the run completes (it stopped at 1 ms under a cap of 16)."""
+    friction (a budget they share), and the run completes; a budget of 16 in all stops it
+    at 1 ms."""
     result = run_panda_closed_loop(controllers=("ce_recommended",))
     assert result.metrics["ce_recommended"]["status"] == "completed"

@@ -73,13 +73,36 @@ __all__ = ["PhysicallyConsistentLS", "pseudo_inertia"]
 
 
 def pseudo_inertia(parameters: Any) -> np.ndarray:
-    r"""The 4 × 4 pseudo-inertia $J = egin{pmatrix} 	frac12\operatorname{tr}(I)\,1 - I
-    & h \ h^	op & m\end{pmatrix}$ of bodies given by their 10 inertial parameters in
-    Pinocchio's order (module docs), shape (..., 10) → (..., 4, 4)."""
+    r"""The 4 × 4 pseudo-inertia of bodies given by their 10 inertial parameters.
+
+    $$
+    J = \begin{pmatrix} \tfrac12\operatorname{tr}(I)\,\mathbb{1} - I & h \\
+        h^\top & m \end{pmatrix},
+    $$
+
+    $m$ the mass, $h$ the first moment and $I$ the rotational inertia about the body
+    frame's origin; $J \succeq 0$ exactly when the body is physically realisable.
+
+    Parameters
+    ----------
+    parameters : array_like, shape (..., 10)
+        Each body's $\pi = (m, h_x, h_y, h_z, I_{xx}, I_{xy}, I_{yy}, I_{xz}, I_{yz},
+        I_{zz})$, Pinocchio's order (module docs).
+
+    Returns
+    -------
+    ndarray, shape (..., 4, 4)
+
+    Raises
+    ------
+    SettingError
+        When the last axis does not have 10 entries.
+    """
     pi = np.asarray(parameters, dtype=float)
     if pi.shape[-1:] != (10,):
         raise SettingError(f"parameters must have 10 entries per body, got shape {pi.shape}")
     return np.einsum("...k,kij->...ij", pi, _k.pseudo_inertia_basis())
+
 
 def _reals(value: Any, name: str) -> np.ndarray:
     """``value`` as a 1-D float array, or a SettingError naming ``name``."""
@@ -375,8 +398,10 @@ class PhysicallyConsistentLS:
         $$
 
         the Schur complement (exact also where the data left $H_{ll}$ singular, by the
-        pseudo-inverse), and no information on $\theta_l$: only the prior holds them
-        until new samples come. The estimate is solved now, and at each of the next
+        pseudo-inverse of $H_{ll}$ scaled to a unit diagonal, so that the units of the
+        coordinates do not matter), and no information on $\theta_l$: only the prior holds them
+        until new samples come. The estimate is solved now (counted in ``solver_report``),
+        and at each of the next
         ``solve_every**2`` samples, after which the cadence resumes: a solve held over
         ``solve_every`` samples then lags by at most $1/$``solve_every`` of the
         information gathered since the change (right after it, a held estimate would lag
@@ -406,19 +431,37 @@ class PhysicallyConsistentLS:
         g = state[n + n * n:2 * n + n * n]
         o = np.setdiff1d(np.arange(n), changed)
         Hll, Hol = H[np.ix_(changed, changed)], H[np.ix_(o, changed)]
-        vals, vecs = np.linalg.eigh(0.5 * (Hll + Hll.T))
+        # Scaled to a unit diagonal first: a coordinate in small units would otherwise fall
+        # below the cut-off relative to the others, or lose its digits in the
+        # eigendecomposition, and the complement come out indefinite.
+        diag = np.diag(Hll).copy()
+        scale = np.where(diag > 0, 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0)), 0.0)
+        S = scale[:, None] * Hll * scale[None, :]
+        vals, vecs = np.linalg.eigh(0.5 * (S + S.T))
         keep = vals > n * np.finfo(float).eps * max(float(vals.max(initial=0.0)), 0.0)
-        pinv = (vecs[:, keep] / vals[keep]) @ vecs[:, keep].T
+        pinv = scale[:, None] * ((vecs[:, keep] / vals[keep]) @ vecs[:, keep].T) * scale[None, :]
         Hoo = H[np.ix_(o, o)] - Hol @ pinv @ Hol.T
         go = g[o] - Hol @ (pinv @ g[changed])
+        # The complement of a positive semidefinite matrix is positive semidefinite; what
+        # rounding leaves below zero is cut.
+        w, V = np.linalg.eigh(0.5 * (Hoo + Hoo.T))
         H[:] = 0.0
-        H[np.ix_(o, o)] = 0.5 * (Hoo + Hoo.T)
+        H[np.ix_(o, o)] = (V * np.maximum(w, 0.0)) @ V.T
         g[:] = 0.0
         g[o] = go
         tail = state[2 * n + n * n:]
         tail[_SINCE] = 0.0
         tail[_BURST] = float(int(self.solve_every) ** 2)
-        return self.solve(state)
+        a = self._arrays
+        it, dec = _k.newton_solve(state[:n], H, g, a["bodies"], a["E"], a["J0inv"], a["lower"],
+                                  a["upper"], a["phi0"], a["dphi0"], a["prior"], a["free"],
+                                  float(self.prior_weight), 0.0, MAX_NEWTON)
+        tail[_ITERATIONS] += it
+        tail[_SOLVES] += 1.0
+        tail[_DECREMENT] = dec
+        if it >= MAX_NEWTON:
+            tail[_UNCONVERGED] += 1.0
+        return state
 
     def _weights(self, m: int) -> np.ndarray:
         if self.output_weights is None:

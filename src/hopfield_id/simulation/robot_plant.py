@@ -91,12 +91,13 @@ __all__ = [
     "simulate_robot",
 ]
 
-# Event location: relative tolerance on the step fraction, and the most mode changes per
-# joint with Coulomb friction accepted within one step before the simulation is declared
-# Zeno-like. A joint's genuine sequence within a step is a breakaway, a stop and a stick
-# or a reversal; a joint that sticks or breaks away changes the holding torques of the
-# others, so a cascade from rest involves every joint (more than 16 changes within one
-# 0.25 ms step of the Panda's warm closed loop at 1 kHz), while chatter never ends.
+# Event location: relative tolerance on the step fraction, and the budget of mode changes
+# within one step, 4 per joint with Coulomb friction and shared by them, before the
+# simulation is declared Zeno-like. A joint's genuine sequence within a step is a
+# breakaway, a stop and a stick or a reversal; a joint that sticks or breaks away
+# changes the holding torques of the others, so a cascade from rest involves every joint
+# (more than 16 changes within one 0.25 ms step of the Panda's warm closed loop at
+# 1 kHz), while chatter never ends.
 _EVENT_XTOL = 1e-13
 _MAX_EVENTS_PER_JOINT = 4
 

@@ -194,13 +194,13 @@ def consistent_prior_weight(panda: PandaSetup) -> float:
     for $L$ links,
 
     $E$ by `PRIOR_DRAWS` draws of each link (seed 0). For a body only scaled by
-    $1 + \delta$, $D = 2\delta^2 + O(\delta^3)$ and this is the maximum-a-posteriori
-    weight $\sigma^2/(4 s^2)$. The centre-of-mass spread is what makes the Panda's
-    divergences large: a 1 cm shift of a light, compact link moves its pseudo-inertia
-    far in its own metric ($E[D]$ = 25 for link 2 of 0.65 kg, 0.055–1.8 for the others,
-    against $2s^2$ = 0.015 for a scaled body), so $\gamma$ = 6.25e-5 for the setup's 1 %
-    noise and spreads (the scaled-body weight 3.33e-3 held the estimate 2.6 times the
-    noise level from the data on the open-loop record).
+    $1 + \delta$ (one scalar per link, $P = 1$), $D = 2\delta^2 + O(\delta^3)$ and this
+    is the maximum-a-posteriori weight $\sigma^2/(4 s^2)$. The centre-of-mass spread is
+    what makes the Panda's divergences large: a 1 cm shift of a light, compact link
+    moves its pseudo-inertia far in its own metric ($E[D]$ = 25 for link 2 of 0.65 kg,
+    0.055–1.8 for the others, against $2s^2$ = 0.015 for a scaled body), so $\gamma$ =
+    6.25e-5 for the setup's 1 % noise and spreads (the scaled-body weight, 3.33e-3, holds
+    the estimate 2.6 times the noise level off the data on the open-loop record).
 
     Parameters
     ----------
@@ -271,8 +271,8 @@ class PandaClosedLoop:
         chatter (its Coulomb feed-forward cancels the friction of joints starting at rest
         exactly); with 2 the warm ``ce_recommended`` runs stopped the same way at 5.0004 s
         (the arm at rest, the estimate's Coulomb feed-forward near the truth's). The
-        plant accepts 4 changes per joint with Coulomb friction (28 here), which the warm
-        ``ce_recommended`` runs need in their first step at 1 kHz. The integration error
+        plant accepts a budget of 4 changes per Coulomb joint, shared (28 here), which the
+        warm ``ce_recommended`` runs need in their first step at 1 kHz. The integration error
         is not the reason: 4 instead of 2 steps change the true-parameter run's tracking
         RMS by 1e-11 rad.
     error_bound : float
@@ -615,7 +615,11 @@ class ConsistentEquivalence(CertaintyEquivalence):
     the midpoint
     rows of the *full* regressor (its first ``estimator.n`` columns: the payload joins the
     last link) and the torque is computed with its full estimate, a realisable robot at
-    every sample, so $\hat M(q) \succ 0$ at every $q$."""
+    every sample, so $\hat M(q) \succ 0$ at every $q$. With ``release_time`` (the grasp
+    of an announced change, `PandaClosedLoop.announce_grasp`) the estimator releases its
+    last body
+    ([`PhysicallyConsistentLS.release`][hopfield_id.estimators.consistent.PhysicallyConsistentLS.release])
+    at the first sample after that time, before that sample's row is added."""
 
     def __init__(self, model: Any, trajectory: Any, *, estimator: Any, state: Any = None,
                  release_time: float | None = None, **rest: Any) -> None:
