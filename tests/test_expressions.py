@@ -279,12 +279,32 @@ def test_positions_with_offset() -> None:
         "(" * 300 + "x" + ")" * 300,
         "+".join(["x**2"] * 2000),
         "max(" + ",".join(f"x*{i}" for i in range(50)) + ")",
+        # Numbers SymPy keeps unevaluated (a power with a numeric but not Number exponent,
+        # exp of one, a number's power of a sum): cos, sinh or a comparison of them needed
+        # as many digits as they are large (drawn by the fuzzers below, each > 10 min).
+        "min(u, theta1, cos(1000000 ** E ** 10))",
+        "cosh((-7.413096990314933e+90 ** E) ** -7.413096990314933e+90 ** E)",
+        "tan(-sinh(5.171008346307071e+16 ** E))",
+        "15472734883314344 ** (-(15472734883314344 + 15472734883314344) ** (u + "
+        "15472734883314344))",
+        "(E**900)**900",
+        "10**(E**7)",
+        "exp(E**8)",
+        "x**(u + 2000)",
     ],
 )
 def test_resource_bounds(text: str) -> None:
     start = time.perf_counter()
     with pytest.raises(ExpressionError):
         parse(text)
+    assert time.perf_counter() - start < 2.0
+
+
+@pytest.mark.parametrize("text", ["(E**100)**5", "10**(E**6)", "1e6**(E**3)", "exp(E**7)",
+                                  "2**(u + 3)", "sqrt(2)**sqrt(3)", "exp(700)"])
+def test_numbers_kept_unevaluated_within_the_bounds_are_taken(text: str) -> None:
+    start = time.perf_counter()
+    assert isinstance(parse(text), sympy.Expr)
     assert time.perf_counter() - start < 2.0
 
 

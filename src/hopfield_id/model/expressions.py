@@ -509,6 +509,20 @@ def _log2_abs(number: sympy.Number) -> float | None:
     return None
 
 
+def _numeric_log2_abs(value: sympy.Expr) -> float | None:
+    """``log2(|value|)`` of a numeric expression that is not a Number (``E**10``,
+    ``sqrt(2)``, ``exp(3)*pi``), from 15 digits; ``None`` for zero or what does not
+    evaluate to a finite number.
+
+    Its parts have passed the parser's size bounds, so the evaluation is cheap; the power
+    built from it has not, which is what this measures.
+    """
+    approx = sympy.Abs(value.evalf(15))
+    if not approx.is_Float:
+        return None
+    return _float_log2(approx)
+
+
 _NOT_FINITE = (sympy.zoo, sympy.nan, sympy.oo, -sympy.oo)
 
 
@@ -649,7 +663,14 @@ class _Converter:
 
     def _check_power(self, node: ast.BinOp, base: sympy.Expr, exponent: sympy.Expr) -> None:
         if not exponent.is_Number:
-            return
+            if exponent.is_number and base.is_number:
+                self._check_numeric_power(node, base, exponent)
+                return
+            # SymPy splits a number's power of a sum, b**(c + u) = b**c * b**u, and builds
+            # b**c at once: its number term is bounded as an exponent.
+            exponent = exponent.as_coeff_Add()[0]
+            if not exponent.is_Number or exponent.is_zero:
+                return
         if abs(exponent) > MAX_POWER:
             raise self.where.operator_at(
                 node,
@@ -677,6 +698,31 @@ class _Converter:
                 raise self.where.operator_at(
                     node, "**", "result of the power is too large a number"
                 )
+        elif base.is_number:
+            self._check_numeric_power(node, base, exponent)
+
+    def _check_numeric_power(self, node: ast.BinOp, base: sympy.Expr,
+                             exponent: sympy.Expr) -> None:
+        """A power of numbers that are not both Numbers (``1e6**(E**10)``,
+        ``(E**900)**900``): SymPy keeps it unevaluated, and a later evaluation (a
+        comparison, ``cos`` of it) needs as many digits as the result is large, so its
+        size is predicted from 15 digits of base and exponent and bounded like a
+        number's: $|b^e| \\le 2^{|e|\\,|\\log_2|b||}$ for a real base and exponent."""
+        log2_base = _log2_abs(base) if base.is_Number else _numeric_log2_abs(base)
+        log2_exp = (_log2_abs(exponent) if exponent.is_Number
+                    else _numeric_log2_abs(exponent))
+        if log2_base is None or log2_exp is None:
+            return
+        # The binary exponents are within 1 of the logarithms; inside the float range the
+        # product |e| |log2 |b|| is formed from 15 digits instead.
+        if abs(log2_base) < 1000:
+            log2_base = math.log2(abs(complex(base.evalf(15))))
+        bits = (abs(complex(exponent.evalf(15))) * abs(log2_base) if log2_exp < 1000
+                else math.inf)
+        if bits > _MAX_FLOAT_BITS:
+            raise self.where.operator_at(
+                node, "**", "result of the power is too large a number"
+            )
 
     def _unaryop(self, node: ast.UnaryOp) -> sympy.Expr:
         if isinstance(node.op, ast.USub):
@@ -723,7 +769,17 @@ class _Converter:
         self.current = node
         if spec.grows_exponentially:
             arg = args[0]
-            if arg.is_Number and arg.is_finite and abs(float(arg)) > _MAX_EXP_ARGUMENT:
+            # A numeric argument that is not a Number (2e16**E) is measured from 15 digits:
+            # SymPy keeps exp of it unevaluated, and evaluating it later needs as many
+            # digits as the result is large.
+            if arg.is_Number:
+                large = bool(arg.is_finite) and abs(float(arg)) > _MAX_EXP_ARGUMENT
+            else:
+                log2_arg = _numeric_log2_abs(arg) if arg.is_number else None
+                # within a factor 2 from the binary exponent; exact below the float range
+                large = log2_arg is not None and (
+                    log2_arg > 1000 or abs(complex(arg.evalf(15))) > _MAX_EXP_ARGUMENT)
+            if large:
                 raise self.where.at(
                     node.args[0],
                     f"argument of {name}() too large (|argument| <= "
