@@ -119,10 +119,24 @@ def test_the_connection_wait_is_bounded_by_its_setting(
         assert time.perf_counter() - t0 < 4.0
 
 
+def _cluster_without_workers() -> distributed.LocalCluster:
+    """An in-process scheduler with no workers. Distributed waits 10 s for the thread of
+    its event loop to start and raises a bare AssertionError when it has not (seen once
+    in a full run of the suite on the shared 2-core machine, never alone): that is the
+    test's set-up failing, not the sweep under test, so it is tried again."""
+    for attempt in range(3):
+        try:
+            return distributed.LocalCluster(n_workers=0, processes=False, protocol="tcp://",
+                                            dashboard_address=":0")
+        except AssertionError:
+            if attempt == 2:
+                raise
+    raise AssertionError("unreachable")
+
+
 def test_a_cluster_without_workers_writes_a_summary_and_exits_1(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    with distributed.LocalCluster(n_workers=0, processes=False, protocol="tcp://",
-                                  dashboard_address=":0") as cluster:
+    with _cluster_without_workers() as cluster:
         t0 = time.perf_counter()
         rc = main(["sweep", str(_design_file(tmp_path)), "--scheduler",
                    cluster.scheduler_address, "--worker-timeout", "1.5",
