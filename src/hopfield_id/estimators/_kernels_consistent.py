@@ -334,6 +334,24 @@ _TAIL = 7
 
 
 @_jit
+def counted_solve(z: np.ndarray, n: int, bodies: np.ndarray, E: np.ndarray,
+                  J0inv: np.ndarray, lower: np.ndarray, upper: np.ndarray, phi0: np.ndarray,
+                  dphi0: np.ndarray, prior: np.ndarray, free: np.ndarray,
+                  weight: float) -> None:
+    """Minimise $F_N$ for the information in ``z`` (in place) and count the solve, its
+    iterations and whether it converged in the state's tail."""
+    tail = z[2 * n + n * n:]
+    it, dec = newton_solve(z[:n], z[n:n + n * n].reshape((n, n)), z[n + n * n:2 * n + n * n],
+                           bodies, E, J0inv, lower, upper, phi0, dphi0, prior, free, weight,
+                           0.0, MAX_NEWTON)
+    tail[_ITERATIONS] += it
+    tail[_SOLVES] += 1.0
+    tail[_DECREMENT] = dec
+    if it >= MAX_NEWTON:
+        tail[_UNCONVERGED] += 1.0
+
+
+@_jit
 def step_sample(z: np.ndarray, n: int, A: np.ndarray, y: np.ndarray, w: np.ndarray,
                 forget: float, bodies: np.ndarray, E: np.ndarray, J0inv: np.ndarray,
                 lower: np.ndarray, upper: np.ndarray, phi0: np.ndarray, dphi0: np.ndarray,
@@ -353,13 +371,7 @@ def step_sample(z: np.ndarray, n: int, A: np.ndarray, y: np.ndarray, w: np.ndarr
     if tail[_SINCE] >= solve_every or tail[_BURST] > 0.0:
         tail[_SINCE] = 0.0
         tail[_BURST] = max(tail[_BURST] - 1.0, 0.0)
-        it, dec = newton_solve(theta, H, g, bodies, E, J0inv, lower, upper, phi0, dphi0,
-                                  prior, free, weight, 0.0, MAX_NEWTON)
-        tail[_ITERATIONS] += it
-        tail[_SOLVES] += 1.0
-        tail[_DECREMENT] = dec
-        if it >= MAX_NEWTON:
-            tail[_UNCONVERGED] += 1.0
+        counted_solve(z, n, bodies, E, J0inv, lower, upper, phi0, dphi0, prior, free, weight)
     return True
 
 

@@ -453,14 +453,8 @@ class PhysicallyConsistentLS:
         tail[_SINCE] = 0.0
         tail[_BURST] = float(int(self.solve_every) ** 2)
         a = self._arrays
-        it, dec = _k.newton_solve(state[:n], H, g, a["bodies"], a["E"], a["J0inv"], a["lower"],
-                                  a["upper"], a["phi0"], a["dphi0"], a["prior"], a["free"],
-                                  float(self.prior_weight), 0.0, MAX_NEWTON)
-        tail[_ITERATIONS] += it
-        tail[_SOLVES] += 1.0
-        tail[_DECREMENT] = dec
-        if it >= MAX_NEWTON:
-            tail[_UNCONVERGED] += 1.0
+        _k.counted_solve(state, n, a["bodies"], a["E"], a["J0inv"], a["lower"], a["upper"],
+                         a["phi0"], a["dphi0"], a["prior"], a["free"], float(self.prior_weight))
         return state
 
     def _weights(self, m: int) -> np.ndarray:

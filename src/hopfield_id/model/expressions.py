@@ -510,9 +510,10 @@ def _log2_abs(number: sympy.Number) -> float | None:
 
 
 def _numeric_log2_abs(value: sympy.Expr) -> float | None:
-    """``log2(|value|)`` of a numeric expression that is not a Number (``E**10``,
-    ``sqrt(2)``, ``exp(3)*pi``), from 15 digits; ``None`` for zero or what does not
-    evaluate to a finite number.
+    """``log2(|value|)`` of a numeric expression (a Number, ``E**10``, ``sqrt(2)``,
+    ``exp(3)*pi``) from 15 digits: to rounding inside the float range, within 1 (its
+    binary exponent) beyond it; ``None`` for zero or what does not evaluate to a finite
+    number.
 
     Its parts have passed the parser's size bounds, so the evaluation is cheap; the power
     built from it has not, which is what this measures.
@@ -520,7 +521,10 @@ def _numeric_log2_abs(value: sympy.Expr) -> float | None:
     approx = sympy.Abs(value.evalf(15))
     if not approx.is_Float:
         return None
-    return _float_log2(approx)
+    log2 = _float_log2(approx)
+    if log2 is None or abs(log2) >= 1000:
+        return log2
+    return math.log2(float(approx))
 
 
 _NOT_FINITE = (sympy.zoo, sympy.nan, sympy.oo, -sympy.oo)
@@ -708,17 +712,11 @@ class _Converter:
         comparison, ``cos`` of it) needs as many digits as the result is large, so its
         size is predicted from 15 digits of base and exponent and bounded like a
         number's: $|b^e| \\le 2^{|e|\\,|\\log_2|b||}$ for a real base and exponent."""
-        log2_base = _log2_abs(base) if base.is_Number else _numeric_log2_abs(base)
-        log2_exp = (_log2_abs(exponent) if exponent.is_Number
-                    else _numeric_log2_abs(exponent))
+        log2_base = _numeric_log2_abs(base)
+        log2_exp = _numeric_log2_abs(exponent)
         if log2_base is None or log2_exp is None:
             return
-        # The binary exponents are within 1 of the logarithms; inside the float range the
-        # product |e| |log2 |b|| is formed from 15 digits instead.
-        if abs(log2_base) < 1000:
-            log2_base = math.log2(abs(complex(base.evalf(15))))
-        bits = (abs(complex(exponent.evalf(15))) * abs(log2_base) if log2_exp < 1000
-                else math.inf)
+        bits = 2.0**log2_exp * abs(log2_base) if log2_exp < 1000 else math.inf
         if bits > _MAX_FLOAT_BITS:
             raise self.where.operator_at(
                 node, "**", "result of the power is too large a number"
@@ -776,9 +774,7 @@ class _Converter:
                 large = bool(arg.is_finite) and abs(float(arg)) > _MAX_EXP_ARGUMENT
             else:
                 log2_arg = _numeric_log2_abs(arg) if arg.is_number else None
-                # within a factor 2 from the binary exponent; exact below the float range
-                large = log2_arg is not None and (
-                    log2_arg > 1000 or abs(complex(arg.evalf(15))) > _MAX_EXP_ARGUMENT)
+                large = log2_arg is not None and log2_arg > math.log2(_MAX_EXP_ARGUMENT)
             if large:
                 raise self.where.at(
                     node.args[0],
