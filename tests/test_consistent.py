@@ -8,7 +8,7 @@ import pytest
 
 from hopfield_id.errors import SettingError
 from hopfield_id.estimators import _kernels_consistent as kc
-from hopfield_id.estimators.consistent import PhysicallyConsistentLS
+from hopfield_id.estimators.consistent import PhysicallyConsistentLS, pseudo_inertia
 
 pin = pytest.importorskip("pinocchio")
 
@@ -216,3 +216,9 @@ def test_a_release_does_not_depend_on_the_units_of_a_coordinate(small: float) ->
     H, _ = est.information(z)
     assert abs(H[3, 3]) <= 1e-9 * before
     assert np.linalg.eigvalsh(H).min() >= -1e-12 * np.abs(H).max()
+
+
+@pytest.mark.parametrize("bad", [[1.0, 2.0, 3.0], np.zeros((2, 9)), "abc", [1j] * 10])
+def test_pseudo_inertia_of_no_body_is_a_setting_error(bad: object) -> None:
+    with pytest.raises(SettingError, match="parameters must"):
+        pseudo_inertia(bad)

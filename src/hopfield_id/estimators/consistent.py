@@ -96,9 +96,13 @@ def pseudo_inertia(parameters: Any) -> np.ndarray:
     Raises
     ------
     SettingError
-        When the last axis does not have 10 entries.
+        When the values are not real numbers or the last axis does not have 10 entries.
     """
-    pi = np.asarray(parameters, dtype=float)
+    try:
+        pi = np.asarray(parameters, dtype=float)
+    except (TypeError, ValueError):
+        raise SettingError(f"parameters must be real numbers, 10 per body; got "
+                           f"{parameters!r:.60}") from None
     if pi.shape[-1:] != (10,):
         raise SettingError(f"parameters must have 10 entries per body, got shape {pi.shape}")
     return np.einsum("...k,kij->...ij", pi, _k.pseudo_inertia_basis())
