@@ -264,13 +264,18 @@ def tracking_objective(case: Case, theta: np.ndarray) -> float:
 
 
 def output_scales(case: Case, K: int) -> np.ndarray:
-    """The recommended estimator's output scales after ``K`` samples, as documented in
-    its kernel: the running maximum of the time average of :math:`y_i^2 + \\|A_i D\\|^2`
-    (per-sample cap left out)."""
+    """The recommended estimator's output scales :math:`1/\\sqrt{w_i}` after ``K``
+    samples, as documented in its kernel: :math:`w_i = m/(P_{y,i}\\sum_j P_j/P_{y,j})`,
+    :math:`P_i` and :math:`P_{y,i}` the running maxima of the time averages of
+    :math:`y_i^2 + \\|A_i D\\|^2` and of :math:`y_i^2` (the latter at least 1e-8
+    :math:`P_i`; per-sample cap and renewal steps left out)."""
     d = 0.5 * case.width
-    p = case.y[:K] ** 2 + np.sum((case.A[:K] * d) ** 2, axis=2)
-    avg = np.cumsum(p, axis=0) / np.arange(1, K + 1)[:, None]
-    return np.sqrt(np.max(avg, axis=0))
+    own = case.y[:K] ** 2
+    count = np.arange(1, K + 1)[:, None]
+    P = np.max(np.cumsum(own + np.sum((case.A[:K] * d) ** 2, axis=2), axis=0) / count,
+               axis=0)
+    Py = np.maximum(np.max(np.cumsum(own, axis=0) / count, axis=0), 1e-8 * P)
+    return np.sqrt(np.sum(P / Py) * Py / P.size)
 
 
 def box_ls_optimum(case: Case, K: int) -> tuple[np.ndarray, str]:

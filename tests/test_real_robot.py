@@ -58,6 +58,7 @@ def test_panda_real_targets() -> None:
     # rows computed the same way (URDF nominal; batch LS is computed on scaled rows here)
     np.testing.assert_allclose(err["urdf_nominal"],
                                [16.31, 4.30, 5.97, 4.22, 33.28, 19.19, 97.81], atol=0.05)
-    # measured: the recommended estimator within 1.11 of batch LS on its worst joint (j6)
-    assert np.max(err["recommended"] / err["batch_ls"]) < 1.15
+    # the recommended estimator within the 1.1x target of batch LS on every joint (measured:
+    # 1.007 on its worst joint, j1; j6 0.983)
+    assert np.max(err["recommended"] / err["batch_ls"]) <= 1.1
     assert np.max(err["rls"] / err["batch_ls"]) < 1.01

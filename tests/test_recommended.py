@@ -496,16 +496,30 @@ def ref_recommended(hp, z, A, y, h):
     tt = z[sc + K.Z_TIME]
     AD = A * dd
     power = y**2 + np.sum(AD**2, axis=1)
+    own = y**2
     prev = z[o_run:o_run + m].copy()
+    prev_own = z[o_run + m:o_run + 2 * m].copy()
     power = np.where(prev > 0, np.minimum(power, hp[K.HP_SCALE_CAP] * prev), power)
+    own = np.where(prev_own > 0, np.minimum(own, hp[K.HP_SCALE_CAP] * prev_own), own)
     z[o_S:o_S + m] += h * power
+    z[o_S + m:o_S + 2 * m] += h * own
     run = np.maximum(prev, z[o_S:o_S + m] / tt)
+    run_own = np.maximum(prev_own, z[o_S + m:o_S + 2 * m] / tt)
     z[o_run:o_run + m] = run
+    z[o_run + m:o_run + 2 * m] = run_own
+    # targets: relative weights 1/P_y (floored at NOISE_FLOOR P), sum_i w_i P_i = m'
+    has = run > 0
+    Py = np.maximum(run_own, hp[K.HP_FLOOR] * run)
+    target = np.zeros(m)
+    if has.any():
+        target[has] = has.sum() / (np.sum(run[has] / Py[has]) * Py[has])
     w = z[o_w:o_w + m]
-    first = (run > 0) & (w == 0)
-    renew_i = (run > 0) & (w > 0) & (run * w > hp[K.HP_RENEW])
-    w[first | renew_i] = 1.0 / run[first | renew_i]
-    renew = bool(renew_i.any())
+    first = has & (w == 0)
+    off = has & (w > 0) & ((w > hp[K.HP_RENEW] * target) | (target > hp[K.HP_RENEW] * w))
+    renew = bool(off.any())
+    w[first] = target[first]
+    if renew:
+        w[has] = target[has]
     ey = y - A @ c
     sigma2 = z[sc + K.Z_SIGMA2]
     clip = hp[K.HP_CLIP] * np.sqrt(sigma2) if sigma2 > 0 else np.inf
@@ -815,3 +829,52 @@ def test_a_sample_held_for_a_subnormal_time_adds_no_information_and_no_error():
     for k in range(1, len(stamps)):
         stream.update(A[k], y[k], stamps[k] - stamps[k - 1])
     assert np.all(np.isfinite(stream.state))
+
+
+
+def _weights_in_force(est, state):
+    from hopfield_id.estimators import _kernels_recommended as K
+
+    o_w = K._offsets(est.n, est.outputs)[3]
+    return state[o_w:o_w + est.outputs].copy()
+
+
+def test_output_weights_come_from_the_outputs_not_from_the_box():
+    """Two outputs of about equal power at 1 % noise; the third parameter, seen by output 2
+    only, has a box 10 or 1000 times wider than the others. The outputs' relative weights
+    are their own powers' within the renewal factor 4 (measured 0.53 and 1.33), whatever
+    that box; weighting by the box's reach, ||A_i D||^2, gave 0.12 and 1.2e-5."""
+    rng = np.random.default_rng(5)
+    N = 20000
+    t = np.arange(N) * H
+    A = np.zeros((N, 2, 3))
+    A[:, 0, 0] = np.sin(2 * np.pi * 0.9 * t)
+    A[:, 0, 1] = np.cos(2 * np.pi * 2.1 * t)
+    A[:, 1, 0] = np.cos(2 * np.pi * 0.5 * t + 1.0)
+    A[:, 1, 2] = np.sin(2 * np.pi * 1.7 * t)
+    y = np.einsum("kmn,n->km", A, np.array([0.3, -0.2, 0.5]))
+    y = y + 0.01 * np.std(y, axis=0) * rng.normal(size=y.shape)
+    power = np.mean(y**2, axis=0)
+    for width in (10.0, 1000.0):
+        est = BoxLeastSquares(lower=np.array([-1.0, -1.0, -width]),
+                              upper=np.array([1.0, 1.0, width]), theta0=np.zeros(3),
+                              sample_period=H, outputs=2, detect_changes=False)
+        w = _weights_in_force(est, est.run(A, y, H).final_state)
+        ratio = (w[1] / w[0]) / (power[0] / power[1])
+        assert 0.25 <= ratio <= 4.0, (width, ratio)
+
+
+def test_one_output_is_weighted_by_its_scale():
+    """With one output the weight is 1/P, P the running power of y^2 + ||A D||^2 (the
+    normalisation of the prior and the noise floor), within the renewal factor 4."""
+    rng = np.random.default_rng(6)
+    N = 5000
+    t = np.arange(N) * H
+    A = np.stack([np.sin(2 * np.pi * 1.3 * t), np.cos(2 * np.pi * 0.4 * t)], -1)[:, None, :]
+    y = A[:, :, 0] * 0.7 - A[:, :, 1] * 0.1 + 0.01 * rng.normal(size=(N, 1))
+    lower, upper = np.array([-1.0, -5.0]), np.array([1.0, 5.0])
+    est = BoxLeastSquares(lower=lower, upper=upper, theta0=np.zeros(2), sample_period=H)
+    w = _weights_in_force(est, est.run(A, y, H).final_state)[0]
+    p = y[:, 0] ** 2 + np.sum((A[:, 0] * 0.5 * (upper - lower)) ** 2, axis=1)
+    running = np.max(np.cumsum(p) / np.arange(1, N + 1))
+    assert 1.0 <= running * w <= 4.0

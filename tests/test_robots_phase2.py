@@ -319,8 +319,8 @@ def test_example_panda_quick_meets_its_targets(panda_quick) -> None:
     assert s["meets"]["rls"]["validation_noise_free"]
     assert s["meets"]["rls"]["payload_mass_noise_1pct"]
     # The default estimator meets every target of the example (measured: validation error
-    # 8e-6 noise free and 1.05 x the noise floor at 1 %, the payload mass within 5 % 2.0 s
-    # after the grasp at both noise levels).
+    # 1.4e-5 noise free and 1.009 x the noise floor at 1 %, the payload mass within 5 %
+    # 1.91 s (noise free) and 1.97 s (1 %) after the grasp).
     rec = s["estimators"]["recommended"]
     assert all(s["meets"]["recommended"].values()), s["meets"]["recommended"]
     for level in ("noise_free", "noise_1pct"):

@@ -8,13 +8,19 @@ quantity is dimensionless or in seconds, so the step is unchanged when a paramet
 its box) or an output is expressed in other units.
 
 **Coordinates.** $\\theta = c + D s$, $s \\in [-1, 1]^n$. Output $i$ is
-weighted by $w_i = 1/\\bar\\sigma_i^2$, its scale in force:
+weighted by $w_i$, its weight in force:
 $\\tilde a_i = \\sqrt{w_i}\\, D A_i^\\top$, $\\tilde y_i = \\sqrt{w_i}(y_i - A_i c)$.
-The running scale $\\sigma_i^2$ is the largest value so far of the time average of
-$y_i^2 + \\|A_i D\\|^2$ (each sample's contribution capped at ``scale_cap`` times
-the current value); the scale in force is renewed to it when it has grown by a factor
-``renew`` (4: the RMS doubled), and the information is then recombined with the new
-weights (every past sample weighted by the scale now in force).
+Two running powers per output are the largest values so far of the time averages of
+$y_i^2 + \\|A_i D\\|^2$ (the scale $P_i$) and of $y_i^2$ (the output's own power
+$P_{y,i}$, at least ``floor`` $P_i$), each sample's contribution capped at ``scale_cap``
+times the current value. The target weight is
+$w_i = m' / (P_{y,i} \\sum_j P_j/P_{y,j})$ ($m'$ the outputs with a scale): the
+outputs weigh relative to their own power (their inverse noise variance when the noise is
+given as an SNR), whatever the box, and $\\sum_i w_i P_i = m'$, the normalisation the
+prior and the noise floor are stated in ($w = 1/P$ for one output). The weights in force
+are renewed to the targets when one is a factor ``renew`` (4) off, and the information is
+then recombined with the new weights (every past sample weighted by the weights now in
+force).
 
 **Objective** after sample $k$, with $\\lambda = e^{-h/T}$ ($T$ the
 memory) and the information since the last detected change:
@@ -140,15 +146,16 @@ PRIOR_EVALUATIONS = 8.0
 @_jit
 def _offsets(n: int, m: int) -> tuple[int, int, int, int, int, int, int, int, int, int,
                                        int, int, int, int, int]:
-    """Offsets of: anchor, s_u, working set, w, S, sigma2_run, y2, r, R, previous a, jump
-    means, U, d, windows; and the end."""
+    """Offsets of: anchor, s_u, working set, w, S (m sums of the scale's power, then m of
+    the output's own), the running powers (the same two halves), y2, r, R, previous a,
+    jump means, U, d, windows; and the end."""
     o_anchor = n + Z_SCALARS
     o_su = o_anchor + n
     o_ws = o_su + n
     o_w = o_ws + n
     o_S = o_w + m
-    o_run = o_S + m
-    o_y2 = o_run + m
+    o_run = o_S + 2 * m
+    o_y2 = o_run + 2 * m
     o_r = o_y2 + m
     o_R = o_r + m * n
     o_prev = o_R + m * n * n
@@ -570,6 +577,42 @@ def _threshold(f: np.ndarray, base: int, n: int, zq: float) -> float:
     return mu_e * _chi2_quantile_ratio(k, zq)
 
 
+@_jit
+def _output_power(hp: np.ndarray, z: np.ndarray, m: int, o_run: int, i: int) -> float:
+    """The running power of output ``i``'s own values, at least ``NOISE_FLOOR`` of its
+    scale's (an output that stays at zero counts as exact data, not as infinitely so)."""
+    run = z[o_run + i]
+    return max(z[o_run + m + i], hp[HP_FLOOR] * run)
+
+
+@_jit
+def _weight_normaliser(hp: np.ndarray, z: np.ndarray, m: int, o_run: int) -> float:
+    """$\\sum_i P_i / P_{y,i}$ over the outputs that have a scale."""
+    total = 0.0
+    for i in range(m):
+        run = z[o_run + i]
+        if run > 0.0:
+            total += run / _output_power(hp, z, m, o_run, i)
+    return total
+
+
+@_jit
+def _weight_target(hp: np.ndarray, z: np.ndarray, m: int, o_run: int, i: int,
+                   total: float) -> float:
+    """$w_i = m' / (P_{y,i} \\sum_j P_j / P_{y,j})$ (0 for an output without a scale yet,
+    $m'$ the outputs with one): relative weights from each output's own power, and
+    $\\sum_i w_i P_i = m'$, the normalisation of the prior and the noise floor (one
+    output: $w = 1/P$)."""
+    run = z[o_run + i]
+    if not run > 0.0:
+        return 0.0
+    active = 0.0
+    for j in range(m):
+        if z[o_run + j] > 0.0:
+            active += 1.0
+    return active / (total * _output_power(hp, z, m, o_run, i))
+
+
 # -- the step ------------------------------------------------------------------------------
 
 @_jit
@@ -606,29 +649,44 @@ def recommended_step(
         lazy = 1.0
     inv_lazy = 1.0 / lazy
 
-    # 2. Output scales; a renewal (RMS doubled) recombines the information below.
+    # 2. Output scales; a renewal (a weight 4-fold off its target) recombines the
+    #    information below.
     z[sc + Z_TIME] += h
     tt = z[sc + Z_TIME]
     renew = False
     for i in range(m):
-        acc = y[i] * y[i]
+        yy = y[i] * y[i]
+        acc = yy
         for j in range(n):
             ad = A[i, j] * hp[o + n + j]
             acc += ad * ad
         prev = z[o_run + i]
+        prev_y = z[o_run + m + i]
         if prev > 0.0:
             acc = min(acc, hp[HP_SCALE_CAP] * prev)
+        if prev_y > 0.0:
+            yy = min(yy, hp[HP_SCALE_CAP] * prev_y)
         z[o_S + i] += h * acc
-        run = max(prev, z[o_S + i] / tt)
-        z[o_run + i] = run
+        z[o_S + m + i] += h * yy
+        z[o_run + i] = max(prev, z[o_S + i] / tt)
+        z[o_run + m + i] = max(prev_y, z[o_S + m + i] / tt)
+    total = _weight_normaliser(hp, z, m, o_run)
+    for i in range(m):
+        target = _weight_target(hp, z, m, o_run, i, total)
+        if target == 0.0:
+            continue
         wi = z[o_w + i]
-        if run > 0.0 and wi == 0.0:
+        if wi == 0.0:
             # The output's first power: its stored information is this sample alone, so
             # the rank-one update below adds it with the new weight (no rebuild).
-            z[o_w + i] = 1.0 / run
-        elif run > 0.0 and run * wi > hp[HP_RENEW]:
-            z[o_w + i] = 1.0 / run
+            z[o_w + i] = target
+        elif wi > hp[HP_RENEW] * target or target > hp[HP_RENEW] * wi:
             renew = True
+    if renew:
+        for i in range(m):
+            target = _weight_target(hp, z, m, o_run, i, total)
+            if target > 0.0:
+                z[o_w + i] = target
 
     # 3. Per output: a-priori residual of the unconstrained fit, the stored information,
     #    the rank-one update of the factor (with the leverage) and the test's scores.

@@ -61,9 +61,9 @@ per sample is a jump (a switched term); the test skips it and the guard after it
 GUARD_WINDOWS = 0.5
 """Samples skipped after a jump, in shortest windows."""
 SCALE_CAP = 100.0
-"""A sample counts at most SCALE_CAP times the running power in the output scale."""
+"""A sample counts at most SCALE_CAP times the running power in an output's powers."""
 SCALE_RENEW = 4.0
-"""The output scale in force is renewed when the running power has grown this much."""
+"""The output weights in force are renewed when one is this many times off its target."""
 
 
 def _memory_seconds(memory: Any, sample_period: float) -> float:
@@ -91,7 +91,7 @@ class BoxLeastSquares(AbstractEstimator):
     r"""Exact box-constrained weighted least squares with forgetting and a change test.
 
     In box coordinates $\theta = c + D s$, $s \in [-1, 1]^n$, with output
-    $i$ weighted by $w_i = 1/\bar\sigma_i^2$ (its scale in force), the estimate
+    $i$ weighted by $w_i$ (its weight in force: relative to its own power), the estimate
     after every sample is the exact minimiser
 
     $$
@@ -301,8 +301,8 @@ class BoxLeastSquares(AbstractEstimator):
         $K = \ln(1 - W(1-q)/h)/\ln q$).
 
         Approximations, exact for one output, an estimate inside the box and no detected
-        change: the outputs' scales are left out (each output is weighted by
-        $1/\bar\sigma_i^2$ inside the estimator), a restart keeps the old
+        change: the outputs' weights are left out (each output is weighted by
+        $w_i$ inside the estimator), a restart keeps the old
         information with the weight of ``RESTART_KEEP`` samples (left out) and a shrunk
         memory is read as that many recent samples.
         """
