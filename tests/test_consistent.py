@@ -222,3 +222,103 @@ def test_a_release_does_not_depend_on_the_units_of_a_coordinate(small: float) ->
 def test_pseudo_inertia_of_no_body_is_a_setting_error(bad: object) -> None:
     with pytest.raises(SettingError, match="parameters must"):
         pseudo_inertia(bad)
+
+
+# -- change detection (changeable) -----------------------------------------------------------
+
+def _change_problem(seed: int, change: bool, N: int = 3000, kc: int = 1500, m: int = 3):
+    """Two bodies seen through m random outputs with noise 0.01; the truth 10 % off the prior;
+    with ``change`` the second body gains a realisable body of half a random one's size
+    at sample ``kc``."""
+    rng = np.random.default_rng(seed)
+    prior = np.concatenate([_body(np.random.default_rng(100)), _body(np.random.default_rng(101))])
+    truth = 1.1 * prior
+    after = truth.copy()
+    after[10:20] += 0.5 * _body(np.random.default_rng(102))
+    A = rng.normal(size=(N, m, 20))
+    theta = np.where(((np.arange(N) >= kc) & change)[:, None], after, truth)
+    y = np.einsum("kmn,kn->km", A, theta) + 0.01 * rng.normal(size=(N, m))
+    return prior, truth, after, A, y
+
+
+def _detecting(prior: np.ndarray, **extra) -> PhysicallyConsistentLS:
+    return PhysicallyConsistentLS(bodies=np.arange(20).reshape(2, 10), prior=prior,
+                                  prior_weight=1e-3, **extra)
+
+
+def test_detection_off_and_without_alarm_is_the_plain_estimator() -> None:
+    prior, _, _, A, y = _change_problem(0, change=False)
+    plain = _detecting(prior)
+    assert plain.state_size == 2 * 20 + 20 * 20 + kc._TAIL
+    ref = plain.run(A, y, 0.01)
+    det = _detecting(prior, changeable=np.arange(10, 20), outputs=3)
+    run = det.run(A, y, 0.01)
+    assert det.solver_report(run.final_state)["alarms"] == 0
+    # No alarm: the same estimates, errors and information, bit for bit.
+    np.testing.assert_array_equal(run.theta, ref.theta)
+    np.testing.assert_array_equal(run.prediction_error, ref.prediction_error)
+    np.testing.assert_array_equal(run.final_state[:plain.state_size], ref.final_state)
+
+
+def test_detected_change_releases_at_the_change_and_recovers_the_body() -> None:
+    kc_ = 1500
+    prior, truth, after, A, y = _change_problem(0, change=True, kc=kc_)
+    est = _detecting(prior, changeable=np.arange(10, 20), outputs=3)
+    run = est.run(A, y, 0.01)
+    report = est.solver_report(run.final_state)
+    assert report["alarms"] == 1
+    assert kc_ <= report["first_alarm"] < kc_ + est.change_window
+    theta = est.theta(run.final_state)
+    # Measured: 2.5e-4 on the changed body, 2.3e-4 on the other (noise 0.01).
+    assert np.max(np.abs(theta[10:20] - after[10:20])) < 2e-3
+    assert np.max(np.abs(theta[:10] - truth[:10])) < 2e-3
+    # update() is the same step as run().
+    z = est.init()
+    for k in range(A.shape[0]):
+        est.update(z, A[k], y[k], 0.01)
+    np.testing.assert_array_equal(z, run.final_state)
+    # Not detecting: the old body's information holds the estimate off the new body.
+    plain = _detecting(prior)
+    stale = plain.theta(plain.run(A, y, 0.01).final_state)
+    assert np.max(np.abs(stale[10:20] - after[10:20])) > 10 * np.max(
+        np.abs(theta[10:20] - after[10:20]))
+
+
+def test_no_false_alarm_without_a_change() -> None:
+    # 50 seeds of 3000 samples: 1.5e5 tests at the default rate of 1.9e-8 each, so an
+    # expected 0.003 false alarms; the 1500-sample level warm-up included.
+    alarms = 0
+    for seed in range(50):
+        prior, _, _, A, y = _change_problem(seed, change=False)
+        est = _detecting(prior, changeable=np.arange(10, 20), outputs=3)
+        alarms += int(est.solver_report(est.run(A, y, 0.01).final_state)["alarms"])
+    assert alarms == 0
+
+
+@pytest.mark.parametrize(("extra", "named"), [
+    (dict(changeable=[1.5, 2.0], outputs=3), "changeable"),
+    (dict(changeable=[1, 1], outputs=3), "changeable"),
+    (dict(changeable=[0, 20], outputs=3), "changeable"),
+    (dict(changeable=[-1], outputs=3), "changeable"),
+    (dict(changeable=[], outputs=3), "changeable"),
+    (dict(changeable=[True, False], outputs=3), "changeable"),
+    (dict(changeable=[10, 11]), "outputs"),
+    (dict(changeable=[10, 11], outputs=1), "outputs"),
+    (dict(changeable=[10, 11], outputs=3, change_window=0), "change_window"),
+    (dict(changeable=[10, 11], outputs=3, change_window=2.5), "change_window"),
+    (dict(changeable=[10, 11], outputs=3, change_false_alarm=1.0), "change_false_alarm"),
+    (dict(changeable=[10, 11], outputs=3, change_false_alarm=True), "change_false_alarm"),
+])
+def test_bad_detection_settings_are_refused_by_name(extra: dict, named: str) -> None:
+    prior, *_ = _change_problem(0, change=False, N=2)
+    with pytest.raises(SettingError, match=named):
+        _detecting(prior, **extra)
+
+
+def test_detector_refuses_data_of_another_output_count() -> None:
+    from hopfield_id.errors import DataError
+
+    prior, _, _, A, y = _change_problem(0, change=False, N=5, m=2)
+    est = _detecting(prior, changeable=np.arange(10, 20), outputs=3)
+    with pytest.raises(DataError, match="outputs = 3"):
+        est.run(A, y, 0.01)

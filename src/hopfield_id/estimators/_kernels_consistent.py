@@ -40,8 +40,8 @@ from ._kernels_ls import cholesky_factor_solve
 # Cached functions here may inline code of any estimators/_*.py (see _numba_cache).
 invalidate_with_siblings(__file__)
 
-__all__ = ["accumulate", "accumulation_fits", "newton_solve", "objective", "pseudo_inertia_basis",
-           "run_samples", "step_sample"]
+__all__ = ["accumulate", "accumulation_fits", "detect_change", "newton_solve", "objective",
+           "pseudo_inertia_basis", "run_samples", "run_samples_detect", "step_sample"]
 
 _jit = nb.njit(cache=True, fastmath=False, nogil=True)
 
@@ -395,3 +395,129 @@ def run_samples(z: np.ndarray, n: int, A: np.ndarray, Y: np.ndarray, w: np.ndarr
     return -1
 
 
+
+
+# Change detection (``changeable``): a block after the tail holds the learned noise level,
+# how many samples it averages, the hold-off left, the alarm count, the first and the last
+# alarm's sample, the ring's head, then the ring of the window's weighted squared residuals
+# (``window`` x m) and of their outputs' activity (``window`` x m, 1 or 0).
+_LEVEL, _LEVEL_N, _HOLD, _ALARMS, _FIRST_ALARM, _LAST_ALARM, _HEAD = range(7)
+_DETECT = 7
+#: run_samples_detect's codes: every sample done, sample k overflowed, sample k alarmed.
+DONE, OVERFLOW, ALARM = 0, 1, 2
+
+
+@_jit
+def detect_change(d: np.ndarray, A: np.ndarray, err: np.ndarray, w: np.ndarray,
+                  window: int, memory: int, holdoff: int, quantiles: np.ndarray,
+                  sample: float) -> bool:
+    r"""Add one sample's a-priori residual ``err`` to the change detector ``d`` (in place);
+    True at an alarm.
+
+    Outputs whose row of ``A`` is zero (the caller's way of leaving a joint out) are not
+    counted. With $r_{k,i} = w_i e_{k,i}^2$ of the active outputs and $\hat\sigma^2$ the
+    learned level, output $i$'s sum over the last ``window`` samples is $R_i$ of $C_i$
+    active samples, and $\sum_i R_i/\hat\sigma^2$ is $\chi^2_\nu$, $\nu = \sum_i C_i$, for
+    white Gaussian residuals of that level. A change of the bodies moves several outputs
+    together, an event of one output (a friction reversal or stiction) only that one: the
+    output $i^*$ of the largest $R_i$ is left out, and the alarm is raised when
+    $\sum_{i \ne i^*} R_i/\hat\sigma^2 >$ ``quantiles[ν - C_{i*}]`` (conservative: a sum
+    less its largest term is below the sum of the others), once the level averages
+    ``memory`` samples. The level is the running mean of $s_k/c_k$, $s_k = \sum_i r_{k,i}$
+    over the $c_k$ active outputs (gain $1/\min(k, \text{memory})$), over the samples
+    that raise no alarm and whose $s_k/\hat\sigma^2$ does not alone exceed
+    ``quantiles[c_k]``; at an alarm the window is emptied and the next ``holdoff`` samples
+    are neither tested nor averaged."""
+    if d[_HOLD] > 0.0:
+        d[_HOLD] -= 1.0
+        return False
+    m, n = A.shape
+    head = int(d[_HEAD])
+    ring_r = d[_DETECT:_DETECT + window * m].reshape((window, m))
+    ring_c = d[_DETECT + window * m:_DETECT + 2 * window * m].reshape((window, m))
+    s = 0.0
+    c = 0
+    for i in range(m):
+        active = False
+        for j in range(n):
+            if A[i, j] != 0.0:
+                active = True
+                break
+        if active:
+            r = w[i] * err[i] * err[i]
+            ring_r[head, i] = r
+            ring_c[head, i] = 1.0
+            s += r
+            c += 1
+        else:
+            ring_r[head, i] = 0.0
+            ring_c[head, i] = 0.0
+    d[_HEAD] = (head + 1) % window
+    total_s = 0.0
+    total_c = 0
+    top_s = -1.0
+    top_c = 0
+    for i in range(m):
+        out_s = 0.0
+        out_c = 0
+        for j in range(window):
+            out_s += ring_r[j, i]
+            out_c += int(ring_c[j, i])
+        total_s += out_s
+        total_c += out_c
+        if out_s > top_s:
+            top_s = out_s
+            top_c = out_c
+    level = d[_LEVEL]
+    armed = d[_LEVEL_N] >= memory and level > 0.0
+    if armed and total_c - top_c > 0 and (
+            total_s - top_s > quantiles[total_c - top_c] * level):
+        d[_ALARMS] += 1.0
+        if d[_FIRST_ALARM] < 0.0:
+            d[_FIRST_ALARM] = sample
+        d[_LAST_ALARM] = sample
+        d[_HOLD] = float(holdoff)
+        ring_r[:, :] = 0.0
+        ring_c[:, :] = 0.0
+        d[_HEAD] = 0.0
+        return True
+    if c > 0 and not (armed and s > quantiles[c] * level):
+        d[_LEVEL_N] += 1.0
+        d[_LEVEL] = level + (s / c - level) / min(d[_LEVEL_N], float(memory))
+    return False
+
+
+@_jit
+def run_samples_detect(z: np.ndarray, n: int, A: np.ndarray, Y: np.ndarray, w: np.ndarray,
+                       forget: np.ndarray, bodies: np.ndarray, E: np.ndarray,
+                       J0inv: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                       phi0: np.ndarray, dphi0: np.ndarray, prior: np.ndarray,
+                       free: np.ndarray, weight: float, solve_every: int, thetas: np.ndarray,
+                       errors: np.ndarray, start: int, window: int, memory: int,
+                       holdoff: int, quantiles: np.ndarray) -> tuple[int, int]:
+    """``run_samples`` with the change detector, from sample ``start``: returns ``(k, ALARM)``
+    at an alarm on sample ``k`` *before* it is accumulated (its a-priori error and the
+    estimate it saw are written), ``(k, OVERFLOW)`` at a sample that is not finite or would
+    overflow, ``(N, DONE)`` at the end."""
+    d = z[2 * n + n * n + _TAIL:]
+    scratch = np.empty(A.shape[1])
+    for k in range(start, A.shape[0]):
+        for i in range(A.shape[1]):
+            if not math.isfinite(Y[k, i]):
+                return k, OVERFLOW
+            for j in range(n):
+                if not math.isfinite(A[k, i, j]):
+                    return k, OVERFLOW
+        H = z[n:n + n * n].reshape((n, n))
+        g = z[n + n * n:2 * n + n * n]
+        if not accumulation_fits(H, g, A[k], Y[k], w, forget[k]):
+            return k, OVERFLOW
+        thetas[k] = z[:n]
+        errors[k] = A[k] @ z[:n] - Y[k]
+        if detect_change(d, A[k], errors[k], w, window, memory, holdoff, quantiles,
+                         z[2 * n + n * n + _SAMPLES]):
+            return k, ALARM
+        if not step_sample(z, n, A[k], Y[k], w, forget[k], bodies, E, J0inv, lower, upper,
+                           phi0, dphi0, prior, free, weight, solve_every, scratch):
+            return k, OVERFLOW
+    return A.shape[0], DONE

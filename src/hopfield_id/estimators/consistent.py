@@ -54,22 +54,40 @@ import numpy as np
 from ..errors import DataError, SettingError
 from . import _kernels_consistent as _k
 from ._kernels_consistent import (
+    _ALARMS,
     _BURST,
     _DECREMENT,
+    _DETECT,
+    _FIRST_ALARM,
     _ITERATIONS,
+    _LAST_ALARM,
     _SAMPLES,
     _SINCE,
     _SOLVES,
     _TAIL,
     _UNCONVERGED,
+    ALARM,
+    DONE,
     MAX_NEWTON,
     run_samples,
+    run_samples_detect,
     step_sample,
 )
 from ._refusals import nonfinite_update_error, overflow_run_error
 from .base import EstimatorRun, _as_float_array, sample_periods
 
-__all__ = ["PhysicallyConsistentLS", "pseudo_inertia"]
+__all__ = ["FALSE_ALARM", "LEVEL_WINDOWS", "PhysicallyConsistentLS", "pseudo_inertia"]
+
+#: Default probability per sample of a false alarm of the change detector
+#: (``PhysicallyConsistentLS.changeable``): the upper tail of a normal distribution beyond
+#: 5.5 standard deviations, 1.9e-8 (one false alarm in 1.7 years of white Gaussian residuals
+#: at 1 kHz).
+FALSE_ALARM = 0.5 * math.erfc(5.5 / math.sqrt(2.0))
+#: The change detector's noise level is the running mean of this many windows of samples,
+#: and alarms wait until it averages as many: it follows a falling residual (an estimate
+#: still converging) within 10 windows, and its own sampling error is in the threshold (an
+#: F quantile, ``PhysicallyConsistentLS.changeable``).
+LEVEL_WINDOWS = 10
 
 
 def pseudo_inertia(parameters: Any) -> np.ndarray:
@@ -161,6 +179,39 @@ class PhysicallyConsistentLS:
         default None, no forgetting.
     solve_every : int, default 10
         Samples between Newton solves (the information is accumulated at every sample).
+    changeable : array_like of int, optional
+        Coordinates that may change unannounced (e.g. ``bodies[-1]``, the last body, which a
+        grasped payload joins): the estimator then tests its a-priori prediction errors
+        for a change and, at an alarm, releases them
+        ([`release`][hopfield_id.estimators.consistent.PhysicallyConsistentLS.release])
+        before it adds the sample that raised it.
+        Default None: no test. The test, on the weighted squared residuals $w_i
+        e_{k,i}^2$ of the outputs whose row of $A_k$ is not zero: output $i$'s sum $R_i$
+        over the last ``change_window`` samples, divided by $\hat\sigma^2$, the running
+        mean of the squared residual per output over $L$ = `LEVEL_WINDOWS` windows of the
+        samples that raised no alarm (learned from the residuals, assuming the weights
+        whiten the outputs); $\sum_i R_i/\hat\sigma^2$ is $\nu F_{\nu, Lm}$, $\nu$ the
+        active residuals summed and $m$ the outputs, for white Gaussian residuals (a
+        $\chi^2_\nu$ over the level's own $\chi^2_{Lm}/(Lm)$). A change of the bodies
+        moves several outputs together, an event of one output (a friction reversal or
+        stiction of one joint) only that one: the output of the largest $R_i$ is left out,
+        and an alarm is raised when the others' sum exceeds the $1 -$
+        ``change_false_alarm`` quantile of its own $\nu$ (a conservative test: a sum less
+        its largest term is below the sum of the others), once the level averages $L$
+        samples. A sample that alone exceeds its quantile does not move the level.
+        Needs ``outputs``.
+        After an alarm the window restarts and ``solve_every**2`` samples (the release's
+        burst of solves) are neither tested nor averaged. ``solver_report`` gives the
+        alarms and the samples of the first and the last.
+    change_window : int, default 10
+        The samples the test sums: the detection delay it is built for (a change whose
+        residuals exceed the threshold within that many samples is found within them).
+    change_false_alarm : float, default `FALSE_ALARM`
+        The probability per sample of a false alarm for white Gaussian residuals, in
+        $(0, 1)$.
+    outputs : int, optional
+        The outputs per sample, $m \ge 2$ (the size of the detector's window); required
+        with ``changeable``, ignored without.
     """
 
     bodies: Any
@@ -171,6 +222,10 @@ class PhysicallyConsistentLS:
     output_weights: Any = None
     memory: float | None = None
     solve_every: int = 10
+    changeable: Any = None
+    change_window: int = 10
+    change_false_alarm: float = FALSE_ALARM
+    outputs: int | None = None
     _arrays: dict[str, Any] = field(init=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -239,17 +294,74 @@ class PhysicallyConsistentLS:
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k < 2**62:
             raise SettingError(f"solve_every must be a positive integer below 2**62, got {k!r}")
         free = ~in_body & np.isinf(lower) & np.isinf(upper)
+        changeable = self._changeable(n)
         for key, value in dict(bodies=bodies, prior=prior, lower=lower, upper=upper, E=E,
-                               J0inv=J0inv, phi0=phi0, dphi0=dphi0, free=free).items():
+                               J0inv=J0inv, phi0=phi0, dphi0=dphi0, free=free,
+                               changeable=changeable).items():
             if isinstance(value, np.ndarray):
                 value.flags.writeable = False
             self._arrays[key] = value
         self._arrays["n"] = n
+        self._arrays["quantiles"] = {}
+
+    def _changeable(self, n: int) -> np.ndarray | None:
+        """``changeable`` checked (None or distinct indices in [0, n)), with the detector's
+        window and false-alarm rate."""
+        if self.changeable is None:
+            return None
+        try:
+            raw = np.asarray(self.changeable)
+        except (TypeError, ValueError):
+            raw = np.asarray(None)
+        if raw.dtype.kind not in "iu" or raw.ndim != 1 or raw.size == 0:
+            raise SettingError("changeable must be None or a non-empty 1-D array of integer "
+                               f"indices, got {self.changeable!r:.60}")
+        out = raw.astype(np.int64)
+        if out.min() < 0 or out.max() >= n or np.unique(out).size != out.size:
+            raise SettingError(f"changeable must be distinct indices in [0, {n}), got "
+                               f"{self.changeable!r:.60}")
+        w = self.change_window
+        if isinstance(w, bool) or not isinstance(w, (int, np.integer)) or not 1 <= w <= 10**6:
+            raise SettingError(f"change_window must be an integer number of samples in "
+                               f"[1, 10**6], got {w!r}")
+        a = self.change_false_alarm
+        if isinstance(a, bool) or not isinstance(a, (int, float)) or not 0.0 < a < 1.0:
+            raise SettingError(f"change_false_alarm must be a probability in (0, 1), got "
+                               f"{a!r}")
+        m = self.outputs
+        if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or not 2 <= m <= 10**6:
+            raise SettingError(f"outputs must be the number of outputs per sample, an "
+                               f"integer in [2, 10**6], with changeable; got {m!r}")
+        return out
+
+    @property
+    def _window(self) -> int:
+        """Samples in the change detector's window (0 without one)."""
+        return 0 if self._arrays["changeable"] is None else int(self.change_window)
+
+    def _quantiles(self, m: int) -> np.ndarray:
+        r"""The detector's thresholds for ``m`` outputs: the $1 -$ ``change_false_alarm``
+        quantile of $\nu F_{\nu, Lm}$ ($L$ = `LEVEL_WINDOWS` ``change_window``, the
+        samples of the level) for every $\nu \le$ ``change_window`` $m$ (entry 0
+        infinite)."""
+        table: dict[int, np.ndarray] = self._arrays["quantiles"]
+        if m not in table:
+            from scipy.stats import f
+
+            q = np.empty(self._window * m + 1)
+            q[0] = np.inf
+            nu = np.arange(1, q.size)
+            q[1:] = nu * f.isf(float(self.change_false_alarm), nu,
+                               LEVEL_WINDOWS * self._window * m)
+            q.flags.writeable = False
+            table[m] = q
+        return table[m]
 
     @classmethod
     def for_robot(cls, model: Any, *, prior_weight: float,
                   output_weights: Any = None, memory: float | None = None,
-                  solve_every: int = 10) -> PhysicallyConsistentLS:
+                  solve_every: int = 10, changeable: Any = None, change_window: int = 10,
+                  change_false_alarm: float = FALSE_ALARM) -> PhysicallyConsistentLS:
         """The estimator of a [`RobotModel`][hopfield_id.robots.RobotModel]'s full parameters.
 
         Bodies are the model's links (their URDF values are the prior), friction columns
@@ -260,7 +372,9 @@ class PhysicallyConsistentLS:
         *full* regressor (``model.regressors(q, qd, qdd, full=True)``, its first
         ``estimator.n`` columns when the model has a payload slot, whose parameters then
         join the last link) and read base parameters with ``model.to_base(theta)`` (with
-        10 zeros appended for a payload slot).
+        10 zeros appended for a payload slot). ``changeable``, ``change_window`` and
+        ``change_false_alarm`` are the class's (an unannounced change of those
+        coordinates, e.g. ``estimator.bodies[-1]``), with ``outputs`` the joints.
         """
         needed = ("n_joints", "n_full", "theta_full_nominal", "friction", "friction_columns",
                   "friction_bounds")
@@ -293,7 +407,9 @@ class PhysicallyConsistentLS:
             prior[cols] = np.where(inside, x, fallback)
         return cls(bodies=bodies, prior=prior, prior_weight=prior_weight, lower=lower,
                    upper=upper, output_weights=output_weights, memory=memory,
-                   solve_every=solve_every)
+                   solve_every=solve_every, changeable=changeable, change_window=change_window,
+                   change_false_alarm=change_false_alarm,
+                   outputs=None if changeable is None else n_links)
 
     # -- sizes and state -------------------------------------------------------------------
     @property
@@ -310,8 +426,11 @@ class PhysicallyConsistentLS:
         """Start state: no information, estimate ``theta0`` (default the prior; it must be
         feasible)."""
         n = self.n
-        z = np.zeros(2 * n + n * n + _TAIL)
+        z = np.zeros(self.state_size)
         z[:n] = self._arrays["prior"] if theta0 is None else self._feasible(theta0)
+        if self._window:
+            d = z[2 * n + n * n + _TAIL:]
+            d[_FIRST_ALARM] = d[_LAST_ALARM] = -1.0
         return z
 
     def _feasible(self, theta: Any, name: str = "theta0") -> np.ndarray:
@@ -327,8 +446,11 @@ class PhysicallyConsistentLS:
 
     @property
     def state_size(self) -> int:
-        """Length of a state: the estimate, $H$, $g$ and the solver counters."""
-        return 2 * self.n + self.n * self.n + _TAIL
+        """Length of a state: the estimate, $H$, $g$, the solver counters and, with
+        ``changeable``, the change detector's level, counters and window."""
+        w = self._window
+        return 2 * self.n + self.n * self.n + _TAIL + (
+            _DETECT + 2 * w * int(self.outputs or 0) if w else 0)
 
     def _state(self, state: Any, *, in_place: bool, full: bool) -> np.ndarray:
         """``state`` checked: its shape (and, for ``in_place``, a writeable float64 array);
@@ -366,14 +488,21 @@ class PhysicallyConsistentLS:
         return (state[n:n + n * n].reshape(n, n).copy(), state[n + n * n:2 * n + n * n].copy())
 
     def solver_report(self, state: np.ndarray) -> dict[str, float]:
-        """Samples, solves, mean Newton iterations per solve, unconverged solves and the last
-        half Newton decrement."""
+        r"""Samples, solves, mean Newton iterations per solve, unconverged solves and the last
+        half Newton decrement; with ``changeable`` also the change detector's ``alarms``,
+        the samples (0-based) of the ``first_alarm`` and ``last_alarm`` (-1: none) and its
+        ``noise_level`` $\hat\sigma^2$."""
         tail = self._state(state, in_place=False, full=False)[2 * self.n + self.n * self.n:]
         solves = max(tail[_SOLVES], 1.0)
-        return {"samples": float(tail[_SAMPLES]), "solves": float(tail[_SOLVES]),
-                "iterations_per_solve": float(tail[_ITERATIONS] / solves),
-                "unconverged_solves": float(tail[_UNCONVERGED]),
-                "last_decrement": float(tail[_DECREMENT])}
+        out = {"samples": float(tail[_SAMPLES]), "solves": float(tail[_SOLVES]),
+               "iterations_per_solve": float(tail[_ITERATIONS] / solves),
+               "unconverged_solves": float(tail[_UNCONVERGED]),
+               "last_decrement": float(tail[_DECREMENT])}
+        if self._window:
+            d = tail[_TAIL:]
+            out.update(alarms=float(d[_ALARMS]), first_alarm=float(d[_FIRST_ALARM]),
+                       last_alarm=float(d[_LAST_ALARM]), noise_level=float(d[_k._LEVEL]))
+        return out
 
     def solve(self, state: np.ndarray) -> np.ndarray:
         """Minimise $F_N$ for the information in ``state`` now (in place), whatever
@@ -487,18 +616,54 @@ class PhysicallyConsistentLS:
         """One sample (``A`` (m, n), ``y`` (m,)); returns the a-priori prediction error
         $A\\hat\\theta - y$ and advances ``state`` in place."""
         A3, y2 = self._checked(_as_float_array(A, "A")[None], _as_float_array(y, "y")[None])
+        self._outputs_match(A3.shape[1])
         if not (np.all(np.isfinite(A3)) and np.all(np.isfinite(y2))):
             raise DataError("update: A and y must be finite")
         state = self._state(state, in_place=True, full=False)
         forget = self._forget(sample_periods(dt, 1))
         a = self._arrays
         err = np.empty(A3.shape[1])
+        if self._window:
+            if self._run_detect(state, A3, y2, forget, np.empty((1, self.n)), err[None]) >= 0:
+                raise nonfinite_update_error()
+            return err
         if not step_sample(state, self.n, A3[0], y2[0], self._weights(A3.shape[1]),
                            float(forget[0]), a["bodies"], a["E"], a["J0inv"], a["lower"],
                            a["upper"], a["phi0"], a["dphi0"], a["prior"], a["free"],
                            float(self.prior_weight), int(self.solve_every), err):
             raise nonfinite_update_error()
         return err
+
+    def _outputs_match(self, m: int) -> None:
+        if self._window and m != self.outputs:
+            raise DataError(f"the change detector was set for outputs = {self.outputs} per "
+                            f"sample; the data have {m}")
+
+    def _run_detect(self, z: np.ndarray, A: np.ndarray, y: np.ndarray, forget: np.ndarray,
+                    thetas: np.ndarray, errors: np.ndarray) -> int:
+        """The samples through the change detector, releasing ``changeable`` at each alarm
+        before the sample that raised it is added; the first sample that is not finite or
+        would overflow, or -1."""
+        a = self._arrays
+        _, m, n = A.shape
+        w = self._weights(m)
+        window, k = self._window, 0
+        args = (a["bodies"], a["E"], a["J0inv"], a["lower"], a["upper"], a["phi0"],
+                a["dphi0"], a["prior"], a["free"], float(self.prior_weight),
+                int(self.solve_every))
+        scratch = np.empty(m)
+        while True:
+            k, code = run_samples_detect(z, n, A, y, w, forget, *args, thetas, errors, k,
+                                         window, LEVEL_WINDOWS * window,
+                                         int(self.solve_every) ** 2, self._quantiles(m))
+            if code == DONE:
+                return -1
+            if code != ALARM:
+                return k
+            self.release(z, a["changeable"])
+            if not step_sample(z, n, A[k], y[k], w, float(forget[k]), *args, scratch):
+                return k
+            k += 1
 
     def run(self, A: Any, y: Any, dt: Any, *, state: np.ndarray | None = None
             ) -> EstimatorRun:
@@ -507,14 +672,18 @@ class PhysicallyConsistentLS:
         [`update`][hopfield_id.estimators.consistent.PhysicallyConsistentLS.update]."""
         A, y = self._checked(A, y)
         N, m, n = A.shape
+        self._outputs_match(m)
         dts = sample_periods(dt, N)
         z = self.init() if state is None else self._state(state, in_place=False, full=True)
         thetas, errors = np.empty((N, n)), np.empty((N, m))
         a = self._arrays
-        failed = run_samples(z, n, A, y, self._weights(m), self._forget(dts), a["bodies"], a["E"],
-                      a["J0inv"], a["lower"], a["upper"], a["phi0"], a["dphi0"], a["prior"],
-                      a["free"], float(self.prior_weight), int(self.solve_every), thetas,
-                      errors)
+        if self._window:
+            failed = self._run_detect(z, A, y, self._forget(dts), thetas, errors)
+        else:
+            failed = run_samples(z, n, A, y, self._weights(m), self._forget(dts), a["bodies"],
+                                 a["E"], a["J0inv"], a["lower"], a["upper"], a["phi0"],
+                                 a["dphi0"], a["prior"], a["free"], float(self.prior_weight),
+                                 int(self.solve_every), thetas, errors)
         if failed >= 0:
             if not (np.all(np.isfinite(A[failed])) and np.all(np.isfinite(y[failed]))):
                 raise DataError(f"sample {failed} is not finite (A or y); clean the record "
