@@ -86,11 +86,13 @@ def test_example_panda_summary(tmp_path: Path) -> None:
 
 #: The physically consistent estimator's controllers, appended to the golden ones.
 CONSISTENT = ("ce_consistent_unguarded", "ce_consistent_cold_unguarded")
+#: The same, never told of the grasp, finding it from their residuals.
+DETECTING = ("ce_consistent_detect_unguarded", "ce_consistent_detect_cold_unguarded")
 
 
 def test_example_panda_closed_loop_metrics(tmp_path: Path) -> None:
     s = _check(["example", "panda", "--closed-loop"], tmp_path, "metrics.json",
-               "panda_closed_loop_quick.json", added=CONSISTENT)
+               "panda_closed_loop_quick.json", added=CONSISTENT + DETECTING)
     m = s["metrics"]
     # sym(M_hat) is positive definite exactly when the generalised eigenvalues of
     # (M_hat, M) are positive (M is): the two minima over the same samples share their sign.
@@ -115,6 +117,21 @@ def test_example_panda_closed_loop_metrics(tmp_path: Path) -> None:
         assert c["tracking_rms_after"] / true_after < 1.1, name
     assert s["design"]["consistent"]["announce_grasp"] is True
     assert s["design"]["consistent"]["memory_s"] is None
+    # Not told, detecting the grasp (PhysicallyConsistentLS.changeable, the last link, a
+    # 10-sample window from the 20 ms delay at 500 Hz), measured on this run: one alarm each,
+    # 2 samples (4 ms) after the grasp, none before it nor on the open-loop record of the
+    # warm start; 0.994x and 1.015x the true-parameter tracking after the grasp, payload
+    # mass within 0.03 % and 0.05 %, sym(M_hat) >= 3.7e-3 kg m^2.
+    assert s["design"]["consistent_detect"]["change_window"] == 10
+    assert s["design"]["consistent_detect"]["alarms_open_loop_record_before_grasp"] == 0
+    for name in DETECTING:
+        c = m[name]
+        assert c["status"] == "completed" and c["guard"] is None, name
+        assert c["alarms"] == 1 and c["alarms_before_grasp"] == 0, name
+        assert 1 <= c["detection_delay_samples"] <= 10, name
+        assert c["inertia_eigenvalue_min"] == c["inertia_eigenvalue_min_estimate"] > 1e-3, name
+        assert c["payload_mass_error_end"] < 0.01, name
+        assert c["tracking_rms_after"] / true_after < 1.1, name
 
 
 @pytest.mark.slow

@@ -72,7 +72,12 @@ the inertia guard and ``_unguarded`` without it; ``ce_consistent_unguarded`` and
 every estimate a realisable robot, no guard; told of the grasp, when it forgets the
 last link and keeps the rest (`PandaClosedLoop.announce_grasp`; not told, it forgets
 with the memory `CONSISTENT_MEMORY`); prior weight
-[`consistent_prior_weight`][hopfield_id.studies.robot_closed_loop.consistent_prior_weight]).
+[`consistent_prior_weight`][hopfield_id.studies.robot_closed_loop.consistent_prior_weight]);
+``ce_consistent_detect_unguarded`` and ``ce_consistent_detect_cold_unguarded``, the same
+estimator never told of the grasp and without forgetting, which finds it from its
+residuals and releases the last link at the alarm
+([`PhysicallyConsistentLS`][hopfield_id.estimators.consistent.PhysicallyConsistentLS]'s
+``changeable``, a window of `DETECTION_DELAY`).
 
 **Inertia guard**
 ([`CertaintyEquivalence`][hopfield_id.studies.robot_closed_loop.CertaintyEquivalence],
@@ -138,11 +143,16 @@ __all__ = [
 #: The estimators in the loop, by the controller's stem: the recommended bounded estimator,
 #: RLS, the Hopfield network.
 _ESTIMATOR_OF = {"ce_recommended": "recommended", "ce_rls": "rls", "ce_hopfield": "hopfield",
-                 "ce_consistent": "consistent"}
+                 "ce_consistent": "consistent", "ce_consistent_detect": "consistent_detect"}
 _CE = tuple(f"{stem}{cold}" for cold in ("", "_cold") for stem in _ESTIMATOR_OF
-            if stem != "ce_consistent")
+            if not stem.startswith("ce_consistent"))
 #: The physically consistent estimator's controllers: no guard (every estimate is a robot).
 _CONSISTENT = ("ce_consistent_unguarded", "ce_consistent_cold_unguarded")
+#: The same estimator never told of the grasp, finding it from its residuals
+#: (``PhysicallyConsistentLS.changeable``, the last link).
+_DETECTING = ("ce_consistent_detect_unguarded", "ce_consistent_detect_cold_unguarded")
+#: The estimators of the consistent controllers.
+_CONSISTENT_ESTIMATORS = ("consistent", "consistent_detect")
 
 def _estimator_of(name: str) -> str:
     """Registry name of the estimator of controller ``name`` (``""`` for a fixed one)."""
@@ -156,12 +166,17 @@ def _estimator_of(name: str) -> str:
 #: identification before the grasp) and ``_cold`` (from the box start), each with the
 #: inertia guard (``CertaintyEquivalence``) and ``_unguarded`` without it.
 CONTROLLERS: tuple[str, ...] = ("fixed_nominal", "fixed_true", *_CE,
-                                 *(f"{c}_unguarded" for c in _CE), *_CONSISTENT)
+                                 *(f"{c}_unguarded" for c in _CE), *_CONSISTENT, *_DETECTING)
 
 #: Memory of the physically consistent estimator in a loop not told of the grasp [s]: the
 #: RLS memory of the estimator design (a fifth of the 5 s window in which the payload
 #: must be found).
 CONSISTENT_MEMORY = 1.0
+#: The detection delay the change detector of the ``ce_consistent_detect`` controllers is
+#: built for [s]: its window is this many seconds of samples. A controller given the exact
+#: payload this late tracks at 1.54x the true-parameter controller's (``--quick``,
+#: docs/real-robot.md), the target's 1.5x.
+DETECTION_DELAY = 0.02
 
 
 #: Draws of the setup's link perturbation averaged by `consistent_prior_weight` (fixed
@@ -619,7 +634,9 @@ class ConsistentEquivalence(CertaintyEquivalence):
     of an announced change, `PandaClosedLoop.announce_grasp`) the estimator releases its
     last body
     ([`PhysicallyConsistentLS.release`][hopfield_id.estimators.consistent.PhysicallyConsistentLS.release])
-    at the first sample after that time, before that sample's row is added."""
+    at the first sample after that time, before that sample's row is added. An estimator
+    with ``changeable`` (the ``ce_consistent_detect`` controllers) is never told; the
+    samples at which it raised an alarm are ``alarm_times``."""
 
     def __init__(self, model: Any, trajectory: Any, *, estimator: Any, state: Any = None,
                  release_time: float | None = None, **rest: Any) -> None:
@@ -634,6 +651,12 @@ class ConsistentEquivalence(CertaintyEquivalence):
         # every estimator, and no sample after it is lost.
         self.release_time = release_time
         self.released_at: float | None = None
+        self.detecting = getattr(estimator, "changeable", None) is not None
+        self.alarm_times: list[float] = []
+        self._alarms = self._alarm_count()
+
+    def _alarm_count(self) -> float:
+        return float(self.consistent.solver_report(self.z)["alarms"]) if self.detecting else 0.0
 
     def _parameters(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         e0 = time.perf_counter()
@@ -645,6 +668,12 @@ class ConsistentEquivalence(CertaintyEquivalence):
         if self._prev is not None:
             A, y = self._row(self.model.full_regressor, q, qd)
             self.consistent.update(self.z, A[:, :n], y, self.ts)
+            if self.detecting:
+                count = self._alarm_count()
+                if count > self._alarms:
+                    # The alarm was raised by the row of the interval that ended now.
+                    self.alarm_times.append(t)
+                    self._alarms = count
         full = np.concatenate((self.z[:n], self._pad))
         self.estimator_seconds += time.perf_counter() - e0
         base = self.model.to_base(full)
@@ -704,6 +733,9 @@ class LoopRun:
         s, or None).
     joints : tuple of str
         Joint labels ``1..N``.
+    alarm_times : tuple of float or None
+        The samples (s) at which a change-detecting estimator raised an alarm and released
+        its changeable coordinates; None for every other controller.
     """
 
     name: str
@@ -724,6 +756,7 @@ class LoopRun:
     zero_rows: int
     guard: dict[str, Any]
     joints: tuple[str, ...]
+    alarm_times: tuple[float, ...] | None = None
 
     @property
     def error(self) -> np.ndarray:
@@ -883,7 +916,10 @@ def loop_metrics(run: LoopRun, model: Any, setup: PandaClosedLoop) -> dict[str, 
         estimates), ``inertia_eigenvalue_min`` and ``inertia_eigenvalue_min_estimate``
         (the smallest eigenvalue of $\mathrm{sym}\,\hat M(q)$ over the run, kg m², of
         the same two), ``guard`` (`LoopRun.guard`, None without one), ``stable``,
-        ``status``, ``message``, ``us_per_sample`` and ``zero_rows``. Values that do not
+        ``status``, ``message``, ``us_per_sample`` and ``zero_rows``; for a change-detecting
+        controller also ``alarm_times`` (s), ``alarms``, ``alarms_before_grasp`` and
+        ``detection_delay_samples`` (of the first alarm at or after the grasp, counted from
+        it: 1 is the first row with the payload). Values that do not
         exist (after the grasp for a run lost before it, the payload of a fixed controller)
         are None.
     """
@@ -917,6 +953,15 @@ def loop_metrics(run: LoopRun, model: Any, setup: PandaClosedLoop) -> dict[str, 
         "guard": dict(run.guard) or None, "inertia_ratio_min_estimate": None,
         "inertia_eigenvalue_min_estimate": None,
     }
+    if run.alarm_times is not None:
+        out["alarm_times"] = list(run.alarm_times)
+        out["alarms"] = len(run.alarm_times)
+        out["alarms_before_grasp"] = int(sum(a < tc - 1e-9 for a in run.alarm_times))
+        first = [a for a in run.alarm_times if a >= tc - 1e-9]
+        # The first row with the payload is the one of the interval [tc, tc + Ts], seen at
+        # tc + Ts: a delay of one sample is the earliest possible.
+        out["detection_delay_samples"] = (
+            round((first[0] - tc) / cfg.sample_period) if first else None)
     out["inertia_ratio_min"], out["inertia_eigenvalue_min"] = _inertia_minima(run, model)
     if run.estimator and t.size:
         box = model.box
@@ -993,13 +1038,15 @@ def run_loop(setup: PandaClosedLoop, name: str, *, estimators: dict[str, Any] | 
             raise SettingError(f"controller {name!r} needs estimators[{est_name!r}], "
                                f"torque_scale{'' if cold else f' and states[{est_name!r}]'}")
         scale = np.asarray(torque_scale, dtype=float)
-        kind = ConsistentEquivalence if est_name == "consistent" else CertaintyEquivalence
+        kind = (ConsistentEquivalence if est_name in _CONSISTENT_ESTIMATORS
+                else CertaintyEquivalence)
         controller = kind(
             model, traj, estimator=estimators[est_name], sample_period=cfg.sample_period,
             torque_scale=scale, noise_std=cfg.torque_noise * scale, seed=setup.noise_seed,
             state=None if cold or states is None else states[est_name],
-            **({"release_time": cfg.payload_time if setup.announce_grasp else None}
-               if est_name == "consistent" else
+            **({"release_time": cfg.payload_time if setup.announce_grasp
+                and est_name == "consistent" else None}
+               if est_name in _CONSISTENT_ESTIMATORS else
                {"inertia_margin": setup.inertia_margin if guarded else None}), **common)
     q0, qd0, _ = traj.evaluate(0.0)
     status, message = "completed", f"ran to t = {cfg.t_end:g} s"
@@ -1026,6 +1073,7 @@ def run_loop(setup: PandaClosedLoop, name: str, *, estimators: dict[str, Any] | 
     zero_rows = 0
     est_label = ""
     guard: dict[str, Any] = {}
+    alarms: tuple[float, ...] | None = None
     if isinstance(controller, FixedParameters):
         after = t >= controller.switch_time - 1e-9
         theta = np.where(after[:, None], model.to_base(controller.after)[None, :],
@@ -1042,13 +1090,16 @@ def run_loop(setup: PandaClosedLoop, name: str, *, estimators: dict[str, Any] | 
             us["guard"] = 1e6 * controller.guard_seconds / max(k, 1)
             guard = {"margin": controller.margin, "held": controller.held,
                      "fallback": controller.fallback, "first_rejected": controller.first_held}
+        if isinstance(controller, ConsistentEquivalence) and controller.detecting:
+            alarms = tuple(controller.alarm_times)
         if k and t[-1] >= cfg.payload_time - 1e-9:
             kc, m = payload_mass_track(model, estimate, t, cfg.payload_time)
             mass[kc:] = m
     return LoopRun(name=name, estimator=est_label, t=t, theta=theta, estimate=estimate,
                    payload_mass=mass, theta_true=theta_true, status=status, message=message,
                    us_per_sample=us, zero_rows=zero_rows, guard=guard,
-                   joints=tuple(str(j) for j in range(1, model.n_joints + 1)), **log)
+                   joints=tuple(str(j) for j in range(1, model.n_joints + 1)),
+                   alarm_times=alarms, **log)
 
 
 @dataclass(frozen=True)
@@ -1184,12 +1235,13 @@ def run_panda_closed_loop(*, quick: bool = False, setup: PandaClosedLoop | None 
         names = tuple(dict.fromkeys(e for e in map(_estimator_of, controllers) if e))
         record = robot_record(noisy, model, torque_scale=scale)
         estimators, numbers = (design_estimators(
-            record, p, names=tuple(n for n in names if n != "consistent")) if names
-            else ({}, {}))
+            record, p, names=tuple(n for n in names if n not in _CONSISTENT_ESTIMATORS))
+            if names else ({}, {}))
         full_rows = None
-        if "consistent" in names:
+        if any(n in names for n in _CONSISTENT_ESTIMATORS):
             full_rows = _full_rows(record, model, scale)
             weight = consistent_prior_weight(p)
+        if "consistent" in names:
             memory = None if cfg.announce_grasp else CONSISTENT_MEMORY
             estimators["consistent"] = PhysicallyConsistentLS.for_robot(
                 model, prior_weight=weight, memory=memory)
@@ -1202,18 +1254,39 @@ def run_panda_closed_loop(*, quick: bool = False, setup: PandaClosedLoop | None 
                 "memory_s": memory,
                 "announce_grasp": cfg.announce_grasp,
                 "solve_every": estimators["consistent"].solve_every}
+        if "consistent_detect" in names:
+            window = max(1, round(DETECTION_DELAY / p.sample_period))
+            last_link = np.arange(10 * (model.n_joints - 1), 10 * model.n_joints)
+            detecting = PhysicallyConsistentLS.for_robot(
+                model, prior_weight=weight, changeable=last_link, change_window=window)
+            estimators["consistent_detect"] = detecting
+            numbers["consistent_detect"] = {
+                "prior_weight": weight, "memory_s": None, "announce_grasp": False,
+                "changeable": "the last link (which the payload joins)",
+                "change_window": window,
+                "change_window_rule": "DETECTION_DELAY / sample_period samples (the delay "
+                                      "at which the exact payload tracks at 1.5x)",
+                "change_false_alarm": detecting.change_false_alarm,
+                "solve_every": detecting.solve_every}
         # Warm starts: each estimator run over the open-loop record up to the grasp, i.e.
         # the robot identified without the payload before the loop is closed.
         assert record.regression is not None
         kc = int(np.searchsorted(record.t, p.payload_time - 1e-12))
-        states = {n: e.run(full_rows[:kc] if n == "consistent" else record.regression.A[:kc],
+        states = {n: e.run(full_rows[:kc] if n in _CONSISTENT_ESTIMATORS
+                           else record.regression.A[:kc],
                            record.regression.y[:kc], record.sample_period).final_state
                   for n, e in estimators.items()}
+        if "consistent_detect" in names:
+            # Alarms on the open-loop record before the grasp (the warm start's own run,
+            # no change in it): false alarms.
+            numbers["consistent_detect"]["alarms_open_loop_record_before_grasp"] = \
+                estimators["consistent_detect"].solver_report(
+                    states["consistent_detect"])["alarms"]
         d = model.box.half_width
         theta_pre = model.to_base(p.plant().theta_full())
         def base_of(n: str, e: Any) -> np.ndarray:
             th = e.theta(states[n])
-            if n == "consistent":
+            if n in _CONSISTENT_ESTIMATORS:
                 th = model.to_base(np.concatenate((th, np.zeros(model.n_full - th.size))))
             return th
 
