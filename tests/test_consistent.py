@@ -322,3 +322,15 @@ def test_detector_refuses_data_of_another_output_count() -> None:
     est = _detecting(prior, changeable=np.arange(10, 20), outputs=3)
     with pytest.raises(DataError, match="outputs = 3"):
         est.run(A, y, 0.01)
+
+
+def test_detector_thresholds_are_f_quantiles() -> None:
+    stats = pytest.importorskip("scipy.stats")
+    from hopfield_id.estimators.consistent import FALSE_ALARM
+
+    for alpha in (FALSE_ALARM, 1e-4, 0.3):
+        for d2 in (20.0, 1400.0, 1e5):
+            for d1 in (1, 2, 7, 70, 140):
+                x = kc.f_upper_quantile(alpha, float(d1), d2)
+                assert x == pytest.approx(stats.f.isf(alpha, d1, d2), rel=1e-9)
+    assert FALSE_ALARM == pytest.approx(stats.norm.sf(5.5), rel=1e-12)

@@ -521,3 +521,79 @@ def run_samples_detect(z: np.ndarray, n: int, A: np.ndarray, Y: np.ndarray, w: n
                            phi0, dphi0, prior, free, weight, solve_every, scratch):
             return k, OVERFLOW
     return A.shape[0], DONE
+
+
+@_jit
+def _beta_fraction(a: float, b: float, x: float) -> float:
+    # The continued fraction of the incomplete beta function (modified Lentz), which
+    # converges fast for x < (a + 1) / (a + b + 2).
+    tiny = 1e-300
+    qab, qap, qam = a + b, a + 1.0, a - 1.0
+    c, d = 1.0, 1.0 - qab * x / qap
+    if abs(d) < tiny:
+        d = tiny
+    d = 1.0 / d
+    h = d
+    for k in range(1, 10_000):
+        m2 = 2 * k
+        aa = k * (b - k) * x / ((qam + m2) * (a + m2))
+        d = 1.0 + aa * d
+        d = tiny if abs(d) < tiny else d
+        c = 1.0 + aa / c
+        c = tiny if abs(c) < tiny else c
+        d = 1.0 / d
+        h *= d * c
+        aa = -(a + k) * (qab + k) * x / ((a + m2) * (qap + m2))
+        d = 1.0 + aa * d
+        d = tiny if abs(d) < tiny else d
+        c = 1.0 + aa / c
+        c = tiny if abs(c) < tiny else c
+        d = 1.0 / d
+        step = d * c
+        h *= step
+        if abs(step - 1.0) < 1e-15:
+            break
+    return h
+
+
+@_jit
+def _beta_regularized(a: float, b: float, x: float) -> float:
+    """$I_x(a, b)$, the regularised incomplete beta function."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    log_front = (math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x)
+                 + b * math.log1p(-x))
+    if x < (a + 1.0) / (a + b + 2.0):
+        return math.exp(log_front) * _beta_fraction(a, b, x) / a
+    return 1.0 - math.exp(log_front) * _beta_fraction(b, a, 1.0 - x) / b
+
+
+@_jit
+def f_survival(x: float, d1: float, d2: float) -> float:
+    """$P(F_{d_1, d_2} > x)$ $= I_{d_2/(d_2 + d_1 x)}(d_2/2, d_1/2)$."""
+    if x <= 0.0:
+        return 1.0
+    return _beta_regularized(0.5 * d2, 0.5 * d1, d2 / (d2 + d1 * x))
+
+
+@_jit
+def f_upper_quantile(alpha: float, d1: float, d2: float) -> float:
+    """The $x$ with $P(F_{d_1, d_2} > x) = \\alpha$, by bisection on $\\log x$ to a
+    relative 1e-13."""
+    hi = 1.0
+    while f_survival(hi, d1, d2) > alpha:
+        hi *= 2.0
+    lo = 0.5 * hi
+    while f_survival(lo, d1, d2) <= alpha and lo > 1e-300:
+        lo *= 0.5
+    for _ in range(200):
+        mid = math.sqrt(lo * hi)
+        if f_survival(mid, d1, d2) > alpha:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-13 * hi:
+            break
+    return hi

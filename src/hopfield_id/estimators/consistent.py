@@ -346,13 +346,12 @@ class PhysicallyConsistentLS:
         infinite)."""
         table: dict[int, np.ndarray] = self._arrays["quantiles"]
         if m not in table:
-            from scipy.stats import f
-
             q = np.empty(self._window * m + 1)
             q[0] = np.inf
-            nu = np.arange(1, q.size)
-            q[1:] = nu * f.isf(float(self.change_false_alarm), nu,
-                               LEVEL_WINDOWS * self._window * m)
+            level_dof = float(LEVEL_WINDOWS * self._window * m)
+            for nu in range(1, q.size):
+                q[nu] = nu * _k.f_upper_quantile(float(self.change_false_alarm), float(nu),
+                                                 level_dof)
             q.flags.writeable = False
             table[m] = q
         return table[m]
