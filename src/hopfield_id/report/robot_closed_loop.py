@@ -167,6 +167,20 @@ def _grasp_rows_text(summary: dict[str, Any]) -> list[str]:
     return [markdown_table(head, body)] if body else ["(no run reached the grasp)"]
 
 
+def _detection_text(s: dict[str, Any]) -> str:
+    """The change-detecting controllers' alarms, as a sentence (empty without them)."""
+    found = {n: m for n, m in s["metrics"].items() if m.get("alarm_times") is not None}
+    if not found:
+        return ""
+    parts = [f"{n}: " + (", ".join(f"{a:.4g} s" for a in m["alarm_times"]) or "none")
+             + (f" (the grasp found {m['detection_delay_samples']} samples after it)"
+                if m.get("detection_delay_samples") is not None else "")
+             for n, m in found.items()]
+    return (" The `ce_consistent_detect` controllers are never told of the grasp: their "
+            "estimator tests its residuals for a change of the last link and releases it at "
+            "an alarm (PhysicallyConsistentLS.changeable). Alarms: " + "; ".join(parts) + ".")
+
+
 def report_markdown(result: PandaClosedLoopResult, width: int = 100) -> str:
     """The report: setup, the metrics table, measured claims, per-joint tables."""
     s = result.summary
@@ -190,7 +204,7 @@ def report_markdown(result: PandaClosedLoopResult, width: int = 100) -> str:
         f"sym(M̂(q)) − μ M₀(q) is positive definite at the current q (μ = "
         f"{result.setup.inertia_margin:g}, M₀ the URDF's), else the last accepted estimate "
         "if it passes there, else the URDF parameters; the estimator keeps learning from "
-        "every row.", "",
+        f"every row.{_detection_text(s)}", "",
         f"Midpoint rows on the exact open-loop run: RMS residual at most "
         f"{res['midpoint_row_rms_max']:.2g} of a joint's RMS torque (the noise is "
         f"{cfg.torque_noise:g}); {100 * res['kept_fraction']:.1f} % of the joint rows kept.",

@@ -175,7 +175,7 @@ CONSISTENT_MEMORY = 1.0
 #: The detection delay the change detector of the ``ce_consistent_detect`` controllers is
 #: built for [s]: its window is this many seconds of samples. A controller given the exact
 #: payload this late tracks at 1.54x the true-parameter controller's (``--quick``,
-#: docs/real-robot.md), the target's 1.5x.
+#: docs/real-robot.md): about the 1.5x the loop must stay within.
 DETECTION_DELAY = 0.02
 
 
