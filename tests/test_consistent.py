@@ -334,3 +334,12 @@ def test_detector_thresholds_are_f_quantiles() -> None:
                 x = kc.f_upper_quantile(alpha, float(d1), d2)
                 assert x == pytest.approx(stats.f.isf(alpha, d1, d2), rel=1e-9)
     assert FALSE_ALARM == pytest.approx(stats.norm.sf(5.5), rel=1e-12)
+
+
+def test_f_quantile_beyond_the_largest_float_is_infinite() -> None:
+    # P(F_{1,1} > x) ~ (2/pi) x^-1/2: the 1e-300 quantile is ~1e600; the bracket's doubling
+    # reached inf and the bisection never closed.
+    assert kc.f_upper_quantile(1e-300, 1.0, 1.0) == np.inf
+    assert kc.f_upper_quantile(1e-300, 1e6, 2.0) == np.inf
+    # a finite quantile at the same rate (F_{1,1e6} ~ chi2_1: 37.3^2 ~ 1391)
+    assert np.isfinite(kc.f_upper_quantile(1e-300, 1.0, 1e6))

@@ -581,9 +581,12 @@ def f_survival(x: float, d1: float, d2: float) -> float:
 @_jit
 def f_upper_quantile(alpha: float, d1: float, d2: float) -> float:
     """The $x$ with $P(F_{d_1, d_2} > x) = \\alpha$, by bisection on $\\log x$ to a
-    relative 1e-13."""
+    relative 1e-13; ``inf`` when $x$ is beyond the largest float (a bracket doubled to
+    ``inf`` would never close)."""
     hi = 1.0
     while f_survival(hi, d1, d2) > alpha:
+        if hi > 1e300:
+            return math.inf
         hi *= 2.0
     lo = 0.5 * hi
     while f_survival(lo, d1, d2) <= alpha and lo > 1e-300:
