@@ -51,9 +51,11 @@ method C1 of Gill, Golub, Murray & Saunders (1974), 2 multiply-adds per entry, w
 also returns the leverage $h\\tilde a^\\top H^{-1}\\tilde a$ at no extra cost. The
 per-output $R_i$ are kept (upper triangles, under one lazy forgetting scale) only to
 recombine at a scale renewal or a prior top-up; those rebuild the factor in O(mn² + n³)
-and happen a bounded number of times (renewals: at most
-$\\log_4$ of the output's dynamic range; top-ups: once per $T\\ln 2$ seconds
-and after each restart). Per sample: O(mn²) for the updates, O(n²) for the unconstrained
+and happen a bounded number of times (renewals: the running powers only grow, so the
+weights cannot oscillate; at most $m$ plus $\\log_2$ of the product over the outputs of
+the growth of $P_i$ and of $P_{y,i}$ (floored), $\\log_4$ of the growth of $P$ for
+one output; top-ups: once per $T\\ln 2$ seconds and after each restart). Per sample:
+O(mn²) for the updates, O(n²) for the unconstrained
 minimiser $s_u = H^{-1}g$ (two triangular solves), O(|B| n²) when $|B|$
 parameters are held at a bound.
 
@@ -88,8 +90,9 @@ Layouts (offsets from `_offsets`):
 
 ``hp = [head (HP_HEAD), c (n), d (n), lower (n), upper (n)]``
 
-``z = [s (n), scalars (Z_SCALARS), anchor (n), s_u (n), working set (n), w (m), S (m),
-sigma2_run (m), y2 (m), r (m n), R (m n n), previous a (m n), jump means (m n),
+``z = [s (n), scalars (Z_SCALARS), anchor (n), s_u (n), working set (n), w (m),
+S (2m: of P, then of P_y), running powers (2m: P, then P_y), y2 (m), r (m n), R (m n n),
+previous a (m n), jump means (m n),
 U (n n), d (n), windows (NW x (n + W_FIELDS))]``
 """
 
