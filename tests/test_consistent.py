@@ -343,3 +343,17 @@ def test_f_quantile_beyond_the_largest_float_is_infinite() -> None:
     assert kc.f_upper_quantile(1e-300, 1e6, 2.0) == np.inf
     # a finite quantile at the same rate (F_{1,1e6} ~ chi2_1: 37.3^2 ~ 1391)
     assert np.isfinite(kc.f_upper_quantile(1e-300, 1.0, 1e6))
+
+
+def test_a_residual_whose_square_overflows_leaves_the_detector_working() -> None:
+    # A finite sample on a row of tiny regressors: it fits the information (A y ~ 1e-145)
+    # but its squared residual is inf; averaged into the level it made the level NaN and
+    # the change at 1500 went unseen.
+    prior, _, _, A, y = _change_problem(0, change=True)
+    A, y = A.copy(), y.copy()
+    A[50, 0], y[50, 0] = 1e-300, 1e155
+    est = _detecting(prior, changeable=np.arange(10, 20), outputs=3)
+    report = est.solver_report(est.run(A, y, 0.01).final_state)
+    assert np.isfinite(report["noise_level"])
+    assert report["alarms"] == 1
+    assert 1500 <= report["first_alarm"] < 1500 + est.change_window

@@ -425,7 +425,8 @@ def detect_change(d: np.ndarray, A: np.ndarray, err: np.ndarray, w: np.ndarray,
     less its largest term is below the sum of the others), once the level averages
     ``memory`` samples. The level is the running mean of $s_k/c_k$, $s_k = \sum_i r_{k,i}$
     over the $c_k$ active outputs (gain $1/\min(k, \text{memory})$), over the samples
-    that raise no alarm and whose $s_k/\hat\sigma^2$ does not alone exceed
+    that raise no alarm, whose $s_k$ is finite and whose $s_k/\hat\sigma^2$ does not alone
+    exceed
     ``quantiles[c_k]``; at an alarm the window is emptied and the next ``holdoff`` samples
     are neither tested nor averaged."""
     if d[_HOLD] > 0.0:
@@ -481,7 +482,9 @@ def detect_change(d: np.ndarray, A: np.ndarray, err: np.ndarray, w: np.ndarray,
         ring_c[:, :] = 0.0
         d[_HEAD] = 0.0
         return True
-    if c > 0 and not (armed and s > quantiles[c] * level):
+    # A squared residual that overflows (a finite sample on a row of tiny regressors) has
+    # no place in a mean: averaged, it would make the level inf, then NaN for good.
+    if c > 0 and math.isfinite(s) and not (armed and s > quantiles[c] * level):
         d[_LEVEL_N] += 1.0
         d[_LEVEL] = level + (s / c - level) / min(d[_LEVEL_N], float(memory))
     return False

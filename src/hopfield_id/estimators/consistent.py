@@ -198,7 +198,8 @@ class PhysicallyConsistentLS:
         and an alarm is raised when the others' sum exceeds the $1 -$
         ``change_false_alarm`` quantile of its own $\nu$ (a conservative test: a sum less
         its largest term is below the sum of the others), once the level averages $L$
-        samples. A sample that alone exceeds its quantile does not move the level.
+        samples. A sample that alone exceeds its quantile, or whose squared residual
+        overflows, does not move the level.
         Needs ``outputs``.
         After an alarm the window restarts and ``solve_every**2`` samples (the release's
         burst of solves) are neither tested nor averaged. ``solver_report`` gives the
