@@ -357,3 +357,14 @@ def test_a_residual_whose_square_overflows_leaves_the_detector_working() -> None
     assert np.isfinite(report["noise_level"])
     assert report["alarms"] == 1
     assert 1500 <= report["first_alarm"] < 1500 + est.change_window
+
+
+def test_detection_settings_take_numpy_scalars() -> None:
+    # np.float32 is not a float subclass: a valid probability was refused as "not a
+    # probability in (0, 1)".
+    prior, *_ = _change_problem(0, change=False, N=2)
+    est = _detecting(prior, changeable=np.arange(10, 20), outputs=np.int64(3),
+                     change_window=np.int32(5), change_false_alarm=np.float32(1e-3))
+    assert est.state_size == 2 * 20 + 20 * 20 + kc._TAIL + kc._DETECT + 2 * 5 * 3
+    with pytest.raises(SettingError, match="change_false_alarm"):
+        _detecting(prior, changeable=[10], outputs=3, change_false_alarm=np.bool_(True))

@@ -326,7 +326,8 @@ class PhysicallyConsistentLS:
             raise SettingError(f"change_window must be an integer number of samples in "
                                f"[1, 10**6], got {w!r}")
         a = self.change_false_alarm
-        if isinstance(a, bool) or not isinstance(a, (int, float)) or not 0.0 < a < 1.0:
+        if isinstance(a, bool | np.bool_) or not isinstance(
+                a, int | float | np.integer | np.floating) or not 0.0 < a < 1.0:
             raise SettingError(f"change_false_alarm must be a probability in (0, 1), got "
                                f"{a!r}")
         m = self.outputs
