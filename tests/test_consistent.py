@@ -368,3 +368,15 @@ def test_detection_settings_take_numpy_scalars() -> None:
     assert est.state_size == 2 * 20 + 20 * 20 + kc._TAIL + kc._DETECT + 2 * 5 * 3
     with pytest.raises(SettingError, match="change_false_alarm"):
         _detecting(prior, changeable=[10], outputs=3, change_false_alarm=np.bool_(True))
+
+
+def test_an_announced_release_raises_no_alarm() -> None:
+    # The caller releases the second body at sample 1000 of a record without a change:
+    # the released estimate's first residuals are the release's, not a change (the test
+    # alarmed on the next sample).
+    prior, _, _, A, y = _change_problem(0, change=False)
+    est = _detecting(prior, changeable=np.arange(10, 20), outputs=3)
+    z = est.run(A[:1000], y[:1000], 0.01).final_state
+    est.release(z, np.arange(10, 20))
+    report = est.solver_report(est.run(A[1000:], y[1000:], 0.01, state=z).final_state)
+    assert report["alarms"] == 0

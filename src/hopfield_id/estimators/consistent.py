@@ -539,7 +539,8 @@ class PhysicallyConsistentLS:
         ``solve_every**2`` samples, after which the cadence resumes: a solve held over
         ``solve_every`` samples then lags by at most $1/$``solve_every`` of the
         information gathered since the change (right after it, a held estimate would lag
-        by all of it).
+        by all of it). With ``changeable`` the change test restarts too: its window is
+        emptied and the next ``solve_every**2`` samples are neither tested nor averaged.
 
         Parameters
         ----------
@@ -586,6 +587,14 @@ class PhysicallyConsistentLS:
         tail = state[2 * n + n * n:]
         tail[_SINCE] = 0.0
         tail[_BURST] = float(int(self.solve_every) ** 2)
+        if self._window:
+            # Announced or detected, a release starts the change test anew: the residuals
+            # of the released estimate are the burst's, not a change, and are neither
+            # tested nor averaged for solve_every**2 samples.
+            d = tail[_TAIL:]
+            d[_k._HOLD] = float(int(self.solve_every) ** 2)
+            d[_k._HEAD] = 0.0
+            d[_DETECT:] = 0.0
         a = self._arrays
         _k.counted_solve(state, n, a["bodies"], a["E"], a["J0inv"], a["lower"], a["upper"],
                          a["phi0"], a["dphi0"], a["prior"], a["free"], float(self.prior_weight))
