@@ -334,3 +334,49 @@ def test_detector_thresholds_are_f_quantiles() -> None:
                 x = kc.f_upper_quantile(alpha, float(d1), d2)
                 assert x == pytest.approx(stats.f.isf(alpha, d1, d2), rel=1e-9)
     assert FALSE_ALARM == pytest.approx(stats.norm.sf(5.5), rel=1e-12)
+
+
+def test_f_quantile_beyond_the_largest_float_is_infinite() -> None:
+    # P(F_{1,1} > x) ~ (2/pi) x^-1/2: the 1e-300 quantile is ~1e600; the bracket's doubling
+    # reached inf and the bisection never closed.
+    assert kc.f_upper_quantile(1e-300, 1.0, 1.0) == np.inf
+    assert kc.f_upper_quantile(1e-300, 1e6, 2.0) == np.inf
+    # a finite quantile at the same rate (F_{1,1e6} ~ chi2_1: 37.3^2 ~ 1391)
+    assert np.isfinite(kc.f_upper_quantile(1e-300, 1.0, 1e6))
+
+
+def test_a_residual_whose_square_overflows_leaves_the_detector_working() -> None:
+    # A finite sample on a row of tiny regressors: it fits the information (A y ~ 1e-145)
+    # but its squared residual is inf; averaged into the level it made the level NaN and
+    # the change at 1500 went unseen.
+    prior, _, _, A, y = _change_problem(0, change=True)
+    A, y = A.copy(), y.copy()
+    A[50, 0], y[50, 0] = 1e-300, 1e155
+    est = _detecting(prior, changeable=np.arange(10, 20), outputs=3)
+    report = est.solver_report(est.run(A, y, 0.01).final_state)
+    assert np.isfinite(report["noise_level"])
+    assert report["alarms"] == 1
+    assert 1500 <= report["first_alarm"] < 1500 + est.change_window
+
+
+def test_detection_settings_take_numpy_scalars() -> None:
+    # np.float32 is not a float subclass: a valid probability was refused as "not a
+    # probability in (0, 1)".
+    prior, *_ = _change_problem(0, change=False, N=2)
+    est = _detecting(prior, changeable=np.arange(10, 20), outputs=np.int64(3),
+                     change_window=np.int32(5), change_false_alarm=np.float32(1e-3))
+    assert est.state_size == 2 * 20 + 20 * 20 + kc._TAIL + kc._DETECT + 2 * 5 * 3
+    with pytest.raises(SettingError, match="change_false_alarm"):
+        _detecting(prior, changeable=[10], outputs=3, change_false_alarm=np.bool_(True))
+
+
+def test_an_announced_release_raises_no_alarm() -> None:
+    # The caller releases the second body at sample 1000 of a record without a change:
+    # the released estimate's first residuals are the release's, not a change (the test
+    # alarmed on the next sample).
+    prior, _, _, A, y = _change_problem(0, change=False)
+    est = _detecting(prior, changeable=np.arange(10, 20), outputs=3)
+    z = est.run(A[:1000], y[:1000], 0.01).final_state
+    est.release(z, np.arange(10, 20))
+    report = est.solver_report(est.run(A[1000:], y[1000:], 0.01, state=z).final_state)
+    assert report["alarms"] == 0

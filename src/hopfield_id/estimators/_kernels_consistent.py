@@ -425,7 +425,8 @@ def detect_change(d: np.ndarray, A: np.ndarray, err: np.ndarray, w: np.ndarray,
     less its largest term is below the sum of the others), once the level averages
     ``memory`` samples. The level is the running mean of $s_k/c_k$, $s_k = \sum_i r_{k,i}$
     over the $c_k$ active outputs (gain $1/\min(k, \text{memory})$), over the samples
-    that raise no alarm and whose $s_k/\hat\sigma^2$ does not alone exceed
+    that raise no alarm, whose $s_k$ is finite and whose $s_k/\hat\sigma^2$ does not alone
+    exceed
     ``quantiles[c_k]``; at an alarm the window is emptied and the next ``holdoff`` samples
     are neither tested nor averaged."""
     if d[_HOLD] > 0.0:
@@ -481,7 +482,9 @@ def detect_change(d: np.ndarray, A: np.ndarray, err: np.ndarray, w: np.ndarray,
         ring_c[:, :] = 0.0
         d[_HEAD] = 0.0
         return True
-    if c > 0 and not (armed and s > quantiles[c] * level):
+    # A squared residual that overflows (a finite sample on a row of tiny regressors) has
+    # no place in a mean: averaged, it would make the level inf, then NaN for good.
+    if c > 0 and math.isfinite(s) and not (armed and s > quantiles[c] * level):
         d[_LEVEL_N] += 1.0
         d[_LEVEL] = level + (s / c - level) / min(d[_LEVEL_N], float(memory))
     return False
@@ -581,9 +584,12 @@ def f_survival(x: float, d1: float, d2: float) -> float:
 @_jit
 def f_upper_quantile(alpha: float, d1: float, d2: float) -> float:
     """The $x$ with $P(F_{d_1, d_2} > x) = \\alpha$, by bisection on $\\log x$ to a
-    relative 1e-13."""
+    relative 1e-13; ``inf`` when $x$ is beyond the largest float (a bracket doubled to
+    ``inf`` would never close)."""
     hi = 1.0
     while f_survival(hi, d1, d2) > alpha:
+        if hi > 1e300:
+            return math.inf
         hi *= 2.0
     lo = 0.5 * hi
     while f_survival(lo, d1, d2) <= alpha and lo > 1e-300:

@@ -198,7 +198,8 @@ class PhysicallyConsistentLS:
         and an alarm is raised when the others' sum exceeds the $1 -$
         ``change_false_alarm`` quantile of its own $\nu$ (a conservative test: a sum less
         its largest term is below the sum of the others), once the level averages $L$
-        samples. A sample that alone exceeds its quantile does not move the level.
+        samples. A sample that alone exceeds its quantile, or whose squared residual
+        overflows, does not move the level.
         Needs ``outputs``.
         After an alarm the window restarts and ``solve_every**2`` samples (the release's
         burst of solves) are neither tested nor averaged. ``solver_report`` gives the
@@ -325,7 +326,8 @@ class PhysicallyConsistentLS:
             raise SettingError(f"change_window must be an integer number of samples in "
                                f"[1, 10**6], got {w!r}")
         a = self.change_false_alarm
-        if isinstance(a, bool) or not isinstance(a, (int, float)) or not 0.0 < a < 1.0:
+        if isinstance(a, bool | np.bool_) or not isinstance(
+                a, int | float | np.integer | np.floating) or not 0.0 < a < 1.0:
             raise SettingError(f"change_false_alarm must be a probability in (0, 1), got "
                                f"{a!r}")
         m = self.outputs
@@ -537,7 +539,8 @@ class PhysicallyConsistentLS:
         ``solve_every**2`` samples, after which the cadence resumes: a solve held over
         ``solve_every`` samples then lags by at most $1/$``solve_every`` of the
         information gathered since the change (right after it, a held estimate would lag
-        by all of it).
+        by all of it). With ``changeable`` the change test restarts too: its window is
+        emptied and the next ``solve_every**2`` samples are neither tested nor averaged.
 
         Parameters
         ----------
@@ -584,6 +587,14 @@ class PhysicallyConsistentLS:
         tail = state[2 * n + n * n:]
         tail[_SINCE] = 0.0
         tail[_BURST] = float(int(self.solve_every) ** 2)
+        if self._window:
+            # Announced or detected, a release starts the change test anew: the residuals
+            # of the released estimate are the burst's, not a change, and are neither
+            # tested nor averaged for solve_every**2 samples.
+            d = tail[_TAIL:]
+            d[_k._HOLD] = float(int(self.solve_every) ** 2)
+            d[_k._HEAD] = 0.0
+            d[_DETECT:] = 0.0
         a = self._arrays
         _k.counted_solve(state, n, a["bodies"], a["E"], a["J0inv"], a["lower"], a["upper"],
                          a["phi0"], a["dphi0"], a["prior"], a["free"], float(self.prior_weight))
