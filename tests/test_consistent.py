@@ -308,6 +308,8 @@ def test_no_false_alarm_without_a_change() -> None:
     (dict(changeable=[10, 11], outputs=3, change_window=2.5), "change_window"),
     (dict(changeable=[10, 11], outputs=3, change_false_alarm=1.0), "change_false_alarm"),
     (dict(changeable=[10, 11], outputs=3, change_false_alarm=True), "change_false_alarm"),
+    (dict(changeable=[10, 11], outputs=3, change_window=33_334), "change_window \\* outputs"),
+    (dict(changeable=[10, 11], outputs=10**6, change_window=1), "change_window \\* outputs"),
 ])
 def test_bad_detection_settings_are_refused_by_name(extra: dict, named: str) -> None:
     prior, *_ = _change_problem(0, change=False, N=2)
@@ -380,3 +382,23 @@ def test_an_announced_release_raises_no_alarm() -> None:
     est.release(z, np.arange(10, 20))
     report = est.solver_report(est.run(A[1000:], y[1000:], 0.01, state=z).final_state)
     assert report["alarms"] == 0
+
+
+def test_the_detector_window_at_its_bound_is_taken() -> None:
+    prior, *_ = _change_problem(0, change=False, N=2)
+    est = _detecting(prior, changeable=[10], outputs=4, change_window=25_000)
+    assert est.change_window * est.outputs == 100_000
+
+
+def test_prior_weight_and_memory_take_numpy_scalars() -> None:
+    prior, *_ = _change_problem(0, change=False, N=2)
+
+    def make(**settings: object) -> PhysicallyConsistentLS:
+        return PhysicallyConsistentLS(bodies=np.arange(20).reshape(2, 10), prior=prior,
+                                      **{"prior_weight": 0.5, **settings})
+
+    assert make(prior_weight=np.float32(0.5), memory=np.int64(5)).memory == 5
+    for bad in (dict(prior_weight=np.bool_(True)), dict(memory=np.bool_(True)),
+                dict(prior_weight=np.float64("nan")), dict(memory=np.float32(-1.0))):
+        with pytest.raises(SettingError, match=next(iter(bad))):
+            make(**bad)

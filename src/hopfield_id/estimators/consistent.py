@@ -76,7 +76,8 @@ from ._kernels_consistent import (
 from ._refusals import nonfinite_update_error, overflow_run_error
 from .base import EstimatorRun, _as_float_array, sample_periods
 
-__all__ = ["FALSE_ALARM", "LEVEL_WINDOWS", "PhysicallyConsistentLS", "pseudo_inertia"]
+__all__ = ["FALSE_ALARM", "LEVEL_WINDOWS", "MAX_WINDOW_RESIDUALS", "PhysicallyConsistentLS",
+           "pseudo_inertia"]
 
 #: Default probability per sample of a false alarm of the change detector
 #: (``PhysicallyConsistentLS.changeable``): the upper tail of a normal distribution beyond
@@ -88,6 +89,15 @@ FALSE_ALARM = 0.5 * math.erfc(5.5 / math.sqrt(2.0))
 #: still converging) within 10 windows, and its own sampling error is in the threshold (an
 #: F quantile, ``PhysicallyConsistentLS.changeable``).
 LEVEL_WINDOWS = 10
+#: Largest ``change_window * outputs``: the detector's state and its threshold table (one F
+#: quantile per residual count, about 50 µs each) stay within a few megabytes and seconds.
+MAX_WINDOW_RESIDUALS = 100_000
+
+
+def _is_real(value: Any) -> bool:
+    """A real number (Python or NumPy), not a bool."""
+    return not isinstance(value, bool | np.bool_) and isinstance(
+        value, int | float | np.integer | np.floating)
 
 
 def pseudo_inertia(parameters: Any) -> np.ndarray:
@@ -207,6 +217,7 @@ class PhysicallyConsistentLS:
     change_window : int, default 10
         The samples the test sums: the detection delay it is built for (a change whose
         residuals exceed the threshold within that many samples is found within them).
+        ``change_window * outputs`` is at most `MAX_WINDOW_RESIDUALS`.
     change_false_alarm : float, default `FALSE_ALARM`
         The probability per sample of a false alarm for white Gaussian residuals, in
         $(0, 1)$.
@@ -283,12 +294,10 @@ class PhysicallyConsistentLS:
                 phi0[j] -= math.log(upper[j] - x)
                 dphi0[j] += 1.0 / (upper[j] - x)
         weight = self.prior_weight
-        if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not (
-                math.isfinite(weight) and weight > 0):
+        if not _is_real(weight) or not (math.isfinite(weight) and weight > 0):
             raise SettingError(f"prior_weight must be a positive number, got {weight!r}")
-        if self.memory is not None and (isinstance(self.memory, bool) or not isinstance(
-                self.memory, (int, float)) or not (math.isfinite(self.memory)
-                                                   and self.memory > 0)):
+        if self.memory is not None and not (_is_real(self.memory) and math.isfinite(
+                self.memory) and self.memory > 0):
             raise SettingError(f"memory must be a positive number of seconds or None, "
                                f"got {self.memory!r}")
         k = self.solve_every
@@ -334,6 +343,13 @@ class PhysicallyConsistentLS:
         if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or not 2 <= m <= 10**6:
             raise SettingError(f"outputs must be the number of outputs per sample, an "
                                f"integer in [2, 10**6], with changeable; got {m!r}")
+        # The state holds two windows of residuals and the threshold table one quantile per
+        # residual summed: both grow as change_window * outputs.
+        if int(w) * int(m) > MAX_WINDOW_RESIDUALS:
+            raise SettingError(
+                f"change_window * outputs must be at most {MAX_WINDOW_RESIDUALS} (the "
+                f"detector's window and threshold table hold that many values); got "
+                f"{int(w)} * {int(m)} = {int(w) * int(m)}: use a shorter change_window")
         return out
 
     @property
