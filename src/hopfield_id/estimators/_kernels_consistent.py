@@ -376,18 +376,26 @@ def step_sample(z: np.ndarray, n: int, A: np.ndarray, y: np.ndarray, w: np.ndarr
 
 
 @_jit
+def _finite_sample(A: np.ndarray, y: np.ndarray) -> bool:
+    """Every entry of one sample's ``A`` (m, n) and ``y`` (m,) is finite."""
+    for i in range(A.shape[0]):
+        if not math.isfinite(y[i]):
+            return False
+        for j in range(A.shape[1]):
+            if not math.isfinite(A[i, j]):
+                return False
+    return True
+
+
+@_jit
 def run_samples(z: np.ndarray, n: int, A: np.ndarray, Y: np.ndarray, w: np.ndarray,
                 forget: np.ndarray, bodies: np.ndarray, E: np.ndarray, J0inv: np.ndarray,
                 lower: np.ndarray, upper: np.ndarray, phi0: np.ndarray, dphi0: np.ndarray,
                 prior: np.ndarray, free: np.ndarray, weight: float, solve_every: int,
                 thetas: np.ndarray, errors: np.ndarray) -> int:
     for k in range(A.shape[0]):
-        for i in range(A.shape[1]):
-            if not math.isfinite(Y[k, i]):
-                return k
-            for j in range(n):
-                if not math.isfinite(A[k, i, j]):
-                    return k
+        if not _finite_sample(A[k], Y[k]):
+            return k
         thetas[k] = z[:n]
         if not step_sample(z, n, A[k], Y[k], w, forget[k], bodies, E, J0inv, lower, upper,
                            phi0, dphi0, prior, free, weight, solve_every, errors[k]):
@@ -505,12 +513,8 @@ def run_samples_detect(z: np.ndarray, n: int, A: np.ndarray, Y: np.ndarray, w: n
     d = z[2 * n + n * n + _TAIL:]
     scratch = np.empty(A.shape[1])
     for k in range(start, A.shape[0]):
-        for i in range(A.shape[1]):
-            if not math.isfinite(Y[k, i]):
-                return k, OVERFLOW
-            for j in range(n):
-                if not math.isfinite(A[k, i, j]):
-                    return k, OVERFLOW
+        if not _finite_sample(A[k], Y[k]):
+            return k, OVERFLOW
         H = z[n:n + n * n].reshape((n, n))
         g = z[n + n * n:2 * n + n * n]
         if not accumulation_fits(H, g, A[k], Y[k], w, forget[k]):

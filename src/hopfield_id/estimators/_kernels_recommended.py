@@ -589,30 +589,29 @@ def _output_power(hp: np.ndarray, z: np.ndarray, m: int, o_run: int, i: int) -> 
 
 
 @_jit
-def _weight_normaliser(hp: np.ndarray, z: np.ndarray, m: int, o_run: int) -> float:
-    """$\\sum_i P_i / P_{y,i}$ over the outputs that have a scale."""
+def _weight_normaliser(hp: np.ndarray, z: np.ndarray, m: int, o_run: int
+                       ) -> tuple[float, float]:
+    """$\\sum_i P_i / P_{y,i}$ over the outputs that have a scale, and $m'$, their
+    number."""
     total = 0.0
+    active = 0.0
     for i in range(m):
         run = z[o_run + i]
         if run > 0.0:
             total += run / _output_power(hp, z, m, o_run, i)
-    return total
+            active += 1.0
+    return total, active
 
 
 @_jit
 def _weight_target(hp: np.ndarray, z: np.ndarray, m: int, o_run: int, i: int,
-                   total: float) -> float:
+                   total: float, active: float) -> float:
     """$w_i = m' / (P_{y,i} \\sum_j P_j / P_{y,j})$ (0 for an output without a scale yet,
     $m'$ the outputs with one): relative weights from each output's own power, and
     $\\sum_i w_i P_i = m'$, the normalisation of the prior and the noise floor (one
     output: $w = 1/P$)."""
-    run = z[o_run + i]
-    if not run > 0.0:
+    if not z[o_run + i] > 0.0:
         return 0.0
-    active = 0.0
-    for j in range(m):
-        if z[o_run + j] > 0.0:
-            active += 1.0
     return active / (total * _output_power(hp, z, m, o_run, i))
 
 
@@ -673,9 +672,9 @@ def recommended_step(
         z[o_S + m + i] += h * yy
         z[o_run + i] = max(prev, z[o_S + i] / tt)
         z[o_run + m + i] = max(prev_y, z[o_S + m + i] / tt)
-    total = _weight_normaliser(hp, z, m, o_run)
+    total, active = _weight_normaliser(hp, z, m, o_run)
     for i in range(m):
-        target = _weight_target(hp, z, m, o_run, i, total)
+        target = _weight_target(hp, z, m, o_run, i, total, active)
         if target == 0.0:
             continue
         wi = z[o_w + i]
@@ -687,7 +686,7 @@ def recommended_step(
             renew = True
     if renew:
         for i in range(m):
-            target = _weight_target(hp, z, m, o_run, i, total)
+            target = _weight_target(hp, z, m, o_run, i, total, active)
             if target > 0.0:
                 z[o_w + i] = target
 

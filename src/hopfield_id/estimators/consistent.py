@@ -100,6 +100,28 @@ def _is_real(value: Any) -> bool:
         value, int | float | np.integer | np.floating)
 
 
+def _is_integer(value: Any, low: int, high: int) -> bool:
+    """An integer (Python or NumPy, not a bool) in ``[low, high]``."""
+    return (not isinstance(value, bool | np.bool_) and isinstance(value, int | np.integer)
+            and low <= value <= high)
+
+
+def _indices(value: Any, n: int, name: str) -> np.ndarray:
+    """``value`` as distinct coordinate indices in ``[0, n)``, or a SettingError naming
+    ``name``."""
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):
+        raw = np.asarray(None)
+    if raw.dtype.kind not in "iu" or raw.ndim != 1 or raw.size == 0:
+        raise SettingError(f"{name} must be a non-empty 1-D array of integer indices, got "
+                           f"{value!r:.60}")
+    out = raw.astype(np.int64)
+    if out.min() < 0 or out.max() >= n or np.unique(out).size != out.size:
+        raise SettingError(f"{name} must be distinct indices in [0, {n}), got {value!r:.60}")
+    return out
+
+
 def pseudo_inertia(parameters: Any) -> np.ndarray:
     r"""The 4 × 4 pseudo-inertia of bodies given by their 10 inertial parameters.
 
@@ -301,7 +323,7 @@ class PhysicallyConsistentLS:
             raise SettingError(f"memory must be a positive number of seconds or None, "
                                f"got {self.memory!r}")
         k = self.solve_every
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k < 2**62:
+        if not _is_integer(k, 1, 2**62 - 1):
             raise SettingError(f"solve_every must be a positive integer below 2**62, got {k!r}")
         free = ~in_body & np.isinf(lower) & np.isinf(upper)
         changeable = self._changeable(n)
@@ -319,28 +341,17 @@ class PhysicallyConsistentLS:
         window and false-alarm rate."""
         if self.changeable is None:
             return None
-        try:
-            raw = np.asarray(self.changeable)
-        except (TypeError, ValueError):
-            raw = np.asarray(None)
-        if raw.dtype.kind not in "iu" or raw.ndim != 1 or raw.size == 0:
-            raise SettingError("changeable must be None or a non-empty 1-D array of integer "
-                               f"indices, got {self.changeable!r:.60}")
-        out = raw.astype(np.int64)
-        if out.min() < 0 or out.max() >= n or np.unique(out).size != out.size:
-            raise SettingError(f"changeable must be distinct indices in [0, {n}), got "
-                               f"{self.changeable!r:.60}")
+        out = _indices(self.changeable, n, "changeable")
         w = self.change_window
-        if isinstance(w, bool) or not isinstance(w, (int, np.integer)) or not 1 <= w <= 10**6:
+        if not _is_integer(w, 1, 10**6):
             raise SettingError(f"change_window must be an integer number of samples in "
                                f"[1, 10**6], got {w!r}")
         a = self.change_false_alarm
-        if isinstance(a, bool | np.bool_) or not isinstance(
-                a, int | float | np.integer | np.floating) or not 0.0 < a < 1.0:
+        if not (_is_real(a) and 0.0 < a < 1.0):
             raise SettingError(f"change_false_alarm must be a probability in (0, 1), got "
                                f"{a!r}")
         m = self.outputs
-        if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or not 2 <= m <= 10**6:
+        if not _is_integer(m, 2, 10**6):
             raise SettingError(f"outputs must be the number of outputs per sample, an "
                                f"integer in [2, 10**6], with changeable; got {m!r}")
         # The state holds two windows of residuals and the threshold table one quantile per
@@ -571,12 +582,7 @@ class PhysicallyConsistentLS:
             ``state``.
         """
         n = self.n
-        raw = np.asarray(coordinates)
-        if raw.dtype.kind not in "iu" or raw.ndim != 1 or raw.size == 0:
-            raise SettingError("coordinates must be a non-empty 1-D array of integer indices")
-        changed = raw.astype(np.int64)
-        if changed.min() < 0 or changed.max() >= n or np.unique(changed).size != changed.size:
-            raise SettingError(f"coordinates must be distinct indices in [0, {n})")
+        changed = _indices(coordinates, n, "coordinates")
         state = self._state(state, in_place=True, full=True)
         H = state[n:n + n * n].reshape(n, n)
         g = state[n + n * n:2 * n + n * n]

@@ -1256,9 +1256,10 @@ def run_panda_closed_loop(*, quick: bool = False, setup: PandaClosedLoop | None 
                 "solve_every": estimators["consistent"].solve_every}
         if "consistent_detect" in names:
             window = max(1, round(DETECTION_DELAY / p.sample_period))
-            last_link = np.arange(10 * (model.n_joints - 1), 10 * model.n_joints)
-            detecting = PhysicallyConsistentLS.for_robot(
-                model, prior_weight=weight, changeable=last_link, change_window=window)
+            plain = PhysicallyConsistentLS.for_robot(model, prior_weight=weight)
+            # The last body, which the payload joins: the coordinates a told loop releases.
+            detecting = replace(plain, changeable=np.asarray(plain.bodies)[-1],
+                                change_window=window, outputs=model.n_joints)
             estimators["consistent_detect"] = detecting
             numbers["consistent_detect"] = {
                 "prior_weight": weight, "memory_s": None, "announce_grasp": False,
